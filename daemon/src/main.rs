@@ -1,0 +1,28 @@
+//! `flightd`: the drone companion-computer daemon and its tools.
+//!
+//! The binary is argument parsing and wiring; the logic lives in `planner-core` and `hal`.
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+mod plan;
+
+#[derive(Parser)]
+#[command(name = "flightd", version, about = "Camera-drone companion daemon: plans, flies and stops camera missions")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Plan a mission file and report whether the vehicle can fly it.
+    Plan(plan::PlanArgs),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Plan(args) => plan::run(args),
+    }
+}

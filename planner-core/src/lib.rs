@@ -1,0 +1,6 @@
+//! planner-core: the pure planning library of flightd.
+//!
+//! No I/O, no async, no threads it does not own. SI units everywhere (m, s, rad); planning
+//! happens in a local ENU frame (x east, y north, z up) about the mission's origin.
+
+pub mod vehicle;
