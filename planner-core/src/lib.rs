@@ -4,3 +4,4 @@
 //! happens in a local ENU frame (x east, y north, z up) about the mission's origin.
 
 pub mod vehicle;
+pub mod trajectory;
