@@ -1,0 +1,223 @@
+//! Mission files: parsing and validating `flightd/mission@1` documents and Horus shot files
+//! into resolved missions.
+//!
+//! The format is specified in `shared/spec/mission-format.md`; [`parse_mission`] implements
+//! it. The pipeline is:
+//!
+//! 1. The text is read as JSON ([`serde_path_to_error`] gives syntax errors and numbers out
+//!    of range, e.g. `1e999`, a path too).
+//! 2. A top-level `keyFrameList` field means a Horus shot file ([`horus`]); otherwise
+//!    `format` must be `"flightd/mission@1"` and `kind` `"shot"` or `"scan"`.
+//! 3. The document is read into wire types that deny unknown fields (typos are errors).
+//! 4. Validation resolves positions into the local ENU frame, applies the vehicle preset
+//!    and overrides, and checks every rule of the spec. Errors are collected in document
+//!    order; [`parse_mission`] reports the first, [`parse_mission_all_errors`] all of them.
+//!
+//! Every error is a [`MissionError`] `"<path>: <reason>"` with a JSON path such as
+//! `keyframes[2].t`, `easing.look_from[0].progress`, `vehicle.mass_kg` or `origin.lat`.
+//!
+//! # Choices where the spec is silent
+//!
+//! - **Geodetic positions** `{"lat", "lon", "alt"}` have `alt` relative to the origin's
+//!   altitude: the point is at height `origin.alt_amsl + alt` AMSL and is converted with
+//!   [`LocalFrame::to_enu`] (WGS84, see [`crate::geo`] on AMSL vs. ellipsoid heights).
+//!   They need an `origin`.
+//! - **Range**: every position (keyframes, scan corners, root) must be within
+//!   [`MAX_RANGE_M`] = 10 km of the origin (of the home position when there is no origin).
+//! - **Easing points** must lie strictly inside the shot, `0 < t < T`, and not at a
+//!   keyframe time (a keyframe's progress is fixed by the keyframe itself), listed in
+//!   increasing `t` with strictly increasing `progress` in [0, 1].
+//! - **Scan regions** are arrays `[x, y, z]` in the local frame (a box's axes are ENU axes,
+//!   so geodetic corners are not accepted); `root` is a position of either kind. `vehicle`
+//!   is accepted in scan missions too (default `iris-plus`).
+//! - **Vehicle overrides** keep the preset's `name`; degrees (`tilt_max_deg`,
+//!   `gimbal_pitch_deg`) become radians.
+//! - `name` is required and must not be empty.
+
+mod aabb;
+mod error;
+pub mod horus;
+mod presets;
+mod types;
+mod validate;
+
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+pub use aabb::Aabb;
+pub use error::MissionError;
+pub use presets::VehiclePresets;
+
+use crate::geo::Geodetic;
+#[cfg(doc)]
+use crate::geo::LocalFrame;
+use crate::vehicle::Vehicle;
+
+/// The mission format this module reads.
+pub const FORMAT: &str = "flightd/mission@1";
+
+/// Largest distance of any mission position from the origin, m.
+pub const MAX_RANGE_M: f64 = 10_000.0;
+
+/// Smallest distance between a keyframe's look-from and look-at, m.
+pub const MIN_LOOK_DISTANCE_M: f64 = 0.5;
+
+/// A validated mission.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Mission {
+    /// A camera shot (designed trajectory).
+    Shot(ShotMission),
+    /// A scan of a scene.
+    Scan(ScanMission),
+}
+
+/// A validated shot: keyframes in the local ENU frame, easing, retime mode and vehicle.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ShotMission {
+    /// Mission name.
+    pub name: String,
+    /// Geodetic origin of the local frame; `alt_m` is the origin's altitude AMSL, m. `None`:
+    /// the frame is about the vehicle's home position.
+    pub origin: Option<Geodetic>,
+    /// At least two keyframes, `t` starting at 0 and strictly increasing.
+    pub keyframes: Vec<Keyframe>,
+    /// Extra control points of the look-from progress curve, increasing in `t` and progress.
+    pub easing_look_from: Vec<EasingPoint>,
+    /// Extra control points of the look-at progress curve.
+    pub easing_look_at: Vec<EasingPoint>,
+    /// What to do when the designed timing is infeasible.
+    pub retime: RetimeMode,
+    /// The vehicle: preset with overrides applied, validated.
+    pub vehicle: Vehicle,
+    /// Horizontal field of view of the camera, rad (from Horus `lensProps`); `None` for
+    /// flightd missions.
+    pub camera_hfov_rad: Option<f64>,
+    /// Where the mission came from.
+    pub source: MissionSource,
+}
+
+impl ShotMission {
+    /// Length of the shot: the last keyframe's time, s.
+    pub fn duration_s(&self) -> f64 {
+        self.keyframes.last().map_or(0.0, |k| k.t)
+    }
+}
+
+/// One keyframe: where the camera is and what it looks at, at time `t`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Keyframe {
+    /// Time from the start of the shot, s.
+    pub t: f64,
+    /// Camera position, local ENU, m.
+    pub look_from: Vector3<f64>,
+    /// Point looked at, local ENU, m.
+    pub look_at: Vector3<f64>,
+}
+
+/// A control point of a progress curve: at time `t` (s) the camera has covered `progress`
+/// (fraction in [0, 1]) of the curve's arc length.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EasingPoint {
+    /// Time from the start of the shot, s.
+    pub t: f64,
+    /// Fraction of the curve's arc length, in [0, 1].
+    pub progress: f64,
+}
+
+/// What the planner does when a shot's designed timing is infeasible.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RetimeMode {
+    /// Fly as designed; refuse the shot if it is infeasible.
+    Off,
+    /// Retime to the closest feasible timing and report it (the default).
+    #[default]
+    Auto,
+    /// Only a uniform time stretch is allowed.
+    Stretch,
+}
+
+/// The origin of a mission.
+#[derive(Clone, Debug, PartialEq)]
+pub enum MissionSource {
+    /// A `flightd/mission@1` document.
+    Flightd,
+    /// An imported Horus shot file, with what the import changed or ignored (dropped easing
+    /// knots, ignored `totalTimeMs`, …).
+    Horus {
+        /// One human-readable line per change, naming the Horus field.
+        warnings: Vec<String>,
+    },
+}
+
+/// A validated scan mission.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ScanMission {
+    /// Mission name.
+    pub name: String,
+    /// Geodetic origin (`alt_m` AMSL), or `None` for the home position.
+    pub origin: Option<Geodetic>,
+    /// Id of the scene data uploaded before.
+    pub scene: String,
+    /// The region to cover, local ENU, m; inside `flight_region`.
+    pub scan_region: Aabb,
+    /// The region the vehicle may fly in, local ENU, m.
+    pub flight_region: Aabb,
+    /// Spacing of the candidate-view grid, m (> 0).
+    pub grid_spacing_m: f64,
+    /// Path budget.
+    pub budget: Budget,
+    /// Flight speed, m/s (> 0).
+    pub speed_mps: f64,
+    /// Distance between images along the path, m (> 0).
+    pub image_interval_m: f64,
+    /// Start and end of the closed path, local ENU, m; inside `flight_region`.
+    pub root: Vector3<f64>,
+    /// Dilation of the scene's obstacles, m (≥ 0).
+    pub safety_margin_m: f64,
+    /// The vehicle: preset with overrides applied, validated.
+    pub vehicle: Vehicle,
+}
+
+/// The budget of a scan path.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Budget {
+    /// Largest path length, m.
+    DistanceM(f64),
+    /// Largest flight time at the mission's speed, s.
+    TimeS(f64),
+}
+
+impl Budget {
+    /// The budget as a path length at `speed_mps` (m/s), m.
+    pub fn distance_m(&self, speed_mps: f64) -> f64 {
+        match *self {
+            Budget::DistanceM(d) => d,
+            Budget::TimeS(t) => t * speed_mps,
+        }
+    }
+}
+
+/// Parses and validates a mission document (a `flightd/mission@1` shot or scan, or a Horus
+/// shot file, detected by its top-level `keyFrameList`). The error is the first problem in
+/// document order.
+pub fn parse_mission(text: &str, presets: &VehiclePresets) -> Result<Mission, MissionError> {
+    parse_mission_all_errors(text, presets).map_err(|mut errs| errs.swap_remove(0))
+}
+
+/// Like [`parse_mission`], but returns every validation error found (in document order;
+/// never empty on `Err`). Syntax and type errors stop the reading, so they come alone.
+pub fn parse_mission_all_errors(
+    text: &str,
+    presets: &VehiclePresets,
+) -> Result<Mission, Vec<MissionError>> {
+    let value: serde_json::Value =
+        serde_path_to_error::deserialize(&mut serde_json::Deserializer::from_str(text))
+            .map_err(|e| vec![MissionError::from_serde(e)])?;
+    if value.get("keyFrameList").is_some() {
+        return horus::import(&value, presets)
+            .map(Mission::Shot)
+            .map_err(|e| vec![e]);
+    }
+    validate::mission(value, presets)
+}
