@@ -3,7 +3,14 @@
 //! No I/O, no async, no threads it does not own. SI units everywhere (m, s, rad); planning
 //! happens in a local ENU frame (x east, y north, z up) about the mission's origin.
 
+pub mod arclength;
+pub mod chain;
+pub mod dynamics;
+pub mod feasibility;
 pub mod geo;
 pub mod mission;
+pub mod retime;
+pub mod scan;
+pub mod spline;
 pub mod vehicle;
 pub mod trajectory;
