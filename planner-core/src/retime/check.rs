@@ -1,0 +1,107 @@
+//! The fine-grid check: the exact non-linear dynamics of a trajectory evaluated at
+//! `fine_factor · (N − 1) + 1` instants, uniformly in time, against every limit.
+
+use super::limits::{LIMIT_COUNT, Quantity};
+use super::problem::RetimeProblem;
+use super::progress::ProgressCurve;
+use crate::dynamics::flatness::ThrustAxisStatus;
+use crate::dynamics::gimbal::gimbal_pitch;
+use crate::trajectory::Trajectory;
+use serde::Serialize;
+
+/// Where and by how much a limit is exceeded.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Violation {
+    /// The quantity over its limit.
+    pub quantity: Quantity,
+    /// Time in the checked trajectory, s.
+    pub t_s: f64,
+    /// Time in the designed shot (= s·T), s.
+    pub t_designed_s: f64,
+    /// Normalised excess (fraction of the limit's range; rad for the gimbal).
+    pub excess: f64,
+}
+
+/// Result of a fine-grid check.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct FineCheck {
+    /// Instants evaluated.
+    pub points: usize,
+    /// Largest normalised limit value (≤ 0 when feasible).
+    pub worst: f64,
+    /// The worst violation, if any limit is exceeded.
+    pub violation: Option<Violation>,
+    /// Largest |s⁽⁵⁾| over the grid in the scaled unit of the bound (`None` for a
+    /// trajectory without a progress curve).
+    pub max_fifth_scaled: Option<f64>,
+}
+
+impl FineCheck {
+    /// No limit exceeded.
+    pub fn feasible(&self) -> bool {
+        self.violation.is_none()
+    }
+}
+
+/// Checks `trajectory` (the designed shot retimed by `progress`, or the designed shot itself
+/// when `progress` is `None`) on the fine grid of `problem`. The gimbal is not checked here
+/// (it depends on geometry only: [`gimbal_violation`]).
+pub fn check_trajectory(problem: &RetimeProblem, trajectory: &dyn Trajectory, progress: Option<&ProgressCurve>) -> FineCheck {
+    let settings = problem.settings();
+    let points = settings.fine_factor * (problem.len() - 1) + 1;
+    let duration = trajectory.duration();
+    let designed_t = problem.duration_s();
+    let fifth_scale = problem.duration_s() * problem.dt_ref().powi(4);
+    let mut worst = f64::NEG_INFINITY;
+    let mut violation: Option<Violation> = None;
+    let mut max_fifth: Option<f64> = progress.map(|_| 0.0);
+    for k in 0..points {
+        let t = duration * k as f64 / (points - 1) as f64;
+        let state = trajectory.state(t);
+        let s = match progress {
+            Some(p) => {
+                let a = p.at_time(t);
+                if let Some(m) = max_fifth.as_mut() {
+                    *m = m.max(a[5].abs() * fifth_scale);
+                }
+                a[0]
+            }
+            None => t / duration,
+        };
+        let flat = problem.dynamics().sample(&state);
+        let mut g = problem.limits().values(&flat);
+        let mut quantities: [Quantity; LIMIT_COUNT] = std::array::from_fn(Quantity::of_index);
+        if flat.thrust_axis == ThrustAxisStatus::FreeFall {
+            g[0] = f64::INFINITY;
+            quantities[0] = Quantity::FreeFall;
+        }
+        for j in 0..LIMIT_COUNT {
+            let gj = if g[j].is_nan() { f64::INFINITY } else { g[j] };
+            if gj > worst {
+                worst = gj;
+                if gj > 0.0 {
+                    violation = Some(Violation { quantity: quantities[j], t_s: t, t_designed_s: s * designed_t, excess: gj });
+                }
+            }
+        }
+    }
+    FineCheck { points, worst, violation, max_fifth_scaled: max_fifth }
+}
+
+/// The worst gimbal-pitch excess along the path (sampled at the fine-grid density in s), if
+/// any: no timing changes it.
+pub fn gimbal_violation(problem: &RetimeProblem) -> Option<Violation> {
+    let designed = problem.designed();
+    let big_t = problem.duration_s();
+    let points = problem.settings().fine_factor * (problem.len() - 1) + 1;
+    let mut worst: Option<Violation> = None;
+    for k in 0..points {
+        let t = big_t * k as f64 / (points - 1) as f64;
+        let st = designed.state(t);
+        let excess = problem.limits().gimbal_excess(gimbal_pitch(&(st.at[0] - st.from[0])));
+        if excess > 1e-9 && worst.is_none_or(|w| excess > w.excess) {
+            worst = Some(Violation { quantity: Quantity::GimbalPitch, t_s: t, t_designed_s: t, excess });
+        }
+    }
+    worst
+}

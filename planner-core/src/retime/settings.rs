@@ -1,0 +1,179 @@
+//! Every tunable of the retime, with documented defaults.
+//!
+//! Defaults follow Roberts & Hanrahan 2016 / Roberts 2019 ch. 3 where the thesis gives a value
+//! (λ_prop = 0.3, λ_fixed = 0.001, 100 samples); the others are this implementation's and say
+//! why they are what they are.
+
+use serde::{Deserialize, Serialize};
+
+/// Tunables of [`crate::retime::retime`]. Build with `RetimeSettings::default()` and override
+/// fields, or with the `with_*` builder methods.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RetimeSettings {
+    /// N: samples of the path parameter s ∈ [0, 1] in the optimisation (the thesis uses
+    /// 100). Default 100; at least 4.
+    pub samples: usize,
+    /// The fine-grid check evaluates the exact dynamics at `fine_factor · (N − 1) + 1`
+    /// instants, uniformly in time. Default 4 (the minimum); at least 4.
+    pub fine_factor: usize,
+    /// λ_prop of eq. 3.18. Our path parameter is the designed time, so the reference's 5th
+    /// progress derivative is zero and eq. 3.18 would collapse to |v| ≤ λ_fixed. We keep its
+    /// intent (a smooth, C4 progress) with the bound
+    /// |s⁽⁵⁾| ≤ (λ_prop + λ_fixed) · ṡ_ref / Δt_ref⁴, Δt_ref = T/(N − 1):
+    /// the largest 5th derivative the sample grid resolves for the reference progress rate.
+    /// In the scaled variables of the solve this is simply |x₅| ≤ λ_prop + λ_fixed.
+    /// Default 0.3 (thesis).
+    pub lambda_prop: f64,
+    /// λ_fixed of eq. 3.18, in the same scaled unit. Default 0.001 (thesis).
+    pub lambda_fixed: f64,
+    /// Slowest local progress rate allowed, as a fraction of ṡ_ref (ṡ > 0 keeps the camera
+    /// moving forward along the path). Default 0.002 (locally 500× slower than designed).
+    pub min_rate_fraction: f64,
+    /// Fastest local progress rate allowed, as a multiple of ṡ_ref (bounds the fastest-time
+    /// solve where the path is at rest). Default 50.
+    pub max_rate_multiple: f64,
+    /// Largest number of QPs in one solve. Default 40.
+    pub max_iterations: usize,
+    /// Stop when an accepted step changes no ṡᵢ by more than this fraction. Default 1e-4.
+    pub step_tolerance: f64,
+    /// Largest normalised constraint violation counted as satisfied on the optimisation grid
+    /// (constraint values are divided by the limit's range). Default 1e-6.
+    pub feasibility_tolerance: f64,
+    /// Initial weight of the proximal (trust-region) term Σ((ṡ − ṡ̄)/ṡ̄)². Default 0.1.
+    pub initial_trust_weight: f64,
+    /// Exact-penalty weight μ on constraint violation in the merit function. Default 1000.
+    pub penalty: f64,
+    /// Each failed fine-grid check adds this to the normalised safety margin of every limit
+    /// and re-solves. Default 0.01 (1 % of each limit's range).
+    pub tighten_step: f64,
+    /// Re-solves after a failed fine-grid check before falling back to the stretch.
+    /// Default 4.
+    pub max_tightenings: usize,
+    /// Relative tolerance of the stretch-factor bisection. Default 1e-3.
+    pub stretch_tolerance: f64,
+    /// Largest stretch factor tried; beyond it timing is considered unable to fix the shot.
+    /// Default 100.
+    pub max_stretch: f64,
+    /// Also solve for the fastest feasible duration along the path (a second QP sequence
+    /// minimising Σ Δs/ṡ). Default true.
+    pub report_fastest: bool,
+    /// Iteration limit of each Clarabel QP. Default 100.
+    pub qp_max_iter: u32,
+}
+
+impl Default for RetimeSettings {
+    fn default() -> Self {
+        RetimeSettings {
+            samples: 100,
+            fine_factor: 4,
+            lambda_prop: 0.3,
+            lambda_fixed: 0.001,
+            min_rate_fraction: 0.002,
+            max_rate_multiple: 50.0,
+            max_iterations: 40,
+            step_tolerance: 1e-4,
+            feasibility_tolerance: 1e-6,
+            initial_trust_weight: 0.1,
+            penalty: 1000.0,
+            tighten_step: 0.01,
+            max_tightenings: 4,
+            stretch_tolerance: 1e-3,
+            max_stretch: 100.0,
+            report_fastest: true,
+            qp_max_iter: 100,
+        }
+    }
+}
+
+/// A setting that is out of range.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("retime.{field}: {reason}")]
+pub struct SettingsError {
+    /// The field's name.
+    pub field: &'static str,
+    /// What is wrong and what to use instead.
+    pub reason: String,
+}
+
+impl RetimeSettings {
+    /// Sets the number of optimisation samples N.
+    pub fn with_samples(mut self, samples: usize) -> Self {
+        self.samples = samples;
+        self
+    }
+
+    /// Sets whether the fastest feasible duration is computed.
+    pub fn with_report_fastest(mut self, on: bool) -> Self {
+        self.report_fastest = on;
+        self
+    }
+
+    /// The bound on the scaled 5th progress derivative, |x₅| ≤ λ_prop + λ_fixed.
+    pub fn fifth_bound_scaled(&self) -> f64 {
+        self.lambda_prop + self.lambda_fixed
+    }
+
+    /// Checks every field; the error names the field and a valid value.
+    pub fn validate(&self) -> Result<(), SettingsError> {
+        let err = |field, reason: String| Err(SettingsError { field, reason });
+        if self.samples < 4 {
+            return err("samples", format!("must be at least 4 (default 100), got {}", self.samples));
+        }
+        if self.fine_factor < 4 {
+            return err("fine_factor", format!("must be at least 4 (default 4), got {}", self.fine_factor));
+        }
+        let positive = [
+            ("lambda_prop", self.lambda_prop),
+            ("min_rate_fraction", self.min_rate_fraction),
+            ("step_tolerance", self.step_tolerance),
+            ("feasibility_tolerance", self.feasibility_tolerance),
+            ("initial_trust_weight", self.initial_trust_weight),
+            ("penalty", self.penalty),
+            ("tighten_step", self.tighten_step),
+            ("stretch_tolerance", self.stretch_tolerance),
+        ];
+        for (field, v) in positive {
+            if !v.is_finite() || v <= 0.0 {
+                return err(field, format!("must be a finite number > 0, got {v}"));
+            }
+        }
+        if !self.lambda_fixed.is_finite() || self.lambda_fixed < 0.0 {
+            return err("lambda_fixed", format!("must be a finite number ≥ 0 (default 0.001), got {}", self.lambda_fixed));
+        }
+        if !self.max_rate_multiple.is_finite() || self.max_rate_multiple <= 1.0 {
+            return err("max_rate_multiple", format!("must be > 1 (default 50), got {}", self.max_rate_multiple));
+        }
+        if self.min_rate_fraction >= 1.0 {
+            return err("min_rate_fraction", format!("must be < 1 (default 0.002), got {}", self.min_rate_fraction));
+        }
+        if !self.max_stretch.is_finite() || self.max_stretch <= 1.0 {
+            return err("max_stretch", format!("must be > 1 (default 100), got {}", self.max_stretch));
+        }
+        if self.max_iterations == 0 {
+            return err("max_iterations", "must be at least 1 (default 40)".into());
+        }
+        if self.qp_max_iter == 0 {
+            return err("qp_max_iter", "must be at least 1 (default 100)".into());
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid_and_cite_the_thesis() {
+        let s = RetimeSettings::default();
+        s.validate().unwrap();
+        assert_eq!((s.lambda_prop, s.lambda_fixed, s.samples), (0.3, 0.001, 100));
+    }
+
+    #[test]
+    fn rejects_too_few_samples_naming_the_field() {
+        let e = RetimeSettings::default().with_samples(2).validate().unwrap_err();
+        assert_eq!(e.field, "samples");
+    }
+}
