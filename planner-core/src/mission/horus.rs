@@ -156,23 +156,24 @@ pub fn import(v: &Value, presets: &VehiclePresets) -> Result<ShotMission, Missio
         }
     }
 
-    let easing_look_from = easing(v, "lookFromCurve", &times, &mut warnings)?;
-    let easing_look_at = easing(v, "lookAtCurve", &times, &mut warnings)?;
-    check_easing(
-        &easing_look_from,
-        &times,
-        |i| format!("lookFromCurve.easingKnots (kept knot {i})"),
-        &mut errs,
-    );
-    check_easing(
-        &easing_look_at,
-        &times,
-        |i| format!("lookAtCurve.easingKnots (kept knot {i})"),
-        &mut errs,
-    );
+    let mut easings = Vec::with_capacity(2);
+    for curve_key in ["lookFromCurve", "lookAtCurve"] {
+        let kept = easing(v, curve_key, &times, &mut warnings)?;
+        let points: Vec<EasingPoint> = kept.iter().map(|(_, e)| *e).collect();
+        // A safety net: the drops above leave only points the shared rules accept.
+        check_easing(
+            &points,
+            &times,
+            |i| format!("{curve_key}.easingKnots[{}]", kept[i].0),
+            &mut errs,
+        );
+        easings.push(points);
+    }
     if let Some(e) = errs.0.first() {
         return Err(e.clone());
     }
+    let easing_look_at = easings.pop().unwrap_or_default();
+    let easing_look_from = easings.pop().unwrap_or_default();
 
     let camera_hfov_rad = match v.get("lensProps") {
         None | Some(Value::Null) => None,
@@ -334,13 +335,14 @@ fn knots(curve: &Value, key: &str, base: &str) -> Result<Vec<Knot>, MissionError
         .collect()
 }
 
-/// The easing points of one curve, after the drops described in the module doc.
+/// The easing points of one curve, after the drops described in the module doc, each with
+/// its index in the file's `easingKnots`.
 fn easing(
     v: &Value,
     curve_key: &str,
     key_times: &[f64],
     warnings: &mut Vec<String>,
-) -> Result<Vec<EasingPoint>, MissionError> {
+) -> Result<Vec<(usize, EasingPoint)>, MissionError> {
     let Some(curve) = v.get(curve_key) else {
         return Ok(Vec::new());
     };
@@ -411,9 +413,9 @@ fn easing(
     }
     Ok(kept
         .iter()
-        .map(|k| EasingPoint {
-            t: k.t,
-            progress: k.d / total,
+        .map(|k| {
+            let progress = k.d / total;
+            (k.index, EasingPoint { t: k.t, progress })
         })
         .collect())
 }

@@ -1256,4 +1256,76 @@ mod tests {
         v["flight_region"]["max"] = json!([22, 14.5, 11000]);
         fails_at(&v, "flight_region.max", &["within 10 km"]);
     }
+
+    mod laws {
+        use super::*;
+        use proptest::prelude::*;
+
+        fn local_shot(times: &[f64], points: &[([f64; 3], [f64; 3])]) -> Value {
+            let keyframes: Vec<Value> = times
+                .iter()
+                .zip(points)
+                .map(|(t, (f, a))| json!({"t": t, "look_from": f, "look_at": a}))
+                .collect();
+            json!({"format": "flightd/mission@1", "kind": "shot", "name": "p", "keyframes": keyframes})
+        }
+
+        fn point() -> impl Strategy<Value = [f64; 3]> {
+            [-1000.0f64..1000.0, -1000.0f64..1000.0, 0.0f64..300.0]
+        }
+
+        proptest! {
+            /// A point written as {lat, lon, alt above the origin} resolves to the local point
+            /// it was computed from (to 1 cm), anywhere within 5 km.
+            #[test]
+            fn geodetic_and_local_forms_agree(lat in -80.0f64..80.0, lon in -179.0f64..179.0, h in -100.0f64..3000.0,
+                                              x in -3500.0f64..3500.0, y in -3500.0f64..3500.0, z in -50.0f64..400.0) {
+                let frame = LocalFrame::new(Geodetic::new(lat, lon, h)).unwrap();
+                let p = Vector3::new(x, y, z);
+                let g = frame.to_geodetic(&p);
+                let mut v = shot_doc();
+                v["origin"] = json!({"lat": lat, "lon": lon, "alt_amsl": h});
+                v["keyframes"][1]["look_from"] = json!({"lat": g.lat_deg, "lon": g.lon_deg, "alt": g.alt_m - h});
+                let s = shot(&v);
+                prop_assert!((s.keyframes[1].look_from - p).norm() < 1e-2, "{} vs {}", s.keyframes[1].look_from, p);
+            }
+
+            /// Any shot with increasing times from 0 and distinct look-from/look-at resolves to
+            /// exactly its keyframes; breaking the order of one time is reported at that time.
+            #[test]
+            fn valid_shots_resolve_and_disorder_is_located(
+                steps in prop::collection::vec(0.1f64..20.0, 1..8),
+                pts in prop::collection::vec((point(), point()), 8),
+                broken in any::<prop::sample::Index>(),
+            ) {
+                let mut times = vec![0.0];
+                for s in &steps {
+                    times.push(times.last().unwrap() + s);
+                }
+                let pts: Vec<([f64; 3], [f64; 3])> = pts
+                    .into_iter()
+                    .map(|(f, mut a)| {
+                        if (Vector3::from(f) - Vector3::from(a)).norm() < 1.0 {
+                            a[2] = f[2] + 1.0;
+                        }
+                        (f, a)
+                    })
+                    .take(times.len())
+                    .collect();
+                let s = shot(&local_shot(&times, &pts));
+                prop_assert_eq!(s.keyframes.len(), times.len());
+                for (k, (t, (f, a))) in s.keyframes.iter().zip(times.iter().zip(&pts)) {
+                    prop_assert!((k.t - *t).abs() < 1e-12);
+                    // serde_json's default float parser may be 1 ulp off a shortest round trip.
+                    prop_assert!((k.look_from - Vector3::from(*f)).norm() < 1e-9);
+                    prop_assert!((k.look_at - Vector3::from(*a)).norm() < 1e-9);
+                }
+                let i = 1 + broken.index(times.len() - 1);
+                let mut bad = times.clone();
+                bad[i] = bad[i - 1];
+                let e = parse(&local_shot(&bad, &pts)).unwrap_err();
+                prop_assert_eq!(e.path, format!("keyframes[{i}].t"));
+            }
+        }
+    }
 }
