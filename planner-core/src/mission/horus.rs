@@ -11,10 +11,10 @@
 //!   [`LocalFrame`]. The `lookFromNED` / `lookAtNED` offsets are **not** used when the
 //!   geodetic fields are present: Horus computed them with a flat spherical-Earth
 //!   approximation ([`horus_flat_earth_ned`]: north = Δlat·a, east = Δlon·a·cos lat,
-//!   down = −Δaltitude, a = 6 378 137 m) that is off from WGS84 ENU by ~0.3 % of the
-//!   distance (0.1–0.5 m at 100 m, 2.7 m at 1.2 km, 8 m for a look-at 6 km away), because it
-//!   uses the equatorial radius for both directions and ignores the Earth's curvature in
-//!   `d`. The geodetic fields are what the operator placed in Google Earth and the vehicle
+//!   down = −Δaltitude, a = 6 378 137 m) that is off from WGS84 ENU by up to 0.30 % of the
+//!   distance (0.3 m at 100 m; 8.5 m for the farthest look-at in the shared files, 6.3 km
+//!   away), because it uses the equatorial radius where the meridian's radius of curvature
+//!   is 0.3 % smaller at Stanford's latitude, and ignores the Earth's curvature in `d`. The geodetic fields are what the operator placed in Google Earth and the vehicle
 //!   flies to, so they are the reference; the NED offsets (e = x, n = y, −d = z) are used
 //!   only for a keyframe whose `cameraPose` / `lookAt` is missing.
 //! - **Times**: `keyframeTimes`; the shot ends at the last one. A longer `totalTimeMs` (the
@@ -29,13 +29,17 @@
 //! - **Lens**: `lensProps` `NARROW` / `MEDIUM` / `WIDE` → GoPro horizontal fields of view of
 //!   64.4°, 94.4°, 118.2°.
 //! - The vehicle is the default preset (`iris-plus`), retime `auto`.
+//!
+//! Note that `refLLH` is a camera pose, so the origin (z = 0) is usually in the air, tens of
+//! metres above the ground: heights in the local frame are relative to `origin.alt_m` AMSL,
+//! not to the take-off point.
 
 use nalgebra::Vector3;
 use serde_json::Value;
 
 use super::error::{Errors, MissionError};
 use super::validate::{
-    check_easing, check_look_distance, check_range, check_times, geo_error_path,
+    check_easing, check_look_distance, check_range, check_times, geo_error_path, kind_of,
 };
 use super::{EasingPoint, Keyframe, MissionSource, RetimeMode, ShotMission, VehiclePresets};
 use crate::geo::{Geodetic, LocalFrame};
@@ -214,19 +218,8 @@ fn horus_geo_path(base: &str, e: &crate::geo::GeoError) -> String {
     geo_error_path(base, e, "altitude").replace(".lon", ".lng")
 }
 
-fn json_kind(v: &Value) -> &'static str {
-    match v {
-        Value::Null => "null",
-        Value::Bool(_) => "a boolean",
-        Value::Number(_) => "a number",
-        Value::String(_) => "a string",
-        Value::Array(_) => "an array",
-        Value::Object(_) => "an object",
-    }
-}
-
 fn type_error(path: &str, expected: &str, got: &Value) -> MissionError {
-    MissionError::new(path, format!("expected {expected}, got {}", json_kind(got)))
+    MissionError::new(path, format!("expected {expected}, got {}", kind_of(got)))
 }
 
 fn field<'a>(obj: &'a Value, key: &str, base: &str) -> Result<&'a Value, MissionError> {

@@ -77,7 +77,8 @@ pub(super) fn mission(
     }
 }
 
-fn kind_of(v: &Value) -> &'static str {
+/// "a number", "an object", … for error messages.
+pub(crate) fn kind_of(v: &Value) -> &'static str {
     match v {
         Value::Null => "null",
         Value::Bool(_) => "a boolean",
