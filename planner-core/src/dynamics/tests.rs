@@ -381,4 +381,46 @@ proptest! {
         prop_assert!((a_fd - s.body_ang_acc_radps2).norm() < 1e-5 * (1.0 + s.body_ang_acc_radps2.norm()),
             "{} vs {}", a_fd, s.body_ang_acc_radps2);
     }
+
+    #[test]
+    fn dual_sensitivities_match_finite_differences(
+        waves in prop::collection::vec(arb_wave(), 1..4),
+        at in prop::array::uniform3(-50.0..50.0f64),
+        t in 0.5..9.5f64,
+    ) {
+        // λ scales every wave of the look-from path; the dual part is ∂/∂λ at λ = 1.
+        let d = iris();
+        let path = Path { origin: Vector3::new(0.0, 0.0, 30.0), velocity: Vector3::zeros(), waves };
+        let look_at = Vector3::new(at[0], at[1], 0.0);
+        let dir = path.waves_only().eval(t);
+        let base = path.eval(t);
+        let z = Vector3::zeros();
+        let at_f = [look_at, z, z, z, z];
+        let from: [Vector3<Dual64>; 5] = std::array::from_fn(|k| base[k].zip_map(&dir[k], Dual64::new));
+        let at_d: [Vector3<Dual64>; 5] = std::array::from_fn(|k| at_f[k].map(Dual64::from));
+        let s = d.sample_generic(t, &from, &at_d);
+        let at_lambda = |lambda: f64| {
+            let from: [Vector3<f64>; 5] = std::array::from_fn(|k| base[k] + dir[k] * (lambda - 1.0));
+            d.sample_generic(t, &from, &at_f)
+        };
+        let h = 1e-6;
+        let (p, m) = (at_lambda(1.0 + h), at_lambda(1.0 - h));
+        prop_assume!(p.heading == HeadingStatus::LookAt && m.heading == HeadingStatus::LookAt);
+        prop_assume!(p.tilt_rad > 1e-3 && p.tilt_rad < 1.2);
+        let close = |dual: f64, hi: f64, lo: f64, scale: f64| {
+            let fd = (hi - lo) / (2.0 * h);
+            (dual - fd).abs() <= 1e-5 * (1.0 + scale.abs() + fd.abs())
+        };
+        for i in 0..4 {
+            prop_assert!(close(s.thrusts_n[i].eps, p.thrusts_n[i], m.thrusts_n[i], s.thrusts_n[i].re));
+        }
+        for i in 0..3 {
+            prop_assert!(close(s.body_rates_radps[i].eps, p.body_rates_radps[i], m.body_rates_radps[i], 1.0));
+            prop_assert!(close(s.body_ang_acc_radps2[i].eps, p.body_ang_acc_radps2[i], m.body_ang_acc_radps2[i], 1.0));
+        }
+        prop_assert!(close(s.tilt_rad.eps, p.tilt_rad, m.tilt_rad, 1.0));
+        prop_assert!(close(s.yaw_rate_radps.eps, p.yaw_rate_radps, m.yaw_rate_radps, 1.0));
+        prop_assert!(close(s.gimbal_pitch_rad.eps, p.gimbal_pitch_rad, m.gimbal_pitch_rad, 1.0));
+        prop_assert!((s.thrust_total_n.re - at_lambda(1.0).thrust_total_n).abs() < 1e-12);
+    }
 }
