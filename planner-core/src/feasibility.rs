@@ -230,9 +230,9 @@ pub struct Margins<T = f64> {
     pub descent_mps: T,
     /// tilt_max_rad − tilt, rad.
     pub tilt_rad: T,
-    /// pitch − gimbal_pitch_rad[0], rad.
+    /// pitch − `gimbal_pitch_rad[0]`, rad.
     pub gimbal_pitch_min_rad: T,
-    /// gimbal_pitch_rad[1] − pitch, rad.
+    /// `gimbal_pitch_rad[1]` − pitch, rad.
     pub gimbal_pitch_max_rad: T,
 }
 

@@ -2,7 +2,7 @@
 //! attitude, body rates, angular acceleration, torque and per-propeller thrusts.
 //!
 //! World frame ENU (z up), body frame FLU (x forward, y left, z up, thrust along +z).
-//! R = [x_b y_b z_b] maps body to world, Ṙ = R·[ω]×, ω = (p, q, r) in the body frame.
+//! R = (x_b y_b z_b) maps body to world, Ṙ = R·(ω×), ω = (p, q, r) in the body frame.
 //!
 //! * Thrust vector F⃗ = m·a − f_ext + m·g·ẑ, F = ‖F⃗‖, z_b = F⃗ / F.
 //! * Mellinger–Kumar attitude: x_c = (cos ψ, sin ψ, 0), y_b = (z_b × x_c)/‖z_b × x_c‖,
