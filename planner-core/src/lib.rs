@@ -5,12 +5,15 @@
 
 pub mod arclength;
 pub mod chain;
+pub mod easing;
 pub mod dynamics;
 pub mod feasibility;
 pub mod geo;
 pub mod mission;
+pub mod plan_report;
 pub mod retime;
 pub mod scan;
+pub mod shot;
 pub mod spline;
 pub mod vehicle;
 pub mod trajectory;

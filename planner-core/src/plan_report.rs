@@ -1,0 +1,196 @@
+//! The report of planning a shot: what `flightd plan` prints and the API returns.
+//!
+//! Field by field documentation, with an example, is in `docs/plan-report.md`. Values are
+//! SI except angles, which are in degrees and say so in their unit (`"deg"`).
+
+use crate::dynamics::FlatSample;
+use crate::feasibility::{Extreme, FeasibilityReport, Quantity, Violation};
+use crate::retime::RetimeInfo;
+use crate::vehicle::Vehicle;
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+/// The whole report of one planned shot.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct PlanReport {
+    /// Mission name.
+    pub name: String,
+    /// `"shot"`.
+    pub kind: &'static str,
+    /// Vehicle preset the limits come from.
+    pub vehicle: String,
+    /// Duration of the plan that would be flown, s.
+    pub duration_s: f64,
+    /// Whether the plan that would be flown respects every limit.
+    pub feasible: bool,
+    /// Per quantity, its extreme over the plan: the maximum for an upper limit, the minimum
+    /// for a lower one (`thrust_min[i]`, `gimbal_pitch_min`).
+    pub max: BTreeMap<String, ExtremeOut>,
+    /// Per quantity, its limit.
+    pub limits: BTreeMap<String, LimitOut>,
+    /// Every interval where a limit is broken, in time order.
+    pub violations: Vec<ViolationOut>,
+    /// What the planner changed or ignored in the input (dropped easing points, Horus
+    /// import notes).
+    pub warnings: Vec<String>,
+    /// Time step of the check, s.
+    pub dt_s: f64,
+    /// The retime, when one was considered.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub retime: Option<RetimeInfo>,
+    /// The samples of the check grid (`--samples`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub samples: Option<Vec<SampleOut>>,
+}
+
+/// The extreme of one quantity.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct ExtremeOut {
+    /// Value at the extreme, in `unit`.
+    pub value: f64,
+    /// `"N"`, `"m/s"` or `"deg"`.
+    pub unit: &'static str,
+    /// Time of the extreme, s.
+    pub t: f64,
+    /// The limit, in `unit`.
+    pub limit: f64,
+    /// Whether the limit holds at the extreme.
+    pub within: bool,
+}
+
+/// One limit of the vehicle.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct LimitOut {
+    /// The limit, in `unit`.
+    pub value: f64,
+    /// `"N"`, `"m/s"` or `"deg"`.
+    pub unit: &'static str,
+    /// `"max"` (value must stay at or below) or `"min"` (at or above).
+    pub kind: &'static str,
+}
+
+/// An interval where one limit is broken.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ViolationOut {
+    /// Quantity name, e.g. `thrust_max[2]`, `speed_horizontal`, `tilt`.
+    pub quantity: String,
+    /// Start of the interval, s.
+    pub t_start: f64,
+    /// End of the interval, s.
+    pub t_end: f64,
+    /// Worst value in the interval, in `unit`.
+    pub worst: f64,
+    /// Time of the worst value, s.
+    pub t_worst: f64,
+    /// The limit, in `unit`.
+    pub limit: f64,
+    /// `"N"`, `"m/s"` or `"deg"`.
+    pub unit: &'static str,
+}
+
+/// One sample of the plan.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct SampleOut {
+    /// Time, s.
+    pub t: f64,
+    /// Camera (vehicle) position, ENU, m.
+    pub p: [f64; 3],
+    /// Velocity, ENU, m/s.
+    pub v: [f64; 3],
+    /// Acceleration, ENU, m/s².
+    pub a: [f64; 3],
+    /// Look-at point, ENU, m.
+    pub look_at: [f64; 3],
+    /// Yaw, ENU (counter-clockwise from east), rad.
+    pub yaw_rad: f64,
+    /// Thrust of each propeller, N (motor order of the vehicle model).
+    pub thrust_n: [f64; 4],
+    /// Tilt of the thrust axis, deg.
+    pub tilt_deg: f64,
+    /// Gimbal pitch, deg (0 level, −90 straight down).
+    pub gimbal_pitch_deg: f64,
+}
+
+fn display(q: Quantity, v: f64) -> f64 {
+    q.display(v).0
+}
+
+impl ExtremeOut {
+    fn from_extreme(e: &Extreme) -> Self {
+        let q = e.quantity;
+        ExtremeOut { value: display(q, e.value), unit: q.display(0.0).1, t: e.t, limit: display(q, e.limit), within: e.margin >= 0.0 }
+    }
+}
+
+impl ViolationOut {
+    /// The report form of a violation.
+    pub fn from_violation(v: &Violation) -> Self {
+        let q = v.quantity;
+        ViolationOut {
+            quantity: q.to_string(),
+            t_start: v.t_start,
+            t_end: v.t_end,
+            worst: display(q, v.worst),
+            t_worst: v.t_worst,
+            limit: display(q, v.limit),
+            unit: q.display(0.0).1,
+        }
+    }
+}
+
+impl SampleOut {
+    /// The report form of a flat sample.
+    pub fn from_sample(s: &FlatSample) -> Self {
+        SampleOut {
+            t: s.t,
+            p: s.position.into(),
+            v: s.velocity.into(),
+            a: s.acceleration.into(),
+            look_at: s.look_at.into(),
+            yaw_rad: s.yaw_rad,
+            thrust_n: s.thrusts_n,
+            tilt_deg: s.tilt_rad.to_degrees(),
+            gimbal_pitch_deg: s.gimbal_pitch_rad.to_degrees(),
+        }
+    }
+}
+
+impl PlanReport {
+    /// The report of a checked plan.
+    pub fn new(
+        name: &str,
+        vehicle: &Vehicle,
+        duration_s: f64,
+        dt_s: f64,
+        check: &FeasibilityReport,
+        warnings: Vec<String>,
+        retime: Option<RetimeInfo>,
+        with_samples: bool,
+    ) -> Self {
+        let max = check.extremes.iter().map(|e| (e.quantity.to_string(), ExtremeOut::from_extreme(e))).collect();
+        let limits = Quantity::ALL
+            .iter()
+            .map(|&q| {
+                let kind = match q.bound() {
+                    crate::feasibility::Bound::Upper => "max",
+                    crate::feasibility::Bound::Lower => "min",
+                };
+                (q.to_string(), LimitOut { value: display(q, q.limit(vehicle)), unit: q.display(0.0).1, kind })
+            })
+            .collect();
+        PlanReport {
+            name: name.to_string(),
+            kind: "shot",
+            vehicle: vehicle.name.clone(),
+            duration_s,
+            feasible: check.feasible,
+            max,
+            limits,
+            violations: check.violations.iter().map(ViolationOut::from_violation).collect(),
+            warnings,
+            dt_s,
+            retime,
+            samples: with_samples.then(|| check.samples.iter().map(SampleOut::from_sample).collect()),
+        }
+    }
+}
