@@ -5,6 +5,7 @@
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
+mod link_cmd;
 mod plan;
 
 #[derive(Parser)]
@@ -18,11 +19,14 @@ struct Cli {
 enum Command {
     /// Plan a mission file and report whether the vehicle can fly it.
     Plan(plan::PlanArgs),
+    /// Own the autopilot connection (MAVLink), forward setpoints, enforce the link's safety rules.
+    Link(link_cmd::LinkArgs),
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
         Command::Plan(args) => plan::run(args),
+        Command::Link(args) => link_cmd::run_link(args),
     }
 }

@@ -1,0 +1,97 @@
+//! `flightd link`: argument parsing for the MAVLink link process (logic in `hal::link`).
+
+use clap::Args;
+use hal::link::connection::{Endpoint, Signing, SigningKey};
+use hal::link::setpoint_writer::{CameraProtocol, GimbalProtocol, TargetFrame, WriterConfig};
+use hal::link::{LinkConfig, run};
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
+/// Own the autopilot connection, forward setpoints, publish vehicle state, enforce the
+/// link's safety rules.
+#[derive(Args, Debug)]
+pub struct LinkArgs {
+    /// Autopilot connection: serial:/dev/ttyAMA0:921600, udpin:0.0.0.0:14550,
+    /// udpout:127.0.0.1:14555, tcpout:HOST:5760 or tcpin:HOST:PORT.
+    #[arg(long, value_name = "CONN")]
+    mavlink: String,
+    /// Prefix of the iceoryx2 services (<instance>/setpoint, <instance>/vehicle-state,
+    /// <instance>/link-command).
+    #[arg(long, default_value = "flightd")]
+    instance: String,
+    /// Setpoint message: local-ned (SET_POSITION_TARGET_LOCAL_NED about home) or
+    /// global-int (SET_POSITION_TARGET_GLOBAL_INT, altitude relative to home).
+    #[arg(long, default_value = "local-ned")]
+    target_frame: TargetFrame,
+    /// Gimbal pointing: roi (MAV_CMD_DO_SET_ROI_LOCATION) or gimbal-v2
+    /// (GIMBAL_MANAGER_SET_PITCHYAW).
+    #[arg(long, default_value = "roi")]
+    gimbal: GimbalProtocol,
+    /// Camera trigger: digicam (MAV_CMD_DO_DIGICAM_CONTROL) or image-capture
+    /// (MAV_CMD_IMAGE_START_CAPTURE).
+    #[arg(long, default_value = "digicam")]
+    camera: CameraProtocol,
+    /// MAVLink 2 signing key: a file holding 64 hex digits (32 bytes). Unsigned when absent.
+    #[arg(long, value_name = "FILE")]
+    signing_key: Option<PathBuf>,
+    /// Accept unsigned inbound frames although a signing key is set (migration only).
+    #[arg(long)]
+    accept_unsigned: bool,
+    /// Our MAVLink system id.
+    #[arg(long, default_value_t = 1)]
+    sysid: u8,
+    /// Our MAVLink component id (191 = MAV_COMP_ID_ONBOARD_COMPUTER).
+    #[arg(long, default_value_t = 191)]
+    compid: u8,
+    /// The autopilot's system id.
+    #[arg(long, default_value_t = 1)]
+    target_sysid: u8,
+    /// Vehicle-state publication rate, Hz (20..=1000).
+    #[arg(long, default_value_t = 25.0)]
+    state_rate_hz: f64,
+}
+
+/// Runs `flightd link`.
+pub fn run_link(args: LinkArgs) -> ExitCode {
+    let _ = tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .try_init();
+    match build(&args).and_then(|c| run(c, Arc::new(AtomicBool::new(false))).map_err(|e| e.to_string())) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("flightd link: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn build(args: &LinkArgs) -> Result<LinkConfig, String> {
+    let endpoint = Endpoint::parse(&args.mavlink).map_err(|e| e.to_string())?;
+    let mut c = LinkConfig::new(endpoint);
+    c.instance = args.instance.clone();
+    c.sysid = args.sysid;
+    c.compid = args.compid;
+    c.target_system = args.target_sysid;
+    c.state_rate_hz = args.state_rate_hz;
+    c.writer = WriterConfig {
+        frame: args.target_frame,
+        gimbal: args.gimbal,
+        camera: args.camera,
+        ..WriterConfig::default()
+    };
+    if let Some(path) = &args.signing_key {
+        let key = SigningKey::load(path).map_err(|e| e.to_string())?;
+        c.signing = Some(Signing {
+            key,
+            link_id: 0,
+            accept_unsigned: args.accept_unsigned,
+        });
+    }
+    Ok(c)
+}

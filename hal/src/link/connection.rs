@@ -1,0 +1,259 @@
+//! Connection strings as the ecosystem writes them → a rust-mavlink connection (MAVLink 2,
+//! ardupilotmega dialect), with MAVLink 2 signing when a key is configured.
+//!
+//! | string | meaning |
+//! | --- | --- |
+//! | `serial:/dev/ttyAMA0:921600` | serial device and baud rate |
+//! | `udpin:0.0.0.0:14550` | listen on UDP; answer whoever sent last |
+//! | `udpout:127.0.0.1:14555` | send to a UDP address |
+//! | `tcpout:host:5760` | connect to a TCP server |
+//! | `tcpin:0.0.0.0:5760` | accept one TCP client |
+
+use mavlink::dialects::ardupilotmega::MavMessage;
+use mavlink::{MavConnection, MavlinkVersion, SigningConfig};
+use std::path::Path;
+
+/// A blocking MAVLink connection shared by the receive thread and the sender.
+pub type SharedConnection = dyn MavConnection<MavMessage> + Send + Sync;
+
+/// Why a connection could not be opened or configured.
+#[derive(Debug, thiserror::Error)]
+pub enum ConnectionError {
+    /// The string is not one of the documented forms.
+    #[error("connection string {given:?} is not serial:DEVICE:BAUD, udpin:HOST:PORT, udpout:HOST:PORT, tcpin:HOST:PORT or tcpout:HOST:PORT")]
+    Syntax {
+        /// What was given.
+        given: String,
+    },
+    /// Opening failed (device missing, port in use, host unreachable …).
+    #[error("cannot open {address}: {source} (check the device or address; the link retries)")]
+    Open {
+        /// The connection string.
+        address: String,
+        /// The I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The signing key file cannot be read.
+    #[error("cannot read signing key {path}: {source}")]
+    KeyFile {
+        /// The key file.
+        path: String,
+        /// The I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The signing key is not 64 hex digits.
+    #[error("signing key {path} must hold exactly 64 hex digits (32 bytes), {detail}")]
+    KeyFormat {
+        /// The key file.
+        path: String,
+        /// What is wrong.
+        detail: String,
+    },
+}
+
+/// The transport a connection string names.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Endpoint {
+    /// Serial device and baud rate.
+    Serial {
+        /// Device path.
+        device: String,
+        /// Baud rate, bit/s.
+        baud: u32,
+    },
+    /// Listen on UDP at `HOST:PORT`.
+    UdpIn(String),
+    /// Send to UDP `HOST:PORT`.
+    UdpOut(String),
+    /// Accept one TCP client at `HOST:PORT`.
+    TcpIn(String),
+    /// Connect to TCP `HOST:PORT`.
+    TcpOut(String),
+}
+
+fn host_port(rest: &str) -> Option<String> {
+    let (host, port) = rest.rsplit_once(':')?;
+    if host.is_empty() || port.parse::<u16>().is_err() {
+        return None;
+    }
+    Some(rest.to_string())
+}
+
+impl Endpoint {
+    /// Parses a connection string.
+    pub fn parse(s: &str) -> Result<Self, ConnectionError> {
+        let err = || ConnectionError::Syntax {
+            given: s.to_string(),
+        };
+        let (scheme, rest) = s.split_once(':').ok_or_else(err)?;
+        Ok(match scheme {
+            "serial" => {
+                let (device, baud) = rest.rsplit_once(':').ok_or_else(err)?;
+                let baud: u32 = baud.parse().map_err(|_| err())?;
+                if device.is_empty() || baud == 0 {
+                    return Err(err());
+                }
+                Endpoint::Serial {
+                    device: device.to_string(),
+                    baud,
+                }
+            }
+            "udpin" => Endpoint::UdpIn(host_port(rest).ok_or_else(err)?),
+            "udpout" => Endpoint::UdpOut(host_port(rest).ok_or_else(err)?),
+            "tcpin" => Endpoint::TcpIn(host_port(rest).ok_or_else(err)?),
+            "tcpout" => Endpoint::TcpOut(host_port(rest).ok_or_else(err)?),
+            _ => return Err(err()),
+        })
+    }
+
+    /// The connection string again (rust-mavlink's syntax is the same).
+    pub fn address(&self) -> String {
+        match self {
+            Endpoint::Serial { device, baud } => format!("serial:{device}:{baud}"),
+            Endpoint::UdpIn(a) => format!("udpin:{a}"),
+            Endpoint::UdpOut(a) => format!("udpout:{a}"),
+            Endpoint::TcpIn(a) => format!("tcpin:{a}"),
+            Endpoint::TcpOut(a) => format!("tcpout:{a}"),
+        }
+    }
+
+    /// Whether the transport can vanish and needs re-opening (serial, TCP).
+    pub fn reopens(&self) -> bool {
+        matches!(
+            self,
+            Endpoint::Serial { .. } | Endpoint::TcpOut(_) | Endpoint::TcpIn(_)
+        )
+    }
+}
+
+/// A MAVLink 2 signing key (32 bytes).
+#[derive(Clone, PartialEq, Eq)]
+pub struct SigningKey(pub [u8; 32]);
+
+impl std::fmt::Debug for SigningKey {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("SigningKey(<secret>)")
+    }
+}
+
+impl SigningKey {
+    /// Parses 64 hex digits (surrounding whitespace ignored). `path` names the source in
+    /// errors.
+    pub fn from_hex(text: &str, path: &str) -> Result<Self, ConnectionError> {
+        let hex = text.trim();
+        let bad = |detail: String| ConnectionError::KeyFormat {
+            path: path.to_string(),
+            detail,
+        };
+        if hex.len() != 64 {
+            return Err(bad(format!("found {} characters", hex.len())));
+        }
+        let mut key = [0u8; 32];
+        for (i, b) in key.iter_mut().enumerate() {
+            *b = u8::from_str_radix(&hex[2 * i..2 * i + 2], 16)
+                .map_err(|_| bad(format!("characters {}..{} are not hex", 2 * i, 2 * i + 2)))?;
+        }
+        Ok(SigningKey(key))
+    }
+
+    /// Reads a key file of 64 hex digits.
+    pub fn load(path: &Path) -> Result<Self, ConnectionError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConnectionError::KeyFile {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Self::from_hex(&text, &path.display().to_string())
+    }
+}
+
+/// Signing settings.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Signing {
+    /// The shared secret.
+    pub key: SigningKey,
+    /// MAVLink 2 signing link id of this link. Default 0.
+    pub link_id: u8,
+    /// Accept unsigned inbound frames too (migration only; default false).
+    pub accept_unsigned: bool,
+}
+
+/// Opens a MAVLink 2 connection to `endpoint`, signing outgoing frames and checking
+/// inbound signatures when `signing` is set.
+pub fn open(endpoint: &Endpoint, signing: Option<&Signing>) -> Result<Box<SharedConnection>, ConnectionError> {
+    let address = endpoint.address();
+    let mut conn = mavlink::connect::<MavMessage>(&address).map_err(|source| ConnectionError::Open {
+        address: address.clone(),
+        source,
+    })?;
+    conn.set_protocol_version(MavlinkVersion::V2);
+    // Accept MAVLink 1 frames from old radios, reply in MAVLink 2.
+    conn.set_allow_recv_any_version(true);
+    if let Some(s) = signing {
+        conn.setup_signing(Some(SigningConfig::new(
+            s.key.0,
+            s.link_id,
+            true,
+            s.accept_unsigned,
+        )));
+    }
+    Ok(Box::new(conn))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_ecosystem_strings_parse() {
+        assert_eq!(
+            Endpoint::parse("serial:/dev/ttyAMA0:921600").unwrap(),
+            Endpoint::Serial {
+                device: "/dev/ttyAMA0".into(),
+                baud: 921_600
+            }
+        );
+        assert_eq!(
+            Endpoint::parse("udpin:0.0.0.0:14550").unwrap(),
+            Endpoint::UdpIn("0.0.0.0:14550".into())
+        );
+        assert_eq!(
+            Endpoint::parse("udpout:127.0.0.1:14555").unwrap(),
+            Endpoint::UdpOut("127.0.0.1:14555".into())
+        );
+        assert_eq!(
+            Endpoint::parse("tcpout:host:5760").unwrap(),
+            Endpoint::TcpOut("host:5760".into())
+        );
+        for s in ["serial:/dev/ttyAMA0:921600", "udpin:0.0.0.0:14550", "tcpout:host:5760"] {
+            assert_eq!(Endpoint::parse(s).unwrap().address(), s);
+        }
+    }
+
+    #[test]
+    fn bad_strings_are_named() {
+        for s in ["", "udp:1.2.3.4:5", "udpin:1.2.3.4", "udpin::5", "udpout:h:99999", "serial:/dev/x", "serial:/dev/x:fast"] {
+            let e = Endpoint::parse(s).unwrap_err();
+            assert!(e.to_string().contains(&format!("{s:?}")), "{e}");
+        }
+    }
+
+    #[test]
+    fn keys_are_64_hex_digits() {
+        let hex = "00112233445566778899aabbccddeeff00112233445566778899AABBCCDDEEFF\n";
+        let k = SigningKey::from_hex(hex, "k").unwrap();
+        assert_eq!(k.0[1], 0x11);
+        assert_eq!(k.0[31], 0xff);
+        assert!(SigningKey::from_hex("abcd", "k").unwrap_err().to_string().contains("4 characters"));
+        let bad = format!("zz{}", &hex[2..64]);
+        assert!(SigningKey::from_hex(&bad, "k").unwrap_err().to_string().contains("not hex"));
+        assert_eq!(format!("{k:?}"), "SigningKey(<secret>)");
+    }
+
+    #[test]
+    fn opening_a_missing_serial_device_is_an_error_not_a_panic() {
+        let e = open(&Endpoint::parse("serial:/dev/does-not-exist-flightd:57600").unwrap(), None);
+        assert!(matches!(e, Err(ConnectionError::Open { .. })));
+    }
+}

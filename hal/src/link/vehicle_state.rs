@@ -1,0 +1,363 @@
+//! What the link knows about the vehicle, from the autopilot's telemetry, with the time
+//! every group of fields was last received so that each one's age is known.
+
+use crate::frames::{BASE_MODE_SAFETY_ARMED, CopterMode, ned_to_enu, yaw_ned_to_enu};
+use crate::msg::{GeoOrigin, NEVER_S, VehicleStateMsg};
+use mavlink::dialects::ardupilotmega::{MavAutopilot, MavMessage};
+use nalgebra::Vector3;
+
+/// Telemetry of one autopilot. Times are monotonic seconds (`None`: never received).
+#[derive(Debug, Clone, PartialEq)]
+pub struct VehicleState {
+    /// Custom mode of the last heartbeat.
+    pub custom_mode: u32,
+    /// Armed flag of the last heartbeat.
+    pub armed: bool,
+    /// MAV_STATE of the last heartbeat.
+    pub system_status: u32,
+    /// When the last autopilot heartbeat arrived, s.
+    pub heartbeat_s: Option<f64>,
+    /// Home position (EKF origin).
+    pub home: GeoOrigin,
+    /// When HOME_POSITION arrived, s.
+    pub home_s: Option<f64>,
+    /// Global position, altitude AMSL.
+    pub global: GeoOrigin,
+    /// Altitude above home, m.
+    pub relative_alt_m: f64,
+    /// When GLOBAL_POSITION_INT arrived, s.
+    pub global_s: Option<f64>,
+    /// Position about home, ENU, m.
+    pub position_enu_m: Vector3<f64>,
+    /// Velocity, ENU, m/s.
+    pub velocity_enu_mps: Vector3<f64>,
+    /// When LOCAL_POSITION_NED arrived, s.
+    pub local_s: Option<f64>,
+    /// Roll, pitch (rad, as ATTITUDE sends them) and ENU yaw (rad, CCW from east).
+    pub attitude_rpy_rad: [f64; 3],
+    /// ATTITUDE body rates, rad/s.
+    pub body_rates_radps: [f64; 3],
+    /// When ATTITUDE arrived, s.
+    pub attitude_s: Option<f64>,
+    /// Battery voltage, V.
+    pub battery_voltage_v: f64,
+    /// Battery remaining, %; negative when unknown.
+    pub battery_remaining_pct: f64,
+    /// When SYS_STATUS or BATTERY_STATUS arrived, s.
+    pub battery_s: Option<f64>,
+    /// GPS_FIX_TYPE.
+    pub gps_fix_type: u32,
+    /// Satellites visible.
+    pub gps_satellites: u32,
+    /// When GPS_RAW_INT arrived, s.
+    pub gps_s: Option<f64>,
+    /// EKF_STATUS_REPORT flags.
+    pub ekf_flags: u32,
+    /// When EKF_STATUS_REPORT arrived, s.
+    pub ekf_s: Option<f64>,
+}
+
+impl Default for VehicleState {
+    fn default() -> Self {
+        VehicleState {
+            custom_mode: 0,
+            armed: false,
+            system_status: 0,
+            heartbeat_s: None,
+            home: GeoOrigin::default(),
+            home_s: None,
+            global: GeoOrigin::default(),
+            relative_alt_m: 0.0,
+            global_s: None,
+            position_enu_m: Vector3::zeros(),
+            velocity_enu_mps: Vector3::zeros(),
+            local_s: None,
+            attitude_rpy_rad: [0.0; 3],
+            body_rates_radps: [0.0; 3],
+            attitude_s: None,
+            battery_voltage_v: 0.0,
+            battery_remaining_pct: -1.0,
+            battery_s: None,
+            gps_fix_type: 0,
+            gps_satellites: 255,
+            gps_s: None,
+            ekf_flags: 0,
+            ekf_s: None,
+        }
+    }
+}
+
+/// What an inbound message meant to the state.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Applied {
+    /// A telemetry field group was updated.
+    Telemetry,
+    /// An autopilot heartbeat.
+    Heartbeat,
+    /// Not telemetry this state keeps (COMMAND_ACK, STATUSTEXT, a GCS heartbeat …).
+    Ignored,
+}
+
+fn age(now_s: f64, at: Option<f64>) -> f64 {
+    at.map_or(NEVER_S, |t| (now_s - t).max(0.0))
+}
+
+impl VehicleState {
+    /// Flight mode of the last heartbeat, `None` before one arrived or for a mode number
+    /// this build does not know.
+    pub fn mode(&self) -> Option<CopterMode> {
+        self.heartbeat_s?;
+        CopterMode::from_custom_mode(self.custom_mode)
+    }
+
+    /// Age of the last autopilot heartbeat, s; `None` if none ever.
+    pub fn heartbeat_age_s(&self, now_s: f64) -> Option<f64> {
+        self.heartbeat_s.map(|t| (now_s - t).max(0.0))
+    }
+
+    /// Whether the vehicle is on the ground: disarmed, or armed but below 0.3 m above home
+    /// and slower than 0.3 m/s (from the freshest position available).
+    pub fn on_ground(&self) -> bool {
+        if !self.armed {
+            return true;
+        }
+        let height = if self.local_s.is_some() {
+            self.position_enu_m.z
+        } else {
+            self.relative_alt_m
+        };
+        height < 0.3 && self.velocity_enu_mps.norm() < 0.3
+    }
+
+    /// Applies one message from the autopilot received at `now_s`.
+    pub fn apply(&mut self, now_s: f64, msg: &MavMessage) -> Applied {
+        match msg {
+            MavMessage::HEARTBEAT(hb) => {
+                if hb.autopilot == MavAutopilot::MAV_AUTOPILOT_INVALID {
+                    return Applied::Ignored;
+                }
+                self.custom_mode = hb.custom_mode;
+                self.armed = hb.base_mode.bits() & BASE_MODE_SAFETY_ARMED != 0;
+                self.system_status = hb.system_status as u32;
+                self.heartbeat_s = Some(now_s);
+                Applied::Heartbeat
+            }
+            MavMessage::GLOBAL_POSITION_INT(g) => {
+                self.global = GeoOrigin {
+                    lat_deg: g.lat as f64 * 1e-7,
+                    lon_deg: g.lon as f64 * 1e-7,
+                    alt_amsl_m: g.alt as f64 * 1e-3,
+                };
+                self.relative_alt_m = g.relative_alt as f64 * 1e-3;
+                self.global_s = Some(now_s);
+                if self.local_s.is_none() {
+                    self.velocity_enu_mps =
+                        ned_to_enu(&Vector3::new(g.vx as f64, g.vy as f64, g.vz as f64)) * 0.01;
+                }
+                Applied::Telemetry
+            }
+            MavMessage::LOCAL_POSITION_NED(l) => {
+                self.position_enu_m = ned_to_enu(&Vector3::new(l.x as f64, l.y as f64, l.z as f64));
+                self.velocity_enu_mps =
+                    ned_to_enu(&Vector3::new(l.vx as f64, l.vy as f64, l.vz as f64));
+                self.local_s = Some(now_s);
+                Applied::Telemetry
+            }
+            MavMessage::ATTITUDE(a) => {
+                self.attitude_rpy_rad = [a.roll as f64, a.pitch as f64, yaw_ned_to_enu(a.yaw as f64)];
+                self.body_rates_radps = [a.rollspeed as f64, a.pitchspeed as f64, a.yawspeed as f64];
+                self.attitude_s = Some(now_s);
+                Applied::Telemetry
+            }
+            MavMessage::SYS_STATUS(s) => {
+                if s.voltage_battery != u16::MAX {
+                    self.battery_voltage_v = s.voltage_battery as f64 * 1e-3;
+                }
+                self.battery_remaining_pct = s.battery_remaining as f64;
+                self.battery_s = Some(now_s);
+                Applied::Telemetry
+            }
+            MavMessage::BATTERY_STATUS(b) => {
+                if b.voltages[0] != u16::MAX {
+                    self.battery_voltage_v = b.voltages[0] as f64 * 1e-3;
+                }
+                self.battery_remaining_pct = b.battery_remaining as f64;
+                self.battery_s = Some(now_s);
+                Applied::Telemetry
+            }
+            MavMessage::GPS_RAW_INT(g) => {
+                self.gps_fix_type = g.fix_type as u32;
+                self.gps_satellites = g.satellites_visible as u32;
+                self.gps_s = Some(now_s);
+                Applied::Telemetry
+            }
+            MavMessage::HOME_POSITION(h) => {
+                self.home = GeoOrigin {
+                    lat_deg: h.latitude as f64 * 1e-7,
+                    lon_deg: h.longitude as f64 * 1e-7,
+                    alt_amsl_m: h.altitude as f64 * 1e-3,
+                };
+                self.home_s = Some(now_s);
+                Applied::Telemetry
+            }
+            MavMessage::EKF_STATUS_REPORT(e) => {
+                self.ekf_flags = e.flags.bits() as u32;
+                self.ekf_s = Some(now_s);
+                Applied::Telemetry
+            }
+            _ => Applied::Ignored,
+        }
+    }
+
+    /// Writes the telemetry part of the published message (ages at `now_s`). Counters
+    /// and safety fields are the caller's.
+    pub fn fill(&self, now_s: f64, m: &mut VehicleStateMsg) {
+        m.custom_mode = self.custom_mode;
+        m.armed = self.armed as u32;
+        m.system_status = self.system_status;
+        m.heartbeat_age_s = age(now_s, self.heartbeat_s);
+        m.home = self.home;
+        m.home_age_s = age(now_s, self.home_s);
+        m.position_global = self.global;
+        m.relative_alt_m = self.relative_alt_m;
+        m.global_position_age_s = age(now_s, self.global_s);
+        m.position_enu_m = self.position_enu_m.into();
+        m.velocity_enu_mps = self.velocity_enu_mps.into();
+        m.local_position_age_s = age(now_s, self.local_s);
+        m.attitude_rpy_rad = self.attitude_rpy_rad;
+        m.body_rates_radps = self.body_rates_radps;
+        m.attitude_age_s = age(now_s, self.attitude_s);
+        m.battery_voltage_v = self.battery_voltage_v;
+        m.battery_remaining_pct = self.battery_remaining_pct;
+        m.battery_age_s = age(now_s, self.battery_s);
+        m.gps_fix_type = self.gps_fix_type;
+        m.gps_satellites = self.gps_satellites;
+        m.gps_age_s = age(now_s, self.gps_s);
+        m.ekf_flags = self.ekf_flags;
+        m.ekf_age_s = age(now_s, self.ekf_s);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mavlink::dialects::ardupilotmega as apm;
+
+    fn heartbeat(custom_mode: u32, armed: bool, autopilot: apm::MavAutopilot) -> MavMessage {
+        MavMessage::HEARTBEAT(apm::HEARTBEAT_DATA {
+            custom_mode,
+            mavtype: apm::MavType::MAV_TYPE_QUADROTOR,
+            autopilot,
+            base_mode: if armed {
+                apm::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED
+                    | apm::MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+            } else {
+                apm::MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+            },
+            system_status: apm::MavState::MAV_STATE_ACTIVE,
+            mavlink_version: 3,
+        })
+    }
+
+    #[test]
+    fn every_field_group_has_its_age() {
+        let mut s = VehicleState::default();
+        let mut m = VehicleStateMsg::unknown();
+        s.fill(10.0, &mut m);
+        assert_eq!(m.heartbeat_age_s, NEVER_S);
+        assert_eq!(m.local_position_age_s, NEVER_S);
+        assert_eq!(s.mode(), None);
+
+        let hb = heartbeat(4, true, apm::MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA);
+        assert_eq!(s.apply(1.0, &hb), Applied::Heartbeat);
+        let local = MavMessage::LOCAL_POSITION_NED(apm::LOCAL_POSITION_NED_DATA {
+            time_boot_ms: 0,
+            x: 1.0,
+            y: 2.0,
+            z: -3.0,
+            vx: 0.5,
+            vy: 0.0,
+            vz: -1.0,
+        });
+        assert_eq!(s.apply(2.0, &local), Applied::Telemetry);
+        s.fill(2.5, &mut m);
+        assert_eq!(m.heartbeat_age_s, 1.5);
+        assert_eq!(m.local_position_age_s, 0.5);
+        assert_eq!(m.attitude_age_s, NEVER_S);
+        assert_eq!(m.armed, 1);
+        assert_eq!(s.mode(), Some(CopterMode::Guided));
+        // NED (1 north, 2 east, 3 up) → ENU (2, 1, 3).
+        assert_eq!(m.position_enu_m, [2.0, 1.0, 3.0]);
+        assert_eq!(m.velocity_enu_mps, [0.0, 0.5, 1.0]);
+    }
+
+    #[test]
+    fn a_gcs_heartbeat_is_not_the_autopilot() {
+        let mut s = VehicleState::default();
+        let gcs = heartbeat(0, false, apm::MavAutopilot::MAV_AUTOPILOT_INVALID);
+        assert_eq!(s.apply(1.0, &gcs), Applied::Ignored);
+        assert_eq!(s.heartbeat_s, None);
+    }
+
+    #[test]
+    fn global_position_and_home_are_scaled() {
+        let mut s = VehicleState::default();
+        s.apply(
+            0.0,
+            &MavMessage::GLOBAL_POSITION_INT(apm::GLOBAL_POSITION_INT_DATA {
+                time_boot_ms: 0,
+                lat: 374_000_000,
+                lon: -1_221_000_000,
+                alt: 25_500,
+                relative_alt: 10_250,
+                vx: 100,
+                vy: -200,
+                vz: 50,
+                hdg: 0,
+            }),
+        );
+        assert!((s.global.lat_deg - 37.4).abs() < 1e-12);
+        assert!((s.global.lon_deg + 122.1).abs() < 1e-12);
+        assert_eq!(s.global.alt_amsl_m, 25.5);
+        assert_eq!(s.relative_alt_m, 10.25);
+        assert_eq!(s.velocity_enu_mps, Vector3::new(-2.0, 1.0, -0.5));
+        s.apply(
+            0.0,
+            &MavMessage::HOME_POSITION(apm::HOME_POSITION_DATA {
+                latitude: 374_000_000,
+                longitude: -1_221_000_000,
+                altitude: 15_000,
+                ..Default::default()
+            }),
+        );
+        assert_eq!(s.home.alt_amsl_m, 15.0);
+    }
+
+    #[test]
+    fn attitude_yaw_is_converted_to_enu() {
+        let mut s = VehicleState::default();
+        s.apply(
+            0.0,
+            &MavMessage::ATTITUDE(apm::ATTITUDE_DATA {
+                yaw: 0.0,
+                ..Default::default()
+            }),
+        );
+        // Facing north: NED yaw 0 = ENU yaw π/2.
+        assert!((s.attitude_rpy_rad[2] - std::f64::consts::FRAC_PI_2).abs() < 1e-9);
+    }
+
+    #[test]
+    fn on_ground_needs_low_and_slow_or_disarmed() {
+        let mut s = VehicleState::default();
+        assert!(s.on_ground());
+        s.armed = true;
+        s.local_s = Some(0.0);
+        s.position_enu_m = Vector3::new(0.0, 0.0, 5.0);
+        assert!(!s.on_ground());
+        s.position_enu_m.z = 0.05;
+        assert!(s.on_ground());
+        s.velocity_enu_mps = Vector3::new(1.0, 0.0, 0.0);
+        assert!(!s.on_ground());
+    }
+}
