@@ -4,3 +4,4 @@
 pub mod frames;
 pub mod link;
 pub mod msg;
+pub mod sim;
