@@ -1,0 +1,105 @@
+//! A camera path as a polyline of look-from points with a look direction at each vertex,
+//! and the images taken every `image_interval_m` along it.
+
+use nalgebra::Vector3;
+
+use super::coverage::{CameraPose, CoverageState, Visibility};
+
+/// Polyline (m) with unit look directions per vertex.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct CameraPath {
+    /// Vertices, m.
+    pub points: Vec<Vector3<f64>>,
+    /// Unit look direction at each vertex.
+    pub looks: Vec<Vector3<f64>>,
+}
+
+impl CameraPath {
+    /// Appends a vertex.
+    pub fn push(&mut self, p: Vector3<f64>, look: Vector3<f64>) {
+        self.points.push(p);
+        self.looks.push(look);
+    }
+
+    /// Length, m.
+    pub fn length_m(&self) -> f64 {
+        self.points.windows(2).map(|w| (w[1] - w[0]).norm()).sum()
+    }
+
+    /// Whether the path ends where it starts (within 1 mm).
+    pub fn is_closed(&self) -> bool {
+        match (self.points.first(), self.points.last()) {
+            (Some(a), Some(b)) => (a - b).norm() < 1e-3,
+            _ => false,
+        }
+    }
+
+    /// Camera poses every `interval_m` (m) of arc length from the start (the start
+    /// included), the look direction interpolated between the vertices.
+    pub fn images(&self, interval_m: f64) -> Vec<CameraPose> {
+        let mut out = Vec::new();
+        if self.points.is_empty() {
+            return out;
+        }
+        let mut next = 0.0;
+        let mut s0 = 0.0;
+        for w in 0..self.points.len().saturating_sub(1) {
+            let (a, b) = (self.points[w], self.points[w + 1]);
+            let len = (b - a).norm();
+            while next <= s0 + len + 1e-9 {
+                let u = if len > 0.0 {
+                    ((next - s0) / len).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
+                let l = self.looks[w] * (1.0 - u) + self.looks[w + 1] * u;
+                let look = if l.norm() > 1e-6 {
+                    l.normalize()
+                } else {
+                    self.looks[w]
+                };
+                out.push(CameraPose {
+                    position: a + (b - a) * u,
+                    look,
+                });
+                next += interval_m;
+            }
+            s0 += len;
+        }
+        if out.is_empty() {
+            out.push(CameraPose {
+                position: self.points[0],
+                look: self.looks[0],
+            });
+        }
+        out
+    }
+}
+
+/// Coverage (sr) of arbitrary camera poses, evaluated with fresh ray casts on `threads`
+/// workers.
+pub fn coverage_of_poses(vis: &Visibility, poses: &[CameraPose], threads: usize) -> f64 {
+    let chunk = poses.len().div_ceil(threads.max(1)).max(1);
+    let states: Vec<CoverageState> = std::thread::scope(|s| {
+        let hs: Vec<_> = poses
+            .chunks(chunk)
+            .map(|part| {
+                s.spawn(move || {
+                    let mut st = CoverageState::new(vis.samples());
+                    for p in part {
+                        st.add_pairs(&vis.pose_pairs(p));
+                    }
+                    st
+                })
+            })
+            .collect();
+        hs.into_iter()
+            .map(|h| h.join().expect("coverage worker panicked"))
+            .collect()
+    });
+    let mut total = CoverageState::new(vis.samples());
+    for st in states {
+        total.merge(&st);
+    }
+    vis.state_value(&total)
+}

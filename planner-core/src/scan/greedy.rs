@@ -1,0 +1,146 @@
+//! Lazy greedy maximisation of the coverage model under the partition matroid "one
+//! orientation per grid node" (Listing 4 of the thesis), and the additive node rewards that
+//! the greedy order defines (§4.4.2): a node's reward is the marginal gain of its camera when
+//! the greedy picked it.
+
+use std::cmp::Ordering;
+use std::collections::BinaryHeap;
+
+use super::coverage::{CoverageModel, CoverageState};
+
+/// The result of a greedy run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GreedyResult {
+    /// Picked cameras in greedy order with their marginal gains (sr).
+    pub order: Vec<(usize, f64)>,
+    /// Coverage of the picked set, sr.
+    pub value: f64,
+    /// Marginal-gain evaluations performed.
+    pub evaluations: u64,
+}
+
+impl GreedyResult {
+    /// Additive rewards per node (sr): the gain of the node's camera in greedy order, zero
+    /// for nodes never picked.
+    pub fn node_rewards(&self, model: &CoverageModel) -> Vec<f64> {
+        let mut r = vec![0.0; model.nodes()];
+        for &(c, g) in &self.order {
+            r[c / model.orientations()] = g;
+        }
+        r
+    }
+
+    /// The orientation picked for each node, if any.
+    pub fn node_orientations(&self, model: &CoverageModel) -> Vec<Option<usize>> {
+        let mut o = vec![None; model.nodes()];
+        for &(c, _) in &self.order {
+            o[c / model.orientations()] = Some(c % model.orientations());
+        }
+        o
+    }
+}
+
+/// Heap entry ordered by gain, then by smaller camera index (the tie-break both greedy
+/// variants share).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Entry {
+    gain: f64,
+    cam: usize,
+}
+
+impl Eq for Entry {}
+
+impl Ord for Entry {
+    fn cmp(&self, o: &Self) -> Ordering {
+        self.gain
+            .total_cmp(&o.gain)
+            .then_with(|| o.cam.cmp(&self.cam))
+    }
+}
+
+impl PartialOrd for Entry {
+    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
+        Some(self.cmp(o))
+    }
+}
+
+/// Lazy greedy: stale gains are upper bounds (submodularity), so a re-evaluated camera that
+/// still tops the heap is the true argmax. Stops when no camera adds coverage or every node
+/// has an orientation.
+pub fn lazy_greedy(model: &CoverageModel) -> GreedyResult {
+    let mut state = CoverageState::new(model.samples());
+    let mut evaluations = 0u64;
+    let mut heap: BinaryHeap<Entry> = (0..model.cameras())
+        .map(|cam| {
+            evaluations += 1;
+            Entry {
+                gain: model.gain(cam, &state),
+                cam,
+            }
+        })
+        .filter(|e| e.gain > 0.0)
+        .collect();
+    let mut fresh = vec![0u32; model.cameras()];
+    let mut round = 0u32;
+    let mut node_used = vec![false; model.nodes()];
+    let mut order = Vec::new();
+    while let Some(top) = heap.pop() {
+        let node = top.cam / model.orientations();
+        if node_used[node] {
+            continue;
+        }
+        if fresh[top.cam] == round {
+            model.add(top.cam, &mut state);
+            node_used[node] = true;
+            order.push((top.cam, top.gain));
+            round += 1;
+            continue;
+        }
+        evaluations += 1;
+        let gain = model.gain(top.cam, &state);
+        fresh[top.cam] = round;
+        if gain > 0.0 {
+            heap.push(Entry { gain, cam: top.cam });
+        }
+    }
+    let value = model.state_value(&state);
+    GreedyResult {
+        order,
+        value,
+        evaluations,
+    }
+}
+
+/// Naive greedy: every remaining camera evaluated every round. The reference for tests.
+pub fn naive_greedy(model: &CoverageModel) -> GreedyResult {
+    let mut state = CoverageState::new(model.samples());
+    let mut evaluations = 0u64;
+    let mut node_used = vec![false; model.nodes()];
+    let mut order = Vec::new();
+    loop {
+        let mut best: Option<Entry> = None;
+        for cam in 0..model.cameras() {
+            if node_used[cam / model.orientations()] {
+                continue;
+            }
+            evaluations += 1;
+            let e = Entry {
+                gain: model.gain(cam, &state),
+                cam,
+            };
+            if e.gain > 0.0 && best.is_none_or(|b| e > b) {
+                best = Some(e);
+            }
+        }
+        let Some(b) = best else { break };
+        model.add(b.cam, &mut state);
+        node_used[b.cam / model.orientations()] = true;
+        order.push((b.cam, b.gain));
+    }
+    let value = model.state_value(&state);
+    GreedyResult {
+        order,
+        value,
+        evaluations,
+    }
+}

@@ -1,0 +1,218 @@
+//! Occupancy grid of the flight region: voxels are solid where the mesh passes and where the
+//! space cannot be reached from the (obstacle-free) ceiling, then the solid set is dilated
+//! by `safety_margin_m`.
+//!
+//! A voxel is *free* when its centre is farther than the margin from the centre of every
+//! solid voxel. Points outside the flight region are never free.
+
+use std::collections::VecDeque;
+
+use nalgebra::Vector3;
+
+use super::aabb::Aabb;
+use super::scene::Scene;
+
+/// State of one voxel.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u8)]
+pub enum Voxel {
+    /// Mesh surface or enclosed space (not reachable from the ceiling).
+    Solid = 0,
+    /// Outside the solid set but within the safety margin of it.
+    Margin = 1,
+    /// Free to fly.
+    Free = 2,
+}
+
+/// A voxel grid over the flight region.
+#[derive(Clone, Debug)]
+pub struct Occupancy {
+    region: Aabb,
+    voxel_m: f64,
+    dims: [usize; 3],
+    cells: Vec<Voxel>,
+}
+
+impl Occupancy {
+    /// Voxelises `scene` inside `flight_region` at `voxel_m` (m) and dilates the solid set by
+    /// `safety_margin_m` (m).
+    pub fn build(
+        scene: &Scene,
+        flight_region: &Aabb,
+        voxel_m: f64,
+        safety_margin_m: f64,
+    ) -> Occupancy {
+        let ext = flight_region.extent();
+        let dims = [0, 1, 2].map(|a| ((ext[a] / voxel_m).ceil() as usize).max(1));
+        let n = dims[0] * dims[1] * dims[2];
+        let mut surface = vec![false; n];
+        let mut occ = Occupancy {
+            region: *flight_region,
+            voxel_m,
+            dims,
+            cells: vec![Voxel::Solid; n],
+        };
+        // 1. Surface voxels: sample each triangle at half-voxel spacing.
+        let step = voxel_m * 0.5;
+        for t in &scene.triangles {
+            let e1 = t[1] - t[0];
+            let e2 = t[2] - t[0];
+            let m = ((e1.norm().max(e2.norm()).max((t[2] - t[1]).norm()) / step).ceil() as usize)
+                .max(1);
+            for i in 0..=m {
+                for j in 0..=(m - i) {
+                    let p = t[0] + e1 * (i as f64 / m as f64) + e2 * (j as f64 / m as f64);
+                    if let Some(c) = occ.cell_of(&p) {
+                        surface[c] = true;
+                    }
+                }
+            }
+        }
+        // 2. Flood fill from the ceiling layer through non-surface voxels.
+        let mut reached = vec![false; n];
+        let mut queue = VecDeque::new();
+        let top = dims[2] - 1;
+        for y in 0..dims[1] {
+            for x in 0..dims[0] {
+                let c = occ.index([x, y, top]);
+                if !surface[c] {
+                    reached[c] = true;
+                    queue.push_back([x, y, top]);
+                }
+            }
+        }
+        while let Some(v) = queue.pop_front() {
+            for (a, d) in [(0, -1i64), (0, 1), (1, -1), (1, 1), (2, -1), (2, 1)] {
+                let mut w = v;
+                let k = w[a] as i64 + d;
+                if k < 0 || k >= dims[a] as i64 {
+                    continue;
+                }
+                w[a] = k as usize;
+                let c = occ.index(w);
+                if !reached[c] && !surface[c] {
+                    reached[c] = true;
+                    queue.push_back(w);
+                }
+            }
+        }
+        for c in 0..n {
+            if reached[c] {
+                occ.cells[c] = Voxel::Free;
+            }
+        }
+        // 3. Dilation: stamp a ball of radius `safety_margin_m` around every solid voxel that
+        // touches free space.
+        let r = (safety_margin_m / voxel_m).floor() as i64;
+        let r2 = (safety_margin_m / voxel_m).powi(2);
+        let mut stencil = Vec::new();
+        for dz in -r..=r {
+            for dy in -r..=r {
+                for dx in -r..=r {
+                    if ((dx * dx + dy * dy + dz * dz) as f64) <= r2 {
+                        stencil.push([dx, dy, dz]);
+                    }
+                }
+            }
+        }
+        let solid_boundary: Vec<[usize; 3]> = (0..n)
+            .filter(|&c| occ.cells[c] == Voxel::Solid)
+            .map(|c| occ.coords(c))
+            .filter(|v| {
+                occ.neighbours6(*v)
+                    .any(|w| occ.cells[occ.index(w)] != Voxel::Solid)
+            })
+            .collect();
+        for v in solid_boundary {
+            for s in &stencil {
+                let w = [v[0] as i64 + s[0], v[1] as i64 + s[1], v[2] as i64 + s[2]];
+                if (0..3).all(|a| w[a] >= 0 && w[a] < dims[a] as i64) {
+                    let c = occ.index([w[0] as usize, w[1] as usize, w[2] as usize]);
+                    if occ.cells[c] == Voxel::Free {
+                        occ.cells[c] = Voxel::Margin;
+                    }
+                }
+            }
+        }
+        occ
+    }
+
+    fn index(&self, v: [usize; 3]) -> usize {
+        (v[2] * self.dims[1] + v[1]) * self.dims[0] + v[0]
+    }
+
+    fn coords(&self, c: usize) -> [usize; 3] {
+        [
+            c % self.dims[0],
+            (c / self.dims[0]) % self.dims[1],
+            c / (self.dims[0] * self.dims[1]),
+        ]
+    }
+
+    fn neighbours6(&self, v: [usize; 3]) -> impl Iterator<Item = [usize; 3]> + '_ {
+        [(0, -1i64), (0, 1), (1, -1), (1, 1), (2, -1), (2, 1)]
+            .into_iter()
+            .filter_map(move |(a, d)| {
+                let k = v[a] as i64 + d;
+                (k >= 0 && k < self.dims[a] as i64).then(|| {
+                    let mut w = v;
+                    w[a] = k as usize;
+                    w
+                })
+            })
+    }
+
+    fn cell_of(&self, p: &Vector3<f64>) -> Option<usize> {
+        let mut v = [0usize; 3];
+        for a in 0..3 {
+            let f = (p[a] - self.region.min[a]) / self.voxel_m;
+            if !(f >= -1e-9) || f > self.dims[a] as f64 + 1e-9 {
+                return None;
+            }
+            v[a] = (f.max(0.0) as usize).min(self.dims[a] - 1);
+        }
+        Some(self.index(v))
+    }
+
+    /// The state of the voxel holding `p` (m); `None` outside the flight region.
+    pub fn voxel(&self, p: &Vector3<f64>) -> Option<Voxel> {
+        if !self.region.contains(p) {
+            return None;
+        }
+        self.cell_of(p).map(|c| self.cells[c])
+    }
+
+    /// Whether `p` (m) is in free space inside the flight region.
+    pub fn is_free(&self, p: &Vector3<f64>) -> bool {
+        self.voxel(p) == Some(Voxel::Free)
+    }
+
+    /// Whether every point of the segment `a`–`b` (m) is free, checked every quarter voxel.
+    pub fn segment_free(&self, a: &Vector3<f64>, b: &Vector3<f64>) -> bool {
+        let n = (((b - a).norm() / (self.voxel_m * 0.25)).ceil() as usize).max(1);
+        (0..=n).all(|i| self.is_free(&(a + (b - a) * (i as f64 / n as f64))))
+    }
+
+    /// Voxel edge, m.
+    pub fn voxel_m(&self) -> f64 {
+        self.voxel_m
+    }
+
+    /// Voxels per axis.
+    pub fn dims(&self) -> [usize; 3] {
+        self.dims
+    }
+
+    /// Number of voxels in each state: (solid, margin, free).
+    pub fn counts(&self) -> (usize, usize, usize) {
+        let mut c = (0, 0, 0);
+        for v in &self.cells {
+            match v {
+                Voxel::Solid => c.0 += 1,
+                Voxel::Margin => c.1 += 1,
+                Voxel::Free => c.2 += 1,
+            }
+        }
+        c
+    }
+}

@@ -1,0 +1,157 @@
+//! Every tunable of scan planning, with defaults from chapter 4 of Roberts' thesis.
+
+use serde::{Deserialize, Serialize};
+
+/// Number of hemisphere directions per surface sample (K = 256, §4.6.3). Fixed: the
+/// coverage masks are 256-bit words.
+pub const HEMISPHERE_DIRECTIONS: usize = 256;
+
+/// Settings of the scan planner. Construct with [`ScanSettings::default`] and override
+/// fields (or use the `with_*` helpers); every field documents its unit and the thesis value.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ScanSettings {
+    /// θ_max, the largest angular radius (rad) of the hemisphere disk a camera covers
+    /// (§4.3: 22.5°).
+    pub theta_max_rad: f64,
+    /// t₀, the distance (m) up to which a camera covers the full θ_max disk (§4.6.3: 4 m).
+    pub t0_m: f64,
+    /// t_half, the distance (m) over which the disk radius halves beyond t₀ (§4.6.3: 12 m).
+    pub t_half_m: f64,
+    /// Look-at directions per grid node, uniform on the downward hemisphere (§4.6.1: 50).
+    pub orientations: usize,
+    /// Target number of surface samples, Poisson-disk spread on the mesh inside
+    /// `scan_region` (§4.6.2: ~1 500–2 000).
+    pub surface_samples: usize,
+    /// Horizontal field of view of the camera, rad (default 94.4°, the GoPro MEDIUM lens of
+    /// the Horus tool).
+    pub fov_horizontal_rad: f64,
+    /// Vertical field of view of the camera, rad (default 4:3 aspect of the horizontal one,
+    /// ≈ 78.9°).
+    pub fov_vertical_rad: f64,
+    /// Edge of an occupancy voxel, m.
+    pub voxel_m: f64,
+    /// Iterations of the orienteering local search (remove a block, repair, refill).
+    pub local_search_iterations: usize,
+    /// Time limit of the orienteering MILP (it mostly supplies the upper bound), s. Zero
+    /// skips the solver.
+    pub milp_time_limit_s: f64,
+    /// Seed of every random choice (surface samples, local search, RANDOM baseline).
+    pub seed: u64,
+    /// Threads for the visibility and coverage build; 0 = all available cores.
+    pub threads: usize,
+}
+
+/// 4:3 vertical field of view for a horizontal one (rad).
+fn vertical_fov(horizontal_rad: f64) -> f64 {
+    2.0 * ((horizontal_rad / 2.0).tan() * 0.75).atan()
+}
+
+impl Default for ScanSettings {
+    fn default() -> Self {
+        let h = 94.4_f64.to_radians();
+        ScanSettings {
+            theta_max_rad: 22.5_f64.to_radians(),
+            t0_m: 4.0,
+            t_half_m: 12.0,
+            orientations: 50,
+            surface_samples: 2000,
+            fov_horizontal_rad: h,
+            fov_vertical_rad: vertical_fov(h),
+            voxel_m: 1.0,
+            local_search_iterations: 400,
+            milp_time_limit_s: 2.0,
+            seed: 0x5ca7_0001,
+            threads: 0,
+        }
+    }
+}
+
+impl ScanSettings {
+    /// θᵢⱼ = θ_max·2^(−max(t − t₀, 0)/t_half), the disk radius (rad) at distance `t_m` (m).
+    pub fn disk_radius_rad(&self, t_m: f64) -> f64 {
+        self.theta_max_rad * (-(t_m - self.t0_m).max(0.0) / self.t_half_m).exp2()
+    }
+
+    /// The number of worker threads to use (at least 1).
+    pub fn worker_threads(&self) -> usize {
+        if self.threads > 0 {
+            self.threads
+        } else {
+            std::thread::available_parallelism()
+                .map(|n| n.get())
+                .unwrap_or(1)
+        }
+    }
+
+    /// Checks every field; the error names the field, the value and the accepted range.
+    pub fn validate(&self) -> Result<(), SettingsError> {
+        let positive = |field: &'static str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(SettingsError {
+                    field,
+                    value: v,
+                    expected: "a finite value > 0",
+                })
+            }
+        };
+        positive("theta_max_rad", self.theta_max_rad)?;
+        positive("t_half_m", self.t_half_m)?;
+        positive("voxel_m", self.voxel_m)?;
+        if !(self.t0_m.is_finite() && self.t0_m >= 0.0) {
+            return Err(SettingsError {
+                field: "t0_m",
+                value: self.t0_m,
+                expected: "a finite value >= 0",
+            });
+        }
+        for (field, v) in [
+            ("fov_horizontal_rad", self.fov_horizontal_rad),
+            ("fov_vertical_rad", self.fov_vertical_rad),
+        ] {
+            if !(v > 0.0 && v < std::f64::consts::PI) {
+                return Err(SettingsError {
+                    field,
+                    value: v,
+                    expected: "an angle in (0, π) rad",
+                });
+            }
+        }
+        if self.orientations == 0 {
+            return Err(SettingsError {
+                field: "orientations",
+                value: 0.0,
+                expected: "at least 1",
+            });
+        }
+        if self.surface_samples == 0 {
+            return Err(SettingsError {
+                field: "surface_samples",
+                value: 0.0,
+                expected: "at least 1",
+            });
+        }
+        if !(self.milp_time_limit_s.is_finite() && self.milp_time_limit_s >= 0.0) {
+            return Err(SettingsError {
+                field: "milp_time_limit_s",
+                value: self.milp_time_limit_s,
+                expected: "a finite value >= 0 (0 skips the solver)",
+            });
+        }
+        Ok(())
+    }
+}
+
+/// A [`ScanSettings`] field out of range.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("scan setting `{field}` = {value} is out of range: expected {expected}")]
+pub struct SettingsError {
+    /// The field.
+    pub field: &'static str,
+    /// Its value.
+    pub value: f64,
+    /// What is accepted.
+    pub expected: &'static str,
+}

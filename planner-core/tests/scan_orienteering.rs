@@ -1,0 +1,216 @@
+//! Orienteering: the MILP of eq. 4.11 and the local search against brute force.
+
+use planner_core::scan::grid_graph::{GridGraph, TerminalPaths};
+use planner_core::scan::local_search::{LocalSearchSettings, OrienteeringInstance, local_search};
+use planner_core::scan::orienteering::{MilpStatus, big_m, solve};
+use proptest::prelude::*;
+
+/// A w × h planar grid with 8-neighbour arcs both ways, unit spacing.
+fn grid(w: usize, h: usize) -> (GridGraph, Vec<(usize, usize, f64)>) {
+    let mut arcs = Vec::new();
+    for y in 0..h {
+        for x in 0..w {
+            for (dx, dy) in [(1i64, 0i64), (0, 1), (1, 1), (1, -1)] {
+                let (nx, ny) = (x as i64 + dx, y as i64 + dy);
+                if nx >= 0 && ny >= 0 && (nx as usize) < w && (ny as usize) < h {
+                    let (a, b) = (y * w + x, ny as usize * w + nx as usize);
+                    let c = ((dx * dx + dy * dy) as f64).sqrt();
+                    arcs.push((a, b, c));
+                    arcs.push((b, a, c));
+                }
+            }
+        }
+    }
+    (GridGraph::from_arcs(w * h, &arcs), arcs)
+}
+
+/// Best reward of a simple cycle through `root` (≥ 2 arcs) within `budget` (m).
+fn brute_force_cycles(g: &GridGraph, reward: &[f64], root: usize, budget: f64) -> Option<f64> {
+    fn dfs(
+        g: &GridGraph,
+        reward: &[f64],
+        root: usize,
+        budget: f64,
+        v: usize,
+        len: f64,
+        rew: f64,
+        on: &mut Vec<bool>,
+        depth: usize,
+        best: &mut Option<f64>,
+    ) {
+        for &(u, c) in g.out_arcs(v) {
+            let u = u as usize;
+            let l = len + c;
+            if l > budget + 1e-9 {
+                continue;
+            }
+            if u == root && depth >= 1 {
+                if best.is_none_or(|b| rew > b) {
+                    *best = Some(rew);
+                }
+            } else if u != root && !on[u] {
+                on[u] = true;
+                dfs(
+                    g,
+                    reward,
+                    root,
+                    budget,
+                    u,
+                    l,
+                    rew + reward[u],
+                    on,
+                    depth + 1,
+                    best,
+                );
+                on[u] = false;
+            }
+        }
+    }
+    let mut on = vec![false; g.nodes()];
+    on[root] = true;
+    let mut best = None;
+    dfs(
+        g,
+        reward,
+        root,
+        budget,
+        root,
+        0.0,
+        reward[root],
+        &mut on,
+        0,
+        &mut best,
+    );
+    best
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(12))]
+
+    #[test]
+    fn milp_equals_brute_force_on_a_tiny_grid(rewards in proptest::collection::vec(0.0f64..10.0, 9), root in 0usize..9, budget in 2.0f64..9.0) {
+        let (g, _) = grid(3, 3);
+        let best = brute_force_cycles(&g, &rewards, root, budget);
+        let out = solve(&g, &rewards, root, budget, 30.0, None);
+        match best {
+            None => prop_assert_eq!(out.status, MilpStatus::Infeasible),
+            Some(b) => {
+                prop_assert_eq!(out.status, MilpStatus::Optimal);
+                prop_assert!((out.objective.unwrap() - b).abs() < 1e-6, "milp {:?} brute {}", out.objective, b);
+                let walk = out.walk.unwrap();
+                prop_assert_eq!(walk[0], root);
+                prop_assert_eq!(*walk.last().unwrap(), root);
+                let len: f64 = walk.windows(2).map(|w| g.out_arcs(w[0]).iter().find(|a| a.0 as usize == w[1]).unwrap().1).sum();
+                prop_assert!(len <= budget + 1e-6);
+                let mut seen = vec![false; 9];
+                let r: f64 = walk.iter().filter(|&&v| !std::mem::replace(&mut seen[v], true)).map(|&v| rewards[v]).sum();
+                prop_assert!((r - b).abs() < 1e-6);
+            }
+        }
+    }
+}
+
+#[test]
+fn the_start_tour_is_accepted_and_big_m_is_tight() {
+    let (g, _) = grid(4, 3);
+    let rewards: Vec<f64> = (0..12).map(|i| (i * 7 % 5) as f64 + 1.0).collect();
+    assert_eq!(big_m(&g, 7.5), 7.0);
+    // 0 → 1 → 2 → 6 → 5 → 4 → 0 (a simple cycle of length 6).
+    let start = [0, 1, 2, 6, 5, 4, 0];
+    let out = solve(&g, &rewards, 0, 7.5, 30.0, Some(&start));
+    let best = brute_force_cycles(&g, &rewards, 0, 7.5).unwrap();
+    assert_eq!(out.status, MilpStatus::Optimal);
+    assert!((out.objective.unwrap() - best).abs() < 1e-6);
+    assert!(out.bound.unwrap() >= best - 1e-6);
+}
+
+/// Best reward over subsets containing the root whose optimal TSP fits the budget.
+fn brute_force_orienteering(inst: &OrienteeringInstance) -> f64 {
+    fn tsp(inst: &OrienteeringInstance, nodes: &[usize]) -> f64 {
+        fn perm(
+            inst: &OrienteeringInstance,
+            cur: usize,
+            rest: &mut Vec<usize>,
+            len: f64,
+            root: usize,
+            best: &mut f64,
+        ) {
+            if rest.is_empty() {
+                *best = best.min(len + inst.d(cur, root));
+                return;
+            }
+            for i in 0..rest.len() {
+                let v = rest.remove(i);
+                perm(inst, v, rest, len + inst.d(cur, v), root, best);
+                rest.insert(i, v);
+            }
+        }
+        let mut best = f64::INFINITY;
+        perm(
+            inst,
+            inst.root,
+            &mut nodes.to_vec(),
+            0.0,
+            inst.root,
+            &mut best,
+        );
+        best
+    }
+    let others: Vec<usize> = (0..inst.n).filter(|&v| v != inst.root).collect();
+    let mut best = inst.reward[inst.root];
+    for mask in 0u32..(1 << others.len()) {
+        let subset: Vec<usize> = (0..others.len())
+            .filter(|i| mask & (1 << i) != 0)
+            .map(|i| others[i])
+            .collect();
+        let r = inst.reward[inst.root] + subset.iter().map(|&v| inst.reward[v]).sum::<f64>();
+        if r > best && tsp(inst, &subset) <= inst.budget_m + 1e-9 {
+            best = r;
+        }
+    }
+    best
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(24))]
+
+    #[test]
+    fn local_search_equals_brute_force_on_small_instances(
+        pts in proptest::collection::vec((0.0f64..20.0, 0.0f64..20.0), 7),
+        rewards in proptest::collection::vec(0.1f64..10.0, 7),
+        budget in 5.0f64..60.0,
+        seed in any::<u64>(),
+    ) {
+        let n = pts.len();
+        let dist: Vec<f64> = (0..n * n).map(|k| { let (a, b) = (pts[k / n], pts[k % n]); (a.0 - b.0).hypot(a.1 - b.1) }).collect();
+        let inst = OrienteeringInstance { n, dist, reward: rewards, root: 0, budget_m: budget };
+        let tour = local_search(&inst, &LocalSearchSettings { iterations: 300, seed });
+        prop_assert_eq!(tour.nodes[0], 0);
+        prop_assert!(tour.length_m <= budget + 1e-9);
+        prop_assert!((inst.length(&tour.nodes) - tour.length_m).abs() < 1e-9);
+        let best = brute_force_orienteering(&inst);
+        prop_assert!((tour.reward - best).abs() < 1e-9, "local search {} brute force {}", tour.reward, best);
+    }
+}
+
+#[test]
+fn terminal_paths_expand_to_closed_walks_on_arcs() {
+    let (g, _) = grid(5, 4);
+    let tp = TerminalPaths::build(&g, vec![0, 19, 4, 15], 2);
+    assert!((tp.d(0, 1) - (3.0 * 2f64.sqrt() + 1.0)).abs() < 1e-12);
+    let walk = tp.expand(&[0, 2, 1, 3]);
+    assert_eq!(walk.first(), Some(&0));
+    assert_eq!(walk.last(), Some(&0));
+    let len: f64 = walk
+        .windows(2)
+        .map(|w| {
+            g.out_arcs(w[0])
+                .iter()
+                .find(|a| a.0 as usize == w[1])
+                .expect("walk uses arcs")
+                .1
+        })
+        .sum();
+    let tour_len = tp.d(0, 2) + tp.d(2, 1) + tp.d(1, 3) + tp.d(3, 0);
+    assert!((len - tour_len).abs() < 1e-9);
+}
