@@ -221,3 +221,150 @@ pub fn parse_mission_all_errors(
     }
     validate::mission(value, presets)
 }
+
+#[cfg(test)]
+mod robustness {
+    //! Whatever is put where, parsing ends in a mission or an error with a path; it never
+    //! panics.
+
+    use super::*;
+    use proptest::prelude::*;
+    use serde_json::{Value, json};
+
+    fn flightd_shot() -> Value {
+        json!({
+            "format": "flightd/mission@1", "kind": "shot", "name": "r",
+            "origin": {"lat": 37.4, "lon": -122.1, "alt_amsl": 30.0},
+            "keyframes": [
+                {"t": 0.0, "look_from": [0, -60, 20], "look_at": {"lat": 37.4, "lon": -122.1, "alt": 5}},
+                {"t": 12.0, "look_from": [40, -20, 35], "look_at": [0, 0, 45]}
+            ],
+            "easing": {"look_from": [{"t": 3.0, "progress": 0.05}], "look_at": []},
+            "retime": "auto",
+            "vehicle": {"preset": "iris-plus", "mass_kg": 1.3, "gimbal_pitch_deg": [-90, 0]}
+        })
+    }
+
+    fn horus_shot() -> Value {
+        let pose = json!({"lat": 37.427, "lng": -122.167, "altitude": 120.0, "altitudeMode": 2});
+        json!({
+            "shotName": "r", "totalTimeMs": 30000, "lensProps": "MEDIUM",
+            "keyFrameList": [
+                {"cameraPose": pose, "lookAt": {"lat": 37.4275, "lng": -122.167, "altitude": 80.0},
+                 "lookFromNED": {"n": 0, "e": 0, "d": -20}},
+                {"cameraPose": {"lat": 37.428, "lng": -122.167, "altitude": 110.0},
+                 "lookAt": {"lat": 37.4275, "lng": -122.167, "altitude": 80.0}}
+            ],
+            "keyframeTimes": [0, 20],
+            "refLLH": {"lat": 37.427, "lng": -122.167, "altitude": 100.0},
+            "lookFromCurve": {"keyframeKnots": [{"t": 0, "d": 0}, {"t": 20, "d": 111}],
+                              "easingKnots": [{"t": 5, "d": 20}], "totalDist": 111}
+        })
+    }
+
+    /// Every path to a value inside `v`.
+    fn paths(v: &Value, prefix: Vec<PathSeg>, out: &mut Vec<Vec<PathSeg>>) {
+        out.push(prefix.clone());
+        match v {
+            Value::Object(m) => {
+                for (k, x) in m {
+                    let mut p = prefix.clone();
+                    p.push(PathSeg::Key(k.clone()));
+                    paths(x, p, out);
+                }
+            }
+            Value::Array(a) => {
+                for (i, x) in a.iter().enumerate() {
+                    let mut p = prefix.clone();
+                    p.push(PathSeg::Index(i));
+                    paths(x, p, out);
+                }
+            }
+            _ => {}
+        }
+    }
+
+    #[derive(Clone, Debug)]
+    enum PathSeg {
+        Key(String),
+        Index(usize),
+    }
+
+    fn at<'a>(v: &'a mut Value, path: &[PathSeg]) -> &'a mut Value {
+        path.iter().fold(v, |v, s| match s {
+            PathSeg::Key(k) => &mut v[k.as_str()],
+            PathSeg::Index(i) => &mut v[*i],
+        })
+    }
+
+    fn any_json() -> impl Strategy<Value = Value> {
+        let leaf = prop_oneof![
+            Just(Value::Null),
+            any::<bool>().prop_map(Value::Bool),
+            (-1e7f64..1e7).prop_map(|x| json!(x)),
+            prop_oneof![
+                Just(0.0),
+                Just(-0.0),
+                Just(1e300),
+                Just(-1e300),
+                Just(5e-324)
+            ]
+            .prop_map(|x| json!(x)),
+            "[a-zA-Z@/ -]{0,12}".prop_map(Value::String),
+        ];
+        leaf.prop_recursive(3, 16, 4, |inner| {
+            prop_oneof![
+                prop::collection::vec(inner.clone(), 0..4).prop_map(Value::Array),
+                prop::collection::btree_map("[a-z]{1,4}", inner, 0..3)
+                    .prop_map(|m| Value::Object(m.into_iter().collect())),
+            ]
+        })
+    }
+
+    fn check(
+        doc: Value,
+        which: prop::sample::Index,
+        replacement: Value,
+    ) -> Result<(), TestCaseError> {
+        let mut all = Vec::new();
+        paths(&doc, Vec::new(), &mut all);
+        let path = which.get(&all).clone();
+        let mut doc = doc;
+        *at(&mut doc, &path) = replacement;
+        match parse_mission(&doc.to_string(), &VehiclePresets::builtin()) {
+            Ok(Mission::Shot(s)) => {
+                prop_assert!(s.keyframes.len() >= 2);
+                prop_assert!(s.keyframes.windows(2).all(|w| w[1].t > w[0].t));
+            }
+            Ok(Mission::Scan(_)) => {}
+            Err(e) => prop_assert!(!e.path.is_empty() && !e.reason.is_empty(), "{e:?}"),
+        }
+        Ok(())
+    }
+
+    proptest! {
+        #[test]
+        fn flightd_documents_never_panic(which in any::<prop::sample::Index>(), replacement in any_json()) {
+            check(flightd_shot(), which, replacement)?;
+        }
+
+        #[test]
+        fn horus_documents_never_panic(which in any::<prop::sample::Index>(), replacement in any_json()) {
+            check(horus_shot(), which, replacement)?;
+        }
+
+        #[test]
+        fn arbitrary_text_never_panics(text in "\\PC{0,64}") {
+            if let Err(e) = parse_mission(&text, &VehiclePresets::builtin()) {
+                prop_assert!(!e.path.is_empty() && !e.reason.is_empty(), "{e:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_unmodified_documents_parse() {
+        for doc in [flightd_shot(), horus_shot()] {
+            parse_mission(&doc.to_string(), &VehiclePresets::builtin()).unwrap();
+        }
+    }
+}
