@@ -1,0 +1,208 @@
+//! Helpers shared by the `link_*` end-to-end tests: free ports, child processes killed on
+//! drop, an iceoryx2 setpoint publisher and a vehicle-state watcher.
+#![allow(dead_code)]
+
+use hal::link::bus;
+use hal::msg::{GeoOrigin, LinkCommand, Setpoint, VehicleStateMsg};
+use std::io::{BufRead, BufReader, Write};
+use std::process::{Child, ChildStdin, Command, Stdio};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+/// Generous deadline for anything that waits on another process (CI: 2 loaded cores).
+pub const DEADLINE: Duration = Duration::from_secs(30);
+
+/// A UDP port that was free a moment ago on 127.0.0.1.
+pub fn free_udp_port() -> u16 {
+    std::net::UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+}
+
+/// A unique iceoryx2 instance name for one test.
+pub fn instance(test: &str) -> String {
+    format!("t{}{}", std::process::id(), test)
+}
+
+/// Kills and reaps the child when dropped.
+pub struct Guard(pub Child);
+
+impl Drop for Guard {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+pub fn flightd() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_flightd"))
+}
+
+/// Starts `flightd link` on `mavlink` with extra args.
+pub fn spawn_link(mavlink: &str, instance: &str, extra: &[&str]) -> Guard {
+    let child = flightd()
+        .args(["link", "--mavlink", mavlink, "--instance", instance])
+        .args(extra)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .expect("spawn flightd link");
+    Guard(child)
+}
+
+/// `flightd sim` with a piped stdin for fault injection and `status`.
+pub struct Sim {
+    pub guard: Guard,
+    stdin: ChildStdin,
+    lines: std::sync::mpsc::Receiver<String>,
+}
+
+pub const HOME: GeoOrigin = GeoOrigin { lat_deg: 37.4275, lon_deg: -122.1702, alt_amsl_m: 30.0 };
+
+impl Sim {
+    pub fn spawn(port: u16) -> Sim {
+        let mut child = flightd()
+            .args([
+                "sim",
+                "--mavlink",
+                &format!("udpin:127.0.0.1:{port}"),
+                "--home",
+                &format!("{},{},{}", HOME.lat_deg, HOME.lon_deg, HOME.alt_amsl_m),
+            ])
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("spawn flightd sim");
+        let stdin = child.stdin.take().unwrap();
+        let stdout = child.stdout.take().unwrap();
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            for line in BufReader::new(stdout).lines() {
+                let Ok(line) = line else { break };
+                if tx.send(line).is_err() {
+                    break;
+                }
+            }
+        });
+        let sim = Sim { guard: Guard(child), stdin, lines: rx };
+        let first = sim.lines.recv_timeout(DEADLINE).expect("sim prints ready");
+        assert_eq!(first.trim(), "ready");
+        sim
+    }
+
+    pub fn command(&mut self, line: &str) {
+        writeln!(self.stdin, "{line}").unwrap();
+        self.stdin.flush().unwrap();
+    }
+
+    pub fn status(&mut self) -> serde_json::Value {
+        self.command("status");
+        let line = self.lines.recv_timeout(DEADLINE).expect("status answer");
+        serde_json::from_str(&line).unwrap_or_else(|e| panic!("status is not JSON ({e}): {line}"))
+    }
+}
+
+/// Publishes setpoints on `<instance>/setpoint` at 50 Hz from a thread until stopped.
+pub struct Publisher {
+    stop: Arc<AtomicBool>,
+    pub sent: Arc<AtomicU64>,
+    pub target: Arc<Mutex<Setpoint>>,
+    handle: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Publisher {
+    pub fn start(instance: &str, first: Setpoint) -> Publisher {
+        let stop = Arc::new(AtomicBool::new(false));
+        let sent = Arc::new(AtomicU64::new(0));
+        let target = Arc::new(Mutex::new(first));
+        let (s, n, t, inst) = (stop.clone(), sent.clone(), target.clone(), instance.to_string());
+        let handle = std::thread::spawn(move || {
+            let node = bus::node().unwrap();
+            let service = bus::setpoint_service(&node, &inst).unwrap();
+            let publisher = service.publisher_builder().create().unwrap();
+            let mut seq = 0;
+            while !s.load(Ordering::Relaxed) {
+                seq += 1;
+                let mut sp = *t.lock().unwrap();
+                sp.seq = seq;
+                sp.stamp_ns = hal::msg::monotonic_now_ns();
+                publisher.send_copy(sp).unwrap();
+                n.fetch_add(1, Ordering::Relaxed);
+                std::thread::sleep(Duration::from_millis(20));
+            }
+        });
+        Publisher { stop, sent, target, handle: Some(handle) }
+    }
+
+    pub fn stop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(h) = self.handle.take() {
+            h.join().unwrap();
+        }
+    }
+}
+
+impl Drop for Publisher {
+    fn drop(&mut self) {
+        self.stop();
+    }
+}
+
+/// Subscribes to `<instance>/vehicle-state` and link commands.
+pub struct Watcher {
+    _node: iceoryx2::prelude::Node<iceoryx2::prelude::ipc::Service>,
+    sub: iceoryx2::port::subscriber::Subscriber<iceoryx2::prelude::ipc::Service, VehicleStateMsg, ()>,
+    cmd: iceoryx2::port::publisher::Publisher<iceoryx2::prelude::ipc::Service, LinkCommand, ()>,
+    pub last: Option<VehicleStateMsg>,
+    pub received: u64,
+    next_id: u64,
+}
+
+impl Watcher {
+    pub fn new(instance: &str) -> Watcher {
+        let node = bus::node().unwrap();
+        let sub = bus::vehicle_state_service(&node, instance).unwrap().subscriber_builder().create().unwrap();
+        let cmd = bus::link_command_service(&node, instance).unwrap().publisher_builder().create().unwrap();
+        Watcher { _node: node, sub, cmd, last: None, received: 0, next_id: 0 }
+    }
+
+    pub fn drain(&mut self) {
+        while let Ok(Some(s)) = self.sub.receive() {
+            self.last = Some(*s.payload());
+            self.received += 1;
+        }
+    }
+
+    /// Polls until `pred` holds on the latest state, panicking with `what` after DEADLINE.
+    pub fn wait_for(&mut self, what: &str, mut pred: impl FnMut(&VehicleStateMsg) -> bool) -> VehicleStateMsg {
+        let start = Instant::now();
+        loop {
+            self.drain();
+            if let Some(s) = self.last {
+                if pred(&s) {
+                    return s;
+                }
+            }
+            assert!(start.elapsed() < DEADLINE, "timed out waiting for {what}; last state {:?}", self.last);
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+
+    /// Sends a link command and waits for its outcome.
+    pub fn command(&mut self, mut c: LinkCommand) -> hal::msg::CommandOutcome {
+        self.next_id += 1;
+        c.id = self.next_id + 1000;
+        let id = c.id;
+        self.cmd.send_copy(c).unwrap();
+        let s = self.wait_for("command outcome", |s| {
+            s.last_command_id == id
+                && !matches!(s.command_outcome(), Some(hal::msg::CommandOutcome::Pending) | None)
+        });
+        s.command_outcome().unwrap()
+    }
+}
+
+pub fn setpoint_at(position_enu_m: [f64; 3], yaw_rad: f64) -> Setpoint {
+    Setpoint::at_rest(0, HOME, position_enu_m, yaw_rad)
+}

@@ -1,0 +1,165 @@
+#!/usr/bin/env python3
+"""An independent MAVLink peer for `flightd link`: pymavlink plays the autopilot.
+
+Listens as the autopilot (udpin), sends what ArduPilot Copter sends (HEARTBEAT in GUIDED,
+HOME_POSITION, LOCAL_POSITION_NED), and checks what the link sends:
+  - its HEARTBEAT: MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID, component 191;
+  - SET_MESSAGE_INTERVAL requests (COMMAND_LONG 511) for the telemetry it needs;
+  - SET_POSITION_TARGET_LOCAL_NED: coordinate_frame, type_mask, NED values converted from
+    the ENU setpoint the test published (--expect-ned N,E,D --expect-yaw RAD);
+  - with --key HEX: every frame from the link is signed and the signature validates.
+
+Prints one JSON line with what it saw; exit 0 when every check passed, 1 otherwise.
+Run with MAVLINK20=1 in the environment.
+"""
+import argparse
+import json
+import math
+import os
+import sys
+import time
+
+if os.environ.get("MAVLINK20") != "1":
+    print("link_peer.py: set MAVLINK20=1 before running", file=sys.stderr)
+    sys.exit(2)
+
+try:
+    from pymavlink import mavutil
+except ImportError as e:  # CI installs pymavlink==2.4.50
+    print(f"link_peer.py: pymavlink is missing ({e}); pip install pymavlink==2.4.50", file=sys.stderr)
+    sys.exit(2)
+
+GUIDED = 4
+REQUIRED_STREAMS = {33, 32, 30, 24, 242}  # GLOBAL_POSITION_INT, LOCAL_POSITION_NED, ATTITUDE, GPS_RAW_INT, HOME_POSITION
+HOME = (37.4275, -122.1702, 30.0)
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--port", type=int, required=True)
+    ap.add_argument("--expect-ned", required=True)
+    ap.add_argument("--expect-yaw", type=float, required=True)
+    ap.add_argument("--key", default=None, help="64 hex digits: expect signed frames")
+    ap.add_argument("--timeout", type=float, default=30.0)
+    a = ap.parse_args()
+    expect = [float(v) for v in a.expect_ned.split(",")]
+
+    conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{a.port}", source_system=1, source_component=1)
+    if a.key:
+        key = bytes.fromhex(a.key)
+        conn.setup_signing(key, sign_outgoing=True, allow_unsigned_callback=None)
+    mav = conn.mav
+
+    seen = {
+        "heartbeat": None,
+        "streams": [],
+        "target": None,
+        "targets": 0,
+        "signed_frames": 0,
+        "unsigned_frames": 0,
+    }
+    errors = []
+    deadline = time.monotonic() + a.timeout
+    next_hb = 0.0
+    boot = time.monotonic()
+    while time.monotonic() < deadline:
+        now = time.monotonic()
+        if now >= next_hb:
+            next_hb = now + 0.2
+            try:
+                mav.heartbeat_send(
+                    mavutil.mavlink.MAV_TYPE_QUADROTOR,
+                    mavutil.mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                    mavutil.mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED,
+                    GUIDED,
+                    mavutil.mavlink.MAV_STATE_ACTIVE,
+                )
+                mav.home_position_send(
+                    int(HOME[0] * 1e7), int(HOME[1] * 1e7), int(HOME[2] * 1000), 0, 0, 0, [1, 0, 0, 0], 0, 0, 0
+                )
+                mav.local_position_ned_send(int((now - boot) * 1000), 0, 0, -10.0, 0, 0, 0)
+            except Exception:
+                # No peer address yet (udpin learns it from the first datagram).
+                pass
+        m = conn.recv_match(blocking=True, timeout=0.05)
+        if m is None:
+            continue
+        t = m.get_type()
+        if t == "BAD_DATA":
+            continue
+        if m.get_srcComponent() != 191:
+            continue
+        if getattr(m, "_signed", False):
+            seen["signed_frames"] += 1
+        else:
+            seen["unsigned_frames"] += 1
+        if t == "HEARTBEAT" and seen["heartbeat"] is None:
+            seen["heartbeat"] = {
+                "type": m.type,
+                "autopilot": m.autopilot,
+                "sysid": m.get_srcSystem(),
+                "compid": m.get_srcComponent(),
+            }
+        elif t == "COMMAND_LONG" and m.command == mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
+            seen["streams"].append([int(m.param1), float(m.param2)])
+        elif t == "SET_POSITION_TARGET_LOCAL_NED":
+            seen["targets"] += 1
+            seen["target"] = {
+                "frame": m.coordinate_frame,
+                "type_mask": m.type_mask,
+                "ned": [m.x, m.y, m.z],
+                "vel": [m.vx, m.vy, m.vz],
+                "acc": [m.afx, m.afy, m.afz],
+                "yaw": m.yaw,
+                "target_system": m.target_system,
+                "target_component": m.target_component,
+            }
+        done = (
+            seen["heartbeat"] is not None
+            and REQUIRED_STREAMS <= {s[0] for s in seen["streams"]}
+            and seen["targets"] >= 5
+        )
+        if done:
+            break
+
+    hb = seen["heartbeat"]
+    if hb is None:
+        errors.append("no HEARTBEAT from component 191")
+    else:
+        if hb["type"] != mavutil.mavlink.MAV_TYPE_ONBOARD_CONTROLLER:
+            errors.append(f"heartbeat type {hb['type']} is not MAV_TYPE_ONBOARD_CONTROLLER (18)")
+        if hb["autopilot"] != mavutil.mavlink.MAV_AUTOPILOT_INVALID:
+            errors.append(f"heartbeat autopilot {hb['autopilot']} is not MAV_AUTOPILOT_INVALID (8)")
+    missing = REQUIRED_STREAMS - {s[0] for s in seen["streams"]}
+    if missing:
+        errors.append(f"no SET_MESSAGE_INTERVAL for message ids {sorted(missing)}")
+    tgt = seen["target"]
+    if tgt is None:
+        errors.append("no SET_POSITION_TARGET_LOCAL_NED")
+    else:
+        if tgt["frame"] != mavutil.mavlink.MAV_FRAME_LOCAL_NED:
+            errors.append(f"coordinate_frame {tgt['frame']} is not MAV_FRAME_LOCAL_NED (1)")
+        if tgt["type_mask"] != 2048:
+            errors.append(f"type_mask {tgt['type_mask']} is not 2048 (pos+vel+acc+yaw)")
+        for i, (got, want) in enumerate(zip(tgt["ned"], expect)):
+            if abs(got - want) > 1e-3:
+                errors.append(f"NED[{i}] = {got}, expected {want}")
+        if abs(math.remainder(tgt["yaw"] - a.expect_yaw, 2 * math.pi)) > 1e-4:
+            errors.append(f"yaw {tgt['yaw']} expected {a.expect_yaw}")
+        if (tgt["target_system"], tgt["target_component"]) != (1, 1):
+            errors.append("target is not system 1 component 1")
+    if a.key:
+        sig = mav.signing
+        seen["goodsig"] = sig.goodsig_count
+        seen["badsig"] = sig.badsig_count
+        if seen["unsigned_frames"] > 0:
+            errors.append(f"{seen['unsigned_frames']} unsigned frames from the link")
+        if sig.goodsig_count == 0 or sig.badsig_count > 0:
+            errors.append(f"signatures: {sig.goodsig_count} good, {sig.badsig_count} bad")
+    seen["errors"] = errors
+    print(json.dumps(seen))
+    sys.exit(0 if not errors else 1)
+
+
+if __name__ == "__main__":
+    main()
