@@ -19,14 +19,20 @@ pub struct RetimeSettings {
     pub fine_factor: usize,
     /// λ_prop of eq. 3.18. Our path parameter is the designed time, so the reference's 5th
     /// progress derivative is zero and eq. 3.18 would collapse to |v| ≤ λ_fixed. We keep its
-    /// intent (a smooth, C4 progress) with the bound
-    /// |s⁽⁵⁾| ≤ (λ_prop + λ_fixed) · ṡ_ref / Δt_ref⁴, Δt_ref = T/(N − 1):
-    /// the largest 5th derivative the sample grid resolves for the reference progress rate.
-    /// In the scaled variables of the solve this is simply |x₅| ≤ λ_prop + λ_fixed.
-    /// Default 0.3 (thesis).
+    /// intent (a smooth, C4 progress that is not much rougher than the reference) with
+    /// |s⁽⁵⁾| ≤ (λ_prop + λ_fixed) · ṡ_ref / (m·Δt_ref)⁴, Δt_ref = T/(N − 1), m =
+    /// `transition_samples`: the 5th derivative of a change of the progress rate by
+    /// λ_prop·ṡ_ref spread over m samples. In the scaled variables of the solve this is
+    /// |x₅| ≤ (λ_prop + λ_fixed)/m⁴. Looser bounds let the Euler-discretised rates jump
+    /// between neighbouring samples (the fine-grid check then fails by tens of %); on the
+    /// generated shots m = 4..6 changes the retimed duration by < 0.5 %, so it does not
+    /// bind the timing. Default 0.3 (thesis).
     pub lambda_prop: f64,
     /// λ_fixed of eq. 3.18, in the same scaled unit. Default 0.001 (thesis).
     pub lambda_fixed: f64,
+    /// m of the 5th-derivative bound above: the fewest samples over which the progress rate
+    /// may change by λ_prop·ṡ_ref. Default 5.
+    pub transition_samples: f64,
     /// Slowest local progress rate allowed, as a fraction of ṡ_ref (ṡ > 0 keeps the camera
     /// moving forward along the path). Default 0.002 (locally 500× slower than designed).
     pub min_rate_fraction: f64,
@@ -42,10 +48,11 @@ pub struct RetimeSettings {
     pub feasibility_tolerance: f64,
     /// Initial weight of the proximal (trust-region) term Σ((ṡ − ṡ̄)/ṡ̄)². Default 0.1.
     pub initial_trust_weight: f64,
-    /// Exact-penalty weight μ on constraint violation in the merit function. Default 1000.
+    /// Exact-penalty weight μ on constraint violation in the merit function (it must exceed the
+    /// constraints' multipliers, which are O(1) in the normalised units). Default 10.
     pub penalty: f64,
     /// Each failed fine-grid check adds this to the normalised safety margin of every limit
-    /// and re-solves. Default 0.01 (1 % of each limit's range).
+    /// and re-solves. Default 0.02 (2 % of each limit's range).
     pub tighten_step: f64,
     /// Re-solves after a failed fine-grid check before falling back to the stretch.
     /// Default 4.
@@ -69,14 +76,15 @@ impl Default for RetimeSettings {
             fine_factor: 4,
             lambda_prop: 0.3,
             lambda_fixed: 0.001,
+            transition_samples: 5.0,
             min_rate_fraction: 0.002,
             max_rate_multiple: 50.0,
             max_iterations: 40,
             step_tolerance: 1e-4,
             feasibility_tolerance: 1e-6,
             initial_trust_weight: 0.1,
-            penalty: 1000.0,
-            tighten_step: 0.01,
+            penalty: 10.0,
+            tighten_step: 0.02,
             max_tightenings: 4,
             stretch_tolerance: 1e-3,
             max_stretch: 100.0,
@@ -109,9 +117,9 @@ impl RetimeSettings {
         self
     }
 
-    /// The bound on the scaled 5th progress derivative, |x₅| ≤ λ_prop + λ_fixed.
+    /// The bound on the scaled 5th progress derivative, |x₅| ≤ (λ_prop + λ_fixed)/m⁴.
     pub fn fifth_bound_scaled(&self) -> f64 {
-        self.lambda_prop + self.lambda_fixed
+        (self.lambda_prop + self.lambda_fixed) / self.transition_samples.powi(4)
     }
 
     /// Checks every field; the error names the field and a valid value.
@@ -125,6 +133,7 @@ impl RetimeSettings {
         }
         let positive = [
             ("lambda_prop", self.lambda_prop),
+            ("transition_samples", self.transition_samples),
             ("min_rate_fraction", self.min_rate_fraction),
             ("step_tolerance", self.step_tolerance),
             ("feasibility_tolerance", self.feasibility_tolerance),

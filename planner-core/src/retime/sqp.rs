@@ -7,10 +7,14 @@
 //!   T²/N) or, for the fastest timing, the second-order model of the duration (1/N)·Σ 1/x₁;
 //!   plus the proximal trust-region term (w/N)·Σ((x₁ − x̄₁)/x̄₁)² and the exact penalty
 //!   (μ/N)·Σ tᵢ;
-//! * C4 continuity, eq. 3.12 quasi-linearised with the current iterate x̄₁:
-//!   xₖ,ᵢ₊₁ − xₖ,ᵢ − xₖ₊₁,ᵢ / x̄₁,ᵢ = 0, k = 1..4;
+//! * C4 continuity, eq. 3.12, xₖ,ᵢ₊₁ − xₖ,ᵢ − xₖ₊₁,ᵢ / x₁,ᵢ = 0 (k = 1..4), with the
+//!   factor 1/x₁ quasi-linearised about the current iterate x̄:
+//!   xₖ₊₁/x₁ ≈ xₖ₊₁/x̄₁ − x̄ₖ₊₁ (x₁ − x̄₁)/x̄₁². (Dropping the second term gives the paper's
+//!   frozen 1/ṡ̄; keeping it makes the continuity error after a step second order, which
+//!   the merit function below needs to accept long steps.)
 //! * the limits linearised with their exact Jacobian: gⱼ(x̄ᵢ) + ∇gⱼ·(xᵢ − x̄ᵢ) + margin ≤ tᵢ;
-//! * |x₅| ≤ λ_prop + λ_fixed (the eq. 3.18 replacement, [`super::settings`]);
+//! * the progress starts and ends with s̈ = s⃛ = s⁗ = 0 (so does the uniform stretch);
+//! * |x₅| ≤ (λ_prop + λ_fixed)/m⁴ (the eq. 3.18 replacement, [`super::settings`]);
 //!   x₁ ∈ [min_rate_fraction, max_rate_multiple].
 //!
 //! Steps are accepted by the ratio of actual to predicted reduction of the ℓ1 merit
@@ -106,7 +110,7 @@ impl<'p, 'a> Sqp<'p, 'a> {
     /// Allocates the workspace for `problem`.
     pub fn new(problem: &'p RetimeProblem<'a>) -> Self {
         let n = problem.len();
-        let rows_eq = 4 * (n - 1);
+        let rows_eq = 4 * (n - 1) + 6;
         let rows = rows_eq + LIMIT_COUNT * n + n + 2 * n + 2 * n;
         let (ri, ci) = Self::pattern(n);
         let count = ri.len();
@@ -153,9 +157,16 @@ impl<'p, 'a> Sqp<'p, 'a> {
                 push(row, col(i + 1, k));
                 push(row, col(i, k));
                 push(row, col(i, k + 1));
+                if k > 0 {
+                    push(row, col(i, 0));
+                }
             }
         }
-        let r_nl = 4 * (n - 1);
+        for (e, k) in (1..4).enumerate() {
+            push(4 * (n - 1) + e, col(0, k));
+            push(4 * (n - 1) + 3 + e, col(n - 1, k));
+        }
+        let r_nl = 4 * (n - 1) + 6;
         for i in 0..n {
             for j in 0..LIMIT_COUNT {
                 let row = r_nl + LIMIT_COUNT * i + j;
@@ -204,11 +215,22 @@ impl<'p, 'a> Sqp<'p, 'a> {
             t += 1;
         };
         for i in 0..n - 1 {
-            for _ in 0..4 {
+            let inv = 1.0 / x[i][0];
+            for k in 0..4 {
+                // h = xₖ,ᵢ₊₁ − xₖ,ᵢ − xₖ₊₁,ᵢ/x₁,ᵢ linearised at x̄: ∇h·x = x̄ₖ₊₁,ᵢ/x̄₁,ᵢ.
+                let d1 = x[i][k + 1] * inv * inv;
                 put(1.0);
-                put(-1.0);
-                put(-1.0 / x[i][0]);
+                put(if k == 0 { -1.0 + d1 } else { -1.0 });
+                put(-inv);
+                if k > 0 {
+                    put(d1);
+                }
+                self.b[4 * i + k] = x[i][k + 1] * inv;
             }
+        }
+        for e in 0..6 {
+            put(1.0);
+            self.b[4 * (n - 1) + e] = 0.0;
         }
         let r_nl = self.rows_eq;
         for i in 0..n {
@@ -245,9 +267,6 @@ impl<'p, 'a> Sqp<'p, 'a> {
         }
         for (tri, &nz) in self.tri_to_nz.iter().enumerate() {
             self.a.nzval[nz] = self.tri_vals[tri];
-        }
-        for v in self.b[..self.rows_eq].iter_mut() {
-            *v = 0.0;
         }
         // Objective: diagonal P, linear q.
         for i in 0..n {
@@ -406,13 +425,16 @@ impl<'p, 'a> Sqp<'p, 'a> {
                 return SqpResult { x, status, iterations, max_violation: vmax };
             }
             let ratio = ared / pred;
+            if std::env::var_os("RETIME_TRACE").is_some() {
+                eprintln!("it {iterations} w {w:.3e} phi {phi:.6e} pred {pred:.3e} ared {ared:.3e} ratio {ratio:.3} step {step:.3e} vmax {vmax_new:.3e} slack {:.3e} cont {:.3e}", self.slack.iter().sum::<f64>(), Self::continuity_residual(&candidate));
+            }
             if ratio >= 0.1 {
                 let old = std::mem::replace(&mut x, candidate);
                 self.candidate = old;
                 phi = phi_new;
                 vmax = vmax_new;
                 recompute = true;
-                if ratio > 0.75 {
+                if ratio > 0.5 {
                     w = (w / 3.0).max(1e-6);
                 } else if ratio < 0.25 {
                     w *= 2.0;
