@@ -1,1 +1,148 @@
+//! End-to-end tests of `flightd plan`: the real binary on real files.
 
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn flightd() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_flightd"))
+}
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn horus_dir() -> PathBuf {
+    let d = repo().join("../shared/data/horus-shots");
+    assert!(d.is_dir(), "the Horus shots must be at {} (../shared beside the checkout)", d.display());
+    d
+}
+
+fn plan(args: &[&str]) -> Output {
+    flightd().arg("plan").args(args).output().expect("flightd runs")
+}
+
+fn json_of(out: &Output) -> Value {
+    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
+        panic!("stdout is not JSON ({e}): {}\nstderr: {}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr))
+    })
+}
+
+fn write_tmp(name: &str, text: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("flightd-plan-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+#[test]
+fn example_shot_plans_with_the_documented_report() {
+    let ex = repo().join("examples/shots/tower-flyover.json");
+    let out = plan(&[ex.to_str().unwrap(), "--json", "--samples"]);
+    let code = out.status.code().unwrap();
+    assert!(code == 0 || code == 3, "exit {code}: {}", String::from_utf8_lossy(&out.stderr));
+    let r = json_of(&out);
+    for key in ["name", "kind", "duration_s", "feasible", "max", "limits", "violations", "samples", "retime"] {
+        assert!(r.get(key).is_some(), "report lacks {key}: {r}");
+    }
+    assert_eq!(r["name"], "tower-flyover");
+    assert_eq!(r["kind"], "shot");
+    assert_eq!(r["feasible"].as_bool().unwrap(), code == 0);
+    let s = &r["samples"][0];
+    for key in ["t", "p", "v", "a", "look_at", "yaw_rad", "thrust_n", "gimbal_pitch_deg"] {
+        assert!(s.get(key).is_some(), "sample lacks {key}");
+    }
+    assert_eq!(s["thrust_n"].as_array().unwrap().len(), 4);
+    // The first sample is the hover at the first keyframe: m·g/4 per propeller.
+    let hover = 1.282 * 9.80665 / 4.0;
+    for f in s["thrust_n"].as_array().unwrap() {
+        assert!((f.as_f64().unwrap() - hover).abs() < 1e-6, "{f} vs {hover}");
+    }
+    let p = s["p"].as_array().unwrap();
+    assert_eq!((p[0].as_f64().unwrap(), p[1].as_f64().unwrap(), p[2].as_f64().unwrap()), (0.0, -60.0, 20.0));
+    for key in ["method", "original_duration_s", "duration_s", "stretch_duration_s", "fastest_duration_s", "objective", "max_sdot_deviation", "iterations", "solve_ms", "feasible"] {
+        assert!(r["retime"].get(key).is_some(), "retime lacks {key}");
+    }
+}
+
+#[test]
+fn human_summary_says_the_verdict() {
+    let ex = repo().join("examples/shots/tower-flyover.json");
+    let out = plan(&[ex.to_str().unwrap()]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("FEASIBLE"), "{text}");
+    assert!(text.contains("thrust_max[0]") && text.contains("speed_horizontal"), "{text}");
+}
+
+#[test]
+fn retime_off_is_accepted_and_reports_the_design() {
+    let ex = repo().join("examples/shots/tower-flyover.json");
+    let out = plan(&[ex.to_str().unwrap(), "--json", "--retime", "off"]);
+    let r = json_of(&out);
+    assert_eq!(r["duration_s"].as_f64().unwrap(), 25.0);
+    assert_eq!(out.status.code().unwrap() == 0, r["feasible"].as_bool().unwrap());
+}
+
+/// Every Horus shot imports and plans: exit 0 (feasible) or 3 (infeasible), never 2.
+#[test]
+fn every_horus_shot_plans() {
+    let mut names = Vec::new();
+    for entry in std::fs::read_dir(horus_dir()).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "json") {
+            names.push(path);
+        }
+    }
+    names.sort();
+    assert!(names.len() >= 40, "expected the Horus shot collection, found {}", names.len());
+    let mut lines = Vec::new();
+    for path in &names {
+        let out = plan(&[path.to_str().unwrap(), "--json", "--retime", "off", "--dt", "0.05"]);
+        let code = out.status.code().unwrap();
+        assert!(code == 0 || code == 3, "{}: exit {code}: {}", path.display(), String::from_utf8_lossy(&out.stderr));
+        let r = json_of(&out);
+        assert_eq!(r["feasible"].as_bool().unwrap(), code == 0, "{}", path.display());
+        assert!(r["duration_s"].as_f64().unwrap() > 0.0);
+        lines.push(format!(
+            "{:<45} {:>7.1} s  {}",
+            path.file_name().unwrap().to_string_lossy(),
+            r["duration_s"].as_f64().unwrap(),
+            if code == 0 { "feasible" } else { "infeasible" }
+        ));
+    }
+    println!("{}", lines.join("\n"));
+}
+
+#[test]
+fn bad_input_exits_2_and_names_the_field() {
+    let cases = [
+        ("missing.json", None, "cannot read"),
+        ("syntax.json", Some("{\"format\": "), "line"),
+        (
+            "times.json",
+            Some(r#"{"format":"flightd/mission@1","kind":"shot","name":"x","keyframes":[{"t":0,"look_from":[0,0,10],"look_at":[5,0,0]},{"t":0,"look_from":[5,0,10],"look_at":[5,0,0]}]}"#),
+            "keyframes[1].t",
+        ),
+        (
+            "unknown.json",
+            Some(r#"{"format":"flightd/mission@1","kind":"shot","name":"x","colour":1,"keyframes":[]}"#),
+            "colour",
+        ),
+    ];
+    for (name, text, needle) in cases {
+        let path = match text {
+            Some(t) => write_tmp(name, t),
+            None => std::env::temp_dir().join("flightd-definitely-missing.json"),
+        };
+        let out = plan(&[path.to_str().unwrap()]);
+        assert_eq!(out.status.code(), Some(2), "{name}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(needle), "{name}: {err}");
+        assert!(out.stdout.is_empty(), "{name}: nothing on stdout");
+    }
+    let ex = repo().join("examples/shots/tower-flyover.json");
+    let out = plan(&[ex.to_str().unwrap(), "--dt", "0"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--dt"));
+}

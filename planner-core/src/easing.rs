@@ -20,8 +20,9 @@
 //!   between knots with very different rates), the piece is **repaired**: refitted as the
 //!   minimum-snap spline with `σ' ≥ 0` at [`MONOTONE_CONSTRAINTS`] points per segment and `σ⁽⁵⁾ ≥ 0` at the rest ends, a QP
 //!   solved with Clarabel ([`EasingRepair::Constrained`]). Such a curve may touch zero rate
-//!   (the camera pauses) but never reverses. If even that fails the piece is **refused**
-//!   with [`EasingError::NotMonotone`].
+//!   (the camera pauses) but never reverses. If even that fails, the piece moves rest to
+//!   rest between its knots ([`Spline::rest_to_rest`], [`EasingRepair::StopAtKnots`]):
+//!   always increasing and C4, at the price of stopping at every knot.
 
 use crate::spline::{EndConditions, Spline, SplineError};
 
@@ -66,6 +67,16 @@ pub enum EasingRepair {
         /// Where the unconstrained curve went backwards most, s.
         t_backwards: f64,
     },
+    /// Neither the minimum-snap curve nor its constrained refit could be made increasing:
+    /// the piece stops (C4, at rest) at every knot and moves rest to rest between them.
+    StopAtKnots {
+        /// Start of the piece, s.
+        t_start: f64,
+        /// End of the piece, s.
+        t_end: f64,
+        /// Where the unconstrained curve went backwards most, s.
+        t_backwards: f64,
+    },
 }
 
 impl std::fmt::Display for EasingRepair {
@@ -79,6 +90,12 @@ impl std::fmt::Display for EasingRepair {
                 "progress between t = {t_start:.2} s and {t_end:.2} s would have gone backwards near t = {t_backwards:.2} s; \
                  refitted as the smoothest non-decreasing curve"
             ),
+            EasingRepair::StopAtKnots { t_start, t_end, t_backwards } => write!(
+                f,
+                "progress between t = {t_start:.2} s and {t_end:.2} s would have gone backwards near t = {t_backwards:.2} s \
+                 and no smooth increasing curve was found; the camera now comes to rest at every keyframe and easing point \
+                 of that stretch — space keyframe times in proportion to the distances to fly smoothly"
+            ),
         }
     }
 }
@@ -86,17 +103,6 @@ impl std::fmt::Display for EasingRepair {
 /// A progress curve that cannot be made increasing.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum EasingError {
-    /// The keyframe knots alone produce a curve that goes backwards.
-    #[error(
-        "progress would decrease between t = {t_start:.2} s and t = {t_end:.2} s even without easing points: \
-         the keyframe times are too uneven for the distances between them; space the keyframe times more evenly"
-    )]
-    NotMonotone {
-        /// Start of the moving piece that overshoots, s.
-        t_start: f64,
-        /// End of that piece, s.
-        t_end: f64,
-    },
     /// The knots themselves are malformed (times not increasing, progress not in order).
     #[error("progress knots are malformed: {0}")]
     Knots(String),
@@ -270,7 +276,10 @@ fn fit_monotone(keys: &[ProgressKnot], eased: &[ProgressKnot], repairs: &mut Vec
             return Ok(constrained);
         }
     }
-    Err(EasingError::NotMonotone { t_start, t_end })
+    // Last resort, always monotone: stop at every knot.
+    let stop_and_go = Spline::rest_to_rest(&ts, &ys)?;
+    repairs.push(EasingRepair::StopAtKnots { t_start, t_end, t_backwards });
+    Ok(stop_and_go)
 }
 
 /// Largest backwards rate accepted from the constrained refit between its constraint

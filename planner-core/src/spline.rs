@@ -281,10 +281,19 @@ impl Problem {
         let settings = DefaultSettingsBuilder::default().verbose(false).max_iter(200).build().expect("valid settings");
         let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings).map_err(|_| SplineError::Singular)?;
         solver.solve();
-        match solver.solution.status {
-            SolverStatus::Solved | SolverStatus::AlmostSolved => Ok(solver.solution.x.clone()),
-            _ => Err(SplineError::Singular),
-        }
+        // Interior-point methods can stop short of their tolerances on such degenerate
+        // problems (many nearly active inequalities); the answer is used whenever it
+        // actually satisfies the equalities, whatever the status says. The caller checks
+        // monotonicity itself.
+        let x = solver.solution.x.clone();
+        let residual = self
+            .rows
+            .iter()
+            .zip(self.rhs(ys))
+            .map(|((e, _), r)| (e.iter().map(|&(c, v)| v * x[c]).sum::<f64>() - r).abs())
+            .fold(0.0, f64::max);
+        let usable = matches!(solver.solution.status, SolverStatus::Solved | SolverStatus::AlmostSolved) || residual < 1e-7;
+        if usable && x.iter().all(|v| v.is_finite()) { Ok(x) } else { Err(SplineError::Singular) }
     }
 }
 
@@ -316,6 +325,21 @@ impl Spline {
         check_values(values, knots.len())?;
         let coeffs = Problem::new(knots, degree, ends)?.solve_nondecreasing(values, samples_per_segment)?;
         Ok(Spline { knots: knots.to_vec(), degree, coeffs })
+    }
+
+    /// The spline that stops at every knot: each segment is `yᵢ + (yᵢ₊₁ − yᵢ)·S(ū)` with the
+    /// degree-9 smoothstep `S(ū) = 126ū⁵ − 420ū⁶ + 540ū⁷ − 315ū⁸ + 70ū⁹`, whose derivatives
+    /// 1..=4 vanish at both ends. C4, and monotone wherever the values are.
+    pub fn rest_to_rest(knots: &[f64], values: &[f64]) -> Result<Self, SplineError> {
+        check_values(values, knots.len())?;
+        Problem::new(knots, 9, &EndConditions::default())?;
+        let s = [0.0, 0.0, 0.0, 0.0, 0.0, 126.0, -420.0, 540.0, -315.0, 70.0];
+        let mut coeffs = Vec::with_capacity((knots.len() - 1) * 10);
+        for w in values.windows(2) {
+            let d = w[1] - w[0];
+            coeffs.extend(s.iter().enumerate().map(|(j, c)| if j == 0 { w[0] } else { c * d }));
+        }
+        Ok(Spline { knots: knots.to_vec(), degree: 9, coeffs })
     }
 
     /// The knots, in the parameter's unit.
@@ -466,6 +490,19 @@ mod tests {
         assert!((s.eval(1.0)[0] - 0.5).abs() < 1e-12);
         let d = (0..=100).map(|i| s.eval(0.02 * i as f64)[1]).fold(f64::INFINITY, f64::min);
         assert!(d >= -1e-12);
+    }
+
+    #[test]
+    fn rest_to_rest_stops_at_every_knot_and_is_monotone() {
+        let s = Spline::rest_to_rest(&[0.0, 1.0, 4.0], &[0.0, 0.2, 1.0]).unwrap();
+        for (x, y) in [(0.0, 0.0), (1.0, 0.2), (4.0, 1.0)] {
+            let e = s.eval(x);
+            assert!((e[0] - y).abs() < 1e-12);
+            for d in &e[1..] {
+                assert!(d.abs() < 1e-9);
+            }
+        }
+        assert!((0..=400).all(|i| s.eval(i as f64 * 0.01)[1] >= 0.0));
     }
 
     #[test]

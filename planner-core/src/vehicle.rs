@@ -235,12 +235,31 @@ mod tests {
         Vehicle::iris_plus().validate().unwrap();
     }
 
+    /// A symmetric quad (α = β = 45°) hovers on m·g/4 per propeller.
     #[test]
-    fn hover_allocation_is_equal_thrust() {
-        let v = Vehicle::iris_plus();
+    fn symmetric_quad_hovers_on_equal_thrust() {
+        let mut v = Vehicle::iris_plus();
+        v.alpha_rad = 45f64.to_radians();
+        v.beta_rad = 45f64.to_radians();
         let f = v.allocation_pinv() * nalgebra::Vector4::new(v.mass_kg * GRAVITY_MPS2, 0.0, 0.0, 0.0);
         for i in 0..4 {
             assert!((f[i] - v.hover_thrust_per_propeller_n()).abs() < 1e-9, "{f}");
+        }
+    }
+
+    /// The IRIS+ preset (α = 35°, β = 55°, one arm length) has its front propellers
+    /// further from the centre of mass than the rear ones, so hover balances pitch with
+    /// front thrust m·g/2 · x_r/(x_f + x_r) per front propeller and the rest at the back.
+    #[test]
+    fn iris_plus_hover_balances_pitch() {
+        let v = Vehicle::iris_plus();
+        let (xf, xr) = (v.arm_m * v.alpha_rad.cos(), v.arm_m * v.beta_rad.cos());
+        let w = v.mass_kg * GRAVITY_MPS2;
+        let f = v.allocation_pinv() * nalgebra::Vector4::new(w, 0.0, 0.0, 0.0);
+        let front = w / 2.0 * xr / (xf + xr);
+        let rear = w / 2.0 * xf / (xf + xr);
+        for (i, want) in [(0, front), (2, front), (1, rear), (3, rear)] {
+            assert!((f[i] - want).abs() < 1e-9, "propeller {i}: {} vs {want}", f[i]);
         }
     }
 
