@@ -1,5 +1,6 @@
 //! The fine-grid check: the exact non-linear dynamics of a trajectory evaluated at
-//! `fine_factor · (N − 1) + 1` instants, uniformly in time, against every limit.
+//! `fine_factor · (N − 1) + 1` instants (or more, for a step ≤ `fine_max_step_s`), uniformly
+//! in time, against every limit.
 
 use super::limits::{LIMIT_COUNT, Quantity};
 use super::problem::RetimeProblem;
@@ -43,13 +44,20 @@ impl FineCheck {
     }
 }
 
+/// Instants of the fine grid for a trajectory of `duration_s`: `fine_factor·(N − 1) + 1`, or
+/// more so that the step is at most `fine_max_step_s`.
+pub fn fine_points(problem: &RetimeProblem, duration_s: f64) -> usize {
+    let s = problem.settings();
+    let by_step = (duration_s / s.fine_max_step_s).ceil() as usize + 1;
+    (s.fine_factor * (problem.len() - 1) + 1).max(by_step)
+}
+
 /// Checks `trajectory` (the designed shot retimed by `progress`, or the designed shot itself
 /// when `progress` is `None`) on the fine grid of `problem`. The gimbal is not checked here
 /// (it depends on geometry only: [`gimbal_violation`]).
 pub fn check_trajectory(problem: &RetimeProblem, trajectory: &dyn Trajectory, progress: Option<&ProgressCurve>) -> FineCheck {
-    let settings = problem.settings();
-    let points = settings.fine_factor * (problem.len() - 1) + 1;
     let duration = trajectory.duration();
+    let points = fine_points(problem, duration);
     let designed_t = problem.duration_s();
     let fifth_scale = problem.duration_s() * problem.dt_ref().powi(4);
     let mut worst = f64::NEG_INFINITY;
@@ -93,7 +101,7 @@ pub fn check_trajectory(problem: &RetimeProblem, trajectory: &dyn Trajectory, pr
 pub fn gimbal_violation(problem: &RetimeProblem) -> Option<Violation> {
     let designed = problem.designed();
     let big_t = problem.duration_s();
-    let points = problem.settings().fine_factor * (problem.len() - 1) + 1;
+    let points = fine_points(problem, big_t);
     let mut worst: Option<Violation> = None;
     for k in 0..points {
         let t = big_t * k as f64 / (points - 1) as f64;

@@ -238,7 +238,7 @@ pub fn retime<'a>(
 
     if let Some(v) = check::gimbal_violation(&problem) {
         info.reason = Some(format!(
-            "gimbal pitch outside its range by {:.1}° at designed t = {:.2} s: the path's geometry, not its timing, \
+            "gimbal pitch outside its range by {:.3}° at designed t = {:.2} s: the path's geometry, not its timing, \
              decides where the camera points; move the look-at or look-from keyframes",
             v.excess.to_degrees(),
             v.t_designed_s

@@ -17,6 +17,9 @@ pub struct RetimeSettings {
     /// The fine-grid check evaluates the exact dynamics at `fine_factor · (N − 1) + 1`
     /// instants, uniformly in time. Default 4 (the minimum); at least 4.
     pub fine_factor: usize,
+    /// The fine grid is also never coarser than this step, s (the default grid of
+    /// [`crate::feasibility`], so both checkers see the same instants' density). Default 0.02.
+    pub fine_max_step_s: f64,
     /// λ_prop of eq. 3.18. Our path parameter is the designed time, so the reference's 5th
     /// progress derivative is zero and eq. 3.18 would collapse to |v| ≤ λ_fixed. We keep its
     /// intent (a smooth, C4 progress that is not much rougher than the reference) with
@@ -74,6 +77,7 @@ impl Default for RetimeSettings {
         RetimeSettings {
             samples: 100,
             fine_factor: 4,
+            fine_max_step_s: 0.02,
             lambda_prop: 0.3,
             lambda_fixed: 0.001,
             transition_samples: 5.0,
@@ -132,6 +136,7 @@ impl RetimeSettings {
             return err("fine_factor", format!("must be at least 4 (default 4), got {}", self.fine_factor));
         }
         let positive = [
+            ("fine_max_step_s", self.fine_max_step_s),
             ("lambda_prop", self.lambda_prop),
             ("transition_samples", self.transition_samples),
             ("min_rate_fraction", self.min_rate_fraction),
