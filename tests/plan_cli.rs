@@ -54,11 +54,17 @@ fn example_shot_plans_with_the_documented_report() {
         assert!(s.get(key).is_some(), "sample lacks {key}");
     }
     assert_eq!(s["thrust_n"].as_array().unwrap().len(), 4);
-    // The first sample is the hover at the first keyframe: m·g/4 per propeller.
-    let hover = 1.282 * 9.80665 / 4.0;
-    for f in s["thrust_n"].as_array().unwrap() {
-        assert!((f.as_f64().unwrap() - hover).abs() < 1e-6, "{f} vs {hover}");
+    // The first sample is the hover at the first keyframe. The IRIS+ V-frame (α = 35°,
+    // β = 55°, one arm length) balances pitch with more thrust on the rear pair:
+    // front m·g/2 · x_r/(x_f + x_r) each, rear m·g/2 · x_f/(x_f + x_r) each.
+    let w = 1.282 * 9.80665;
+    let (xf, xr) = (0.275 * 35f64.to_radians().cos(), 0.275 * 55f64.to_radians().cos());
+    let (front, rear) = (w / 2.0 * xr / (xf + xr), w / 2.0 * xf / (xf + xr));
+    let f: Vec<f64> = s["thrust_n"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+    for (i, want) in [(0, front), (2, front), (1, rear), (3, rear)] {
+        assert!((f[i] - want).abs() < 1e-6, "propeller {i}: {} vs {want}", f[i]);
     }
+    assert!((f.iter().sum::<f64>() - w).abs() < 1e-9, "hover total thrust = m·g");
     let p = s["p"].as_array().unwrap();
     assert_eq!((p[0].as_f64().unwrap(), p[1].as_f64().unwrap(), p[2].as_f64().unwrap()), (0.0, -60.0, 20.0));
     for key in ["method", "original_duration_s", "duration_s", "stretch_duration_s", "fastest_duration_s", "objective", "max_sdot_deviation", "iterations", "solve_ms", "feasible"] {

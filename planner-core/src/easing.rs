@@ -9,16 +9,20 @@
 //! - The curve is split into **pieces** at keyframes where the path does not move (two
 //!   consecutive keyframes at the same point, e.g. a pan from a fixed look-from): there the
 //!   progress is held constant. Each moving piece is a minimum-snap spline of degree 9
-//!   ([`crate::spline`]) in time through its knots, with derivatives 1 to 4 zero at both
-//!   of its ends, so it joins the holds (and the hover before and after the shot) C4.
-//!   Degree 9 rather than 7 because a single segment with ten end conditions needs ten
-//!   coefficients.
+//!   ([`crate::spline`]) in time through its knots. At the start and the end of the shot
+//!   its first derivative is zero (the shot begins and ends in a hover, as the mission
+//!   format and Horus specify; acceleration may start non-zero). Where a piece meets a
+//!   hold, derivatives 1 to 4 are zero, so it joins the hold C4. Degree 9 rather than 7
+//!   because a single segment between two holds has ten end conditions.
+//!   (Zeroing derivatives 1–4 at the shot's ends too was tried and rejected: with the
+//!   keyframes' times fixed it makes the rate swing from twice the average to backwards
+//!   between evenly spaced knots.)
 //! - The curve must increase inside each moving piece. Easing points that cannot lie on an
 //!   increasing curve (progress not strictly between the neighbouring knots, or inside a
 //!   hold) are **dropped** ([`EasingRepair::Dropped`]). When the minimum-snap spline through
 //!   the remaining knots would go backwards somewhere (typically just after a rest end, or
 //!   between knots with very different rates), the piece is **repaired**: refitted as the
-//!   minimum-snap spline with `σ' ≥ 0` at [`MONOTONE_CONSTRAINTS`] points per segment and `σ⁽⁵⁾ ≥ 0` at the rest ends, a QP
+//!   minimum-snap spline with `σ' ≥ 0` at [`MONOTONE_CONSTRAINTS`] points per segment and the sign of the first free derivative at each end that keeps the curve increasing next to it, a QP
 //!   solved with Clarabel ([`EasingRepair::Constrained`]). Such a curve may touch zero rate
 //!   (the camera pauses) but never reverses. If even that fails, the piece moves rest to
 //!   rest between its knots ([`Spline::rest_to_rest`], [`EasingRepair::StopAtKnots`]):
@@ -44,7 +48,7 @@ pub struct ProgressKnot {
 /// Inequality points per segment of the monotone refit, tried in turn until the QP solves
 /// and the result passes the dense check (the interior-point solver occasionally stops on
 /// a numerical error for one grid and not for the next).
-pub const MONOTONE_CONSTRAINTS: [usize; 4] = [24, 32, 48, 64];
+pub const MONOTONE_CONSTRAINTS: [usize; 4] = [48, 64, 96, 128];
 
 /// What was changed to keep a progress curve increasing.
 #[derive(Clone, Debug, PartialEq)]
@@ -191,7 +195,9 @@ impl ProgressCurve {
                 j += 1;
             }
             let eased: Vec<ProgressKnot> = per_interval[i..j].iter().flatten().map(|e| e.1).collect();
-            pieces.push(Piece::Moving(fit_monotone(&keyframes[i..=j], &eased, &mut repairs)?));
+            let end_condition = |shot_end: bool| if shot_end { vec![(1, 0.0)] } else { EndConditions::rest().start };
+            let ends = EndConditions { start: end_condition(i == 0), end: end_condition(j + 1 == keyframes.len()) };
+            pieces.push(Piece::Moving(fit_monotone(&keyframes[i..=j], &eased, &ends, &mut repairs)?));
             i = j;
         }
         Ok((ProgressCurve { pieces }, repairs))
@@ -254,21 +260,26 @@ fn min_interior_rate(s: &Spline) -> (f64, f64) {
 
 /// Fits one moving piece through its keyframe and easing knots; refits it with σ' ≥ 0 when
 /// the minimum-snap curve goes backwards.
-fn fit_monotone(keys: &[ProgressKnot], eased: &[ProgressKnot], repairs: &mut Vec<EasingRepair>) -> Result<Spline, EasingError> {
+fn fit_monotone(
+    keys: &[ProgressKnot],
+    eased: &[ProgressKnot],
+    ends: &EndConditions,
+    repairs: &mut Vec<EasingRepair>,
+) -> Result<Spline, EasingError> {
     let (t_start, t_end) = (keys[0].t, keys[keys.len() - 1].t);
     let mut all: Vec<ProgressKnot> = keys.iter().chain(eased).copied().collect();
     all.sort_by(|a, b| a.t.total_cmp(&b.t));
     let ts: Vec<f64> = all.iter().map(|k| k.t).collect();
     let ys: Vec<f64> = all.iter().map(|k| k.progress).collect();
     let scale = (ys[ys.len() - 1] - ys[0]) / (t_end - t_start);
-    let s = Spline::fit(&ts, &ys, PROGRESS_DEGREE, &EndConditions::rest())?;
+    let s = Spline::fit(&ts, &ys, PROGRESS_DEGREE, ends)?;
     let (rate, t_backwards) = min_interior_rate(&s);
     // A rate that only touches zero to round-off is still increasing.
     if rate > -1e-9 * scale {
         return Ok(s);
     }
     for samples in MONOTONE_CONSTRAINTS {
-        let Ok(constrained) = Spline::fit_nondecreasing(&ts, &ys, PROGRESS_DEGREE, &EndConditions::rest(), samples) else {
+        let Ok(constrained) = Spline::fit_nondecreasing(&ts, &ys, PROGRESS_DEGREE, ends, samples) else {
             continue;
         };
         if min_interior_rate(&constrained).0 >= -NONDECREASING_TOLERANCE * scale {
@@ -295,7 +306,7 @@ mod tests {
     }
 
     #[test]
-    fn passes_through_knots_starts_and_ends_at_rest() {
+    fn passes_through_knots_starts_and_ends_with_zero_rate() {
         let keys = [k(0.0, 0.0), k(4.0, 0.3), k(10.0, 1.0)];
         let (c, rep) = ProgressCurve::new(&keys, &[k(2.0, 0.1)]).unwrap();
         assert!(rep.iter().all(|r| matches!(r, EasingRepair::Constrained { .. })), "{rep:?}");
@@ -303,11 +314,21 @@ mod tests {
             assert!((c.eval(kn.t)[0] - kn.progress).abs() < 1e-9);
         }
         for t in [0.0, 10.0] {
-            for d in &c.eval(t)[1..] {
-                assert!(d.abs() < 1e-8);
-            }
+            assert!(c.eval(t)[1].abs() < 1e-9);
         }
         assert!(c.min_rate().unwrap() > -NONDECREASING_TOLERANCE * 0.1);
+    }
+
+    #[test]
+    fn evenly_spaced_knots_give_a_near_constant_rate() {
+        let keys: Vec<ProgressKnot> = (0..=4).map(|i| k(i as f64 * 5.0, i as f64 / 4.0)).collect();
+        let (c, rep) = ProgressCurve::new(&keys, &[]).unwrap();
+        assert!(rep.is_empty(), "{rep:?}");
+        for i in 1..8 {
+            // Within ±40 % of the average rate away from the ends.
+            let r = c.eval(2.5 * i as f64)[1];
+            assert!((r - 0.05).abs() < 0.02, "rate {r} at {}", 2.5 * i as f64);
+        }
     }
 
     #[test]
@@ -365,7 +386,8 @@ mod tests {
         // Nearly all the distance in a short first interval, then a crawl: the minimum-snap
         // spline overshoots and comes back; the refit never goes backwards.
         let keys = [k(0.0, 0.0), k(0.5, 0.999), k(30.0, 1.0)];
-        let free = Spline::fit(&[0.0, 0.5, 30.0], &[0.0, 0.999, 1.0], PROGRESS_DEGREE, &EndConditions::rest()).unwrap();
+        let ends = EndConditions { start: vec![(1, 0.0)], end: vec![(1, 0.0)] };
+        let free = Spline::fit(&[0.0, 0.5, 30.0], &[0.0, 0.999, 1.0], PROGRESS_DEGREE, &ends).unwrap();
         assert!(min_interior_rate(&free).0 < 0.0, "the test needs a curve that overshoots");
         let (c, rep) = ProgressCurve::new(&keys, &[]).unwrap();
         assert!(matches!(rep[..], [EasingRepair::Constrained { .. }]), "{rep:?}");

@@ -255,13 +255,11 @@ mod tests {
     }
 
     #[test]
-    fn starts_and_ends_at_rest() {
+    fn starts_and_ends_with_zero_velocity() {
         let s = ShotTrajectory::new(&tower(), &[], &[]).unwrap();
         for t in [0.0, s.duration()] {
             let st = s.state(t);
-            for k in 1..5 {
-                assert!(st.from[k].norm() < 1e-6 && st.at[k].norm() < 1e-6, "k={k} at t={t}");
-            }
+            assert!(st.from[1].norm() < 1e-6 && st.at[1].norm() < 1e-6, "at t={t}");
         }
     }
 
@@ -299,7 +297,8 @@ mod tests {
     fn progress_is_monotone() {
         let s = ShotTrajectory::new(&tower(), &[EasingPoint { t: 3.0, progress: 0.05 }], &[]).unwrap();
         for c in [s.look_from(), s.look_at()] {
-            let tol = crate::easing::NONDECREASING_TOLERANCE / s.duration();
+            // The tolerance is relative to a piece's average rate (at most 1/12 s⁻¹ here).
+            let tol = crate::easing::NONDECREASING_TOLERANCE / 12.0;
             assert!(c.progress().min_rate().unwrap() >= -tol);
         }
     }

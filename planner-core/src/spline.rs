@@ -105,8 +105,8 @@ fn falling(n: usize, k: usize) -> f64 {
 /// The equality-constrained minimum-snap problem for given knots, degree and ends:
 /// objective triplets (upper and lower halves of Q) and one sparse row per equality.
 pub(crate) struct Problem {
-    /// Whether each end is a rest end (derivatives 1..=4 prescribed zero).
-    rest: [bool; 2],
+    /// At each end, the lowest derivative order not prescribed zero.
+    first_free: [usize; 2],
     nvar: usize,
     nc: usize,
     h: Vec<f64>,
@@ -161,8 +161,8 @@ impl Problem {
             let big = e.iter().map(|x| x.1.abs()).fold(0.0, f64::max);
             rows.push((normalised(e), RowRhs::Fixed(v * h[m - 1].powi(k as i32) / big)));
         }
-        let is_rest = |c: &[(usize, f64)]| (1..=4).all(|k| c.iter().any(|&(o, v)| o == k && v == 0.0));
-        Ok(Problem { rest: [is_rest(&ends.start), is_rest(&ends.end)], nvar, nc, h, objective, rows })
+        let first_free = |c: &[(usize, f64)]| (1..nc).find(|&k| !c.iter().any(|&(o, v)| o == k && v == 0.0)).unwrap_or(nc);
+        Ok(Problem { first_free: [first_free(&ends.start), first_free(&ends.end)], nvar, nc, h, objective, rows })
     }
 
     fn rhs(&self, ys: &[f64]) -> Vec<f64> {
@@ -257,20 +257,24 @@ impl Problem {
                 row += 1;
             }
         }
-        // At a rest end y − y_end ≈ c·(x − x_end)⁵, so y' ≥ 0 next to it needs y⁽⁵⁾ ≥ 0 there;
-        // without this row the curve could dip between the end and the first sample point.
-        if self.rest[0] {
+        // Next to an end whose derivatives 1..k−1 are zero, y − y_end ≈ c·(x − x_end)^k, so
+        // y' ≥ 0 there needs y⁽ᵏ⁾ ≥ 0 at the start and (−1)^(k−1)·y⁽ᵏ⁾ ≥ 0 at the end;
+        // without these rows the curve could dip between an end and its first sample point.
+        let k0 = self.first_free[0];
+        if k0 >= 2 && k0 < nc {
             ai.push(row);
-            aj.push(5);
+            aj.push(k0);
             av.push(-1.0);
             b.push(0.0);
             row += 1;
         }
-        if self.rest[1] {
-            for j in 5..nc {
+        let k1 = self.first_free[1];
+        if k1 >= 2 && k1 < nc {
+            let sign = if k1 % 2 == 1 { 1.0 } else { -1.0 };
+            for j in k1..nc {
                 ai.push(row);
                 aj.push((m - 1) * nc + j);
-                av.push(-falling(j, 5) / falling(nc - 1, 5));
+                av.push(-sign * falling(j, k1) / falling(nc - 1, k1));
             }
             b.push(0.0);
             row += 1;
