@@ -8,6 +8,7 @@ use std::process::ExitCode;
 mod config;
 mod link_cmd;
 mod plan;
+mod sim_cmd;
 
 #[derive(Parser)]
 #[command(name = "flightd", version, about = "Camera-drone companion daemon: plans, flies and stops camera missions")]
@@ -22,6 +23,8 @@ enum Command {
     Plan(plan::PlanArgs),
     /// Own the autopilot connection (MAVLink), forward setpoints, enforce the link's safety rules.
     Link(link_cmd::LinkArgs),
+    /// Run the simulated ArduPilot-Copter autopilot (MAVLink over UDP, like SITL).
+    Sim(sim_cmd::SimArgs),
 }
 
 fn main() -> ExitCode {
@@ -29,5 +32,6 @@ fn main() -> ExitCode {
     match cli.command {
         Command::Plan(args) => plan::run(args),
         Command::Link(args) => link_cmd::run_link(args),
+        Command::Sim(args) => sim_cmd::run_sim(args),
     }
 }

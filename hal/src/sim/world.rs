@@ -1,0 +1,102 @@
+//! The simulated world: the rigid body, its controller and autopilot, the environment and
+//! the geodetic frame of home, advanced together in fixed sim-time steps.
+
+use super::autopilot::{Autopilot, AutopilotSettings, VehicleView};
+use super::battery::BatterySettings;
+use super::controller::{ControlCommand, ControlOutput, Controller, ControllerGains};
+use super::physics::{BodyState, Environment, PhysicsSettings, RigidBody};
+use nalgebra::Vector3;
+use planner_core::geo::{Geodetic, LocalFrame};
+use planner_core::vehicle::Vehicle;
+
+/// Everything the sim integrates.
+#[derive(Clone, Debug)]
+pub struct World {
+    /// The true rigid body.
+    pub body: RigidBody,
+    /// The cascaded controller.
+    pub controller: Controller,
+    /// The flight logic.
+    pub autopilot: Autopilot,
+    /// Wind.
+    pub env: Environment,
+    /// ENU frame about home (home is on the ground at z = 0).
+    pub frame: LocalFrame,
+    /// Sim time since start, s.
+    pub time_s: f64,
+    /// The last controller output.
+    pub last_output: Option<ControlOutput>,
+    /// The last command the autopilot gave.
+    pub last_command: ControlCommand,
+}
+
+impl World {
+    /// A world with `vehicle` resting at `home`, facing north like a freshly booted SITL.
+    pub fn new(
+        vehicle: &Vehicle,
+        home: Geodetic,
+        battery_pct: f64,
+    ) -> Result<Self, planner_core::geo::GeoError> {
+        let frame = LocalFrame::new(home)?;
+        let start = BodyState::at_rest(Vector3::zeros(), std::f64::consts::FRAC_PI_2);
+        Ok(World {
+            body: RigidBody::new(vehicle, PhysicsSettings::default(), start),
+            controller: Controller::new(vehicle, ControllerGains::default()),
+            autopilot: Autopilot::new(
+                vehicle,
+                AutopilotSettings::default(),
+                BatterySettings::default(),
+                battery_pct,
+            ),
+            env: Environment::default(),
+            frame,
+            time_s: 0.0,
+            last_output: None,
+            last_command: ControlCommand::MotorsOff,
+        })
+    }
+
+    /// The autopilot's view of the true state.
+    pub fn view(&self) -> VehicleView {
+        VehicleView::of(self.body.state(), self.body.on_ground())
+    }
+
+    /// Advances by one fixed step of `dt_s` seconds.
+    pub fn step(&mut self, dt_s: f64) {
+        let thrust = self.body.state().motor_thrust_n.sum();
+        let view = self.view();
+        let cmd = self.autopilot.step(self.time_s + dt_s, dt_s, &view, thrust);
+        let out = self.controller.step(dt_s, self.body.state(), &cmd);
+        self.body.step(dt_s, &out.motor_thrust_n, &self.env);
+        self.time_s += dt_s;
+        self.last_output = Some(out);
+        self.last_command = cmd;
+    }
+
+    /// Geodetic position of an ENU point (m about home).
+    pub fn to_geodetic(&self, enu: &Vector3<f64>) -> Geodetic {
+        self.frame.to_geodetic(enu)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::frames::CopterMode;
+
+    #[test]
+    fn a_world_takes_off_and_reports_its_geodetic_height() {
+        let home = Geodetic::new(-35.363261, 149.165230, 584.0);
+        let mut w = World::new(&Vehicle::iris_plus(), home, 100.0).unwrap();
+        let v = w.view();
+        w.autopilot.set_mode(CopterMode::Guided, &v).unwrap();
+        w.autopilot.arm(false).unwrap();
+        w.autopilot.takeoff(5.0, &v).unwrap();
+        for _ in 0..400 * 6 {
+            w.step(1.0 / 400.0);
+        }
+        let g = w.to_geodetic(&w.body.state().position_enu_m);
+        assert!((g.alt_m - 589.0).abs() < 0.2, "{g:?}");
+        assert!((w.time_s - 6.0).abs() < 1e-9);
+    }
+}
