@@ -14,17 +14,29 @@ fn repo() -> PathBuf {
 
 fn horus_dir() -> PathBuf {
     let d = repo().join("../shared/data/horus-shots");
-    assert!(d.is_dir(), "the Horus shots must be at {} (../shared beside the checkout)", d.display());
+    assert!(
+        d.is_dir(),
+        "the Horus shots must be at {} (../shared beside the checkout)",
+        d.display()
+    );
     d
 }
 
 fn plan(args: &[&str]) -> Output {
-    flightd().arg("plan").args(args).output().expect("flightd runs")
+    flightd()
+        .arg("plan")
+        .args(args)
+        .output()
+        .expect("flightd runs")
 }
 
 fn json_of(out: &Output) -> Value {
     serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
-        panic!("stdout is not JSON ({e}): {}\nstderr: {}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr))
+        panic!(
+            "stdout is not JSON ({e}): {}\nstderr: {}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        )
     })
 }
 
@@ -41,16 +53,39 @@ fn example_shot_plans_with_the_documented_report() {
     let ex = repo().join("examples/shots/tower-flyover.json");
     let out = plan(&[ex.to_str().unwrap(), "--json", "--samples"]);
     let code = out.status.code().unwrap();
-    assert!(code == 0 || code == 3, "exit {code}: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        code == 0 || code == 3,
+        "exit {code}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let r = json_of(&out);
-    for key in ["name", "kind", "duration_s", "feasible", "max", "limits", "violations", "samples", "retime"] {
+    for key in [
+        "name",
+        "kind",
+        "duration_s",
+        "feasible",
+        "max",
+        "limits",
+        "violations",
+        "samples",
+        "retime",
+    ] {
         assert!(r.get(key).is_some(), "report lacks {key}: {r}");
     }
     assert_eq!(r["name"], "tower-flyover");
     assert_eq!(r["kind"], "shot");
     assert_eq!(r["feasible"].as_bool().unwrap(), code == 0);
     let s = &r["samples"][0];
-    for key in ["t", "p", "v", "a", "look_at", "yaw_rad", "thrust_n", "gimbal_pitch_deg"] {
+    for key in [
+        "t",
+        "p",
+        "v",
+        "a",
+        "look_at",
+        "yaw_rad",
+        "thrust_n",
+        "gimbal_pitch_deg",
+    ] {
         assert!(s.get(key).is_some(), "sample lacks {key}");
     }
     assert_eq!(s["thrust_n"].as_array().unwrap().len(), 4);
@@ -58,16 +93,49 @@ fn example_shot_plans_with_the_documented_report() {
     // β = 55°, one arm length) balances pitch with more thrust on the rear pair:
     // front m·g/2 · x_r/(x_f + x_r) each, rear m·g/2 · x_f/(x_f + x_r) each.
     let w = 1.282 * 9.80665;
-    let (xf, xr) = (0.275 * 35f64.to_radians().cos(), 0.275 * 55f64.to_radians().cos());
+    let (xf, xr) = (
+        0.275 * 35f64.to_radians().cos(),
+        0.275 * 55f64.to_radians().cos(),
+    );
     let (front, rear) = (w / 2.0 * xr / (xf + xr), w / 2.0 * xf / (xf + xr));
-    let f: Vec<f64> = s["thrust_n"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+    let f: Vec<f64> = s["thrust_n"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
     for (i, want) in [(0, front), (2, front), (1, rear), (3, rear)] {
-        assert!((f[i] - want).abs() < 1e-6, "propeller {i}: {} vs {want}", f[i]);
+        assert!(
+            (f[i] - want).abs() < 1e-6,
+            "propeller {i}: {} vs {want}",
+            f[i]
+        );
     }
-    assert!((f.iter().sum::<f64>() - w).abs() < 1e-9, "hover total thrust = m·g");
+    assert!(
+        (f.iter().sum::<f64>() - w).abs() < 1e-9,
+        "hover total thrust = m·g"
+    );
     let p = s["p"].as_array().unwrap();
-    assert_eq!((p[0].as_f64().unwrap(), p[1].as_f64().unwrap(), p[2].as_f64().unwrap()), (0.0, -60.0, 20.0));
-    for key in ["method", "original_duration_s", "duration_s", "stretch_duration_s", "fastest_duration_s", "objective", "max_sdot_deviation", "iterations", "solve_ms", "feasible"] {
+    assert_eq!(
+        (
+            p[0].as_f64().unwrap(),
+            p[1].as_f64().unwrap(),
+            p[2].as_f64().unwrap()
+        ),
+        (0.0, -60.0, 20.0)
+    );
+    for key in [
+        "method",
+        "original_duration_s",
+        "duration_s",
+        "stretch_duration_s",
+        "fastest_duration_s",
+        "objective",
+        "max_sdot_deviation",
+        "iterations",
+        "solve_ms",
+        "feasible",
+    ] {
         assert!(r["retime"].get(key).is_some(), "retime lacks {key}");
     }
 }
@@ -78,7 +146,10 @@ fn human_summary_says_the_verdict() {
     let out = plan(&[ex.to_str().unwrap()]);
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("FEASIBLE"), "{text}");
-    assert!(text.contains("thrust_max[0]") && text.contains("speed_horizontal"), "{text}");
+    assert!(
+        text.contains("thrust_max[0]") && text.contains("speed_horizontal"),
+        "{text}"
+    );
 }
 
 #[test]
@@ -87,7 +158,10 @@ fn retime_off_is_accepted_and_reports_the_design() {
     let out = plan(&[ex.to_str().unwrap(), "--json", "--retime", "off"]);
     let r = json_of(&out);
     assert_eq!(r["duration_s"].as_f64().unwrap(), 25.0);
-    assert_eq!(out.status.code().unwrap() == 0, r["feasible"].as_bool().unwrap());
+    assert_eq!(
+        out.status.code().unwrap() == 0,
+        r["feasible"].as_bool().unwrap()
+    );
 }
 
 /// Every Horus shot imports and plans: exit 0 (feasible) or 3 (infeasible), never 2.
@@ -101,14 +175,35 @@ fn every_horus_shot_plans() {
         }
     }
     names.sort();
-    assert!(names.len() >= 40, "expected the Horus shot collection, found {}", names.len());
+    assert!(
+        names.len() >= 40,
+        "expected the Horus shot collection, found {}",
+        names.len()
+    );
     let mut lines = Vec::new();
     for path in &names {
-        let out = plan(&[path.to_str().unwrap(), "--json", "--retime", "off", "--dt", "0.05"]);
+        let out = plan(&[
+            path.to_str().unwrap(),
+            "--json",
+            "--retime",
+            "off",
+            "--dt",
+            "0.05",
+        ]);
         let code = out.status.code().unwrap();
-        assert!(code == 0 || code == 3, "{}: exit {code}: {}", path.display(), String::from_utf8_lossy(&out.stderr));
+        assert!(
+            code == 0 || code == 3,
+            "{}: exit {code}: {}",
+            path.display(),
+            String::from_utf8_lossy(&out.stderr)
+        );
         let r = json_of(&out);
-        assert_eq!(r["feasible"].as_bool().unwrap(), code == 0, "{}", path.display());
+        assert_eq!(
+            r["feasible"].as_bool().unwrap(),
+            code == 0,
+            "{}",
+            path.display()
+        );
         assert!(r["duration_s"].as_f64().unwrap() > 0.0);
         lines.push(format!(
             "{:<45} {:>7.1} s  {}",
@@ -127,12 +222,16 @@ fn bad_input_exits_2_and_names_the_field() {
         ("syntax.json", Some("{\"format\": "), "line"),
         (
             "times.json",
-            Some(r#"{"format":"flightd/mission@1","kind":"shot","name":"x","keyframes":[{"t":0,"look_from":[0,0,10],"look_at":[5,0,0]},{"t":0,"look_from":[5,0,10],"look_at":[5,0,0]}]}"#),
+            Some(
+                r#"{"format":"flightd/mission@1","kind":"shot","name":"x","keyframes":[{"t":0,"look_from":[0,0,10],"look_at":[5,0,0]},{"t":0,"look_from":[5,0,10],"look_at":[5,0,0]}]}"#,
+            ),
             "keyframes[1].t",
         ),
         (
             "unknown.json",
-            Some(r#"{"format":"flightd/mission@1","kind":"shot","name":"x","colour":1,"keyframes":[]}"#),
+            Some(
+                r#"{"format":"flightd/mission@1","kind":"shot","name":"x","colour":1,"keyframes":[]}"#,
+            ),
             "colour",
         ),
     ];

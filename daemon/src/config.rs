@@ -24,28 +24,44 @@ pub struct Config {
 pub enum ConfigError {
     /// The file cannot be read.
     #[error("cannot read config {path}: {source}")]
-    Read { path: PathBuf, source: std::io::Error },
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     /// The TOML is malformed or has unknown fields.
     #[error("config {path}: {message}")]
     Parse { path: PathBuf, message: String },
     /// A vehicle preset is out of range.
     #[error("config {path}: vehicles.{name}: {source}")]
-    Vehicle { path: PathBuf, name: String, source: planner_core::vehicle::VehicleError },
+    Vehicle {
+        path: PathBuf,
+        name: String,
+        source: planner_core::vehicle::VehicleError,
+    },
 }
 
 impl Config {
     /// Reads and validates a configuration file.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read { path: path.into(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.into(),
+            source,
+        })?;
         Self::parse(&text, path)
     }
 
     /// Parses and validates configuration text; `path` names it in errors.
     pub fn parse(text: &str, path: &Path) -> Result<Self, ConfigError> {
-        let config: Config =
-            toml::from_str(text).map_err(|e| ConfigError::Parse { path: path.into(), message: e.to_string() })?;
+        let config: Config = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            path: path.into(),
+            message: e.to_string(),
+        })?;
         for (name, v) in &config.vehicles {
-            v.validate().map_err(|source| ConfigError::Vehicle { path: path.into(), name: name.clone(), source })?;
+            v.validate().map_err(|source| ConfigError::Vehicle {
+                path: path.into(),
+                name: name.clone(),
+                source,
+            })?;
         }
         Ok(config)
     }
@@ -68,7 +84,10 @@ mod tests {
 
     #[test]
     fn shipped_config_matches_the_builtin_iris_plus() {
-        let path = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../config/flightd.toml"));
+        let path = Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../config/flightd.toml"
+        ));
         let c = Config::load(path).unwrap();
         let shipped = &c.vehicles["iris-plus"];
         let builtin = Vehicle::iris_plus();
@@ -86,15 +105,26 @@ mod tests {
 
     #[test]
     fn bad_preset_names_the_field() {
-        let mut text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../config/flightd.toml")).unwrap();
+        let mut text = std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../config/flightd.toml"
+        ))
+        .unwrap();
         text = text.replace("mass_kg = 1.282", "mass_kg = -1.0");
-        let e = Config::parse(&text, Path::new("x.toml")).unwrap_err().to_string();
-        assert!(e.contains("vehicles.iris-plus") && e.contains("mass_kg"), "{e}");
+        let e = Config::parse(&text, Path::new("x.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("vehicles.iris-plus") && e.contains("mass_kg"),
+            "{e}"
+        );
     }
 
     #[test]
     fn unknown_field_is_an_error() {
-        let e = Config::parse("[vehicle]\n", Path::new("x.toml")).unwrap_err().to_string();
+        let e = Config::parse("[vehicle]\n", Path::new("x.toml"))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("x.toml") && e.contains("vehicle"), "{e}");
     }
 }

@@ -76,7 +76,11 @@ pub fn run(args: PlanArgs) -> ExitCode {
     match plan(&args) {
         Ok((text, feasible)) => {
             print!("{text}");
-            ExitCode::from(if feasible { EXIT_FEASIBLE } else { EXIT_INFEASIBLE })
+            ExitCode::from(if feasible {
+                EXIT_FEASIBLE
+            } else {
+                EXIT_INFEASIBLE
+            })
         }
         Err(BadInput(msg)) => {
             eprintln!("flightd plan: {msg}");
@@ -87,15 +91,21 @@ pub fn run(args: PlanArgs) -> ExitCode {
 
 fn plan(args: &PlanArgs) -> Result<(String, bool), BadInput> {
     if !args.dt.is_finite() || args.dt <= 0.0 || args.dt > 1.0 {
-        return Err(BadInput(format!("--dt must be a time step in (0, 1] s, got {}", args.dt)));
+        return Err(BadInput(format!(
+            "--dt must be a time step in (0, 1] s, got {}",
+            args.dt
+        )));
     }
     let presets = match &args.config {
-        Some(path) => Config::load(path).map_err(|e| BadInput(e.to_string()))?.presets(),
+        Some(path) => Config::load(path)
+            .map_err(|e| BadInput(e.to_string()))?
+            .presets(),
         None => planner_core::mission::VehiclePresets::builtin(),
     };
     let text = std::fs::read_to_string(&args.mission)
         .map_err(|e| BadInput(format!("cannot read {}: {e}", args.mission.display())))?;
-    let mission = parse_mission(&text, &presets).map_err(|e| BadInput(format!("{}: {e}", args.mission.display())))?;
+    let mission = parse_mission(&text, &presets)
+        .map_err(|e| BadInput(format!("{}: {e}", args.mission.display())))?;
     match mission {
         Mission::Shot(shot) => plan_shot(args, &shot),
         Mission::Scan(scan) => Err(BadInput(format!(
@@ -107,7 +117,8 @@ fn plan(args: &PlanArgs) -> Result<(String, bool), BadInput> {
 }
 
 fn plan_shot(args: &PlanArgs, shot: &ShotMission) -> Result<(String, bool), BadInput> {
-    let designed = ShotTrajectory::from_mission(shot).map_err(|e| BadInput(format!("{}: {e}", args.mission.display())))?;
+    let designed = ShotTrajectory::from_mission(shot)
+        .map_err(|e| BadInput(format!("{}: {e}", args.mission.display())))?;
     let mut warnings: Vec<String> = match &shot.source {
         MissionSource::Horus { warnings } => warnings.clone(),
         MissionSource::Flightd => vec![],
@@ -119,24 +130,28 @@ fn plan_shot(args: &PlanArgs, shot: &ShotMission) -> Result<(String, bool), BadI
     if let Some(n) = args.retime_samples {
         settings.samples = n;
     }
-    let outcome = retime::retime(&designed, &shot.vehicle, mode, &settings).map_err(|e| BadInput(e.to_string()))?;
+    let outcome = retime::retime(&designed, &shot.vehicle, mode, &settings)
+        .map_err(|e| BadInput(e.to_string()))?;
     let flown: &dyn Trajectory = match &outcome.trajectory {
         Some(t) => t,
         None => &designed,
     };
     let dynamics = Dynamics::new(&shot.vehicle).map_err(|e| BadInput(e.to_string()))?;
-    let check = feasibility::check(&dynamics, flown, &FeasibilitySettings { step_s: args.dt, ..Default::default() })
-        .map_err(|e| BadInput(e.to_string()))?;
-    let report = PlanReport::new(
-        &shot.name,
-        &shot.vehicle,
-        flown.duration(),
-        args.dt,
-        &check,
-        warnings,
-        Some(outcome.info),
-        args.samples,
-    );
+    let check = feasibility::check(
+        &dynamics,
+        flown,
+        &FeasibilitySettings {
+            step_s: args.dt,
+            ..Default::default()
+        },
+    )
+    .map_err(|e| BadInput(e.to_string()))?;
+    let mut report = PlanReport::new(&shot.name, &shot.vehicle, flown.duration(), args.dt, &check);
+    report.warnings = warnings;
+    report.retime = Some(outcome.info);
+    if args.samples {
+        report = report.with_samples(&check);
+    }
     let feasible = report.feasible;
     let text = if args.json {
         let mut s = serde_json::to_string_pretty(&report).expect("the report serialises");
@@ -152,14 +167,22 @@ fn plan_shot(args: &PlanArgs, shot: &ShotMission) -> Result<(String, bool), BadI
 fn summary(r: &PlanReport) -> String {
     let mut s = String::new();
     let verdict = if r.feasible { "FEASIBLE" } else { "INFEASIBLE" };
-    let _ = writeln!(s, "shot {:?} on {}: {verdict}, {:.2} s", r.name, r.vehicle, r.duration_s);
+    let _ = writeln!(
+        s,
+        "shot {:?} on {}: {verdict}, {:.2} s",
+        r.name, r.vehicle, r.duration_s
+    );
     if let Some(rt) = &r.retime {
         match rt.method {
             "none" if rt.feasible => {
                 let _ = writeln!(s, "timing: as designed");
             }
             "none" => {
-                let _ = writeln!(s, "timing: as designed ({})", rt.reason.as_deref().unwrap_or("not retimed"));
+                let _ = writeln!(
+                    s,
+                    "timing: as designed ({})",
+                    rt.reason.as_deref().unwrap_or("not retimed")
+                );
             }
             m => {
                 let _ = writeln!(
@@ -175,10 +198,18 @@ fn summary(r: &PlanReport) -> String {
             let _ = writeln!(s, "fastest feasible along this path: {f:.2} s");
         }
     }
-    let _ = writeln!(s, "{:<20} {:>10} {:>10} {:>9}  {}", "quantity", "extreme", "limit", "at (s)", "");
+    let _ = writeln!(
+        s,
+        "{:<20} {:>10} {:>10} {:>9}  {}",
+        "quantity", "extreme", "limit", "at (s)", ""
+    );
     for (name, e) in &r.max {
         let flag = if e.within { "" } else { "  << over the limit" };
-        let _ = writeln!(s, "{name:<20} {:>10.2} {:>10.2} {:>9.2}  {}{flag}", e.value, e.limit, e.t, e.unit);
+        let _ = writeln!(
+            s,
+            "{name:<20} {:>10.2} {:>10.2} {:>9.2}  {}{flag}",
+            e.value, e.limit, e.t, e.unit
+        );
     }
     if r.violations.is_empty() {
         let _ = writeln!(s, "no limit is broken");

@@ -17,7 +17,9 @@ use nalgebra::Vector3;
 /// Sub-intervals per spline segment for the length quadrature.
 pub const SUBDIVISIONS: usize = 8;
 
-/// Nodes and weights of 8-point Gauss–Legendre quadrature on [−1, 1].
+/// Nodes and weights of 8-point Gauss–Legendre quadrature on [−1, 1] (tabulated values,
+/// quoted to more digits than an f64 holds).
+#[allow(clippy::excessive_precision)]
 const GL8: [(f64, f64); 8] = [
     (-0.960_289_856_497_536_3, 0.101_228_536_290_376_26),
     (-0.796_666_477_413_626_7, 0.222_381_034_453_374_47),
@@ -48,13 +50,22 @@ impl ArcLengthCurve {
         for (seg, w) in knots.windows(2).enumerate() {
             for j in 0..SUBDIVISIONS {
                 let a = w[0] + (w[1] - w[0]) * j as f64 / SUBDIVISIONS as f64;
-                let b = if j + 1 == SUBDIVISIONS { w[1] } else { w[0] + (w[1] - w[0]) * (j + 1) as f64 / SUBDIVISIONS as f64 };
-                let l = break_len.last().copied().unwrap_or(0.0) + speed_integral(&curve, seg, a, b);
+                let b = if j + 1 == SUBDIVISIONS {
+                    w[1]
+                } else {
+                    w[0] + (w[1] - w[0]) * (j + 1) as f64 / SUBDIVISIONS as f64
+                };
+                let l =
+                    break_len.last().copied().unwrap_or(0.0) + speed_integral(&curve, seg, a, b);
                 break_u.push(b);
                 break_len.push(l);
             }
         }
-        ArcLengthCurve { curve, break_u, break_len }
+        ArcLengthCurve {
+            curve,
+            break_u,
+            break_len,
+        }
     }
 
     /// The underlying spline curve.
@@ -70,7 +81,11 @@ impl ArcLengthCurve {
     /// Arc length from the start to parameter `u`, m.
     pub fn length_at(&self, u: f64) -> f64 {
         let u = u.clamp(self.break_u[0], *self.break_u.last().expect("non-empty"));
-        let b = self.break_u.partition_point(|&x| x <= u).saturating_sub(1).min(self.break_u.len() - 2);
+        let b = self
+            .break_u
+            .partition_point(|&x| x <= u)
+            .saturating_sub(1)
+            .min(self.break_u.len() - 2);
         let seg = self.curve_segment(b);
         self.break_len[b] + speed_integral(&self.curve, seg, self.break_u[b], u)
     }
@@ -79,7 +94,11 @@ impl ArcLengthCurve {
     pub fn param_at(&self, len: f64) -> f64 {
         let total = self.total_length();
         let len = len.clamp(0.0, total);
-        let b = self.break_len.partition_point(|&x| x <= len).saturating_sub(1).min(self.break_len.len() - 2);
+        let b = self
+            .break_len
+            .partition_point(|&x| x <= len)
+            .saturating_sub(1)
+            .min(self.break_len.len() - 2);
         let (ua, ub) = (self.break_u[b], self.break_u[b + 1]);
         let (la, lb) = (self.break_len[b], self.break_len[b + 1]);
         if lb - la <= 0.0 {
@@ -101,7 +120,11 @@ impl ArcLengthCurve {
             let speed = self.curve.eval_in(seg, u)[1].norm();
             let newton = u - f / speed;
             // Newton when it stays inside the bracket, bisection otherwise.
-            u = if speed > 0.0 && newton > lo && newton < hi { newton } else { 0.5 * (lo + hi) };
+            u = if speed > 0.0 && newton > lo && newton < hi {
+                newton
+            } else {
+                0.5 * (lo + hi)
+            };
         }
         u
     }
@@ -143,7 +166,10 @@ fn speed_derivatives(p: &[Vector3<f64>; 5]) -> [f64; 5] {
 /// `∫ₐᵇ |p'(u)| du` within spline segment `seg`, by 8-point Gauss–Legendre.
 fn speed_integral(curve: &SplineCurve, seg: usize, a: f64, b: f64) -> f64 {
     let (mid, half) = (0.5 * (a + b), 0.5 * (b - a));
-    GL8.iter().map(|&(x, w)| w * curve.eval_in(seg, mid + half * x)[1].norm()).sum::<f64>() * half
+    GL8.iter()
+        .map(|&(x, w)| w * curve.eval_in(seg, mid + half * x)[1].norm())
+        .sum::<f64>()
+        * half
 }
 
 #[cfg(test)]
@@ -157,7 +183,9 @@ mod tests {
         let knots: Vec<f64> = vec![0.0, 0.4, 1.1, 1.5, 2.0];
         let pts: Vec<Vector3<f64>> = knots.iter().map(|&u| Vector3::new(u, u * u, 0.0)).collect();
         let ends = EndConditions::natural(knots.len());
-        ArcLengthCurve::new(SplineCurve::fit(&knots, &pts, 7, &[ends.clone(), ends.clone(), ends]).unwrap())
+        ArcLengthCurve::new(
+            SplineCurve::fit(&knots, &pts, 7, &[ends.clone(), ends.clone(), ends]).unwrap(),
+        )
     }
 
     fn exact_len(u: f64) -> f64 {
@@ -168,7 +196,12 @@ mod tests {
     fn quadrature_error_against_closed_form() {
         let c = parabola();
         let total = exact_len(2.0);
-        assert!((c.total_length() - total).abs() < 1e-9 * total, "{} vs {}", c.total_length(), total);
+        assert!(
+            (c.total_length() - total).abs() < 1e-9 * total,
+            "{} vs {}",
+            c.total_length(),
+            total
+        );
         for u in [0.1, 0.4, 0.77, 1.3, 1.99] {
             assert!((c.length_at(u) - exact_len(u)).abs() < 1e-9 * total);
             assert!((c.param_at(exact_len(u)) - u).abs() < 1e-9);
@@ -184,9 +217,13 @@ mod tests {
             let d = c.eval(l);
             assert!((d[1].norm() - 1.0).abs() < 1e-9, "unit tangent");
             let h = 1e-3;
-            for k in 1..4 {
-                let fd = (c.eval(l + h)[k - 1] - c.eval(l - h)[k - 1]) / (2.0 * h);
-                assert!((fd - d[k]).norm() < 1e-4 * (1.0 + d[k].norm()), "k={k}: fd {fd} vs {}", d[k]);
+            let (up, down) = (c.eval(l + h), c.eval(l - h));
+            for (k, dk) in d.iter().enumerate().take(4).skip(1) {
+                let fd = (up[k - 1] - down[k - 1]) / (2.0 * h);
+                assert!(
+                    (fd - dk).norm() < 1e-4 * (1.0 + dk.norm()),
+                    "k={k}: fd {fd} vs {dk}"
+                );
             }
             let fd4 = (c.eval(l + h)[3] - c.eval(l - h)[3]) / (2.0 * h);
             assert!((fd4 - d[4]).norm() < 1e-3 * (1.0 + d[4].norm()));

@@ -63,7 +63,12 @@ mod tests {
             let got = compose(&outer, &inner);
             let want = sin_sq(x);
             for k in 0..5 {
-                assert!((got[k] - want[k]).abs() < 1e-12, "k={k} x={x}: {} vs {}", got[k], want[k]);
+                assert!(
+                    (got[k] - want[k]).abs() < 1e-12,
+                    "k={k} x={x}: {} vs {}",
+                    got[k],
+                    want[k]
+                );
             }
         }
     }
@@ -74,9 +79,18 @@ mod tests {
         for &x in &[-1.0f64, 0.0, 0.5, 2.0] {
             let y = f64::exp(x);
             let got = inverse(x, &[y, y, y, y, y]);
-            let want = [x, 1.0 / y, -1.0 / (y * y), 2.0 / y.powi(3), -6.0 / y.powi(4)];
+            let want = [
+                x,
+                1.0 / y,
+                -1.0 / (y * y),
+                2.0 / y.powi(3),
+                -6.0 / y.powi(4),
+            ];
             for k in 0..5 {
-                assert!((got[k] - want[k]).abs() < 1e-12 * want[k].abs().max(1.0), "k={k}");
+                assert!(
+                    (got[k] - want[k]).abs() < 1e-12 * want[k].abs().max(1.0),
+                    "k={k}"
+                );
             }
         }
     }

@@ -86,15 +86,31 @@ pub enum EasingRepair {
 impl std::fmt::Display for EasingRepair {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            EasingRepair::Dropped { index, knot, reason } => {
-                write!(f, "easing point {index} (t = {} s, progress = {}) dropped: {reason}", knot.t, knot.progress)
+            EasingRepair::Dropped {
+                index,
+                knot,
+                reason,
+            } => {
+                write!(
+                    f,
+                    "easing point {index} (t = {} s, progress = {}) dropped: {reason}",
+                    knot.t, knot.progress
+                )
             }
-            EasingRepair::Constrained { t_start, t_end, t_backwards } => write!(
+            EasingRepair::Constrained {
+                t_start,
+                t_end,
+                t_backwards,
+            } => write!(
                 f,
                 "progress between t = {t_start:.2} s and {t_end:.2} s would have gone backwards near t = {t_backwards:.2} s; \
                  refitted as the smoothest non-decreasing curve"
             ),
-            EasingRepair::StopAtKnots { t_start, t_end, t_backwards } => write!(
+            EasingRepair::StopAtKnots {
+                t_start,
+                t_end,
+                t_backwards,
+            } => write!(
                 f,
                 "progress between t = {t_start:.2} s and {t_end:.2} s would have gone backwards near t = {t_backwards:.2} s \
                  and no smooth increasing curve was found; the camera now comes to rest at every keyframe and easing point \
@@ -140,35 +156,62 @@ impl ProgressCurve {
     /// Builds the curve through `keyframes` (time-ordered, progress non-decreasing from 0 to
     /// 1, or all 0 for a path that never moves) and `easing` (any order). Returns the curve
     /// and the easing points it had to drop.
-    pub fn new(keyframes: &[ProgressKnot], easing: &[ProgressKnot]) -> Result<(Self, Vec<EasingRepair>), EasingError> {
+    pub fn new(
+        keyframes: &[ProgressKnot],
+        easing: &[ProgressKnot],
+    ) -> Result<(Self, Vec<EasingRepair>), EasingError> {
         if keyframes.len() < 2 {
-            return Err(EasingError::Knots(format!("need at least 2 keyframe knots, got {}", keyframes.len())));
+            return Err(EasingError::Knots(format!(
+                "need at least 2 keyframe knots, got {}",
+                keyframes.len()
+            )));
         }
         for (i, w) in keyframes.windows(2).enumerate() {
-            if !(w[1].t > w[0].t) {
-                return Err(EasingError::Knots(format!("keyframe {} time {} is not after {}", i + 1, w[1].t, w[0].t)));
+            if w[1].t.partial_cmp(&w[0].t) != Some(std::cmp::Ordering::Greater) {
+                return Err(EasingError::Knots(format!(
+                    "keyframe {} time {} is not after {}",
+                    i + 1,
+                    w[1].t,
+                    w[0].t
+                )));
             }
             if w[1].progress < w[0].progress - HOLD_EPSILON {
-                return Err(EasingError::Knots(format!("keyframe {} progress decreases", i + 1)));
+                return Err(EasingError::Knots(format!(
+                    "keyframe {} progress decreases",
+                    i + 1
+                )));
             }
         }
         let mut repairs = Vec::new();
         // Assign each easing point to the keyframe interval it falls in; drop the ones that
         // cannot be on an increasing curve.
-        let mut per_interval: Vec<Vec<(usize, ProgressKnot)>> = vec![Vec::new(); keyframes.len() - 1];
+        let mut per_interval: Vec<Vec<(usize, ProgressKnot)>> =
+            vec![Vec::new(); keyframes.len() - 1];
         let mut order: Vec<usize> = (0..easing.len()).collect();
         order.sort_by(|&a, &b| easing[a].t.total_cmp(&easing[b].t));
         for idx in order {
             let e = easing[idx];
-            let interval = keyframes.windows(2).position(|w| e.t > w[0].t && e.t < w[1].t);
+            let interval = keyframes
+                .windows(2)
+                .position(|w| e.t > w[0].t && e.t < w[1].t);
             let Some(k) = interval else {
-                repairs.push(EasingRepair::Dropped { index: idx, knot: e, reason: "its time is not strictly between two keyframe times".into() });
+                repairs.push(EasingRepair::Dropped {
+                    index: idx,
+                    knot: e,
+                    reason: "its time is not strictly between two keyframe times".into(),
+                });
                 continue;
             };
             let (a, b) = (keyframes[k], keyframes[k + 1]);
-            let prev = per_interval[k].last().map_or(a.progress, |p: &(usize, ProgressKnot)| p.1.progress);
+            let prev = per_interval[k]
+                .last()
+                .map_or(a.progress, |p: &(usize, ProgressKnot)| p.1.progress);
             if b.progress - a.progress <= HOLD_EPSILON {
-                repairs.push(EasingRepair::Dropped { index: idx, knot: e, reason: "the path does not move between the keyframes around it".into() });
+                repairs.push(EasingRepair::Dropped {
+                    index: idx,
+                    knot: e,
+                    reason: "the path does not move between the keyframes around it".into(),
+                });
             } else if !(e.progress > prev && e.progress < b.progress) {
                 repairs.push(EasingRepair::Dropped {
                     index: idx,
@@ -186,18 +229,39 @@ impl ProgressCurve {
         let mut i = 0;
         while i + 1 < keyframes.len() {
             if keyframes[i + 1].progress - keyframes[i].progress <= HOLD_EPSILON {
-                pieces.push(Piece::Hold { t0: keyframes[i].t, t1: keyframes[i + 1].t, value: keyframes[i].progress });
+                pieces.push(Piece::Hold {
+                    t0: keyframes[i].t,
+                    t1: keyframes[i + 1].t,
+                    value: keyframes[i].progress,
+                });
                 i += 1;
                 continue;
             }
             let mut j = i + 1;
-            while j + 1 < keyframes.len() && keyframes[j + 1].progress - keyframes[j].progress > HOLD_EPSILON {
+            while j + 1 < keyframes.len()
+                && keyframes[j + 1].progress - keyframes[j].progress > HOLD_EPSILON
+            {
                 j += 1;
             }
-            let eased: Vec<ProgressKnot> = per_interval[i..j].iter().flatten().map(|e| e.1).collect();
-            let end_condition = |shot_end: bool| if shot_end { vec![(1, 0.0)] } else { EndConditions::rest().start };
-            let ends = EndConditions { start: end_condition(i == 0), end: end_condition(j + 1 == keyframes.len()) };
-            pieces.push(Piece::Moving(fit_monotone(&keyframes[i..=j], &eased, &ends, &mut repairs)?));
+            let eased: Vec<ProgressKnot> =
+                per_interval[i..j].iter().flatten().map(|e| e.1).collect();
+            let end_condition = |shot_end: bool| {
+                if shot_end {
+                    vec![(1, 0.0)]
+                } else {
+                    EndConditions::rest().start
+                }
+            };
+            let ends = EndConditions {
+                start: end_condition(i == 0),
+                end: end_condition(j + 1 == keyframes.len()),
+            };
+            pieces.push(Piece::Moving(fit_monotone(
+                &keyframes[i..=j],
+                &eased,
+                &ends,
+                &mut repairs,
+            )?));
             i = j;
         }
         Ok((ProgressCurve { pieces }, repairs))
@@ -212,7 +276,11 @@ impl ProgressCurve {
     /// curve's time range.
     pub fn eval(&self, t: f64) -> [f64; 5] {
         let t = t.clamp(0.0, self.duration());
-        let piece = self.pieces.iter().find(|p| t <= p.end()).unwrap_or_else(|| self.pieces.last().expect("non-empty"));
+        let piece = self
+            .pieces
+            .iter()
+            .find(|p| t <= p.end())
+            .unwrap_or_else(|| self.pieces.last().expect("non-empty"));
         match piece {
             Piece::Hold { value, .. } => [*value, 0.0, 0.0, 0.0, 0.0],
             Piece::Moving(s) => s.eval(t),
@@ -279,17 +347,26 @@ fn fit_monotone(
         return Ok(s);
     }
     for samples in MONOTONE_CONSTRAINTS {
-        let Ok(constrained) = Spline::fit_nondecreasing(&ts, &ys, PROGRESS_DEGREE, ends, samples) else {
+        let Ok(constrained) = Spline::fit_nondecreasing(&ts, &ys, PROGRESS_DEGREE, ends, samples)
+        else {
             continue;
         };
         if min_interior_rate(&constrained).0 >= -NONDECREASING_TOLERANCE * scale {
-            repairs.push(EasingRepair::Constrained { t_start, t_end, t_backwards });
+            repairs.push(EasingRepair::Constrained {
+                t_start,
+                t_end,
+                t_backwards,
+            });
             return Ok(constrained);
         }
     }
     // Last resort, always monotone: stop at every knot.
     let stop_and_go = Spline::rest_to_rest(&ts, &ys)?;
-    repairs.push(EasingRepair::StopAtKnots { t_start, t_end, t_backwards });
+    repairs.push(EasingRepair::StopAtKnots {
+        t_start,
+        t_end,
+        t_backwards,
+    });
     Ok(stop_and_go)
 }
 
@@ -309,7 +386,11 @@ mod tests {
     fn passes_through_knots_starts_and_ends_with_zero_rate() {
         let keys = [k(0.0, 0.0), k(4.0, 0.3), k(10.0, 1.0)];
         let (c, rep) = ProgressCurve::new(&keys, &[k(2.0, 0.1)]).unwrap();
-        assert!(rep.iter().all(|r| matches!(r, EasingRepair::Constrained { .. })), "{rep:?}");
+        assert!(
+            rep.iter()
+                .all(|r| matches!(r, EasingRepair::Constrained { .. })),
+            "{rep:?}"
+        );
         for kn in keys.iter().chain([k(2.0, 0.1)].iter()) {
             assert!((c.eval(kn.t)[0] - kn.progress).abs() < 1e-9);
         }
@@ -375,7 +456,9 @@ mod tests {
         // Progress 0.5 before a keyframe at 0.3: cannot be increasing.
         let (c, rep) = ProgressCurve::new(&keys, &[k(3.0, 0.5), k(7.0, 0.6)]).unwrap();
         assert_eq!(rep.len(), 1, "{rep:?}");
-        let EasingRepair::Dropped { index, reason, .. } = &rep[0] else { panic!("{rep:?}") };
+        let EasingRepair::Dropped { index, reason, .. } = &rep[0] else {
+            panic!("{rep:?}")
+        };
         assert_eq!(*index, 0);
         assert!(reason.contains("not strictly between"), "{reason}");
         assert!((c.eval(7.0)[0] - 0.6).abs() < 1e-9);
@@ -386,11 +469,26 @@ mod tests {
         // Nearly all the distance in a short first interval, then a crawl: the minimum-snap
         // spline overshoots and comes back; the refit never goes backwards.
         let keys = [k(0.0, 0.0), k(0.5, 0.999), k(30.0, 1.0)];
-        let ends = EndConditions { start: vec![(1, 0.0)], end: vec![(1, 0.0)] };
-        let free = Spline::fit(&[0.0, 0.5, 30.0], &[0.0, 0.999, 1.0], PROGRESS_DEGREE, &ends).unwrap();
-        assert!(min_interior_rate(&free).0 < 0.0, "the test needs a curve that overshoots");
+        let ends = EndConditions {
+            start: vec![(1, 0.0)],
+            end: vec![(1, 0.0)],
+        };
+        let free = Spline::fit(
+            &[0.0, 0.5, 30.0],
+            &[0.0, 0.999, 1.0],
+            PROGRESS_DEGREE,
+            &ends,
+        )
+        .unwrap();
+        assert!(
+            min_interior_rate(&free).0 < 0.0,
+            "the test needs a curve that overshoots"
+        );
         let (c, rep) = ProgressCurve::new(&keys, &[]).unwrap();
-        assert!(matches!(rep[..], [EasingRepair::Constrained { .. }]), "{rep:?}");
+        assert!(
+            matches!(rep[..], [EasingRepair::Constrained { .. }]),
+            "{rep:?}"
+        );
         for kn in keys {
             assert!((c.eval(kn.t)[0] - kn.progress).abs() < 1e-6);
         }

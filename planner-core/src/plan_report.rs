@@ -118,7 +118,13 @@ fn display(q: Quantity, v: f64) -> f64 {
 impl ExtremeOut {
     fn from_extreme(e: &Extreme) -> Self {
         let q = e.quantity;
-        ExtremeOut { value: display(q, e.value), unit: q.display(0.0).1, t: e.t, limit: display(q, e.limit), within: e.margin >= 0.0 }
+        ExtremeOut {
+            value: display(q, e.value),
+            unit: q.display(0.0).1,
+            t: e.t,
+            limit: display(q, e.limit),
+            within: e.margin >= 0.0,
+        }
     }
 }
 
@@ -156,18 +162,21 @@ impl SampleOut {
 }
 
 impl PlanReport {
-    /// The report of a checked plan.
+    /// The report of a plan of `duration_s` (s) checked on a grid of step `dt_s` (s), with
+    /// no warnings, retime or samples; set those fields or call
+    /// [`PlanReport::with_samples`] afterwards.
     pub fn new(
         name: &str,
         vehicle: &Vehicle,
         duration_s: f64,
         dt_s: f64,
         check: &FeasibilityReport,
-        warnings: Vec<String>,
-        retime: Option<RetimeInfo>,
-        with_samples: bool,
     ) -> Self {
-        let max = check.extremes.iter().map(|e| (e.quantity.to_string(), ExtremeOut::from_extreme(e))).collect();
+        let max = check
+            .extremes
+            .iter()
+            .map(|e| (e.quantity.to_string(), ExtremeOut::from_extreme(e)))
+            .collect();
         let limits = Quantity::ALL
             .iter()
             .map(|&q| {
@@ -175,7 +184,14 @@ impl PlanReport {
                     crate::feasibility::Bound::Upper => "max",
                     crate::feasibility::Bound::Lower => "min",
                 };
-                (q.to_string(), LimitOut { value: display(q, q.limit(vehicle)), unit: q.display(0.0).1, kind })
+                (
+                    q.to_string(),
+                    LimitOut {
+                        value: display(q, q.limit(vehicle)),
+                        unit: q.display(0.0).1,
+                        kind,
+                    },
+                )
             })
             .collect();
         PlanReport {
@@ -186,11 +202,21 @@ impl PlanReport {
             feasible: check.feasible,
             max,
             limits,
-            violations: check.violations.iter().map(ViolationOut::from_violation).collect(),
-            warnings,
+            violations: check
+                .violations
+                .iter()
+                .map(ViolationOut::from_violation)
+                .collect(),
+            warnings: Vec::new(),
             dt_s,
-            retime,
-            samples: with_samples.then(|| check.samples.iter().map(SampleOut::from_sample).collect()),
+            retime: None,
+            samples: None,
         }
+    }
+
+    /// Adds every sample of `check` (the same check the report was made from).
+    pub fn with_samples(mut self, check: &FeasibilityReport) -> Self {
+        self.samples = Some(check.samples.iter().map(SampleOut::from_sample).collect());
+        self
     }
 }

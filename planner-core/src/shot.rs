@@ -119,20 +119,49 @@ impl TimedCurve {
             (Shape::Point(distinct[0]), vec![0.0; times.len()])
         } else {
             let ends = EndConditions::natural(distinct.len());
-            let curve = SplineCurve::fit(&knots, &distinct, CURVE_DEGREE, &[ends.clone(), ends.clone(), ends])
-                .map_err(|source| ShotError::Spline { curve: name, source })?;
+            let curve = SplineCurve::fit(
+                &knots,
+                &distinct,
+                CURVE_DEGREE,
+                &[ends.clone(), ends.clone(), ends],
+            )
+            .map_err(|source| ShotError::Spline {
+                curve: name,
+                source,
+            })?;
             let arc = ArcLengthCurve::new(curve);
             let total = arc.total_length();
-            let mut fr: Vec<f64> = keyframe_knot.iter().map(|&u| (arc.length_at(u) / total).clamp(0.0, 1.0)).collect();
+            let mut fr: Vec<f64> = keyframe_knot
+                .iter()
+                .map(|&u| (arc.length_at(u) / total).clamp(0.0, 1.0))
+                .collect();
             *fr.last_mut().expect("non-empty") = 1.0;
             (Shape::Curve(arc), fr)
         };
-        let keys: Vec<ProgressKnot> =
-            times.iter().zip(&fractions).map(|(&t, &progress)| ProgressKnot { t, progress }).collect();
-        let eased: Vec<ProgressKnot> = easing.iter().map(|e| ProgressKnot { t: e.t, progress: e.progress }).collect();
+        let keys: Vec<ProgressKnot> = times
+            .iter()
+            .zip(&fractions)
+            .map(|(&t, &progress)| ProgressKnot { t, progress })
+            .collect();
+        let eased: Vec<ProgressKnot> = easing
+            .iter()
+            .map(|e| ProgressKnot {
+                t: e.t,
+                progress: e.progress,
+            })
+            .collect();
         let (progress, repairs) =
-            ProgressCurve::new(&keys, &eased).map_err(|source| ShotError::Easing { curve: name, source })?;
-        let repairs = repairs.into_iter().map(|repair| ShotRepair { curve: name, repair }).collect();
+            ProgressCurve::new(&keys, &eased).map_err(|source| ShotError::Easing {
+                curve: name,
+                source,
+            })?;
+        let repairs = repairs
+            .into_iter()
+            .map(|repair| ShotRepair {
+                curve: name,
+                repair,
+            })
+            .collect();
         Ok((TimedCurve { shape, progress }, repairs))
     }
 
@@ -183,14 +212,24 @@ impl ShotTrajectory {
 
     /// The designed trajectory through `keyframes` (at least two, times strictly
     /// increasing from 0), with easing points for each curve.
-    pub fn new(keyframes: &[Keyframe], easing_look_from: &[EasingPoint], easing_look_at: &[EasingPoint]) -> Result<Self, ShotError> {
+    pub fn new(
+        keyframes: &[Keyframe],
+        easing_look_from: &[EasingPoint],
+        easing_look_at: &[EasingPoint],
+    ) -> Result<Self, ShotError> {
         let times: Vec<f64> = keyframes.iter().map(|k| k.t).collect();
         let from: Vec<Vector3<f64>> = keyframes.iter().map(|k| k.look_from).collect();
         let at: Vec<Vector3<f64>> = keyframes.iter().map(|k| k.look_at).collect();
-        let (look_from, mut repairs) = TimedCurve::new(CurveName::LookFrom, &times, &from, easing_look_from)?;
+        let (look_from, mut repairs) =
+            TimedCurve::new(CurveName::LookFrom, &times, &from, easing_look_from)?;
         let (look_at, more) = TimedCurve::new(CurveName::LookAt, &times, &at, easing_look_at)?;
         repairs.extend(more);
-        Ok(ShotTrajectory { look_from, look_at, keyframe_times: times, repairs })
+        Ok(ShotTrajectory {
+            look_from,
+            look_at,
+            keyframe_times: times,
+            repairs,
+        })
     }
 
     /// The look-from curve.
@@ -221,7 +260,11 @@ impl Trajectory for ShotTrajectory {
 
     fn state(&self, t: f64) -> CameraState {
         let t = t.clamp(0.0, self.duration());
-        CameraState { t, from: self.look_from.state(t), at: self.look_at.state(t) }
+        CameraState {
+            t,
+            from: self.look_from.state(t),
+            at: self.look_at.state(t),
+        }
     }
 }
 
@@ -230,7 +273,11 @@ mod tests {
     use super::*;
 
     fn kf(t: f64, from: [f64; 3], at: [f64; 3]) -> Keyframe {
-        Keyframe { t, look_from: Vector3::from(from), look_at: Vector3::from(at) }
+        Keyframe {
+            t,
+            look_from: Vector3::from(from),
+            look_at: Vector3::from(at),
+        }
     }
 
     fn tower() -> Vec<Keyframe> {
@@ -245,11 +292,31 @@ mod tests {
     #[test]
     fn keyframes_are_hit_at_their_times() {
         let k = tower();
-        let s = ShotTrajectory::new(&k, &[EasingPoint { t: 3.0, progress: 0.05 }], &[]).unwrap();
-        assert!(s.repairs().iter().all(|r| matches!(r.repair, crate::easing::EasingRepair::Constrained { .. })), "{:?}", s.repairs());
+        let s = ShotTrajectory::new(
+            &k,
+            &[EasingPoint {
+                t: 3.0,
+                progress: 0.05,
+            }],
+            &[],
+        )
+        .unwrap();
+        assert!(
+            s.repairs()
+                .iter()
+                .all(|r| matches!(r.repair, crate::easing::EasingRepair::Constrained { .. })),
+            "{:?}",
+            s.repairs()
+        );
         for key in &k {
             let st = s.state(key.t);
-            assert!((st.from[0] - key.look_from).norm() < 1e-6, "t={}: {} vs {}", key.t, st.from[0], key.look_from);
+            assert!(
+                (st.from[0] - key.look_from).norm() < 1e-6,
+                "t={}: {} vs {}",
+                key.t,
+                st.from[0],
+                key.look_from
+            );
             assert!((st.at[0] - key.look_at).norm() < 1e-6);
         }
     }
@@ -259,7 +326,10 @@ mod tests {
         let s = ShotTrajectory::new(&tower(), &[], &[]).unwrap();
         for t in [0.0, s.duration()] {
             let st = s.state(t);
-            assert!(st.from[1].norm() < 1e-6 && st.at[1].norm() < 1e-6, "at t={t}");
+            assert!(
+                st.from[1].norm() < 1e-6 && st.at[1].norm() < 1e-6,
+                "at t={t}"
+            );
         }
     }
 
@@ -267,7 +337,15 @@ mod tests {
     /// limits agree to 1e-6 relative (ε = 1e-7 s either side).
     #[test]
     fn c4_in_time_at_every_keyframe() {
-        let s = ShotTrajectory::new(&tower(), &[EasingPoint { t: 3.0, progress: 0.05 }], &[]).unwrap();
+        let s = ShotTrajectory::new(
+            &tower(),
+            &[EasingPoint {
+                t: 3.0,
+                progress: 0.05,
+            }],
+            &[],
+        )
+        .unwrap();
         for &t in &s.keyframe_times()[1..s.keyframe_times().len() - 1] {
             let (a, b) = (s.state(t - 1e-7), s.state(t + 1e-7));
             for k in 0..5 {
@@ -288,14 +366,26 @@ mod tests {
             let (m, p, c) = (s.state(t - h), s.state(t + h), s.state(t));
             for k in 1..5 {
                 let fd = (p.from[k - 1] - m.from[k - 1]) / (2.0 * h);
-                assert!((fd - c.from[k]).norm() < 1e-4 * (1.0 + c.from[k].norm()), "t={t} k={k}: {fd} vs {}", c.from[k]);
+                assert!(
+                    (fd - c.from[k]).norm() < 1e-4 * (1.0 + c.from[k].norm()),
+                    "t={t} k={k}: {fd} vs {}",
+                    c.from[k]
+                );
             }
         }
     }
 
     #[test]
     fn progress_is_monotone() {
-        let s = ShotTrajectory::new(&tower(), &[EasingPoint { t: 3.0, progress: 0.05 }], &[]).unwrap();
+        let s = ShotTrajectory::new(
+            &tower(),
+            &[EasingPoint {
+                t: 3.0,
+                progress: 0.05,
+            }],
+            &[],
+        )
+        .unwrap();
         for c in [s.look_from(), s.look_at()] {
             // The tolerance is relative to a piece's average rate (at most 1/12 s⁻¹ here).
             let tol = crate::easing::NONDECREASING_TOLERANCE / 12.0;
@@ -314,7 +404,10 @@ mod tests {
         assert_eq!(s.look_from().length(), 0.0);
         for i in 0..=100 {
             let st = s.state(i as f64 * 0.1);
-            assert!((st.from[0] - Vector3::new(0.0, 0.0, 10.0)).norm() < 1e-12 && st.from[1].norm() == 0.0);
+            assert!(
+                (st.from[0] - Vector3::new(0.0, 0.0, 10.0)).norm() < 1e-12
+                    && st.from[1].norm() == 0.0
+            );
         }
         assert!((s.state(5.0).at[0] - Vector3::new(0.0, 10.0, 5.0)).norm() < 1e-6);
     }
@@ -331,14 +424,21 @@ mod tests {
         assert_eq!(s.look_at().length(), 0.0, "the look-at stays put");
         for t in [4.0, 5.0, 6.5, 8.0] {
             let st = s.state(t);
-            assert!((st.from[0] - Vector3::new(20.0, 0.0, 10.0)).norm() < 1e-6 && st.from[1].norm() < 1e-6, "t={t}");
+            assert!(
+                (st.from[0] - Vector3::new(20.0, 0.0, 10.0)).norm() < 1e-6
+                    && st.from[1].norm() < 1e-6,
+                "t={t}"
+            );
         }
         assert!(s.state(10.0).from[1].norm() > 0.5);
     }
 
     #[test]
     fn single_long_segment_is_a_straight_line() {
-        let k = vec![kf(0.0, [0.0, 0.0, 30.0], [0.0, 500.0, 0.0]), kf(60.0, [0.0, 400.0, 30.0], [0.0, 900.0, 0.0])];
+        let k = vec![
+            kf(0.0, [0.0, 0.0, 30.0], [0.0, 500.0, 0.0]),
+            kf(60.0, [0.0, 400.0, 30.0], [0.0, 900.0, 0.0]),
+        ];
         let s = ShotTrajectory::new(&k, &[], &[]).unwrap();
         assert!((s.look_from().length() - 400.0).abs() < 1e-6);
         for i in 0..=60 {

@@ -11,9 +11,9 @@
 //! The equality-constrained quadratic programme is solved as one sparse KKT system with
 //! faer's sparse LU; a vector curve shares the factorisation between its three axes.
 
+use faer::Mat;
 use faer::linalg::solvers::Solve;
 use faer::sparse::{SparseColMat, Triplet};
-use faer::Mat;
 use nalgebra::Vector3;
 
 /// Highest polynomial degree supported.
@@ -33,7 +33,10 @@ impl EndConditions {
     /// to a constant.
     pub fn rest() -> Self {
         let z: Vec<(usize, f64)> = (1..=4).map(|k| (k, 0.0)).collect();
-        EndConditions { start: z.clone(), end: z }
+        EndConditions {
+            start: z.clone(),
+            end: z,
+        }
     }
 
     /// The free ends used for keyframe positions: no prescribed derivatives when there are
@@ -63,8 +66,14 @@ pub enum SplineError {
     #[error("value {index} is not finite")]
     NonFiniteValue { index: usize },
     /// Degree outside 7..=9 or more end conditions than the degree allows.
-    #[error("degree {degree} with {conditions} end conditions on {segments} segment(s) is over-determined")]
-    OverDetermined { degree: usize, conditions: usize, segments: usize },
+    #[error(
+        "degree {degree} with {conditions} end conditions on {segments} segment(s) is over-determined"
+    )]
+    OverDetermined {
+        degree: usize,
+        conditions: usize,
+        segments: usize,
+    },
     /// The KKT system is singular (end conditions inconsistent with the degree).
     #[error("the spline's KKT system is singular")]
     Singular,
@@ -115,18 +124,34 @@ pub(crate) struct Problem {
 }
 
 impl Problem {
-    pub(crate) fn new(knots: &[f64], degree: usize, ends: &EndConditions) -> Result<Self, SplineError> {
-        let m = knots.len().checked_sub(1).filter(|&m| m >= 1).ok_or(SplineError::TooFewKnots(knots.len()))?;
+    pub(crate) fn new(
+        knots: &[f64],
+        degree: usize,
+        ends: &EndConditions,
+    ) -> Result<Self, SplineError> {
+        let m = knots
+            .len()
+            .checked_sub(1)
+            .filter(|&m| m >= 1)
+            .ok_or(SplineError::TooFewKnots(knots.len()))?;
         for (i, w) in knots.windows(2).enumerate() {
-            if !(w[1] > w[0]) || !w[1].is_finite() || !w[0].is_finite() {
-                return Err(SplineError::KnotsNotIncreasing { index: i + 1, value: w[1] });
+            let increasing = w[1].partial_cmp(&w[0]) == Some(std::cmp::Ordering::Greater);
+            if !increasing || !w[1].is_finite() || !w[0].is_finite() {
+                return Err(SplineError::KnotsNotIncreasing {
+                    index: i + 1,
+                    value: w[1],
+                });
             }
         }
         let nc = degree + 1;
         let nvar = m * nc;
         let nrows = 2 * m + 4 * (m - 1) + ends.start.len() + ends.end.len();
         if !(7..=MAX_DEGREE).contains(&degree) || nrows > nvar {
-            return Err(SplineError::OverDetermined { degree, conditions: ends.start.len() + ends.end.len(), segments: m });
+            return Err(SplineError::OverDetermined {
+                degree,
+                conditions: ends.start.len() + ends.end.len(),
+                segments: m,
+            });
         }
         let h: Vec<f64> = knots.windows(2).map(|w| w[1] - w[0]).collect();
         // Objective: ∫₀¹ (p⁗)² dū = cᵀ Q c, Q_jk = (j)₄ (k)₄ / (j + k − 7).
@@ -134,35 +159,61 @@ impl Problem {
         for i in 0..m {
             for j in 4..nc {
                 for k in 4..nc {
-                    objective.push((i * nc + j, i * nc + k, falling(j, 4) * falling(k, 4) / (j + k - 7) as f64));
+                    objective.push((
+                        i * nc + j,
+                        i * nc + k,
+                        falling(j, 4) * falling(k, 4) / (j + k - 7) as f64,
+                    ));
                 }
             }
         }
         let mut rows = Vec::with_capacity(nrows);
         for i in 0..m {
             rows.push((vec![(i * nc, 1.0)], RowRhs::Value(i)));
-            rows.push(((0..nc).map(|j| (i * nc + j, 1.0)).collect(), RowRhs::Value(i + 1)));
+            rows.push((
+                (0..nc).map(|j| (i * nc + j, 1.0)).collect(),
+                RowRhs::Value(i + 1),
+            ));
         }
         for i in 0..m - 1 {
             // pᵢ⁽ᵏ⁾(1)·ρᵏ − pᵢ₊₁⁽ᵏ⁾(0)·ρ⁻ᵏ = 0 with ρ = √(hᵢ₊₁/hᵢ): the scaled equality
             // pᵢ⁽ᵏ⁾(1)/hᵢᵏ = pᵢ₊₁⁽ᵏ⁾(0)/hᵢ₊₁ᵏ, balanced between the two sides.
             let rho = (h[i + 1] / h[i]).sqrt();
             for k in 1..=4 {
-                let mut e: Vec<(usize, f64)> = (k..nc).map(|j| (i * nc + j, falling(j, k) * rho.powi(k as i32))).collect();
+                let mut e: Vec<(usize, f64)> = (k..nc)
+                    .map(|j| (i * nc + j, falling(j, k) * rho.powi(k as i32)))
+                    .collect();
                 e.push(((i + 1) * nc + k, -falling(k, k) / rho.powi(k as i32)));
                 rows.push((normalised(e), RowRhs::Zero));
             }
         }
         for &(k, v) in &ends.start {
-            rows.push((vec![(k, 1.0)], RowRhs::Fixed(v * h[0].powi(k as i32) / falling(k, k))));
+            rows.push((
+                vec![(k, 1.0)],
+                RowRhs::Fixed(v * h[0].powi(k as i32) / falling(k, k)),
+            ));
         }
         for &(k, v) in &ends.end {
             let e: Vec<(usize, f64)> = (k..nc).map(|j| ((m - 1) * nc + j, falling(j, k))).collect();
             let big = e.iter().map(|x| x.1.abs()).fold(0.0, f64::max);
-            rows.push((normalised(e), RowRhs::Fixed(v * h[m - 1].powi(k as i32) / big)));
+            rows.push((
+                normalised(e),
+                RowRhs::Fixed(v * h[m - 1].powi(k as i32) / big),
+            ));
         }
-        let first_free = |c: &[(usize, f64)]| (1..nc).find(|&k| !c.iter().any(|&(o, v)| o == k && v == 0.0)).unwrap_or(nc);
-        Ok(Problem { first_free: [first_free(&ends.start), first_free(&ends.end)], nvar, nc, h, objective, rows })
+        let first_free = |c: &[(usize, f64)]| {
+            (1..nc)
+                .find(|&k| !c.iter().any(|&(o, v)| o == k && v == 0.0))
+                .unwrap_or(nc)
+        };
+        Ok(Problem {
+            first_free: [first_free(&ends.start), first_free(&ends.end)],
+            nvar,
+            nc,
+            h,
+            objective,
+            rows,
+        })
     }
 
     fn rhs(&self, ys: &[f64]) -> Vec<f64> {
@@ -180,15 +231,19 @@ impl Problem {
     fn solve_kkt(&self, values: &[&[f64]]) -> Result<Vec<Vec<f64>>, SplineError> {
         let nvar = self.nvar;
         let n = nvar + self.rows.len();
-        let mut t: Vec<Triplet<usize, usize, f64>> =
-            self.objective.iter().map(|&(r, c, v)| Triplet::new(r, c, v)).collect();
+        let mut t: Vec<Triplet<usize, usize, f64>> = self
+            .objective
+            .iter()
+            .map(|&(r, c, v)| Triplet::new(r, c, v))
+            .collect();
         for (r, (entries, _)) in self.rows.iter().enumerate() {
             for &(col, v) in entries {
                 t.push(Triplet::new(nvar + r, col, v));
                 t.push(Triplet::new(col, nvar + r, v));
             }
         }
-        let kkt = SparseColMat::<usize, f64>::try_new_from_triplets(n, n, &t).map_err(|_| SplineError::Singular)?;
+        let kkt = SparseColMat::<usize, f64>::try_new_from_triplets(n, n, &t)
+            .map_err(|_| SplineError::Singular)?;
         let lu = kkt.sp_lu().map_err(|_| SplineError::Singular)?;
         let mut out = Vec::with_capacity(values.len());
         for ys in values {
@@ -214,9 +269,16 @@ impl Problem {
 
     /// Solves the problem with the extra inequalities `dy/dx ≥ 0` at `samples` evenly
     /// spaced points inside every segment (and at interior knots), as a QP with Clarabel.
-    pub(crate) fn solve_nondecreasing(&self, ys: &[f64], samples: usize) -> Result<Vec<f64>, SplineError> {
+    pub(crate) fn solve_nondecreasing(
+        &self,
+        ys: &[f64],
+        samples: usize,
+    ) -> Result<Vec<f64>, SplineError> {
         use clarabel::algebra::CscMatrix;
-        use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, ZeroConeT};
+        use clarabel::solver::{
+            DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus,
+            ZeroConeT,
+        };
         let (nvar, nc) = (self.nvar, self.nc);
         let m = self.h.len();
         // Clarabel wants the upper triangle of P; scale the objective to O(1).
@@ -245,9 +307,15 @@ impl Problem {
             for s in 1..=samples {
                 // −h·dy/dx = −Σ j c_j ū^(j−1) ≤ 0 at ū = s/(samples+1), and at ū = 1 for
                 // interior knots.
-                let u = if s == samples && i + 1 < m { 1.0 } else { s as f64 / (samples + 1) as f64 };
+                let u = if s == samples && i + 1 < m {
+                    1.0
+                } else {
+                    s as f64 / (samples + 1) as f64
+                };
                 // Rows scaled to a largest entry of 1: the rows near ū = 0 are tiny otherwise.
-                let big = (1..nc).map(|j| j as f64 * u.powi(j as i32 - 1)).fold(0.0, f64::max);
+                let big = (1..nc)
+                    .map(|j| j as f64 * u.powi(j as i32 - 1))
+                    .fold(0.0, f64::max);
                 for j in 1..nc {
                     ai.push(row);
                     aj.push(i * nc + j);
@@ -282,8 +350,13 @@ impl Problem {
         let a = CscMatrix::new_from_triplets(row, nvar, ai, aj, av);
         let q = vec![0.0; nvar];
         let cones = [ZeroConeT(n_eq), NonnegativeConeT(row - n_eq)];
-        let settings = DefaultSettingsBuilder::default().verbose(false).max_iter(200).build().expect("valid settings");
-        let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings).map_err(|_| SplineError::Singular)?;
+        let settings = DefaultSettingsBuilder::default()
+            .verbose(false)
+            .max_iter(200)
+            .build()
+            .expect("valid settings");
+        let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings)
+            .map_err(|_| SplineError::Singular)?;
         solver.solve();
         // Interior-point methods can stop short of their tolerances on such degenerate
         // problems (many nearly active inequalities); the answer is used whenever it
@@ -296,8 +369,15 @@ impl Problem {
             .zip(self.rhs(ys))
             .map(|((e, _), r)| (e.iter().map(|&(c, v)| v * x[c]).sum::<f64>() - r).abs())
             .fold(0.0, f64::max);
-        let usable = matches!(solver.solution.status, SolverStatus::Solved | SolverStatus::AlmostSolved) || residual < 1e-7;
-        if usable && x.iter().all(|v| v.is_finite()) { Ok(x) } else { Err(SplineError::Singular) }
+        let usable = matches!(
+            solver.solution.status,
+            SolverStatus::Solved | SolverStatus::AlmostSolved
+        ) || residual < 1e-7;
+        if usable && x.iter().all(|v| v.is_finite()) {
+            Ok(x)
+        } else {
+            Err(SplineError::Singular)
+        }
     }
 }
 
@@ -310,10 +390,19 @@ enum RowRhs {
 
 impl Spline {
     /// The minimum-snap spline of `degree` (7 to 9) through `(knots[i], values[i])`.
-    pub fn fit(knots: &[f64], values: &[f64], degree: usize, ends: &EndConditions) -> Result<Self, SplineError> {
+    pub fn fit(
+        knots: &[f64],
+        values: &[f64],
+        degree: usize,
+        ends: &EndConditions,
+    ) -> Result<Self, SplineError> {
         check_values(values, knots.len())?;
         let mut sol = Problem::new(knots, degree, ends)?.solve_kkt(&[values])?;
-        Ok(Spline { knots: knots.to_vec(), degree, coeffs: sol.remove(0) })
+        Ok(Spline {
+            knots: knots.to_vec(),
+            degree,
+            coeffs: sol.remove(0),
+        })
     }
 
     /// Like [`Spline::fit`] with the extra constraint that the spline never decreases:
@@ -327,8 +416,13 @@ impl Spline {
         samples_per_segment: usize,
     ) -> Result<Self, SplineError> {
         check_values(values, knots.len())?;
-        let coeffs = Problem::new(knots, degree, ends)?.solve_nondecreasing(values, samples_per_segment)?;
-        Ok(Spline { knots: knots.to_vec(), degree, coeffs })
+        let coeffs =
+            Problem::new(knots, degree, ends)?.solve_nondecreasing(values, samples_per_segment)?;
+        Ok(Spline {
+            knots: knots.to_vec(),
+            degree,
+            coeffs,
+        })
     }
 
     /// The spline that stops at every knot: each segment is `yᵢ + (yᵢ₊₁ − yᵢ)·S(ū)` with the
@@ -341,9 +435,17 @@ impl Spline {
         let mut coeffs = Vec::with_capacity((knots.len() - 1) * 10);
         for w in values.windows(2) {
             let d = w[1] - w[0];
-            coeffs.extend(s.iter().enumerate().map(|(j, c)| if j == 0 { w[0] } else { c * d }));
+            coeffs.extend(
+                s.iter()
+                    .enumerate()
+                    .map(|(j, c)| if j == 0 { w[0] } else { c * d }),
+            );
         }
-        Ok(Spline { knots: knots.to_vec(), degree: 9, coeffs })
+        Ok(Spline {
+            knots: knots.to_vec(),
+            degree: 9,
+            coeffs,
+        })
     }
 
     /// The knots, in the parameter's unit.
@@ -406,14 +508,27 @@ fn check_values(values: &[f64], knots: usize) -> Result<(), SplineError> {
 impl SplineCurve {
     /// The minimum-snap curve of `degree` through `points` at parameters `knots`; the three
     /// axes share one KKT factorisation.
-    pub fn fit(knots: &[f64], points: &[Vector3<f64>], degree: usize, ends: &[EndConditions; 3]) -> Result<Self, SplineError> {
-        let cols: Vec<Vec<f64>> = (0..3).map(|a| points.iter().map(|p| p[a]).collect()).collect();
+    pub fn fit(
+        knots: &[f64],
+        points: &[Vector3<f64>],
+        degree: usize,
+        ends: &[EndConditions; 3],
+    ) -> Result<Self, SplineError> {
+        let cols: Vec<Vec<f64>> = (0..3)
+            .map(|a| points.iter().map(|p| p[a]).collect())
+            .collect();
         for c in &cols {
             check_values(c, knots.len())?;
         }
         let axes = if ends[0] == ends[1] && ends[1] == ends[2] {
-            let mut sol = Problem::new(knots, degree, &ends[0])?.solve_kkt(&[&cols[0], &cols[1], &cols[2]])?.into_iter();
-            let mut next = || Spline { knots: knots.to_vec(), degree, coeffs: sol.next().expect("three solutions") };
+            let mut sol = Problem::new(knots, degree, &ends[0])?
+                .solve_kkt(&[&cols[0], &cols[1], &cols[2]])?
+                .into_iter();
+            let mut next = || Spline {
+                knots: knots.to_vec(),
+                degree,
+                coeffs: sol.next().expect("three solutions"),
+            };
             [next(), next(), next()]
         } else {
             [
@@ -438,7 +553,11 @@ impl SplineCurve {
 
     /// Like [`SplineCurve::eval`] but in a given segment.
     pub fn eval_in(&self, i: usize, x: f64) -> [Vector3<f64>; 5] {
-        let [a, b, c] = [self.axes[0].eval_in(i, x), self.axes[1].eval_in(i, x), self.axes[2].eval_in(i, x)];
+        let [a, b, c] = [
+            self.axes[0].eval_in(i, x),
+            self.axes[1].eval_in(i, x),
+            self.axes[2].eval_in(i, x),
+        ];
         std::array::from_fn(|k| Vector3::new(a[k], b[k], c[k]))
     }
 }
@@ -450,7 +569,13 @@ mod tests {
 
     fn cubic(x: f64) -> [f64; 5] {
         // y = 0.5x³ − 2x² + x + 3
-        [0.5 * x.powi(3) - 2.0 * x * x + x + 3.0, 1.5 * x * x - 4.0 * x + 1.0, 3.0 * x - 4.0, 3.0, 0.0]
+        [
+            0.5 * x.powi(3) - 2.0 * x * x + x + 3.0,
+            1.5 * x * x - 4.0 * x + 1.0,
+            3.0 * x - 4.0,
+            3.0,
+            0.0,
+        ]
     }
 
     #[test]
@@ -463,7 +588,12 @@ mod tests {
             let got = s.eval(x);
             let want = cubic(x);
             for k in 0..5 {
-                assert!((got[k] - want[k]).abs() < 1e-7 * (1.0 + want[k].abs()), "x={x} k={k}: {} vs {}", got[k], want[k]);
+                assert!(
+                    (got[k] - want[k]).abs() < 1e-7 * (1.0 + want[k].abs()),
+                    "x={x} k={k}: {} vs {}",
+                    got[k],
+                    want[k]
+                );
             }
         }
     }
@@ -473,10 +603,20 @@ mod tests {
         let s = Spline::fit(&[0.0, 10.0], &[1.0, 6.0], 7, &EndConditions::natural(2)).unwrap();
         for x in [0.0, 2.5, 5.0, 10.0] {
             let e = s.eval(x);
-            assert!((e[0] - (1.0 + 0.5 * x)).abs() < 1e-10 && (e[1] - 0.5).abs() < 1e-10 && e[2].abs() < 1e-9);
+            assert!(
+                (e[0] - (1.0 + 0.5 * x)).abs() < 1e-10
+                    && (e[1] - 0.5).abs() < 1e-10
+                    && e[2].abs() < 1e-9
+            );
         }
         let q = |x: f64| 2.0 * x * x - x;
-        let s = Spline::fit(&[0.0, 1.0, 3.0], &[q(0.0), q(1.0), q(3.0)], 7, &EndConditions::natural(3)).unwrap();
+        let s = Spline::fit(
+            &[0.0, 1.0, 3.0],
+            &[q(0.0), q(1.0), q(3.0)],
+            7,
+            &EndConditions::natural(3),
+        )
+        .unwrap();
         for x in [0.5, 2.0, 2.9] {
             assert!((s.eval(x)[0] - q(x)).abs() < 1e-9);
         }
@@ -492,7 +632,9 @@ mod tests {
             }
         }
         assert!((s.eval(1.0)[0] - 0.5).abs() < 1e-12);
-        let d = (0..=100).map(|i| s.eval(0.02 * i as f64)[1]).fold(f64::INFINITY, f64::min);
+        let d = (0..=100)
+            .map(|i| s.eval(0.02 * i as f64)[1])
+            .fold(f64::INFINITY, f64::min);
         assert!(d >= -1e-12);
     }
 
@@ -517,8 +659,14 @@ mod tests {
 
     #[test]
     fn rejects_bad_knots() {
-        assert!(matches!(Spline::fit(&[0.0, 1.0, 1.0], &[0.0; 3], 7, &EndConditions::natural(3)), Err(SplineError::KnotsNotIncreasing { index: 2, .. })));
-        assert!(matches!(Spline::fit(&[0.0, 1.0], &[0.0, f64::NAN], 7, &EndConditions::natural(2)), Err(SplineError::NonFiniteValue { index: 1 })));
+        assert!(matches!(
+            Spline::fit(&[0.0, 1.0, 1.0], &[0.0; 3], 7, &EndConditions::natural(3)),
+            Err(SplineError::KnotsNotIncreasing { index: 2, .. })
+        ));
+        assert!(matches!(
+            Spline::fit(&[0.0, 1.0], &[0.0, f64::NAN], 7, &EndConditions::natural(2)),
+            Err(SplineError::NonFiniteValue { index: 1 })
+        ));
     }
 
     proptest! {
@@ -544,9 +692,9 @@ mod tests {
                     for k in 0..5 { scale[k] = scale[k].max(e[k].abs()); }
                 }
             }
-            for i in 1..knots.len() - 1 {
-                let left = s.eval_in(i - 1, knots[i]);
-                let right = s.eval_in(i, knots[i]);
+            for (i, &x) in knots.iter().enumerate().take(knots.len() - 1).skip(1) {
+                let left = s.eval_in(i - 1, x);
+                let right = s.eval_in(i, x);
                 for k in 0..5 {
                     let scale = scale[k];
                     prop_assert!((left[k] - right[k]).abs() <= 1e-6 * scale, "knot {} k={}: {} vs {}", i, k, left[k], right[k]);

@@ -24,7 +24,11 @@ impl CameraState {
     /// A camera at rest: all derivatives zero.
     pub fn at_rest(t: f64, from: Vector3<f64>, at: Vector3<f64>) -> Self {
         let z = Vector3::zeros();
-        CameraState { t, from: [from, z, z, z, z], at: [at, z, z, z, z] }
+        CameraState {
+            t,
+            from: [from, z, z, z, z],
+            at: [at, z, z, z, z],
+        }
     }
 }
 

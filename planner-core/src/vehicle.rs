@@ -156,7 +156,10 @@ impl Vehicle {
         ];
         for (field, v) in positive {
             if !v.is_finite() || v <= 0.0 {
-                return Err(VehicleError { field, reason: format!("must be a finite number > 0, got {v}") });
+                return Err(VehicleError {
+                    field,
+                    reason: format!("must be a finite number > 0, got {v}"),
+                });
             }
         }
         let finite = [
@@ -169,7 +172,10 @@ impl Vehicle {
         ];
         for (field, v) in finite {
             if !v.is_finite() {
-                return Err(VehicleError { field, reason: format!("must be finite, got {v}") });
+                return Err(VehicleError {
+                    field,
+                    reason: format!("must be finite, got {v}"),
+                });
             }
         }
         if self.thrust_min_n < 0.0 || self.thrust_min_n >= self.thrust_max_n {
@@ -193,7 +199,10 @@ impl Vehicle {
             });
         }
         if self.tilt_max_rad >= std::f64::consts::FRAC_PI_2 {
-            return Err(VehicleError { field: "tilt_max_deg", reason: "must be below 90°".into() });
+            return Err(VehicleError {
+                field: "tilt_max_deg",
+                reason: "must be below 90°".into(),
+            });
         }
         let [lo, hi] = self.gimbal_pitch_rad;
         if lo >= hi || lo < -std::f64::consts::PI || hi > std::f64::consts::PI {
@@ -209,7 +218,9 @@ impl Vehicle {
         if self.allocation().determinant().abs() < 1e-12 {
             return Err(VehicleError {
                 field: "alpha_rad",
-                reason: "the propeller layout cannot produce independent roll, pitch and yaw torques".into(),
+                reason:
+                    "the propeller layout cannot produce independent roll, pitch and yaw torques"
+                        .into(),
             });
         }
         Ok(())
@@ -241,9 +252,13 @@ mod tests {
         let mut v = Vehicle::iris_plus();
         v.alpha_rad = 45f64.to_radians();
         v.beta_rad = 45f64.to_radians();
-        let f = v.allocation_pinv() * nalgebra::Vector4::new(v.mass_kg * GRAVITY_MPS2, 0.0, 0.0, 0.0);
+        let f =
+            v.allocation_pinv() * nalgebra::Vector4::new(v.mass_kg * GRAVITY_MPS2, 0.0, 0.0, 0.0);
         for i in 0..4 {
-            assert!((f[i] - v.hover_thrust_per_propeller_n()).abs() < 1e-9, "{f}");
+            assert!(
+                (f[i] - v.hover_thrust_per_propeller_n()).abs() < 1e-9,
+                "{f}"
+            );
         }
     }
 
@@ -259,7 +274,11 @@ mod tests {
         let front = w / 2.0 * xr / (xf + xr);
         let rear = w / 2.0 * xf / (xf + xr);
         for (i, want) in [(0, front), (2, front), (1, rear), (3, rear)] {
-            assert!((f[i] - want).abs() < 1e-9, "propeller {i}: {} vs {want}", f[i]);
+            assert!(
+                (f[i] - want).abs() < 1e-9,
+                "propeller {i}: {} vs {want}",
+                f[i]
+            );
         }
     }
 
