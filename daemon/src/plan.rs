@@ -7,9 +7,13 @@ use crate::config::Config;
 use clap::{Args, ValueEnum};
 use planner_core::dynamics::Dynamics;
 use planner_core::feasibility::{self, FeasibilitySettings};
-use planner_core::mission::{Mission, MissionSource, RetimeMode, ShotMission, parse_mission};
+use planner_core::mission::{Mission, MissionSource, RetimeMode, ScanMission, ShotMission, parse_mission};
 use planner_core::plan_report::PlanReport;
 use planner_core::retime::{self, RetimeSettings};
+use planner_core::scan::{
+    PlanReport as ScanPlanReport, ScanProblem, ScanSettings, ScanStatus, Scene, SceneLimits, compare_scan,
+    plan_scan as plan_scan_core,
+};
 use planner_core::shot::ShotTrajectory;
 use planner_core::trajectory::Trajectory;
 use std::fmt::Write as _;
@@ -67,6 +71,14 @@ pub struct PlanArgs {
     /// Configuration file with extra vehicle presets (see config/flightd.toml).
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
+    /// Scene of a scan mission: a coarse triangle mesh (PLY or OBJ) in the mission's local
+    /// frame.
+    #[arg(long, value_name = "FILE")]
+    pub scene: Option<PathBuf>,
+    /// For a scan: also plan the OVERHEAD, RANDOM and NEXT-BEST-VIEW baselines on the same
+    /// budget and report their coverage.
+    #[arg(long)]
+    pub compare: bool,
 }
 
 /// A failure that is the input's fault: message and exit status 2.
@@ -108,12 +120,91 @@ fn plan(args: &PlanArgs) -> Result<(String, bool), BadInput> {
         .map_err(|e| BadInput(format!("{}: {e}", args.mission.display())))?;
     match mission {
         Mission::Shot(shot) => plan_shot(args, &shot),
-        Mission::Scan(scan) => Err(BadInput(format!(
-            "{}: scan mission {:?}: scan planning from the command line is not available yet (needs --scene)",
-            args.mission.display(),
-            scan.name
-        ))),
+        Mission::Scan(scan) => plan_scan(args, &scan),
     }
+}
+
+fn plan_scan(args: &PlanArgs, m: &ScanMission) -> Result<(String, bool), BadInput> {
+    let Some(scene_path) = &args.scene else {
+        return Err(BadInput(format!(
+            "{}: scan mission {:?} names scene {:?}; give its mesh with --scene FILE (PLY or OBJ)",
+            args.mission.display(),
+            m.name,
+            m.scene
+        )));
+    };
+    let bytes = std::fs::read(scene_path)
+        .map_err(|e| BadInput(format!("cannot read scene {}: {e}", scene_path.display())))?;
+    let scene = Scene::from_bytes(&bytes, &SceneLimits::default())
+        .map_err(|e| BadInput(format!("scene {}: {e}", scene_path.display())))?;
+    let problem = ScanProblem {
+        scan_region: m.scan_region,
+        flight_region: m.flight_region,
+        grid_spacing_m: m.grid_spacing_m,
+        budget_m: m.budget.distance_m(m.speed_mps),
+        speed_mps: m.speed_mps,
+        image_interval_m: m.image_interval_m,
+        root: m.root,
+        safety_margin_m: m.safety_margin_m,
+    };
+    let settings = ScanSettings::default();
+    let scan_error = |e: planner_core::scan::ScanError| BadInput(format!("{}: {e}", args.mission.display()));
+    let (plan, report) = if args.compare {
+        let (plan, report) = compare_scan(&problem, &scene, &settings).map_err(scan_error)?;
+        (plan, serde_json::to_value(&report).expect("the report serialises"))
+    } else {
+        let plan = plan_scan_core(&problem, &scene, &settings).map_err(scan_error)?;
+        let r = ScanPlanReport::from_outcome(&plan, problem.budget_m);
+        (plan, serde_json::json!({ "plan": r }))
+    };
+    let ok = plan.status != ScanStatus::NothingVisible;
+    let mut text = if args.json {
+        serde_json::to_string_pretty(&serde_json::json!({ "name": m.name, "kind": "scan", "report": report }))
+            .expect("the report serialises")
+    } else {
+        scan_summary(&m.name, &report)
+    };
+    text.push('\n');
+    Ok((text, ok))
+}
+
+/// The human summary of a scan report (`plan` and, with `--compare`, `baselines`).
+fn scan_summary(name: &str, r: &serde_json::Value) -> String {
+    let mut s = String::new();
+    let p = &r["plan"];
+    let f = |v: &serde_json::Value| v.as_f64().unwrap_or(f64::NAN);
+    let _ = writeln!(
+        s,
+        "scan {name:?}: {}, path {:.0} m of {:.0} m budget, closed: {}",
+        p["status"].as_str().unwrap_or("?"),
+        f(&p["length_m"]),
+        f(&p["budget_m"]),
+        p["closed"]
+    );
+    let max = f(&p["coverage_max"]);
+    let _ = writeln!(
+        s,
+        "coverage at the chosen poses {:.3} sr, with images along the path {:.3} sr ({:.1} % of {:.3} sr)",
+        f(&p["coverage"]),
+        f(&p["coverage_along_path"]),
+        100.0 * f(&p["coverage_along_path"]) / max,
+        max
+    );
+    if let Some(b) = r.get("baselines") {
+        for key in ["overhead", "random", "next_best_view"] {
+            let _ = writeln!(
+                s,
+                "  {key:<15} coverage along path {:.3} sr, length {:.0} m",
+                f(&b[key]["coverage_along_path"]),
+                f(&b[key]["length_m"])
+            );
+        }
+    }
+    if let Some(stages) = p["stage_ms"].as_object() {
+        let parts: Vec<String> = stages.iter().map(|(k, v)| format!("{k} {:.0} ms", f(v))).collect();
+        let _ = writeln!(s, "stages: {}", parts.join(", "));
+    }
+    s
 }
 
 fn plan_shot(args: &PlanArgs, shot: &ShotMission) -> Result<(String, bool), BadInput> {
