@@ -8,7 +8,10 @@ mod link_support;
 use link_support::*;
 use std::process::{Command, Stdio};
 
-const PEER: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/pymavlink/link_peer.py");
+const PEER: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../tests/pymavlink/link_peer.py"
+);
 
 fn require_pymavlink() {
     let out = Command::new("python3")
@@ -21,7 +24,9 @@ fn require_pymavlink() {
             "pymavlink is not installed for python3 (pip install pymavlink==2.4.50; .ci/run does): {}",
             String::from_utf8_lossy(&o.stderr)
         ),
-        Err(e) => panic!("python3 is not available ({e}); CI installs python3 and pymavlink==2.4.50"),
+        Err(e) => {
+            panic!("python3 is not available ({e}); CI installs python3 and pymavlink==2.4.50")
+        }
     }
 }
 
@@ -32,7 +37,14 @@ fn run_peer(name: &str, key: Option<&str>) -> serde_json::Value {
     // ENU (east 3, north 4, up 10) about home = NED (4, 3, −10); ENU yaw 0 (east) = NED π/2.
     let mut py = Command::new("python3");
     py.arg(PEER)
-        .args(["--port", &port.to_string(), "--expect-ned", "4,3,-10", "--expect-yaw", "1.5707963"])
+        .args([
+            "--port",
+            &port.to_string(),
+            "--expect-ned",
+            "4,3,-10",
+            "--expect-yaw",
+            "1.5707963",
+        ])
         .env("MAVLINK20", "1")
         .stdout(Stdio::piped())
         .stderr(Stdio::inherit());
@@ -57,7 +69,11 @@ fn run_peer(name: &str, key: Option<&str>) -> serde_json::Value {
     let text = String::from_utf8_lossy(&out.stdout);
     let report: serde_json::Value = serde_json::from_str(text.trim())
         .unwrap_or_else(|e| panic!("peer printed no JSON ({e}): {text}"));
-    assert!(out.status.success(), "pymavlink peer found problems: {}", report["errors"]);
+    assert!(
+        out.status.success(),
+        "pymavlink peer found problems: {}",
+        report["errors"]
+    );
     report
 }
 

@@ -26,7 +26,9 @@ fn airborne(name: &str) -> Flight {
     let link = spawn_link(&format!("udpout:127.0.0.1:{port}"), &inst, &[]);
     let mut watcher = Watcher::new(&inst);
     watcher.wait_for("link connected with home and position", |s| {
-        s.link() == Some(LinkStatus::Connected) && s.home_age_s.is_finite() && s.local_position_age_s.is_finite()
+        s.link() == Some(LinkStatus::Connected)
+            && s.home_age_s.is_finite()
+            && s.local_position_age_s.is_finite()
     });
     let mut mode = LinkCommand::new(0, CommandKind::SetMode);
     mode.custom_mode = CopterMode::Guided.custom_mode();
@@ -39,19 +41,33 @@ fn airborne(name: &str) -> Flight {
     }
     let mut takeoff = LinkCommand::new(0, CommandKind::Takeoff);
     takeoff.altitude_m = 10.0;
-    assert_eq!(watcher.command(takeoff), CommandOutcome::Accepted, "takeoff");
+    assert_eq!(
+        watcher.command(takeoff),
+        CommandOutcome::Accepted,
+        "takeoff"
+    );
     watcher.wait_for("climb to 9 m", |s| s.position_enu_m[2] > 9.0);
-    Flight { sim, _link: link, watcher, inst }
+    Flight {
+        sim,
+        _link: link,
+        watcher,
+        inst,
+    }
 }
 
 #[test]
 fn stale_setpoints_become_a_position_hold_then_brake_then_loiter() {
     let mut f = airborne("stale");
     let mut publisher = Publisher::start(&f.inst, setpoint_at([2.0, 0.0, 10.0], 0.0));
-    f.watcher.wait_for("streaming", |s| s.safety() == Some(SafetyState::Streaming) && s.setpoints_sent > 10);
+    f.watcher.wait_for("streaming", |s| {
+        s.safety() == Some(SafetyState::Streaming) && s.setpoints_sent > 10
+    });
     publisher.stop();
     let s = f.watcher.wait_for("hold published", |s| s.stale_holds >= 1);
-    assert!(matches!(s.safety(), Some(SafetyState::HoldStale | SafetyState::Brake | SafetyState::Loiter)));
+    assert!(matches!(
+        s.safety(),
+        Some(SafetyState::HoldStale | SafetyState::Brake | SafetyState::Loiter)
+    ));
     // The autopilot got a position-only target (type_mask 2552), not a repeated setpoint.
     let status = f.sim.status();
     let mask = status["last_target"]["type_mask"].as_u64();
@@ -60,8 +76,13 @@ fn stale_setpoints_become_a_position_hold_then_brake_then_loiter() {
         "last target the sim saw: {status}"
     );
     // No setpoint for 1 s: BRAKE, then LOITER, seen in the autopilot's own heartbeat.
-    f.watcher.wait_for("BRAKE in the heartbeat", |s| s.custom_mode == CopterMode::Brake.custom_mode() || s.custom_mode == CopterMode::Loiter.custom_mode());
-    f.watcher.wait_for("LOITER in the heartbeat", |s| s.custom_mode == CopterMode::Loiter.custom_mode());
+    f.watcher.wait_for("BRAKE in the heartbeat", |s| {
+        s.custom_mode == CopterMode::Brake.custom_mode()
+            || s.custom_mode == CopterMode::Loiter.custom_mode()
+    });
+    f.watcher.wait_for("LOITER in the heartbeat", |s| {
+        s.custom_mode == CopterMode::Loiter.custom_mode()
+    });
     assert_eq!(f.watcher.last.unwrap().brakes, 1);
 }
 
@@ -69,9 +90,13 @@ fn stale_setpoints_become_a_position_hold_then_brake_then_loiter() {
 fn pilot_mode_change_stops_setpoints_at_once() {
     let mut f = airborne("override");
     let _publisher = Publisher::start(&f.inst, setpoint_at([0.0, 2.0, 10.0], 0.0));
-    f.watcher.wait_for("streaming", |s| s.safety() == Some(SafetyState::Streaming) && s.setpoints_sent > 10);
+    f.watcher.wait_for("streaming", |s| {
+        s.safety() == Some(SafetyState::Streaming) && s.setpoints_sent > 10
+    });
     f.sim.command("mode LOITER");
-    let s = f.watcher.wait_for("pilot override", |s| s.safety() == Some(SafetyState::PilotOverride));
+    let s = f.watcher.wait_for("pilot override", |s| {
+        s.safety() == Some(SafetyState::PilotOverride)
+    });
     assert!(s.pilot_overrides >= 1);
     let sent = s.setpoints_sent;
     // The publisher keeps going; over the next 50 state messages (≈ 2 s) nothing is sent.
@@ -81,7 +106,10 @@ fn pilot_mode_change_stops_setpoints_at_once() {
         std::thread::sleep(Duration::from_millis(10));
     }
     let s = f.watcher.last.unwrap();
-    assert_eq!(s.setpoints_sent, sent, "setpoints sent after the pilot took over");
+    assert_eq!(
+        s.setpoints_sent, sent,
+        "setpoints sent after the pilot took over"
+    );
     assert_eq!(s.custom_mode, CopterMode::Loiter.custom_mode());
     assert_eq!(s.brakes, 0, "the link does not fight the pilot");
 }
@@ -90,12 +118,17 @@ fn pilot_mode_change_stops_setpoints_at_once() {
 fn link_loss_is_published_and_recovers() {
     let mut f = airborne("linkloss");
     let _publisher = Publisher::start(&f.inst, setpoint_at([0.0, 0.0, 10.0], 0.0));
-    f.watcher.wait_for("streaming", |s| s.safety() == Some(SafetyState::Streaming));
+    f.watcher
+        .wait_for("streaming", |s| s.safety() == Some(SafetyState::Streaming));
     f.sim.command("freeze 3");
-    let s = f.watcher.wait_for("link lost", |s| s.link() == Some(LinkStatus::LinkLost));
+    let s = f
+        .watcher
+        .wait_for("link lost", |s| s.link() == Some(LinkStatus::LinkLost));
     assert!(s.link_losses >= 1);
     assert!(s.heartbeat_age_s > 2.0);
-    f.watcher.wait_for("link recovered", |s| s.link() == Some(LinkStatus::Connected));
+    f.watcher.wait_for("link recovered", |s| {
+        s.link() == Some(LinkStatus::Connected)
+    });
 }
 
 /// Not a test: the setpoint publisher process that `daemon_gone` kills (-9).
@@ -113,7 +146,12 @@ fn helper_setpoint_publisher_process() {
 fn daemon_gone_brakes_then_loiters() {
     let mut f = airborne("gone");
     let child = std::process::Command::new(std::env::current_exe().unwrap())
-        .args(["--exact", "helper_setpoint_publisher_process", "--ignored", "--nocapture"])
+        .args([
+            "--exact",
+            "helper_setpoint_publisher_process",
+            "--ignored",
+            "--nocapture",
+        ])
         .env("FLIGHTD_TEST_INSTANCE", &f.inst)
         .stdout(Stdio::null())
         .stderr(Stdio::null())
@@ -132,8 +170,12 @@ fn daemon_gone_brakes_then_loiters() {
         }
         s.custom_mode == CopterMode::Loiter.custom_mode()
     });
-    let brake = modes.iter().position(|m| *m == CopterMode::Brake.custom_mode());
-    let loiter = modes.iter().position(|m| *m == CopterMode::Loiter.custom_mode());
+    let brake = modes
+        .iter()
+        .position(|m| *m == CopterMode::Brake.custom_mode());
+    let loiter = modes
+        .iter()
+        .position(|m| *m == CopterMode::Loiter.custom_mode());
     assert!(brake.is_some() && brake < loiter, "modes seen: {modes:?}");
     assert_eq!(f.watcher.last.unwrap().safety(), Some(SafetyState::Loiter));
 }
@@ -148,7 +190,9 @@ fn vehicle_state_is_published_at_20_hz_or_more() {
     w.wait_for("first state", |_| true);
     // Count by the publisher's own stamps (CLOCK_MONOTONIC), not by how fast we poll.
     let first = w.last.unwrap();
-    let s = w.wait_for("4 s of states", |s| s.stamp_ns >= first.stamp_ns + 4_000_000_000);
+    let s = w.wait_for("4 s of states", |s| {
+        s.stamp_ns >= first.stamp_ns + 4_000_000_000
+    });
     let rate = (s.seq - first.seq) as f64 / ((s.stamp_ns - first.stamp_ns) as f64 * 1e-9);
     assert!(rate >= 20.0, "vehicle-state at {rate:.1} Hz");
     assert_eq!(s.link(), Some(LinkStatus::Connecting));

@@ -62,7 +62,9 @@ pub fn run_link(args: LinkArgs) -> ExitCode {
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
         )
         .try_init();
-    match build(&args).and_then(|c| run(c, Arc::new(AtomicBool::new(false))).map_err(|e| e.to_string())) {
+    match build(&args)
+        .and_then(|c| run(c, Arc::new(AtomicBool::new(false))).map_err(|e| e.to_string()))
+    {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("flightd link: {e}");

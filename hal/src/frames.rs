@@ -55,17 +55,7 @@ pub fn yaw_rate_ned_to_enu(yaw_rate_ned_radps: f64) -> f64 {
 fn enu_from_ecef(lat_deg: f64, lon_deg: f64) -> Matrix3<f64> {
     let (sp, cp) = lat_deg.to_radians().sin_cos();
     let (sl, cl) = lon_deg.to_radians().sin_cos();
-    Matrix3::new(
-        -sl,
-        cl,
-        0.0,
-        -sp * cl,
-        -sp * sl,
-        cp,
-        cp * cl,
-        cp * sl,
-        sp,
-    )
+    Matrix3::new(-sl, cl, 0.0, -sp * cl, -sp * sl, cp, cp * cl, cp * sl, sp)
 }
 
 /// A position as SET_POSITION_TARGET_GLOBAL_INT carries it
@@ -532,7 +522,10 @@ mod tests {
         let l = FrameLink::new(stanford(), stanford()).unwrap();
         let p = Vector3::new(10.0, -5.0, 20.0);
         assert_eq!(l.position_to_local_ned(&p), Vector3::new(-5.0, 10.0, -20.0));
-        assert_eq!(l.vector_to_ned(&Vector3::new(1.0, 2.0, 3.0)), Vector3::new(2.0, 1.0, -3.0));
+        assert_eq!(
+            l.vector_to_ned(&Vector3::new(1.0, 2.0, 3.0)),
+            Vector3::new(2.0, 1.0, -3.0)
+        );
         assert!((l.yaw_to_ned(0.0) - FRAC_PI_2).abs() < 1e-12);
     }
 
@@ -545,9 +538,15 @@ mod tests {
         let origin = home_frame.to_geodetic(&Vector3::new(50.0, 100.0, 5.0));
         let l = FrameLink::new(origin, home).unwrap();
         let ned = l.position_to_local_ned(&Vector3::zeros());
-        assert!((ned - Vector3::new(100.0, 50.0, -5.0)).norm() < 1e-6, "{ned}");
+        assert!(
+            (ned - Vector3::new(100.0, 50.0, -5.0)).norm() < 1e-6,
+            "{ned}"
+        );
         let ned = l.position_to_local_ned(&Vector3::new(1.0, 2.0, 3.0));
-        assert!((ned - Vector3::new(102.0, 51.0, -8.0)).norm() < 1e-4, "{ned}");
+        assert!(
+            (ned - Vector3::new(102.0, 51.0, -8.0)).norm() < 1e-4,
+            "{ned}"
+        );
         // 100 m apart the tangent planes are parallel to ~1.6e-5 rad.
         let v = l.vector_to_ned(&Vector3::new(1.0, 0.0, 0.0));
         assert!((v - Vector3::new(0.0, 1.0, 0.0)).norm() < 1e-4);
@@ -558,13 +557,19 @@ mod tests {
         // 20 km east of home the tangent planes differ by ~0.18°: the rotated velocity must
         // match the finite difference of converted positions.
         let home = stanford();
-        let origin = LocalFrame::new(home).unwrap().to_geodetic(&Vector3::new(20_000.0, 0.0, 0.0));
+        let origin = LocalFrame::new(home)
+            .unwrap()
+            .to_geodetic(&Vector3::new(20_000.0, 0.0, 0.0));
         let l = FrameLink::new(origin, home).unwrap();
         let p = Vector3::new(30.0, 40.0, 10.0);
         let v = Vector3::new(3.0, -4.0, 1.0);
         let h = 1e-3;
         let fd = (l.position_to_local_ned(&(p + v * h)) - l.position_to_local_ned(&p)) / h;
-        assert!((fd - l.vector_to_ned(&v)).norm() < 1e-4, "{fd} vs {}", l.vector_to_ned(&v));
+        assert!(
+            (fd - l.vector_to_ned(&v)).norm() < 1e-4,
+            "{fd} vs {}",
+            l.vector_to_ned(&v)
+        );
         let yaw: f64 = 0.7;
         let heading = l.vector_to_ned(&Vector3::new(yaw.cos(), yaw.sin(), 0.0));
         assert!(wrap_pi(heading.y.atan2(heading.x) - l.yaw_to_ned(yaw)).abs() < 1e-9);

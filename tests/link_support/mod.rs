@@ -15,7 +15,11 @@ pub const DEADLINE: Duration = Duration::from_secs(30);
 
 /// A UDP port that was free a moment ago on 127.0.0.1.
 pub fn free_udp_port() -> u16 {
-    std::net::UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+    std::net::UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
 }
 
 /// A unique iceoryx2 instance name for one test.
@@ -57,7 +61,11 @@ pub struct Sim {
     lines: std::sync::mpsc::Receiver<String>,
 }
 
-pub const HOME: GeoOrigin = GeoOrigin { lat_deg: 37.4275, lon_deg: -122.1702, alt_amsl_m: 30.0 };
+pub const HOME: GeoOrigin = GeoOrigin {
+    lat_deg: 37.4275,
+    lon_deg: -122.1702,
+    alt_amsl_m: 30.0,
+};
 
 impl Sim {
     pub fn spawn(port: u16) -> Sim {
@@ -85,7 +93,11 @@ impl Sim {
                 }
             }
         });
-        let sim = Sim { guard: Guard(child), stdin, lines: rx };
+        let sim = Sim {
+            guard: Guard(child),
+            stdin,
+            lines: rx,
+        };
         let first = sim.lines.recv_timeout(DEADLINE).expect("sim prints ready");
         assert_eq!(first.trim(), "ready");
         sim
@@ -116,7 +128,12 @@ impl Publisher {
         let stop = Arc::new(AtomicBool::new(false));
         let sent = Arc::new(AtomicU64::new(0));
         let target = Arc::new(Mutex::new(first));
-        let (s, n, t, inst) = (stop.clone(), sent.clone(), target.clone(), instance.to_string());
+        let (s, n, t, inst) = (
+            stop.clone(),
+            sent.clone(),
+            target.clone(),
+            instance.to_string(),
+        );
         let handle = std::thread::spawn(move || {
             let node = bus::node().unwrap();
             let service = bus::setpoint_service(&node, &inst).unwrap();
@@ -132,7 +149,12 @@ impl Publisher {
                 std::thread::sleep(Duration::from_millis(20));
             }
         });
-        Publisher { stop, sent, target, handle: Some(handle) }
+        Publisher {
+            stop,
+            sent,
+            target,
+            handle: Some(handle),
+        }
     }
 
     pub fn stop(&mut self) {
@@ -152,7 +174,11 @@ impl Drop for Publisher {
 /// Subscribes to `<instance>/vehicle-state` and link commands.
 pub struct Watcher {
     _node: iceoryx2::prelude::Node<iceoryx2::prelude::ipc::Service>,
-    sub: iceoryx2::port::subscriber::Subscriber<iceoryx2::prelude::ipc::Service, VehicleStateMsg, ()>,
+    sub: iceoryx2::port::subscriber::Subscriber<
+        iceoryx2::prelude::ipc::Service,
+        VehicleStateMsg,
+        (),
+    >,
     cmd: iceoryx2::port::publisher::Publisher<iceoryx2::prelude::ipc::Service, LinkCommand, ()>,
     pub last: Option<VehicleStateMsg>,
     pub received: u64,
@@ -162,9 +188,24 @@ pub struct Watcher {
 impl Watcher {
     pub fn new(instance: &str) -> Watcher {
         let node = bus::node().unwrap();
-        let sub = bus::vehicle_state_service(&node, instance).unwrap().subscriber_builder().create().unwrap();
-        let cmd = bus::link_command_service(&node, instance).unwrap().publisher_builder().create().unwrap();
-        Watcher { _node: node, sub, cmd, last: None, received: 0, next_id: 0 }
+        let sub = bus::vehicle_state_service(&node, instance)
+            .unwrap()
+            .subscriber_builder()
+            .create()
+            .unwrap();
+        let cmd = bus::link_command_service(&node, instance)
+            .unwrap()
+            .publisher_builder()
+            .create()
+            .unwrap();
+        Watcher {
+            _node: node,
+            sub,
+            cmd,
+            last: None,
+            received: 0,
+            next_id: 0,
+        }
     }
 
     pub fn drain(&mut self) {
@@ -175,7 +216,11 @@ impl Watcher {
     }
 
     /// Polls until `pred` holds on the latest state, panicking with `what` after DEADLINE.
-    pub fn wait_for(&mut self, what: &str, mut pred: impl FnMut(&VehicleStateMsg) -> bool) -> VehicleStateMsg {
+    pub fn wait_for(
+        &mut self,
+        what: &str,
+        mut pred: impl FnMut(&VehicleStateMsg) -> bool,
+    ) -> VehicleStateMsg {
         let start = Instant::now();
         loop {
             self.drain();
@@ -184,7 +229,11 @@ impl Watcher {
                     return s;
                 }
             }
-            assert!(start.elapsed() < DEADLINE, "timed out waiting for {what}; last state {:?}", self.last);
+            assert!(
+                start.elapsed() < DEADLINE,
+                "timed out waiting for {what}; last state {:?}",
+                self.last
+            );
             std::thread::sleep(Duration::from_millis(5));
         }
     }
@@ -197,7 +246,10 @@ impl Watcher {
         self.cmd.send_copy(c).unwrap();
         let s = self.wait_for("command outcome", |s| {
             s.last_command_id == id
-                && !matches!(s.command_outcome(), Some(hal::msg::CommandOutcome::Pending) | None)
+                && !matches!(
+                    s.command_outcome(),
+                    Some(hal::msg::CommandOutcome::Pending) | None
+                )
         });
         s.command_outcome().unwrap()
     }

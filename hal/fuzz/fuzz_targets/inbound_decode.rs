@@ -22,7 +22,8 @@ fuzz_target!(|data: &[u8]| {
         // Each call consumes at least one byte or ends the stream, so this terminates.
         for i in 0..data.len() + 1 {
             let r = if signed {
-                reader.read_message_signed::<MavMessage>(mavlink::MavlinkVersion::V2, Some(&signing))
+                reader
+                    .read_message_signed::<MavMessage>(mavlink::MavlinkVersion::V2, Some(&signing))
             } else {
                 reader.read_any_message::<MavMessage>()
             };

@@ -10,7 +10,9 @@ use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
 
 /// An iceoryx2 failure, with the service it concerns.
 #[derive(Debug, thiserror::Error)]
-#[error("iceoryx2 {what} for service {service:?} failed: {detail} (stale files of crashed processes are in /dev/shm/iox2_* and /tmp/iceoryx2/)")]
+#[error(
+    "iceoryx2 {what} for service {service:?} failed: {detail} (stale files of crashed processes are in /dev/shm/iox2_* and /tmp/iceoryx2/)"
+)]
 pub struct BusError {
     /// What was being done.
     pub what: &'static str,
@@ -63,7 +65,10 @@ fn open<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
 }
 
 /// `<instance>/setpoint`.
-pub fn setpoint_service(node: &Node<ipc::Service>, instance: &str) -> Result<Service<Setpoint>, BusError> {
+pub fn setpoint_service(
+    node: &Node<ipc::Service>,
+    instance: &str,
+) -> Result<Service<Setpoint>, BusError> {
     open(node, &setpoint_service_name(instance), 0)
 }
 

@@ -98,7 +98,11 @@ pub struct Commands {
 }
 
 /// The COMMAND_LONG for a request (confirmation 0).
-pub fn command_long(request: CommandRequest, target_system: u8, target_component: u8) -> COMMAND_LONG_DATA {
+pub fn command_long(
+    request: CommandRequest,
+    target_system: u8,
+    target_component: u8,
+) -> COMMAND_LONG_DATA {
     let mut c = COMMAND_LONG_DATA {
         target_system,
         target_component,
@@ -278,9 +282,15 @@ mod tests {
         assert_eq!(c.command, MavCmd::MAV_CMD_NAV_TAKEOFF);
         assert_eq!(c.param7, 12.0);
         let c = command_long(CommandRequest::Arm, 1, 1);
-        assert_eq!((c.command, c.param1), (MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0));
+        assert_eq!(
+            (c.command, c.param1),
+            (MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+        );
         let c = command_long(CommandRequest::Disarm, 7, 3);
-        assert_eq!((c.param1, c.param2, c.target_system, c.target_component), (0.0, 0.0, 7, 3));
+        assert_eq!(
+            (c.param1, c.param2, c.target_system, c.target_component),
+            (0.0, 0.0, 7, 3)
+        );
     }
 
     #[test]
@@ -300,11 +310,24 @@ mod tests {
     #[test]
     fn ack_finishes_the_command() {
         let mut t = Commands::new(CommandConfig::default(), 1, 1);
-        t.start(0.0, 7, CommandRequest::Arm, true, &mut |_| panic!()).unwrap();
+        t.start(0.0, 7, CommandRequest::Arm, true, &mut |_| panic!())
+            .unwrap();
         assert_eq!(t.in_flight(), 1);
-        assert_eq!(t.on_ack(0.1, &ack(MavCmd::MAV_CMD_NAV_TAKEOFF, MavResult::MAV_RESULT_ACCEPTED)), None);
+        assert_eq!(
+            t.on_ack(
+                0.1,
+                &ack(MavCmd::MAV_CMD_NAV_TAKEOFF, MavResult::MAV_RESULT_ACCEPTED)
+            ),
+            None
+        );
         let f = t
-            .on_ack(0.1, &ack(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, MavResult::MAV_RESULT_DENIED))
+            .on_ack(
+                0.1,
+                &ack(
+                    MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+                    MavResult::MAV_RESULT_DENIED,
+                ),
+            )
             .unwrap();
         assert_eq!((f.id, f.outcome), (7, CommandOutcome::Rejected));
         assert_eq!(t.in_flight(), 0);
@@ -313,16 +336,28 @@ mod tests {
     #[test]
     fn retries_then_times_out() {
         let mut t = Commands::new(CommandConfig::default(), 1, 1);
-        t.start(0.0, 3, CommandRequest::SetMode(CopterMode::Guided), true, &mut |_| {})
-            .unwrap();
+        t.start(
+            0.0,
+            3,
+            CommandRequest::SetMode(CopterMode::Guided),
+            true,
+            &mut |_| {},
+        )
+        .unwrap();
         let mut sent = vec![];
         let mut done = vec![];
         let mut now = 0.0;
         while now < 10.0 {
             now += 0.1;
-            t.poll(now, &mut |p| sent.push(p.confirmation), &mut |f| done.push((f, now)));
+            t.poll(now, &mut |p| sent.push(p.confirmation), &mut |f| {
+                done.push((f, now))
+            });
         }
-        assert_eq!(sent, vec![1, 2, 3], "3 re-sends after the first, confirmation counting up");
+        assert_eq!(
+            sent,
+            vec![1, 2, 3],
+            "3 re-sends after the first, confirmation counting up"
+        );
         assert_eq!(done.len(), 1);
         assert_eq!(done[0].0.outcome, CommandOutcome::TimedOut);
         assert!((done[0].1 - 4.0).abs() < 0.11, "{}", done[0].1);
@@ -331,13 +366,33 @@ mod tests {
     #[test]
     fn in_progress_waits_without_resending() {
         let mut t = Commands::new(CommandConfig::default(), 1, 1);
-        t.start(0.0, 1, CommandRequest::Takeoff { altitude_m: 10.0 }, true, &mut |_| {})
-            .unwrap();
-        assert!(t.on_ack(0.1, &ack(MavCmd::MAV_CMD_NAV_TAKEOFF, MavResult::MAV_RESULT_IN_PROGRESS)).is_none());
+        t.start(
+            0.0,
+            1,
+            CommandRequest::Takeoff { altitude_m: 10.0 },
+            true,
+            &mut |_| {},
+        )
+        .unwrap();
+        assert!(
+            t.on_ack(
+                0.1,
+                &ack(
+                    MavCmd::MAV_CMD_NAV_TAKEOFF,
+                    MavResult::MAV_RESULT_IN_PROGRESS
+                )
+            )
+            .is_none()
+        );
         let mut sent = 0;
-        t.poll(3.0, &mut |_| sent += 1, &mut |_| panic!("still in progress"));
+        t.poll(3.0, &mut |_| sent += 1, &mut |_| {
+            panic!("still in progress")
+        });
         assert_eq!(sent, 0);
-        let f = t.on_ack(3.5, &ack(MavCmd::MAV_CMD_NAV_TAKEOFF, MavResult::MAV_RESULT_ACCEPTED));
+        let f = t.on_ack(
+            3.5,
+            &ack(MavCmd::MAV_CMD_NAV_TAKEOFF, MavResult::MAV_RESULT_ACCEPTED),
+        );
         assert_eq!(f.unwrap().outcome, CommandOutcome::Accepted);
     }
 
@@ -348,10 +403,19 @@ mod tests {
             t.start(0.0, 1, CommandRequest::Disarm, false, &mut |_| {}),
             Err(CommandRefusal::DisarmInFlight)
         );
-        assert!(t.start(0.0, 1, CommandRequest::Disarm, true, &mut |_| {}).is_ok());
+        assert!(
+            t.start(0.0, 1, CommandRequest::Disarm, true, &mut |_| {})
+                .is_ok()
+        );
         for alt in [0.0, -5.0, f64::NAN, 1e4] {
             assert!(matches!(
-                t.start(0.0, 2, CommandRequest::Takeoff { altitude_m: alt }, true, &mut |_| {}),
+                t.start(
+                    0.0,
+                    2,
+                    CommandRequest::Takeoff { altitude_m: alt },
+                    true,
+                    &mut |_| {}
+                ),
                 Err(CommandRefusal::TakeoffAltitude { .. })
             ));
         }
@@ -360,11 +424,23 @@ mod tests {
     #[test]
     fn a_newer_mode_change_supersedes_the_pending_one() {
         let mut t = Commands::new(CommandConfig::default(), 1, 1);
-        t.start(0.0, 1, CommandRequest::SetMode(CopterMode::Brake), true, &mut |_| {})
-            .unwrap();
+        t.start(
+            0.0,
+            1,
+            CommandRequest::SetMode(CopterMode::Brake),
+            true,
+            &mut |_| {},
+        )
+        .unwrap();
         let mut superseded = vec![];
         let p = t
-            .start(0.2, 2, CommandRequest::SetMode(CopterMode::Loiter), true, &mut |f| superseded.push(f.id))
+            .start(
+                0.2,
+                2,
+                CommandRequest::SetMode(CopterMode::Loiter),
+                true,
+                &mut |f| superseded.push(f.id),
+            )
             .unwrap();
         assert_eq!(p.param2, 5.0);
         assert_eq!(superseded, vec![1]);

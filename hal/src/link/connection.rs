@@ -20,7 +20,9 @@ pub type SharedConnection = dyn MavConnection<MavMessage> + Send + Sync;
 #[derive(Debug, thiserror::Error)]
 pub enum ConnectionError {
     /// The string is not one of the documented forms.
-    #[error("connection string {given:?} is not serial:DEVICE:BAUD, udpin:HOST:PORT, udpout:HOST:PORT, tcpin:HOST:PORT or tcpout:HOST:PORT")]
+    #[error(
+        "connection string {given:?} is not serial:DEVICE:BAUD, udpin:HOST:PORT, udpout:HOST:PORT, tcpin:HOST:PORT or tcpout:HOST:PORT"
+    )]
     Syntax {
         /// What was given.
         given: String,
@@ -181,12 +183,16 @@ pub struct Signing {
 
 /// Opens a MAVLink 2 connection to `endpoint`, signing outgoing frames and checking
 /// inbound signatures when `signing` is set.
-pub fn open(endpoint: &Endpoint, signing: Option<&Signing>) -> Result<Box<SharedConnection>, ConnectionError> {
+pub fn open(
+    endpoint: &Endpoint,
+    signing: Option<&Signing>,
+) -> Result<Box<SharedConnection>, ConnectionError> {
     let address = endpoint.address();
-    let mut conn = mavlink::connect::<MavMessage>(&address).map_err(|source| ConnectionError::Open {
-        address: address.clone(),
-        source,
-    })?;
+    let mut conn =
+        mavlink::connect::<MavMessage>(&address).map_err(|source| ConnectionError::Open {
+            address: address.clone(),
+            source,
+        })?;
     conn.set_protocol_version(MavlinkVersion::V2);
     // Accept MAVLink 1 frames from old radios, reply in MAVLink 2.
     conn.set_allow_recv_any_version(true);
@@ -226,14 +232,26 @@ mod tests {
             Endpoint::parse("tcpout:host:5760").unwrap(),
             Endpoint::TcpOut("host:5760".into())
         );
-        for s in ["serial:/dev/ttyAMA0:921600", "udpin:0.0.0.0:14550", "tcpout:host:5760"] {
+        for s in [
+            "serial:/dev/ttyAMA0:921600",
+            "udpin:0.0.0.0:14550",
+            "tcpout:host:5760",
+        ] {
             assert_eq!(Endpoint::parse(s).unwrap().address(), s);
         }
     }
 
     #[test]
     fn bad_strings_are_named() {
-        for s in ["", "udp:1.2.3.4:5", "udpin:1.2.3.4", "udpin::5", "udpout:h:99999", "serial:/dev/x", "serial:/dev/x:fast"] {
+        for s in [
+            "",
+            "udp:1.2.3.4:5",
+            "udpin:1.2.3.4",
+            "udpin::5",
+            "udpout:h:99999",
+            "serial:/dev/x",
+            "serial:/dev/x:fast",
+        ] {
             let e = Endpoint::parse(s).unwrap_err();
             assert!(e.to_string().contains(&format!("{s:?}")), "{e}");
         }
@@ -245,15 +263,28 @@ mod tests {
         let k = SigningKey::from_hex(hex, "k").unwrap();
         assert_eq!(k.0[1], 0x11);
         assert_eq!(k.0[31], 0xff);
-        assert!(SigningKey::from_hex("abcd", "k").unwrap_err().to_string().contains("4 characters"));
+        assert!(
+            SigningKey::from_hex("abcd", "k")
+                .unwrap_err()
+                .to_string()
+                .contains("4 characters")
+        );
         let bad = format!("zz{}", &hex[2..64]);
-        assert!(SigningKey::from_hex(&bad, "k").unwrap_err().to_string().contains("not hex"));
+        assert!(
+            SigningKey::from_hex(&bad, "k")
+                .unwrap_err()
+                .to_string()
+                .contains("not hex")
+        );
         assert_eq!(format!("{k:?}"), "SigningKey(<secret>)");
     }
 
     #[test]
     fn opening_a_missing_serial_device_is_an_error_not_a_panic() {
-        let e = open(&Endpoint::parse("serial:/dev/does-not-exist-flightd:57600").unwrap(), None);
+        let e = open(
+            &Endpoint::parse("serial:/dev/does-not-exist-flightd:57600").unwrap(),
+            None,
+        );
         assert!(matches!(e, Err(ConnectionError::Open { .. })));
     }
 }

@@ -18,14 +18,15 @@ pub mod vehicle_state;
 
 use crate::frames::CopterMode;
 use crate::msg::{
-    CommandKind, CommandOutcome, LINK_COMMAND_VERSION, LinkCommand, Setpoint,
-    VehicleStateMsg, monotonic_now_ns, setpoint_flags,
+    CommandKind, CommandOutcome, LINK_COMMAND_VERSION, LinkCommand, Setpoint, VehicleStateMsg,
+    monotonic_now_ns, setpoint_flags,
 };
 use commands::{CommandConfig, CommandRequest, Commands, Finished};
 use connection::{ConnectionError, Endpoint, SharedConnection, Signing};
 use mavlink::MavHeader;
 use mavlink::dialects::ardupilotmega::{
-    COMMAND_LONG_DATA, HEARTBEAT_DATA, MavAutopilot, MavCmd, MavMessage, MavModeFlag, MavState, MavType,
+    COMMAND_LONG_DATA, HEARTBEAT_DATA, MavAutopilot, MavCmd, MavMessage, MavModeFlag, MavState,
+    MavType,
 };
 use mavlink::error::MessageReadError;
 use nalgebra::Vector3;
@@ -61,6 +62,46 @@ pub struct LinkConfig {
     pub commands: CommandConfig,
     /// Vehicle-state publication rate, Hz. Default 25 (≥ 20 required).
     pub state_rate_hz: f64,
+    /// Optional probe of the setpoint path (receive → datagram sent), for benchmarks.
+    pub latency: Option<Arc<LatencyRecorder>>,
+}
+
+/// Records setpoint-path latencies (iceoryx2 sample received → MAVLink datagram sent, ns)
+/// into a fixed ring without allocating or locking.
+#[derive(Debug)]
+pub struct LatencyRecorder {
+    samples: Box<[AtomicU64]>,
+    count: AtomicU64,
+}
+
+impl LatencyRecorder {
+    /// A ring of `capacity` samples.
+    pub fn new(capacity: usize) -> Self {
+        LatencyRecorder {
+            samples: (0..capacity.max(1)).map(|_| AtomicU64::new(0)).collect(),
+            count: AtomicU64::new(0),
+        }
+    }
+
+    /// Adds one latency, ns.
+    pub fn record(&self, ns: u64) {
+        let i = self.count.fetch_add(1, Ordering::Relaxed) as usize % self.samples.len();
+        self.samples[i].store(ns, Ordering::Relaxed);
+    }
+
+    /// Samples recorded so far (all of them, also those the ring overwrote).
+    pub fn count(&self) -> u64 {
+        self.count.load(Ordering::Relaxed)
+    }
+
+    /// The samples still in the ring, ns.
+    pub fn snapshot(&self) -> Vec<u64> {
+        let n = (self.count() as usize).min(self.samples.len());
+        self.samples[..n]
+            .iter()
+            .map(|a| a.load(Ordering::Relaxed))
+            .collect()
+    }
 }
 
 impl LinkConfig {
@@ -77,6 +118,7 @@ impl LinkConfig {
             safety: SafetyConfig::default(),
             commands: CommandConfig::default(),
             state_rate_hz: 25.0,
+            latency: None,
         }
     }
 }
@@ -97,19 +139,24 @@ pub enum LinkError {
 
 /// Telemetry streams requested with MAV_CMD_SET_MESSAGE_INTERVAL: (message id, period s).
 pub const STREAMS: [(u32, f64); 9] = [
-    (0, 1.0),     // HEARTBEAT (the autopilot sends it anyway)
-    (33, 0.04),   // GLOBAL_POSITION_INT, 25 Hz
-    (32, 0.04),   // LOCAL_POSITION_NED, 25 Hz
-    (30, 0.04),   // ATTITUDE, 25 Hz
-    (1, 0.5),     // SYS_STATUS, 2 Hz
-    (147, 1.0),   // BATTERY_STATUS, 1 Hz
-    (24, 0.2),    // GPS_RAW_INT, 5 Hz
-    (242, 1.0),   // HOME_POSITION, 1 Hz
-    (193, 0.5),   // EKF_STATUS_REPORT, 2 Hz
+    (0, 1.0),   // HEARTBEAT (the autopilot sends it anyway)
+    (33, 0.04), // GLOBAL_POSITION_INT, 25 Hz
+    (32, 0.04), // LOCAL_POSITION_NED, 25 Hz
+    (30, 0.04), // ATTITUDE, 25 Hz
+    (1, 0.5),   // SYS_STATUS, 2 Hz
+    (147, 1.0), // BATTERY_STATUS, 1 Hz
+    (24, 0.2),  // GPS_RAW_INT, 5 Hz
+    (242, 1.0), // HOME_POSITION, 1 Hz
+    (193, 0.5), // EKF_STATUS_REPORT, 2 Hz
 ];
 
 /// The SET_MESSAGE_INTERVAL command for one stream (param1 id, param2 interval µs).
-pub fn message_interval(target_system: u8, target_component: u8, id: u32, period_s: f64) -> COMMAND_LONG_DATA {
+pub fn message_interval(
+    target_system: u8,
+    target_component: u8,
+    id: u32,
+    period_s: f64,
+) -> COMMAND_LONG_DATA {
     COMMAND_LONG_DATA {
         command: MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
         param1: id as f32,
@@ -359,10 +406,14 @@ impl Link {
             }
             return;
         }
-        if self.state.apply(now, msg) == Applied::Heartbeat && header.component_id != self.target_component {
+        if self.state.apply(now, msg) == Applied::Heartbeat
+            && header.component_id != self.target_component
+        {
             self.target_component = header.component_id;
-            self.commands.set_target(self.config.target_system, header.component_id);
-            self.writer.set_target(self.config.target_system, header.component_id);
+            self.commands
+                .set_target(self.config.target_system, header.component_id);
+            self.writer
+                .set_target(self.config.target_system, header.component_id);
         }
         if matches!(msg, MavMessage::LOCAL_POSITION_NED(_)) {
             self.streams_received = true;
@@ -371,7 +422,10 @@ impl Link {
 
     fn on_link_command(&mut self, now: f64, c: &LinkCommand) {
         if c.version != LINK_COMMAND_VERSION {
-            tracing::warn!(version = c.version, "link command of another version ignored");
+            tracing::warn!(
+                version = c.version,
+                "link command of another version ignored"
+            );
             return;
         }
         let req = match CommandKind::from_u32(c.kind) {
@@ -399,7 +453,10 @@ impl Link {
 
     fn forward(&mut self, now: f64, sp: &Setpoint, hold: bool) {
         let home = self.state.home_s.map(|_| self.state.home);
-        match self.writer.position_target(sp, home.as_ref(), hold, self.time_boot_ms(now)) {
+        match self
+            .writer
+            .position_target(sp, home.as_ref(), hold, self.time_boot_ms(now))
+        {
             Ok(m) => {
                 if self.send(now, &m) {
                     self.out.setpoints_sent += 1;
@@ -426,10 +483,12 @@ impl Link {
 
     fn hold(&mut self, now: f64) {
         let home = self.state.home_s.map(|_| self.state.home);
-        match self
-            .writer
-            .hold_at(&self.hold_position, self.hold_yaw, home.as_ref(), self.time_boot_ms(now))
-        {
+        match self.writer.hold_at(
+            &self.hold_position,
+            self.hold_yaw,
+            home.as_ref(),
+            self.time_boot_ms(now),
+        ) {
             Ok(m) => {
                 self.send(now, &m);
             }
@@ -451,7 +510,8 @@ impl Link {
         self.out.rx_errors = self.counters.errors.load(Ordering::Relaxed) + self.wrong_system;
         if let Some(sp) = &self.latest {
             self.out.last_setpoint_seq = sp.seq;
-            self.out.setpoint_age_s = (monotonic_now_ns().saturating_sub(sp.stamp_ns)) as f64 * 1e-9;
+            self.out.setpoint_age_s =
+                (monotonic_now_ns().saturating_sub(sp.stamp_ns)) as f64 * 1e-9;
         }
     }
 }
@@ -546,13 +606,18 @@ pub fn run(config: LinkConfig, stop: Arc<AtomicBool>) -> Result<(), LinkError> {
 
         // 2. Setpoints: keep the newest valid one.
         let mut new_setpoint = false;
+        let mut received_ns = 0;
         loop {
             match sp_sub.receive() {
                 Ok(Some(sample)) => {
+                    received_ns = monotonic_now_ns();
                     let sp = *sample.payload();
                     match sp.validate() {
                         Ok(()) => {
-                            if link.latest.is_none_or(|l| sp.seq > l.seq || sp.stamp_ns > l.stamp_ns) {
+                            if link
+                                .latest
+                                .is_none_or(|l| sp.seq > l.seq || sp.stamp_ns > l.stamp_ns)
+                            {
                                 link.latest = Some(sp);
                                 new_setpoint = true;
                             }
@@ -600,6 +665,9 @@ pub fn run(config: LinkConfig, stop: Arc<AtomicBool>) -> Result<(), LinkError> {
             SetpointAction::Forward => {
                 if let Some(sp) = link.latest {
                     link.forward(now, &sp, false);
+                    if let Some(probe) = &link.config.latency {
+                        probe.record(monotonic_now_ns().saturating_sub(received_ns));
+                    }
                 }
             }
             SetpointAction::HoldAtSetpoint => {
@@ -621,7 +689,12 @@ pub fn run(config: LinkConfig, stop: Arc<AtomicBool>) -> Result<(), LinkError> {
         if ev.stale_hold {
             link.out.stale_holds += 1;
             let p = link.hold_position;
-            tracing::warn!(x = p.x, y = p.y, z = p.z, "setpoints stale: holding at the current position");
+            tracing::warn!(
+                x = p.x,
+                y = p.y,
+                z = p.z,
+                "setpoints stale: holding at the current position"
+            );
         }
         if ev.pilot_override {
             link.out.pilot_overrides += 1;

@@ -162,7 +162,11 @@ impl SetpointWriter {
         self.config.target_component = target_component;
     }
 
-    fn frame_link(&mut self, origin: &GeoOrigin, home: Option<&GeoOrigin>) -> Result<FrameLink, WriteError> {
+    fn frame_link(
+        &mut self,
+        origin: &GeoOrigin,
+        home: Option<&GeoOrigin>,
+    ) -> Result<FrameLink, WriteError> {
         let home = geodetic(home.ok_or(WriteError::NoHome)?);
         let origin = geodetic(origin);
         match self.link {
@@ -422,7 +426,10 @@ mod tests {
         assert_eq!((m.vx, m.vy, m.vz), (2.0, 1.0, -0.5));
         assert_eq!((m.afx, m.afy, m.afz), (-0.2, 0.1, -0.3));
         assert!(m.yaw.abs() < 1e-6, "north is NED yaw 0");
-        assert_eq!((m.time_boot_ms, m.target_system, m.target_component), (42, 1, 1));
+        assert_eq!(
+            (m.time_boot_ms, m.target_system, m.target_component),
+            (42, 1, 1)
+        );
     }
 
     #[test]
@@ -438,7 +445,10 @@ mod tests {
         let f = TargetFields::from_type_mask(m.type_mask.bits());
         assert!(f.position && f.yaw && !f.velocity && !f.acceleration && !f.yaw_rate);
         assert_eq!((m.x, m.y, m.z), (2.0, 1.0, -3.0));
-        assert!((m.yaw as f64 - FRAC_PI_2).abs() < 1e-6, "east is NED yaw π/2");
+        assert!(
+            (m.yaw as f64 - FRAC_PI_2).abs() < 1e-6,
+            "east is NED yaw π/2"
+        );
     }
 
     #[test]
@@ -454,7 +464,10 @@ mod tests {
         else {
             panic!()
         };
-        assert_eq!(m.coordinate_frame as u32, 6, "MAV_FRAME_GLOBAL_RELATIVE_ALT_INT");
+        assert_eq!(
+            m.coordinate_frame as u32, 6,
+            "MAV_FRAME_GLOBAL_RELATIVE_ALT_INT"
+        );
         assert_eq!((m.lat_int, m.lon_int), (374_275_000, -1_221_702_000));
         assert!((m.alt - 15.0).abs() < 1e-4);
         assert_eq!(m.type_mask.bits(), 2048);
@@ -463,7 +476,10 @@ mod tests {
     #[test]
     fn nothing_without_home() {
         let mut w = SetpointWriter::new(WriterConfig::default());
-        assert_eq!(w.position_target(&sp(), None, false, 0), Err(WriteError::NoHome));
+        assert_eq!(
+            w.position_target(&sp(), None, false, 0),
+            Err(WriteError::NoHome)
+        );
     }
 
     #[test]
@@ -473,7 +489,8 @@ mod tests {
         s.flags |= setpoint_flags::LOOK_AT_VALID;
         s.look_at_enu_m = [0.0, 0.0, 2.0];
         let v = Vector3::zeros();
-        let Some(MavMessage::COMMAND_LONG(c)) = w.gimbal(0.0, &s, Some(&home()), &v).unwrap() else {
+        let Some(MavMessage::COMMAND_LONG(c)) = w.gimbal(0.0, &s, Some(&home()), &v).unwrap()
+        else {
             panic!()
         };
         assert_eq!(c.command, MavCmd::MAV_CMD_DO_SET_ROI_LOCATION);
@@ -487,7 +504,10 @@ mod tests {
 
     #[test]
     fn gimbal_v2_points_down_and_along_the_bearing() {
-        let (pitch, yaw) = pitch_yaw_towards(&Vector3::new(0.0, 0.0, 10.0), &Vector3::new(10.0, 10.0, 0.0));
+        let (pitch, yaw) = pitch_yaw_towards(
+            &Vector3::new(0.0, 0.0, 10.0),
+            &Vector3::new(10.0, 10.0, 0.0),
+        );
         assert!((pitch + (10.0f64).atan2(200f64.sqrt())).abs() < 1e-12);
         assert!((yaw - FRAC_PI_4).abs() < 1e-12, "north-east is NED yaw π/4");
         let mut w = SetpointWriter::new(WriterConfig {
@@ -496,10 +516,15 @@ mod tests {
         });
         let s = sp();
         let v = Vector3::new(0.0, 0.0, 10.0);
-        let Some(MavMessage::GIMBAL_MANAGER_SET_PITCHYAW(g)) = w.gimbal(0.0, &s, Some(&home()), &v).unwrap() else {
+        let Some(MavMessage::GIMBAL_MANAGER_SET_PITCHYAW(g)) =
+            w.gimbal(0.0, &s, Some(&home()), &v).unwrap()
+        else {
             panic!()
         };
-        assert!(g.flags.contains(GimbalManagerFlags::GIMBAL_MANAGER_FLAGS_YAW_LOCK));
+        assert!(
+            g.flags
+                .contains(GimbalManagerFlags::GIMBAL_MANAGER_FLAGS_YAW_LOCK)
+        );
         assert!(g.pitch < 0.0);
         assert_eq!(w.gimbal(0.05, &s, Some(&home()), &v).unwrap(), None);
     }
@@ -507,23 +532,44 @@ mod tests {
     #[test]
     fn camera_commands() {
         let mut w = SetpointWriter::new(WriterConfig::default());
-        let MavMessage::COMMAND_LONG(c) = w.camera_trigger() else { panic!() };
-        assert_eq!((c.command, c.param5), (MavCmd::MAV_CMD_DO_DIGICAM_CONTROL, 1.0));
+        let MavMessage::COMMAND_LONG(c) = w.camera_trigger() else {
+            panic!()
+        };
+        assert_eq!(
+            (c.command, c.param5),
+            (MavCmd::MAV_CMD_DO_DIGICAM_CONTROL, 1.0)
+        );
         let mut w = SetpointWriter::new(WriterConfig {
             camera: CameraProtocol::ImageCapture,
             ..WriterConfig::default()
         });
-        let MavMessage::COMMAND_LONG(c) = w.camera_trigger() else { panic!() };
-        assert_eq!((c.command, c.param3, c.param4), (MavCmd::MAV_CMD_IMAGE_START_CAPTURE, 1.0, 1.0));
-        let MavMessage::COMMAND_LONG(c) = w.camera_trigger() else { panic!() };
+        let MavMessage::COMMAND_LONG(c) = w.camera_trigger() else {
+            panic!()
+        };
+        assert_eq!(
+            (c.command, c.param3, c.param4),
+            (MavCmd::MAV_CMD_IMAGE_START_CAPTURE, 1.0, 1.0)
+        );
+        let MavMessage::COMMAND_LONG(c) = w.camera_trigger() else {
+            panic!()
+        };
         assert_eq!(c.param4, 2.0);
     }
 
     #[test]
     fn choices_parse_and_name_the_flag() {
-        assert_eq!("global-int".parse::<TargetFrame>(), Ok(TargetFrame::GlobalInt));
-        assert_eq!("gimbal-v2".parse::<GimbalProtocol>(), Ok(GimbalProtocol::GimbalV2));
-        assert_eq!("image-capture".parse::<CameraProtocol>(), Ok(CameraProtocol::ImageCapture));
+        assert_eq!(
+            "global-int".parse::<TargetFrame>(),
+            Ok(TargetFrame::GlobalInt)
+        );
+        assert_eq!(
+            "gimbal-v2".parse::<GimbalProtocol>(),
+            Ok(GimbalProtocol::GimbalV2)
+        );
+        assert_eq!(
+            "image-capture".parse::<CameraProtocol>(),
+            Ok(CameraProtocol::ImageCapture)
+        );
         let e = "ned".parse::<TargetFrame>().unwrap_err();
         assert!(e.to_string().contains("--target-frame") && e.to_string().contains("local-ned"));
     }

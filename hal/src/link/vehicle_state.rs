@@ -164,8 +164,10 @@ impl VehicleState {
                 Applied::Telemetry
             }
             MavMessage::ATTITUDE(a) => {
-                self.attitude_rpy_rad = [a.roll as f64, a.pitch as f64, yaw_ned_to_enu(a.yaw as f64)];
-                self.body_rates_radps = [a.rollspeed as f64, a.pitchspeed as f64, a.yawspeed as f64];
+                self.attitude_rpy_rad =
+                    [a.roll as f64, a.pitch as f64, yaw_ned_to_enu(a.yaw as f64)];
+                self.body_rates_radps =
+                    [a.rollspeed as f64, a.pitchspeed as f64, a.yawspeed as f64];
                 self.attitude_s = Some(now_s);
                 Applied::Telemetry
             }
