@@ -250,7 +250,6 @@ pub fn gps_raw_int(world: &World) -> MavMessage {
             apm::GpsFixType::GPS_FIX_TYPE_NO_FIX
         },
         satellites_visible: if ok { 12 } else { 0 },
-        ..apm::GPS_RAW_INT_DATA::DEFAULT
     })
 }
 
