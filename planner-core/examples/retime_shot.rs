@@ -21,7 +21,9 @@ fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let n: usize = args.iter().find_map(|a| a.parse().ok()).unwrap_or(100);
     let fastest = args.iter().any(|a| a == "--fastest");
-    let settings = RetimeSettings::default().with_samples(n).with_report_fastest(fastest);
+    let settings = RetimeSettings::default()
+        .with_samples(n)
+        .with_report_fastest(fastest);
 
     let mut shots: Vec<(String, Box<dyn Trajectory>, Vehicle)> = Vec::new();
     let mut files: Vec<_> = std::fs::read_dir(SHOTS)
@@ -40,12 +42,17 @@ fn main() {
         }
     }
     for a in retime_support::aggressive() {
-        shots.push((format!("generated:{}", a.name), Box::new(a), Vehicle::iris_plus()));
+        shots.push((
+            format!("generated:{}", a.name),
+            Box::new(a),
+            Vehicle::iris_plus(),
+        ));
     }
 
     let mut times = Vec::new();
     for (name, traj, vehicle) in &shots {
-        let out = retime(traj.as_ref(), vehicle, RetimeMode::Auto, &settings).expect("valid inputs");
+        let out =
+            retime(traj.as_ref(), vehicle, RetimeMode::Auto, &settings).expect("valid inputs");
         let i = &out.info;
         println!(
             "{name:40} {:>14} {:7.2} s → {:7.2} s  {:3} QPs {:8.2} ms  feasible {}",

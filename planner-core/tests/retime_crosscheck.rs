@@ -105,7 +105,11 @@ fn bfgs(f: &dyn Fn(&[f64]) -> f64, z0: &[f64], iters: usize) -> Vec<f64> {
         }
         let mut znew;
         loop {
-            znew = z.iter().zip(p.iter()).map(|(zi, pi)| zi + a * pi).collect::<Vec<_>>();
+            znew = z
+                .iter()
+                .zip(p.iter())
+                .map(|(zi, pi)| zi + a * pi)
+                .collect::<Vec<_>>();
             let fnew = f(&znew);
             if fnew <= fz + 1e-4 * a * slope {
                 fz = fnew;
@@ -123,7 +127,8 @@ fn bfgs(f: &dyn Fn(&[f64]) -> f64, z0: &[f64], iters: usize) -> Vec<f64> {
         if sy > 1e-16 {
             let r = 1.0 / sy;
             let i = nalgebra::DMatrix::<f64>::identity(m, m);
-            hinv = (&i - r * &s * y.transpose()) * &hinv * (&i - r * &y * s.transpose()) + r * &s * s.transpose();
+            hinv = (&i - r * &s * y.transpose()) * &hinv * (&i - r * &y * s.transpose())
+                + r * &s * s.transpose();
         }
         z = znew;
         g = gnew;
@@ -139,7 +144,9 @@ fn qp_sequence_matches_a_dense_augmented_lagrangian_reference() {
     let n = 20;
     let designed = retime_support::fast_line(60.0, 8.0);
     let vehicle = Vehicle::iris_plus();
-    let settings = RetimeSettings::default().with_samples(n).with_report_fastest(false);
+    let settings = RetimeSettings::default()
+        .with_samples(n)
+        .with_report_fastest(false);
     let problem = RetimeProblem::new(&designed, &vehicle, &settings).unwrap();
     let stretch = planner_core::retime::stretch::fastest_uniform(&problem);
     let x0 = vec![[1.0 / stretch.factor, 0.0, 0.0, 0.0, 0.0]; n];
@@ -149,7 +156,12 @@ fn qp_sequence_matches_a_dense_augmented_lagrangian_reference() {
     assert!(r.status.usable(), "{:?}", r.status);
     let f_qp = r.x.iter().map(|xi| (xi[0] - 1.0).powi(2)).sum::<f64>() / n as f64;
 
-    let nlp = Nlp { problem: &problem, n, bound: settings.fifth_bound_scaled(), min_rate: settings.min_rate_fraction };
+    let nlp = Nlp {
+        problem: &problem,
+        n,
+        bound: settings.fifth_bound_scaled(),
+        min_rate: settings.min_rate_fraction,
+    };
     let mut z = vec![1.0 / stretch.factor];
     z.extend(std::iter::repeat_n(0.0, n - 1));
     let (c0, h0, _) = nlp.constraints(&z);
@@ -166,17 +178,34 @@ fn qp_sequence_matches_a_dense_augmented_lagrangian_reference() {
         for (ni, hi) in nu.iter_mut().zip(&h) {
             *ni += rho * hi;
         }
-        let viol = c.iter().cloned().fold(0.0, f64::max).max(h.iter().map(|v| v.abs()).fold(0.0, f64::max));
+        let viol = c
+            .iter()
+            .cloned()
+            .fold(0.0, f64::max)
+            .max(h.iter().map(|v| v.abs()).fold(0.0, f64::max));
         if viol < 1e-7 {
             break;
         }
         rho = (rho * 3.0).min(1e7);
     }
     let (c, h, f_ref) = nlp.constraints(&z);
-    let viol = c.iter().cloned().fold(0.0, f64::max).max(h.iter().map(|v| v.abs()).fold(0.0, f64::max));
-    println!("QP sequence {f_qp:.6e} ({} QPs), reference {f_ref:.6e}, reference violation {viol:.2e}", r.iterations);
-    assert!(viol < 1e-5, "the reference did not converge: violation {viol}");
-    assert!((f_qp - f_ref).abs() <= 0.01 * f_ref.abs().max(1e-12), "QP sequence {f_qp} vs reference {f_ref}");
+    let viol = c
+        .iter()
+        .cloned()
+        .fold(0.0, f64::max)
+        .max(h.iter().map(|v| v.abs()).fold(0.0, f64::max));
+    println!(
+        "QP sequence {f_qp:.6e} ({} QPs), reference {f_ref:.6e}, reference violation {viol:.2e}",
+        r.iterations
+    );
+    assert!(
+        viol < 1e-5,
+        "the reference did not converge: violation {viol}"
+    );
+    assert!(
+        (f_qp - f_ref).abs() <= 0.01 * f_ref.abs().max(1e-12),
+        "QP sequence {f_qp} vs reference {f_ref}"
+    );
     // And the optimum is a real retime: slower than designed, faster than the stretch.
     assert!(f_qp > 1e-3 && f_qp < (1.0 / stretch.factor - 1.0).powi(2));
 }

@@ -45,10 +45,18 @@ fn every_horus_shot_is_feasible_retimed_or_explained() {
                 continue;
             }
         };
-        let out = retime(&designed, &mission.vehicle, RetimeMode::Auto, &RetimeSettings::default()).unwrap();
+        let out = retime(
+            &designed,
+            &mission.vehicle,
+            RetimeMode::Auto,
+            &RetimeSettings::default(),
+        )
+        .unwrap();
         let i = &out.info;
         match out.status {
-            RetimeStatus::FeasibleAsDesigned | RetimeStatus::Retimed | RetimeStatus::Stretched { .. } => {
+            RetimeStatus::FeasibleAsDesigned
+            | RetimeStatus::Retimed
+            | RetimeStatus::Stretched { .. } => {
                 assert!(i.feasible, "{name}: {:?}", out.status);
                 let flown: &dyn Trajectory = match &out.trajectory {
                     Some(t) => t,
@@ -57,11 +65,18 @@ fn every_horus_shot_is_feasible_retimed_or_explained() {
                 assert!((flown.duration() - i.duration_s).abs() < 1e-9, "{name}");
                 let dynamics = Dynamics::new(&mission.vehicle).unwrap();
                 let report = check(&dynamics, flown, &FeasibilitySettings::default()).unwrap();
-                assert!(report.feasible, "{name}: the feasibility checker disagrees: {:?}", report.violations);
+                assert!(
+                    report.feasible,
+                    "{name}: the feasibility checker disagrees: {:?}",
+                    report.violations
+                );
             }
             RetimeStatus::NotFixableByTiming { .. } => {
                 assert!(!i.feasible);
-                assert!(i.reason.as_ref().is_some_and(|r| !r.is_empty()), "{name}: no reason");
+                assert!(
+                    i.reason.as_ref().is_some_and(|r| !r.is_empty()),
+                    "{name}: no reason"
+                );
             }
             RetimeStatus::InfeasibleRetimeOff { .. } => panic!("{name}: mode was auto"),
         }
@@ -75,11 +90,18 @@ fn every_horus_shot_is_feasible_retimed_or_explained() {
             i.fastest_duration_s.map(|d| (d * 100.0).round() / 100.0),
             i.iterations,
             i.solve_ms,
-            i.reason.as_ref().map(|r| format!(" — {r}")).unwrap_or_default()
+            i.reason
+                .as_ref()
+                .map(|r| format!(" — {r}"))
+                .unwrap_or_default()
         ));
     }
     for l in &listed {
         println!("{l}");
     }
-    assert!(listed.len() >= 40, "expected the whole folder, got {}", listed.len());
+    assert!(
+        listed.len() >= 40,
+        "expected the whole folder, got {}",
+        listed.len()
+    );
 }

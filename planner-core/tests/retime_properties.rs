@@ -28,8 +28,14 @@ fn distance_to_path(designed: &dyn Trajectory, p: &nalgebra::Vector3<f64>) -> f6
     let n = 4000;
     let big_t = designed.duration();
     let d = |t: f64| (designed.state(t).from[0] - p).norm();
-    let best = (0..=n).map(|k| big_t * k as f64 / n as f64).min_by(|a, b| d(*a).total_cmp(&d(*b))).unwrap();
-    let (mut lo, mut hi) = ((best - big_t / n as f64).max(0.0), (best + big_t / n as f64).min(big_t));
+    let best = (0..=n)
+        .map(|k| big_t * k as f64 / n as f64)
+        .min_by(|a, b| d(*a).total_cmp(&d(*b)))
+        .unwrap();
+    let (mut lo, mut hi) = (
+        (best - big_t / n as f64).max(0.0),
+        (best + big_t / n as f64).min(big_t),
+    );
     for _ in 0..100 {
         let (m1, m2) = (lo + (hi - lo) / 3.0, hi - (hi - lo) / 3.0);
         if d(m1) < d(m2) {

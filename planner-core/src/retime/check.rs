@@ -55,7 +55,11 @@ pub fn fine_points(problem: &RetimeProblem, duration_s: f64) -> usize {
 /// Checks `trajectory` (the designed shot retimed by `progress`, or the designed shot itself
 /// when `progress` is `None`) on the fine grid of `problem`. The gimbal is not checked here
 /// (it depends on geometry only: [`gimbal_violation`]).
-pub fn check_trajectory(problem: &RetimeProblem, trajectory: &dyn Trajectory, progress: Option<&ProgressCurve>) -> FineCheck {
+pub fn check_trajectory(
+    problem: &RetimeProblem,
+    trajectory: &dyn Trajectory,
+    progress: Option<&ProgressCurve>,
+) -> FineCheck {
     let duration = trajectory.duration();
     let points = fine_points(problem, duration);
     let designed_t = problem.duration_s();
@@ -88,12 +92,22 @@ pub fn check_trajectory(problem: &RetimeProblem, trajectory: &dyn Trajectory, pr
             if gj > worst {
                 worst = gj;
                 if gj > 0.0 {
-                    violation = Some(Violation { quantity: quantities[j], t_s: t, t_designed_s: s * designed_t, excess: gj });
+                    violation = Some(Violation {
+                        quantity: quantities[j],
+                        t_s: t,
+                        t_designed_s: s * designed_t,
+                        excess: gj,
+                    });
                 }
             }
         }
     }
-    FineCheck { points, worst, violation, max_fifth_scaled: max_fifth }
+    FineCheck {
+        points,
+        worst,
+        violation,
+        max_fifth_scaled: max_fifth,
+    }
 }
 
 /// The worst gimbal-pitch excess along the path (sampled at the fine-grid density in s), if
@@ -106,9 +120,16 @@ pub fn gimbal_violation(problem: &RetimeProblem) -> Option<Violation> {
     for k in 0..points {
         let t = big_t * k as f64 / (points - 1) as f64;
         let st = designed.state(t);
-        let excess = problem.limits().gimbal_excess(gimbal_pitch(&(st.at[0] - st.from[0])));
+        let excess = problem
+            .limits()
+            .gimbal_excess(gimbal_pitch(&(st.at[0] - st.from[0])));
         if excess > 1e-9 && worst.is_none_or(|w| excess > w.excess) {
-            worst = Some(Violation { quantity: Quantity::GimbalPitch, t_s: t, t_designed_s: t, excess });
+            worst = Some(Violation {
+                quantity: Quantity::GimbalPitch,
+                t_s: t,
+                t_designed_s: t,
+                excess,
+            });
         }
     }
     worst

@@ -19,7 +19,12 @@ pub struct PathSample {
 }
 
 /// Limit values at `path` flown with progress derivatives `d = [ṡ, s̈, s⃛, s⁗]` (1/s … 1/s⁴).
-pub fn limit_values(dynamics: &Dynamics, limits: &Limits, path: &PathSample, d: &[f64; 4]) -> [f64; LIMIT_COUNT] {
+pub fn limit_values(
+    dynamics: &Dynamics,
+    limits: &Limits,
+    path: &PathSample,
+    d: &[f64; 4],
+) -> [f64; LIMIT_COUNT] {
     let from = compose(&path.from, d);
     let at = compose(&path.at, d);
     limits.values(&dynamics.sample_generic(0.0, &from, &at))
@@ -32,8 +37,12 @@ pub fn limit_jacobian(
     path: &PathSample,
     d: &[f64; 4],
 ) -> ([f64; LIMIT_COUNT], [[f64; 4]; LIMIT_COUNT]) {
-    let dual: [DualSVec64<4>; 4] =
-        std::array::from_fn(|k| DualSVec64::new(d[k], Derivative::derivative_generic(nalgebra::Const::<4>, nalgebra::Const::<1>, k)));
+    let dual: [DualSVec64<4>; 4] = std::array::from_fn(|k| {
+        DualSVec64::new(
+            d[k],
+            Derivative::derivative_generic(nalgebra::Const::<4>, nalgebra::Const::<1>, k),
+        )
+    });
     let from = compose(&path.from, &dual);
     let at = compose(&path.at, &dual);
     let g = limits.values(&dynamics.sample_generic(0.0, &from, &at));
@@ -41,7 +50,9 @@ pub fn limit_jacobian(
     let mut jac = [[0.0; 4]; LIMIT_COUNT];
     for j in 0..LIMIT_COUNT {
         values[j] = g[j].re;
-        let e = g[j].eps.unwrap_generic(nalgebra::Const::<4>, nalgebra::Const::<1>);
+        let e = g[j]
+            .eps
+            .unwrap_generic(nalgebra::Const::<4>, nalgebra::Const::<1>);
         for k in 0..4 {
             jac[j][k] = e[k];
         }
@@ -88,11 +99,22 @@ mod tests {
             let (mut dp, mut dm) = (d, d);
             dp[k] += h;
             dm[k] -= h;
-            let (gp, gm) = (limit_values(&dynamics, &limits, &p, &dp), limit_values(&dynamics, &limits, &p, &dm));
+            let (gp, gm) = (
+                limit_values(&dynamics, &limits, &p, &dp),
+                limit_values(&dynamics, &limits, &p, &dm),
+            );
             for j in 0..LIMIT_COUNT {
                 let fd = (gp[j] - gm[j]) / (2.0 * h);
-                let scale = jac[j].iter().map(|x| x.abs() * d[k].abs()).fold(1e-8, f64::max) / d[k].abs();
-                assert!((fd - jac[j][k]).abs() <= 1e-5 * scale.max(jac[j][k].abs()), "g{j} d{k}: fd {fd} vs {}", jac[j][k]);
+                let scale = jac[j]
+                    .iter()
+                    .map(|x| x.abs() * d[k].abs())
+                    .fold(1e-8, f64::max)
+                    / d[k].abs();
+                assert!(
+                    (fd - jac[j][k]).abs() <= 1e-5 * scale.max(jac[j][k].abs()),
+                    "g{j} d{k}: fd {fd} vs {}",
+                    jac[j][k]
+                );
             }
         }
     }

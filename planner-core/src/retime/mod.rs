@@ -153,7 +153,10 @@ struct Confirmed {
 }
 
 /// Rebuilds the progress curve of a scaled solution.
-pub fn progress_of(problem: &RetimeProblem, x: &[Scaled]) -> Result<ProgressCurve, progress::ProgressError> {
+pub fn progress_of(
+    problem: &RetimeProblem,
+    x: &[Scaled],
+) -> Result<ProgressCurve, progress::ProgressError> {
     let rates: Vec<f64> = x.iter().map(|xi| problem.physical(xi)[0]).collect();
     let ends = |xi: &Scaled| {
         let [s1, s2, s3, _] = problem.physical(xi);
@@ -176,7 +179,12 @@ fn solve_confirmed(
     let mut start = x0.to_vec();
     let mut last = None;
     for _ in 0..=settings.max_tightenings {
-        let SqpResult { x, status, iterations: its, .. } = sqp.solve(&start, margin, objective);
+        let SqpResult {
+            x,
+            status,
+            iterations: its,
+            ..
+        } = sqp.solve(&start, margin, objective);
         *iterations += its;
         if !status.usable() {
             return Err(StretchReason::NotConverged { status });
@@ -194,7 +202,9 @@ fn solve_confirmed(
     }
     Err(match last {
         Some(violation) => StretchReason::FineGridViolation { violation },
-        None => StretchReason::NotConverged { status: SqpStatus::IterationLimit },
+        None => StretchReason::NotConverged {
+            status: SqpStatus::IterationLimit,
+        },
     })
 }
 
@@ -233,7 +243,11 @@ pub fn retime<'a>(
     };
     let finish = |mut info: RetimeInfo, status, trajectory| {
         info.solve_ms = started.elapsed().as_secs_f64() * 1e3;
-        Ok(RetimeOutcome { status, trajectory, info })
+        Ok(RetimeOutcome {
+            status,
+            trajectory,
+            info,
+        })
     };
 
     if let Some(v) = check::gimbal_violation(&problem) {
@@ -243,7 +257,14 @@ pub fn retime<'a>(
             v.excess.to_degrees(),
             v.t_designed_s
         ));
-        return finish(info, RetimeStatus::NotFixableByTiming { quantity: Quantity::GimbalPitch, at: v }, None);
+        return finish(
+            info,
+            RetimeStatus::NotFixableByTiming {
+                quantity: Quantity::GimbalPitch,
+                at: v,
+            },
+            None,
+        );
     }
     let design = check::check_trajectory(&problem, designed, None);
     let stretch = fastest_uniform(&problem);
@@ -258,9 +279,15 @@ pub fn retime<'a>(
             info.fastest_duration_s = info.stretch_duration_s;
             return;
         }
-        let found = solve_confirmed(&problem, sqp, from, Objective::MinTime, &mut info.iterations)
-            .ok()
-            .map(|c| c.progress.duration());
+        let found = solve_confirmed(
+            &problem,
+            sqp,
+            from,
+            Objective::MinTime,
+            &mut info.iterations,
+        )
+        .ok()
+        .map(|c| c.progress.duration());
         info.fastest_duration_s = match (found, info.stretch_duration_s) {
             (Some(a), Some(b)) => Some(a.min(b)),
             (a, b) => a.or(b),
@@ -283,7 +310,13 @@ pub fn retime<'a>(
             100.0 * design_violation.excess,
             design_violation.t_s
         ));
-        return finish(info, RetimeStatus::InfeasibleRetimeOff { at: design_violation }, None);
+        return finish(
+            info,
+            RetimeStatus::InfeasibleRetimeOff {
+                at: design_violation,
+            },
+            None,
+        );
     }
     if let StretchStatus::Infeasible { violation } = stretch.status {
         info.reason = Some(format!(
@@ -294,7 +327,14 @@ pub fn retime<'a>(
             violation.t_designed_s,
             settings.max_stretch
         ));
-        return finish(info, RetimeStatus::NotFixableByTiming { quantity: violation.quantity, at: violation }, None);
+        return finish(
+            info,
+            RetimeStatus::NotFixableByTiming {
+                quantity: violation.quantity,
+                at: violation,
+            },
+            None,
+        );
     }
     let stretch_progress = ProgressCurve::uniform(stretch.duration_s).expect("positive duration");
     let stretched = |mut info: RetimeInfo, why: StretchReason| {
@@ -311,7 +351,13 @@ pub fn retime<'a>(
         fastest(&mut sqp, &mut info, &stretch_x);
         return stretched(info, StretchReason::Requested);
     }
-    let solved = solve_confirmed(&problem, &mut sqp, &stretch_x, Objective::Track, &mut info.iterations);
+    let solved = solve_confirmed(
+        &problem,
+        &mut sqp,
+        &stretch_x,
+        Objective::Track,
+        &mut info.iterations,
+    );
     match solved {
         Ok(c) if c.progress.duration() <= stretch.duration_s * (1.0 + 1e-9) => {
             fastest(&mut sqp, &mut info, &c.x);
@@ -326,7 +372,12 @@ pub fn retime<'a>(
         }
         Ok(c) => {
             fastest(&mut sqp, &mut info, &c.x);
-            stretched(info, StretchReason::RetimedSlower { retimed_duration_s: c.progress.duration() })
+            stretched(
+                info,
+                StretchReason::RetimedSlower {
+                    retimed_duration_s: c.progress.duration(),
+                },
+            )
         }
         Err(why) => {
             fastest(&mut sqp, &mut info, &stretch_x);

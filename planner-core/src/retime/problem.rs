@@ -34,7 +34,11 @@ pub struct RetimeProblem<'a> {
 impl<'a> RetimeProblem<'a> {
     /// Samples `designed` at `settings.samples` values of s. The vehicle and settings must be
     /// valid (see [`super::RetimeError`]).
-    pub fn new(designed: &'a dyn Trajectory, vehicle: &Vehicle, settings: &RetimeSettings) -> Result<Self, super::RetimeError> {
+    pub fn new(
+        designed: &'a dyn Trajectory,
+        vehicle: &Vehicle,
+        settings: &RetimeSettings,
+    ) -> Result<Self, super::RetimeError> {
         settings.validate()?;
         let dynamics = Dynamics::new(vehicle)?;
         let duration_s = designed.duration();
@@ -49,7 +53,14 @@ impl<'a> RetimeProblem<'a> {
                 PathSample { s, from, at }
             })
             .collect();
-        Ok(RetimeProblem { designed, dynamics, limits: Limits::of(vehicle), samples, duration_s, settings: settings.clone() })
+        Ok(RetimeProblem {
+            designed,
+            dynamics,
+            limits: Limits::of(vehicle),
+            samples,
+            duration_s,
+            settings: settings.clone(),
+        })
     }
 
     /// The designed shot.
@@ -116,12 +127,22 @@ impl<'a> RetimeProblem<'a> {
 
     /// Limit values at sample `i` with scaled progress `x`.
     pub fn values(&self, i: usize, x: &Scaled) -> [f64; LIMIT_COUNT] {
-        limit_values(&self.dynamics, &self.limits, &self.samples[i], &self.physical(x))
+        limit_values(
+            &self.dynamics,
+            &self.limits,
+            &self.samples[i],
+            &self.physical(x),
+        )
     }
 
     /// Limit values and Jacobian with respect to the scaled x₁..x₄ at sample `i`.
     pub fn jacobian(&self, i: usize, x: &Scaled) -> ([f64; LIMIT_COUNT], [[f64; 4]; LIMIT_COUNT]) {
-        let (g, mut jac) = limit_jacobian(&self.dynamics, &self.limits, &self.samples[i], &self.physical(x));
+        let (g, mut jac) = limit_jacobian(
+            &self.dynamics,
+            &self.limits,
+            &self.samples[i],
+            &self.physical(x),
+        );
         let dt = self.dt_ref();
         let mut scale = 1.0 / self.duration_s;
         for k in 0..4 {

@@ -62,16 +62,27 @@ impl ProgressCurve {
 
     /// The curve through progress rates `rates[i]` = ṡ (1/s) at sᵢ = i/(n − 1), with
     /// `start` and `end` = [dṡ/ds, d²ṡ/ds²] (1/s) at s = 0 and s = 1.
-    pub fn from_rates(rates: &[f64], start: [f64; 2], end: [f64; 2]) -> Result<Self, ProgressError> {
+    pub fn from_rates(
+        rates: &[f64],
+        start: [f64; 2],
+        end: [f64; 2],
+    ) -> Result<Self, ProgressError> {
         let n = rates.len();
         if n < 2 {
             return Err(ProgressError::TooFewSamples(n));
         }
-        if let Some((index, &value)) = rates.iter().enumerate().find(|(_, r)| !r.is_finite() || **r <= 0.0) {
+        if let Some((index, &value)) = rates
+            .iter()
+            .enumerate()
+            .find(|(_, r)| !r.is_finite() || **r <= 0.0)
+        {
             return Err(ProgressError::NonPositiveRate { index, value });
         }
         let knots: Vec<f64> = (0..n).map(|i| i as f64 / (n - 1) as f64).collect();
-        let ends = EndConditions { start: vec![(1, start[0]), (2, start[1])], end: vec![(1, end[0]), (2, end[1])] };
+        let ends = EndConditions {
+            start: vec![(1, start[0]), (2, start[1])],
+            end: vec![(1, end[0]), (2, end[1])],
+        };
         let rate = Spline::fit(&knots, rates, 7, &ends)?;
         let mut knot_times = Vec::with_capacity(n);
         knot_times.push(0.0);
@@ -82,7 +93,10 @@ impl ProgressCurve {
             for &(u, w) in &GAUSS6 {
                 let q = rate.eval_in(i, knots[i] + u * h)[0];
                 if q <= 0.0 || !q.is_finite() {
-                    return Err(ProgressError::RateNotPositive { s: knots[i] + u * h, value: q });
+                    return Err(ProgressError::RateNotPositive {
+                        s: knots[i] + u * h,
+                        value: q,
+                    });
                 }
                 acc += w / q;
             }
@@ -118,7 +132,11 @@ impl ProgressCurve {
     fn partial_time(&self, i: usize, s: f64) -> f64 {
         let s0 = self.rate.knots()[i];
         let h = s - s0;
-        GAUSS6.iter().map(|&(u, w)| w / self.rate.eval_in(i, s0 + u * h)[0]).sum::<f64>() * h
+        GAUSS6
+            .iter()
+            .map(|&(u, w)| w / self.rate.eval_in(i, s0 + u * h)[0])
+            .sum::<f64>()
+            * h
     }
 
     /// s and its time derivatives 1..=5 at time `t` (clamped to [0, duration]):
@@ -147,7 +165,8 @@ impl ProgressCurve {
             if !(next > lo && next < hi) {
                 next = 0.5 * (lo + hi);
             }
-            let done = (next - s).abs() <= 1e-15 * (1.0 + s.abs()) || f.abs() < 1e-14 * (1.0 + t.abs());
+            let done =
+                (next - s).abs() <= 1e-15 * (1.0 + s.abs()) || f.abs() < 1e-14 * (1.0 + t.abs());
             s = next;
             if done {
                 break;
@@ -194,13 +213,19 @@ pub fn compose<S: RealField + Copy>(c: &[Vector3<f64>; 5], d: &[S; 4]) -> [Vecto
         v(1) * s1,
         v(2) * (s1 * s1) + v(1) * s2,
         v(3) * (s1 * s1 * s1) + v(2) * (three * s1 * s2) + v(1) * s3,
-        v(4) * (s1 * s1 * s1 * s1) + v(3) * (six * s1 * s1 * s2) + v(2) * (three * s2 * s2 + four * s1 * s3) + v(1) * s4,
+        v(4) * (s1 * s1 * s1 * s1)
+            + v(3) * (six * s1 * s1 * s2)
+            + v(2) * (three * s2 * s2 + four * s1 * s3)
+            + v(1) * s4,
     ]
 }
 
 /// Derivatives 0..=4 of a designed trajectory with respect to its normalised time
 /// s = t/T at s (the path of the retime): `T^k · d^k/dt^k` of the designed state at t = s·T.
-pub fn path_derivatives(designed: &dyn Trajectory, s: f64) -> ([Vector3<f64>; 5], [Vector3<f64>; 5]) {
+pub fn path_derivatives(
+    designed: &dyn Trajectory,
+    s: f64,
+) -> ([Vector3<f64>; 5], [Vector3<f64>; 5]) {
     let big_t = designed.duration();
     let st = designed.state(s * big_t);
     let mut from = st.from;
@@ -261,7 +286,11 @@ impl Trajectory for RetimedTrajectory<'_> {
         let p = self.progress.at_time(t);
         let (cf, ca) = path_derivatives(self.designed, p[0]);
         let d = [p[1], p[2], p[3], p[4]];
-        CameraState { t: t.clamp(0.0, self.duration()), from: compose(&cf, &d), at: compose(&ca, &d) }
+        CameraState {
+            t: t.clamp(0.0, self.duration()),
+            from: compose(&cf, &d),
+            at: compose(&ca, &d),
+        }
     }
 }
 
@@ -274,7 +303,10 @@ mod tests {
         let p = ProgressCurve::uniform(8.0).unwrap();
         assert!((p.duration() - 8.0).abs() < 1e-12);
         let a = p.at_time(2.0);
-        assert!((a[0] - 0.25).abs() < 1e-12 && (a[1] - 0.125).abs() < 1e-12, "{a:?}");
+        assert!(
+            (a[0] - 0.25).abs() < 1e-12 && (a[1] - 0.125).abs() < 1e-12,
+            "{a:?}"
+        );
         for v in &a[2..] {
             assert!(v.abs() < 1e-12);
         }
@@ -289,7 +321,8 @@ mod tests {
         let rates: Vec<f64> = (0..n).map(|i| q(i as f64 / (n - 1) as f64)).collect();
         let dq = |s: f64| 0.3 * (3.0 * s).cos();
         let ddq = |s: f64| -0.9 * (3.0 * s).sin();
-        let p = ProgressCurve::from_rates(&rates, [dq(0.0), ddq(0.0)], [dq(1.0), ddq(1.0)]).unwrap();
+        let p =
+            ProgressCurve::from_rates(&rates, [dq(0.0), ddq(0.0)], [dq(1.0), ddq(1.0)]).unwrap();
         let h = 1e-3;
         for k in 1..10 {
             let t = p.duration() * k as f64 / 10.0;
@@ -298,7 +331,11 @@ mod tests {
             for d in 0..5 {
                 let fd = (ap[d] - am[d]) / (2.0 * h);
                 let tol = 1e-5 * (1.0 + a[d + 1].abs());
-                assert!((fd - a[d + 1]).abs() < tol, "t={t} d={d}: fd {fd} vs {}", a[d + 1]);
+                assert!(
+                    (fd - a[d + 1]).abs() < tol,
+                    "t={t} d={d}: fd {fd} vs {}",
+                    a[d + 1]
+                );
             }
             assert!((p.time_at(a[0]) - t).abs() < 1e-10);
         }
@@ -326,7 +363,10 @@ mod tests {
             let (x, xp, xm) = (eval(t), eval(t + h), eval(t - h));
             for k in 0..4 {
                 let fd = (xp[k] - xm[k]) / (2.0 * h);
-                assert!((fd - x[k + 1]).norm() < 1e-6 * (1.0 + x[k + 1].norm()), "t={t} k={k}");
+                assert!(
+                    (fd - x[k + 1]).norm() < 1e-6 * (1.0 + x[k + 1].norm()),
+                    "t={t} k={k}"
+                );
             }
         }
     }

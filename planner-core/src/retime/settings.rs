@@ -130,10 +130,16 @@ impl RetimeSettings {
     pub fn validate(&self) -> Result<(), SettingsError> {
         let err = |field, reason: String| Err(SettingsError { field, reason });
         if self.samples < 4 {
-            return err("samples", format!("must be at least 4 (default 100), got {}", self.samples));
+            return err(
+                "samples",
+                format!("must be at least 4 (default 100), got {}", self.samples),
+            );
         }
         if self.fine_factor < 4 {
-            return err("fine_factor", format!("must be at least 4 (default 4), got {}", self.fine_factor));
+            return err(
+                "fine_factor",
+                format!("must be at least 4 (default 4), got {}", self.fine_factor),
+            );
         }
         let positive = [
             ("fine_max_step_s", self.fine_max_step_s),
@@ -153,16 +159,34 @@ impl RetimeSettings {
             }
         }
         if !self.lambda_fixed.is_finite() || self.lambda_fixed < 0.0 {
-            return err("lambda_fixed", format!("must be a finite number ≥ 0 (default 0.001), got {}", self.lambda_fixed));
+            return err(
+                "lambda_fixed",
+                format!(
+                    "must be a finite number ≥ 0 (default 0.001), got {}",
+                    self.lambda_fixed
+                ),
+            );
         }
         if !self.max_rate_multiple.is_finite() || self.max_rate_multiple <= 1.0 {
-            return err("max_rate_multiple", format!("must be > 1 (default 50), got {}", self.max_rate_multiple));
+            return err(
+                "max_rate_multiple",
+                format!("must be > 1 (default 50), got {}", self.max_rate_multiple),
+            );
         }
         if self.min_rate_fraction >= 1.0 {
-            return err("min_rate_fraction", format!("must be < 1 (default 0.002), got {}", self.min_rate_fraction));
+            return err(
+                "min_rate_fraction",
+                format!(
+                    "must be < 1 (default 0.002), got {}",
+                    self.min_rate_fraction
+                ),
+            );
         }
         if !self.max_stretch.is_finite() || self.max_stretch <= 1.0 {
-            return err("max_stretch", format!("must be > 1 (default 100), got {}", self.max_stretch));
+            return err(
+                "max_stretch",
+                format!("must be > 1 (default 100), got {}", self.max_stretch),
+            );
         }
         if self.max_iterations == 0 {
             return err("max_iterations", "must be at least 1 (default 40)".into());
@@ -182,12 +206,18 @@ mod tests {
     fn defaults_are_valid_and_cite_the_thesis() {
         let s = RetimeSettings::default();
         s.validate().unwrap();
-        assert_eq!((s.lambda_prop, s.lambda_fixed, s.samples), (0.3, 0.001, 100));
+        assert_eq!(
+            (s.lambda_prop, s.lambda_fixed, s.samples),
+            (0.3, 0.001, 100)
+        );
     }
 
     #[test]
     fn rejects_too_few_samples_naming_the_field() {
-        let e = RetimeSettings::default().with_samples(2).validate().unwrap_err();
+        let e = RetimeSettings::default()
+            .with_samples(2)
+            .validate()
+            .unwrap_err();
         assert_eq!(e.field, "samples");
     }
 }

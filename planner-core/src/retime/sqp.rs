@@ -28,7 +28,9 @@
 use super::limits::LIMIT_COUNT;
 use super::problem::{RetimeProblem, Scaled};
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::{DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
+use clarabel::solver::{
+    DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+};
 
 /// What the QP sequence minimises.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -123,7 +125,10 @@ impl<'p, 'a> Sqp<'p, 'a> {
         }
         let nv = VARS * n;
         let p = CscMatrix::new(nv, nv, (0..=nv).collect(), (0..nv).collect(), vec![0.0; nv]);
-        let cones = vec![SupportedConeT::ZeroConeT(rows_eq), SupportedConeT::NonnegativeConeT(rows - rows_eq)];
+        let cones = vec![
+            SupportedConeT::ZeroConeT(rows_eq),
+            SupportedConeT::NonnegativeConeT(rows - rows_eq),
+        ];
         Sqp {
             problem,
             n,
@@ -294,7 +299,8 @@ impl<'p, 'a> Sqp<'p, 'a> {
         match self.solver.as_mut() {
             None => {
                 let settings = self.clarabel_settings();
-                let solver = DefaultSolver::new(&self.p, &self.q, &self.a, &self.b, &self.cones, settings);
+                let solver =
+                    DefaultSolver::new(&self.p, &self.q, &self.a, &self.b, &self.cones, settings);
                 match solver {
                     Ok(sv) => self.solver = Some(sv),
                     Err(_) => return SolverStatus::NumericalError,
@@ -356,7 +362,9 @@ impl<'p, 'a> Sqp<'p, 'a> {
         let mut max = 0.0f64;
         for (i, xi) in x.iter().enumerate() {
             let g = self.problem.values(i, xi);
-            let worst = g.iter().fold(f64::NEG_INFINITY, |a, &b| a.max(if b.is_nan() { f64::INFINITY } else { b }));
+            let worst = g.iter().fold(f64::NEG_INFINITY, |a, &b| {
+                a.max(if b.is_nan() { f64::INFINITY } else { b })
+            });
             let v = (worst + margin).max(0.0);
             sum += v;
             max = max.max(v);
@@ -377,7 +385,10 @@ impl<'p, 'a> Sqp<'p, 'a> {
     fn merit(&self, x: &[Scaled], margin: f64, objective: Objective) -> (f64, f64) {
         let mu = self.problem.settings().penalty / self.n as f64;
         let (sum, max) = self.violation(x, margin);
-        (Self::objective_value(x, objective) + mu * (sum + Self::continuity_residual(x)), max)
+        (
+            Self::objective_value(x, objective) + mu * (sum + Self::continuity_residual(x)),
+            max,
+        )
     }
 
     /// Runs the QP sequence from `x0` (which should satisfy the continuity equalities, e.g. a
@@ -407,14 +418,24 @@ impl<'p, 'a> Sqp<'p, 'a> {
                     recompute = false;
                     continue;
                 }
-                return SqpResult { x, status: SqpStatus::QpFailure(status), iterations, max_violation: vmax };
+                return SqpResult {
+                    x,
+                    status: SqpStatus::QpFailure(status),
+                    iterations,
+                    max_violation: vmax,
+                };
             }
-            let model = Self::model_value(&self.candidate, &x, objective) + mu * self.slack.iter().sum::<f64>();
+            let model = Self::model_value(&self.candidate, &x, objective)
+                + mu * self.slack.iter().sum::<f64>();
             let pred = phi - model;
             let candidate = std::mem::take(&mut self.candidate);
             let (phi_new, vmax_new) = self.merit(&candidate, margin, objective);
             let ared = phi - phi_new;
-            let step = candidate.iter().zip(&x).map(|(c, o)| ((c[0] - o[0]) / o[0]).abs()).fold(0.0, f64::max);
+            let step = candidate
+                .iter()
+                .zip(&x)
+                .map(|(c, o)| ((c[0] - o[0]) / o[0]).abs())
+                .fold(0.0, f64::max);
             if pred <= 1e-12 * phi.abs().max(1e-3) {
                 self.candidate = candidate;
                 let status = if vmax <= s.feasibility_tolerance {
@@ -422,11 +443,20 @@ impl<'p, 'a> Sqp<'p, 'a> {
                 } else {
                     SqpStatus::StationaryInfeasible { violation: vmax }
                 };
-                return SqpResult { x, status, iterations, max_violation: vmax };
+                return SqpResult {
+                    x,
+                    status,
+                    iterations,
+                    max_violation: vmax,
+                };
             }
             let ratio = ared / pred;
             if std::env::var_os("RETIME_TRACE").is_some() {
-                eprintln!("it {iterations} w {w:.3e} phi {phi:.6e} pred {pred:.3e} ared {ared:.3e} ratio {ratio:.3} step {step:.3e} vmax {vmax_new:.3e} slack {:.3e} cont {:.3e}", self.slack.iter().sum::<f64>(), Self::continuity_residual(&candidate));
+                eprintln!(
+                    "it {iterations} w {w:.3e} phi {phi:.6e} pred {pred:.3e} ared {ared:.3e} ratio {ratio:.3} step {step:.3e} vmax {vmax_new:.3e} slack {:.3e} cont {:.3e}",
+                    self.slack.iter().sum::<f64>(),
+                    Self::continuity_residual(&candidate)
+                );
             }
             if ratio >= 0.1 {
                 let old = std::mem::replace(&mut x, candidate);
@@ -440,7 +470,12 @@ impl<'p, 'a> Sqp<'p, 'a> {
                     w *= 2.0;
                 }
                 if step <= s.step_tolerance && vmax <= s.feasibility_tolerance {
-                    return SqpResult { x, status: SqpStatus::Converged, iterations, max_violation: vmax };
+                    return SqpResult {
+                        x,
+                        status: SqpStatus::Converged,
+                        iterations,
+                        max_violation: vmax,
+                    };
                 }
             } else {
                 self.candidate = candidate;
@@ -448,6 +483,11 @@ impl<'p, 'a> Sqp<'p, 'a> {
                 w *= 4.0;
             }
         }
-        SqpResult { x, status: SqpStatus::IterationLimit, iterations, max_violation: vmax }
+        SqpResult {
+            x,
+            status: SqpStatus::IterationLimit,
+            iterations,
+            max_violation: vmax,
+        }
     }
 }

@@ -35,7 +35,8 @@ pub struct Stretch {
 
 /// The fine-grid check of the uniform stretch by `factor`.
 pub fn check_uniform(problem: &RetimeProblem, factor: f64) -> (ProgressCurve, FineCheck) {
-    let progress = ProgressCurve::uniform(factor * problem.duration_s()).expect("positive duration");
+    let progress =
+        ProgressCurve::uniform(factor * problem.duration_s()).expect("positive duration");
     let traj = RetimedTrajectory::new(problem.designed(), progress.clone());
     let check = check_trajectory(problem, &traj, None);
     (progress, check)
@@ -57,7 +58,12 @@ pub fn fastest_uniform(problem: &RetimeProblem) -> Stretch {
         let violation = check.violation.unwrap_or_else(|| {
             let (g, i, j) = problem.uniform_worst(settings.max_stretch);
             let t = problem.samples()[i].s * problem.duration_s();
-            Violation { quantity: Quantity::of_index(j), t_s: t * settings.max_stretch, t_designed_s: t, excess: g }
+            Violation {
+                quantity: Quantity::of_index(j),
+                t_s: t * settings.max_stretch,
+                t_designed_s: t,
+                excess: g,
+            }
         });
         return Stretch {
             factor: settings.max_stretch,
@@ -79,7 +85,8 @@ pub fn fastest_uniform(problem: &RetimeProblem) -> Stretch {
     let mut check = check_uniform(problem, factor).1;
     let mut bumps = 0;
     while !check.feasible() && factor < settings.max_stretch {
-        factor = (factor * (1.0 + 2.0 * tol * (1 << bumps.min(10)) as f64)).min(settings.max_stretch);
+        factor =
+            (factor * (1.0 + 2.0 * tol * (1 << bumps.min(10)) as f64)).min(settings.max_stretch);
         check = check_uniform(problem, factor).1;
         bumps += 1;
     }
@@ -87,5 +94,10 @@ pub fn fastest_uniform(problem: &RetimeProblem) -> Stretch {
         None => StretchStatus::Found,
         Some(violation) => StretchStatus::Infeasible { violation },
     };
-    Stretch { factor, duration_s: factor * problem.duration_s(), status, check }
+    Stretch {
+        factor,
+        duration_s: factor * problem.duration_s(),
+        status,
+        check,
+    }
 }

@@ -52,12 +52,24 @@ impl Trajectory for Analytic {
             scale /= self.duration_s;
         }
         let (f, a) = ((self.from)(e[0]), (self.at)(e[0]));
-        CameraState { t, from: compose(&f, &d), at: compose(&a, &d) }
+        CameraState {
+            t,
+            from: compose(&f, &d),
+            at: compose(&a, &d),
+        }
     }
 }
 
 fn line(a: Vector3<f64>, b: Vector3<f64>) -> Curve {
-    Box::new(move |tau| [a + (b - a) * tau, b - a, Vector3::zeros(), Vector3::zeros(), Vector3::zeros()])
+    Box::new(move |tau| {
+        [
+            a + (b - a) * tau,
+            b - a,
+            Vector3::zeros(),
+            Vector3::zeros(),
+            Vector3::zeros(),
+        ]
+    })
 }
 
 fn fixed(p: Vector3<f64>) -> Curve {
@@ -88,7 +100,10 @@ pub fn fast_line(length_m: f64, duration_s: f64) -> Analytic {
     Analytic {
         name: "fast-line",
         duration_s,
-        from: line(Vector3::new(0.0, 0.0, 10.0), Vector3::new(length_m, 0.0, 10.0)),
+        from: line(
+            Vector3::new(0.0, 0.0, 10.0),
+            Vector3::new(length_m, 0.0, 10.0),
+        ),
         at: fixed(Vector3::new(length_m * 0.5, 30.0, 0.0)),
     }
 }
@@ -98,7 +113,12 @@ pub fn tight_orbit(r: f64, turns: f64, duration_s: f64) -> Analytic {
     Analytic {
         name: "tight-orbit",
         duration_s,
-        from: arc(Vector3::new(0.0, 0.0, 8.0), r, 0.0, turns * std::f64::consts::TAU),
+        from: arc(
+            Vector3::new(0.0, 0.0, 8.0),
+            r,
+            0.0,
+            turns * std::f64::consts::TAU,
+        ),
         at: fixed(Vector3::zeros()),
     }
 }
@@ -108,7 +128,10 @@ pub fn flyover_climb(length_m: f64, climb_m: f64, duration_s: f64) -> Analytic {
     Analytic {
         name: "flyover-climb",
         duration_s,
-        from: line(Vector3::new(-length_m / 2.0, 5.0, 10.0), Vector3::new(length_m / 2.0, 5.0, 10.0 + climb_m)),
+        from: line(
+            Vector3::new(-length_m / 2.0, 5.0, 10.0),
+            Vector3::new(length_m / 2.0, 5.0, 10.0 + climb_m),
+        ),
         at: fixed(Vector3::zeros()),
     }
 }
@@ -118,12 +141,23 @@ pub fn dive(drop_m: f64, forward_m: f64, duration_s: f64) -> Analytic {
     Analytic {
         name: "dive",
         duration_s,
-        from: line(Vector3::new(0.0, 0.0, 5.0 + drop_m), Vector3::new(forward_m, 0.0, 5.0)),
-        at: line(Vector3::new(forward_m + 20.0, 0.0, 0.0), Vector3::new(forward_m + 30.0, 0.0, 0.0)),
+        from: line(
+            Vector3::new(0.0, 0.0, 5.0 + drop_m),
+            Vector3::new(forward_m, 0.0, 5.0),
+        ),
+        at: line(
+            Vector3::new(forward_m + 20.0, 0.0, 0.0),
+            Vector3::new(forward_m + 30.0, 0.0, 0.0),
+        ),
     }
 }
 
 /// The four aggressive generated shots of the performance targets.
 pub fn aggressive() -> Vec<Analytic> {
-    vec![fast_line(120.0, 8.0), tight_orbit(6.0, 1.0, 6.0), flyover_climb(80.0, 25.0, 9.0), dive(30.0, 25.0, 5.0)]
+    vec![
+        fast_line(120.0, 8.0),
+        tight_orbit(6.0, 1.0, 6.0),
+        flyover_climb(80.0, 25.0, 9.0),
+        dive(30.0, 25.0, 5.0),
+    ]
 }
