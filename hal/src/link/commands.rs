@@ -266,11 +266,7 @@ mod tests {
     use super::*;
 
     fn ack(command: MavCmd, result: MavResult) -> COMMAND_ACK_DATA {
-        COMMAND_ACK_DATA {
-            command,
-            result,
-            ..COMMAND_ACK_DATA::DEFAULT
-        }
+        COMMAND_ACK_DATA { command, result }
     }
 
     #[test]

@@ -284,10 +284,11 @@ fn receive_thread(
                 if let Some(n) = log.allow(now_s()) {
                     tracing::warn!(error = %e, suppressed = n, "MAVLink receive error");
                 }
-                if !transient && endpoint.reopens() {
-                    if let Ok(mut g) = slot.write() {
-                        *g = None;
-                    }
+                if !transient
+                    && endpoint.reopens()
+                    && let Ok(mut g) = slot.write()
+                {
+                    *g = None;
                 }
                 if !transient || e.kind() == std::io::ErrorKind::ConnectionRefused {
                     std::thread::sleep(Duration::from_millis(50));
@@ -761,10 +762,10 @@ pub fn run(config: LinkConfig, stop: Arc<AtomicBool>) -> Result<(), LinkError> {
                 next_state = now + state_period;
             }
             link.fill_out(now);
-            if let Err(e) = vs_pub.send_copy(link.out) {
-                if let Some(n) = link.tx_log.allow(now) {
-                    tracing::warn!(error = ?e, suppressed = n, "vehicle-state publish failed");
-                }
+            if let Err(e) = vs_pub.send_copy(link.out)
+                && let Some(n) = link.tx_log.allow(now)
+            {
+                tracing::warn!(error = ?e, suppressed = n, "vehicle-state publish failed");
             }
         }
 
