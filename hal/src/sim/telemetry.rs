@@ -40,7 +40,7 @@ pub mod ids {
 }
 
 /// Default interval of each stream, s (0 = off until requested), like a SITL with its
-/// SRx_ stream rates at modest values. HEARTBEAT is always 1 Hz.
+/// SRx_ stream rates at modest values. HEARTBEAT (1 Hz) can be re-timed but not disabled.
 const DEFAULTS: [(u32, f64); 12] = [
     (ids::HEARTBEAT, 1.0),
     (ids::SYS_STATUS, 0.5),
@@ -63,7 +63,7 @@ pub enum IntervalOutcome {
     Set,
     /// The sim does not publish that message id.
     UnknownMessage,
-    /// HEARTBEAT stays at 1 Hz.
+    /// HEARTBEAT cannot be switched off.
     Fixed,
 }
 
@@ -90,7 +90,7 @@ impl Streams {
         interval_us: f64,
         now_s: f64,
     ) -> IntervalOutcome {
-        if message_id == ids::HEARTBEAT {
+        if message_id == ids::HEARTBEAT && interval_us < 0.0 {
             return IntervalOutcome::Fixed;
         }
         let Some(i) = self.entries.iter().position(|e| e.0 == message_id) else {
@@ -534,8 +534,12 @@ mod tests {
             IntervalOutcome::UnknownMessage
         );
         assert_eq!(
-            st.set_interval(ids::HEARTBEAT, 1e5, 0.0),
+            st.set_interval(ids::HEARTBEAT, -1.0, 0.0),
             IntervalOutcome::Fixed
+        );
+        assert_eq!(
+            st.set_interval(ids::HEARTBEAT, 1e6, 0.0),
+            IntervalOutcome::Set
         );
         for id in [0, 1, 24, 30, 32, 33, 74, 147, 158, 193, 242, 245] {
             assert!(build(id, &world()).is_some(), "id {id}");
