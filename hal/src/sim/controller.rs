@@ -510,6 +510,10 @@ mod tests {
         }
         let overshoot = max_x - 5.0;
         let settled = settled_at.expect("never settled within 0.1 m");
+        eprintln!(
+            "5 m step: overshoot {:.3} m, settled within 0.1 m after {settled:.2} s",
+            max_x - 5.0
+        );
         assert!(overshoot < 0.25, "overshoot {overshoot} m");
         assert!(settled < 6.0, "settled after {settled} s");
         assert!(max_dz < 0.3, "altitude disturbed by {max_dz} m");
@@ -567,6 +571,7 @@ mod tests {
                 worst = worst.max((rig.body.state().position_enu_m - p).norm());
             }
         }
+        eprintln!("circle r = {r} m at {speed} m/s: worst tracking error {worst:.4} m after 5 s");
         assert!(worst < 0.3, "tracking error {worst} m");
     }
 

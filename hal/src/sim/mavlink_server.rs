@@ -17,6 +17,9 @@ pub const SIM_SYSTEM_ID: u8 = 1;
 /// Component id of the simulated autopilot (MAV_COMP_ID_AUTOPILOT1).
 pub const SIM_COMPONENT_ID: u8 = 1;
 
+/// Most datagrams read per [`MavlinkServer::poll`] (one poll per 2.5 ms step).
+pub const MAX_DATAGRAMS_PER_POLL: usize = 256;
+
 /// Counters of the outbound side.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct OutboundStats {
@@ -105,9 +108,10 @@ impl MavlinkServer {
         &self.outbound
     }
 
-    /// Reads every datagram waiting and acts on it.
+    /// Reads the datagrams waiting (at most [`MAX_DATAGRAMS_PER_POLL`], so a flood cannot
+    /// stall the physics) and acts on them.
     pub fn poll(&mut self, world: &mut World) {
-        loop {
+        for _ in 0..MAX_DATAGRAMS_PER_POLL {
             let (n, from) = match self.socket.recv_from(&mut self.buf) {
                 Ok(x) => x,
                 Err(e) if e.kind() == io::ErrorKind::WouldBlock => break,
