@@ -26,6 +26,7 @@ fn grid(w: usize, h: usize) -> (GridGraph, Vec<(usize, usize, f64)>) {
 
 /// Best reward of a simple cycle through `root` (≥ 2 arcs) within `budget` (m).
 fn brute_force_cycles(g: &GridGraph, reward: &[f64], root: usize, budget: f64) -> Option<f64> {
+    #[allow(clippy::too_many_arguments)]
     fn dfs(
         g: &GridGraph,
         reward: &[f64],
@@ -102,7 +103,7 @@ proptest! {
                 prop_assert_eq!(*walk.last().unwrap(), root);
                 let len: f64 = walk.windows(2).map(|w| g.out_arcs(w[0]).iter().find(|a| a.0 as usize == w[1]).unwrap().1).sum();
                 prop_assert!(len <= budget + 1e-6);
-                let mut seen = vec![false; 9];
+                let mut seen = [false; 9];
                 let r: f64 = walk.iter().filter(|&&v| !std::mem::replace(&mut seen[v], true)).map(|&v| rewards[v]).sum();
                 prop_assert!((r - b).abs() < 1e-6);
             }
@@ -172,7 +173,7 @@ fn brute_force_orienteering(inst: &OrienteeringInstance) -> f64 {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(24))]
+    #![proptest_config(ProptestConfig::with_cases(64))]
 
     #[test]
     fn local_search_equals_brute_force_on_small_instances(

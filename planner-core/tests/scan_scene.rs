@@ -266,7 +266,7 @@ fn surface_samples_are_even_inside_the_region() {
         .scene
         .triangles
         .iter()
-        .map(|t| planner_core::scan::scene::triangle_area(t))
+        .map(planner_core::scan::scene::triangle_area)
         .sum::<f64>()
         - (44.0 * 29.0 - 34.0 * 24.0);
     let share = roof_area / total;

@@ -7,10 +7,10 @@
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng, rngs::SmallRng, seq::SliceRandom};
 
-use super::aabb::Aabb;
 use super::camera_path::CameraPath;
 use super::local_search::{OrienteeringInstance, best_insertion, two_opt};
 use super::occupancy::Occupancy;
+use crate::mission::Aabb;
 
 /// Inserts views (instance nodes, in the given order) by cheapest insertion, 2-opt after
 /// each, until the next one does not fit the budget. Returns the tour (root first).
@@ -63,10 +63,10 @@ pub fn overhead(
     budget_m: f64,
     occupancy: &Occupancy,
 ) -> Option<CameraPath> {
-    let centre = scan_region.centre();
-    let half = scan_region.extent() * 0.5;
-    let fl_half = flight_region.extent() * 0.5;
-    let fc = flight_region.centre();
+    let centre = scan_region.center();
+    let half = scan_region.size() * 0.5;
+    let fl_half = flight_region.size() * 0.5;
+    let fc = flight_region.center();
     let radius = (half.x.hypot(half.y))
         .min(fl_half.x - (centre.x - fc.x).abs() - 1e-3)
         .min(fl_half.y - (centre.y - fc.y).abs() - 1e-3)
@@ -108,11 +108,16 @@ pub fn overhead(
                 .windows(2)
                 .all(|w| occupancy.segment_free(&w[0], &w[1]))
         };
+        // The height must keep the orbit and a dense lawnmower (1 m lines) free.
+        if !free(&build(1.0, true)) {
+            h += 1.0;
+            continue;
+        }
         // Widest spacing (one line) first; shrink by bisection while it fits the budget.
         let widest = 2.0 * half.y + 1.0;
         for with_orbit in [true, false] {
             let first = build(widest, with_orbit);
-            if first.length_m() > budget_m || !free(&first) {
+            if first.length_m() > budget_m {
                 continue;
             }
             let (mut lo, mut hi) = (0.25, widest);

@@ -76,6 +76,53 @@ impl CameraPath {
     }
 }
 
+impl CameraPath {
+    /// The same polyline with a vertex at every image of `images(interval_m)`, its look
+    /// replaced by `looks[i]` (one per image), so the camera points that way when it
+    /// triggers.
+    pub fn with_image_looks(&self, interval_m: f64, looks: &[Vector3<f64>]) -> CameraPath {
+        let mut out = CameraPath::default();
+        if self.points.is_empty() {
+            return out;
+        }
+        let mut next = 0.0;
+        let mut s0 = 0.0;
+        let mut k = 0;
+        for w in 0..self.points.len() - 1 {
+            let (a, b) = (self.points[w], self.points[w + 1]);
+            let len = (b - a).norm();
+            let mut pushed_start = false;
+            while next <= s0 + len + 1e-9 && k < looks.len() {
+                let u = if len > 0.0 {
+                    ((next - s0) / len).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
+                if u > 1e-9 && !pushed_start {
+                    out.push(a, self.looks[w]);
+                }
+                pushed_start = true;
+                out.push(a + (b - a) * u, looks[k]);
+                k += 1;
+                next += interval_m;
+            }
+            if !pushed_start {
+                out.push(a, self.looks[w]);
+            }
+            s0 += len;
+        }
+        let last = self.points.len() - 1;
+        if out
+            .points
+            .last()
+            .is_none_or(|p| (p - self.points[last]).norm() > 1e-9)
+        {
+            out.push(self.points[last], self.looks[last]);
+        }
+        out
+    }
+}
+
 /// Coverage (sr) of arbitrary camera poses, evaluated with fresh ray casts on `threads`
 /// workers.
 pub fn coverage_of_poses(vis: &Visibility, poses: &[CameraPose], threads: usize) -> f64 {

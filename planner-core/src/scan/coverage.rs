@@ -304,7 +304,7 @@ impl CoverageModel {
     ) -> CoverageModel {
         let nodes = node_pairs.len();
         assert!(
-            nodes > 0 && camera_pairs.len() % nodes == 0,
+            nodes > 0 && camera_pairs.len().is_multiple_of(nodes),
             "cameras must be a multiple of nodes"
         );
         let orientations = camera_pairs.len() / nodes;
@@ -398,6 +398,11 @@ impl CoverageModel {
     /// Surface samples.
     pub fn samples(&self) -> usize {
         self.samples
+    }
+
+    /// Number of samples node `n` sees unoccluded (with a non-empty mask).
+    pub fn node_pairs(&self, n: usize) -> usize {
+        self.node_offsets[n + 1] - self.node_offsets[n]
     }
 
     /// Stored (node, sample) pairs and (camera, sample) references: the model's size.

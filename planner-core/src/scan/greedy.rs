@@ -69,12 +69,71 @@ impl PartialOrd for Entry {
 /// has an orientation.
 pub fn lazy_greedy(model: &CoverageModel) -> GreedyResult {
     let mut state = CoverageState::new(model.samples());
+    let mut node_used = vec![false; model.nodes()];
+    let mut order = Vec::new();
+    let evaluations = lazy_phase(
+        model,
+        &vec![true; model.nodes()],
+        &mut state,
+        &mut node_used,
+        &mut order,
+    );
+    let value = model.state_value(&state);
+    GreedyResult {
+        order,
+        value,
+        evaluations,
+    }
+}
+
+/// Lazy greedy that first picks orientations for the nodes of `first` only, then goes on
+/// over all other nodes from the coverage reached. The order defines a modular lower bound
+/// of the coverage that is tight on `first` (Iyer & Bilmes' chain bound), so re-solving the
+/// orienteering on these rewards from a tour over `first` can only raise its coverage.
+/// Returns the result and how many picks belong to the first phase.
+pub fn lazy_greedy_seeded(model: &CoverageModel, first: &[usize]) -> (GreedyResult, usize) {
+    let mut state = CoverageState::new(model.samples());
+    let mut node_used = vec![false; model.nodes()];
+    let mut order = Vec::new();
+    let mut allowed = vec![false; model.nodes()];
+    for &n in first {
+        allowed[n] = true;
+    }
+    let mut evaluations = lazy_phase(model, &allowed, &mut state, &mut node_used, &mut order);
+    let first_picks = order.len();
+    for a in allowed.iter_mut() {
+        *a = !*a;
+    }
+    evaluations += lazy_phase(model, &allowed, &mut state, &mut node_used, &mut order);
+    let value = model.state_value(&state);
+    (
+        GreedyResult {
+            order,
+            value,
+            evaluations,
+        },
+        first_picks,
+    )
+}
+
+/// One lazy-greedy run over the cameras of the allowed nodes, from `state`.
+fn lazy_phase(
+    model: &CoverageModel,
+    allowed: &[bool],
+    state: &mut CoverageState,
+    node_used: &mut [bool],
+    order: &mut Vec<(usize, f64)>,
+) -> u64 {
+    let state_ro: &CoverageState = state;
     let mut evaluations = 0u64;
     let mut heap: BinaryHeap<Entry> = (0..model.cameras())
+        .filter(|&cam| {
+            allowed[cam / model.orientations()] && !node_used[cam / model.orientations()]
+        })
         .map(|cam| {
             evaluations += 1;
             Entry {
-                gain: model.gain(cam, &state),
+                gain: model.gain(cam, state_ro),
                 cam,
             }
         })
@@ -82,33 +141,26 @@ pub fn lazy_greedy(model: &CoverageModel) -> GreedyResult {
         .collect();
     let mut fresh = vec![0u32; model.cameras()];
     let mut round = 0u32;
-    let mut node_used = vec![false; model.nodes()];
-    let mut order = Vec::new();
     while let Some(top) = heap.pop() {
         let node = top.cam / model.orientations();
         if node_used[node] {
             continue;
         }
         if fresh[top.cam] == round {
-            model.add(top.cam, &mut state);
+            model.add(top.cam, state);
             node_used[node] = true;
             order.push((top.cam, top.gain));
             round += 1;
             continue;
         }
         evaluations += 1;
-        let gain = model.gain(top.cam, &state);
+        let gain = model.gain(top.cam, state);
         fresh[top.cam] = round;
         if gain > 0.0 {
             heap.push(Entry { gain, cam: top.cam });
         }
     }
-    let value = model.state_value(&state);
-    GreedyResult {
-        order,
-        value,
-        evaluations,
-    }
+    evaluations
 }
 
 /// Naive greedy: every remaining camera evaluated every round. The reference for tests.

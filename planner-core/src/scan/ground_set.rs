@@ -4,8 +4,8 @@
 
 use nalgebra::Vector3;
 
-use super::aabb::Aabb;
 use super::occupancy::Occupancy;
+use crate::mission::Aabb;
 
 /// Grid positions and orientations. Camera `c` is node `c / orientations.len()` looking
 /// along `orientations[c % orientations.len()]`.
@@ -52,7 +52,7 @@ impl GroundSet {
         orientations: usize,
         occupancy: &Occupancy,
     ) -> GroundSet {
-        let ext = flight_region.extent();
+        let ext = flight_region.size();
         let ax = [0, 1, 2].map(|a| axis_grid(ext[a], spacing_m));
         let dims = ax.map(|(n, _)| n);
         let spacing = Vector3::new(ax[0].1, ax[1].1, ax[2].1);

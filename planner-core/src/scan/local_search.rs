@@ -125,12 +125,12 @@ pub fn refill(
         let remaining = inst.budget_m - length;
         let mut pick: Option<(f64, usize)> = None;
         for (v, c) in cache.iter().enumerate() {
-            if let Some((d, _, _)) = c {
-                if *d <= remaining + EPS {
-                    let ratio = inst.reward[v] / d.max(1e-6).powf(alpha);
-                    if pick.is_none_or(|(r, _)| ratio > r) {
-                        pick = Some((ratio, v));
-                    }
+            if let Some((d, _, _)) = c
+                && *d <= remaining + EPS
+            {
+                let ratio = inst.reward[v] / d.max(1e-6).powf(alpha);
+                if pick.is_none_or(|(r, _)| ratio > r) {
+                    pick = Some((ratio, v));
                 }
             }
         }
@@ -173,6 +173,16 @@ pub struct LocalSearchSettings {
 
 /// The best tour found from the root within the budget.
 pub fn local_search(inst: &OrienteeringInstance, settings: &LocalSearchSettings) -> Tour {
+    local_search_from(inst, None, settings)
+}
+
+/// [`local_search`] that also considers `start` (a tour, root first, within the budget) as
+/// a starting point: the result is never worse than it.
+pub fn local_search_from(
+    inst: &OrienteeringInstance,
+    start: Option<&[usize]>,
+    settings: &LocalSearchSettings,
+) -> Tour {
     let allowed = vec![true; inst.n];
     let mut rng = SmallRng::seed_from_u64(settings.seed);
     let mut in_tour = vec![false; inst.n];
@@ -183,6 +193,13 @@ pub fn local_search(inst: &OrienteeringInstance, settings: &LocalSearchSettings)
     let start_len = inst.length(&tour);
     let length = refill(inst, &mut tour, &mut in_tour, &allowed, start_len, 1.0);
     let mut cur = (tour.clone(), inst.reward_of(&tour), length);
+    if let Some(st) = start {
+        let l = inst.length(st);
+        let r = inst.reward_of(st);
+        if st.first() == Some(&inst.root) && l <= inst.budget_m + EPS && r > cur.1 {
+            cur = (st.to_vec(), r, l);
+        }
+    }
     let mut best = cur.clone();
     for it in 0..settings.iterations {
         let (mut t, _, _) = if it % 50 == 49 {
@@ -207,12 +224,31 @@ pub fn local_search(inst: &OrienteeringInstance, settings: &LocalSearchSettings)
                 }
             }
         }
+        if it % 10 == 9 {
+            // Restart from the root alone (the forced node below seeds the new tour).
+            t.truncate(1);
+        }
         let mut in_t = vec![false; inst.n];
         for &v in &t {
             in_t[v] = true;
         }
         two_opt(inst, &mut t);
-        let alpha = [1.0, 0.5, 1.5, 2.0, 1.0, 0.75][it % 6];
+        // Diversify: every other round, force a random outside node in first (if it fits).
+        if it % 2 == 1 || it % 10 == 9 {
+            let outside: Vec<usize> = (0..inst.n)
+                .filter(|&v| !in_t[v] && inst.reward[v] > 0.0)
+                .collect();
+            if !outside.is_empty() {
+                let v = outside[rng.random_range(0..outside.len())];
+                let (d, pos) = best_insertion(inst, &t, v);
+                if inst.length(&t) + d <= inst.budget_m + EPS {
+                    t.insert(pos + 1, v);
+                    in_t[v] = true;
+                    two_opt(inst, &mut t);
+                }
+            }
+        }
+        let alpha = [1.0, 0.5, 1.5, 2.0, 0.0, 0.75][it % 6];
         let l0 = inst.length(&t);
         refill(inst, &mut t, &mut in_t, &allowed, l0, alpha);
         two_opt(inst, &mut t);

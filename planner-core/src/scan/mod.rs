@@ -7,7 +7,6 @@
 //! MILP of eq. 4.11 for the bound) → camera path with images every `image_interval_m`.
 //! [`compare_scan`] also runs the OVERHEAD, RANDOM and NEXT-BEST-VIEW baselines.
 
-pub mod aabb;
 pub mod baselines;
 pub mod bvh;
 pub mod camera_path;
@@ -28,7 +27,8 @@ use std::time::Instant;
 
 use nalgebra::Vector3;
 
-pub use aabb::Aabb;
+pub use crate::mission::Aabb;
+use crate::mission::ScanMission;
 pub use camera_path::CameraPath;
 pub use report::{BaselineReport, BaselineReports, PlanReport, ScanReport};
 pub use scene::{Scene, SceneError, SceneLimits};
@@ -36,10 +36,10 @@ pub use settings::{ScanSettings, SettingsError};
 
 use bvh::RayCaster;
 use coverage::{CameraPose, CoverageModel, Visibility};
-use greedy::{GreedyResult, lazy_greedy};
+use greedy::{GreedyResult, lazy_greedy, lazy_greedy_seeded};
 use grid_graph::{GridGraph, TerminalPaths};
 use ground_set::GroundSet;
-use local_search::{LocalSearchSettings, OrienteeringInstance, local_search};
+use local_search::{LocalSearchSettings, OrienteeringInstance, local_search, local_search_from};
 use occupancy::Occupancy;
 use orienteering::{MilpOutcome, MilpStatus};
 use surface_samples::{SurfaceSamples, sample_surface};
@@ -190,16 +190,34 @@ fn invalid(field: &'static str, reason: impl Into<String>) -> ScanError {
     }
 }
 
+fn box_is_valid(b: &Aabb) -> bool {
+    (0..3).all(|a| b.min[a].is_finite() && b.max[a].is_finite() && b.min[a] <= b.max[a])
+}
+
 impl ScanProblem {
+    /// The planner's view of a validated scan mission (budget converted at its speed).
+    pub fn from_mission(m: &ScanMission) -> Self {
+        ScanProblem {
+            scan_region: m.scan_region,
+            flight_region: m.flight_region,
+            grid_spacing_m: m.grid_spacing_m,
+            budget_m: m.budget.distance_m(m.speed_mps),
+            speed_mps: m.speed_mps,
+            image_interval_m: m.image_interval_m,
+            root: m.root,
+            safety_margin_m: m.safety_margin_m,
+        }
+    }
+
     /// Checks every field.
     pub fn validate(&self) -> Result<(), ScanError> {
-        if !self.scan_region.is_valid() {
+        if !box_is_valid(&self.scan_region) {
             return Err(invalid(
                 "scan_region",
                 "corners must be finite with min <= max",
             ));
         }
-        if !self.flight_region.is_valid() {
+        if !box_is_valid(&self.flight_region) {
             return Err(invalid(
                 "flight_region",
                 "corners must be finite with min <= max",
@@ -392,6 +410,34 @@ impl ScanContext {
         )
     }
 
+    /// Chooses the look direction of every image along `path` (one of the ground set's
+    /// orientations, by lazy greedy over images under the one-look-per-image matroid); images
+    /// the greedy leaves out keep the interpolated look. Returns the path with a vertex at
+    /// each image carrying its look, and the images.
+    pub fn aim_images(&self, path: &CameraPath) -> (CameraPath, Vec<CameraPose>) {
+        let mut images = path.images(self.problem.image_interval_m);
+        let gs = GroundSet {
+            nodes: images.iter().map(|p| p.position).collect(),
+            cells: vec![[0, 0, 0]; images.len()],
+            dims: [images.len(), 1, 1],
+            spacing_m: self.ground.spacing_m,
+            orientations: self.ground.orientations.clone(),
+        };
+        let vis = self.visibility();
+        let m = CoverageModel::build(&gs, &vis, self.settings.worker_threads());
+        let g = lazy_greedy(&m);
+        for (img, o) in images.iter_mut().zip(g.node_orientations(&m)) {
+            if let Some(o) = o {
+                img.look = self.ground.orientations[o];
+            }
+        }
+        let looks: Vec<Vector3<f64>> = images.iter().map(|p| p.look).collect();
+        (
+            path.with_image_looks(self.problem.image_interval_m, &looks),
+            images,
+        )
+    }
+
     /// Greedy look direction per graph node (None for nodes the greedy never picked).
     pub fn greedy_looks(&self) -> Vec<Option<Vector3<f64>>> {
         self.greedy
@@ -401,28 +447,82 @@ impl ScanContext {
             .collect()
     }
 
-    /// Plans the scan: local search on the greedy's additive rewards, the MILP for the bound
-    /// (and its tour when better), the camera path and its coverage.
+    /// Terminals for our tours: the root node, then every node that sees some sample.
+    fn seeing_terminals(&self) -> Vec<usize> {
+        let mut t = vec![self.root_node];
+        t.extend(
+            (0..self.model.nodes())
+                .filter(|&n| n != self.root_node && self.model.node_pairs(n) > 0),
+        );
+        t
+    }
+
+    /// The distinct nodes of a walk, in order.
+    fn distinct(walk: &[usize], nodes: usize) -> Vec<usize> {
+        let mut seen = vec![false; nodes];
+        walk.iter()
+            .copied()
+            .filter(|&v| !std::mem::replace(&mut seen[v], true))
+            .collect()
+    }
+
+    /// Plans the scan: local search on the greedy's additive rewards, re-solved on the
+    /// modular lower bound tight at the current tour (`rounds` times, keeping the best true
+    /// coverage), the MILP for the bound (and its tour when better), then the camera path
+    /// and its coverage.
     pub fn plan(&self) -> ScanOutcome {
         let mut stage_ms = self.stage_ms.clone();
-        let rewards = self.greedy.node_rewards(&self.model);
+        let nodes = self.model.nodes();
         let t = Instant::now();
-        let terminals = self.greedy_terminals();
-        let paths = TerminalPaths::build(&self.graph, terminals, self.settings.worker_threads());
-        let inst = self.instance(&paths, &rewards);
-        let tour = local_search(
-            &inst,
-            &LocalSearchSettings {
-                iterations: self.settings.local_search_iterations,
-                seed: self.settings.seed,
-            },
+        let paths = TerminalPaths::build(
+            &self.graph,
+            self.seeing_terminals(),
+            self.settings.worker_threads(),
         );
+        let ls = |round: usize| LocalSearchSettings {
+            iterations: self.settings.local_search_iterations,
+            seed: self.settings.seed.wrapping_add(round as u64),
+        };
+        let mut rewards = self.greedy.node_rewards(&self.model);
+        let mut tour = local_search(&self.instance(&paths, &rewards), &ls(0));
+        // The true coverage of a walk: greedy orientations for its nodes only.
+        let seeded = |walk: &[usize]| {
+            let w = Self::distinct(walk, nodes);
+            let (g, k) = lazy_greedy_seeded(&self.model, &w);
+            let f: f64 = g.order[..k].iter().map(|x| x.1).sum();
+            (g, k, f)
+        };
         let mut walk = paths.expand(&tour.nodes);
+        let (mut g_best, mut k_best, mut f_best) = seeded(&walk);
+        let mut best_walk = walk.clone();
+        let mut evaluations = self.greedy.evaluations + g_best.evaluations;
+        // Terminal index of each graph node (usize::MAX when not a terminal).
+        let mut term_of = vec![usize::MAX; nodes];
+        for (i, &v) in paths.terminals.iter().enumerate() {
+            term_of[v] = i;
+        }
+        for round in 1..=self.settings.refine_rounds {
+            rewards = g_best.node_rewards(&self.model);
+            // Start from the best walk with every node on it as a visit, so the start's
+            // additive reward equals its coverage (the bound is tight there).
+            let start: Vec<usize> = Self::distinct(&best_walk, nodes)
+                .into_iter()
+                .filter_map(|v| (term_of[v] != usize::MAX).then_some(term_of[v]))
+                .collect();
+            tour = local_search_from(&self.instance(&paths, &rewards), Some(&start), &ls(round));
+            walk = paths.expand(&tour.nodes);
+            let (g, k, f) = seeded(&walk);
+            evaluations += g.evaluations;
+            if f > f_best + 1e-12 {
+                (g_best, k_best, f_best, best_walk) = (g, k, f, walk.clone());
+            }
+        }
+        let mut walk = best_walk;
+        let rewards = g_best.node_rewards(&self.model);
         stage_ms.insert("local_search".into(), ms(t));
         let walk_reward = |w: &[usize]| {
-            let mut seen = vec![false; rewards.len()];
-            w.iter()
-                .filter(|&&v| !std::mem::replace(&mut seen[v], true))
+            Self::distinct(w, nodes)
+                .iter()
                 .map(|&v| rewards[v])
                 .sum::<f64>()
         };
@@ -440,35 +540,31 @@ impl ScanContext {
             MilpOutcome::skipped()
         };
         stage_ms.insert("orienteering_milp".into(), ms(t));
-        if let Some(w) = &milp.walk {
-            if walk_reward(w) > walk_reward(&walk) + 1e-12 {
-                walk = w.clone();
-            }
+        if let Some(w) = &milp.walk
+            && walk_reward(w) > walk_reward(&walk) + 1e-12
+        {
+            walk = w.clone();
+            let (g, k, f) = seeded(&walk);
+            (g_best, k_best, f_best) = (g, k, f);
         }
         let reward = walk_reward(&walk);
         let t = Instant::now();
-        let looks = self.greedy_looks();
+        let mut looks = vec![None; nodes];
+        let mut poses = Vec::new();
+        for &(c, _) in &g_best.order[..k_best] {
+            let (n, o) = (c / self.model.orientations(), c % self.model.orientations());
+            looks[n] = Some(self.ground.orientations[o]);
+            poses.push(CameraPose {
+                position: self.ground.nodes[n],
+                look: self.ground.orientations[o],
+            });
+        }
         let path = self.walk_path(&walk, &looks);
-        let mut seen = vec![false; rewards.len()];
-        let poses: Vec<CameraPose> = walk
-            .iter()
-            .filter(|&&v| !std::mem::replace(&mut seen[v], true))
-            .filter_map(|&v| {
-                looks[v].map(|l| CameraPose {
-                    position: self.ground.nodes[v],
-                    look: l,
-                })
-            })
-            .collect();
-        let orients = self.greedy.node_orientations(&self.model);
-        let mut seen = vec![false; rewards.len()];
-        let cams: Vec<usize> = walk
-            .iter()
-            .filter(|&&v| !std::mem::replace(&mut seen[v], true))
-            .filter_map(|&v| orients[v].map(|o| v * self.model.orientations() + o))
-            .collect();
-        let coverage = self.model.value(&cams);
-        let coverage_along_path = self.coverage_along(&path);
+        let coverage = f_best;
+        let (path, images) = self.aim_images(&path);
+        let vis = self.visibility();
+        let coverage_along_path =
+            camera_path::coverage_of_poses(&vis, &images, self.settings.worker_threads());
         stage_ms.insert("trajectory".into(), ms(t));
         let mip_gap = milp.bound.map(|b| {
             if reward > 0.0 {
@@ -498,7 +594,7 @@ impl ScanContext {
             reward,
             milp,
             mip_gap,
-            greedy_evaluations: self.greedy.evaluations,
+            greedy_evaluations: evaluations,
             stage_ms,
         }
     }

@@ -9,8 +9,8 @@ use std::collections::VecDeque;
 
 use nalgebra::Vector3;
 
-use super::aabb::Aabb;
 use super::scene::Scene;
+use crate::mission::Aabb;
 
 /// State of one voxel.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -42,7 +42,7 @@ impl Occupancy {
         voxel_m: f64,
         safety_margin_m: f64,
     ) -> Occupancy {
-        let ext = flight_region.extent();
+        let ext = flight_region.size();
         let dims = [0, 1, 2].map(|a| ((ext[a] / voxel_m).ceil() as usize).max(1));
         let n = dims[0] * dims[1] * dims[2];
         let mut surface = vec![false; n];
@@ -96,9 +96,9 @@ impl Occupancy {
                 }
             }
         }
-        for c in 0..n {
-            if reached[c] {
-                occ.cells[c] = Voxel::Free;
+        for (cell, &r) in occ.cells.iter_mut().zip(&reached) {
+            if r {
+                *cell = Voxel::Free;
             }
         }
         // 3. Dilation: stamp a ball of radius `safety_margin_m` around every solid voxel that
@@ -166,7 +166,7 @@ impl Occupancy {
         let mut v = [0usize; 3];
         for a in 0..3 {
             let f = (p[a] - self.region.min[a]) / self.voxel_m;
-            if !(f >= -1e-9) || f > self.dims[a] as f64 + 1e-9 {
+            if f.is_nan() || f < -1e-9 || f > self.dims[a] as f64 + 1e-9 {
                 return None;
             }
             v[a] = (f.max(0.0) as usize).min(self.dims[a] - 1);

@@ -9,7 +9,7 @@ use std::io::{BufReader, Cursor};
 
 use nalgebra::Vector3;
 
-use super::aabb::Aabb;
+use crate::mission::Aabb;
 
 /// Triangles with an area below this (m²) are degenerate and dropped.
 pub const DEGENERATE_AREA_M2: f64 = 1e-9;
@@ -213,8 +213,12 @@ impl Scene {
             })
             .collect();
         dropped += before - triangles.len();
-        let bounds =
-            Aabb::from_points(triangles.iter().flatten()).ok_or(SceneError::Empty { dropped })?;
+        let first = triangles.first().ok_or(SceneError::Empty { dropped })?[0];
+        let mut bounds = Aabb::new(first, first);
+        for v in triangles.iter().flatten() {
+            bounds.min = bounds.min.inf(v);
+            bounds.max = bounds.max.sup(v);
+        }
         Ok(Scene {
             triangles,
             dropped_degenerate: dropped,
@@ -228,12 +232,15 @@ impl Scene {
     }
 }
 
+/// Vertices (m) and polygons (vertex indices) as read from a file.
+type IndexedMesh = (Vec<Vector3<f64>>, Vec<Vec<i64>>);
+
 /// Area of a triangle, m².
 pub fn triangle_area(t: &[Vector3<f64>; 3]) -> f64 {
     0.5 * (t[1] - t[0]).cross(&(t[2] - t[0])).norm()
 }
 
-fn read_ply(bytes: &[u8]) -> Result<(Vec<Vector3<f64>>, Vec<Vec<i64>>), SceneError> {
+fn read_ply(bytes: &[u8]) -> Result<IndexedMesh, SceneError> {
     use ply_rs_bw::parser::Parser;
     use ply_rs_bw::ply::{DefaultElement, Property};
     let parser = Parser::<DefaultElement>::new();
@@ -290,7 +297,7 @@ fn read_ply(bytes: &[u8]) -> Result<(Vec<Vector3<f64>>, Vec<Vec<i64>>), SceneErr
     Ok((vertices, faces))
 }
 
-fn read_obj(bytes: &[u8]) -> Result<(Vec<Vector3<f64>>, Vec<Vec<i64>>), SceneError> {
+fn read_obj(bytes: &[u8]) -> Result<IndexedMesh, SceneError> {
     let options = tobj::LoadOptions {
         triangulate: true,
         single_index: false,

@@ -33,6 +33,10 @@ pub struct ScanSettings {
     pub voxel_m: f64,
     /// Iterations of the orienteering local search (remove a block, repair, refill).
     pub local_search_iterations: usize,
+    /// Rounds of re-solving the orienteering on the modular lower bound of the coverage
+    /// that is tight at the current tour (greedy order seeded with the tour's nodes); stops
+    /// early when a round does not raise the coverage.
+    pub refine_rounds: usize,
     /// Time limit of the orienteering MILP (it mostly supplies the upper bound), s. Zero
     /// skips the solver.
     pub milp_time_limit_s: f64,
@@ -60,6 +64,7 @@ impl Default for ScanSettings {
             fov_vertical_rad: vertical_fov(h),
             voxel_m: 1.0,
             local_search_iterations: 400,
+            refine_rounds: 2,
             milp_time_limit_s: 2.0,
             seed: 0x5ca7_0001,
             threads: 0,

@@ -7,8 +7,8 @@ use std::collections::HashMap;
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng, rngs::SmallRng};
 
-use super::aabb::Aabb;
 use super::scene::{Scene, triangle_area};
+use crate::mission::Aabb;
 
 /// Surface points with unit normals (m, local ENU).
 #[derive(Clone, Debug, Default)]
@@ -119,11 +119,11 @@ fn dart_throw(cand: &[(Vector3<f64>, Vector3<f64>)], r: f64) -> Vec<usize> {
         'search: for dz in -1..=1 {
             for dy in -1..=1 {
                 for dx in -1..=1 {
-                    if let Some(list) = grid.get(&[k[0] + dx, k[1] + dy, k[2] + dz]) {
-                        if list.iter().any(|&j| (cand[j].0 - p).norm_squared() < r2) {
-                            ok = false;
-                            break 'search;
-                        }
+                    if let Some(list) = grid.get(&[k[0] + dx, k[1] + dy, k[2] + dz])
+                        && list.iter().any(|&j| (cand[j].0 - p).norm_squared() < r2)
+                    {
+                        ok = false;
+                        break 'search;
                     }
                 }
             }
