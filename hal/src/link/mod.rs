@@ -12,6 +12,7 @@
 pub mod bus;
 pub mod commands;
 pub mod connection;
+pub mod inbound;
 pub mod safety;
 pub mod setpoint_writer;
 pub mod vehicle_state;
