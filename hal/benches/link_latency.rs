@@ -124,13 +124,12 @@ fn main() {
             let mut reader = MavlinkReader::new(&buf[..n]);
             if let Ok((_, apm::MavMessage::SET_POSITION_TARGET_LOCAL_NED(t))) =
                 reader.read_any_message::<apm::MavMessage>()
+                && t.y == want
             {
-                if t.y == want {
-                    if seq > warmup {
-                        e2e.push(at - sp.stamp_ns);
-                    }
-                    break;
+                if seq > warmup {
+                    e2e.push(at - sp.stamp_ns);
                 }
+                break;
             }
         }
         std::thread::sleep(Duration::from_millis(20));
