@@ -579,6 +579,34 @@ mod tests {
     }
 
     #[test]
+    fn gimbal_v2_pitch_is_reflected_in_mount_status() {
+        let mut w = world();
+        let mut streams = Streams::default();
+        let mut stats = HandlerStats::default();
+        let mut ctx = Context {
+            world: &mut w,
+            streams: &mut streams,
+            stats: &mut stats,
+        };
+        let m = MavMessage::GIMBAL_MANAGER_SET_PITCHYAW(apm::GIMBAL_MANAGER_SET_PITCHYAW_DATA {
+            pitch: -0.5,
+            yaw: f32::NAN,
+            target_system: 1,
+            target_component: 1,
+            ..apm::GIMBAL_MANAGER_SET_PITCHYAW_DATA::DEFAULT
+        });
+        assert!(run(&mut ctx, m).is_empty(), "no ACK for a message");
+        for _ in 0..400 {
+            ctx.world.step(1.0 / 400.0);
+        }
+        assert!((ctx.world.autopilot.gimbal().pitch_rad() + 0.5).abs() < 1e-6);
+        let MavMessage::MOUNT_STATUS(ms) = telemetry::mount_status(ctx.world) else {
+            panic!()
+        };
+        assert_eq!(ms.pointing_a, (-0.5f64.to_degrees() * 100.0).round() as i32);
+    }
+
+    #[test]
     fn roi_and_triggers_are_reflected() {
         let mut w = world();
         let mut streams = Streams::default();
