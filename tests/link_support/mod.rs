@@ -224,10 +224,10 @@ impl Watcher {
         let start = Instant::now();
         loop {
             self.drain();
-            if let Some(s) = self.last {
-                if pred(&s) {
-                    return s;
-                }
+            if let Some(s) = self.last
+                && pred(&s)
+            {
+                return s;
             }
             assert!(
                 start.elapsed() < DEADLINE,
