@@ -144,9 +144,11 @@ fn qp_sequence_matches_a_dense_augmented_lagrangian_reference() {
     let n = 20;
     let designed = retime_support::fast_line(60.0, 8.0);
     let vehicle = Vehicle::iris_plus();
-    let settings = RetimeSettings::default()
+    let mut settings = RetimeSettings::default()
         .with_samples(n)
         .with_report_fastest(false);
+    // Five samples per transition, as the default grid has (τ = T/20 would be one sample here).
+    settings.transition_fraction = 5.0 / (n - 1) as f64;
     let problem = RetimeProblem::new(&designed, &vehicle, &settings).unwrap();
     let stretch = planner_core::retime::stretch::fastest_uniform(&problem);
     let x0 = vec![[1.0 / stretch.factor, 0.0, 0.0, 0.0, 0.0]; n];

@@ -95,7 +95,7 @@ mod tests {
         let (g, jac) = limit_jacobian(&dynamics, &limits, &p, &d);
         assert_eq!(g, limit_values(&dynamics, &limits, &p, &d));
         for k in 0..4 {
-            let h = 1e-6 * d[k].abs();
+            let h = 1e-4 * d[k].abs();
             let (mut dp, mut dm) = (d, d);
             dp[k] += h;
             dm[k] -= h;

@@ -153,8 +153,11 @@ impl ProgressCurve {
         // Newton on F(s) = t0 + ∫ dσ/q − t, F′ = 1/q, safeguarded by the bracket [s0, s1].
         let (mut lo, mut hi) = (s0, s1);
         let mut s = s0 + (s1 - s0) * ((t - t0) / (t1 - t0)).clamp(0.0, 1.0);
-        for _ in 0..50 {
+        for _ in 0..60 {
             let f = t0 + self.partial_time(i, s) - t;
+            if f.abs() <= 1e-14 * (1.0 + t.abs()) {
+                break;
+            }
             if f > 0.0 {
                 hi = s;
             } else {
@@ -165,10 +168,9 @@ impl ProgressCurve {
             if !(next > lo && next < hi) {
                 next = 0.5 * (lo + hi);
             }
-            let done =
-                (next - s).abs() <= 1e-15 * (1.0 + s.abs()) || f.abs() < 1e-14 * (1.0 + t.abs());
+            let step = (next - s).abs();
             s = next;
-            if done {
+            if step <= 1e-15 * (1.0 + s.abs()) {
                 break;
             }
         }

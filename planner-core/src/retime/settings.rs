@@ -23,19 +23,20 @@ pub struct RetimeSettings {
     /// λ_prop of eq. 3.18. Our path parameter is the designed time, so the reference's 5th
     /// progress derivative is zero and eq. 3.18 would collapse to |v| ≤ λ_fixed. We keep its
     /// intent (a smooth, C4 progress that is not much rougher than the reference) with
-    /// |s⁽⁵⁾| ≤ (λ_prop + λ_fixed) · ṡ_ref / (m·Δt_ref)⁴, Δt_ref = T/(N − 1), m =
-    /// `transition_samples`: the 5th derivative of a change of the progress rate by
-    /// λ_prop·ṡ_ref spread over m samples. In the scaled variables of the solve this is
-    /// |x₅| ≤ (λ_prop + λ_fixed)/m⁴. Looser bounds let the Euler-discretised rates jump
-    /// between neighbouring samples (the fine-grid check then fails by tens of %); on the
-    /// generated shots m = 4..6 changes the retimed duration by < 0.5 %, so it does not
-    /// bind the timing. Default 0.3 (thesis).
+    /// |s⁽⁵⁾| ≤ (λ_prop + λ_fixed) · ṡ_ref / τ⁴, τ = `transition_fraction` · T: the 5th
+    /// derivative of a change of the progress rate by λ_prop·ṡ_ref spread over τ. In the
+    /// scaled variables of the solve this is |x₅| ≤ (λ_prop + λ_fixed)·(Δt_ref/τ)⁴,
+    /// Δt_ref = T/(N − 1). Looser bounds let the Euler-discretised rates jump between
+    /// neighbouring samples (the fine-grid check then fails by tens of %); on the generated
+    /// shots τ = T/25 … T/16 changes the retimed duration by < 0.5 %, so it does not bind the
+    /// timing. Default 0.3 (thesis).
     pub lambda_prop: f64,
     /// λ_fixed of eq. 3.18, in the same scaled unit. Default 0.001 (thesis).
     pub lambda_fixed: f64,
-    /// m of the 5th-derivative bound above: the fewest samples over which the progress rate
-    /// may change by λ_prop·ṡ_ref. Default 5.
-    pub transition_samples: f64,
+    /// τ/T of the 5th-derivative bound above: the shortest time, as a fraction of the
+    /// designed duration, over which the progress rate may change by λ_prop·ṡ_ref.
+    /// Default 0.05 (five samples of the default grid).
+    pub transition_fraction: f64,
     /// Slowest local progress rate allowed, as a fraction of ṡ_ref (ṡ > 0 keeps the camera
     /// moving forward along the path). Default 0.002 (locally 500× slower than designed).
     pub min_rate_fraction: f64,
@@ -80,7 +81,7 @@ impl Default for RetimeSettings {
             fine_max_step_s: 0.02,
             lambda_prop: 0.3,
             lambda_fixed: 0.001,
-            transition_samples: 5.0,
+            transition_fraction: 0.05,
             min_rate_fraction: 0.002,
             max_rate_multiple: 50.0,
             max_iterations: 40,
@@ -121,9 +122,11 @@ impl RetimeSettings {
         self
     }
 
-    /// The bound on the scaled 5th progress derivative, |x₅| ≤ (λ_prop + λ_fixed)/m⁴.
+    /// The bound on the scaled 5th progress derivative,
+    /// |x₅| ≤ (λ_prop + λ_fixed)·(1/(transition_fraction·(N − 1)))⁴.
     pub fn fifth_bound_scaled(&self) -> f64 {
-        (self.lambda_prop + self.lambda_fixed) / self.transition_samples.powi(4)
+        let m = self.transition_fraction * (self.samples.max(2) - 1) as f64;
+        (self.lambda_prop + self.lambda_fixed) / m.powi(4)
     }
 
     /// Checks every field; the error names the field and a valid value.
@@ -144,7 +147,7 @@ impl RetimeSettings {
         let positive = [
             ("fine_max_step_s", self.fine_max_step_s),
             ("lambda_prop", self.lambda_prop),
-            ("transition_samples", self.transition_samples),
+            ("transition_fraction", self.transition_fraction),
             ("min_rate_fraction", self.min_rate_fraction),
             ("step_tolerance", self.step_tolerance),
             ("feasibility_tolerance", self.feasibility_tolerance),

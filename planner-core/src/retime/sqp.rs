@@ -14,7 +14,7 @@
 //!   the merit function below needs to accept long steps.)
 //! * the limits linearised with their exact Jacobian: gⱼ(x̄ᵢ) + ∇gⱼ·(xᵢ − x̄ᵢ) + margin ≤ tᵢ;
 //! * the progress starts and ends with s̈ = s⃛ = s⁗ = 0 (so does the uniform stretch);
-//! * |x₅| ≤ (λ_prop + λ_fixed)/m⁴ (the eq. 3.18 replacement, [`super::settings`]);
+//! * |x₅| ≤ (λ_prop + λ_fixed)·(Δt_ref/τ)⁴ (the eq. 3.18 replacement, [`super::settings`]);
 //!   x₁ ∈ [min_rate_fraction, max_rate_multiple].
 //!
 //! Steps are accepted by the ratio of actual to predicted reduction of the ℓ1 merit
@@ -24,6 +24,9 @@
 //!
 //! The solver's matrices and its Clarabel workspace are allocated once; later QPs only
 //! overwrite values (`update_*`, presolve and zero-dropping disabled).
+
+// Rows and columns are addressed by sample index throughout; iterators would hide that.
+#![allow(clippy::needless_range_loop)]
 
 use super::limits::LIMIT_COUNT;
 use super::problem::{RetimeProblem, Scaled};
@@ -451,13 +454,6 @@ impl<'p, 'a> Sqp<'p, 'a> {
                 };
             }
             let ratio = ared / pred;
-            if std::env::var_os("RETIME_TRACE").is_some() {
-                eprintln!(
-                    "it {iterations} w {w:.3e} phi {phi:.6e} pred {pred:.3e} ared {ared:.3e} ratio {ratio:.3} step {step:.3e} vmax {vmax_new:.3e} slack {:.3e} cont {:.3e}",
-                    self.slack.iter().sum::<f64>(),
-                    Self::continuity_residual(&candidate)
-                );
-            }
             if ratio >= 0.1 {
                 let old = std::mem::replace(&mut x, candidate);
                 self.candidate = old;
