@@ -68,12 +68,22 @@ fn stale_setpoints_become_a_position_hold_then_brake_then_loiter() {
         s.safety(),
         Some(SafetyState::HoldStale | SafetyState::Brake | SafetyState::Loiter)
     ));
-    // The autopilot got a position-only target (type_mask 2552), not a repeated setpoint.
+    // The autopilot got a position-only target (type_mask 2552) at where the vehicle was,
+    // not a repeated setpoint.
     let status = f.sim.status();
-    let mask = status["last_target"]["type_mask"].as_u64();
-    assert!(
-        mask == Some(2552) || f.watcher.last.unwrap().brakes > 0,
+    let target = &status["last_target"];
+    assert_eq!(
+        target["type_mask"].as_u64(),
+        Some(2552),
         "last target the sim saw: {status}"
+    );
+    let held: Vec<f64> = serde_json::from_value(target["pos_enu"].clone()).unwrap();
+    let now: Vec<f64> = serde_json::from_value(status["pos_enu"].clone()).unwrap();
+    let d = ((held[0] - now[0]).powi(2) + (held[1] - now[1]).powi(2) + (held[2] - now[2]).powi(2))
+        .sqrt();
+    assert!(
+        d < 2.0,
+        "hold {held:?} is {d:.2} m from the vehicle at {now:?}"
     );
     // No setpoint for 1 s: BRAKE, then LOITER, seen in the autopilot's own heartbeat.
     f.watcher.wait_for("BRAKE in the heartbeat", |s| {
