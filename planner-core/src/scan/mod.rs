@@ -11,6 +11,7 @@ pub mod baselines;
 pub mod bvh;
 pub mod camera_path;
 pub mod coverage;
+pub mod flyable;
 pub mod greedy;
 pub mod grid_graph;
 pub mod ground_set;

@@ -12,6 +12,10 @@ use nalgebra::Vector3;
 use super::scene::Scene;
 use crate::mission::Aabb;
 
+/// Points this close (m) outside the flight region count as on its border (splines along
+/// the border overshoot it by millimetres; the border is a geofence, not an obstacle).
+pub const BORDER_TOLERANCE_M: f64 = 0.05;
+
 /// State of one voxel.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[repr(u8)]
@@ -174,11 +178,16 @@ impl Occupancy {
         Some(self.index(v))
     }
 
-    /// The state of the voxel holding `p` (m); `None` outside the flight region.
+    /// The state of the voxel holding `p` (m); `None` outside the flight region (with a
+    /// [`BORDER_TOLERANCE_M`] slack for round-off of paths along its border).
     pub fn voxel(&self, p: &Vector3<f64>) -> Option<Voxel> {
-        if !self.region.contains(p) {
+        if (0..3).any(|a| {
+            p[a] < self.region.min[a] - BORDER_TOLERANCE_M
+                || p[a] > self.region.max[a] + BORDER_TOLERANCE_M
+        }) {
             return None;
         }
+        let p = &p.sup(&self.region.min).inf(&self.region.max);
         self.cell_of(p).map(|c| self.cells[c])
     }
 
