@@ -2,6 +2,7 @@
 
 use planner_core::scan::grid_graph::{GridGraph, TerminalPaths};
 use planner_core::scan::local_search::{LocalSearchSettings, OrienteeringInstance, local_search};
+#[cfg(feature = "milp")]
 use planner_core::scan::orienteering::{MilpStatus, big_m, solve};
 use proptest::prelude::*;
 
@@ -24,6 +25,7 @@ fn grid(w: usize, h: usize) -> (GridGraph, Vec<(usize, usize, f64)>) {
     (GridGraph::from_arcs(w * h, &arcs), arcs)
 }
 
+#[cfg(feature = "milp")]
 /// Best reward of a simple cycle through `root` (≥ 2 arcs) within `budget` (m).
 fn brute_force_cycles(g: &GridGraph, reward: &[f64], root: usize, budget: f64) -> Option<f64> {
     #[allow(clippy::too_many_arguments)]
@@ -88,6 +90,7 @@ fn brute_force_cycles(g: &GridGraph, reward: &[f64], root: usize, budget: f64) -
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(12))]
 
+    #[cfg(feature = "milp")]
     #[test]
     fn milp_equals_brute_force_on_a_tiny_grid(rewards in proptest::collection::vec(0.0f64..10.0, 9), root in 0usize..9, budget in 2.0f64..9.0) {
         let (g, _) = grid(3, 3);
@@ -111,6 +114,7 @@ proptest! {
     }
 }
 
+#[cfg(feature = "milp")]
 #[test]
 fn the_start_tour_is_accepted_and_big_m_is_tight() {
     let (g, _) = grid(4, 3);
