@@ -289,11 +289,7 @@ fn summary(r: &PlanReport) -> String {
             let _ = writeln!(s, "fastest feasible along this path: {f:.2} s");
         }
     }
-    let _ = writeln!(
-        s,
-        "{:<20} {:>10} {:>10} {:>9}  {}",
-        "quantity", "extreme", "limit", "at (s)", ""
-    );
+    let _ = writeln!(s, "{:<20} {:>10} {:>10} {:>9}", "quantity", "extreme", "limit", "at (s)");
     for (name, e) in &r.max {
         let flag = if e.within { "" } else { "  << over the limit" };
         let _ = writeln!(
