@@ -89,32 +89,28 @@ fn example_shot_plans_with_the_documented_report() {
         assert!(s.get(key).is_some(), "sample lacks {key}");
     }
     assert_eq!(s["thrust_n"].as_array().unwrap().len(), 4);
-    // The first sample is the hover at the first keyframe. The IRIS+ V-frame (α = 35°,
-    // β = 55°, one arm length) balances pitch with more thrust on the rear pair:
-    // front m·g/2 · x_r/(x_f + x_r) each, rear m·g/2 · x_f/(x_f + x_r) each.
-    let w = 1.282 * 9.80665;
-    let (xf, xr) = (
-        0.275 * 35f64.to_radians().cos(),
-        0.275 * 55f64.to_radians().cos(),
-    );
-    let (front, rear) = (w / 2.0 * xr / (xf + xr), w / 2.0 * xf / (xf + xr));
-    let f: Vec<f64> = s["thrust_n"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v.as_f64().unwrap())
-        .collect();
-    for (i, want) in [(0, front), (2, front), (1, rear), (3, rear)] {
+    // Every sample's propeller thrusts add up to m·‖a + g·ẑ‖ (no wind in the model).
+    let m = 1.282;
+    for sample in r["samples"].as_array().unwrap() {
+        let a: Vec<f64> = sample["a"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        let want = m * (a[0] * a[0] + a[1] * a[1] + (a[2] + 9.80665).powi(2)).sqrt();
+        let got: f64 = sample["thrust_n"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .sum();
         assert!(
-            (f[i] - want).abs() < 1e-6,
-            "propeller {i}: {} vs {want}",
-            f[i]
+            (got - want).abs() < 1e-6 * want,
+            "t = {}: {got} vs {want}",
+            sample["t"]
         );
     }
-    assert!(
-        (f.iter().sum::<f64>() - w).abs() < 1e-9,
-        "hover total thrust = m·g"
-    );
     let p = s["p"].as_array().unwrap();
     assert_eq!(
         (

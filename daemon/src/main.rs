@@ -11,7 +11,11 @@ mod plan;
 mod sim_cmd;
 
 #[derive(Parser)]
-#[command(name = "flightd", version, about = "Camera-drone companion daemon: plans, flies and stops camera missions")]
+#[command(
+    name = "flightd",
+    version,
+    about = "Camera-drone companion daemon: plans, flies and stops camera missions"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

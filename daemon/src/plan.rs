@@ -7,12 +7,14 @@ use crate::config::Config;
 use clap::{Args, ValueEnum};
 use planner_core::dynamics::Dynamics;
 use planner_core::feasibility::{self, FeasibilitySettings};
-use planner_core::mission::{Mission, MissionSource, RetimeMode, ScanMission, ShotMission, parse_mission};
+use planner_core::mission::{
+    Mission, MissionSource, RetimeMode, ScanMission, ShotMission, parse_mission,
+};
 use planner_core::plan_report::PlanReport;
 use planner_core::retime::{self, RetimeSettings};
 use planner_core::scan::{
-    PlanReport as ScanPlanReport, ScanProblem, ScanSettings, ScanStatus, Scene, SceneLimits, compare_scan,
-    plan_scan as plan_scan_core,
+    PlanReport as ScanPlanReport, ScanProblem, ScanSettings, ScanStatus, Scene, SceneLimits,
+    compare_scan, plan_scan as plan_scan_core,
 };
 use planner_core::shot::ShotTrajectory;
 use planner_core::trajectory::Trajectory;
@@ -137,21 +139,16 @@ fn plan_scan(args: &PlanArgs, m: &ScanMission) -> Result<(String, bool), BadInpu
         .map_err(|e| BadInput(format!("cannot read scene {}: {e}", scene_path.display())))?;
     let scene = Scene::from_bytes(&bytes, &SceneLimits::default())
         .map_err(|e| BadInput(format!("scene {}: {e}", scene_path.display())))?;
-    let problem = ScanProblem {
-        scan_region: m.scan_region,
-        flight_region: m.flight_region,
-        grid_spacing_m: m.grid_spacing_m,
-        budget_m: m.budget.distance_m(m.speed_mps),
-        speed_mps: m.speed_mps,
-        image_interval_m: m.image_interval_m,
-        root: m.root,
-        safety_margin_m: m.safety_margin_m,
-    };
+    let problem = ScanProblem::from_mission(m);
     let settings = ScanSettings::default();
-    let scan_error = |e: planner_core::scan::ScanError| BadInput(format!("{}: {e}", args.mission.display()));
+    let scan_error =
+        |e: planner_core::scan::ScanError| BadInput(format!("{}: {e}", args.mission.display()));
     let (plan, report) = if args.compare {
         let (plan, report) = compare_scan(&problem, &scene, &settings).map_err(scan_error)?;
-        (plan, serde_json::to_value(&report).expect("the report serialises"))
+        (
+            plan,
+            serde_json::to_value(&report).expect("the report serialises"),
+        )
     } else {
         let plan = plan_scan_core(&problem, &scene, &settings).map_err(scan_error)?;
         let r = ScanPlanReport::from_outcome(&plan, problem.budget_m);
@@ -159,8 +156,10 @@ fn plan_scan(args: &PlanArgs, m: &ScanMission) -> Result<(String, bool), BadInpu
     };
     let ok = plan.status != ScanStatus::NothingVisible;
     let mut text = if args.json {
-        serde_json::to_string_pretty(&serde_json::json!({ "name": m.name, "kind": "scan", "report": report }))
-            .expect("the report serialises")
+        serde_json::to_string_pretty(
+            &serde_json::json!({ "name": m.name, "kind": "scan", "report": report }),
+        )
+        .expect("the report serialises")
     } else {
         scan_summary(&m.name, &report)
     };
@@ -201,7 +200,10 @@ fn scan_summary(name: &str, r: &serde_json::Value) -> String {
         }
     }
     if let Some(stages) = p["stage_ms"].as_object() {
-        let parts: Vec<String> = stages.iter().map(|(k, v)| format!("{k} {:.0} ms", f(v))).collect();
+        let parts: Vec<String> = stages
+            .iter()
+            .map(|(k, v)| format!("{k} {:.0} ms", f(v)))
+            .collect();
         let _ = writeln!(s, "stages: {}", parts.join(", "));
     }
     s
@@ -289,7 +291,11 @@ fn summary(r: &PlanReport) -> String {
             let _ = writeln!(s, "fastest feasible along this path: {f:.2} s");
         }
     }
-    let _ = writeln!(s, "{:<20} {:>10} {:>10} {:>9}", "quantity", "extreme", "limit", "at (s)");
+    let _ = writeln!(
+        s,
+        "{:<20} {:>10} {:>10} {:>9}",
+        "quantity", "extreme", "limit", "at (s)"
+    );
     for (name, e) in &r.max {
         let flag = if e.within { "" } else { "  << over the limit" };
         let _ = writeln!(

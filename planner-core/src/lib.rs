@@ -5,8 +5,8 @@
 
 pub mod arclength;
 pub mod chain;
-pub mod easing;
 pub mod dynamics;
+pub mod easing;
 pub mod feasibility;
 pub mod geo;
 pub mod mission;
@@ -15,5 +15,5 @@ pub mod retime;
 pub mod scan;
 pub mod shot;
 pub mod spline;
-pub mod vehicle;
 pub mod trajectory;
+pub mod vehicle;
