@@ -113,7 +113,7 @@ fn falling(n: usize, k: usize) -> f64 {
 
 /// The equality-constrained minimum-snap problem for given knots, degree and ends:
 /// objective triplets (upper and lower halves of Q) and one sparse row per equality.
-pub(crate) struct Problem {
+struct Problem {
     /// At each end, the lowest derivative order not prescribed zero.
     first_free: [usize; 2],
     nvar: usize,
@@ -124,25 +124,8 @@ pub(crate) struct Problem {
 }
 
 impl Problem {
-    pub(crate) fn new(
-        knots: &[f64],
-        degree: usize,
-        ends: &EndConditions,
-    ) -> Result<Self, SplineError> {
-        let m = knots
-            .len()
-            .checked_sub(1)
-            .filter(|&m| m >= 1)
-            .ok_or(SplineError::TooFewKnots(knots.len()))?;
-        for (i, w) in knots.windows(2).enumerate() {
-            let increasing = w[1].partial_cmp(&w[0]) == Some(std::cmp::Ordering::Greater);
-            if !increasing || !w[1].is_finite() || !w[0].is_finite() {
-                return Err(SplineError::KnotsNotIncreasing {
-                    index: i + 1,
-                    value: w[1],
-                });
-            }
-        }
+    fn new(knots: &[f64], degree: usize, ends: &EndConditions) -> Result<Self, SplineError> {
+        let m = check_knots(knots)?;
         let nc = degree + 1;
         let nvar = m * nc;
         let nrows = 2 * m + 4 * (m - 1) + ends.start.len() + ends.end.len();
@@ -269,11 +252,7 @@ impl Problem {
 
     /// Solves the problem with the extra inequalities `dy/dx ≥ 0` at `samples` evenly
     /// spaced points inside every segment (and at interior knots), as a QP with Clarabel.
-    pub(crate) fn solve_nondecreasing(
-        &self,
-        ys: &[f64],
-        samples: usize,
-    ) -> Result<Vec<f64>, SplineError> {
+    fn solve_nondecreasing(&self, ys: &[f64], samples: usize) -> Result<Vec<f64>, SplineError> {
         use clarabel::algebra::CscMatrix;
         use clarabel::solver::{
             DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus,
@@ -430,7 +409,7 @@ impl Spline {
     /// 1..=4 vanish at both ends. C4, and monotone wherever the values are.
     pub fn rest_to_rest(knots: &[f64], values: &[f64]) -> Result<Self, SplineError> {
         check_values(values, knots.len())?;
-        Problem::new(knots, 9, &EndConditions::default())?;
+        check_knots(knots)?;
         let s = [0.0, 0.0, 0.0, 0.0, 0.0, 126.0, -420.0, 540.0, -315.0, 70.0];
         let mut coeffs = Vec::with_capacity((knots.len() - 1) * 10);
         for w in values.windows(2) {
@@ -493,6 +472,26 @@ impl Spline {
         }
         out
     }
+}
+
+/// Checks that there are at least two knots, finite and strictly increasing; returns the
+/// number of segments.
+fn check_knots(knots: &[f64]) -> Result<usize, SplineError> {
+    let m = knots
+        .len()
+        .checked_sub(1)
+        .filter(|&m| m >= 1)
+        .ok_or(SplineError::TooFewKnots(knots.len()))?;
+    for (i, w) in knots.windows(2).enumerate() {
+        let increasing = w[1].partial_cmp(&w[0]) == Some(std::cmp::Ordering::Greater);
+        if !increasing || !w[1].is_finite() || !w[0].is_finite() {
+            return Err(SplineError::KnotsNotIncreasing {
+                index: i + 1,
+                value: w[1],
+            });
+        }
+    }
+    Ok(m)
 }
 
 fn check_values(values: &[f64], knots: usize) -> Result<(), SplineError> {
