@@ -247,3 +247,107 @@ fn bad_input_exits_2_and_names_the_field() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--dt"));
 }
+
+/// A 6 × 6 × 6 m box on the ground as an OBJ file.
+fn box_obj() -> String {
+    let mut s = String::new();
+    for (x, y, z) in [
+        (-3, -3, 0),
+        (3, -3, 0),
+        (3, 3, 0),
+        (-3, 3, 0),
+        (-3, -3, 6),
+        (3, -3, 6),
+        (3, 3, 6),
+        (-3, 3, 6),
+    ] {
+        s.push_str(&format!("v {x} {y} {z}\n"));
+    }
+    for f in [
+        [5, 6, 7],
+        [5, 7, 8], // top
+        [1, 2, 6],
+        [1, 6, 5], // south
+        [2, 3, 7],
+        [2, 7, 6], // east
+        [3, 4, 8],
+        [3, 8, 7], // north
+        [4, 1, 5],
+        [4, 5, 8], // west
+    ] {
+        s.push_str(&format!("f {} {} {}\n", f[0], f[1], f[2]));
+    }
+    s
+}
+
+const SCAN: &str = r#"{
+  "format": "flightd/mission@1", "kind": "scan", "name": "box",
+  "scene": "box-coarse",
+  "scan_region": {"min": [-4, -4, 0], "max": [4, 4, 8]},
+  "flight_region": {"min": [-12, -12, 0], "max": [12, 12, 16]},
+  "grid_spacing_m": 4.0, "budget": {"distance_m": 120}, "speed_mps": 2.0,
+  "image_interval_m": 3.5, "root": [-12, -12, 16], "safety_margin_m": 2.0
+}"#;
+
+#[test]
+fn scan_mission_plans_and_compares_with_the_baselines() {
+    let mission = write_tmp("box-scan.json", SCAN);
+    let scene = write_tmp("box.obj", &box_obj());
+    let out = plan(&[
+        mission.to_str().unwrap(),
+        "--scene",
+        scene.to_str().unwrap(),
+        "--compare",
+        "--json",
+    ]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r = json_of(&out);
+    assert_eq!(r["kind"], "scan");
+    let p = &r["report"]["plan"];
+    assert_eq!(p["closed"], true);
+    assert!(p["length_m"].as_f64().unwrap() <= 120.0 + 1e-6);
+    assert!(p["coverage_along_path"].as_f64().unwrap() > 0.0);
+    assert!(p["coverage_along_path"].as_f64().unwrap() <= p["coverage_max"].as_f64().unwrap());
+    for b in ["overhead", "random", "next_best_view"] {
+        assert!(
+            r["report"]["baselines"][b]["length_m"].as_f64().unwrap() <= 120.0 + 1e-6,
+            "{b}"
+        );
+    }
+}
+
+#[test]
+fn scan_mission_without_a_scene_says_to_give_one() {
+    let mission = write_tmp("box-scan-noscene.json", SCAN);
+    let out = plan(&[mission.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--scene"));
+}
+
+#[test]
+fn scan_human_summary_names_coverage_and_stages() {
+    let mission = write_tmp("box-scan-text.json", SCAN);
+    let scene = write_tmp("box-text.obj", &box_obj());
+    let out = plan(&[
+        mission.to_str().unwrap(),
+        "--scene",
+        scene.to_str().unwrap(),
+    ]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.starts_with("scan \"box\""), "{text}");
+    assert!(
+        text.contains("with images along the path") && text.contains("stages:"),
+        "{text}"
+    );
+}
