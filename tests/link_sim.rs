@@ -21,7 +21,7 @@ struct Flight {
 /// Sim + link, GUIDED, armed, hovering 10 m above home.
 fn airborne(name: &str) -> Flight {
     let port = free_udp_port();
-    let sim = Sim::spawn(port);
+    let sim = spawn_sim(port);
     let inst = instance(name);
     let link = spawn_link(&format!("udpout:127.0.0.1:{port}"), &inst, &[]);
     let mut watcher = Watcher::new(&inst);

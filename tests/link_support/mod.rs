@@ -4,14 +4,14 @@
 
 use hal::link::bus;
 use hal::msg::{GeoOrigin, LinkCommand, Setpoint, VehicleStateMsg};
-use std::io::{BufRead, BufReader, Write};
-use std::process::{Child, ChildStdin, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-/// Generous deadline for anything that waits on another process (CI: 2 loaded cores).
-pub const DEADLINE: Duration = Duration::from_secs(30);
+#[path = "../sim_console/mod.rs"]
+mod sim_console;
+pub use sim_console::{DEADLINE, Guard, SimConsole};
 
 /// A UDP port that was free a moment ago on 127.0.0.1.
 pub fn free_udp_port() -> u16 {
@@ -27,16 +27,7 @@ pub fn instance(test: &str) -> String {
     format!("t{}{}", std::process::id(), test)
 }
 
-/// Kills and reaps the child when dropped.
-pub struct Guard(pub Child);
-
-impl Drop for Guard {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
+/// The `flightd` binary under test.
 pub fn flightd() -> Command {
     Command::new(env!("CARGO_BIN_EXE_flightd"))
 }
@@ -55,11 +46,7 @@ pub fn spawn_link(mavlink: &str, instance: &str, extra: &[&str]) -> Guard {
 }
 
 /// `flightd sim` with a piped stdin for fault injection and `status`.
-pub struct Sim {
-    pub guard: Guard,
-    stdin: ChildStdin,
-    lines: std::sync::mpsc::Receiver<String>,
-}
+pub type Sim = SimConsole;
 
 pub const HOME: GeoOrigin = GeoOrigin {
     lat_deg: 37.4275,
@@ -67,52 +54,13 @@ pub const HOME: GeoOrigin = GeoOrigin {
     alt_amsl_m: 30.0,
 };
 
-impl Sim {
-    pub fn spawn(port: u16) -> Sim {
-        let mut child = flightd()
-            .args([
-                "sim",
-                "--mavlink",
-                &format!("udpin:127.0.0.1:{port}"),
-                "--home",
-                &format!("{},{},{}", HOME.lat_deg, HOME.lon_deg, HOME.alt_amsl_m),
-            ])
-            .stdin(Stdio::piped())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("spawn flightd sim");
-        let stdin = child.stdin.take().unwrap();
-        let stdout = child.stdout.take().unwrap();
-        let (tx, rx) = std::sync::mpsc::channel();
-        std::thread::spawn(move || {
-            for line in BufReader::new(stdout).lines() {
-                let Ok(line) = line else { break };
-                if tx.send(line).is_err() {
-                    break;
-                }
-            }
-        });
-        let sim = Sim {
-            guard: Guard(child),
-            stdin,
-            lines: rx,
-        };
-        let first = sim.lines.recv_timeout(DEADLINE).expect("sim prints ready");
-        assert_eq!(first.trim(), "ready");
-        sim
-    }
-
-    pub fn command(&mut self, line: &str) {
-        writeln!(self.stdin, "{line}").unwrap();
-        self.stdin.flush().unwrap();
-    }
-
-    pub fn status(&mut self) -> serde_json::Value {
-        self.command("status");
-        let line = self.lines.recv_timeout(DEADLINE).expect("status answer");
-        serde_json::from_str(&line).unwrap_or_else(|e| panic!("status is not JSON ({e}): {line}"))
-    }
+/// Starts `flightd sim` at [`HOME`] listening on `port`.
+pub fn spawn_sim(port: u16) -> Sim {
+    SimConsole::spawn(
+        port,
+        &format!("{},{},{}", HOME.lat_deg, HOME.lon_deg, HOME.alt_amsl_m),
+        &[],
+    )
 }
 
 /// Publishes setpoints on `<instance>/setpoint` at 50 Hz from a thread until stopped.

@@ -4,28 +4,15 @@
 
 use mavlink::dialects::ardupilotmega::{self as apm, MavMessage};
 use mavlink::{MAVLinkV2MessageRaw, MavHeader};
-use std::io::{BufRead, BufReader, Write};
 use std::net::UdpSocket;
-use std::process::{Child, ChildStdin, Command, Stdio};
-use std::sync::mpsc::Receiver;
 use std::time::{Duration, Instant};
 
-pub const DEADLINE: Duration = Duration::from_secs(30);
-
-/// Kills and reaps the child when dropped.
-pub struct Guard(pub Child);
-
-impl Drop for Guard {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
+#[path = "../sim_console/mod.rs"]
+mod sim_console;
+pub use sim_console::{DEADLINE, SimConsole};
 
 pub struct Sim {
-    pub guard: Guard,
-    stdin: ChildStdin,
-    lines: Receiver<String>,
+    pub console: SimConsole,
     socket: UdpSocket,
     seq: u8,
 }
@@ -37,55 +24,27 @@ impl Sim {
             .local_addr()
             .unwrap()
             .port();
-        let mut child = Command::new(env!("CARGO_BIN_EXE_flightd"))
-            .args([
-                "sim",
-                "--mavlink",
-                &format!("udpin:127.0.0.1:{port}"),
-                "--home",
-                "37.4275,-122.1702,30",
-            ])
-            .args(extra)
-            .stdin(Stdio::piped())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("spawn flightd sim");
-        let stdin = child.stdin.take().unwrap();
-        let stdout = child.stdout.take().unwrap();
-        let (tx, rx) = std::sync::mpsc::channel();
-        std::thread::spawn(move || {
-            for line in BufReader::new(stdout).lines().map_while(Result::ok) {
-                if tx.send(line).is_err() {
-                    break;
-                }
-            }
-        });
-        let ready = rx.recv_timeout(DEADLINE).expect("sim prints ready");
-        assert_eq!(ready.trim(), "ready");
+        let console = SimConsole::spawn(port, "37.4275,-122.1702,30", extra);
         let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
         socket.connect(("127.0.0.1", port)).unwrap();
         socket
             .set_read_timeout(Some(Duration::from_millis(200)))
             .unwrap();
         Sim {
-            guard: Guard(child),
-            stdin,
-            lines: rx,
+            console,
             socket,
             seq: 0,
         }
     }
 
+    /// Sends one line to the sim's console.
     pub fn console(&mut self, line: &str) {
-        writeln!(self.stdin, "{line}").unwrap();
-        self.stdin.flush().unwrap();
+        self.console.command(line);
     }
 
+    /// The sim's `status` JSON.
     pub fn status(&mut self) -> serde_json::Value {
-        self.console("status");
-        let line = self.lines.recv_timeout(DEADLINE).expect("status answer");
-        serde_json::from_str(&line).unwrap_or_else(|e| panic!("status is not JSON ({e}): {line}"))
+        self.console.status()
     }
 
     pub fn send(&mut self, msg: &MavMessage) {
