@@ -83,6 +83,62 @@ pub fn two_opt(inst: &OrienteeringInstance, tour: &mut [usize]) {
     }
 }
 
+/// Improves `tour` by 2-opt and Or-opt moves (a segment of 1–3 nodes moved elsewhere,
+/// possibly reversed) until neither shortens it; the root stays first.
+pub fn improve_tour(inst: &OrienteeringInstance, tour: &mut [usize]) {
+    loop {
+        two_opt(inst, tour);
+        if !or_opt_pass(inst, tour) {
+            return;
+        }
+    }
+}
+
+/// One Or-opt move, the first that shortens the tour by more than 1e-7 m; false if none.
+fn or_opt_pass(inst: &OrienteeringInstance, tour: &mut [usize]) -> bool {
+    let n = tour.len();
+    if n < 4 {
+        return false;
+    }
+    for len in 1..=3usize.min(n - 2) {
+        for i in 1..=n - len {
+            let (s0, s1) = (tour[i], tour[i + len - 1]);
+            let prev = tour[i - 1];
+            let next = tour[(i + len) % n];
+            let removed = inst.d(prev, s0) + inst.d(s1, next) - inst.d(prev, next);
+            // Candidate edges (p, q) of the tour without the segment.
+            for j in 0..n {
+                if j + 1 >= i && j < i + len {
+                    continue; // edge touches the segment or is (prev, s0)
+                }
+                let (p, q) = (tour[j], tour[(j + 1) % n]);
+                let fwd = inst.d(p, s0) + inst.d(s1, q) - inst.d(p, q);
+                let rev = inst.d(p, s1) + inst.d(s0, q) - inst.d(p, q);
+                let (added, reversed) = if rev < fwd { (rev, true) } else { (fwd, false) };
+                if removed - added > 1e-7 {
+                    let mut seg: Vec<usize> = tour[i..i + len].to_vec();
+                    if reversed {
+                        seg.reverse();
+                    }
+                    let rest: Vec<usize> =
+                        tour[..i].iter().chain(&tour[i + len..]).copied().collect();
+                    // Position of edge start p in `rest`.
+                    let jp = if j < i { j } else { j - len };
+                    let out: Vec<usize> = rest[..=jp]
+                        .iter()
+                        .chain(&seg)
+                        .chain(&rest[jp + 1..])
+                        .copied()
+                        .collect();
+                    tour.copy_from_slice(&out);
+                    return true;
+                }
+            }
+        }
+    }
+    false
+}
+
 /// Cheapest insertion of `v`: (added length m, index of the edge's first node).
 pub fn best_insertion(inst: &OrienteeringInstance, tour: &[usize], v: usize) -> (f64, usize) {
     let n = tour.len();
@@ -189,7 +245,7 @@ pub fn local_search_from(
     in_tour[inst.root] = true;
     let mut tour = vec![inst.root];
     refill(inst, &mut tour, &mut in_tour, &allowed, 0.0, 1.0);
-    two_opt(inst, &mut tour);
+    improve_tour(inst, &mut tour);
     let start_len = inst.length(&tour);
     let length = refill(inst, &mut tour, &mut in_tour, &allowed, start_len, 1.0);
     let mut cur = (tour.clone(), inst.reward_of(&tour), length);
@@ -232,7 +288,7 @@ pub fn local_search_from(
         for &v in &t {
             in_t[v] = true;
         }
-        two_opt(inst, &mut t);
+        improve_tour(inst, &mut t);
         // Diversify: every other round, force a random outside node in first (if it fits).
         if it % 2 == 1 || it % 10 == 9 {
             let outside: Vec<usize> = (0..inst.n)
@@ -244,14 +300,14 @@ pub fn local_search_from(
                 if inst.length(&t) + d <= inst.budget_m + EPS {
                     t.insert(pos + 1, v);
                     in_t[v] = true;
-                    two_opt(inst, &mut t);
+                    improve_tour(inst, &mut t);
                 }
             }
         }
         let alpha = [1.0, 0.5, 1.5, 2.0, 0.0, 0.75][it % 6];
         let l0 = inst.length(&t);
         refill(inst, &mut t, &mut in_t, &allowed, l0, alpha);
-        two_opt(inst, &mut t);
+        improve_tour(inst, &mut t);
         let l1 = inst.length(&t);
         let l = refill(inst, &mut t, &mut in_t, &allowed, l1, 1.0);
         let r = inst.reward_of(&t);
@@ -299,7 +355,7 @@ fn swap_pass(inst: &OrienteeringInstance, tour: &mut Vec<usize>) {
                 let (d, pos) = best_insertion(inst, &t, v);
                 if inst.length(&t) + d <= inst.budget_m + EPS {
                     t.insert(pos + 1, v);
-                    two_opt(inst, &mut t);
+                    improve_tour(inst, &mut t);
                     let mut in2 = vec![false; inst.n];
                     for &w in &t {
                         in2[w] = true;
