@@ -39,6 +39,8 @@ pub struct ArcLengthCurve {
     break_u: Vec<f64>,
     /// Arc length from the start at each breakpoint, m.
     break_len: Vec<f64>,
+    /// Speed |p'| at each breakpoint, m per unit of the knot parameter.
+    break_speed: Vec<f64>,
 }
 
 impl ArcLengthCurve {
@@ -61,10 +63,19 @@ impl ArcLengthCurve {
                 break_len.push(l);
             }
         }
+        let break_speed = break_u
+            .iter()
+            .enumerate()
+            .map(|(b, &u)| {
+                let seg = (b.saturating_sub(1) / SUBDIVISIONS).min(knots.len() - 2);
+                curve.derivative_in(seg, u).norm()
+            })
+            .collect();
         ArcLengthCurve {
             curve,
             break_u,
             break_len,
+            break_speed,
         }
     }
 
@@ -106,7 +117,26 @@ impl ArcLengthCurve {
         }
         let seg = self.curve_segment(b);
         let (mut lo, mut hi) = (ua, ub);
-        let mut u = ua + (ub - ua) * (len - la) / (lb - la);
+        // Start from the cubic Hermite interpolant of the inverse u(ℓ) on the sub-interval
+        // (du/dℓ = 1/|p'| at both ends), linear where an end is at rest.
+        let (wa, wb) = (self.break_speed[b], self.break_speed[b + 1]);
+        let tau = (len - la) / (lb - la);
+        let linear = ua + (ub - ua) * tau;
+        let mut u = if wa > 1e-9 && wb > 1e-9 {
+            let dl = lb - la;
+            let (t2, t3) = (tau * tau, tau * tau * tau);
+            let hermite = (2.0 * t3 - 3.0 * t2 + 1.0) * ua
+                + (t3 - 2.0 * t2 + tau) * dl / wa
+                + (-2.0 * t3 + 3.0 * t2) * ub
+                + (t3 - t2) * dl / wb;
+            if hermite > ua && hermite < ub {
+                hermite
+            } else {
+                linear
+            }
+        } else {
+            linear
+        };
         for _ in 0..50 {
             let f = la + speed_integral(&self.curve, seg, ua, u) - len;
             if f > 0.0 {
@@ -117,7 +147,7 @@ impl ArcLengthCurve {
             if f.abs() <= 1e-13 * total.max(1.0) {
                 break;
             }
-            let speed = self.curve.eval_in(seg, u)[1].norm();
+            let speed = self.curve.derivative_in(seg, u).norm();
             let newton = u - f / speed;
             // Newton when it stays inside the bracket, bisection otherwise.
             u = if speed > 0.0 && newton > lo && newton < hi {
@@ -167,7 +197,7 @@ fn speed_derivatives(p: &[Vector3<f64>; 5]) -> [f64; 5] {
 fn speed_integral(curve: &SplineCurve, seg: usize, a: f64, b: f64) -> f64 {
     let (mid, half) = (0.5 * (a + b), 0.5 * (b - a));
     GL8.iter()
-        .map(|&(x, w)| w * curve.eval_in(seg, mid + half * x)[1].norm())
+        .map(|&(x, w)| w * curve.derivative_in(seg, mid + half * x).norm())
         .sum::<f64>()
         * half
 }

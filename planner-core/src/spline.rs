@@ -465,14 +465,59 @@ impl Spline {
             // Horner on the k-th derivative polynomial.
             let mut acc = 0.0;
             for j in (k..nc).rev() {
-                acc = acc * u + c[j] * falling(j, k);
+                acc = acc * u + c[j] * FALLING[j][k];
             }
             *o = acc * inv_h;
             inv_h /= h;
         }
         out
     }
+
+    /// The value only, in segment `i`.
+    pub fn value_in(&self, i: usize, x: f64) -> f64 {
+        let h = self.knots[i + 1] - self.knots[i];
+        let u = ((x - self.knots[i]) / h).clamp(0.0, 1.0);
+        let nc = self.degree + 1;
+        self.coeffs[i * nc..(i + 1) * nc]
+            .iter()
+            .rev()
+            .fold(0.0, |acc, &c| acc * u + c)
+    }
+
+    /// The first derivative only, in segment `i` (what arc-length quadrature needs).
+    pub fn derivative_in(&self, i: usize, x: f64) -> f64 {
+        let h = self.knots[i + 1] - self.knots[i];
+        let u = ((x - self.knots[i]) / h).clamp(0.0, 1.0);
+        let nc = self.degree + 1;
+        let c = &self.coeffs[i * nc..(i + 1) * nc];
+        let mut acc = 0.0;
+        for j in (1..nc).rev() {
+            acc = acc * u + c[j] * j as f64;
+        }
+        acc / h
+    }
 }
+
+/// `FALLING[n][k] = n! / (n − k)!` for n ≤ [`MAX_DEGREE`], k ≤ 4 (0 when k > n).
+const FALLING: [[f64; 5]; MAX_DEGREE + 1] = {
+    let mut t = [[0.0; 5]; MAX_DEGREE + 1];
+    let mut n = 0;
+    while n <= MAX_DEGREE {
+        let mut k = 0;
+        while k <= 4 && k <= n {
+            let mut v = 1.0;
+            let mut f = n - k + 1;
+            while f <= n {
+                v *= f as f64;
+                f += 1;
+            }
+            t[n][k] = v;
+            k += 1;
+        }
+        n += 1;
+    }
+    t
+};
 
 /// Checks that there are at least two knots, finite and strictly increasing; returns the
 /// number of segments.
@@ -558,6 +603,15 @@ impl SplineCurve {
             self.axes[2].eval_in(i, x),
         ];
         std::array::from_fn(|k| Vector3::new(a[k], b[k], c[k]))
+    }
+
+    /// The first derivative d/dū only, in segment `i`.
+    pub fn derivative_in(&self, i: usize, x: f64) -> Vector3<f64> {
+        Vector3::new(
+            self.axes[0].derivative_in(i, x),
+            self.axes[1].derivative_in(i, x),
+            self.axes[2].derivative_in(i, x),
+        )
     }
 }
 

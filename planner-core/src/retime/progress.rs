@@ -91,7 +91,7 @@ impl ProgressCurve {
             let h = knots[i + 1] - knots[i];
             let mut acc = 0.0;
             for &(u, w) in &GAUSS6 {
-                let q = rate.eval_in(i, knots[i] + u * h)[0];
+                let q = rate.value_in(i, knots[i] + u * h);
                 if q <= 0.0 || !q.is_finite() {
                     return Err(ProgressError::RateNotPositive {
                         s: knots[i] + u * h,
@@ -107,7 +107,7 @@ impl ProgressCurve {
         for i in 0..n - 1 {
             for k in 0..=8 {
                 let s = knots[i] + (knots[i + 1] - knots[i]) * k as f64 / 8.0;
-                let q = rate.eval_in(i, s)[0];
+                let q = rate.value_in(i, s);
                 if q <= 0.0 {
                     return Err(ProgressError::RateNotPositive { s, value: q });
                 }
@@ -134,7 +134,7 @@ impl ProgressCurve {
         let h = s - s0;
         GAUSS6
             .iter()
-            .map(|&(u, w)| w / self.rate.eval_in(i, s0 + u * h)[0])
+            .map(|&(u, w)| w / self.rate.value_in(i, s0 + u * h))
             .sum::<f64>()
             * h
     }
@@ -163,7 +163,7 @@ impl ProgressCurve {
             } else {
                 lo = s;
             }
-            let q = self.rate.eval_in(i, s)[0];
+            let q = self.rate.value_in(i, s);
             let mut next = s - f * q;
             if !(next > lo && next < hi) {
                 next = 0.5 * (lo + hi);

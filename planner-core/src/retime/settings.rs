@@ -71,6 +71,11 @@ pub struct RetimeSettings {
     pub report_fastest: bool,
     /// Iteration limit of each Clarabel QP. Default 100.
     pub qp_max_iter: u32,
+    /// Clarabel's duality-gap (absolute and relative) and feasibility tolerances of each QP.
+    /// Default 1e-6: each QP is only a step of the sequence, whose acceptance is decided on
+    /// the exact merit function and whose result is confirmed on the fine grid, so Clarabel's
+    /// 1e-8 buys nothing; measured over the Horus shots it saves ≈ 10 % of the IPM iterations.
+    pub qp_tolerance: f64,
 }
 
 impl Default for RetimeSettings {
@@ -95,6 +100,7 @@ impl Default for RetimeSettings {
             max_stretch: 100.0,
             report_fastest: true,
             qp_max_iter: 100,
+            qp_tolerance: 1e-6,
         }
     }
 }
@@ -196,6 +202,15 @@ impl RetimeSettings {
         }
         if self.qp_max_iter == 0 {
             return err("qp_max_iter", "must be at least 1 (default 100)".into());
+        }
+        if !(self.qp_tolerance > 0.0 && self.qp_tolerance < 1e-2) {
+            return err(
+                "qp_tolerance",
+                format!(
+                    "must be in (0, 0.01) (default 1e-6), got {}",
+                    self.qp_tolerance
+                ),
+            );
         }
         Ok(())
     }

@@ -202,11 +202,15 @@ impl<'p, 'a> Sqp<'p, 'a> {
     }
 
     fn clarabel_settings(&self) -> DefaultSettings<f64> {
+        let tol = self.problem.settings().qp_tolerance;
         DefaultSettingsBuilder::default()
             .verbose(false)
             .presolve_enable(false)
             .input_sparse_dropzeros(false)
             .max_iter(self.problem.settings().qp_max_iter)
+            .tol_gap_abs(tol)
+            .tol_gap_rel(tol)
+            .tol_feas(tol)
             .build()
             .expect("valid Clarabel settings")
     }
