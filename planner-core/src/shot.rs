@@ -92,7 +92,7 @@ pub struct TimedCurve {
 #[derive(Clone, Debug, PartialEq)]
 enum Shape {
     Point(Vector3<f64>),
-    Curve(ArcLengthCurve),
+    Curve(Box<ArcLengthCurve>),
 }
 
 impl TimedCurve {
@@ -136,7 +136,7 @@ impl TimedCurve {
                 .map(|&u| (arc.length_at(u) / total).clamp(0.0, 1.0))
                 .collect();
             *fr.last_mut().expect("non-empty") = 1.0;
-            (Shape::Curve(arc), fr)
+            (Shape::Curve(Box::new(arc)), fr)
         };
         let keys: Vec<ProgressKnot> = times
             .iter()
