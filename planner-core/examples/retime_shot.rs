@@ -1,9 +1,10 @@
 //! Retimes every Horus shot in `shared/data/horus-shots/` and the four generated aggressive
 //! shots, and prints per-shot status, durations and solve time, then the median and maximum.
 //!
-//! `cargo run --release -p planner-core --example retime_shot -- [N] [--fastest]`
+//! `cargo run --release -p planner-core --example retime_shot -- [N] [--fastest] [--only NAME]`
 //!
-//! N is the optimisation grid (default 100); `--fastest` also solves for the fastest duration.
+//! N is the optimisation grid (default 100); `--fastest` also solves for the fastest duration;
+//! `--only` keeps the shots whose name contains NAME.
 //! Peak memory: `/usr/bin/time -v target/release/examples/retime_shot 100`.
 
 #[path = "../tests/retime_support/mod.rs"]
@@ -50,7 +51,14 @@ fn main() {
     }
 
     let mut times = Vec::new();
+    let only = args
+        .iter()
+        .position(|a| a == "--only")
+        .and_then(|i| args.get(i + 1).cloned());
     for (name, traj, vehicle) in &shots {
+        if only.as_ref().is_some_and(|o| !name.contains(o.as_str())) {
+            continue;
+        }
         let out =
             retime(traj.as_ref(), vehicle, RetimeMode::Auto, &settings).expect("valid inputs");
         let i = &out.info;

@@ -154,7 +154,7 @@ fn qp_sequence_matches_a_dense_augmented_lagrangian_reference() {
     let x0 = vec![[1.0 / stretch.factor, 0.0, 0.0, 0.0, 0.0]; n];
 
     let mut sqp = Sqp::new(&problem);
-    let r = sqp.solve(&x0, 0.0, Objective::Track);
+    let r = sqp.solve(&x0, &vec![0.0; x0.len()], Objective::Track);
     assert!(r.status.usable(), "{:?}", r.status);
     let f_qp = r.x.iter().map(|xi| (xi[0] - 1.0).powi(2)).sum::<f64>() / n as f64;
 

@@ -7,7 +7,7 @@ use super::problem::RetimeProblem;
 use super::progress::ProgressCurve;
 use crate::dynamics::flatness::ThrustAxisStatus;
 use crate::dynamics::gimbal::gimbal_pitch;
-use crate::trajectory::Trajectory;
+use crate::trajectory::{CameraState, Trajectory};
 use serde::Serialize;
 
 /// Where and by how much a limit is exceeded.
@@ -54,12 +54,64 @@ pub fn fine_points(problem: &RetimeProblem, duration_s: f64) -> usize {
 
 /// Checks `trajectory` (the designed shot retimed by `progress`, or the designed shot itself
 /// when `progress` is `None`) on the fine grid of `problem`. The gimbal is not checked here
-/// (it depends on geometry only: [`gimbal_violation`]).
+/// (it depends on geometry only: [`check_design`]).
 pub fn check_trajectory(
     problem: &RetimeProblem,
     trajectory: &dyn Trajectory,
     progress: Option<&ProgressCurve>,
 ) -> FineCheck {
+    check_by_interval(problem, trajectory, progress, &mut [])
+}
+
+/// [`check_trajectory`] that also records, per optimisation interval [sᵢ, sᵢ₊₁] (i < N − 1),
+/// the largest normalised excess of any limit on the fine grid inside it (0 where none) in
+/// `excess`, when `excess` has N − 1 entries (otherwise it is left alone).
+pub fn check_by_interval(
+    problem: &RetimeProblem,
+    trajectory: &dyn Trajectory,
+    progress: Option<&ProgressCurve>,
+    excess: &mut [f64],
+) -> FineCheck {
+    check_core(problem, trajectory, progress, excess, &mut |_, _| {})
+}
+
+/// The designed shot's fine-grid check and its worst gimbal-pitch excess, in one pass over
+/// the designed states (both use the same instants).
+pub fn check_design(problem: &RetimeProblem) -> (FineCheck, Option<Violation>) {
+    let mut gimbal: Option<Violation> = None;
+    let check = check_core(problem, problem.designed(), None, &mut [], &mut |t, st| {
+        update_gimbal(problem, &mut gimbal, t, st);
+    });
+    (check, gimbal)
+}
+
+/// Keeps in `worst` the largest gimbal-pitch excess, counting the state `st` at designed
+/// time `t`.
+fn update_gimbal(problem: &RetimeProblem, worst: &mut Option<Violation>, t: f64, st: &CameraState) {
+    let excess = problem
+        .limits()
+        .gimbal_excess(gimbal_pitch(&(st.at[0] - st.from[0])));
+    if excess > 1e-9 && worst.is_none_or(|w| excess > w.excess) {
+        *worst = Some(Violation {
+            quantity: Quantity::GimbalPitch,
+            t_s: t,
+            t_designed_s: t,
+            excess,
+        });
+    }
+}
+
+/// The fine-grid loop; `on_state(t, state)` sees every evaluated state.
+fn check_core(
+    problem: &RetimeProblem,
+    trajectory: &dyn Trajectory,
+    progress: Option<&ProgressCurve>,
+    excess: &mut [f64],
+    on_state: &mut dyn FnMut(f64, &CameraState),
+) -> FineCheck {
+    let intervals = problem.len() - 1;
+    let record = excess.len() == intervals;
+    excess.iter_mut().for_each(|e| *e = 0.0);
     let duration = trajectory.duration();
     let points = fine_points(problem, duration);
     let designed_t = problem.duration_s();
@@ -70,6 +122,7 @@ pub fn check_trajectory(
     for k in 0..points {
         let t = duration * k as f64 / (points - 1) as f64;
         let state = trajectory.state(t);
+        on_state(t, &state);
         let s = match progress {
             Some(p) => {
                 let a = p.at_time(t);
@@ -89,6 +142,10 @@ pub fn check_trajectory(
         }
         for j in 0..LIMIT_COUNT {
             let gj = if g[j].is_nan() { f64::INFINITY } else { g[j] };
+            if record && gj > 0.0 {
+                let i = ((s * intervals as f64) as usize).min(intervals - 1);
+                excess[i] = excess[i].max(gj);
+            }
             if gj > worst {
                 worst = gj;
                 if gj > 0.0 {
@@ -108,29 +165,4 @@ pub fn check_trajectory(
         violation,
         max_fifth_scaled: max_fifth,
     }
-}
-
-/// The worst gimbal-pitch excess along the path (sampled at the fine-grid density in s), if
-/// any: no timing changes it.
-pub fn gimbal_violation(problem: &RetimeProblem) -> Option<Violation> {
-    let designed = problem.designed();
-    let big_t = problem.duration_s();
-    let points = fine_points(problem, big_t);
-    let mut worst: Option<Violation> = None;
-    for k in 0..points {
-        let t = big_t * k as f64 / (points - 1) as f64;
-        let st = designed.state(t);
-        let excess = problem
-            .limits()
-            .gimbal_excess(gimbal_pitch(&(st.at[0] - st.from[0])));
-        if excess > 1e-9 && worst.is_none_or(|w| excess > w.excess) {
-            worst = Some(Violation {
-                quantity: Quantity::GimbalPitch,
-                t_s: t,
-                t_designed_s: t,
-                excess,
-            });
-        }
-    }
-    worst
 }

@@ -165,8 +165,11 @@ pub fn progress_of(
     ProgressCurve::from_rates(&rates, ends(&x[0]), ends(&x[x.len() - 1]))
 }
 
-/// Runs the QP sequence with `objective` from `x0` and confirms it on the fine grid,
-/// tightening the limits on failure. Counts QPs in `iterations`.
+/// Runs the QP sequence with `objective` from `x0` and confirms it on the fine grid. Where
+/// the fine grid finds a limit exceeded between two optimisation samples, the margin of
+/// those two samples grows by max(1.5 × the excess, `tighten_step`) and the sequence
+/// re-solves from its last iterate (at most `max_tightenings` times). Counts QPs in
+/// `iterations`.
 fn solve_confirmed(
     problem: &RetimeProblem,
     sqp: &mut Sqp,
@@ -175,7 +178,9 @@ fn solve_confirmed(
     iterations: &mut usize,
 ) -> Result<Confirmed, StretchReason> {
     let settings = problem.settings();
-    let mut margin = 0.0;
+    let n = problem.len();
+    let mut margins = vec![0.0; n];
+    let mut excess = vec![0.0; n - 1];
     let mut start = x0.to_vec();
     let mut last = None;
     for _ in 0..=settings.max_tightenings {
@@ -184,20 +189,32 @@ fn solve_confirmed(
             status,
             iterations: its,
             ..
-        } = sqp.solve(&start, margin, objective);
+        } = sqp.solve(&start, &margins, objective);
         *iterations += its;
         if !status.usable() {
             return Err(StretchReason::NotConverged { status });
         }
-        if let Ok(progress) = progress_of(problem, &x) {
-            let traj = RetimedTrajectory::new(problem.designed(), progress.clone());
-            let check = check::check_trajectory(problem, &traj, Some(&progress));
-            match check.violation {
-                None => return Ok(Confirmed { x, progress }),
-                Some(v) => last = Some(v),
+        match progress_of(problem, &x) {
+            Ok(progress) => {
+                let traj = RetimedTrajectory::new(problem.designed(), progress.clone());
+                let check = check::check_by_interval(problem, &traj, Some(&progress), &mut excess);
+                match check.violation {
+                    None => return Ok(Confirmed { x, progress }),
+                    Some(v) => last = Some(v),
+                }
+                let global = 0.5 * settings.tighten_step;
+                margins.iter_mut().for_each(|m| *m += global);
+                for (i, &e) in excess.iter().enumerate() {
+                    if e > 0.0 {
+                        let raise = (1.5 * e).max(settings.tighten_step) - global;
+                        margins[i] += raise;
+                        margins[i + 1] += raise;
+                    }
+                }
             }
+            // The rates do not rebuild into a positive progress curve: tighten everywhere.
+            Err(_) => margins.iter_mut().for_each(|m| *m += settings.tighten_step),
         }
-        margin += settings.tighten_step;
         start = x;
     }
     Err(match last {
@@ -250,7 +267,8 @@ pub fn retime<'a>(
         })
     };
 
-    if let Some(v) = check::gimbal_violation(&problem) {
+    let (design, gimbal) = check::check_design(&problem);
+    if let Some(v) = gimbal {
         info.reason = Some(format!(
             "gimbal pitch outside its range by {:.3}° at designed t = {:.2} s: the path's geometry, not its timing, \
              decides where the camera points; move the look-at or look-from keyframes",
@@ -266,7 +284,6 @@ pub fn retime<'a>(
             None,
         );
     }
-    let design = check::check_trajectory(&problem, designed, None);
     let stretch = fastest_uniform(&problem);
     if let StretchStatus::Found = stretch.status {
         info.stretch_duration_s = Some(stretch.duration_s);

@@ -55,8 +55,9 @@ pub struct RetimeSettings {
     /// Exact-penalty weight μ on constraint violation in the merit function (it must exceed the
     /// constraints' multipliers, which are O(1) in the normalised units). Default 10.
     pub penalty: f64,
-    /// Each failed fine-grid check adds this to the normalised safety margin of every limit
-    /// and re-solves. Default 0.02 (2 % of each limit's range).
+    /// Smallest raise of the normalised safety margin of the two samples around a fine-grid
+    /// violation (the raise is max(1.5 × the excess, this)) before the re-solve.
+    /// Default 0.02 (2 % of each limit's range).
     pub tighten_step: f64,
     /// Re-solves after a failed fine-grid check before falling back to the stretch.
     /// Default 4.
@@ -76,6 +77,12 @@ pub struct RetimeSettings {
     /// the exact merit function and whose result is confirmed on the fine grid, so Clarabel's
     /// 1e-8 buys nothing; measured over the Horus shots it saves ≈ 10 % of the IPM iterations.
     pub qp_tolerance: f64,
+    /// A limit enters the QPs of a solve once its normalised value at an iterate or a trial
+    /// step is above −`screen_distance` (within this fraction of its range of the bound), and
+    /// stays in. Far-away limits cannot bind within one trust-region step, and a step that
+    /// breaks one is rejected by the exact merit function (which sees every limit) and retried
+    /// with it added. Default 0.3: at N = 100 this keeps 1–8 % of the 12 N limit rows.
+    pub screen_distance: f64,
 }
 
 impl Default for RetimeSettings {
@@ -101,6 +108,7 @@ impl Default for RetimeSettings {
             report_fastest: true,
             qp_max_iter: 100,
             qp_tolerance: 1e-6,
+            screen_distance: 0.3,
         }
     }
 }
@@ -160,6 +168,7 @@ impl RetimeSettings {
             ("initial_trust_weight", self.initial_trust_weight),
             ("penalty", self.penalty),
             ("tighten_step", self.tighten_step),
+            ("screen_distance", self.screen_distance),
             ("stretch_tolerance", self.stretch_tolerance),
         ];
         for (field, v) in positive {

@@ -12,13 +12,14 @@
 //!   xₖ₊₁/x₁ ≈ xₖ₊₁/x̄₁ − x̄ₖ₊₁ (x₁ − x̄₁)/x̄₁². (Dropping the second term gives the paper's
 //!   frozen 1/ṡ̄; keeping it makes the continuity error after a step second order, which
 //!   the merit function below needs to accept long steps.)
-//! * the limits linearised with their exact Jacobian: gⱼ(x̄ᵢ) + ∇gⱼ·(xᵢ − x̄ᵢ) + margin ≤ tᵢ;
+//! * the limits linearised with their exact Jacobian: gⱼ(x̄ᵢ) + ∇gⱼ·(xᵢ − x̄ᵢ) + marginᵢ ≤ tᵢ
+//!   (marginᵢ ≥ 0 per sample, raised where the fine-grid check failed);
 //! * the progress starts and ends with s̈ = s⃛ = s⁗ = 0 (so does the uniform stretch);
 //! * |x₅| ≤ (λ_prop + λ_fixed)·(Δt_ref/τ)⁴ (the eq. 3.18 replacement, [`super::settings`]);
 //!   x₁ ∈ [min_rate_fraction, max_rate_multiple].
 //!
 //! Steps are accepted by the ratio of actual to predicted reduction of the ℓ1 merit
-//! f + (μ/N)·(Σᵢ maxⱼ(gⱼ + margin)⁺ + Σ|continuity residual|); the proximal weight w grows
+//! f + (μ/N)·(Σᵢ maxⱼ(gⱼ + marginᵢ)⁺ + Σ|continuity residual|); the proximal weight w grows
 //! on poor steps and shrinks on good ones. The sequence stops when an accepted step changes
 //! no x₁ by more than `step_tolerance` (relative) and the iterate is feasible.
 //!
@@ -105,6 +106,13 @@ pub struct Sqp<'p, 'a> {
     candidate: Vec<Scaled>,
     /// Elastic slacks of the last QP.
     slack: Vec<f64>,
+    /// The limits (sample, limit) written into the QP, in row order: those within
+    /// `screen_distance` of their bound at an iterate or a candidate of this solve.
+    limit_rows: Vec<(usize, usize)>,
+    /// `in_qp[i][j]`: limit j of sample i is in `limit_rows`.
+    in_qp: Vec<[bool; LIMIT_COUNT]>,
+    /// Limit values at the last point the merit function was evaluated at.
+    merit_g: Vec<[f64; LIMIT_COUNT]>,
 }
 
 fn col(i: usize, k: usize) -> usize {
@@ -115,45 +123,82 @@ impl<'p, 'a> Sqp<'p, 'a> {
     /// Allocates the workspace for `problem`.
     pub fn new(problem: &'p RetimeProblem<'a>) -> Self {
         let n = problem.len();
-        let rows_eq = 4 * (n - 1) + 6;
-        let rows = rows_eq + LIMIT_COUNT * n + n + 2 * n + 2 * n;
-        let (ri, ci) = Self::pattern(n);
-        let count = ri.len();
-        // Values = triplet index + 1, so the CSC order tells where each triplet lands.
-        let tag: Vec<f64> = (0..count).map(|t| (t + 1) as f64).collect();
-        let a = CscMatrix::new_from_triplets(rows, VARS * n, ri, ci, tag);
-        let mut tri_to_nz = vec![0; count];
-        for (nz, v) in a.nzval.iter().enumerate() {
-            tri_to_nz[*v as usize - 1] = nz;
-        }
         let nv = VARS * n;
         let p = CscMatrix::new(nv, nv, (0..=nv).collect(), (0..nv).collect(), vec![0.0; nv]);
-        let cones = vec![
-            SupportedConeT::ZeroConeT(rows_eq),
-            SupportedConeT::NonnegativeConeT(rows - rows_eq),
-        ];
-        Sqp {
+        let mut sqp = Sqp {
             problem,
             n,
-            rows,
-            rows_eq,
-            tri_vals: vec![0.0; count],
-            tri_to_nz,
-            a,
+            rows: 0,
+            rows_eq: 4 * (n - 1) + 6,
+            tri_vals: Vec::new(),
+            tri_to_nz: Vec::new(),
+            a: CscMatrix::zeros((0, nv)),
             p,
             q: vec![0.0; nv],
-            b: vec![0.0; rows],
-            cones,
+            b: Vec::new(),
+            cones: Vec::new(),
             solver: None,
             g: vec![[0.0; LIMIT_COUNT]; n],
             jac: vec![[[0.0; 4]; LIMIT_COUNT]; n],
             candidate: vec![[0.0; 5]; n],
             slack: vec![0.0; n],
+            limit_rows: Vec::new(),
+            in_qp: vec![[false; LIMIT_COUNT]; n],
+            merit_g: vec![[0.0; LIMIT_COUNT]; n],
+        };
+        sqp.rebuild();
+        sqp
+    }
+
+    /// Rebuilds the constraint matrix's pattern for the current `limit_rows` (the Clarabel
+    /// workspace is then set up again by the next QP).
+    fn rebuild(&mut self) {
+        let n = self.n;
+        self.rows = self.rows_eq + self.limit_rows.len() + n + 2 * n + 2 * n;
+        let (ri, ci) = Self::pattern(n, &self.limit_rows);
+        let count = ri.len();
+        // Values = triplet index + 1, so the CSC order tells where each triplet lands.
+        let tag: Vec<f64> = (0..count).map(|t| (t + 1) as f64).collect();
+        self.a = CscMatrix::new_from_triplets(self.rows, VARS * n, ri, ci, tag);
+        self.tri_to_nz = vec![0; count];
+        for (nz, v) in self.a.nzval.iter().enumerate() {
+            self.tri_to_nz[*v as usize - 1] = nz;
         }
+        self.tri_vals = vec![0.0; count];
+        self.b = vec![0.0; self.rows];
+        self.cones = vec![
+            SupportedConeT::ZeroConeT(self.rows_eq),
+            SupportedConeT::NonnegativeConeT(self.rows - self.rows_eq),
+        ];
+        self.solver = None;
+    }
+
+    /// Adds to the QP every limit whose value at `x` (values in `g`) is within
+    /// `screen_distance` of its bound; returns whether any was added.
+    fn screen(&mut self, g: &[[f64; LIMIT_COUNT]]) -> bool {
+        let d = self.problem.settings().screen_distance;
+        let mut added = false;
+        for (i, gi) in g.iter().enumerate() {
+            for (j, &v) in gi.iter().enumerate() {
+                // NaN (a broken evaluation) counts as near.
+                if !self.in_qp[i][j] && (v.is_nan() || v > -d) {
+                    self.in_qp[i][j] = true;
+                    added = true;
+                }
+            }
+        }
+        if added {
+            self.limit_rows = (0..self.n)
+                .flat_map(|i| (0..LIMIT_COUNT).map(move |j| (i, j)))
+                .filter(|&(i, j)| self.in_qp[i][j])
+                .collect();
+            self.rebuild();
+        }
+        added
     }
 
     /// Row and column of every triplet, in the order [`Sqp::fill`] writes the values.
-    fn pattern(n: usize) -> (Vec<usize>, Vec<usize>) {
+    fn pattern(n: usize, limit_rows: &[(usize, usize)]) -> (Vec<usize>, Vec<usize>) {
         let (mut r, mut c) = (Vec::new(), Vec::new());
         let mut push = |row: usize, column: usize| {
             r.push(row);
@@ -175,16 +220,13 @@ impl<'p, 'a> Sqp<'p, 'a> {
             push(4 * (n - 1) + 3 + e, col(n - 1, k));
         }
         let r_nl = 4 * (n - 1) + 6;
-        for i in 0..n {
-            for j in 0..LIMIT_COUNT {
-                let row = r_nl + LIMIT_COUNT * i + j;
-                for k in 0..4 {
-                    push(row, col(i, k));
-                }
-                push(row, col(i, 5));
+        for (row, &(i, _)) in limit_rows.iter().enumerate() {
+            for k in 0..4 {
+                push(r_nl + row, col(i, k));
             }
+            push(r_nl + row, col(i, 5));
         }
-        let r_t = r_nl + LIMIT_COUNT * n;
+        let r_t = r_nl + limit_rows.len();
         for i in 0..n {
             push(r_t + i, col(i, 5));
         }
@@ -211,12 +253,15 @@ impl<'p, 'a> Sqp<'p, 'a> {
             .tol_gap_abs(tol)
             .tol_gap_rel(tol)
             .tol_feas(tol)
+            // Iterative refinement off: over the Horus shots it changes no outcome (durations
+            // agree to 0.01 s) and costs ≈ 25 % of the retime time.
+            .iterative_refinement_enable(false)
             .build()
             .expect("valid Clarabel settings")
     }
 
     /// Writes the QP at iterate `x` (with limit values and Jacobians in `self.g`/`self.jac`).
-    fn fill(&mut self, x: &[Scaled], margin: f64, w: f64, objective: Objective) {
+    fn fill(&mut self, x: &[Scaled], margins: &[f64], w: f64, objective: Objective) {
         let n = self.n;
         let s = self.problem.settings();
         let inv_n = 1.0 / n as f64;
@@ -245,19 +290,17 @@ impl<'p, 'a> Sqp<'p, 'a> {
             self.b[4 * (n - 1) + e] = 0.0;
         }
         let r_nl = self.rows_eq;
-        for i in 0..n {
-            for j in 0..LIMIT_COUNT {
-                let jr = &self.jac[i][j];
-                let mut lin = 0.0;
-                for k in 0..4 {
-                    put(jr[k]);
-                    lin += jr[k] * x[i][k];
-                }
-                put(-1.0);
-                self.b[r_nl + LIMIT_COUNT * i + j] = lin - self.g[i][j] - margin;
+        for (row, &(i, j)) in self.limit_rows.iter().enumerate() {
+            let jr = &self.jac[i][j];
+            let mut lin = 0.0;
+            for k in 0..4 {
+                put(jr[k]);
+                lin += jr[k] * x[i][k];
             }
+            put(-1.0);
+            self.b[r_nl + row] = lin - self.g[i][j] - margins[i];
         }
-        let r_t = r_nl + LIMIT_COUNT * n;
+        let r_t = r_nl + self.limit_rows.len();
         let r_v = r_t + n;
         let r_x = r_v + 2 * n;
         let vb = s.fifth_bound_scaled();
@@ -363,16 +406,18 @@ impl<'p, 'a> Sqp<'p, 'a> {
         }
     }
 
-    /// Σ of per-sample worst (g + margin)⁺ and the largest one, at `x`.
-    fn violation(&self, x: &[Scaled], margin: f64) -> (f64, f64) {
+    /// Σ of per-sample worst (g + margin)⁺ and the largest one, at `x` (every limit, in the
+    /// QP or not); the values go to `merit_g`.
+    fn violation(&mut self, x: &[Scaled], margins: &[f64]) -> (f64, f64) {
         let mut sum = 0.0;
         let mut max = 0.0f64;
         for (i, xi) in x.iter().enumerate() {
             let g = self.problem.values(i, xi);
+            self.merit_g[i] = g;
             let worst = g.iter().fold(f64::NEG_INFINITY, |a, &b| {
                 a.max(if b.is_nan() { f64::INFINITY } else { b })
             });
-            let v = (worst + margin).max(0.0);
+            let v = (worst + margins[i]).max(0.0);
             sum += v;
             max = max.max(v);
         }
@@ -389,9 +434,9 @@ impl<'p, 'a> Sqp<'p, 'a> {
         r
     }
 
-    fn merit(&self, x: &[Scaled], margin: f64, objective: Objective) -> (f64, f64) {
+    fn merit(&mut self, x: &[Scaled], margins: &[f64], objective: Objective) -> (f64, f64) {
         let mu = self.problem.settings().penalty / self.n as f64;
-        let (sum, max) = self.violation(x, margin);
+        let (sum, max) = self.violation(x, margins);
         (
             Self::objective_value(x, objective) + mu * (sum + Self::continuity_residual(x)),
             max,
@@ -399,13 +444,15 @@ impl<'p, 'a> Sqp<'p, 'a> {
     }
 
     /// Runs the QP sequence from `x0` (which should satisfy the continuity equalities, e.g. a
-    /// uniform stretch), keeping every limit `margin` (normalised) inside its bound.
-    pub fn solve(&mut self, x0: &[Scaled], margin: f64, objective: Objective) -> SqpResult {
+    /// uniform stretch), keeping every limit at sample i `margins[i]` (normalised) inside its
+    /// bound.
+    pub fn solve(&mut self, x0: &[Scaled], margins: &[f64], objective: Objective) -> SqpResult {
+        assert_eq!(margins.len(), self.n, "one margin per sample");
         let s = self.problem.settings().clone();
         let mu = s.penalty / self.n as f64;
         let mut x = x0.to_vec();
         let mut w = s.initial_trust_weight;
-        let (mut phi, mut vmax) = self.merit(&x, margin, objective);
+        let (mut phi, mut vmax) = self.merit(&x, margins, objective);
         let mut iterations = 0;
         let mut recompute = true;
         while iterations < s.max_iterations {
@@ -415,8 +462,11 @@ impl<'p, 'a> Sqp<'p, 'a> {
                     self.g[i] = g;
                     self.jac[i] = j;
                 }
+                let g = std::mem::take(&mut self.g);
+                self.screen(&g);
+                self.g = g;
             }
-            self.fill(&x, margin, w, objective);
+            self.fill(&x, margins, w, objective);
             let status = self.solve_qp();
             iterations += 1;
             if !matches!(status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
@@ -436,7 +486,7 @@ impl<'p, 'a> Sqp<'p, 'a> {
                 + mu * self.slack.iter().sum::<f64>();
             let pred = phi - model;
             let candidate = std::mem::take(&mut self.candidate);
-            let (phi_new, vmax_new) = self.merit(&candidate, margin, objective);
+            let (phi_new, vmax_new) = self.merit(&candidate, margins, objective);
             let ared = phi - phi_new;
             let step = candidate
                 .iter()
@@ -480,7 +530,14 @@ impl<'p, 'a> Sqp<'p, 'a> {
             } else {
                 self.candidate = candidate;
                 recompute = false;
-                w *= 4.0;
+                // A limit left out of the QP may be why the step failed: add those near
+                // their bound at the candidate and retry with the same trust region.
+                let g = std::mem::take(&mut self.merit_g);
+                let added = self.screen(&g);
+                self.merit_g = g;
+                if !added {
+                    w *= 4.0;
+                }
             }
         }
         SqpResult {
