@@ -11,7 +11,7 @@
 mod retime_support;
 
 use planner_core::mission::{Mission, RetimeMode, VehiclePresets, parse_mission};
-use planner_core::retime::{RetimeSettings, retime};
+use planner_core::retime::{RetimeSettings, RetimeStatus, retime};
 use planner_core::shot::ShotTrajectory;
 use planner_core::trajectory::Trajectory;
 use planner_core::vehicle::Vehicle;
@@ -66,6 +66,9 @@ fn main() {
             "{name:40} {:>14} {:7.2} s → {:7.2} s  {:3} QPs {:8.2} ms  feasible {}",
             i.method, i.original_duration_s, i.duration_s, i.iterations, i.solve_ms, i.feasible
         );
+        if let RetimeStatus::Stretched { why } = out.status {
+            println!("    stretched because {why:?}");
+        }
         times.push(i.solve_ms);
     }
     times.sort_by(f64::total_cmp);

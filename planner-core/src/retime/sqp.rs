@@ -20,11 +20,14 @@
 //!
 //! Steps are accepted by the ratio of actual to predicted reduction of the ℓ1 merit
 //! f + (μ/N)·(Σᵢ maxⱼ(gⱼ + marginᵢ)⁺ + Σ|continuity residual|); the proximal weight w grows
-//! on poor steps and shrinks on good ones. The sequence stops when an accepted step changes
+//! on poor steps and shrinks on good ones; μ grows tenfold (at most three times) when the
+//! sequence stalls at a point that still breaks a limit. The sequence stops when an accepted step changes
 //! no x₁ by more than `step_tolerance` (relative) and the iterate is feasible.
 //!
-//! The solver's matrices and its Clarabel workspace are allocated once; later QPs only
-//! overwrite values (`update_*`, presolve and zero-dropping disabled).
+//! Only the limits within `screen_distance` of their bound at an iterate or a trial step are
+//! rows of the QP (the merit function always evaluates all of them). The matrices and the
+//! Clarabel workspace are rebuilt when that set grows; otherwise later QPs only overwrite
+//! values (`update_*`, presolve and zero-dropping disabled).
 
 // Rows and columns are addressed by sample index throughout; iterators would hide that.
 #![allow(clippy::needless_range_loop)]
@@ -86,6 +89,8 @@ pub struct SqpResult {
 
 const VARS: usize = 6;
 const FIFTH_REG: f64 = 1e-6;
+/// Times a solve may multiply the penalty weight by 10 when it stalls at an infeasible point.
+const PENALTY_RAISES: usize = 3;
 
 /// The QP-sequence solver of one problem; its workspace is reused by every solve.
 pub struct Sqp<'p, 'a> {
@@ -113,6 +118,9 @@ pub struct Sqp<'p, 'a> {
     in_qp: Vec<[bool; LIMIT_COUNT]>,
     /// Limit values at the last point the merit function was evaluated at.
     merit_g: Vec<[f64; LIMIT_COUNT]>,
+    /// The exact-penalty weight of the current solve, μ/N (raised when the sequence stalls
+    /// at an infeasible point).
+    mu: f64,
 }
 
 fn col(i: usize, k: usize) -> usize {
@@ -145,6 +153,7 @@ impl<'p, 'a> Sqp<'p, 'a> {
             limit_rows: Vec::new(),
             in_qp: vec![[false; LIMIT_COUNT]; n],
             merit_g: vec![[0.0; LIMIT_COUNT]; n],
+            mu: problem.settings().penalty / n as f64,
         };
         sqp.rebuild();
         sqp
@@ -265,7 +274,7 @@ impl<'p, 'a> Sqp<'p, 'a> {
         let n = self.n;
         let s = self.problem.settings();
         let inv_n = 1.0 / n as f64;
-        let mu = s.penalty * inv_n;
+        let mu = self.mu;
         let mut t = 0;
         let mut put = |v: f64| {
             self.tri_vals[t] = v;
@@ -435,7 +444,7 @@ impl<'p, 'a> Sqp<'p, 'a> {
     }
 
     fn merit(&mut self, x: &[Scaled], margins: &[f64], objective: Objective) -> (f64, f64) {
-        let mu = self.problem.settings().penalty / self.n as f64;
+        let mu = self.mu;
         let (sum, max) = self.violation(x, margins);
         (
             Self::objective_value(x, objective) + mu * (sum + Self::continuity_residual(x)),
@@ -449,7 +458,8 @@ impl<'p, 'a> Sqp<'p, 'a> {
     pub fn solve(&mut self, x0: &[Scaled], margins: &[f64], objective: Objective) -> SqpResult {
         assert_eq!(margins.len(), self.n, "one margin per sample");
         let s = self.problem.settings().clone();
-        let mu = s.penalty / self.n as f64;
+        self.mu = s.penalty / self.n as f64;
+        let mut raises = 0;
         let mut x = x0.to_vec();
         let mut w = s.initial_trust_weight;
         let (mut phi, mut vmax) = self.merit(&x, margins, objective);
@@ -483,7 +493,7 @@ impl<'p, 'a> Sqp<'p, 'a> {
                 };
             }
             let model = Self::model_value(&self.candidate, &x, objective)
-                + mu * self.slack.iter().sum::<f64>();
+                + self.mu * self.slack.iter().sum::<f64>();
             let pred = phi - model;
             let candidate = std::mem::take(&mut self.candidate);
             let (phi_new, vmax_new) = self.merit(&candidate, margins, objective);
@@ -495,6 +505,15 @@ impl<'p, 'a> Sqp<'p, 'a> {
                 .fold(0.0, f64::max);
             if pred <= 1e-12 * phi.abs().max(1e-3) {
                 self.candidate = candidate;
+                if vmax > s.feasibility_tolerance && raises < PENALTY_RAISES {
+                    // Stalled at an infeasible point: the penalty is too weak against the
+                    // objective here; raise it and go on from the same iterate.
+                    raises += 1;
+                    self.mu *= 10.0;
+                    (phi, vmax) = self.merit(&x, margins, objective);
+                    recompute = false;
+                    continue;
+                }
                 let status = if vmax <= s.feasibility_tolerance {
                     SqpStatus::Stationary
                 } else {
