@@ -63,6 +63,14 @@ fn every_horus_shot_is_feasible_retimed_or_explained() {
                     None => &designed,
                 };
                 assert!((flown.duration() - i.duration_s).abs() < 1e-9, "{name}");
+                let fastest = i
+                    .fastest_duration_s
+                    .expect("a feasible plan has a fastest duration");
+                assert!(
+                    fastest <= i.duration_s + 1e-9,
+                    "{name}: fastest {fastest} s is slower than the plan flown ({} s)",
+                    i.duration_s
+                );
                 let dynamics = Dynamics::new(&mission.vehicle).unwrap();
                 let report = check(&dynamics, flown, &FeasibilitySettings::default()).unwrap();
                 assert!(

@@ -118,8 +118,9 @@ pub struct RetimeInfo {
     /// Shortest feasible uniform stretch of the design, s (may be below T when the design
     /// could be flown faster); `None` when no stretch up to `max_stretch` is feasible.
     pub stretch_duration_s: Option<f64>,
-    /// Shortest feasible duration along the path found (min-time QP sequence, or the stretch
-    /// when it is shorter), s; `None` when not computed or nothing is feasible.
+    /// Shortest feasible duration along the path found, s: the shortest of the min-time QP
+    /// sequence (when `report_fastest`), the stretch and the plan flown; `None` when nothing
+    /// feasible was found.
     pub fastest_duration_s: Option<f64>,
     /// Σᵢ(ṡᵢ − ṡ_ref)² over the optimisation samples for the plan flown, 1/s².
     pub objective: f64,
@@ -291,9 +292,15 @@ pub fn retime<'a>(
     let mut sqp = Sqp::new(&problem);
     let stretch_x = vec![[1.0 / stretch.factor, 0.0, 0.0, 0.0, 0.0]; n];
 
-    let fastest = |sqp: &mut Sqp, info: &mut RetimeInfo, from: &[Scaled]| {
+    // The fastest duration found: the min-time sequence from `from`, or any feasible timing
+    // already known (the stretch, and `known`, the retimed plan) when that is shorter.
+    let fastest = |sqp: &mut Sqp, info: &mut RetimeInfo, from: &[Scaled], known: Option<f64>| {
+        let shortest_known = match (known, info.stretch_duration_s) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        };
         if !settings.report_fastest {
-            info.fastest_duration_s = info.stretch_duration_s;
+            info.fastest_duration_s = shortest_known;
             return;
         }
         let found = solve_confirmed(
@@ -305,7 +312,7 @@ pub fn retime<'a>(
         )
         .ok()
         .map(|c| c.progress.duration());
-        info.fastest_duration_s = match (found, info.stretch_duration_s) {
+        info.fastest_duration_s = match (found, shortest_known) {
             (Some(a), Some(b)) => Some(a.min(b)),
             (a, b) => a.or(b),
         };
@@ -315,7 +322,9 @@ pub fn retime<'a>(
         info.feasible = true;
         info.method = "none";
         if stretch.status == StretchStatus::Found {
-            fastest(&mut sqp, &mut info, &stretch_x);
+            fastest(&mut sqp, &mut info, &stretch_x, Some(big_t));
+        } else {
+            info.fastest_duration_s = Some(big_t);
         }
         return finish(info, RetimeStatus::FeasibleAsDesigned, None);
     }
@@ -365,7 +374,7 @@ pub fn retime<'a>(
         finish(info, RetimeStatus::Stretched { why }, Some(traj))
     };
     if mode == RetimeMode::Stretch {
-        fastest(&mut sqp, &mut info, &stretch_x);
+        fastest(&mut sqp, &mut info, &stretch_x, None);
         return stretched(info, StretchReason::Requested);
     }
     let solved = solve_confirmed(
@@ -377,7 +386,7 @@ pub fn retime<'a>(
     );
     match solved {
         Ok(c) if c.progress.duration() <= stretch.duration_s * (1.0 + 1e-9) => {
-            fastest(&mut sqp, &mut info, &c.x);
+            fastest(&mut sqp, &mut info, &c.x, Some(c.progress.duration()));
             let (objective, max_dev) = deviation(&c.x, big_t);
             info.method = "progress-curve";
             info.duration_s = c.progress.duration();
@@ -388,7 +397,7 @@ pub fn retime<'a>(
             finish(info, RetimeStatus::Retimed, Some(traj))
         }
         Ok(c) => {
-            fastest(&mut sqp, &mut info, &c.x);
+            fastest(&mut sqp, &mut info, &c.x, Some(c.progress.duration()));
             stretched(
                 info,
                 StretchReason::RetimedSlower {
@@ -397,7 +406,7 @@ pub fn retime<'a>(
             )
         }
         Err(why) => {
-            fastest(&mut sqp, &mut info, &stretch_x);
+            fastest(&mut sqp, &mut info, &stretch_x, None);
             stretched(info, why)
         }
     }
