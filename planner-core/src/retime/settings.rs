@@ -45,7 +45,9 @@ pub struct RetimeSettings {
     pub max_rate_multiple: f64,
     /// Largest number of QPs in one solve. Default 40.
     pub max_iterations: usize,
-    /// Stop when an accepted step changes no ṡᵢ by more than this fraction. Default 1e-4.
+    /// Stop when an accepted step changes no ṡᵢ by more than this fraction. Default 1e-3:
+    /// over the Horus shots the flown durations agree with 1e-4 to 0.01 s, with 1–11 fewer
+    /// QPs per shot (the last steps of a converging sequence change the timing by < 0.1 %).
     pub step_tolerance: f64,
     /// Largest normalised constraint violation counted as satisfied on the optimisation grid
     /// (constraint values are divided by the limit's range). Default 1e-6.
@@ -97,7 +99,7 @@ impl Default for RetimeSettings {
             min_rate_fraction: 0.002,
             max_rate_multiple: 50.0,
             max_iterations: 40,
-            step_tolerance: 1e-4,
+            step_tolerance: 1e-3,
             feasibility_tolerance: 1e-6,
             initial_trust_weight: 0.1,
             penalty: 10.0,
