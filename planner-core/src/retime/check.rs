@@ -2,7 +2,7 @@
 //! `fine_factor · (N − 1) + 1` instants (or more, for a step ≤ `fine_max_step_s`), uniformly
 //! in time, against every limit.
 
-use super::limits::{LIMIT_COUNT, Quantity};
+use super::limits::{LIMIT_COUNT, Quantity, quantity_of};
 use super::problem::RetimeProblem;
 use super::progress::ProgressCurve;
 use crate::dynamics::flatness::ThrustAxisStatus;
@@ -88,12 +88,12 @@ pub fn check_design(problem: &RetimeProblem) -> (FineCheck, Option<Violation>) {
 /// Keeps in `worst` the largest gimbal-pitch excess, counting the state `st` at designed
 /// time `t`.
 fn update_gimbal(problem: &RetimeProblem, worst: &mut Option<Violation>, t: f64, st: &CameraState) {
-    let excess = problem
+    let (excess, quantity) = problem
         .limits()
         .gimbal_excess(gimbal_pitch(&(st.at[0] - st.from[0])));
     if excess > 1e-9 && worst.is_none_or(|w| excess > w.excess) {
         *worst = Some(Violation {
-            quantity: Quantity::GimbalPitch,
+            quantity,
             t_s: t,
             t_designed_s: t,
             excess,
@@ -135,10 +135,11 @@ fn check_core(
         };
         let flat = problem.dynamics().sample(&state);
         let mut g = problem.limits().values(&flat);
-        let mut quantities: [Quantity; LIMIT_COUNT] = std::array::from_fn(Quantity::of_index);
+        let quantities: [Quantity; LIMIT_COUNT] = std::array::from_fn(quantity_of);
         if flat.thrust_axis == ThrustAxisStatus::FreeFall {
+            // The demanded thrust vanishes (free fall): no attitude flies it; counted as
+            // thrust under the minimum, whatever the clamped flatness values say.
             g[0] = f64::INFINITY;
-            quantities[0] = Quantity::FreeFall;
         }
         for j in 0..LIMIT_COUNT {
             let gj = if g[j].is_nan() { f64::INFINITY } else { g[j] };

@@ -7,70 +7,18 @@
 use crate::dynamics::FlatSample;
 use crate::vehicle::Vehicle;
 use nalgebra::RealField;
-use serde::Serialize;
 
-/// Number of timing-dependent limits per sample.
+pub use crate::feasibility::Quantity;
+
+/// Number of timing-dependent limits per sample: the first entries of [`Quantity::ALL`]
+/// (thrust min and max of each propeller, horizontal speed, climb, descent, tilt); the gimbal
+/// pitch depends only on the path's geometry.
 pub const LIMIT_COUNT: usize = 12;
 
-/// A limit of the vehicle that a plan can exceed.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize)]
-#[serde(rename_all = "snake_case", tag = "quantity")]
-pub enum Quantity {
-    /// Thrust of one propeller above `thrust_max_n`.
-    ThrustMax {
-        /// Propeller index (motor order of [`crate::vehicle`]).
-        propeller: usize,
-    },
-    /// Thrust of one propeller below `thrust_min_n`.
-    ThrustMin {
-        /// Propeller index.
-        propeller: usize,
-    },
-    /// Horizontal speed above `speed_max_horizontal_mps`.
-    HorizontalSpeed,
-    /// Climb rate above `climb_max_mps`.
-    Climb,
-    /// Descent rate above `descent_max_mps`.
-    Descent,
-    /// Tilt above `tilt_max_rad`.
-    Tilt,
-    /// Gimbal pitch outside `gimbal_pitch_rad`: depends only on the geometry of the path.
-    GimbalPitch,
-    /// Free fall (no thrust axis): the thrust vector vanishes.
-    FreeFall,
-}
-
-impl Quantity {
-    /// The quantity of timing-dependent limit `j` (0..[`LIMIT_COUNT`]).
-    pub fn of_index(j: usize) -> Quantity {
-        match j {
-            0..=3 => Quantity::ThrustMax { propeller: j },
-            4..=7 => Quantity::ThrustMin { propeller: j - 4 },
-            8 => Quantity::HorizontalSpeed,
-            9 => Quantity::Climb,
-            10 => Quantity::Descent,
-            _ => Quantity::Tilt,
-        }
-    }
-
-    /// Whether a change of timing can bring this quantity within its limit.
-    pub fn fixable_by_timing(&self) -> bool {
-        !matches!(self, Quantity::GimbalPitch)
-    }
-
-    /// A short name for reports.
-    pub fn name(&self) -> String {
-        match self {
-            Quantity::ThrustMax { propeller } => format!("thrust_max[{propeller}]"),
-            Quantity::ThrustMin { propeller } => format!("thrust_min[{propeller}]"),
-            Quantity::HorizontalSpeed => "horizontal_speed".into(),
-            Quantity::Climb => "climb_rate".into(),
-            Quantity::Descent => "descent_rate".into(),
-            Quantity::Tilt => "tilt".into(),
-            Quantity::GimbalPitch => "gimbal_pitch".into(),
-            Quantity::FreeFall => "free_fall".into(),
-        }
-    }
+/// The quantity of timing-dependent limit `j` (0..[`LIMIT_COUNT`]).
+pub fn quantity_of(j: usize) -> Quantity {
+    assert!(j < LIMIT_COUNT, "limit index {j} out of 0..{LIMIT_COUNT}");
+    Quantity::ALL[j]
 }
 
 /// The limits of one vehicle as the constraint functions use them.
@@ -100,7 +48,7 @@ impl Limits {
     }
 
     /// Normalised constraint values g (≤ 0 when within the limit), in the order of
-    /// [`Quantity::of_index`]: thrust over max (÷ thrust range), thrust under min, horizontal
+    /// [`quantity_of`]: thrust under min (÷ thrust range), thrust over max, horizontal
     /// speed ((v² − v²max) ÷ v²max, smooth at rest), climb and descent (÷ the limit), tilt
     /// (÷ tilt_max).
     pub fn values<S: RealField + Copy>(&self, f: &FlatSample<S>) -> [S; LIMIT_COUNT] {
@@ -108,8 +56,8 @@ impl Limits {
         let range = c(self.thrust_max_n - self.thrust_min_n);
         let mut g = [S::zero(); LIMIT_COUNT];
         for p in 0..4 {
-            g[p] = (f.thrusts_n[p] - c(self.thrust_max_n)) / range;
-            g[4 + p] = (c(self.thrust_min_n) - f.thrusts_n[p]) / range;
+            g[p] = (c(self.thrust_min_n) - f.thrusts_n[p]) / range;
+            g[4 + p] = (f.thrusts_n[p] - c(self.thrust_max_n)) / range;
         }
         let v = &f.velocity;
         let vmax2 = c(self.speed_max_mps * self.speed_max_mps);
@@ -120,9 +68,14 @@ impl Limits {
         g
     }
 
-    /// How far the gimbal pitch is outside its range, rad (0 inside); depends on geometry only.
-    pub fn gimbal_excess(&self, pitch_rad: f64) -> f64 {
+    /// How far the gimbal pitch is outside its range, rad (0 inside), and which bound it
+    /// passes; depends on geometry only.
+    pub fn gimbal_excess(&self, pitch_rad: f64) -> (f64, Quantity) {
         let [lo, hi] = self.gimbal_pitch_rad;
-        (lo - pitch_rad).max(pitch_rad - hi).max(0.0)
+        if lo - pitch_rad > pitch_rad - hi {
+            ((lo - pitch_rad).max(0.0), Quantity::GimbalPitchMin)
+        } else {
+            ((pitch_rad - hi).max(0.0), Quantity::GimbalPitchMax)
+        }
     }
 }

@@ -279,7 +279,7 @@ pub fn retime<'a>(
         return finish(
             info,
             RetimeStatus::NotFixableByTiming {
-                quantity: Quantity::GimbalPitch,
+                quantity: v.quantity,
                 at: v,
             },
             None,
@@ -332,7 +332,7 @@ pub fn retime<'a>(
     if mode == RetimeMode::Off {
         info.reason = Some(format!(
             "{} exceeded by {:.1} % at t = {:.2} s and retime is off",
-            design_violation.quantity.name(),
+            design_violation.quantity,
             100.0 * design_violation.excess,
             design_violation.t_s
         ));
@@ -348,7 +348,7 @@ pub fn retime<'a>(
         info.reason = Some(format!(
             "{} still exceeded by {:.1} % at designed t = {:.2} s when the shot is slowed {}×: \
              no timing can fix it; change the path",
-            violation.quantity.name(),
+            violation.quantity,
             100.0 * violation.excess,
             violation.t_designed_s,
             settings.max_stretch

@@ -4,7 +4,7 @@
 //! confirmed on the fine grid (α grows by the bisection tolerance until it passes).
 
 use super::check::{FineCheck, Violation, check_trajectory};
-use super::limits::Quantity;
+use super::limits::quantity_of;
 use super::problem::RetimeProblem;
 use super::progress::{ProgressCurve, RetimedTrajectory};
 
@@ -59,7 +59,7 @@ pub fn fastest_uniform(problem: &RetimeProblem) -> Stretch {
             let (g, i, j) = problem.uniform_worst(settings.max_stretch);
             let t = problem.samples()[i].s * problem.duration_s();
             Violation {
-                quantity: Quantity::of_index(j),
+                quantity: quantity_of(j),
                 t_s: t * settings.max_stretch,
                 t_designed_s: t,
                 excess: g,
