@@ -76,30 +76,24 @@ pub fn handle(ctx: &mut Context<'_>, message: &MavMessage, reply: &mut impl FnMu
             ack(ctx, MavCmd::MAV_CMD_DO_SET_MODE, result, reply);
         }
         MavMessage::SET_POSITION_TARGET_LOCAL_NED(t) => {
-            ctx.stats.targets += 1;
-            ctx.stats.last_type_mask = Some(t.type_mask.bits());
-            ctx.stats.last_frame = Some(t.coordinate_frame as u32);
-            ctx.stats.last_target_message_id = Some(84);
-            match local_target(ctx.world, t) {
-                Some(target) => {
-                    let view = ctx.world.view();
-                    log_outcome(ctx.world.autopilot.set_guided_target(target, &view));
-                }
-                None => ctx.stats.unsupported_frames += 1,
-            }
+            let target = local_target(ctx.world, t);
+            fly_target(
+                ctx,
+                84,
+                t.type_mask.bits(),
+                t.coordinate_frame as u32,
+                target,
+            );
         }
         MavMessage::SET_POSITION_TARGET_GLOBAL_INT(t) => {
-            ctx.stats.targets += 1;
-            ctx.stats.last_type_mask = Some(t.type_mask.bits());
-            ctx.stats.last_frame = Some(t.coordinate_frame as u32);
-            ctx.stats.last_target_message_id = Some(86);
-            match global_target(ctx.world, t) {
-                Some(target) => {
-                    let view = ctx.world.view();
-                    log_outcome(ctx.world.autopilot.set_guided_target(target, &view));
-                }
-                None => ctx.stats.unsupported_frames += 1,
-            }
+            let target = global_target(ctx.world, t);
+            fly_target(
+                ctx,
+                86,
+                t.type_mask.bits(),
+                t.coordinate_frame as u32,
+                target,
+            );
         }
         MavMessage::GIMBAL_MANAGER_SET_PITCHYAW(g) => {
             if g.pitch.is_finite() {
@@ -111,6 +105,28 @@ pub fn handle(ctx: &mut Context<'_>, message: &MavMessage, reply: &mut impl FnMu
         }
         MavMessage::HEARTBEAT(_) => {}
         _ => ctx.stats.ignored += 1,
+    }
+}
+
+/// Counts a SET_POSITION_TARGET_* (message id, type_mask, frame) and hands its decoded
+/// target to GUIDED; `None` is a frame the simulator does not support.
+fn fly_target(
+    ctx: &mut Context<'_>,
+    message_id: u32,
+    type_mask: u16,
+    frame: u32,
+    target: Option<GuidedTarget>,
+) {
+    ctx.stats.targets += 1;
+    ctx.stats.last_type_mask = Some(type_mask);
+    ctx.stats.last_frame = Some(frame);
+    ctx.stats.last_target_message_id = Some(message_id);
+    match target {
+        Some(target) => {
+            let view = ctx.world.view();
+            log_outcome(ctx.world.autopilot.set_guided_target(target, &view));
+        }
+        None => ctx.stats.unsupported_frames += 1,
     }
 }
 
