@@ -104,9 +104,10 @@ proptest! {
         }
         let fifth = fine.max_fifth_scaled.unwrap();
         // The QP bounds the Euler-discrete 5th derivative; the C5 reconstruction's own 5th
-        // derivative was measured at up to ~30× that bound (ringing at the transitions and at
-        // the ends): asserted here with that documented factor, not the QP bound itself.
-        prop_assert!(fifth.is_finite() && fifth <= 50.0 * settings.fifth_bound_scaled(), "5th derivative {fifth}");
+        // derivative was measured at 2–6.5× that bound over 100 generated shots (the spline
+        // through the rates overshoots where the discrete 5th derivative switches sign):
+        // asserted with a factor of 10, not the QP bound itself.
+        prop_assert!(fifth.is_finite() && fifth <= 10.0 * settings.fifth_bound_scaled(), "5th derivative {fifth}");
         // Never slower than the feasible uniform stretch.
         let stretch = info.stretch_duration_s.unwrap();
         prop_assert!(info.duration_s <= stretch * (1.0 + 1e-9), "{} > {}", info.duration_s, stretch);

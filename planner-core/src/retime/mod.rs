@@ -159,11 +159,12 @@ pub fn progress_of(
     x: &[Scaled],
 ) -> Result<ProgressCurve, progress::ProgressError> {
     let rates: Vec<f64> = x.iter().map(|xi| problem.physical(xi)[0]).collect();
-    let ends = |xi: &Scaled| {
-        let [s1, s2, s3, _] = problem.physical(xi);
-        [s2 / s1, s3 / (s1 * s1) - s2 * s2 / (s1 * s1 * s1)]
+    // dṡ/ds = s̈/ṡ.
+    let slope = |xi: &Scaled| {
+        let [s1, s2, _, _] = problem.physical(xi);
+        s2 / s1
     };
-    ProgressCurve::from_rates(&rates, ends(&x[0]), ends(&x[x.len() - 1]))
+    ProgressCurve::from_rates(&rates, slope(&x[0]), slope(&x[x.len() - 1]))
 }
 
 /// Runs the QP sequence with `objective` from `x0` and confirms it on the fine grid. Where

@@ -3,7 +3,9 @@
 //! The optimisation gives the progress rate ṡ at N samples sᵢ = i/(N − 1) of the path
 //! parameter. The continuous curve is reconstructed *as a function of s*: q(s) = ṡ is the
 //! minimum-snap C4 spline of degree 7 ([`crate::spline`]) through the samples, with its
-//! first two s-derivatives at both ends taken from the solution. Then
+//! slope dṡ/ds at both ends taken from the solution (so s̈ matches there; prescribing the
+//! 2nd and 3rd s-derivatives too made the last interval ring: the reconstructed s⁽⁵⁾ reached
+//! 25–105× the QP's bound there, against ≤ 6.5× with the slope alone). Then
 //! t(s) = ∫₀ˢ dσ / q(σ) and s(t) is its inverse, so s(t) is C5 whenever q > 0, and
 //!
 //! * ṡ = q, s̈ = q q′, s⃛ = q (q q″ + q′²),
@@ -57,15 +59,15 @@ impl ProgressCurve {
     /// The uniform progress s = t / duration (a uniform time stretch of the designed shot).
     pub fn uniform(duration_s: f64) -> Result<Self, ProgressError> {
         let r = 1.0 / duration_s;
-        Self::from_rates(&[r, r], [0.0, 0.0], [0.0, 0.0])
+        Self::from_rates(&[r, r], 0.0, 0.0)
     }
 
-    /// The curve through progress rates `rates[i]` = ṡ (1/s) at sᵢ = i/(n − 1), with
-    /// `start` and `end` = [dṡ/ds, d²ṡ/ds²] (1/s) at s = 0 and s = 1.
+    /// The curve through progress rates `rates[i]` = ṡ (1/s) at sᵢ = i/(n − 1), with the
+    /// slopes dṡ/ds (1/s) `start_slope` at s = 0 and `end_slope` at s = 1.
     pub fn from_rates(
         rates: &[f64],
-        start: [f64; 2],
-        end: [f64; 2],
+        start_slope: f64,
+        end_slope: f64,
     ) -> Result<Self, ProgressError> {
         let n = rates.len();
         if n < 2 {
@@ -80,8 +82,8 @@ impl ProgressCurve {
         }
         let knots: Vec<f64> = (0..n).map(|i| i as f64 / (n - 1) as f64).collect();
         let ends = EndConditions {
-            start: vec![(1, start[0]), (2, start[1])],
-            end: vec![(1, end[0]), (2, end[1])],
+            start: vec![(1, start_slope)],
+            end: vec![(1, end_slope)],
         };
         let rate = Spline::fit(&knots, rates, 7, &ends)?;
         let mut knot_times = Vec::with_capacity(n);
@@ -322,9 +324,7 @@ mod tests {
         let n = 41;
         let rates: Vec<f64> = (0..n).map(|i| q(i as f64 / (n - 1) as f64)).collect();
         let dq = |s: f64| 0.3 * (3.0 * s).cos();
-        let ddq = |s: f64| -0.9 * (3.0 * s).sin();
-        let p =
-            ProgressCurve::from_rates(&rates, [dq(0.0), ddq(0.0)], [dq(1.0), ddq(1.0)]).unwrap();
+        let p = ProgressCurve::from_rates(&rates, dq(0.0), dq(1.0)).unwrap();
         let h = 1e-3;
         for k in 1..10 {
             let t = p.duration() * k as f64 / 10.0;
