@@ -332,6 +332,9 @@ impl Problem {
         let settings = DefaultSettingsBuilder::default()
             .verbose(false)
             .max_iter(200)
+            // No iterative refinement: the caller checks monotonicity itself, and refinement
+            // was 60–75 % of the solve time (a 440-keyframe shot: 970 → 390 ms to build).
+            .iterative_refinement_enable(false)
             .build()
             .expect("valid settings");
         let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings)
