@@ -1,6 +1,9 @@
 //! The fine-grid check: the exact non-linear dynamics of a trajectory evaluated at
-//! `fine_factor · (N − 1) + 1` instants (or more, for a step ≤ `fine_max_step_s`), uniformly
-//! in time, against every limit.
+//! `fine_factor · (N − 1) + 1` values of the path parameter s (or more, for a step of at most
+//! `fine_max_step_s` of designed time), uniformly in s like the optimisation grid, against
+//! every limit. Uniform in s, the grid resolves the path's features at the same density
+//! however much the timing slows them down: a shot stretched 37× is not checked 37× more
+//! often.
 
 use super::limits::{LIMIT_COUNT, Quantity, quantity_of};
 use super::problem::RetimeProblem;
@@ -44,11 +47,11 @@ impl FineCheck {
     }
 }
 
-/// Instants of the fine grid for a trajectory of `duration_s`: `fine_factor·(N − 1) + 1`, or
-/// more so that the step is at most `fine_max_step_s`.
-pub fn fine_points(problem: &RetimeProblem, duration_s: f64) -> usize {
+/// Points of the fine grid in s: `fine_factor·(N − 1) + 1`, or more so that the step is at
+/// most `fine_max_step_s` of designed time.
+pub fn fine_points(problem: &RetimeProblem) -> usize {
     let s = problem.settings();
-    let by_step = (duration_s / s.fine_max_step_s).ceil() as usize + 1;
+    let by_step = (problem.duration_s() / s.fine_max_step_s).ceil() as usize + 1;
     (s.fine_factor * (problem.len() - 1) + 1).max(by_step)
 }
 
@@ -113,14 +116,18 @@ fn check_core(
     let record = excess.len() == intervals;
     excess.iter_mut().for_each(|e| *e = 0.0);
     let duration = trajectory.duration();
-    let points = fine_points(problem, duration);
+    let points = fine_points(problem);
     let designed_t = problem.duration_s();
     let fifth_scale = problem.duration_s() * problem.dt_ref().powi(4);
     let mut worst = f64::NEG_INFINITY;
     let mut violation: Option<Violation> = None;
     let mut max_fifth: Option<f64> = progress.map(|_| 0.0);
     for k in 0..points {
-        let t = duration * k as f64 / (points - 1) as f64;
+        let s_k = k as f64 / (points - 1) as f64;
+        let t = match progress {
+            Some(p) => p.time_at(s_k),
+            None => duration * s_k,
+        };
         let state = trajectory.state(t);
         on_state(t, &state);
         let s = match progress {

@@ -15,10 +15,12 @@ pub struct RetimeSettings {
     /// 100). Default 100; at least 4.
     pub samples: usize,
     /// The fine-grid check evaluates the exact dynamics at `fine_factor · (N − 1) + 1`
-    /// instants, uniformly in time. Default 4 (the minimum); at least 4.
+    /// values of s, uniformly in s like the optimisation grid. Default 4 (the issue's
+    /// minimum); at least 4.
     pub fine_factor: usize,
-    /// The fine grid is also never coarser than this step, s (the default grid of
-    /// [`crate::feasibility`], so both checkers see the same instants' density). Default 0.02.
+    /// The fine grid is also never coarser than this step of designed time, s (the default
+    /// grid of [`crate::feasibility`], so on the design both checkers see the same instants;
+    /// a slowed-down plan is checked at the same points of the path). Default 0.02.
     pub fine_max_step_s: f64,
     /// λ_prop of eq. 3.18. Our path parameter is the designed time, so the reference's 5th
     /// progress derivative is zero and eq. 3.18 would collapse to |v| ≤ λ_fixed. We keep its
