@@ -1,9 +1,8 @@
 //! The fine-grid check: the exact non-linear dynamics of a trajectory evaluated at
-//! `fine_factor · (N − 1) + 1` values of the path parameter s (or more, for a step of at most
-//! `fine_max_step_s` of designed time), uniformly in s like the optimisation grid, against
-//! every limit. Uniform in s, the grid resolves the path's features at the same density
-//! however much the timing slows them down: a shot stretched 37× is not checked 37× more
-//! often.
+//! `fine_factor · (N − 1) + 1` instants (or more, for a step ≤ `fine_max_step_s`), uniformly
+//! in time, against every limit. A plan slowed down more than [`MAX_SLOWDOWN_DENSITY`]× is
+//! checked at the density of the design slowed that much: a shot stretched 37× is not
+//! checked 37× more often than the design, only 4×.
 
 use super::limits::{LIMIT_COUNT, Quantity, quantity_of};
 use super::problem::RetimeProblem;
@@ -47,11 +46,16 @@ impl FineCheck {
     }
 }
 
-/// Points of the fine grid in s: `fine_factor·(N − 1) + 1`, or more so that the step is at
-/// most `fine_max_step_s` of designed time.
-pub fn fine_points(problem: &RetimeProblem) -> usize {
+/// How much slower than the design a plan may be before its fine grid stops growing.
+pub const MAX_SLOWDOWN_DENSITY: f64 = 4.0;
+
+/// Instants of the fine grid for a plan of `duration_s`: `fine_factor·(N − 1) + 1`, or more
+/// so that the step is at most `fine_max_step_s` (for at most [`MAX_SLOWDOWN_DENSITY`] times
+/// the designed duration).
+pub fn fine_points(problem: &RetimeProblem, duration_s: f64) -> usize {
     let s = problem.settings();
-    let by_step = (problem.duration_s() / s.fine_max_step_s).ceil() as usize + 1;
+    let span = duration_s.min(MAX_SLOWDOWN_DENSITY * problem.duration_s());
+    let by_step = (span / s.fine_max_step_s).ceil() as usize + 1;
     (s.fine_factor * (problem.len() - 1) + 1).max(by_step)
 }
 
@@ -116,18 +120,14 @@ fn check_core(
     let record = excess.len() == intervals;
     excess.iter_mut().for_each(|e| *e = 0.0);
     let duration = trajectory.duration();
-    let points = fine_points(problem);
+    let points = fine_points(problem, duration);
     let designed_t = problem.duration_s();
     let fifth_scale = problem.duration_s() * problem.dt_ref().powi(4);
     let mut worst = f64::NEG_INFINITY;
     let mut violation: Option<Violation> = None;
     let mut max_fifth: Option<f64> = progress.map(|_| 0.0);
     for k in 0..points {
-        let s_k = k as f64 / (points - 1) as f64;
-        let t = match progress {
-            Some(p) => p.time_at(s_k),
-            None => duration * s_k,
-        };
+        let t = duration * k as f64 / (points - 1) as f64;
         let state = trajectory.state(t);
         on_state(t, &state);
         let s = match progress {

@@ -169,7 +169,8 @@ pub fn progress_of(
 
 /// Runs the QP sequence with `objective` from `x0` and confirms it on the fine grid. Where
 /// the fine grid finds a limit exceeded between two optimisation samples, the margin of
-/// those two samples grows by max(1.5 × the excess, `tighten_step`) and the sequence
+/// those two samples grows by max(1.5 × the excess, `tighten_step`) (every margin by half a
+/// step, none above `max_margin`) and the sequence
 /// re-solves from its last iterate (at most `max_tightenings` times). Counts QPs in
 /// `iterations`.
 fn solve_confirmed(
@@ -213,9 +214,14 @@ fn solve_confirmed(
                         margins[i + 1] += raise;
                     }
                 }
+                margins
+                    .iter_mut()
+                    .for_each(|m| *m = m.min(settings.max_margin));
             }
             // The rates do not rebuild into a positive progress curve: tighten everywhere.
-            Err(_) => margins.iter_mut().for_each(|m| *m += settings.tighten_step),
+            Err(_) => margins
+                .iter_mut()
+                .for_each(|m| *m = (*m + settings.tighten_step).min(settings.max_margin)),
         }
         start = x;
     }

@@ -15,12 +15,12 @@ pub struct RetimeSettings {
     /// 100). Default 100; at least 4.
     pub samples: usize,
     /// The fine-grid check evaluates the exact dynamics at `fine_factor · (N − 1) + 1`
-    /// values of s, uniformly in s like the optimisation grid. Default 4 (the issue's
-    /// minimum); at least 4.
+    /// instants, uniformly in time. Default 4 (the minimum); at least 4.
     pub fine_factor: usize,
-    /// The fine grid is also never coarser than this step of designed time, s (the default
-    /// grid of [`crate::feasibility`], so on the design both checkers see the same instants;
-    /// a slowed-down plan is checked at the same points of the path). Default 0.02.
+    /// The fine grid is also never coarser than this step, s (the default grid of
+    /// [`crate::feasibility`], so both checkers see the same instants' density), except on a
+    /// plan more than 4× slower than the design, whose grid stops growing there
+    /// ([`crate::retime::check::MAX_SLOWDOWN_DENSITY`]). Default 0.02.
     pub fine_max_step_s: f64,
     /// λ_prop of eq. 3.18. Our path parameter is the designed time, so the reference's 5th
     /// progress derivative is zero and eq. 3.18 would collapse to |v| ≤ λ_fixed. We keep its
@@ -63,6 +63,10 @@ pub struct RetimeSettings {
     /// violation (the raise is max(1.5 × the excess, this)) before the re-solve.
     /// Default 0.02 (2 % of each limit's range).
     pub tighten_step: f64,
+    /// Largest normalised margin of a sample. Default 0.2: a hovering iris-plus is 0.35–0.5 of
+    /// the thrust range from either thrust limit, so a margin near that would leave no timing
+    /// at all (the QP sequence then stalls instead of failing over to the stretch).
+    pub max_margin: f64,
     /// Re-solves after a failed fine-grid check before falling back to the stretch.
     /// Default 4.
     pub max_tightenings: usize,
@@ -106,6 +110,7 @@ impl Default for RetimeSettings {
             initial_trust_weight: 0.1,
             penalty: 10.0,
             tighten_step: 0.02,
+            max_margin: 0.2,
             max_tightenings: 4,
             stretch_tolerance: 1e-3,
             max_stretch: 100.0,
@@ -172,6 +177,7 @@ impl RetimeSettings {
             ("initial_trust_weight", self.initial_trust_weight),
             ("penalty", self.penalty),
             ("tighten_step", self.tighten_step),
+            ("max_margin", self.max_margin),
             ("screen_distance", self.screen_distance),
             ("stretch_tolerance", self.stretch_tolerance),
         ];

@@ -182,15 +182,16 @@ impl<'p, 'a> Sqp<'p, 'a> {
         self.solver = None;
     }
 
-    /// Adds to the QP every limit whose value at `x` (values in `g`) is within
-    /// `screen_distance` of its bound; returns whether any was added.
-    fn screen(&mut self, g: &[[f64; LIMIT_COUNT]]) -> bool {
+    /// Adds to the QP every limit whose value at `x` (values in `g`) plus its sample's margin
+    /// is within `screen_distance` of the bound; returns whether any was added. (The merit
+    /// function counts g + margin for every limit, so a left-out limit must never reach it.)
+    fn screen(&mut self, g: &[[f64; LIMIT_COUNT]], margins: &[f64]) -> bool {
         let d = self.problem.settings().screen_distance;
         let mut added = false;
         for (i, gi) in g.iter().enumerate() {
             for (j, &v) in gi.iter().enumerate() {
                 // NaN (a broken evaluation) counts as near.
-                if !self.in_qp[i][j] && (v.is_nan() || v > -d) {
+                if !self.in_qp[i][j] && (v.is_nan() || v + margins[i] > -d) {
                     self.in_qp[i][j] = true;
                     added = true;
                 }
@@ -473,7 +474,7 @@ impl<'p, 'a> Sqp<'p, 'a> {
                     self.jac[i] = j;
                 }
                 let g = std::mem::take(&mut self.g);
-                self.screen(&g);
+                self.screen(&g, margins);
                 self.g = g;
             }
             self.fill(&x, margins, w, objective);
@@ -552,7 +553,7 @@ impl<'p, 'a> Sqp<'p, 'a> {
                 // A limit left out of the QP may be why the step failed: add those near
                 // their bound at the candidate and retry with the same trust region.
                 let g = std::mem::take(&mut self.merit_g);
-                let added = self.screen(&g);
+                let added = self.screen(&g, margins);
                 self.merit_g = g;
                 if !added {
                     w *= 4.0;
