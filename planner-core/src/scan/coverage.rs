@@ -212,6 +212,21 @@ impl CoverageState {
         }
     }
 
+    /// The covered directions of sample `j`.
+    pub fn mask(&self, j: usize) -> &Mask {
+        &self.covered[j]
+    }
+
+    /// Sets or clears direction `k` of sample `j`.
+    pub fn set(&mut self, j: usize, k: usize, on: bool) {
+        let bit = 1u64 << (k & 63);
+        if on {
+            self.covered[j][k >> 6] |= bit;
+        } else {
+            self.covered[j][k >> 6] &= !bit;
+        }
+    }
+
     /// Marks the (sample, mask) pairs covered.
     pub fn add_pairs(&mut self, pairs: &[(u32, Mask)]) {
         for (j, m) in pairs {
@@ -226,10 +241,24 @@ impl CoverageState {
 impl CoverageModel {
     /// Builds the model for every camera of `ground` on `threads` workers.
     pub fn build(ground: &GroundSet, vis: &Visibility, threads: usize) -> CoverageModel {
-        let n_nodes = ground.nodes.len();
-        let n_or = ground.orientations.len();
+        let looks = &ground.orientations;
+        CoverageModel::build_with_looks(&ground.nodes, looks.len(), |_, o| looks[o], vis, threads)
+    }
+
+    /// Builds the model for cameras at `positions` (m), `per_node` look directions each:
+    /// camera `i·per_node + o` is at `positions[i]` looking along `look(i, o)` (unit).
+    pub fn build_with_looks(
+        positions: &[Vector3<f64>],
+        per_node: usize,
+        look: impl Fn(usize, usize) -> Vector3<f64> + Sync,
+        vis: &Visibility,
+        threads: usize,
+    ) -> CoverageModel {
+        let n_nodes = positions.len();
+        let n_or = per_node;
         let threads = threads.clamp(1, n_nodes.max(1));
         let chunk = n_nodes.div_ceil(threads).max(1);
+        let look = &look;
         type Part = (Vec<u32>, Vec<Mask>, Vec<usize>, Vec<u16>, Vec<usize>);
         let parts: Vec<Part> = std::thread::scope(|s| {
             let handles: Vec<_> = (0..n_nodes)
@@ -237,8 +266,8 @@ impl CoverageModel {
                 .map(|start| {
                     s.spawn(move || {
                         let mut part: Part = Default::default();
-                        for i in start..(start + chunk).min(n_nodes) {
-                            let p = ground.nodes[i];
+                        let end = (start + chunk).min(n_nodes);
+                        for (i, &p) in positions.iter().enumerate().take(end).skip(start) {
                             let first = part.0.len();
                             for j in 0..vis.samples() {
                                 if let Some(m) = vis.pair_mask(&p, j) {
@@ -247,10 +276,10 @@ impl CoverageModel {
                                 }
                             }
                             part.2.push(part.0.len() - first);
-                            for look in &ground.orientations {
+                            for o in 0..n_or {
                                 let pose = CameraPose {
                                     position: p,
-                                    look: *look,
+                                    look: look(i, o),
                                 };
                                 let before = part.3.len();
                                 for (local, &j) in part.0[first..].iter().enumerate() {
@@ -436,7 +465,8 @@ impl CoverageModel {
         self.samples as f64 * self.weights.iter().sum::<f64>()
     }
 
-    fn camera_iter(&self, cam: usize) -> impl Iterator<Item = (usize, &Mask)> + '_ {
+    /// The (sample, covered directions) pairs of camera `cam`.
+    pub fn camera_pairs(&self, cam: usize) -> impl Iterator<Item = (usize, &Mask)> + '_ {
         let base = self.node_offsets[cam / self.orientations];
         self.cam_pairs[self.cam_offsets[cam]..self.cam_offsets[cam + 1]]
             .iter()
@@ -449,7 +479,7 @@ impl CoverageModel {
     /// Marginal gain (sr) of camera `cam` given `state`.
     pub fn gain(&self, cam: usize, state: &CoverageState) -> f64 {
         let mut g = 0.0;
-        for (j, m) in self.camera_iter(cam) {
+        for (j, m) in self.camera_pairs(cam) {
             let c = &state.covered[j];
             g += self.mask_weight(&[m[0] & !c[0], m[1] & !c[1], m[2] & !c[2], m[3] & !c[3]]);
         }
@@ -458,7 +488,7 @@ impl CoverageModel {
 
     /// Adds camera `cam` to `state`.
     pub fn add(&self, cam: usize, state: &mut CoverageState) {
-        for (j, m) in self.camera_iter(cam) {
+        for (j, m) in self.camera_pairs(cam) {
             let c = &mut state.covered[j];
             for w in 0..4 {
                 c[w] |= m[w];

@@ -4,13 +4,17 @@
 //!
 //! Pipeline ([`plan_scan`]): occupancy grid → ground set → surface samples → visibility and
 //! coverage model → lazy greedy (additive rewards) → orienteering (local search, then the
-//! MILP of eq. 4.11 for the bound) → camera path with images every `image_interval_m`.
+//! MILP of eq. 4.11 for the bound) → local search on the true coverage of the walk →
+//! camera path with images every `image_interval_m`, each aimed (orientation chosen for the
+//! coverage of all images together).
 //! [`compare_scan`] also runs the OVERHEAD, RANDOM and NEXT-BEST-VIEW baselines.
 
+pub mod aiming;
 pub mod baselines;
 pub mod bvh;
 pub mod camera_path;
 pub mod coverage;
+pub mod coverage_counts;
 pub mod flyable;
 pub mod greedy;
 pub mod grid_graph;
@@ -22,6 +26,7 @@ pub mod report;
 pub mod scene;
 pub mod settings;
 pub mod surface_samples;
+pub mod tour_search;
 
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -158,7 +163,9 @@ pub struct ScanOutcome {
     pub walk: Vec<usize>,
     /// The camera path: root, the walk, root.
     pub path: CameraPath,
-    /// Selected poses (tour nodes with their greedy orientation).
+    /// Selected poses: the walk's cameras (after the tour search, one per image the path
+    /// takes near each walk node, see [`tour_search::ImageSpacing`]; otherwise the tour's
+    /// nodes with their greedy orientation).
     pub poses: Vec<CameraPose>,
     /// Coverage of the selected poses, sr.
     pub coverage: f64,
@@ -411,25 +418,30 @@ impl ScanContext {
         )
     }
 
-    /// Chooses the look direction of every image along `path` (one of the ground set's
-    /// orientations, by lazy greedy over images under the one-look-per-image matroid); images
-    /// the greedy leaves out keep the interpolated look. Returns the path with a vertex at
-    /// each image carrying its look, and the images.
+    /// Chooses the look direction of every image along `path`: among
+    /// `image_orientations` directions on the downward hemisphere and the look interpolated
+    /// along the path, by [`aiming::aim`] (the better of the interpolated looks and lazy
+    /// greedy, then coordinate ascent). Returns the path with a vertex at each image
+    /// carrying its look, and the images.
     pub fn aim_images(&self, path: &CameraPath) -> (CameraPath, Vec<CameraPose>) {
         let mut images = path.images(self.problem.image_interval_m);
-        let gs = GroundSet {
-            nodes: images.iter().map(|p| p.position).collect(),
-            cells: vec![[0, 0, 0]; images.len()],
-            dims: [images.len(), 1, 1],
-            spacing_m: self.ground.spacing_m,
-            orientations: self.ground.orientations.clone(),
-        };
+        let dirs = ground_set::downward_hemisphere(self.settings.image_orientations);
+        let nd = dirs.len();
+        let positions: Vec<Vector3<f64>> = images.iter().map(|p| p.position).collect();
         let vis = self.visibility();
-        let m = CoverageModel::build(&gs, &vis, self.settings.worker_threads());
-        let g = lazy_greedy(&m);
-        for (img, o) in images.iter_mut().zip(g.node_orientations(&m)) {
-            if let Some(o) = o {
-                img.look = self.ground.orientations[o];
+        let m = CoverageModel::build_with_looks(
+            &positions,
+            nd + 1,
+            |i, o| if o < nd { dirs[o] } else { images[i].look },
+            &vis,
+            self.settings.worker_threads(),
+        );
+        let a = aiming::aim(&m, &vec![Some(nd); images.len()], self.settings.aim_passes);
+        for (img, o) in images.iter_mut().zip(a.orientation) {
+            if let Some(o) = o
+                && o < nd
+            {
+                img.look = dirs[o];
             }
         }
         let looks: Vec<Vector3<f64>> = images.iter().map(|p| p.look).collect();
@@ -469,8 +481,9 @@ impl ScanContext {
 
     /// Plans the scan: local search on the greedy's additive rewards, re-solved on the
     /// modular lower bound tight at the current tour (`rounds` times, keeping the best true
-    /// coverage), the MILP for the bound (and its tour when better), then the camera path
-    /// and its coverage.
+    /// coverage), the MILP for the bound (and its tour when better), the local search on
+    /// the true coverage of the walk ([`tour_search`]), then the camera path with aimed
+    /// images ([`Self::aim_images`]) and its coverage.
     pub fn plan(&self) -> ScanOutcome {
         let mut stage_ms = self.stage_ms.clone();
         let nodes = self.model.nodes();
@@ -548,20 +561,52 @@ impl ScanContext {
             let (g, k, f) = seeded(&walk);
             (g_best, k_best, f_best) = (g, k, f);
         }
-        let reward = walk_reward(&walk);
         let t = Instant::now();
+        // Local search on the true coverage of the walk, from the additive-reward tour.
+        let start: Vec<usize> = Self::distinct(&walk, nodes)
+            .into_iter()
+            .filter_map(|v| (term_of[v] != usize::MAX).then_some(term_of[v]))
+            .collect();
+        let inst = self.instance(&paths, &rewards);
+        let ts = tour_search::tour_search(
+            &self.model,
+            tour_search::ImageSpacing {
+                positions: &self.ground.nodes,
+                interval_m: self.problem.image_interval_m,
+            },
+            &inst,
+            &paths,
+            &start,
+            &self.settings.tour_search(),
+        );
+        evaluations += ts.evaluations;
         let mut looks = vec![None; nodes];
         let mut poses = Vec::new();
-        for &(c, _) in &g_best.order[..k_best] {
-            let (n, o) = (c / self.model.orientations(), c % self.model.orientations());
-            looks[n] = Some(self.ground.orientations[o]);
-            poses.push(CameraPose {
-                position: self.ground.nodes[n],
-                look: self.ground.orientations[o],
-            });
+        let mut coverage = f_best;
+        if ts.moves > 0 {
+            walk = ts.walk.clone();
+            coverage = ts.value;
+            for (n, os) in ts.orientations.iter().enumerate() {
+                looks[n] = os.first().map(|&o| self.ground.orientations[o]);
+                poses.extend(os.iter().map(|&o| CameraPose {
+                    position: self.ground.nodes[n],
+                    look: self.ground.orientations[o],
+                }));
+            }
+        } else {
+            for &(c, _) in &g_best.order[..k_best] {
+                let (n, o) = (c / self.model.orientations(), c % self.model.orientations());
+                looks[n] = Some(self.ground.orientations[o]);
+                poses.push(CameraPose {
+                    position: self.ground.nodes[n],
+                    look: self.ground.orientations[o],
+                });
+            }
         }
+        stage_ms.insert("tour_search".into(), ms(t));
+        let reward = walk_reward(&walk);
+        let t = Instant::now();
         let path = self.walk_path(&walk, &looks);
-        let coverage = f_best;
         let (path, images) = self.aim_images(&path);
         let vis = self.visibility();
         let coverage_along_path =

@@ -37,6 +37,15 @@ pub struct ScanSettings {
     /// that is tight at the current tour (greedy order seeded with the tour's nodes); stops
     /// early when a round does not raise the coverage.
     pub refine_rounds: usize,
+    /// Rounds of the local search on the true coverage of the walk
+    /// ([`super::tour_search`]); zero skips it.
+    pub tour_search_rounds: usize,
+    /// Look directions on the downward hemisphere each image along the path may take
+    /// (besides the look interpolated between the path's vertices).
+    pub image_orientations: usize,
+    /// Most coordinate-ascent passes when aiming cameras (each pass gives every camera the
+    /// orientation of largest marginal gain given the others).
+    pub aim_passes: usize,
     /// Time limit of the orienteering MILP (it mostly supplies the upper bound), s. Zero
     /// skips the solver.
     pub milp_time_limit_s: f64,
@@ -65,6 +74,9 @@ impl Default for ScanSettings {
             voxel_m: 1.0,
             local_search_iterations: 400,
             refine_rounds: 2,
+            tour_search_rounds: 4,
+            image_orientations: 100,
+            aim_passes: 4,
             milp_time_limit_s: 2.0,
             seed: 0x5ca7_0001,
             threads: 0,
@@ -76,6 +88,14 @@ impl ScanSettings {
     /// θᵢⱼ = θ_max·2^(−max(t − t₀, 0)/t_half), the disk radius (rad) at distance `t_m` (m).
     pub fn disk_radius_rad(&self, t_m: f64) -> f64 {
         self.theta_max_rad * (-(t_m - self.t0_m).max(0.0) / self.t_half_m).exp2()
+    }
+
+    /// The bounds of the true-coverage tour search.
+    pub fn tour_search(&self) -> super::tour_search::TourSearchSettings {
+        super::tour_search::TourSearchSettings {
+            rounds: self.tour_search_rounds,
+            ..Default::default()
+        }
     }
 
     /// The number of worker threads to use (at least 1).
@@ -127,6 +147,13 @@ impl ScanSettings {
         if self.orientations == 0 {
             return Err(SettingsError {
                 field: "orientations",
+                value: 0.0,
+                expected: "at least 1",
+            });
+        }
+        if self.image_orientations == 0 {
+            return Err(SettingsError {
+                field: "image_orientations",
                 value: 0.0,
                 expected: "at least 1",
             });
