@@ -17,6 +17,8 @@ use scan_scenes::{TestScene, barn, grass_lands, industrial, office};
 fn run(s: TestScene) -> (f64, f64, f64, f64) {
     let settings = ScanSettings {
         milp_time_limit_s: 0.0,
+        // Coverage does not depend on the timing; the retime is tested in scan_plan.
+        retime_trajectory: false,
         ..ScanSettings::default()
     };
     let (_, r) = compare_scan(&s.problem, &s.scene, &settings).unwrap();

@@ -2,7 +2,9 @@
 
 mod scan_scenes;
 
-use planner_core::scan::{ScanContext, ScanSettings, ScanStatus, compare_scan, plan_scan};
+use planner_core::scan::{
+    FlightStatus, ScanContext, ScanSettings, ScanStatus, compare_scan, plan_scan,
+};
 use scan_scenes::barn;
 
 fn small() -> ScanSettings {
@@ -11,6 +13,8 @@ fn small() -> ScanSettings {
         orientations: 16,
         local_search_iterations: 150,
         milp_time_limit_s: 1.0,
+        // Retime is tested once, below (it is the slow part of a long scan trajectory).
+        retime_trajectory: false,
         ..ScanSettings::default()
     }
 }
@@ -46,6 +50,7 @@ fn tours_are_closed_start_at_the_root_respect_the_budget_and_stay_free() {
         assert!(out.coverage > 0.0 && out.coverage <= out.coverage_max);
         assert!(out.coverage_along_path > 0.0 && out.coverage_along_path <= out.coverage_max);
         assert!(out.greedy_evaluations >= ctx.model.cameras() as u64);
+        assert_eq!(out.flight.status, FlightStatus::NotRetimed, "{:?}", out.flight);
         if let Some(g) = out.mip_gap {
             assert!(g >= 0.0);
         }
@@ -57,7 +62,10 @@ fn tours_are_closed_start_at_the_root_respect_the_budget_and_stay_free() {
             "greedy",
             "local_search",
             "orienteering_milp",
+            "tour_search",
+            "images",
             "trajectory",
+            "retime",
         ] {
             assert!(out.stage_ms.contains_key(stage), "stage {stage} timed");
         }
@@ -98,20 +106,30 @@ fn the_plan_equals_plan_scan_and_the_report_has_the_issue_fields() {
 }
 
 #[test]
-#[ignore = "WIP: the spline overshoots the flight-region border by ~6 cm at a sharp turn on it"]
 fn the_flyable_trajectory_stays_in_free_space_and_triggers_along_the_path() {
-    use planner_core::scan::flyable::flyable;
+    use planner_core::retime::RetimedTrajectory;
     use planner_core::trajectory::Trajectory;
     let b = barn(240.0);
-    let ctx = ScanContext::prepare(&b.problem, &b.scene, &small()).unwrap();
+    let settings = ScanSettings {
+        retime_trajectory: true,
+        ..small()
+    };
+    let ctx = ScanContext::prepare(&b.problem, &b.scene, &settings).unwrap();
     let out = ctx.plan();
-    let f = flyable(
-        &out.path,
-        b.problem.speed_mps,
-        b.problem.image_interval_m,
-        &ctx.occupancy,
-    )
-    .unwrap();
+    let f = out.flyable.as_ref().expect("a flyable trajectory");
+    assert_eq!(out.flight.status, FlightStatus::Feasible, "{:?}", out.flight);
+    let info = out.flight.retime.as_ref().expect("retimed");
+    assert!(info.feasible && info.duration_s >= 0.999 * info.original_duration_s - 1e-9);
+    // The retimed plan flies the same path: its end is the design's end.
+    let progress = f.progress.clone().expect("the design is infeasible at 2 m/s corners");
+    let flown = RetimedTrajectory::new(&f.trajectory, progress);
+    assert!((flown.duration() - info.duration_s).abs() < 1e-6 * info.duration_s);
+    assert!(
+        (flown.state(flown.duration()).from[0] - b.problem.root).norm() < 1e-6,
+        "the flown plan ends at the root"
+    );
+    assert_eq!(f.flown_triggers_s.len(), f.triggers_s.len());
+    assert!(f.flown_triggers_s.windows(2).all(|w| w[1] >= w[0]));
     let traj = &f.trajectory;
     // Sampled independently of the builder's own check, at 5 cm of path.
     let dt = 0.05 / b.problem.speed_mps;

@@ -203,6 +203,24 @@ fn occupancy_fills_enclosed_space_dilates_and_keeps_the_ceiling_free() {
     assert!(!occ.is_free(&v(0.0, 0.0, 31.0)), "outside the region");
     assert!(!occ.segment_free(&v(-10.0, 0.5, 5.5), &v(10.0, 0.5, 5.5)));
     assert!(occ.segment_free(&v(-10.0, 0.5, 15.5), &v(10.0, 0.5, 15.5)));
+    // The margin holds for every free point, not only for voxel centres: distance to the
+    // box [-5, 5]² × [0, 10] on a 0.1 m lattice around it.
+    let dist = |p: Vector3<f64>| {
+        let lo = v(-5.0, -5.0, 0.0);
+        let hi = v(5.0, 5.0, 10.0);
+        (p - p.sup(&lo).inf(&hi)).norm()
+    };
+    let mut free = 0;
+    for i in 0..=240 {
+        for k in 0..=160 {
+            let p = v(-12.0 + 0.1 * i as f64, 0.37, 0.05 + 0.1 * k as f64);
+            if occ.is_free(&p) {
+                free += 1;
+                assert!(dist(p) >= 3.0 - 1e-9, "{p:?} is free {} m from the box", dist(p));
+            }
+        }
+    }
+    assert!(free > 0, "the lattice reaches free space");
 }
 
 #[test]

@@ -1,45 +1,71 @@
 //! The scan path as a flyable camera trajectory: keyframes at the path's vertices (look-from
-//! through the nodes and images, look-at 10 m along each look direction), timed at the
-//! cruise speed, through [`ShotTrajectory`]. The sampled trajectory is checked against the
-//! occupancy grid; where the spline cuts a corner into dilated occupied space, a keyframe is
-//! inserted halfway along that path segment and the spline rebuilt. Camera triggers every
-//! `image_interval_m` of flown arc length.
+//! through the nodes and images, look-at [`LOOK_AT_DISTANCE_M`] along each look direction),
+//! timed at the cruise speed (chordal: keyframe times ∝ distance), through
+//! [`ShotTrajectory`]; then made feasible for the vehicle by [`crate::retime`]; camera
+//! triggers every `image_interval_m` of flown arc length.
 //!
-//! Status (work in progress): feasibility retiming (`crate::retime`) is not applied yet, and
-//! on the barn test the spline overshoots the flight-region border by ~6 cm at a sharp turn
-//! on the border that keyframe insertion does not remove, so [`flyable`] returns
-//! [`FlyableError::LeavesFreeSpace`] there (see the ignored test in `tests/scan_plan.rs`).
+//! What is guaranteed about free space: the designed look-from curve is sampled every
+//! [`CHECK_STEP_M`] of path and every sample is [`Occupancy::is_free`] — inside the flight
+//! region (within its [`super::occupancy::BORDER_TOLERANCE_M`]) and in a free voxel, every
+//! point of which is at least `safety_margin_m` from every point of every occupied voxel
+//! (see [`super::occupancy`]). Between samples the curve moves at most `CHECK_STEP_M` (plus
+//! the chord error of a curve, negligible at this step), so the clearance from the mesh is
+//! at least `safety_margin_m − CHECK_STEP_M`. Retime changes only the timing, so the flown
+//! path is the checked one.
+//!
+//! How the curve is kept free: keyframes other than the root are pulled
+//! [`BORDER_INSET_M`] inside the flight region's faces (the spline overshoots at turns on the
+//! border, the inset absorbs it), and wherever a sample is not free a keyframe is inserted
+//! halfway along the keyframe segment holding it (and its neighbours), pulling the spline
+//! onto the polyline, whose segments are free; after [`MAX_FIX_ROUNDS`] insertions the
+//! result is [`FlyableError::LeavesFreeSpace`].
 
 use nalgebra::Vector3;
 
 use super::camera_path::CameraPath;
 use super::occupancy::Occupancy;
-use crate::mission::{EasingPoint, Keyframe};
+use crate::mission::{EasingPoint, Keyframe, RetimeMode};
+use crate::retime::{ProgressCurve, RetimeError, RetimeInfo, RetimeSettings, RetimeStatus};
 use crate::shot::{ShotError, ShotTrajectory};
 use crate::trajectory::Trajectory;
+use crate::vehicle::Vehicle;
 
 /// Distance (m) from the camera to its look-at point.
 pub const LOOK_AT_DISTANCE_M: f64 = 10.0;
 
-/// Keyframes closer than this (m) to the previous one are merged.
+/// Keyframes of the path closer than this (m) to the previous one are merged.
 const MIN_KEYFRAME_SPACING_M: f64 = 0.5;
 
-/// Sampling step of the free-space check, m of path.
-const CHECK_STEP_M: f64 = 0.25;
+/// Inserted keyframes split segments no shorter than twice this, m.
+const MIN_SPLIT_M: f64 = 0.2;
 
-/// Most corner-fixing rounds before giving up.
-const MAX_FIX_ROUNDS: usize = 30;
+/// Sampling step of the free-space check, m of path.
+pub const CHECK_STEP_M: f64 = 0.1;
+
+/// Distance (m) keyframes (other than the root) are kept inside the flight region's faces.
+pub const BORDER_INSET_M: f64 = 0.3;
+
+/// Most keyframe insertions before giving up.
+pub const MAX_FIX_ROUNDS: usize = 200;
 
 /// A scan trajectory ready to fly.
+#[derive(Clone, Debug)]
 pub struct FlyableScan {
-    /// The camera trajectory.
+    /// The designed camera trajectory at the cruise speed.
     pub trajectory: ShotTrajectory,
     /// Its keyframes.
     pub keyframes: Vec<Keyframe>,
-    /// Times (s) at which the camera triggers.
+    /// Designed times (s) at which the camera triggers.
     pub triggers_s: Vec<f64>,
     /// Keyframes inserted to keep the spline in free space.
     pub inserted_keyframes: usize,
+    /// How the retime ended and its report (`None` when not retimed).
+    pub retime: Option<(RetimeStatus, RetimeInfo)>,
+    /// The progress curve to fly (`None`: fly the design as it is, or nothing is feasible).
+    pub progress: Option<ProgressCurve>,
+    /// Times (s) of the triggers in the timing that is flown (the retimed one when there is
+    /// one, else the design's).
+    pub flown_triggers_s: Vec<f64>,
 }
 
 /// Why the path cannot be turned into a flyable trajectory.
@@ -48,6 +74,9 @@ pub enum FlyableError {
     /// The spline could not be built.
     #[error("scan trajectory: {0}")]
     Shot(#[from] ShotError),
+    /// The retime inputs are unusable.
+    #[error("scan trajectory retime: {0}")]
+    Retime(#[from] RetimeError),
     /// The path has fewer than two distinct points.
     #[error("scan path has fewer than two points {MIN_KEYFRAME_SPACING_M} m apart: nothing to fly")]
     TooShort,
@@ -69,14 +98,8 @@ pub enum FlyableError {
     },
 }
 
-/// Builds the trajectory of `path` at `speed_mps` (m/s), keeping it in `occupancy`'s free
-/// space, with triggers every `image_interval_m` (m).
-pub fn flyable(
-    path: &CameraPath,
-    speed_mps: f64,
-    image_interval_m: f64,
-    occupancy: &Occupancy,
-) -> Result<FlyableScan, FlyableError> {
+/// The keyframes of `path`: near-duplicates merged, inner ones pulled inside the borders.
+fn keyframe_points(path: &CameraPath, occupancy: &Occupancy) -> Vec<(Vector3<f64>, Vector3<f64>)> {
     let mut pts: Vec<(Vector3<f64>, Vector3<f64>)> = Vec::new();
     for (p, l) in path.points.iter().zip(&path.looks) {
         if pts
@@ -86,26 +109,61 @@ pub fn flyable(
             pts.push((*p, *l));
         }
     }
+    // The last point is the root again: keep it exactly.
+    if let (Some(last), Some(end)) = (pts.last_mut(), path.points.last()) {
+        last.0 = *end;
+    }
+    let region = occupancy.region();
+    let n = pts.len();
+    for (p, _) in pts.iter_mut().take(n.saturating_sub(1)).skip(1) {
+        let lo = region.min.add_scalar(BORDER_INSET_M);
+        let hi = region.max.add_scalar(-BORDER_INSET_M);
+        let q = Vector3::from_fn(|a, _| {
+            if lo[a] <= hi[a] {
+                p[a].clamp(lo[a], hi[a])
+            } else {
+                p[a]
+            }
+        });
+        if occupancy.is_free(&q) {
+            *p = q;
+        }
+    }
+    pts
+}
+
+/// Designed keyframes through `pts` at `speed_mps`.
+fn keyframes_of(pts: &[(Vector3<f64>, Vector3<f64>)], speed_mps: f64) -> Vec<Keyframe> {
+    let mut t = 0.0;
+    pts.iter()
+        .enumerate()
+        .map(|(i, (p, l))| {
+            if i > 0 {
+                t += (p - pts[i - 1].0).norm() / speed_mps;
+            }
+            Keyframe {
+                t,
+                look_from: *p,
+                look_at: p + l * LOOK_AT_DISTANCE_M,
+            }
+        })
+        .collect()
+}
+
+/// Builds the designed trajectory of `path` at `speed_mps` (m/s), keeping it in
+/// `occupancy`'s free space; returns it with its keyframes and the insertions made.
+pub fn design(
+    path: &CameraPath,
+    speed_mps: f64,
+    occupancy: &Occupancy,
+) -> Result<(ShotTrajectory, Vec<Keyframe>, usize), FlyableError> {
+    let mut pts = keyframe_points(path, occupancy);
     if pts.len() < 2 {
         return Err(FlyableError::TooShort);
     }
     let mut inserted = 0;
     loop {
-        let mut t = 0.0;
-        let keyframes: Vec<Keyframe> = pts
-            .iter()
-            .enumerate()
-            .map(|(i, (p, l))| {
-                if i > 0 {
-                    t += (p - pts[i - 1].0).norm() / speed_mps;
-                }
-                Keyframe {
-                    t,
-                    look_from: *p,
-                    look_at: p + l * LOOK_AT_DISTANCE_M,
-                }
-            })
-            .collect();
+        let keyframes = keyframes_of(&pts, speed_mps);
         let none: [EasingPoint; 0] = [];
         let traj = ShotTrajectory::new(&keyframes, &none, &none)?;
         let dt = CHECK_STEP_M / speed_mps;
@@ -113,58 +171,86 @@ pub fn flyable(
         let bad = (0..=n)
             .map(|k| (k as f64 * dt).min(traj.duration()))
             .find(|&t| !occupancy.is_free(&traj.state(t).from[0]));
-        match bad {
-            None => {
-                let triggers_s = triggers(&traj, image_interval_m, dt);
-                return Ok(FlyableScan {
-                    trajectory: traj,
-                    keyframes,
-                    triggers_s,
-                    inserted_keyframes: inserted,
-                });
-            }
-            Some(tb) => {
-                let p = traj.state(tb).from[0];
-                if inserted >= MAX_FIX_ROUNDS {
-                    return Err(FlyableError::LeavesFreeSpace {
-                        t_s: tb,
-                        x: p.x,
-                        y: p.y,
-                        z: p.z,
-                        rounds: inserted,
-                    });
-                }
-                // Split the longest of the keyframe segment holding tb and its neighbours.
-                let k0 = keyframes
-                    .iter()
-                    .rposition(|kf| kf.t <= tb)
-                    .unwrap_or(0)
-                    .min(pts.len() - 2);
-                let seg = |k: usize| (pts[k + 1].0 - pts[k].0).norm();
-                let k = [k0.saturating_sub(1), k0, (k0 + 1).min(pts.len() - 2)]
-                    .into_iter()
-                    .max_by(|&x, &y| seg(x).total_cmp(&seg(y)))
-                    .unwrap_or(k0);
-                if seg(k) < 2.0 * MIN_KEYFRAME_SPACING_M {
-                    return Err(FlyableError::LeavesFreeSpace {
-                        t_s: tb,
-                        x: p.x,
-                        y: p.y,
-                        z: p.z,
-                        rounds: inserted,
-                    });
-                }
+        let Some(tb) = bad else {
+            return Ok((traj, keyframes, inserted));
+        };
+        let p = traj.state(tb).from[0];
+        let fail = |rounds| FlyableError::LeavesFreeSpace {
+            t_s: tb,
+            x: p.x,
+            y: p.y,
+            z: p.z,
+            rounds,
+        };
+        if inserted >= MAX_FIX_ROUNDS {
+            return Err(fail(inserted));
+        }
+        // Split the keyframe segment holding tb and its neighbours (those long enough),
+        // from the last so the indices stay valid.
+        let k0 = keyframes
+            .iter()
+            .rposition(|kf| kf.t <= tb)
+            .unwrap_or(0)
+            .min(pts.len() - 2);
+        let seg = |pts: &[(Vector3<f64>, Vector3<f64>)], k: usize| (pts[k + 1].0 - pts[k].0).norm();
+        let mut split = 0;
+        let mut ks = vec![(k0 + 1).min(pts.len() - 2), k0, k0.saturating_sub(1)];
+        ks.dedup();
+        for k in ks {
+            if seg(&pts, k) >= 2.0 * MIN_SPLIT_M {
                 let (a, b) = (pts[k], pts[k + 1]);
                 let l = a.1 + b.1;
                 let look = if l.norm() > 1e-6 { l.normalize() } else { a.1 };
                 pts.insert(k + 1, ((a.0 + b.0) * 0.5, look));
-                inserted += 1;
+                split += 1;
             }
         }
+        if split == 0 {
+            return Err(fail(inserted));
+        }
+        inserted += split;
     }
 }
 
-/// Times (s) at every `interval_m` of arc length along the look-from curve, sampled at `dt`.
+/// Builds the trajectory of `path` at `speed_mps` (m/s) in `occupancy`'s free space, retimes
+/// it for the vehicle when `retime` is given (`RetimeMode::Auto` with those settings), and
+/// places triggers every `image_interval_m` (m) of flown path.
+pub fn flyable(
+    path: &CameraPath,
+    speed_mps: f64,
+    image_interval_m: f64,
+    occupancy: &Occupancy,
+    retime: Option<(&Vehicle, &RetimeSettings)>,
+) -> Result<FlyableScan, FlyableError> {
+    let (traj, keyframes, inserted) = design(path, speed_mps, occupancy)?;
+    let dt = CHECK_STEP_M / speed_mps;
+    let triggers_s = triggers(&traj, image_interval_m, dt);
+    let mut scan = FlyableScan {
+        trajectory: traj.clone(),
+        keyframes,
+        flown_triggers_s: triggers_s.clone(),
+        triggers_s,
+        inserted_keyframes: inserted,
+        retime: None,
+        progress: None,
+    };
+    if let Some((vehicle, settings)) = retime {
+        let out = crate::retime::retime(&traj, vehicle, RetimeMode::Auto, settings)?;
+        if let Some(r) = &out.trajectory {
+            scan.flown_triggers_s = scan
+                .triggers_s
+                .iter()
+                .map(|&t| r.time_of_designed(t))
+                .collect();
+            scan.progress = Some(r.progress().clone());
+        }
+        scan.retime = Some((out.status, out.info));
+    }
+    Ok(scan)
+}
+
+/// Times (s) at every `interval_m` of arc length along the look-from curve (the start
+/// included), sampled at `dt`.
 fn triggers(traj: &ShotTrajectory, interval_m: f64, dt: f64) -> Vec<f64> {
     let mut out = vec![0.0];
     let mut s = 0.0;

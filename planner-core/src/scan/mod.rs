@@ -36,7 +36,9 @@ use nalgebra::Vector3;
 pub use crate::mission::Aabb;
 use crate::mission::ScanMission;
 pub use camera_path::CameraPath;
-pub use report::{BaselineReport, BaselineReports, PlanReport, ScanReport};
+pub use report::{
+    BaselineReport, BaselineReports, FlightReport, FlightStatus, PlanReport, ScanReport,
+};
 pub use scene::{Scene, SceneError, SceneLimits};
 pub use settings::{ScanSettings, SettingsError};
 
@@ -69,6 +71,8 @@ pub struct ScanProblem {
     pub root: Vector3<f64>,
     /// Clearance from the scene, m.
     pub safety_margin_m: f64,
+    /// The vehicle that flies the scan (limits for the retime).
+    pub vehicle: crate::vehicle::Vehicle,
 }
 
 /// Why a scan cannot be planned.
@@ -185,6 +189,10 @@ pub struct ScanOutcome {
     pub greedy_evaluations: u64,
     /// Wall-clock time per stage, ms.
     pub stage_ms: StageTimes,
+    /// The flyable trajectory (`None` when it could not be built: see `flight`).
+    pub flyable: Option<flyable::FlyableScan>,
+    /// What the flyable stage achieved.
+    pub flight: FlightReport,
 }
 
 fn ms(t: Instant) -> f64 {
@@ -214,6 +222,7 @@ impl ScanProblem {
             image_interval_m: m.image_interval_m,
             root: m.root,
             safety_margin_m: m.safety_margin_m,
+            vehicle: m.vehicle.clone(),
         }
     }
 
@@ -611,7 +620,22 @@ impl ScanContext {
         let vis = self.visibility();
         let coverage_along_path =
             camera_path::coverage_of_poses(&vis, &images, self.settings.worker_threads());
-        stage_ms.insert("trajectory".into(), ms(t));
+        stage_ms.insert("images".into(), ms(t));
+        let t = Instant::now();
+        let retime_settings = crate::retime::RetimeSettings::default().with_report_fastest(false);
+        let built = flyable::flyable(
+            &path,
+            self.problem.speed_mps,
+            self.problem.image_interval_m,
+            &self.occupancy,
+            self.settings
+                .retime_trajectory
+                .then_some((&self.problem.vehicle, &retime_settings)),
+        );
+        let flight = FlightReport::of(&built);
+        let retime_ms = flight.retime.as_ref().map_or(0.0, |r| r.solve_ms);
+        stage_ms.insert("trajectory".into(), (ms(t) - retime_ms).max(0.0));
+        stage_ms.insert("retime".into(), retime_ms);
         let mip_gap = milp.bound.map(|b| {
             if reward > 0.0 {
                 ((b - reward) / reward).max(0.0)
@@ -642,6 +666,8 @@ impl ScanContext {
             mip_gap,
             greedy_evaluations: evaluations,
             stage_ms,
+            flyable: built.ok(),
+            flight,
         }
     }
 

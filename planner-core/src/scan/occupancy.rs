@@ -2,8 +2,12 @@
 //! space cannot be reached from the (obstacle-free) ceiling, then the solid set is dilated
 //! by `safety_margin_m`.
 //!
-//! A voxel is *free* when its centre is farther than the margin from the centre of every
-//! solid voxel. Points outside the flight region are never free.
+//! The surface voxelisation is conservative: every voxel the mesh touches is solid (each
+//! triangle is sampled at half-voxel spacing, so every mesh point is within half a voxel of
+//! a sample, and every voxel meeting the cube of half a voxel around a sample is marked).
+//! A voxel is *free* when its box is at least the margin away from the box of every solid
+//! voxel (box-to-box distance, not centre-to-centre), so every point of a free voxel is at
+//! least `safety_margin_m` from the mesh. Points outside the flight region are never free.
 
 use std::collections::VecDeque;
 
@@ -66,8 +70,15 @@ impl Occupancy {
             for i in 0..=m {
                 for j in 0..=(m - i) {
                     let p = t[0] + e1 * (i as f64 / m as f64) + e2 * (j as f64 / m as f64);
-                    if let Some(c) = occ.cell_of(&p) {
-                        surface[c] = true;
+                    // Every voxel meeting the cube of half-size `step` around the sample.
+                    for dz in [-step, step] {
+                        for dy in [-step, step] {
+                            for dx in [-step, step] {
+                                if let Some(c) = occ.cell_of(&(p + Vector3::new(dx, dy, dz))) {
+                                    surface[c] = true;
+                                }
+                            }
+                        }
                     }
                 }
             }
@@ -105,15 +116,16 @@ impl Occupancy {
                 *cell = Voxel::Free;
             }
         }
-        // 3. Dilation: stamp a ball of radius `safety_margin_m` around every solid voxel that
-        // touches free space.
-        let r = (safety_margin_m / voxel_m).floor() as i64;
+        // 3. Dilation: every voxel whose box is closer than `safety_margin_m` to the box of a
+        // solid voxel that touches free space (box distance Σ max(|dᵢ| − 1, 0)² voxels²).
+        let r = (safety_margin_m / voxel_m).ceil() as i64 + 1;
         let r2 = (safety_margin_m / voxel_m).powi(2);
+        let gap = |d: i64| (d.abs() - 1).max(0) as f64;
         let mut stencil = Vec::new();
         for dz in -r..=r {
             for dy in -r..=r {
                 for dx in -r..=r {
-                    if ((dx * dx + dy * dy + dz * dz) as f64) <= r2 {
+                    if gap(dx).powi(2) + gap(dy).powi(2) + gap(dz).powi(2) < r2 - 1e-9 {
                         stencil.push([dx, dy, dz]);
                     }
                 }
@@ -200,6 +212,11 @@ impl Occupancy {
     pub fn segment_free(&self, a: &Vector3<f64>, b: &Vector3<f64>) -> bool {
         let n = (((b - a).norm() / (self.voxel_m * 0.25)).ceil() as usize).max(1);
         (0..=n).all(|i| self.is_free(&(a + (b - a) * (i as f64 / n as f64))))
+    }
+
+    /// The flight region the grid covers, m.
+    pub fn region(&self) -> &Aabb {
+        &self.region
     }
 
     /// Voxel edge, m.

@@ -2,7 +2,90 @@
 
 use serde::Serialize;
 
+use super::flyable::{FlyableError, FlyableScan};
 use super::{ScanOutcome, ScanStatus, StageTimes};
+use crate::retime::{RetimeInfo, RetimeStatus};
+use crate::trajectory::Trajectory;
+
+/// What the flyable stage achieved: one variant per outcome.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FlightStatus {
+    /// In free space on the sampled check and feasible for the vehicle (as designed,
+    /// retimed, or uniformly stretched: see `retime`).
+    Feasible,
+    /// In free space, but no timing is feasible for the vehicle (see `retime.reason`).
+    InfeasibleForVehicle,
+    /// In free space; not retimed (`retime_trajectory` off), so the designed timing at
+    /// `speed_mps` is unchecked against the vehicle's limits.
+    NotRetimed,
+    /// The spline could not be kept in free space (see `message`).
+    LeavesFreeSpace,
+    /// No trajectory: the path is too short or the spline or retime inputs failed (see
+    /// `message`).
+    NotBuilt,
+}
+
+/// The flyable trajectory's figures (times in s).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct FlightReport {
+    /// The outcome.
+    pub status: FlightStatus,
+    /// Why it failed, when it did.
+    pub message: Option<String>,
+    /// Duration of the design at `speed_mps`, s.
+    pub designed_duration_s: Option<f64>,
+    /// Duration of the timing that is flown, s.
+    pub duration_s: Option<f64>,
+    /// Camera triggers (every `image_interval_m` of flown path).
+    pub triggers: usize,
+    /// Keyframes inserted to keep the spline in free space.
+    pub inserted_keyframes: usize,
+    /// How the retime ended.
+    pub retime_status: Option<RetimeStatus>,
+    /// The retime's report.
+    pub retime: Option<RetimeInfo>,
+}
+
+impl FlightReport {
+    /// The report of a flyable stage's result.
+    pub fn of(built: &Result<FlyableScan, FlyableError>) -> Self {
+        let failed = |status, e: &FlyableError| FlightReport {
+            status,
+            message: Some(e.to_string()),
+            designed_duration_s: None,
+            duration_s: None,
+            triggers: 0,
+            inserted_keyframes: 0,
+            retime_status: None,
+            retime: None,
+        };
+        match built {
+            Err(e @ FlyableError::LeavesFreeSpace { .. }) => {
+                failed(FlightStatus::LeavesFreeSpace, e)
+            }
+            Err(e) => failed(FlightStatus::NotBuilt, e),
+            Ok(f) => {
+                let designed = f.trajectory.duration();
+                let (status, duration) = match &f.retime {
+                    None => (FlightStatus::NotRetimed, designed),
+                    Some((_, info)) if info.feasible => (FlightStatus::Feasible, info.duration_s),
+                    Some((_, info)) => (FlightStatus::InfeasibleForVehicle, info.duration_s),
+                };
+                FlightReport {
+                    status,
+                    message: None,
+                    designed_duration_s: Some(designed),
+                    duration_s: Some(duration),
+                    triggers: f.triggers_s.len(),
+                    inserted_keyframes: f.inserted_keyframes,
+                    retime_status: f.retime.as_ref().map(|r| r.0),
+                    retime: f.retime.as_ref().map(|r| r.1.clone()),
+                }
+            }
+        }
+    }
+}
 
 /// Our plan's figures. Coverages in sr (cosine-weighted hemisphere measure, summed over
 /// samples); lengths in m; stage times in ms.
@@ -26,6 +109,8 @@ pub struct PlanReport {
     pub stage_ms: StageTimes,
     /// Relative MILP gap of the tour's additive reward, if the solver gave a bound.
     pub mip_gap: Option<f64>,
+    /// The flyable trajectory.
+    pub flight: FlightReport,
 }
 
 impl PlanReport {
@@ -41,6 +126,7 @@ impl PlanReport {
             closed: plan.path.is_closed(),
             stage_ms: plan.stage_ms.clone(),
             mip_gap: plan.mip_gap,
+            flight: plan.flight.clone(),
         }
     }
 }

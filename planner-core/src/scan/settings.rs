@@ -46,6 +46,9 @@ pub struct ScanSettings {
     /// Most coordinate-ascent passes when aiming cameras (each pass gives every camera the
     /// orientation of largest marginal gain given the others).
     pub aim_passes: usize,
+    /// Whether the flyable trajectory is retimed for the vehicle (`crate::retime`); off, its
+    /// designed timing at `speed_mps` is not checked against the vehicle's limits.
+    pub retime_trajectory: bool,
     /// Time limit of the orienteering MILP (it mostly supplies the upper bound), s. Zero
     /// skips the solver.
     pub milp_time_limit_s: f64,
@@ -77,6 +80,7 @@ impl Default for ScanSettings {
             tour_search_rounds: 4,
             image_orientations: 100,
             aim_passes: 4,
+            retime_trajectory: true,
             milp_time_limit_s: 2.0,
             seed: 0x5ca7_0001,
             threads: 0,

@@ -192,6 +192,7 @@ fn problem(scan: Aabb, flight: Aabb, spacing: f64, budget: f64) -> ScanProblem {
         image_interval_m: 3.5,
         root: v(flight.min.x, flight.min.y, flight.max.z),
         safety_margin_m: 4.0,
+        vehicle: planner_core::vehicle::Vehicle::iris_plus(),
     }
 }
 
