@@ -189,6 +189,18 @@ fn scan_summary(name: &str, r: &serde_json::Value) -> String {
         100.0 * f(&p["coverage_along_path"]) / max,
         max
     );
+    let fl = &p["flight"];
+    let _ = writeln!(
+        s,
+        "trajectory: {}, designed {:.0} s, flown {:.0} s, {} triggers{}",
+        fl["status"].as_str().unwrap_or("?"),
+        f(&fl["designed_duration_s"]),
+        f(&fl["duration_s"]),
+        fl["triggers"],
+        fl["message"]
+            .as_str()
+            .map_or(String::new(), |m| format!(" ({m})"))
+    );
     if let Some(b) = r.get("baselines") {
         for key in ["overhead", "random", "next_best_view"] {
             let _ = writeln!(

@@ -13,6 +13,10 @@
 //! at least `safety_margin_m − CHECK_STEP_M`. Retime changes only the timing, so the flown
 //! path is the checked one.
 //!
+//! The camera's pitch stays in the gimbal's range on the same samples: keyframe looks are
+//! clamped [`GIMBAL_MARGIN_RAD`] inside it, and samples outside it get keyframes like
+//! samples outside free space ([`FlyableError::LeavesFreeSpace`] covers both).
+//!
 //! How the curve is kept free: keyframes other than the root are pulled
 //! [`BORDER_INSET_M`] inside the flight region's faces (the spline overshoots at turns on the
 //! border, the inset absorbs it), and wherever a sample is not free a keyframe is inserted
@@ -24,6 +28,7 @@ use nalgebra::Vector3;
 
 use super::camera_path::CameraPath;
 use super::occupancy::Occupancy;
+use crate::dynamics::gimbal::gimbal_pitch;
 use crate::mission::{EasingPoint, Keyframe, RetimeMode};
 use crate::retime::{ProgressCurve, RetimeError, RetimeInfo, RetimeSettings, RetimeStatus};
 use crate::shot::{ShotError, ShotTrajectory};
@@ -46,7 +51,22 @@ pub const CHECK_STEP_M: f64 = 0.1;
 pub const BORDER_INSET_M: f64 = 0.3;
 
 /// Most keyframe insertions before giving up.
-pub const MAX_FIX_ROUNDS: usize = 200;
+pub const MAX_FIX_ROUNDS: usize = 400;
+
+/// Keyframe looks are kept this far (rad) inside the gimbal's pitch range, so that the
+/// look-at spline's overshoot between keyframes stays in it (checked on the samples).
+pub const GIMBAL_MARGIN_RAD: f64 = 0.1;
+
+/// `look` (unit) with its pitch clamped to [lo, hi] rad, its heading kept.
+fn clamp_pitch(look: &Vector3<f64>, lo: f64, hi: f64) -> Vector3<f64> {
+    let h = look.x.hypot(look.y);
+    let pitch = look.z.atan2(h);
+    if (lo..=hi).contains(&pitch) || h < 1e-9 {
+        return *look;
+    }
+    let p = pitch.clamp(lo, hi);
+    Vector3::new(look.x / h * p.cos(), look.y / h * p.cos(), p.sin())
+}
 
 /// A scan trajectory ready to fly.
 #[derive(Clone, Debug)]
@@ -80,9 +100,10 @@ pub enum FlyableError {
     /// The path has fewer than two distinct points.
     #[error("scan path has fewer than two points {MIN_KEYFRAME_SPACING_M} m apart: nothing to fly")]
     TooShort,
-    /// After every fixing round the trajectory still leaves free space.
+    /// After every fixing round the trajectory still leaves free space (or the camera
+    /// pitch leaves the gimbal's range).
     #[error(
-        "scan trajectory leaves free space at t = {t_s:.2} s, ({x:.2}, {y:.2}, {z:.2}) m, after {rounds} keyframe insertions: lower speed or the safety margin"
+        "scan trajectory leaves free space or the gimbal's pitch range at t = {t_s:.2} s, ({x:.2}, {y:.2}, {z:.2}) m, after {rounds} keyframe insertions: lower speed or the safety margin"
     )]
     LeavesFreeSpace {
         /// Time, s.
@@ -132,7 +153,7 @@ fn keyframe_points(path: &CameraPath, occupancy: &Occupancy) -> Vec<(Vector3<f64
     pts
 }
 
-/// Designed keyframes through `pts` at `speed_mps`.
+/// Designed keyframes through `pts` at `speed_mps` (chordal times).
 fn keyframes_of(pts: &[(Vector3<f64>, Vector3<f64>)], speed_mps: f64) -> Vec<Keyframe> {
     let mut t = 0.0;
     pts.iter()
@@ -156,8 +177,13 @@ pub fn design(
     path: &CameraPath,
     speed_mps: f64,
     occupancy: &Occupancy,
+    gimbal_pitch_rad: [f64; 2],
 ) -> Result<(ShotTrajectory, Vec<Keyframe>, usize), FlyableError> {
+    let [lo, hi] = gimbal_pitch_rad;
     let mut pts = keyframe_points(path, occupancy);
+    for (_, l) in pts.iter_mut() {
+        *l = clamp_pitch(l, lo + GIMBAL_MARGIN_RAD, hi - GIMBAL_MARGIN_RAD);
+    }
     if pts.len() < 2 {
         return Err(FlyableError::TooShort);
     }
@@ -168,10 +194,15 @@ pub fn design(
         let traj = ShotTrajectory::new(&keyframes, &none, &none)?;
         let dt = CHECK_STEP_M / speed_mps;
         let n = (traj.duration() / dt).ceil() as usize;
-        let bad = (0..=n)
+        let bad: Vec<f64> = (0..=n)
             .map(|k| (k as f64 * dt).min(traj.duration()))
-            .find(|&t| !occupancy.is_free(&traj.state(t).from[0]));
-        let Some(tb) = bad else {
+            .filter(|&t| {
+                let st = traj.state(t);
+                let pitch = gimbal_pitch(&(st.at[0] - st.from[0]));
+                !occupancy.is_free(&st.from[0]) || pitch < lo || pitch > hi
+            })
+            .collect();
+        let Some(&tb) = bad.first() else {
             return Ok((traj, keyframes, inserted));
         };
         let p = traj.state(tb).from[0];
@@ -185,18 +216,19 @@ pub fn design(
         if inserted >= MAX_FIX_ROUNDS {
             return Err(fail(inserted));
         }
-        // Split the keyframe segment holding tb and its neighbours (those long enough),
-        // from the last so the indices stay valid.
-        let k0 = keyframes
+        // Split the keyframe segments holding a bad sample and their neighbours (those long
+        // enough), from the last so the indices stay valid.
+        let last = pts.len() - 2;
+        let mut ks: Vec<usize> = bad
             .iter()
-            .rposition(|kf| kf.t <= tb)
-            .unwrap_or(0)
-            .min(pts.len() - 2);
+            .map(|&t| keyframes.iter().rposition(|kf| kf.t <= t).unwrap_or(0).min(last))
+            .flat_map(|k| [k.saturating_sub(1), k, (k + 1).min(last)])
+            .collect();
+        ks.sort_unstable();
+        ks.dedup();
         let seg = |pts: &[(Vector3<f64>, Vector3<f64>)], k: usize| (pts[k + 1].0 - pts[k].0).norm();
         let mut split = 0;
-        let mut ks = vec![(k0 + 1).min(pts.len() - 2), k0, k0.saturating_sub(1)];
-        ks.dedup();
-        for k in ks {
+        for &k in ks.iter().rev() {
             if seg(&pts, k) >= 2.0 * MIN_SPLIT_M {
                 let (a, b) = (pts[k], pts[k + 1]);
                 let l = a.1 + b.1;
@@ -222,7 +254,8 @@ pub fn flyable(
     occupancy: &Occupancy,
     retime: Option<(&Vehicle, &RetimeSettings)>,
 ) -> Result<FlyableScan, FlyableError> {
-    let (traj, keyframes, inserted) = design(path, speed_mps, occupancy)?;
+    let gimbal = retime.map_or([-std::f64::consts::FRAC_PI_2, 0.0], |(v, _)| v.gimbal_pitch_rad);
+    let (traj, keyframes, inserted) = design(path, speed_mps, occupancy, gimbal)?;
     let dt = CHECK_STEP_M / speed_mps;
     let triggers_s = triggers(&traj, image_interval_m, dt);
     let mut scan = FlyableScan {
