@@ -50,7 +50,12 @@ fn tours_are_closed_start_at_the_root_respect_the_budget_and_stay_free() {
         assert!(out.coverage > 0.0 && out.coverage <= out.coverage_max);
         assert!(out.coverage_along_path > 0.0 && out.coverage_along_path <= out.coverage_max);
         assert!(out.greedy_evaluations >= ctx.model.cameras() as u64);
-        assert_eq!(out.flight.status, FlightStatus::NotRetimed, "{:?}", out.flight);
+        assert_eq!(
+            out.flight.status,
+            FlightStatus::NotRetimed,
+            "{:?}",
+            out.flight
+        );
         if let Some(g) = out.mip_gap {
             assert!(g >= 0.0);
         }
@@ -117,11 +122,19 @@ fn the_flyable_trajectory_stays_in_free_space_and_triggers_along_the_path() {
     let ctx = ScanContext::prepare(&b.problem, &b.scene, &settings).unwrap();
     let out = ctx.plan();
     let f = out.flyable.as_ref().expect("a flyable trajectory");
-    assert_eq!(out.flight.status, FlightStatus::Feasible, "{:?}", out.flight);
+    assert_eq!(
+        out.flight.status,
+        FlightStatus::Feasible,
+        "{:?}",
+        out.flight
+    );
     let info = out.flight.retime.as_ref().expect("retimed");
     assert!(info.feasible && info.duration_s >= 0.999 * info.original_duration_s - 1e-9);
     // The retimed plan flies the same path: its end is the design's end.
-    let progress = f.progress.clone().expect("the design is infeasible at 2 m/s corners");
+    let progress = f
+        .progress
+        .clone()
+        .expect("the design is infeasible at 2 m/s corners");
     let flown = RetimedTrajectory::new(&f.trajectory, progress);
     assert!((flown.duration() - info.duration_s).abs() < 1e-6 * info.duration_s);
     assert!(
@@ -150,7 +163,6 @@ fn the_flyable_trajectory_stays_in_free_space_and_triggers_along_the_path() {
     );
     // Never faster than the cruise speed on average (slower into turns; the spline
     // shortens corners by little).
-    eprintln!("{:?} {:?}", out.flight, out.stage_ms);
     assert!(traj.duration() >= 0.95 * out.length_m / b.problem.speed_mps);
     // One trigger per image interval of flown length.
     let flown: f64 = (1..=n)

@@ -216,7 +216,11 @@ fn occupancy_fills_enclosed_space_dilates_and_keeps_the_ceiling_free() {
             let p = v(-12.0 + 0.1 * i as f64, 0.37, 0.05 + 0.1 * k as f64);
             if occ.is_free(&p) {
                 free += 1;
-                assert!(dist(p) >= 3.0 - 1e-9, "{p:?} is free {} m from the box", dist(p));
+                assert!(
+                    dist(p) >= 3.0 - 1e-9,
+                    "{p:?} is free {} m from the box",
+                    dist(p)
+                );
             }
         }
     }

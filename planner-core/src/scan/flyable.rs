@@ -221,7 +221,13 @@ pub fn design(
         let last = pts.len() - 2;
         let mut ks: Vec<usize> = bad
             .iter()
-            .map(|&t| keyframes.iter().rposition(|kf| kf.t <= t).unwrap_or(0).min(last))
+            .map(|&t| {
+                keyframes
+                    .iter()
+                    .rposition(|kf| kf.t <= t)
+                    .unwrap_or(0)
+                    .min(last)
+            })
             .flat_map(|k| [k.saturating_sub(1), k, (k + 1).min(last)])
             .collect();
         ks.sort_unstable();
@@ -254,7 +260,9 @@ pub fn flyable(
     occupancy: &Occupancy,
     retime: Option<(&Vehicle, &RetimeSettings)>,
 ) -> Result<FlyableScan, FlyableError> {
-    let gimbal = retime.map_or([-std::f64::consts::FRAC_PI_2, 0.0], |(v, _)| v.gimbal_pitch_rad);
+    let gimbal = retime.map_or([-std::f64::consts::FRAC_PI_2, 0.0], |(v, _)| {
+        v.gimbal_pitch_rad
+    });
     let (traj, keyframes, inserted) = design(path, speed_mps, occupancy, gimbal)?;
     let dt = CHECK_STEP_M / speed_mps;
     let triggers_s = triggers(&traj, image_interval_m, dt);

@@ -491,8 +491,10 @@ impl ScanContext {
     /// Plans the scan: local search on the greedy's additive rewards, re-solved on the
     /// modular lower bound tight at the current tour (`rounds` times, keeping the best true
     /// coverage), the MILP for the bound (and its tour when better), the local search on
-    /// the true coverage of the walk ([`tour_search`]), then the camera path with aimed
-    /// images ([`Self::aim_images`]) and its coverage.
+    /// the true coverage of the walk ([`tour_search`]) from that tour and from the
+    /// greedy-order tour, then, of the additive walk and the two searched ones, the walk
+    /// whose aimed images ([`Self::aim_images`]) cover the most along the path; finally its
+    /// flyable trajectory ([`flyable`]).
     pub fn plan(&self) -> ScanOutcome {
         let mut stage_ms = self.stage_ms.clone();
         let nodes = self.model.nodes();
@@ -577,32 +579,43 @@ impl ScanContext {
             .filter_map(|v| (term_of[v] != usize::MAX).then_some(term_of[v]))
             .collect();
         let inst = self.instance(&paths, &rewards);
-        let ts = tour_search::tour_search(
-            &self.model,
-            tour_search::ImageSpacing {
-                positions: &self.ground.nodes,
-                interval_m: self.problem.image_interval_m,
-            },
+        let spacing = tour_search::ImageSpacing {
+            positions: &self.ground.nodes,
+            interval_m: self.problem.image_interval_m,
+        };
+        // Second start: the greedy-order tour (views in greedy order by cheapest insertion).
+        let greedy_start = baselines::insert_in_order(
             &inst,
-            &paths,
-            &start,
-            &self.settings.tour_search(),
+            self.greedy
+                .order
+                .iter()
+                .map(|&(c, _)| term_of[c / self.model.orientations()])
+                .filter(|&t| t != usize::MAX),
         );
-        evaluations += ts.evaluations;
-        let mut looks = vec![None; nodes];
-        let mut poses = Vec::new();
-        let mut coverage = f_best;
-        if ts.moves > 0 {
-            walk = ts.walk.clone();
-            coverage = ts.value;
-            for (n, os) in ts.orientations.iter().enumerate() {
-                looks[n] = os.first().map(|&o| self.ground.orientations[o]);
-                poses.extend(os.iter().map(|&o| CameraPose {
-                    position: self.ground.nodes[n],
-                    look: self.ground.orientations[o],
-                }));
-            }
-        } else {
+        let mut candidates = Vec::new();
+        for st in [&start, &greedy_start] {
+            let ts = tour_search::tour_search(
+                &self.model,
+                spacing,
+                &inst,
+                &paths,
+                st,
+                &self.settings.tour_search(),
+            );
+            evaluations += ts.evaluations;
+            candidates.push(ts);
+        }
+        stage_ms.insert("tour_search".into(), ms(t));
+        let t = Instant::now();
+        // The additive-reward walk, and each search's walk: keep the one whose aimed images
+        // along the path cover the most.
+        // (coverage along the path, walk, poses, their coverage, aimed path)
+        type Candidate = (f64, Vec<usize>, Vec<CameraPose>, f64, CameraPath);
+        let mut best: Option<Candidate> = None;
+        let vis = self.visibility();
+        let additive = {
+            let mut looks = vec![None; nodes];
+            let mut poses = Vec::new();
             for &(c, _) in &g_best.order[..k_best] {
                 let (n, o) = (c / self.model.orientations(), c % self.model.orientations());
                 looks[n] = Some(self.ground.orientations[o]);
@@ -611,15 +624,31 @@ impl ScanContext {
                     look: self.ground.orientations[o],
                 });
             }
+            (walk.clone(), looks, poses, f_best)
+        };
+        let searched = candidates.into_iter().map(|ts| {
+            let mut looks = vec![None; nodes];
+            let mut poses = Vec::new();
+            for (n, os) in ts.orientations.iter().enumerate() {
+                looks[n] = os.first().map(|&o| self.ground.orientations[o]);
+                poses.extend(os.iter().map(|&o| CameraPose {
+                    position: self.ground.nodes[n],
+                    look: self.ground.orientations[o],
+                }));
+            }
+            (ts.walk, looks, poses, ts.value)
+        });
+        for (w, looks, poses, cov) in std::iter::once(additive).chain(searched) {
+            let (path, images) = self.aim_images(&self.walk_path(&w, &looks));
+            let along =
+                camera_path::coverage_of_poses(&vis, &images, self.settings.worker_threads());
+            if best.as_ref().is_none_or(|b| along > b.0 + 1e-9) {
+                best = Some((along, w, poses, cov, path));
+            }
         }
-        stage_ms.insert("tour_search".into(), ms(t));
+        let (coverage_along_path, walk, poses, coverage, path) =
+            best.expect("at least one candidate walk");
         let reward = walk_reward(&walk);
-        let t = Instant::now();
-        let path = self.walk_path(&walk, &looks);
-        let (path, images) = self.aim_images(&path);
-        let vis = self.visibility();
-        let coverage_along_path =
-            camera_path::coverage_of_poses(&vis, &images, self.settings.worker_threads());
         stage_ms.insert("images".into(), ms(t));
         let t = Instant::now();
         let retime_settings = crate::retime::RetimeSettings::default().with_report_fastest(false);
