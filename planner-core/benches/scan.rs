@@ -1,5 +1,7 @@
-//! Scan planning benches: the whole barn plan (scene bytes → path with images) on one core
-//! at the default settings, and how the time grows with the grid size.
+//! Scan planning benches: the whole barn plan (scene bytes → flyable trajectory) on one core
+//! at the default settings without the retime, and how the time grows with the grid size.
+//! Before the benches, one plan with the retime is run and its per-stage times printed
+//! (the retime of a long scan trajectory is the slow stage; run with `taskset -c 0`).
 
 #[path = "../tests/scan_scenes/mod.rs"]
 mod scan_scenes;
@@ -30,9 +32,24 @@ fn ply_bytes(scene: &Scene) -> Vec<u8> {
 fn whole_plan(c: &mut Criterion) {
     let b = scan_scenes::barn(960.0);
     let bytes = ply_bytes(&b.scene);
-    let settings = ScanSettings {
+    let with_retime = ScanSettings {
         threads: 1,
         ..ScanSettings::default()
+    };
+    let t = std::time::Instant::now();
+    let out = plan_scan(&b.problem, &b.scene, &with_retime).unwrap();
+    eprintln!(
+        "barn 960 m, one core, with retime: {:.2} s; stages (ms) {:?}; flight {:?} designed {:?} s flown {:?} s, retime {:?}",
+        t.elapsed().as_secs_f64(),
+        out.stage_ms,
+        out.flight.status,
+        out.flight.designed_duration_s,
+        out.flight.duration_s,
+        out.flight.retime_status
+    );
+    let settings = ScanSettings {
+        retime_trajectory: false,
+        ..with_retime
     };
     let mut g = c.benchmark_group("scan");
     g.sample_size(10);
@@ -45,6 +62,8 @@ fn whole_plan(c: &mut Criterion) {
     for spacing in [8.0, 6.0, 5.0, 4.0] {
         let mut p = b.problem.clone();
         p.grid_spacing_m = spacing;
+        let out = plan_scan(&p, &b.scene, &settings).unwrap();
+        eprintln!("spacing {spacing} m: stages (ms) {:?}", out.stage_ms);
         g.bench_function(format!("barn_960m_spacing_{spacing}m_one_core"), |bench| {
             bench.iter(|| plan_scan(&p, &b.scene, &settings).unwrap())
         });

@@ -3,7 +3,7 @@
 //!
 //! The OVERHEAD and RANDOM margins hold and run by default. The NEXT-BEST-VIEW margins of
 //! the issue (≥ 5 % at 480 m on every scene, ≥ 1.20 × on Grass Lands) are NOT all met:
-//! measured ours / NBV at 480 m barn 1.030, office 1.101, industrial 1.088, Grass Lands
+//! measured ours / NBV at 480 m barn 1.035, office 1.101, industrial 1.088, Grass Lands
 //! 1.131; at 960 m barn 1.004, office 1.044, industrial 1.035, Grass Lands 1.072 (above NBV
 //! everywhere; barn at 480 m and Grass Lands miss). That test is `#[ignore]`d and runs with
 //! `cargo test -p planner-core --test scan_compare -- --ignored --nocapture`.
@@ -88,7 +88,7 @@ fn grass_lands_beats_overhead_and_random() {
 }
 
 #[test]
-#[ignore = "issue #5 margins over NEXT-BEST-VIEW not all reached: 480 m barn +3.0 % (needs +5 %), Grass Lands +13.1 % (needs +20 %); office +10.1 %, industrial +8.8 %"]
+#[ignore = "issue #5 margins over NEXT-BEST-VIEW not all reached: 480 m barn +3.5 % (needs +5 %), Grass Lands +13.1 % (needs +20 %); office +10.1 %, industrial +8.8 %"]
 fn beats_next_best_view_by_the_issue_margins() {
     for make in [barn, office, industrial] {
         let (ours, nbv, _, _) = run(make(480.0));

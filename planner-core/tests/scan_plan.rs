@@ -49,6 +49,13 @@ fn tours_are_closed_start_at_the_root_respect_the_budget_and_stay_free() {
         }
         assert!(out.coverage > 0.0 && out.coverage <= out.coverage_max);
         assert!(out.coverage_along_path > 0.0 && out.coverage_along_path <= out.coverage_max);
+        // The reported coverage along the path is that of the path's own images.
+        let again = ctx.coverage_along(&out.path);
+        assert!(
+            (again - out.coverage_along_path).abs() <= 1e-9 * again.max(1.0),
+            "{again} vs {}",
+            out.coverage_along_path
+        );
         assert!(out.greedy_evaluations >= ctx.model.cameras() as u64);
         assert_eq!(
             out.flight.status,

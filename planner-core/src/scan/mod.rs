@@ -431,8 +431,9 @@ impl ScanContext {
     /// `image_orientations` directions on the downward hemisphere and the look interpolated
     /// along the path, by [`aiming::aim`] (the better of the interpolated looks and lazy
     /// greedy, then coordinate ascent). Returns the path with a vertex at each image
-    /// carrying its look, and the images.
-    pub fn aim_images(&self, path: &CameraPath) -> (CameraPath, Vec<CameraPose>) {
+    /// carrying its look, the images, and their coverage (sr; what
+    /// [`camera_path::coverage_of_poses`] gives for them).
+    pub fn aim_images(&self, path: &CameraPath) -> (CameraPath, Vec<CameraPose>, f64) {
         let mut images = path.images(self.problem.image_interval_m);
         let dirs = ground_set::downward_hemisphere(self.settings.image_orientations);
         let nd = dirs.len();
@@ -457,6 +458,7 @@ impl ScanContext {
         (
             path.with_image_looks(self.problem.image_interval_m, &looks),
             images,
+            a.value,
         )
     }
 
@@ -612,7 +614,6 @@ impl ScanContext {
         // (coverage along the path, walk, poses, their coverage, aimed path)
         type Candidate = (f64, Vec<usize>, Vec<CameraPose>, f64, CameraPath);
         let mut best: Option<Candidate> = None;
-        let vis = self.visibility();
         let additive = {
             let mut looks = vec![None; nodes];
             let mut poses = Vec::new();
@@ -639,9 +640,7 @@ impl ScanContext {
             (ts.walk, looks, poses, ts.value)
         });
         for (w, looks, poses, cov) in std::iter::once(additive).chain(searched) {
-            let (path, images) = self.aim_images(&self.walk_path(&w, &looks));
-            let along =
-                camera_path::coverage_of_poses(&vis, &images, self.settings.worker_threads());
+            let (path, _, along) = self.aim_images(&self.walk_path(&w, &looks));
             if best.as_ref().is_none_or(|b| along > b.0 + 1e-9) {
                 best = Some((along, w, poses, cov, path));
             }

@@ -76,7 +76,7 @@ impl Default for ScanSettings {
             fov_vertical_rad: vertical_fov(h),
             voxel_m: 1.0,
             local_search_iterations: 400,
-            refine_rounds: 2,
+            refine_rounds: 1,
             tour_search_rounds: 4,
             image_orientations: 100,
             aim_passes: 4,
