@@ -4,7 +4,7 @@
 //! The OVERHEAD and RANDOM margins hold and run by default. The NEXT-BEST-VIEW margins of
 //! the issue (≥ 5 % at 480 m on every scene, ≥ 1.20 × on Grass Lands) are NOT all met:
 //! measured ours / NBV at 480 m barn 1.035, office 1.101, industrial 1.088, Grass Lands
-//! 1.131; at 960 m barn 1.004, office 1.044, industrial 1.035, Grass Lands 1.072 (above NBV
+//! 1.131; at 960 m barn 1.004, office 1.043, industrial 1.033, Grass Lands 1.071 (above NBV
 //! everywhere; barn at 480 m and Grass Lands miss). That test is `#[ignore]`d and runs with
 //! `cargo test -p planner-core --test scan_compare -- --ignored --nocapture`.
 

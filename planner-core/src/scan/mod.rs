@@ -434,8 +434,23 @@ impl ScanContext {
     /// carrying its look, the images, and their coverage (sr; what
     /// [`camera_path::coverage_of_poses`] gives for them).
     pub fn aim_images(&self, path: &CameraPath) -> (CameraPath, Vec<CameraPose>, f64) {
+        self.aim_images_with(
+            path,
+            self.settings.image_orientations,
+            self.settings.aim_passes,
+        )
+    }
+
+    /// [`Self::aim_images`] with `orientations` hemisphere directions and at most `passes`
+    /// coordinate-ascent passes.
+    fn aim_images_with(
+        &self,
+        path: &CameraPath,
+        orientations: usize,
+        passes: usize,
+    ) -> (CameraPath, Vec<CameraPose>, f64) {
         let mut images = path.images(self.problem.image_interval_m);
-        let dirs = ground_set::downward_hemisphere(self.settings.image_orientations);
+        let dirs = ground_set::downward_hemisphere(orientations.max(1));
         let nd = dirs.len();
         let positions: Vec<Vector3<f64>> = images.iter().map(|p| p.position).collect();
         let vis = self.visibility();
@@ -446,7 +461,7 @@ impl ScanContext {
             &vis,
             self.settings.worker_threads(),
         );
-        let a = aiming::aim(&m, &vec![Some(nd); images.len()], self.settings.aim_passes);
+        let a = aiming::aim(&m, &vec![Some(nd); images.len()], passes);
         for (img, o) in images.iter_mut().zip(a.orientation) {
             if let Some(o) = o
                 && o < nd
@@ -495,8 +510,9 @@ impl ScanContext {
     /// coverage), the MILP for the bound (and its tour when better), the local search on
     /// the true coverage of the walk ([`tour_search`]) from that tour and from the
     /// greedy-order tour, then, of the additive walk and the two searched ones, the walk
-    /// whose aimed images ([`Self::aim_images`]) cover the most along the path; finally its
-    /// flyable trajectory ([`flyable`]).
+    /// whose aimed images cover the most along the path (compared with a lighter aiming,
+    /// the winner aimed in full by [`Self::aim_images`]); finally its flyable trajectory
+    /// ([`flyable`]).
     pub fn plan(&self) -> ScanOutcome {
         let mut stage_ms = self.stage_ms.clone();
         let nodes = self.model.nodes();
@@ -611,7 +627,7 @@ impl ScanContext {
         let t = Instant::now();
         // The additive-reward walk, and each search's walk: keep the one whose aimed images
         // along the path cover the most.
-        // (coverage along the path, walk, poses, their coverage, aimed path)
+        // (coverage along the path, walk, poses, their coverage, path before aiming)
         type Candidate = (f64, Vec<usize>, Vec<CameraPose>, f64, CameraPath);
         let mut best: Option<Candidate> = None;
         let additive = {
@@ -639,14 +655,18 @@ impl ScanContext {
             }
             (ts.walk, looks, poses, ts.value)
         });
+        // Candidates are compared with a lighter aiming (half the directions, one pass);
+        // the winner is aimed in full.
         for (w, looks, poses, cov) in std::iter::once(additive).chain(searched) {
-            let (path, _, along) = self.aim_images(&self.walk_path(&w, &looks));
+            let path = self.walk_path(&w, &looks);
+            let (_, _, along) =
+                self.aim_images_with(&path, self.settings.image_orientations / 2, 1);
             if best.as_ref().is_none_or(|b| along > b.0 + 1e-9) {
                 best = Some((along, w, poses, cov, path));
             }
         }
-        let (coverage_along_path, walk, poses, coverage, path) =
-            best.expect("at least one candidate walk");
+        let (_, walk, poses, coverage, path) = best.expect("at least one candidate walk");
+        let (path, _, coverage_along_path) = self.aim_images(&path);
         let reward = walk_reward(&walk);
         stage_ms.insert("images".into(), ms(t));
         let t = Instant::now();
