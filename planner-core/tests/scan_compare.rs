@@ -2,8 +2,11 @@
 //! along the path at 480 m and 960 m budgets against OVERHEAD, RANDOM and NEXT-BEST-VIEW.
 //!
 //! The OVERHEAD and RANDOM margins hold and run by default. The NEXT-BEST-VIEW margins of
-//! the issue (≥ 5 % at 480 m, ≥ 1.20 × on Grass Lands) are NOT met yet: those tests are
-//! `#[ignore]`d and run with `cargo test -p planner-core --test scan_compare -- --ignored`.
+//! the issue (≥ 5 % at 480 m on every scene, ≥ 1.20 × on Grass Lands) are NOT all met:
+//! measured ours / NBV at 480 m barn 1.035, office 1.101, industrial 1.088, Grass Lands
+//! 1.131; at 960 m barn 1.004, office 1.043, industrial 1.033, Grass Lands 1.071 (above NBV
+//! everywhere; barn at 480 m and Grass Lands miss). That test is `#[ignore]`d and runs with
+//! `cargo test -p planner-core --test scan_compare -- --ignored --nocapture`.
 
 mod scan_scenes;
 
@@ -14,6 +17,8 @@ use scan_scenes::{TestScene, barn, grass_lands, industrial, office};
 fn run(s: TestScene) -> (f64, f64, f64, f64) {
     let settings = ScanSettings {
         milp_time_limit_s: 0.0,
+        // Coverage does not depend on the timing; the retime is tested in scan_plan.
+        retime_trajectory: false,
         ..ScanSettings::default()
     };
     let (_, r) = compare_scan(&s.problem, &s.scene, &settings).unwrap();
@@ -83,7 +88,7 @@ fn grass_lands_beats_overhead_and_random() {
 }
 
 #[test]
-#[ignore = "issue #5 margin over NEXT-BEST-VIEW not reached yet (measured ≈ −1 % … +9 %)"]
+#[ignore = "issue #5 margins over NEXT-BEST-VIEW not all reached: 480 m barn +3.5 % (needs +5 %), Grass Lands +13.1 % (needs +20 %); office +10.1 %, industrial +8.8 %"]
 fn beats_next_best_view_by_the_issue_margins() {
     for make in [barn, office, industrial] {
         let (ours, nbv, _, _) = run(make(480.0));

@@ -4,13 +4,17 @@
 //!
 //! Pipeline ([`plan_scan`]): occupancy grid → ground set → surface samples → visibility and
 //! coverage model → lazy greedy (additive rewards) → orienteering (local search, then the
-//! MILP of eq. 4.11 for the bound) → camera path with images every `image_interval_m`.
+//! MILP of eq. 4.11 for the bound) → local search on the true coverage of the walk →
+//! camera path with images every `image_interval_m`, each aimed (orientation chosen for the
+//! coverage of all images together).
 //! [`compare_scan`] also runs the OVERHEAD, RANDOM and NEXT-BEST-VIEW baselines.
 
+pub mod aiming;
 pub mod baselines;
 pub mod bvh;
 pub mod camera_path;
 pub mod coverage;
+pub mod coverage_counts;
 pub mod flyable;
 pub mod greedy;
 pub mod grid_graph;
@@ -22,6 +26,7 @@ pub mod report;
 pub mod scene;
 pub mod settings;
 pub mod surface_samples;
+pub mod tour_search;
 
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -31,7 +36,9 @@ use nalgebra::Vector3;
 pub use crate::mission::Aabb;
 use crate::mission::ScanMission;
 pub use camera_path::CameraPath;
-pub use report::{BaselineReport, BaselineReports, PlanReport, ScanReport};
+pub use report::{
+    BaselineReport, BaselineReports, FlightReport, FlightStatus, PlanReport, ScanReport,
+};
 pub use scene::{Scene, SceneError, SceneLimits};
 pub use settings::{ScanSettings, SettingsError};
 
@@ -64,6 +71,8 @@ pub struct ScanProblem {
     pub root: Vector3<f64>,
     /// Clearance from the scene, m.
     pub safety_margin_m: f64,
+    /// The vehicle that flies the scan (limits for the retime).
+    pub vehicle: crate::vehicle::Vehicle,
 }
 
 /// Why a scan cannot be planned.
@@ -158,7 +167,9 @@ pub struct ScanOutcome {
     pub walk: Vec<usize>,
     /// The camera path: root, the walk, root.
     pub path: CameraPath,
-    /// Selected poses (tour nodes with their greedy orientation).
+    /// Selected poses: the walk's cameras (after the tour search, one per image the path
+    /// takes near each walk node, see [`tour_search::ImageSpacing`]; otherwise the tour's
+    /// nodes with their greedy orientation).
     pub poses: Vec<CameraPose>,
     /// Coverage of the selected poses, sr.
     pub coverage: f64,
@@ -178,6 +189,10 @@ pub struct ScanOutcome {
     pub greedy_evaluations: u64,
     /// Wall-clock time per stage, ms.
     pub stage_ms: StageTimes,
+    /// The flyable trajectory (`None` when it could not be built: see `flight`).
+    pub flyable: Option<flyable::FlyableScan>,
+    /// What the flyable stage achieved.
+    pub flight: FlightReport,
 }
 
 fn ms(t: Instant) -> f64 {
@@ -207,6 +222,7 @@ impl ScanProblem {
             image_interval_m: m.image_interval_m,
             root: m.root,
             safety_margin_m: m.safety_margin_m,
+            vehicle: m.vehicle.clone(),
         }
     }
 
@@ -411,31 +427,53 @@ impl ScanContext {
         )
     }
 
-    /// Chooses the look direction of every image along `path` (one of the ground set's
-    /// orientations, by lazy greedy over images under the one-look-per-image matroid); images
-    /// the greedy leaves out keep the interpolated look. Returns the path with a vertex at
-    /// each image carrying its look, and the images.
-    pub fn aim_images(&self, path: &CameraPath) -> (CameraPath, Vec<CameraPose>) {
+    /// Chooses the look direction of every image along `path`: among
+    /// `image_orientations` directions on the downward hemisphere and the look interpolated
+    /// along the path, by [`aiming::aim`] (the better of the interpolated looks and lazy
+    /// greedy, then coordinate ascent). Returns the path with a vertex at each image
+    /// carrying its look, the images, and their coverage (sr; what
+    /// [`camera_path::coverage_of_poses`] gives for them).
+    pub fn aim_images(&self, path: &CameraPath) -> (CameraPath, Vec<CameraPose>, f64) {
+        self.aim_images_with(
+            path,
+            self.settings.image_orientations,
+            self.settings.aim_passes,
+        )
+    }
+
+    /// [`Self::aim_images`] with `orientations` hemisphere directions and at most `passes`
+    /// coordinate-ascent passes.
+    fn aim_images_with(
+        &self,
+        path: &CameraPath,
+        orientations: usize,
+        passes: usize,
+    ) -> (CameraPath, Vec<CameraPose>, f64) {
         let mut images = path.images(self.problem.image_interval_m);
-        let gs = GroundSet {
-            nodes: images.iter().map(|p| p.position).collect(),
-            cells: vec![[0, 0, 0]; images.len()],
-            dims: [images.len(), 1, 1],
-            spacing_m: self.ground.spacing_m,
-            orientations: self.ground.orientations.clone(),
-        };
+        let dirs = ground_set::downward_hemisphere(orientations.max(1));
+        let nd = dirs.len();
+        let positions: Vec<Vector3<f64>> = images.iter().map(|p| p.position).collect();
         let vis = self.visibility();
-        let m = CoverageModel::build(&gs, &vis, self.settings.worker_threads());
-        let g = lazy_greedy(&m);
-        for (img, o) in images.iter_mut().zip(g.node_orientations(&m)) {
-            if let Some(o) = o {
-                img.look = self.ground.orientations[o];
+        let m = CoverageModel::build_with_looks(
+            &positions,
+            nd + 1,
+            |i, o| if o < nd { dirs[o] } else { images[i].look },
+            &vis,
+            self.settings.worker_threads(),
+        );
+        let a = aiming::aim(&m, &vec![Some(nd); images.len()], passes);
+        for (img, o) in images.iter_mut().zip(a.orientation) {
+            if let Some(o) = o
+                && o < nd
+            {
+                img.look = dirs[o];
             }
         }
         let looks: Vec<Vector3<f64>> = images.iter().map(|p| p.look).collect();
         (
             path.with_image_looks(self.problem.image_interval_m, &looks),
             images,
+            a.value,
         )
     }
 
@@ -469,8 +507,12 @@ impl ScanContext {
 
     /// Plans the scan: local search on the greedy's additive rewards, re-solved on the
     /// modular lower bound tight at the current tour (`rounds` times, keeping the best true
-    /// coverage), the MILP for the bound (and its tour when better), then the camera path
-    /// and its coverage.
+    /// coverage), the MILP for the bound (and its tour when better), the local search on
+    /// the true coverage of the walk ([`tour_search`]) from that tour and from the
+    /// greedy-order tour, then, of the additive walk and the two searched ones, the walk
+    /// whose aimed images cover the most along the path (compared with a lighter aiming,
+    /// the winner aimed in full by [`Self::aim_images`]); finally its flyable trajectory
+    /// ([`flyable`]).
     pub fn plan(&self) -> ScanOutcome {
         let mut stage_ms = self.stage_ms.clone();
         let nodes = self.model.nodes();
@@ -548,25 +590,100 @@ impl ScanContext {
             let (g, k, f) = seeded(&walk);
             (g_best, k_best, f_best) = (g, k, f);
         }
-        let reward = walk_reward(&walk);
         let t = Instant::now();
-        let mut looks = vec![None; nodes];
-        let mut poses = Vec::new();
-        for &(c, _) in &g_best.order[..k_best] {
-            let (n, o) = (c / self.model.orientations(), c % self.model.orientations());
-            looks[n] = Some(self.ground.orientations[o]);
-            poses.push(CameraPose {
-                position: self.ground.nodes[n],
-                look: self.ground.orientations[o],
-            });
+        // Local search on the true coverage of the walk, from the additive-reward tour.
+        let start: Vec<usize> = Self::distinct(&walk, nodes)
+            .into_iter()
+            .filter_map(|v| (term_of[v] != usize::MAX).then_some(term_of[v]))
+            .collect();
+        let inst = self.instance(&paths, &rewards);
+        let spacing = tour_search::ImageSpacing {
+            positions: &self.ground.nodes,
+            interval_m: self.problem.image_interval_m,
+        };
+        // Second start: the greedy-order tour (views in greedy order by cheapest insertion).
+        let greedy_start = baselines::insert_in_order(
+            &inst,
+            self.greedy
+                .order
+                .iter()
+                .map(|&(c, _)| term_of[c / self.model.orientations()])
+                .filter(|&t| t != usize::MAX),
+        );
+        let mut candidates = Vec::new();
+        for st in [&start, &greedy_start] {
+            let ts = tour_search::tour_search(
+                &self.model,
+                spacing,
+                &inst,
+                &paths,
+                st,
+                &self.settings.tour_search(),
+            );
+            evaluations += ts.evaluations;
+            candidates.push(ts);
         }
-        let path = self.walk_path(&walk, &looks);
-        let coverage = f_best;
-        let (path, images) = self.aim_images(&path);
-        let vis = self.visibility();
-        let coverage_along_path =
-            camera_path::coverage_of_poses(&vis, &images, self.settings.worker_threads());
-        stage_ms.insert("trajectory".into(), ms(t));
+        stage_ms.insert("tour_search".into(), ms(t));
+        let t = Instant::now();
+        // The additive-reward walk, and each search's walk: keep the one whose aimed images
+        // along the path cover the most.
+        // (coverage along the path, walk, poses, their coverage, path before aiming)
+        type Candidate = (f64, Vec<usize>, Vec<CameraPose>, f64, CameraPath);
+        let mut best: Option<Candidate> = None;
+        let additive = {
+            let mut looks = vec![None; nodes];
+            let mut poses = Vec::new();
+            for &(c, _) in &g_best.order[..k_best] {
+                let (n, o) = (c / self.model.orientations(), c % self.model.orientations());
+                looks[n] = Some(self.ground.orientations[o]);
+                poses.push(CameraPose {
+                    position: self.ground.nodes[n],
+                    look: self.ground.orientations[o],
+                });
+            }
+            (walk.clone(), looks, poses, f_best)
+        };
+        let searched = candidates.into_iter().map(|ts| {
+            let mut looks = vec![None; nodes];
+            let mut poses = Vec::new();
+            for (n, os) in ts.orientations.iter().enumerate() {
+                looks[n] = os.first().map(|&o| self.ground.orientations[o]);
+                poses.extend(os.iter().map(|&o| CameraPose {
+                    position: self.ground.nodes[n],
+                    look: self.ground.orientations[o],
+                }));
+            }
+            (ts.walk, looks, poses, ts.value)
+        });
+        // Candidates are compared with a lighter aiming (half the directions, one pass);
+        // the winner is aimed in full.
+        for (w, looks, poses, cov) in std::iter::once(additive).chain(searched) {
+            let path = self.walk_path(&w, &looks);
+            let (_, _, along) =
+                self.aim_images_with(&path, self.settings.image_orientations / 2, 1);
+            if best.as_ref().is_none_or(|b| along > b.0 + 1e-9) {
+                best = Some((along, w, poses, cov, path));
+            }
+        }
+        let (_, walk, poses, coverage, path) = best.expect("at least one candidate walk");
+        let (path, _, coverage_along_path) = self.aim_images(&path);
+        let reward = walk_reward(&walk);
+        stage_ms.insert("images".into(), ms(t));
+        let t = Instant::now();
+        let retime_settings = crate::retime::RetimeSettings::default().with_report_fastest(false);
+        let built = flyable::flyable(
+            &path,
+            self.problem.speed_mps,
+            self.problem.image_interval_m,
+            &self.occupancy,
+            self.settings
+                .retime_trajectory
+                .then_some((&self.problem.vehicle, &retime_settings)),
+        );
+        let flight = FlightReport::of(&built);
+        let retime_ms = flight.retime.as_ref().map_or(0.0, |r| r.solve_ms);
+        stage_ms.insert("trajectory".into(), (ms(t) - retime_ms).max(0.0));
+        stage_ms.insert("retime".into(), retime_ms);
         let mip_gap = milp.bound.map(|b| {
             if reward > 0.0 {
                 ((b - reward) / reward).max(0.0)
@@ -597,6 +714,8 @@ impl ScanContext {
             mip_gap,
             greedy_evaluations: evaluations,
             stage_ms,
+            flyable: built.ok(),
+            flight,
         }
     }
 
