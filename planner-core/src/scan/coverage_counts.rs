@@ -64,21 +64,14 @@ impl CoverageCounts {
     pub fn add(&mut self, model: &CoverageModel, cam: usize) -> f64 {
         let w = model.weights();
         let mut g = 0.0;
-        for (j, m) in model.camera_pairs(cam) {
-            for (word, &bits) in m.iter().enumerate() {
-                let mut x = bits;
-                while x != 0 {
-                    let k = 64 * word + x.trailing_zeros() as usize;
-                    let c = &mut self.counts[j * K + k];
-                    if *c == 0 {
-                        g += w[k];
-                        self.covered.set(j, k, true);
-                    }
-                    *c = c.saturating_add(1);
-                    x &= x - 1;
-                }
+        for_each_bit(model, cam, |j, k| {
+            let c = &mut self.counts[j * K + k];
+            if *c == 0 {
+                g += w[k];
+                self.covered.set(j, k, true);
             }
-        }
+            *c = c.saturating_add(1);
+        });
         self.value += g;
         g
     }
@@ -87,23 +80,29 @@ impl CoverageCounts {
     pub fn remove(&mut self, model: &CoverageModel, cam: usize) -> f64 {
         let w = model.weights();
         let mut l = 0.0;
-        for (j, m) in model.camera_pairs(cam) {
-            for (word, &bits) in m.iter().enumerate() {
-                let mut x = bits;
-                while x != 0 {
-                    let k = 64 * word + x.trailing_zeros() as usize;
-                    let c = &mut self.counts[j * K + k];
-                    debug_assert!(*c > 0, "removing a camera that is not in the multiset");
-                    *c = c.saturating_sub(1);
-                    if *c == 0 {
-                        l += w[k];
-                        self.covered.set(j, k, false);
-                    }
-                    x &= x - 1;
-                }
+        for_each_bit(model, cam, |j, k| {
+            let c = &mut self.counts[j * K + k];
+            debug_assert!(*c > 0, "removing a camera that is not in the multiset");
+            *c = c.saturating_sub(1);
+            if *c == 0 {
+                l += w[k];
+                self.covered.set(j, k, false);
             }
-        }
+        });
         self.value -= l;
         l
+    }
+}
+
+/// Calls `f(j, k)` for every (surface sample j, hemisphere direction k) camera `cam` covers.
+fn for_each_bit(model: &CoverageModel, cam: usize, mut f: impl FnMut(usize, usize)) {
+    for (j, m) in model.camera_pairs(cam) {
+        for (word, &bits) in m.iter().enumerate() {
+            let mut x = bits;
+            while x != 0 {
+                f(j, 64 * word + x.trailing_zeros() as usize);
+                x &= x - 1;
+            }
+        }
     }
 }
