@@ -408,15 +408,32 @@ pub fn global_target(
 mod tests {
     use super::*;
     use crate::frames::type_mask;
-    use planner_core::vehicle::Vehicle;
 
-    fn world() -> World {
-        World::new(
-            &Vehicle::iris_plus(),
-            Geodetic::new(-35.363261, 149.165230, 584.0),
-            100.0,
-        )
-        .unwrap()
+    use crate::sim::world::test_world as world;
+
+    /// A fresh world with its stream settings and handler counters.
+    struct Fixture {
+        world: World,
+        streams: Streams,
+        stats: HandlerStats,
+    }
+
+    impl Fixture {
+        fn new() -> Self {
+            Fixture {
+                world: world(),
+                streams: Streams::default(),
+                stats: HandlerStats::default(),
+            }
+        }
+
+        fn ctx(&mut self) -> Context<'_> {
+            Context {
+                world: &mut self.world,
+                streams: &mut self.streams,
+                stats: &mut self.stats,
+            }
+        }
     }
 
     fn run(ctx: &mut Context<'_>, m: MavMessage) -> Vec<MavMessage> {
@@ -452,14 +469,8 @@ mod tests {
 
     #[test]
     fn arming_acks_reflect_the_checks() {
-        let mut w = world();
-        let mut streams = Streams::default();
-        let mut stats = HandlerStats::default();
-        let mut ctx = Context {
-            world: &mut w,
-            streams: &mut streams,
-            stats: &mut stats,
-        };
+        let mut fixture = Fixture::new();
+        let mut ctx = fixture.ctx();
         let r = run(
             &mut ctx,
             long(
@@ -596,14 +607,8 @@ mod tests {
 
     #[test]
     fn gimbal_v2_pitch_is_reflected_in_mount_status() {
-        let mut w = world();
-        let mut streams = Streams::default();
-        let mut stats = HandlerStats::default();
-        let mut ctx = Context {
-            world: &mut w,
-            streams: &mut streams,
-            stats: &mut stats,
-        };
+        let mut fixture = Fixture::new();
+        let mut ctx = fixture.ctx();
         let m = MavMessage::GIMBAL_MANAGER_SET_PITCHYAW(apm::GIMBAL_MANAGER_SET_PITCHYAW_DATA {
             pitch: -0.5,
             yaw: f32::NAN,
@@ -624,14 +629,8 @@ mod tests {
 
     #[test]
     fn roi_and_triggers_are_reflected() {
-        let mut w = world();
-        let mut streams = Streams::default();
-        let mut stats = HandlerStats::default();
-        let mut ctx = Context {
-            world: &mut w,
-            streams: &mut streams,
-            stats: &mut stats,
-        };
+        let mut fixture = Fixture::new();
+        let mut ctx = fixture.ctx();
         let r = run(
             &mut ctx,
             long(

@@ -433,17 +433,8 @@ pub fn status_text(severity: Severity, text: &str) -> MavMessage {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use planner_core::geo::Geodetic;
-    use planner_core::vehicle::Vehicle;
 
-    fn world() -> World {
-        World::new(
-            &Vehicle::iris_plus(),
-            Geodetic::new(-35.363261, 149.165230, 584.0),
-            100.0,
-        )
-        .unwrap()
-    }
+    use crate::sim::world::test_world as world;
 
     #[test]
     fn heartbeat_carries_the_copter_mode_and_armed_flag() {

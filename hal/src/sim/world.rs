@@ -79,6 +79,17 @@ impl World {
     }
 }
 
+/// Test fixture: an iris-plus at ArduPilot SITL's default home (CMAC), battery full.
+#[cfg(test)]
+pub(crate) fn test_world() -> World {
+    World::new(
+        &Vehicle::iris_plus(),
+        Geodetic::new(-35.363261, 149.165230, 584.0),
+        100.0,
+    )
+    .expect("the iris-plus preset is valid")
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -86,8 +97,7 @@ mod tests {
 
     #[test]
     fn a_world_takes_off_and_reports_its_geodetic_height() {
-        let home = Geodetic::new(-35.363261, 149.165230, 584.0);
-        let mut w = World::new(&Vehicle::iris_plus(), home, 100.0).unwrap();
+        let mut w = test_world();
         let v = w.view();
         w.autopilot.set_mode(CopterMode::Guided, &v).unwrap();
         w.autopilot.arm(false).unwrap();
