@@ -55,13 +55,7 @@ pub struct LinkArgs {
 
 /// Runs `flightd link`.
 pub fn run_link(args: LinkArgs) -> ExitCode {
-    let _ = tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .try_init();
+    crate::init_logging();
     match build(&args)
         .and_then(|c| run(c, Arc::new(AtomicBool::new(false))).map_err(|e| e.to_string()))
     {

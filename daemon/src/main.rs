@@ -10,6 +10,17 @@ mod link_cmd;
 mod plan;
 mod sim_cmd;
 
+/// Logs to stderr at `info`, or as `RUST_LOG` says; a second call is a no-op.
+fn init_logging() {
+    let _ = tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .try_init();
+}
+
 #[derive(Parser)]
 #[command(
     name = "flightd",

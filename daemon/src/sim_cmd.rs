@@ -86,13 +86,7 @@ fn config(args: SimArgs) -> Result<SimConfig, String> {
 
 /// Runs `flightd sim`.
 pub fn run_sim(args: SimArgs) -> ExitCode {
-    let _ = tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .try_init();
+    crate::init_logging();
     let config = match config(args) {
         Ok(c) => c,
         Err(e) => {
