@@ -3,6 +3,8 @@
 //!
 //! `taskset -c 0 cargo bench -p planner-core --bench retime`
 
+#[path = "../tests/horus_files/mod.rs"]
+mod horus_files;
 #[path = "../tests/retime_support/mod.rs"]
 mod retime_support;
 
@@ -13,8 +15,6 @@ use planner_core::shot::ShotTrajectory;
 use planner_core::vehicle::Vehicle;
 use std::hint::black_box;
 use std::time::Duration;
-
-const SHOTS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/data/horus-shots");
 
 fn generated(c: &mut Criterion) {
     let vehicle = Vehicle::iris_plus();
@@ -42,12 +42,7 @@ fn generated(c: &mut Criterion) {
 }
 
 fn horus(c: &mut Criterion) {
-    let mut files: Vec<_> = std::fs::read_dir(SHOTS)
-        .expect("the Horus shots folder")
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|x| x == "json"))
-        .collect();
-    files.sort();
+    let files = horus_files::horus_files();
     let shots: Vec<(ShotTrajectory, Vehicle)> = files
         .iter()
         .filter_map(|p| {

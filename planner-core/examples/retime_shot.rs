@@ -7,6 +7,8 @@
 //! `--only` keeps the shots whose name contains NAME.
 //! Peak memory: `/usr/bin/time -v target/release/examples/retime_shot 100`.
 
+#[path = "../tests/horus_files/mod.rs"]
+mod horus_files;
 #[path = "../tests/retime_support/mod.rs"]
 mod retime_support;
 
@@ -15,8 +17,6 @@ use planner_core::retime::{RetimeSettings, RetimeStatus, retime};
 use planner_core::shot::ShotTrajectory;
 use planner_core::trajectory::Trajectory;
 use planner_core::vehicle::Vehicle;
-
-const SHOTS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/data/horus-shots");
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -27,12 +27,7 @@ fn main() {
         .with_report_fastest(fastest);
 
     let mut shots: Vec<(String, Box<dyn Trajectory>, Vehicle)> = Vec::new();
-    let mut files: Vec<_> = std::fs::read_dir(SHOTS)
-        .expect("the Horus shots folder")
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|x| x == "json"))
-        .collect();
-    files.sort();
+    let files = horus_files::horus_files();
     for p in files {
         let name = p.file_stem().unwrap().to_string_lossy().into_owned();
         let text = std::fs::read_to_string(&p).expect("readable shot");

@@ -1,24 +1,15 @@
 //! Every real Horus shot through flatness and the feasibility check: the dynamics stay finite
 //! on real inputs, and the shots their authors named infeasible are reported infeasible.
 
-use std::path::{Path, PathBuf};
+mod horus_files;
 
 use planner_core::dynamics::Dynamics;
 use planner_core::feasibility::{FeasibilitySettings, check};
 use planner_core::mission::{Mission, ShotMission, VehiclePresets, parse_mission};
 use planner_core::shot::ShotTrajectory;
 
-const SHOTS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/data/horus-shots");
-
 fn shots() -> Vec<(String, ShotMission)> {
-    let dir = Path::new(SHOTS);
-    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
-        .unwrap_or_else(|e| panic!("Horus shots expected at {}: {e}", dir.display()))
-        .map(|e| e.expect("readable directory entry").path())
-        .filter(|p| p.extension().is_some_and(|x| x == "json"))
-        .collect();
-    files.sort();
-    files
+    horus_files::horus_files()
         .into_iter()
         .map(|p| {
             let name = p.file_stem().unwrap().to_string_lossy().into_owned();

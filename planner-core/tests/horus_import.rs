@@ -1,7 +1,9 @@
 //! Every real Horus shot file in `shared/data/horus-shots/` imports to a valid shot mission,
 //! and Horus's own NED offsets agree with the geodetic fields the import uses.
 
-use std::path::{Path, PathBuf};
+mod horus_files;
+
+use std::path::Path;
 
 use nalgebra::Vector3;
 use planner_core::geo::{Geodetic, LocalFrame};
@@ -11,25 +13,6 @@ use planner_core::mission::{
     parse_mission,
 };
 use serde_json::Value;
-
-const SHOTS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/data/horus-shots");
-
-fn shot_files() -> Vec<PathBuf> {
-    let dir = Path::new(SHOTS);
-    let entries = std::fs::read_dir(dir).unwrap_or_else(|e| {
-        panic!(
-            "the Horus shot files must be at {} (shared/data/horus-shots beside the repository): {e}",
-            dir.display()
-        )
-    });
-    let mut files: Vec<PathBuf> = entries
-        .map(|e| e.expect("readable directory entry").path())
-        .filter(|p| p.extension().is_some_and(|x| x == "json"))
-        .collect();
-    files.sort();
-    assert!(!files.is_empty(), "no .json files in {}", dir.display());
-    files
-}
 
 fn read(path: &Path) -> String {
     std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
@@ -45,7 +28,7 @@ fn import(path: &Path) -> ShotMission {
 
 #[test]
 fn every_horus_shot_imports_to_a_valid_shot_mission() {
-    let files = shot_files();
+    let files = horus_files::horus_files();
     for path in &files {
         let file = path.file_name().unwrap().to_string_lossy();
         let s = import(path);
@@ -116,7 +99,7 @@ fn the_known_quirks_are_exercised() {
     let mut no_ref = 0;
     let mut dropped = 0;
     let mut long_timeline = 0;
-    for path in shot_files() {
+    for path in horus_files::horus_files() {
         let v: Value = serde_json::from_str(&read(&path)).unwrap();
         no_ned += usize::from(v["keyFrameList"][0].get("lookFromNED").is_none());
         no_ref += usize::from(v.get("refLLH").is_none());
@@ -165,7 +148,7 @@ fn horus_ned_offsets_agree_with_the_geodetic_fields() {
     let mut checked = 0;
     let mut worst_model = 0.0f64;
     let mut worst_wgs84 = (0.0f64, 0.0f64, String::new());
-    for path in shot_files() {
+    for path in horus_files::horus_files() {
         let file = path.file_name().unwrap().to_string_lossy().to_string();
         let v: Value = serde_json::from_str(&read(&path)).unwrap();
         let Some(reference) = v.get("refLLH") else {

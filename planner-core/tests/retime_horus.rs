@@ -2,7 +2,7 @@
 //! stretched) to feasible, or gets a clear reason why timing cannot fix it. The plan that would
 //! be flown is also checked by the independent feasibility checker (0.02 s grid).
 
-use std::path::{Path, PathBuf};
+mod horus_files;
 
 use planner_core::dynamics::Dynamics;
 use planner_core::feasibility::{FeasibilitySettings, check};
@@ -11,23 +11,10 @@ use planner_core::retime::{RetimeSettings, RetimeStatus, retime};
 use planner_core::shot::ShotTrajectory;
 use planner_core::trajectory::Trajectory;
 
-const SHOTS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/data/horus-shots");
-
-fn files() -> Vec<PathBuf> {
-    let dir = Path::new(SHOTS);
-    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
-        .unwrap_or_else(|e| panic!("Horus shots expected at {}: {e}", dir.display()))
-        .map(|e| e.expect("readable directory entry").path())
-        .filter(|p| p.extension().is_some_and(|x| x == "json"))
-        .collect();
-    files.sort();
-    files
-}
-
 #[test]
 fn every_horus_shot_is_feasible_retimed_or_explained() {
     let mut listed = Vec::new();
-    for path in files() {
+    for path in horus_files::horus_files() {
         let name = path.file_stem().unwrap().to_string_lossy().into_owned();
         let text = std::fs::read_to_string(&path).unwrap();
         let mission = match parse_mission(&text, &VehiclePresets::builtin()) {
