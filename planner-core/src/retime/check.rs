@@ -67,26 +67,27 @@ pub fn check_trajectory(
     trajectory: &dyn Trajectory,
     progress: Option<&ProgressCurve>,
 ) -> FineCheck {
-    check_by_interval(problem, trajectory, progress, &mut [])
+    check_core(problem, trajectory, progress, None, &mut |_, _| {})
 }
 
-/// [`check_trajectory`] that also records, per optimisation interval [sᵢ, sᵢ₊₁] (i < N − 1),
-/// the largest normalised excess of any limit on the fine grid inside it (0 where none) in
-/// `excess`, when `excess` has N − 1 entries (otherwise it is left alone).
+/// [`check_trajectory`] that also writes, per optimisation interval [sᵢ, sᵢ₊₁] (i < N − 1),
+/// the largest normalised excess of any limit on the fine grid inside it (0 where none) into
+/// `excess` (N − 1 entries).
 pub fn check_by_interval(
     problem: &RetimeProblem,
     trajectory: &dyn Trajectory,
     progress: Option<&ProgressCurve>,
     excess: &mut [f64],
 ) -> FineCheck {
-    check_core(problem, trajectory, progress, excess, &mut |_, _| {})
+    assert_eq!(excess.len(), problem.len() - 1, "one excess per interval");
+    check_core(problem, trajectory, progress, Some(excess), &mut |_, _| {})
 }
 
 /// The designed shot's fine-grid check and its worst gimbal-pitch excess, in one pass over
 /// the designed states (both use the same instants).
 pub fn check_design(problem: &RetimeProblem) -> (FineCheck, Option<Violation>) {
     let mut gimbal: Option<Violation> = None;
-    let check = check_core(problem, problem.designed(), None, &mut [], &mut |t, st| {
+    let check = check_core(problem, problem.designed(), None, None, &mut |t, st| {
         update_gimbal(problem, &mut gimbal, t, st);
     });
     (check, gimbal)
@@ -113,12 +114,13 @@ fn check_core(
     problem: &RetimeProblem,
     trajectory: &dyn Trajectory,
     progress: Option<&ProgressCurve>,
-    excess: &mut [f64],
+    mut excess: Option<&mut [f64]>,
     on_state: &mut dyn FnMut(f64, &CameraState),
 ) -> FineCheck {
     let intervals = problem.len() - 1;
-    let record = excess.len() == intervals;
-    excess.iter_mut().for_each(|e| *e = 0.0);
+    if let Some(e) = excess.as_deref_mut() {
+        e.fill(0.0);
+    }
     let duration = trajectory.duration();
     let points = fine_points(problem, duration);
     let designed_t = problem.duration_s();
@@ -150,9 +152,11 @@ fn check_core(
         }
         for j in 0..LIMIT_COUNT {
             let gj = if g[j].is_nan() { f64::INFINITY } else { g[j] };
-            if record && gj > 0.0 {
+            if let Some(e) = excess.as_deref_mut()
+                && gj > 0.0
+            {
                 let i = ((s * intervals as f64) as usize).min(intervals - 1);
-                excess[i] = excess[i].max(gj);
+                e[i] = e[i].max(gj);
             }
             if gj > worst {
                 worst = gj;

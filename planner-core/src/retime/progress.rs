@@ -3,9 +3,10 @@
 //! The optimisation gives the progress rate ṡ at N samples sᵢ = i/(N − 1) of the path
 //! parameter. The continuous curve is reconstructed *as a function of s*: q(s) = ṡ is the
 //! minimum-snap C4 spline of degree 7 ([`crate::spline`]) through the samples, with its
-//! slope dṡ/ds at both ends taken from the solution (so s̈ matches there; prescribing the
-//! 2nd and 3rd s-derivatives too made the last interval ring: the reconstructed s⁽⁵⁾ reached
-//! 25–105× the QP's bound there, against ≤ 6.5× with the slope alone). Then
+//! slope dṡ/ds at both ends taken from the solution (so s̈ matches there). Prescribing the
+//! 2nd s-derivative too made the last interval ring: over 40 generated shots the rebuilt
+//! s⁽⁵⁾ reached 25× the QP's bound there (105× when the 3rd was also prescribed), against
+//! ≤ 6.5× over 100 shots with the slope alone. Then
 //! t(s) = ∫₀ˢ dσ / q(σ) and s(t) is its inverse, so s(t) is C5 whenever q > 0, and
 //!
 //! * ṡ = q, s̈ = q q′, s⃛ = q (q q″ + q′²),
