@@ -289,18 +289,23 @@ mod tests {
         ]
     }
 
-    #[test]
-    fn keyframes_are_hit_at_their_times() {
-        let k = tower();
-        let s = ShotTrajectory::new(
-            &k,
+    /// The tower shot with a slow start: 5 % of the look-from path by t = 3 s.
+    fn eased_tower() -> ShotTrajectory {
+        ShotTrajectory::new(
+            &tower(),
             &[EasingPoint {
                 t: 3.0,
                 progress: 0.05,
             }],
             &[],
         )
-        .unwrap();
+        .unwrap()
+    }
+
+    #[test]
+    fn keyframes_are_hit_at_their_times() {
+        let k = tower();
+        let s = eased_tower();
         assert!(
             s.repairs()
                 .iter()
@@ -337,15 +342,7 @@ mod tests {
     /// limits agree to 1e-6 relative (ε = 1e-7 s either side).
     #[test]
     fn c4_in_time_at_every_keyframe() {
-        let s = ShotTrajectory::new(
-            &tower(),
-            &[EasingPoint {
-                t: 3.0,
-                progress: 0.05,
-            }],
-            &[],
-        )
-        .unwrap();
+        let s = eased_tower();
         for &t in &s.keyframe_times()[1..s.keyframe_times().len() - 1] {
             let (a, b) = (s.state(t - 1e-7), s.state(t + 1e-7));
             for k in 0..5 {
@@ -377,15 +374,7 @@ mod tests {
 
     #[test]
     fn progress_is_monotone() {
-        let s = ShotTrajectory::new(
-            &tower(),
-            &[EasingPoint {
-                t: 3.0,
-                progress: 0.05,
-            }],
-            &[],
-        )
-        .unwrap();
+        let s = eased_tower();
         for c in [s.look_from(), s.look_at()] {
             // The tolerance is relative to a piece's average rate (at most 1/12 s⁻¹ here).
             let tol = crate::easing::NONDECREASING_TOLERANCE / 12.0;
