@@ -119,6 +119,8 @@ fn the_plan_equals_plan_scan_and_the_report_has_the_issue_fields() {
 
 #[test]
 fn the_flyable_trajectory_stays_in_free_space_and_triggers_along_the_path() {
+    use planner_core::dynamics::Dynamics;
+    use planner_core::feasibility::{FeasibilitySettings, check};
     use planner_core::retime::RetimedTrajectory;
     use planner_core::trajectory::Trajectory;
     let b = barn(240.0);
@@ -137,12 +139,16 @@ fn the_flyable_trajectory_stays_in_free_space_and_triggers_along_the_path() {
     );
     let info = out.flight.retime.as_ref().expect("retimed");
     assert!(info.feasible && info.duration_s >= 0.999 * info.original_duration_s - 1e-9);
-    // The retimed plan flies the same path: its end is the design's end.
-    let progress = f
-        .progress
-        .clone()
-        .expect("the design is infeasible at 2 m/s corners");
-    let flown = RetimedTrajectory::new(&f.trajectory, progress);
+    // The timing is made for the vehicle: an independent check of every limit at 0.02 s
+    // passes on the trajectory (or on its retime, which flies the same path).
+    assert!(f.timing.feasible, "{:?}", f.timing);
+    let flown: Box<dyn Trajectory> = match f.progress.clone() {
+        Some(p) => Box::new(RetimedTrajectory::new(&f.trajectory, p)),
+        None => Box::new(f.trajectory.clone()),
+    };
+    let dynamics = Dynamics::new(&b.problem.vehicle).unwrap();
+    let report = check(&dynamics, &*flown, &FeasibilitySettings::default()).unwrap();
+    assert!(report.feasible, "{:?}", report.violations.first());
     assert!((flown.duration() - info.duration_s).abs() < 1e-6 * info.duration_s);
     assert!(
         (flown.state(flown.duration()).from[0] - b.problem.root).norm() < 1e-6,

@@ -1,25 +1,27 @@
 //! The scan path as a flyable camera trajectory: keyframes at the path's vertices (look-from
-//! through the nodes and images, look-at [`LOOK_AT_DISTANCE_M`] along each look direction),
-//! timed at the cruise speed (chordal: keyframe times ∝ distance), through
-//! [`ShotTrajectory`]; then made feasible for the vehicle by [`crate::retime`]; camera
-//! triggers every `image_interval_m` of flown arc length.
+//! through the nodes and images, the look of each), a [`ScanTrajectory`] through them timed
+//! for the vehicle ([`super::timing`]: stops at sharp turns, a speed profile, and a local
+//! slowdown where a limit is still broken), then checked by [`crate::retime`]; camera
+//! triggers every `image_interval_m` of arc length.
 //!
-//! What is guaranteed about free space: the designed look-from curve is sampled every
-//! [`CHECK_STEP_M`] of path and every sample is [`Occupancy::is_free`] — inside the flight
-//! region (within its [`super::occupancy::BORDER_TOLERANCE_M`]) and in a free voxel, every
-//! point of which is at least `safety_margin_m` from every point of every occupied voxel
-//! (see [`super::occupancy`]). Between samples the curve moves at most `CHECK_STEP_M` (plus
-//! the chord error of a curve, negligible at this step), so the clearance from the mesh is
-//! at least `safety_margin_m − CHECK_STEP_M`. Retime changes only the timing, so the flown
-//! path is the checked one.
+//! What is guaranteed about free space: the look-from curve is sampled every
+//! [`CHECK_STEP_M`] of arc length and every sample is [`Occupancy::is_free`] — inside the
+//! flight region (within its [`super::occupancy::BORDER_TOLERANCE_M`]) and in a free voxel,
+//! every point of which is at least `safety_margin_m` from every point of every occupied
+//! voxel (see [`super::occupancy`]). Between samples the curve moves at most `CHECK_STEP_M`,
+//! so the clearance from the mesh is at least `safety_margin_m − CHECK_STEP_M`. Timing (the
+//! slowdown, the retime) changes only when the camera is where, so the flown path is the
+//! checked one.
 //!
-//! The camera's pitch stays in the gimbal's range on the same samples: keyframe looks are
-//! clamped [`GIMBAL_MARGIN_RAD`] inside it, and samples outside it get keyframes like
-//! samples outside free space ([`FlyableError::LeavesFreeSpace`] covers both).
+//! The camera's look is checked on the same samples: its pitch in the gimbal's range, and
+//! its look-at point at least [`MIN_LOOK_HORIZONTAL_M`] away horizontally (the heading is
+//! undefined looking straight down). Keyframe looks are clamped [`GIMBAL_MARGIN_RAD`] inside
+//! the range, and consecutive looks turn by at most [`MAX_HEADING_STEP_RAD`] (keyframes are
+//! added between), so that the look spline does not swing under the camera.
 //!
 //! How the curve is kept free: keyframes other than the root are pulled
 //! [`BORDER_INSET_M`] inside the flight region's faces (the spline overshoots at turns on the
-//! border, the inset absorbs it), and wherever a sample is not free a keyframe is inserted
+//! border, the inset absorbs it), and wherever a sample fails a keyframe is inserted
 //! halfway along the keyframe segment holding it (and its neighbours), pulling the spline
 //! onto the polyline, whose segments are free; after [`MAX_FIX_ROUNDS`] insertions the
 //! result is [`FlyableError::LeavesFreeSpace`].
@@ -28,15 +30,12 @@ use nalgebra::Vector3;
 
 use super::camera_path::CameraPath;
 use super::occupancy::Occupancy;
+pub use super::scan_trajectory::LOOK_AT_DISTANCE_M;
+use super::scan_trajectory::{ScanTrajectory, ScanTrajectoryError, TimingReport};
 use crate::dynamics::gimbal::gimbal_pitch;
-use crate::mission::{EasingPoint, Keyframe, RetimeMode};
+use crate::mission::{Keyframe, RetimeMode};
 use crate::retime::{ProgressCurve, RetimeError, RetimeInfo, RetimeSettings, RetimeStatus};
-use crate::shot::{ShotError, ShotTrajectory};
-use crate::trajectory::Trajectory;
 use crate::vehicle::Vehicle;
-
-/// Distance (m) from the camera to its look-at point.
-pub const LOOK_AT_DISTANCE_M: f64 = 10.0;
 
 /// Keyframes of the path closer than this (m) to the previous one are merged.
 const MIN_KEYFRAME_SPACING_M: f64 = 0.5;
@@ -57,6 +56,60 @@ pub const MAX_FIX_ROUNDS: usize = 400;
 /// look-at spline's overshoot between keyframes stays in it (checked on the samples).
 pub const GIMBAL_MARGIN_RAD: f64 = 0.1;
 
+/// Largest heading change (rad, 45°) between consecutive keyframes' looks; a larger one gets
+/// keyframes between, their looks turning the short way round. (The look-at spline through
+/// two looks of opposite headings would swing under the camera, where the heading is
+/// undefined and the vehicle would have to spin.)
+pub const MAX_HEADING_STEP_RAD: f64 = std::f64::consts::FRAC_PI_4;
+
+/// Smallest horizontal distance (m) from the camera to its look-at point on the checked
+/// samples: the heading rule's ρ₀ ([`crate::dynamics::heading::HeadingSettings`]), below
+/// which the heading is not that of the look.
+pub const MIN_LOOK_HORIZONTAL_M: f64 = 1.0;
+
+/// Keyframe looks stay this far (rad, 8.6°) from straight down, so that their look-at point
+/// is 1.5 m from below the camera at [`LOOK_AT_DISTANCE_M`], clear of
+/// [`MIN_LOOK_HORIZONTAL_M`].
+pub const NADIR_MARGIN_RAD: f64 = 0.15;
+
+/// Heading (rad, ENU) and pitch (rad) of a unit look.
+fn heading_pitch(look: &Vector3<f64>) -> (f64, f64) {
+    (look.y.atan2(look.x), look.z.atan2(look.x.hypot(look.y)))
+}
+
+/// The look a fraction `u` of the way from `a` to `b` (unit): heading turned the short way
+/// round, pitch interpolated.
+fn look_between(a: &Vector3<f64>, b: &Vector3<f64>, u: f64) -> Vector3<f64> {
+    let (ha, pa) = heading_pitch(a);
+    let (hb, pb) = heading_pitch(b);
+    let dh =
+        (hb - ha + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+    let (h, p) = (ha + u * dh, pa + u * (pb - pa));
+    Vector3::new(h.cos() * p.cos(), h.sin() * p.cos(), p.sin())
+}
+
+/// `pts` with keyframes inserted on the segments where the look turns by more than
+/// [`MAX_HEADING_STEP_RAD`].
+fn limit_heading_steps(pts: &[(Vector3<f64>, Vector3<f64>)]) -> Vec<(Vector3<f64>, Vector3<f64>)> {
+    let mut out = Vec::with_capacity(pts.len());
+    for (i, &(p, l)) in pts.iter().enumerate() {
+        if i > 0 {
+            let (q, m) = pts[i - 1];
+            let (hq, _) = heading_pitch(&m);
+            let (hp, _) = heading_pitch(&l);
+            let dh = (hp - hq + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
+                - std::f64::consts::PI;
+            let steps = (dh.abs() / MAX_HEADING_STEP_RAD).ceil() as usize;
+            for k in 1..steps {
+                let u = k as f64 / steps as f64;
+                out.push((q + (p - q) * u, look_between(&m, &l, u)));
+            }
+        }
+        out.push((p, l));
+    }
+    out
+}
+
 /// `look` (unit) with its pitch clamped to [lo, hi] rad, its heading kept.
 fn clamp_pitch(look: &Vector3<f64>, lo: f64, hi: f64) -> Vector3<f64> {
     let h = look.x.hypot(look.y);
@@ -71,43 +124,46 @@ fn clamp_pitch(look: &Vector3<f64>, lo: f64, hi: f64) -> Vector3<f64> {
 /// A scan trajectory ready to fly.
 #[derive(Clone, Debug)]
 pub struct FlyableScan {
-    /// The designed camera trajectory at the cruise speed.
-    pub trajectory: ShotTrajectory,
-    /// Its keyframes.
+    /// The camera trajectory, timed for the vehicle.
+    pub trajectory: ScanTrajectory,
+    /// Its keyframes, at the times the trajectory reaches them.
     pub keyframes: Vec<Keyframe>,
-    /// Designed times (s) at which the camera triggers.
+    /// Times (s) at which the camera triggers.
     pub triggers_s: Vec<f64>,
     /// Keyframes inserted to keep the spline in free space.
     pub inserted_keyframes: usize,
+    /// How the timing was fitted to the vehicle.
+    pub timing: TimingReport,
     /// How the retime ended and its report (`None` when not retimed).
     pub retime: Option<(RetimeStatus, RetimeInfo)>,
-    /// The progress curve to fly (`None`: fly the design as it is, or nothing is feasible).
+    /// The retime's progress curve to fly (`None`: fly `trajectory` as it is, or nothing is
+    /// feasible).
     pub progress: Option<ProgressCurve>,
     /// Times (s) of the triggers in the timing that is flown (the retimed one when there is
-    /// one, else the design's).
+    /// one, else the trajectory's).
     pub flown_triggers_s: Vec<f64>,
 }
 
 /// Why the path cannot be turned into a flyable trajectory.
 #[derive(Debug, thiserror::Error)]
 pub enum FlyableError {
-    /// The spline could not be built.
-    #[error("scan trajectory: {0}")]
-    Shot(#[from] ShotError),
+    /// The trajectory could not be built.
+    #[error(transparent)]
+    Trajectory(#[from] ScanTrajectoryError),
     /// The retime inputs are unusable.
     #[error("scan trajectory retime: {0}")]
     Retime(#[from] RetimeError),
     /// The path has fewer than two distinct points.
     #[error("scan path has fewer than two points {MIN_KEYFRAME_SPACING_M} m apart: nothing to fly")]
     TooShort,
-    /// After every fixing round the trajectory still leaves free space (or the camera
-    /// pitch leaves the gimbal's range).
+    /// After every fixing round the trajectory still leaves free space (or the camera's look
+    /// leaves the gimbal's range or points straight down).
     #[error(
-        "scan trajectory leaves free space or the gimbal's pitch range at t = {t_s:.2} s, ({x:.2}, {y:.2}, {z:.2}) m, after {rounds} keyframe insertions: lower speed or the safety margin"
+        "scan trajectory leaves free space or the gimbal's pitch range at {s_m:.2} m along it, ({x:.2}, {y:.2}, {z:.2}) m, after {rounds} keyframe insertions: lower the safety margin"
     )]
     LeavesFreeSpace {
-        /// Time, s.
-        t_s: f64,
+        /// Distance along the trajectory, m.
+        s_m: f64,
         /// m.
         x: f64,
         /// m.
@@ -153,61 +209,53 @@ fn keyframe_points(path: &CameraPath, occupancy: &Occupancy) -> Vec<(Vector3<f64
     pts
 }
 
-/// Designed keyframes through `pts` at `speed_mps` (chordal times).
-fn keyframes_of(pts: &[(Vector3<f64>, Vector3<f64>)], speed_mps: f64) -> Vec<Keyframe> {
-    let mut t = 0.0;
-    pts.iter()
-        .enumerate()
-        .map(|(i, (p, l))| {
-            if i > 0 {
-                t += (p - pts[i - 1].0).norm() / speed_mps;
-            }
-            Keyframe {
-                t,
-                look_from: *p,
-                look_at: p + l * LOOK_AT_DISTANCE_M,
-            }
-        })
-        .collect()
-}
-
-/// Builds the designed trajectory of `path` at `speed_mps` (m/s), keeping it in
-/// `occupancy`'s free space; returns it with its keyframes and the insertions made.
+/// Builds the trajectory of `path` at up to `speed_mps` (m/s) for `vehicle`, keeping it in
+/// `occupancy`'s free space and the camera's look in range (module doc), timed for the
+/// vehicle; returns it with the keyframe insertions made.
 pub fn design(
     path: &CameraPath,
     speed_mps: f64,
     occupancy: &Occupancy,
-    gimbal_pitch_rad: [f64; 2],
-) -> Result<(ShotTrajectory, Vec<Keyframe>, usize), FlyableError> {
-    let [lo, hi] = gimbal_pitch_rad;
+    vehicle: &Vehicle,
+) -> Result<(ScanTrajectory, usize, TimingReport), FlyableError> {
+    let [lo, hi] = vehicle.gimbal_pitch_rad;
     let mut pts = keyframe_points(path, occupancy);
+    let nadir = -std::f64::consts::FRAC_PI_2 + NADIR_MARGIN_RAD;
     for (_, l) in pts.iter_mut() {
-        *l = clamp_pitch(l, lo + GIMBAL_MARGIN_RAD, hi - GIMBAL_MARGIN_RAD);
+        *l = clamp_pitch(
+            l,
+            (lo + GIMBAL_MARGIN_RAD).max(nadir),
+            hi - GIMBAL_MARGIN_RAD,
+        );
     }
     if pts.len() < 2 {
         return Err(FlyableError::TooShort);
     }
+    let mut pts = limit_heading_steps(&pts);
     let mut inserted = 0;
     loop {
-        let keyframes = keyframes_of(&pts, speed_mps);
-        let none: [EasingPoint; 0] = [];
-        let traj = ShotTrajectory::new(&keyframes, &none, &none)?;
-        let dt = CHECK_STEP_M / speed_mps;
-        let n = (traj.duration() / dt).ceil() as usize;
+        let points: Vec<Vector3<f64>> = pts.iter().map(|(p, _)| *p).collect();
+        let looks: Vec<Vector3<f64>> = pts.iter().map(|(_, l)| *l).collect();
+        let mut traj = ScanTrajectory::new(&points, &looks, speed_mps, vehicle)?;
+        let n = (traj.length_m() / CHECK_STEP_M).ceil() as usize;
         let bad: Vec<f64> = (0..=n)
-            .map(|k| (k as f64 * dt).min(traj.duration()))
-            .filter(|&t| {
-                let st = traj.state(t);
-                let pitch = gimbal_pitch(&(st.at[0] - st.from[0]));
-                !occupancy.is_free(&st.from[0]) || pitch < lo || pitch > hi
+            .map(|k| (k as f64 * CHECK_STEP_M).min(traj.length_m()))
+            .filter(|&s| {
+                let (p, look) = traj.at_length(s);
+                let pitch = gimbal_pitch(&look);
+                !occupancy.is_free(&p)
+                    || pitch < lo
+                    || pitch > hi
+                    || look.x.hypot(look.y) < MIN_LOOK_HORIZONTAL_M
             })
             .collect();
-        let Some(&tb) = bad.first() else {
-            return Ok((traj, keyframes, inserted));
+        let Some(&sb) = bad.first() else {
+            let report = traj.fit_to_vehicle()?;
+            return Ok((traj, inserted, report));
         };
-        let p = traj.state(tb).from[0];
+        let p = traj.at_length(sb).0;
         let fail = |rounds| FlyableError::LeavesFreeSpace {
-            t_s: tb,
+            s_m: sb,
             x: p.x,
             y: p.y,
             z: p.z,
@@ -221,13 +269,7 @@ pub fn design(
         let last = pts.len() - 2;
         let mut ks: Vec<usize> = bad
             .iter()
-            .map(|&t| {
-                keyframes
-                    .iter()
-                    .rposition(|kf| kf.t <= t)
-                    .unwrap_or(0)
-                    .min(last)
-            })
+            .map(|&s| traj.segment_at(s))
             .flat_map(|k| [k.saturating_sub(1), k, (k + 1).min(last)])
             .collect();
         ks.sort_unstable();
@@ -237,9 +279,7 @@ pub fn design(
         for &k in ks.iter().rev() {
             if seg(&pts, k) >= 2.0 * MIN_SPLIT_M {
                 let (a, b) = (pts[k], pts[k + 1]);
-                let l = a.1 + b.1;
-                let look = if l.norm() > 1e-6 { l.normalize() } else { a.1 };
-                pts.insert(k + 1, ((a.0 + b.0) * 0.5, look));
+                pts.insert(k + 1, ((a.0 + b.0) * 0.5, look_between(&a.1, &b.1, 0.5)));
                 split += 1;
             }
         }
@@ -250,33 +290,47 @@ pub fn design(
     }
 }
 
-/// Builds the trajectory of `path` at `speed_mps` (m/s) in `occupancy`'s free space, retimes
-/// it for the vehicle when `retime` is given (`RetimeMode::Auto` with those settings), and
-/// places triggers every `image_interval_m` (m) of flown path.
+/// Builds the trajectory of `path` at up to `speed_mps` (m/s) for `vehicle` in
+/// `occupancy`'s free space ([`design`]), checks it with the retime when `retime` is given
+/// (`RetimeMode::Auto` with those settings: a timing still infeasible is fixed there), and
+/// places triggers every `image_interval_m` (m) of arc length.
 pub fn flyable(
     path: &CameraPath,
     speed_mps: f64,
     image_interval_m: f64,
     occupancy: &Occupancy,
-    retime: Option<(&Vehicle, &RetimeSettings)>,
+    vehicle: &Vehicle,
+    retime: Option<&RetimeSettings>,
 ) -> Result<FlyableScan, FlyableError> {
-    let gimbal = retime.map_or([-std::f64::consts::FRAC_PI_2, 0.0], |(v, _)| {
-        v.gimbal_pitch_rad
-    });
-    let (traj, keyframes, inserted) = design(path, speed_mps, occupancy, gimbal)?;
-    let dt = CHECK_STEP_M / speed_mps;
-    let triggers_s = triggers(&traj, image_interval_m, dt);
+    let (traj, inserted, timing) = design(path, speed_mps, occupancy, vehicle)?;
+    let keyframes = traj
+        .knots_m()
+        .iter()
+        .map(|&s| {
+            let (p, d) = traj.at_length(s);
+            Keyframe {
+                t: traj.timing().time_at(s),
+                look_from: p,
+                look_at: p + d,
+            }
+        })
+        .collect();
+    let count = (traj.length_m() / image_interval_m).floor() as usize;
+    let triggers_s: Vec<f64> = (0..=count)
+        .map(|k| traj.timing().time_at(k as f64 * image_interval_m))
+        .collect();
     let mut scan = FlyableScan {
-        trajectory: traj.clone(),
+        trajectory: traj,
         keyframes,
         flown_triggers_s: triggers_s.clone(),
         triggers_s,
         inserted_keyframes: inserted,
+        timing,
         retime: None,
         progress: None,
     };
-    if let Some((vehicle, settings)) = retime {
-        let out = crate::retime::retime(&traj, vehicle, RetimeMode::Auto, settings)?;
+    if let Some(settings) = retime {
+        let out = crate::retime::retime(&scan.trajectory, vehicle, RetimeMode::Auto, settings)?;
         if let Some(r) = &out.trajectory {
             scan.flown_triggers_s = scan
                 .triggers_s
@@ -288,25 +342,4 @@ pub fn flyable(
         scan.retime = Some((out.status, out.info));
     }
     Ok(scan)
-}
-
-/// Times (s) at every `interval_m` of arc length along the look-from curve (the start
-/// included), sampled at `dt`.
-fn triggers(traj: &ShotTrajectory, interval_m: f64, dt: f64) -> Vec<f64> {
-    let mut out = vec![0.0];
-    let mut s = 0.0;
-    let mut next = interval_m;
-    let mut prev = traj.state(0.0).from[0];
-    let n = (traj.duration() / dt).ceil() as usize;
-    for k in 1..=n {
-        let t = (k as f64 * dt).min(traj.duration());
-        let p = traj.state(t).from[0];
-        s += (p - prev).norm();
-        prev = p;
-        while s >= next {
-            out.push(t);
-            next += interval_m;
-        }
-    }
-    out
 }

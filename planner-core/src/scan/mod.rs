@@ -23,9 +23,11 @@ pub mod local_search;
 pub mod occupancy;
 pub mod orienteering;
 pub mod report;
+pub mod scan_trajectory;
 pub mod scene;
 pub mod settings;
 pub mod surface_samples;
+pub mod timing;
 pub mod tour_search;
 
 use std::collections::BTreeMap;
@@ -676,9 +678,8 @@ impl ScanContext {
             self.problem.speed_mps,
             self.problem.image_interval_m,
             &self.occupancy,
-            self.settings
-                .retime_trajectory
-                .then_some((&self.problem.vehicle, &retime_settings)),
+            &self.problem.vehicle,
+            self.settings.retime_trajectory.then_some(&retime_settings),
         );
         let flight = FlightReport::of(&built);
         let retime_ms = flight.retime.as_ref().map_or(0.0, |r| r.solve_ms);

@@ -41,6 +41,8 @@ pub struct FlightReport {
     pub triggers: usize,
     /// Keyframes inserted to keep the spline in free space.
     pub inserted_keyframes: usize,
+    /// Sharp turns the camera stops at.
+    pub stops: usize,
     /// How the retime ended.
     pub retime_status: Option<RetimeStatus>,
     /// The retime's report.
@@ -57,6 +59,7 @@ impl FlightReport {
             duration_s: None,
             triggers: 0,
             inserted_keyframes: 0,
+            stops: 0,
             retime_status: None,
             retime: None,
         };
@@ -79,6 +82,7 @@ impl FlightReport {
                     duration_s: Some(duration),
                     triggers: f.triggers_s.len(),
                     inserted_keyframes: f.inserted_keyframes,
+                    stops: f.timing.stops,
                     retime_status: f.retime.as_ref().map(|r| r.0),
                     retime: f.retime.as_ref().map(|r| r.1.clone()),
                 }

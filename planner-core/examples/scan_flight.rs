@@ -1,0 +1,78 @@
+//! Plans the scan of a generated test scene and reports how flyable its trajectory is: the
+//! designed trajectory's worst value of every limit, its violations, and the retime's result.
+//!
+//! `cargo run --release -p planner-core --example scan_flight -- [SCENE] [BUDGET_M]`
+//!
+//! SCENE is barn (default), office, industrial or grass_lands; BUDGET_M defaults to 480.
+
+#[path = "../tests/scan_scenes/mod.rs"]
+mod scan_scenes;
+
+use std::time::Instant;
+
+use planner_core::dynamics::Dynamics;
+use planner_core::feasibility::{FeasibilitySettings, check};
+use planner_core::mission::RetimeMode;
+use planner_core::retime::{RetimeSettings, retime};
+use planner_core::scan::flyable::design;
+use planner_core::scan::{ScanContext, ScanSettings};
+use planner_core::trajectory::Trajectory;
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let scene = args.first().map_or("barn", String::as_str);
+    let budget: f64 = args.get(1).and_then(|a| a.parse().ok()).unwrap_or(480.0);
+    let s = match scene {
+        "barn" => scan_scenes::barn(budget),
+        "office" => scan_scenes::office(budget),
+        "industrial" => scan_scenes::industrial(budget),
+        "grass_lands" => scan_scenes::grass_lands(budget),
+        other => panic!("unknown scene {other}"),
+    };
+    let settings = ScanSettings {
+        retime_trajectory: false,
+        ..ScanSettings::default()
+    };
+    let ctx = ScanContext::prepare(&s.problem, &s.scene, &settings).expect("scene prepares");
+    let out = ctx.plan();
+    let vehicle = &s.problem.vehicle;
+    let t = Instant::now();
+    let (traj, inserted, timing) =
+        design(&out.path, s.problem.speed_mps, &ctx.occupancy, vehicle).expect("design");
+    println!("timing {timing:?}");
+    println!(
+        "{scene} {budget} m: path {:.0} m, {} keyframes ({inserted} inserted), designed {:.1} s, built in {:.0} ms",
+        out.length_m,
+        traj.knots_m().len(),
+        traj.duration(),
+        t.elapsed().as_secs_f64() * 1e3
+    );
+    let dynamics = Dynamics::new(vehicle).expect("vehicle");
+    let report = check(&dynamics, &traj, &FeasibilitySettings::default()).expect("check");
+    for e in &report.extremes {
+        println!(
+            "  {:<18} worst {:>10.3} at {:>7.2} s (limit {:.3}, margin {:.3})",
+            e.quantity.to_string(),
+            e.value,
+            e.t,
+            e.limit,
+            e.margin
+        );
+    }
+    let broken: f64 = report.violations.iter().map(|v| v.t_end - v.t_start).sum();
+    println!(
+        "  {} violation intervals, {:.1} s of {:.1} s",
+        report.violations.len(),
+        broken,
+        traj.duration()
+    );
+    let t = Instant::now();
+    let r = retime(&traj, vehicle, RetimeMode::Auto, &RetimeSettings::default())
+        .expect("retime inputs");
+    println!(
+        "  retime: {:?}, flown {:?} s, {:.0} ms",
+        r.status,
+        r.trajectory.as_ref().map(|x| x.duration()),
+        t.elapsed().as_secs_f64() * 1e3
+    );
+}

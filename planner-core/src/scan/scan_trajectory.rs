@@ -1,0 +1,342 @@
+//! A scan's camera trajectory: the look-from curve through the path's keyframes, the look as
+//! a function of the distance flown, and a [`SpeedProfile`] in time.
+//!
+//! Geometry, fixed once built:
+//! - the look-from curve: the minimum-snap degree-7 spline through the keyframe points with
+//!   chordal knots and natural ends (as a shot's, [`crate::shot`]), by arc length;
+//! - the look offset `d(s)` (m, look-at − look-from): the same kind of spline through each
+//!   keyframe's look × [`LOOK_AT_DISTANCE_M`], with the keyframes' arc lengths as knots. The
+//!   look belongs to the place, not to the time: where the camera stops, it keeps looking
+//!   the same way.
+//!
+//! Timing: `s(t)` from [`SpeedProfile`], so look-from(t) = c(s(t)) and look-at(t) =
+//! c(s(t)) + d(s(t)), derivatives by the chain rule ([`crate::chain::compose`]).
+//! [`ScanTrajectory::fit_to_vehicle`] slows the segments where the vehicle's limits are
+//! broken until none is (the local slowdown).
+
+use nalgebra::Vector3;
+
+use super::timing::{STOP_TURN_RAD, SpeedProfile, segment_cap, turns};
+use crate::arclength::ArcLengthCurve;
+use crate::chain;
+use crate::dynamics::{Dynamics, DynamicsError};
+use crate::feasibility::{FeasibilitySettings, Quantity, check};
+use crate::spline::{EndConditions, SplineCurve, SplineError};
+use crate::trajectory::{CameraState, Trajectory};
+use crate::vehicle::Vehicle;
+
+/// Distance (m) from the camera to its look-at point.
+pub const LOOK_AT_DISTANCE_M: f64 = 10.0;
+
+/// Degree of the look-from and look splines.
+pub const DEGREE: usize = 7;
+
+/// Acceleration along the path of the speed profile, m/s².
+pub const ACCEL_MPS2: f64 = 2.5;
+
+/// Fraction of the vehicle's thrust range (about its middle) and tilt the local slowdown
+/// keeps to (the rest is margin for the retime's own check).
+pub const THRUST_TILT_FRACTION: f64 = 0.85;
+
+/// Step of the local slowdown's check, s (the retime's fine-grid step).
+pub const CHECK_STEP_S: f64 = 0.02;
+
+/// Factor by which a segment holding a broken limit is slowed per round.
+pub const SLOWDOWN: f64 = 1.3;
+
+/// Most rounds of local slowdown.
+pub const MAX_SLOWDOWN_ROUNDS: usize = 12;
+
+/// A scan's camera trajectory (see the module doc).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ScanTrajectory {
+    path: ArcLengthCurve,
+    look: SplineCurve,
+    knots_m: Vec<f64>,
+    points: Vec<Vector3<f64>>,
+    cruise_mps: f64,
+    /// Per-segment speed factor of the local slowdown (1 = not slowed).
+    slow: Vec<f64>,
+    timing: SpeedProfile,
+    vehicle: Vehicle,
+}
+
+/// How the timing was fitted to the vehicle.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TimingReport {
+    /// Keyframes the camera stops at (sharp turns; the ends not counted).
+    pub stops: usize,
+    /// Rounds of local slowdown run.
+    pub slowdown_rounds: usize,
+    /// Whether the trajectory met the tightened limits after the last round.
+    pub feasible: bool,
+}
+
+/// Why the trajectory could not be built.
+#[derive(Debug, thiserror::Error)]
+pub enum ScanTrajectoryError {
+    /// A spline could not be fitted.
+    #[error("scan trajectory spline: {0}")]
+    Spline(#[from] SplineError),
+    /// The vehicle is unusable.
+    #[error("scan trajectory: {0}")]
+    Vehicle(#[from] DynamicsError),
+    /// Fewer than two distinct points.
+    #[error("scan trajectory needs two distinct points")]
+    TooShort,
+}
+
+impl ScanTrajectory {
+    /// The trajectory through `points` (m, consecutive ones distinct) with unit `looks`, at
+    /// up to `cruise_mps` for `vehicle`, before any slowdown.
+    pub fn new(
+        points: &[Vector3<f64>],
+        looks: &[Vector3<f64>],
+        cruise_mps: f64,
+        vehicle: &Vehicle,
+    ) -> Result<Self, ScanTrajectoryError> {
+        if points.len() < 2 || points.windows(2).any(|w| (w[1] - w[0]).norm() < 1e-6) {
+            return Err(ScanTrajectoryError::TooShort);
+        }
+        let mut u = vec![0.0];
+        for w in points.windows(2) {
+            u.push(u.last().expect("non-empty") + (w[1] - w[0]).norm());
+        }
+        let ends = EndConditions::natural(points.len());
+        let curve = SplineCurve::fit(
+            &u,
+            points,
+            DEGREE,
+            &[ends.clone(), ends.clone(), ends.clone()],
+        )?;
+        let path = ArcLengthCurve::new(curve);
+        let mut knots_m: Vec<f64> = u.iter().map(|&x| path.length_at(x)).collect();
+        knots_m[0] = 0.0;
+        let offsets: Vec<Vector3<f64>> = looks.iter().map(|l| l * LOOK_AT_DISTANCE_M).collect();
+        let look = SplineCurve::fit(
+            &knots_m,
+            &offsets,
+            DEGREE,
+            &[ends.clone(), ends.clone(), ends],
+        )?;
+        let slow = vec![1.0; points.len() - 1];
+        let timing = profile(&knots_m, points, cruise_mps, vehicle, &slow);
+        Ok(ScanTrajectory {
+            path,
+            look,
+            knots_m,
+            points: points.to_vec(),
+            cruise_mps,
+            slow,
+            timing,
+            vehicle: vehicle.clone(),
+        })
+    }
+
+    /// Length of the look-from curve, m.
+    pub fn length_m(&self) -> f64 {
+        *self.knots_m.last().expect("two knots")
+    }
+
+    /// Arc length of each keyframe along the look-from curve, m.
+    pub fn knots_m(&self) -> &[f64] {
+        &self.knots_m
+    }
+
+    /// Look-from point and look offset (look-at − look-from, m) at distance `s_m` along the
+    /// curve.
+    pub fn at_length(&self, s_m: f64) -> (Vector3<f64>, Vector3<f64>) {
+        let s = s_m.clamp(0.0, self.length_m());
+        (self.path.eval(s)[0], self.look.eval(s)[0])
+    }
+
+    /// The speed profile.
+    pub fn timing(&self) -> &SpeedProfile {
+        &self.timing
+    }
+
+    /// Keyframes the camera stops at (not counting the ends).
+    pub fn stops(&self) -> usize {
+        turns(&self.points)
+            .iter()
+            .filter(|&&t| t > STOP_TURN_RAD)
+            .count()
+    }
+
+    /// Slows the segments holding a broken limit of the vehicle (thrust and tilt kept to
+    /// [`THRUST_TILT_FRACTION`], speeds as the profile's caps) by [`SLOWDOWN`], with their
+    /// neighbours, until none is broken or [`MAX_SLOWDOWN_ROUNDS`] have run. The gimbal pitch
+    /// is not checked: it depends on the geometry only.
+    pub fn fit_to_vehicle(&mut self) -> Result<TimingReport, ScanTrajectoryError> {
+        let dynamics = Dynamics::new(&tightened(&self.vehicle))?;
+        let settings = FeasibilitySettings {
+            step_s: CHECK_STEP_S,
+            ..FeasibilitySettings::default()
+        };
+        let segments = self.points.len() - 1;
+        for round in 0..=MAX_SLOWDOWN_ROUNDS {
+            let report = check(&dynamics, &*self, &settings).expect("a scan lasts under an hour");
+            let mut slowed = vec![false; segments];
+            let mut any = false;
+            for v in report.violations.iter().filter(|v| {
+                !matches!(
+                    v.quantity,
+                    Quantity::GimbalPitchMin | Quantity::GimbalPitchMax
+                )
+            }) {
+                any = true;
+                let first = self.segment_at(self.timing.eval(v.t_start)[0]);
+                let last = self.segment_at(self.timing.eval(v.t_end)[0]);
+                slowed[first.saturating_sub(1)..=(last + 1).min(segments - 1)].fill(true);
+            }
+            if !any {
+                return Ok(TimingReport {
+                    stops: self.stops(),
+                    slowdown_rounds: round,
+                    feasible: true,
+                });
+            }
+            if round == MAX_SLOWDOWN_ROUNDS {
+                break;
+            }
+            for (f, &s) in self.slow.iter_mut().zip(&slowed) {
+                if s {
+                    *f /= SLOWDOWN;
+                }
+            }
+            self.timing = profile(
+                &self.knots_m,
+                &self.points,
+                self.cruise_mps,
+                &self.vehicle,
+                &self.slow,
+            );
+        }
+        Ok(TimingReport {
+            stops: self.stops(),
+            slowdown_rounds: MAX_SLOWDOWN_ROUNDS,
+            feasible: false,
+        })
+    }
+
+    /// The segment (keyframe interval) holding distance `s_m`.
+    pub fn segment_at(&self, s_m: f64) -> usize {
+        self.knots_m
+            .partition_point(|&k| k <= s_m)
+            .saturating_sub(1)
+            .min(self.points.len() - 2)
+    }
+}
+
+/// `vehicle` with the thrust range shrunk about its middle and the tilt scaled to
+/// [`THRUST_TILT_FRACTION`] (its speed limits are the profile's caps already).
+fn tightened(vehicle: &Vehicle) -> Vehicle {
+    let mid = 0.5 * (vehicle.thrust_min_n + vehicle.thrust_max_n);
+    let half = 0.5 * (vehicle.thrust_max_n - vehicle.thrust_min_n) * THRUST_TILT_FRACTION;
+    Vehicle {
+        thrust_min_n: mid - half,
+        thrust_max_n: mid + half,
+        tilt_max_rad: vehicle.tilt_max_rad * THRUST_TILT_FRACTION,
+        ..vehicle.clone()
+    }
+}
+
+/// The speed profile over `knots_m` of `points` at up to `cruise_mps` for `vehicle`, each
+/// segment's speeds scaled by `slow`.
+fn profile(
+    knots_m: &[f64],
+    points: &[Vector3<f64>],
+    cruise_mps: f64,
+    vehicle: &Vehicle,
+    slow: &[f64],
+) -> SpeedProfile {
+    let turn = turns(points);
+    let cap: Vec<f64> = points
+        .windows(2)
+        .zip(slow)
+        .map(|(w, &f)| {
+            f * segment_cap(
+                &(w[1] - w[0]),
+                cruise_mps,
+                vehicle.climb_max_mps,
+                vehicle.descent_max_mps,
+                vehicle.speed_max_horizontal_mps,
+            )
+        })
+        .collect();
+    let n = points.len();
+    let speed: Vec<f64> = (0..n)
+        .map(|k| {
+            if k == 0 || k + 1 == n || turn[k] > STOP_TURN_RAD {
+                0.0
+            } else {
+                f64::INFINITY
+            }
+        })
+        .collect();
+    SpeedProfile::new(knots_m, &speed, &cap, ACCEL_MPS2)
+}
+
+impl Trajectory for ScanTrajectory {
+    fn duration(&self) -> f64 {
+        self.timing.duration()
+    }
+
+    fn state(&self, t: f64) -> CameraState {
+        let t = t.clamp(0.0, self.timing.duration());
+        let s = self.timing.eval(t);
+        let from = chain::compose(&self.path.eval(s[0]), &s);
+        let d = chain::compose(&self.look.eval(s[0].clamp(0.0, self.length_m())), &s);
+        let at = [0, 1, 2, 3, 4].map(|k| from[k] + d[k]);
+        CameraState { t, from, at }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn v(x: f64, y: f64, z: f64) -> Vector3<f64> {
+        Vector3::new(x, y, z)
+    }
+
+    /// An L: 12 m east, a 90° corner, 12 m north, 5 m up; looking down-north.
+    fn ell() -> ScanTrajectory {
+        let pts: Vec<_> = (0..=4)
+            .map(|k| v(3.0 * k as f64, 0.0, 5.0))
+            .chain((1..=4).map(|k| v(12.0, 3.0 * k as f64, 5.0)))
+            .collect();
+        let looks = vec![v(0.0, 1.0, -1.0).normalize(); pts.len()];
+        ScanTrajectory::new(&pts, &looks, 2.0, &Vehicle::iris_plus()).unwrap()
+    }
+
+    #[test]
+    fn the_camera_passes_every_keyframe_and_stops_at_the_corner() {
+        let t = ell();
+        for (k, &s) in t.knots_m().iter().enumerate() {
+            let st = t.state(t.timing().time_at(s));
+            assert!((st.from[0] - t.points[k]).norm() < 1e-6, "keyframe {k}");
+            let look = st.at[0] - st.from[0];
+            assert!((look - v(0.0, 1.0, -1.0).normalize() * LOOK_AT_DISTANCE_M).norm() < 1e-6);
+        }
+        assert_eq!(t.stops(), 1);
+        let corner = t.state(t.timing().time_at(t.knots_m()[4]));
+        assert!(
+            corner.from[1].norm() < 1e-6,
+            "at rest at the corner: {:?}",
+            corner.from[1]
+        );
+        let end = t.state(t.duration());
+        assert!(end.from[1].norm() < 1e-9 && (end.from[0] - v(12.0, 12.0, 5.0)).norm() < 1e-9);
+    }
+
+    #[test]
+    fn the_fitted_timing_is_feasible_for_the_vehicle() {
+        let mut t = ell();
+        let report = t.fit_to_vehicle().unwrap();
+        assert!(report.feasible, "{report:?}");
+        let d = Dynamics::new(&Vehicle::iris_plus()).unwrap();
+        let r = check(&d, &t, &FeasibilitySettings::default()).unwrap();
+        assert!(r.feasible, "{:?}", r.violations.first());
+    }
+}
