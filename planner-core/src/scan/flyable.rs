@@ -16,8 +16,9 @@
 //! The camera's look is checked on the same samples: its pitch in the gimbal's range, and
 //! its look-at point at least [`MIN_LOOK_HORIZONTAL_M`] away horizontally (the heading is
 //! undefined looking straight down). Keyframe looks are clamped [`GIMBAL_MARGIN_RAD`] inside
-//! the range, and consecutive looks turn by at most [`MAX_HEADING_STEP_RAD`] (keyframes are
-//! added between), so that the look spline does not swing under the camera.
+//! the range, and the look spline turns by at most
+//! [`super::scan_trajectory::MAX_HEADING_STEP_RAD`] between its knots, so that it does not
+//! swing under the camera.
 //!
 //! How the curve is kept free: keyframes other than the root are pulled
 //! [`BORDER_INSET_M`] inside the flight region's faces (the spline overshoots at turns on the
@@ -31,7 +32,7 @@ use nalgebra::Vector3;
 use super::camera_path::CameraPath;
 use super::occupancy::Occupancy;
 pub use super::scan_trajectory::LOOK_AT_DISTANCE_M;
-use super::scan_trajectory::{ScanTrajectory, ScanTrajectoryError, TimingReport};
+use super::scan_trajectory::{ScanTrajectory, ScanTrajectoryError, TimingReport, look_between};
 use crate::dynamics::gimbal::gimbal_pitch;
 use crate::mission::{Keyframe, RetimeMode};
 use crate::retime::{ProgressCurve, RetimeError, RetimeInfo, RetimeSettings, RetimeStatus};
@@ -56,12 +57,6 @@ pub const MAX_FIX_ROUNDS: usize = 400;
 /// look-at spline's overshoot between keyframes stays in it (checked on the samples).
 pub const GIMBAL_MARGIN_RAD: f64 = 0.1;
 
-/// Largest heading change (rad, 45°) between consecutive keyframes' looks; a larger one gets
-/// keyframes between, their looks turning the short way round. (The look-at spline through
-/// two looks of opposite headings would swing under the camera, where the heading is
-/// undefined and the vehicle would have to spin.)
-pub const MAX_HEADING_STEP_RAD: f64 = std::f64::consts::FRAC_PI_4;
-
 /// Smallest horizontal distance (m) from the camera to its look-at point on the checked
 /// samples: the heading rule's ρ₀ ([`crate::dynamics::heading::HeadingSettings`]), below
 /// which the heading is not that of the look.
@@ -71,44 +66,6 @@ pub const MIN_LOOK_HORIZONTAL_M: f64 = 1.0;
 /// is 1.5 m from below the camera at [`LOOK_AT_DISTANCE_M`], clear of
 /// [`MIN_LOOK_HORIZONTAL_M`].
 pub const NADIR_MARGIN_RAD: f64 = 0.15;
-
-/// Heading (rad, ENU) and pitch (rad) of a unit look.
-fn heading_pitch(look: &Vector3<f64>) -> (f64, f64) {
-    (look.y.atan2(look.x), look.z.atan2(look.x.hypot(look.y)))
-}
-
-/// The look a fraction `u` of the way from `a` to `b` (unit): heading turned the short way
-/// round, pitch interpolated.
-fn look_between(a: &Vector3<f64>, b: &Vector3<f64>, u: f64) -> Vector3<f64> {
-    let (ha, pa) = heading_pitch(a);
-    let (hb, pb) = heading_pitch(b);
-    let dh =
-        (hb - ha + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
-    let (h, p) = (ha + u * dh, pa + u * (pb - pa));
-    Vector3::new(h.cos() * p.cos(), h.sin() * p.cos(), p.sin())
-}
-
-/// `pts` with keyframes inserted on the segments where the look turns by more than
-/// [`MAX_HEADING_STEP_RAD`].
-fn limit_heading_steps(pts: &[(Vector3<f64>, Vector3<f64>)]) -> Vec<(Vector3<f64>, Vector3<f64>)> {
-    let mut out = Vec::with_capacity(pts.len());
-    for (i, &(p, l)) in pts.iter().enumerate() {
-        if i > 0 {
-            let (q, m) = pts[i - 1];
-            let (hq, _) = heading_pitch(&m);
-            let (hp, _) = heading_pitch(&l);
-            let dh = (hp - hq + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
-                - std::f64::consts::PI;
-            let steps = (dh.abs() / MAX_HEADING_STEP_RAD).ceil() as usize;
-            for k in 1..steps {
-                let u = k as f64 / steps as f64;
-                out.push((q + (p - q) * u, look_between(&m, &l, u)));
-            }
-        }
-        out.push((p, l));
-    }
-    out
-}
 
 /// `look` (unit) with its pitch clamped to [lo, hi] rad, its heading kept.
 fn clamp_pitch(look: &Vector3<f64>, lo: f64, hi: f64) -> Vector3<f64> {
@@ -231,7 +188,6 @@ pub fn design(
     if pts.len() < 2 {
         return Err(FlyableError::TooShort);
     }
-    let mut pts = limit_heading_steps(&pts);
     let mut inserted = 0;
     loop {
         let points: Vec<Vector3<f64>> = pts.iter().map(|(p, _)| *p).collect();

@@ -2,8 +2,12 @@
 //! a function of the distance flown, and a [`SpeedProfile`] in time.
 //!
 //! Geometry, fixed once built:
-//! - the look-from curve: the minimum-snap degree-7 spline through the keyframe points with
-//!   chordal knots and natural ends (as a shot's, [`crate::shot`]), by arc length;
+//! - the look-from curve: between consecutive stops (the ends and the turns sharper than
+//!   [`STOP_TURN_RAD`], where the timing brings the camera to rest), the minimum-snap
+//!   degree-7 spline through the keyframe points with chordal knots and natural ends (as a
+//!   shot's, [`crate::shot`]), by arc length. At a stop the curve may turn without rounding
+//!   the corner, as every time derivative of the position is zero there: the trajectory stays
+//!   C4 in time, and a straight run between two stops is a straight line;
 //! - the look offset `d(s)` (m, look-at − look-from): the same kind of spline through each
 //!   keyframe's look × [`LOOK_AT_DISTANCE_M`], with the keyframes' arc lengths as knots. The
 //!   look belongs to the place, not to the time: where the camera stops, it keeps looking
@@ -13,6 +17,8 @@
 //! c(s(t)) + d(s(t)), derivatives by the chain rule ([`crate::chain::compose`]).
 //! [`ScanTrajectory::fit_to_vehicle`] slows the segments where the vehicle's limits are
 //! broken until none is (the local slowdown).
+
+use std::f64::consts::{PI, TAU};
 
 use nalgebra::Vector3;
 
@@ -47,10 +53,33 @@ pub const SLOWDOWN: f64 = 1.3;
 /// Most rounds of local slowdown.
 pub const MAX_SLOWDOWN_ROUNDS: usize = 12;
 
+/// Largest heading change (rad, 45°) between consecutive knots of the look spline; a
+/// larger one between two keyframes gets look knots between, turning the short way round.
+/// (The look spline through two looks of opposite headings would swing under the camera,
+/// where the heading is undefined and the vehicle would have to spin.)
+pub const MAX_HEADING_STEP_RAD: f64 = std::f64::consts::FRAC_PI_4;
+
+/// Heading (rad, ENU) and pitch (rad) of a unit look.
+fn heading_pitch(look: &Vector3<f64>) -> (f64, f64) {
+    (look.y.atan2(look.x), look.z.atan2(look.x.hypot(look.y)))
+}
+
+/// The look a fraction `u` of the way from `a` to `b` (unit): heading turned the short way
+/// round, pitch interpolated.
+pub fn look_between(a: &Vector3<f64>, b: &Vector3<f64>, u: f64) -> Vector3<f64> {
+    let (ha, pa) = heading_pitch(a);
+    let (hb, pb) = heading_pitch(b);
+    let dh =
+        (hb - ha + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+    let (h, p) = (ha + u * dh, pa + u * (pb - pa));
+    Vector3::new(h.cos() * p.cos(), h.sin() * p.cos(), p.sin())
+}
+
 /// A scan's camera trajectory (see the module doc).
 #[derive(Clone, Debug, PartialEq)]
 pub struct ScanTrajectory {
-    path: ArcLengthCurve,
+    /// The look-from curve of each run between stops, with its start's distance (m).
+    path: Vec<(f64, ArcLengthCurve)>,
     look: SplineCurve,
     knots_m: Vec<f64>,
     points: Vec<Vector3<f64>>,
@@ -98,26 +127,52 @@ impl ScanTrajectory {
         if points.len() < 2 || points.windows(2).any(|w| (w[1] - w[0]).norm() < 1e-6) {
             return Err(ScanTrajectoryError::TooShort);
         }
-        let mut u = vec![0.0];
-        for w in points.windows(2) {
-            u.push(u.last().expect("non-empty") + (w[1] - w[0]).norm());
+        // One curve per run between stops: the camera is at rest at a stop, so the path may
+        // turn there without rounding the corner (no overshoot out of free space).
+        let turn = turns(points);
+        let n = points.len();
+        let stops: Vec<usize> = (0..n)
+            .filter(|&k| k == 0 || k + 1 == n || turn[k] > STOP_TURN_RAD)
+            .collect();
+        let mut path = Vec::with_capacity(stops.len() - 1);
+        let mut knots_m = vec![0.0];
+        for w in stops.windows(2) {
+            let run = &points[w[0]..=w[1]];
+            let mut u = vec![0.0];
+            for p in run.windows(2) {
+                u.push(u.last().expect("non-empty") + (p[1] - p[0]).norm());
+            }
+            let ends = EndConditions::natural(run.len());
+            let curve = SplineCurve::fit(&u, run, DEGREE, &[ends.clone(), ends.clone(), ends])?;
+            let arc = ArcLengthCurve::new(curve);
+            let start = *knots_m.last().expect("non-empty");
+            knots_m.extend(u[1..].iter().map(|&x| start + arc.length_at(x)));
+            path.push((start, arc));
         }
-        let ends = EndConditions::natural(points.len());
-        let curve = SplineCurve::fit(
-            &u,
-            points,
-            DEGREE,
-            &[ends.clone(), ends.clone(), ends.clone()],
-        )?;
-        let path = ArcLengthCurve::new(curve);
-        let mut knots_m: Vec<f64> = u.iter().map(|&x| path.length_at(x)).collect();
-        knots_m[0] = 0.0;
-        let offsets: Vec<Vector3<f64>> = looks.iter().map(|l| l * LOOK_AT_DISTANCE_M).collect();
+        // Look knots: every keyframe's, and between two whose headings differ by more than
+        // MAX_HEADING_STEP_RAD, evenly spaced ones turning the short way round.
+        let (mut look_s, mut offsets) = (Vec::new(), Vec::new());
+        for k in 0..points.len() {
+            if k > 0 {
+                let (ha, _) = heading_pitch(&looks[k - 1]);
+                let (hb, _) = heading_pitch(&looks[k]);
+                let dh = (hb - ha + PI).rem_euclid(TAU) - PI;
+                let steps = (dh.abs() / MAX_HEADING_STEP_RAD).ceil() as usize;
+                for j in 1..steps {
+                    let u = j as f64 / steps as f64;
+                    look_s.push(knots_m[k - 1] + u * (knots_m[k] - knots_m[k - 1]));
+                    offsets.push(look_between(&looks[k - 1], &looks[k], u) * LOOK_AT_DISTANCE_M);
+                }
+            }
+            look_s.push(knots_m[k]);
+            offsets.push(looks[k] * LOOK_AT_DISTANCE_M);
+        }
+        let look_ends = EndConditions::natural(look_s.len());
         let look = SplineCurve::fit(
-            &knots_m,
+            &look_s,
             &offsets,
             DEGREE,
-            &[ends.clone(), ends.clone(), ends],
+            &[look_ends.clone(), look_ends.clone(), look_ends],
         )?;
         let slow = vec![1.0; points.len() - 1];
         let timing = profile(&knots_m, points, cruise_mps, vehicle, &slow);
@@ -147,7 +202,17 @@ impl ScanTrajectory {
     /// curve.
     pub fn at_length(&self, s_m: f64) -> (Vector3<f64>, Vector3<f64>) {
         let s = s_m.clamp(0.0, self.length_m());
-        (self.path.eval(s)[0], self.look.eval(s)[0])
+        (self.path_at(s)[0], self.look.eval(s)[0])
+    }
+
+    /// Look-from point and derivatives 1..=4 with respect to distance at `s_m` (m).
+    fn path_at(&self, s_m: f64) -> [Vector3<f64>; 5] {
+        let i = self
+            .path
+            .partition_point(|(start, _)| *start <= s_m)
+            .saturating_sub(1);
+        let (start, arc) = &self.path[i];
+        arc.eval((s_m - start).clamp(0.0, arc.total_length()))
     }
 
     /// The speed profile.
@@ -285,7 +350,7 @@ impl Trajectory for ScanTrajectory {
     fn state(&self, t: f64) -> CameraState {
         let t = t.clamp(0.0, self.timing.duration());
         let s = self.timing.eval(t);
-        let from = chain::compose(&self.path.eval(s[0]), &s);
+        let from = chain::compose(&self.path_at(s[0]), &s);
         let d = chain::compose(&self.look.eval(s[0].clamp(0.0, self.length_m())), &s);
         let at = [0, 1, 2, 3, 4].map(|k| from[k] + d[k]);
         CameraState { t, from, at }
