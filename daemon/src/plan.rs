@@ -192,10 +192,11 @@ fn scan_summary(name: &str, r: &serde_json::Value) -> String {
     let fl = &p["flight"];
     let _ = writeln!(
         s,
-        "trajectory: {}, designed {:.0} s, flown {:.0} s, {} triggers{}",
+        "trajectory: {}, designed {:.0} s, flown {:.0} s, {} stops at sharp turns, {} triggers{}",
         fl["status"].as_str().unwrap_or("?"),
         f(&fl["designed_duration_s"]),
         f(&fl["duration_s"]),
+        fl["stops"],
         fl["triggers"],
         fl["message"]
             .as_str()

@@ -17,11 +17,18 @@ use scan_scenes::{TestScene, barn, grass_lands, industrial, office};
 fn run(s: TestScene) -> (f64, f64, f64, f64) {
     let settings = ScanSettings {
         milp_time_limit_s: 0.0,
-        // Coverage does not depend on the timing; the retime is tested in scan_plan.
+        // Coverage does not depend on the timing; the retime is tested in scan_plan (the
+        // timing made for the vehicle is checked here).
         retime_trajectory: false,
         ..ScanSettings::default()
     };
-    let (_, r) = compare_scan(&s.problem, &s.scene, &settings).unwrap();
+    let (plan, r) = compare_scan(&s.problem, &s.scene, &settings).unwrap();
+    // The plan is flyable: in free space, and timed within the vehicle's limits.
+    let f = plan
+        .flyable
+        .as_ref()
+        .unwrap_or_else(|| panic!("{}: {:?}", s.name, plan.flight));
+    assert!(f.timing.feasible, "{}: {:?}", s.name, f.timing);
     let b = &r.baselines;
     eprintln!(
         "{:12} {:4.0} m: ours {:.1} (poses {:.1}, {:.1} m) nbv {:.1} ({:.1} m) overhead {:.1} ({:.1} m) random {:.1}; max {:.1}; ours/nbv {:.3} ours/overhead {:.2}",

@@ -3,15 +3,16 @@
 //!
 //! Geometry, fixed once built:
 //! - the look-from curve: between consecutive stops (the ends and the turns sharper than
-//!   [`STOP_TURN_RAD`], where the timing brings the camera to rest), the minimum-snap
+//!   [`super::timing::STOP_TURN_RAD`], where the timing brings the camera to rest), the minimum-snap
 //!   degree-7 spline through the keyframe points with chordal knots and natural ends (as a
 //!   shot's, [`crate::shot`]), by arc length. At a stop the curve may turn without rounding
 //!   the corner, as every time derivative of the position is zero there: the trajectory stays
 //!   C4 in time, and a straight run between two stops is a straight line;
 //! - the look offset `d(s)` (m, look-at − look-from): the same kind of spline through each
-//!   keyframe's look × [`LOOK_AT_DISTANCE_M`], with the keyframes' arc lengths as knots. The
-//!   look belongs to the place, not to the time: where the camera stops, it keeps looking
-//!   the same way.
+//!   keyframe's look × [`LOOK_AT_DISTANCE_M`], with the keyframes' arc lengths as knots, and
+//!   knots between two keyframes whose headings differ by more than [`MAX_HEADING_STEP_RAD`].
+//!   The look belongs to the place, not to the time: where the camera stops, it keeps
+//!   looking the same way.
 //!
 //! Timing: `s(t)` from [`SpeedProfile`], so look-from(t) = c(s(t)) and look-at(t) =
 //! c(s(t)) + d(s(t)), derivatives by the chain rule ([`crate::chain::compose`]).
@@ -22,7 +23,7 @@ use std::f64::consts::{PI, TAU};
 
 use nalgebra::Vector3;
 
-use super::timing::{STOP_TURN_RAD, SpeedProfile, segment_cap, turns};
+use super::timing::{SpeedProfile, segment_cap, stops};
 use crate::arclength::ArcLengthCurve;
 use crate::chain;
 use crate::dynamics::{Dynamics, DynamicsError};
@@ -69,8 +70,7 @@ fn heading_pitch(look: &Vector3<f64>) -> (f64, f64) {
 pub fn look_between(a: &Vector3<f64>, b: &Vector3<f64>, u: f64) -> Vector3<f64> {
     let (ha, pa) = heading_pitch(a);
     let (hb, pb) = heading_pitch(b);
-    let dh =
-        (hb - ha + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+    let dh = (hb - ha + PI).rem_euclid(TAU) - PI;
     let (h, p) = (ha + u * dh, pa + u * (pb - pa));
     Vector3::new(h.cos() * p.cos(), h.sin() * p.cos(), p.sin())
 }
@@ -83,6 +83,8 @@ pub struct ScanTrajectory {
     look: SplineCurve,
     knots_m: Vec<f64>,
     points: Vec<Vector3<f64>>,
+    /// Whether the camera stops at each point ([`stops`]).
+    stop: Vec<bool>,
     cruise_mps: f64,
     /// Per-segment speed factor of the local slowdown (1 = not slowed).
     slow: Vec<f64>,
@@ -129,14 +131,11 @@ impl ScanTrajectory {
         }
         // One curve per run between stops: the camera is at rest at a stop, so the path may
         // turn there without rounding the corner (no overshoot out of free space).
-        let turn = turns(points);
-        let n = points.len();
-        let stops: Vec<usize> = (0..n)
-            .filter(|&k| k == 0 || k + 1 == n || turn[k] > STOP_TURN_RAD)
-            .collect();
-        let mut path = Vec::with_capacity(stops.len() - 1);
+        let stop = stops(points);
+        let at: Vec<usize> = (0..points.len()).filter(|&k| stop[k]).collect();
+        let mut path = Vec::with_capacity(at.len() - 1);
         let mut knots_m = vec![0.0];
-        for w in stops.windows(2) {
+        for w in at.windows(2) {
             let run = &points[w[0]..=w[1]];
             let mut u = vec![0.0];
             for p in run.windows(2) {
@@ -175,12 +174,13 @@ impl ScanTrajectory {
             &[look_ends.clone(), look_ends.clone(), look_ends],
         )?;
         let slow = vec![1.0; points.len() - 1];
-        let timing = profile(&knots_m, points, cruise_mps, vehicle, &slow);
+        let timing = profile(&knots_m, points, &stop, cruise_mps, vehicle, &slow);
         Ok(ScanTrajectory {
             path,
             look,
             knots_m,
             points: points.to_vec(),
+            stop,
             cruise_mps,
             slow,
             timing,
@@ -222,10 +222,7 @@ impl ScanTrajectory {
 
     /// Keyframes the camera stops at (not counting the ends).
     pub fn stops(&self) -> usize {
-        turns(&self.points)
-            .iter()
-            .filter(|&&t| t > STOP_TURN_RAD)
-            .count()
+        self.stop.iter().filter(|&&s| s).count() - 2
     }
 
     /// Slows the segments holding a broken limit of the vehicle (thrust and tilt kept to
@@ -272,6 +269,7 @@ impl ScanTrajectory {
             self.timing = profile(
                 &self.knots_m,
                 &self.points,
+                &self.stop,
                 self.cruise_mps,
                 &self.vehicle,
                 &self.slow,
@@ -306,16 +304,16 @@ fn tightened(vehicle: &Vehicle) -> Vehicle {
     }
 }
 
-/// The speed profile over `knots_m` of `points` at up to `cruise_mps` for `vehicle`, each
-/// segment's speeds scaled by `slow`.
+/// The speed profile over `knots_m` of `points` (stopping where `stop`) at up to
+/// `cruise_mps` for `vehicle`, each segment's speeds scaled by `slow`.
 fn profile(
     knots_m: &[f64],
     points: &[Vector3<f64>],
+    stop: &[bool],
     cruise_mps: f64,
     vehicle: &Vehicle,
     slow: &[f64],
 ) -> SpeedProfile {
-    let turn = turns(points);
     let cap: Vec<f64> = points
         .windows(2)
         .zip(slow)
@@ -329,15 +327,9 @@ fn profile(
             )
         })
         .collect();
-    let n = points.len();
-    let speed: Vec<f64> = (0..n)
-        .map(|k| {
-            if k == 0 || k + 1 == n || turn[k] > STOP_TURN_RAD {
-                0.0
-            } else {
-                f64::INFINITY
-            }
-        })
+    let speed: Vec<f64> = stop
+        .iter()
+        .map(|&s| if s { 0.0 } else { f64::INFINITY })
         .collect();
     SpeedProfile::new(knots_m, &speed, &cap, ACCEL_MPS2)
 }
@@ -393,6 +385,42 @@ mod tests {
         );
         let end = t.state(t.duration());
         assert!(end.from[1].norm() < 1e-9 && (end.from[0] - v(12.0, 12.0, 5.0)).norm() < 1e-9);
+    }
+
+    #[test]
+    fn runs_between_stops_are_straight_and_the_corner_is_not_rounded() {
+        let t = ell();
+        let corner = t.knots_m()[4];
+        for k in 0..=240 {
+            let s = k as f64 * 0.1;
+            let (p, _) = t.at_length(s);
+            let off = if s <= corner {
+                p.y.abs().max((p.z - 5.0).abs())
+            } else {
+                (p.x - 12.0).abs().max((p.z - 5.0).abs())
+            };
+            assert!(off < 1e-9, "s = {s}: {p:?} is off the polyline");
+        }
+    }
+
+    #[test]
+    fn opposite_looks_turn_round_instead_of_swinging_under_the_camera() {
+        // Looks 80° down, the heading flipping north / south at every keyframe.
+        let pts: Vec<_> = (0..6).map(|k| v(3.0 * k as f64, 0.0, 5.0)).collect();
+        let (c, s) = (80f64.to_radians().cos(), 80f64.to_radians().sin());
+        let looks: Vec<_> = (0..6)
+            .map(|k| v(0.0, if k % 2 == 0 { c } else { -c }, -s))
+            .collect();
+        let t = ScanTrajectory::new(&pts, &looks, 2.0, &Vehicle::iris_plus()).unwrap();
+        let lowest = (0..=150)
+            .map(|k| {
+                let d = t.at_length(k as f64 * 0.1).1;
+                d.x.hypot(d.y)
+            })
+            .fold(f64::INFINITY, f64::min);
+        // 10 m · cos 80° = 1.74 m at the keyframes; the heading steps keep it well clear of
+        // straight down (1 m is the heading rule's band).
+        assert!(lowest > 1.2, "look-at {lowest:.2} m from below the camera");
     }
 
     #[test]

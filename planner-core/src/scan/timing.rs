@@ -84,6 +84,18 @@ pub fn turns(points: &[Vector3<f64>]) -> Vec<f64> {
     out
 }
 
+/// Whether the camera stops at each of `points`: at the ends and where the polyline turns
+/// by more than [`STOP_TURN_RAD`]. The one rule for both the speed profile (zero speed
+/// there) and the look-from curve (which may turn there without rounding the corner).
+pub fn stops(points: &[Vector3<f64>]) -> Vec<bool> {
+    let n = points.len();
+    turns(points)
+        .iter()
+        .enumerate()
+        .map(|(k, &t)| k == 0 || k + 1 == n || t > STOP_TURN_RAD)
+        .collect()
+}
+
 /// Highest speed (m/s) along a segment of direction `d` (any length) within `cruise_mps` and
 /// [`LIMIT_FRACTION`] of the climb, descent and horizontal speed limits (m/s).
 pub fn segment_cap(
