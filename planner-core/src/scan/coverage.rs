@@ -444,12 +444,14 @@ impl CoverageModel {
     pub fn mask_weight(&self, m: &Mask) -> f64 {
         let mut s = 0.0;
         for (w, word) in m.iter().enumerate() {
+            // Only the non-zero bytes, in ascending order (a zero byte weighs 0.0, so the
+            // sum is the same as over every byte).
             let mut x = *word;
-            let mut b = 8 * w;
             while x != 0 {
-                s += self.tables[b][(x & 0xff) as usize];
-                x >>= 8;
-                b += 1;
+                let byte = x.trailing_zeros() / 8;
+                let shift = 8 * byte;
+                s += self.tables[8 * w + byte as usize][((x >> shift) & 0xff) as usize];
+                x &= !(0xff << shift);
             }
         }
         s
