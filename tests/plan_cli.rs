@@ -313,6 +313,10 @@ fn scan_mission_plans_and_compares_with_the_baselines() {
     assert!(p["length_m"].as_f64().unwrap() <= 120.0 + 1e-6);
     assert!(p["coverage_along_path"].as_f64().unwrap() > 0.0);
     assert!(p["coverage_along_path"].as_f64().unwrap() <= p["coverage_max"].as_f64().unwrap());
+    // Flyable: in free space, feasible for the vehicle, a duration and its stops reported.
+    assert_eq!(p["flight"]["status"], "feasible", "{}", p["flight"]);
+    assert!(p["flight"]["duration_s"].as_f64().unwrap() > 0.0);
+    assert!(p["flight"]["stops"].as_u64().is_some());
     for b in ["overhead", "random", "next_best_view"] {
         assert!(
             r["report"]["baselines"][b]["length_m"].as_f64().unwrap() <= 120.0 + 1e-6,
@@ -347,7 +351,9 @@ fn scan_human_summary_names_coverage_and_stages() {
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.starts_with("scan \"box\""), "{text}");
     assert!(
-        text.contains("with images along the path") && text.contains("stages:"),
+        text.contains("with images along the path")
+            && text.contains("stops at sharp turns")
+            && text.contains("stages:"),
         "{text}"
     );
 }

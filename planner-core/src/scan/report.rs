@@ -16,8 +16,9 @@ pub enum FlightStatus {
     Feasible,
     /// In free space, but no timing is feasible for the vehicle (see `retime.reason`).
     InfeasibleForVehicle,
-    /// In free space; not retimed (`retime_trajectory` off), so the designed timing at
-    /// `speed_mps` is unchecked against the vehicle's limits.
+    /// In free space and timed for the vehicle by the planner's own check
+    /// ([`super::scan_trajectory::ScanTrajectory::fit_to_vehicle`]), but not confirmed by the
+    /// retime (`retime_trajectory` off).
     NotRetimed,
     /// The spline could not be kept in free space (see `message`).
     LeavesFreeSpace,

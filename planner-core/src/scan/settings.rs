@@ -46,8 +46,8 @@ pub struct ScanSettings {
     /// Most coordinate-ascent passes when aiming cameras (each pass gives every camera the
     /// orientation of largest marginal gain given the others).
     pub aim_passes: usize,
-    /// Whether the flyable trajectory is retimed for the vehicle (`crate::retime`); off, its
-    /// designed timing at `speed_mps` is not checked against the vehicle's limits.
+    /// Whether the flyable trajectory, already timed for the vehicle by its own check, is
+    /// confirmed (and if need be fixed) by the retime (`crate::retime`).
     pub retime_trajectory: bool,
     /// Time limit of the orienteering MILP (it mostly supplies the upper bound), s. Zero
     /// skips the solver.
