@@ -112,6 +112,9 @@ pub enum ScanTrajectoryError {
     /// The vehicle is unusable.
     #[error("scan trajectory: {0}")]
     Vehicle(#[from] DynamicsError),
+    /// The cruise speed is not a finite number > 0.
+    #[error("scan cruise speed must be a finite number > 0 m/s, got {0}")]
+    Cruise(f64),
     /// Fewer than two distinct points.
     #[error("scan trajectory needs two distinct points")]
     TooShort,
@@ -128,6 +131,11 @@ impl ScanTrajectory {
     ) -> Result<Self, ScanTrajectoryError> {
         if points.len() < 2 || points.windows(2).any(|w| (w[1] - w[0]).norm() < 1e-6) {
             return Err(ScanTrajectoryError::TooShort);
+        }
+        // The speed caps come from its limits: they must be usable.
+        vehicle.validate().map_err(DynamicsError::from)?;
+        if !(cruise_mps.is_finite() && cruise_mps > 0.0) {
+            return Err(ScanTrajectoryError::Cruise(cruise_mps));
         }
         // One curve per run between stops: the camera is at rest at a stop, so the path may
         // turn there without rounding the corner (no overshoot out of free space).

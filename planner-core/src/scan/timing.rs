@@ -127,9 +127,18 @@ impl SpeedProfile {
     /// at most `speed_mps[k]` at keyframe k (0 = a stop; the first and last are stops
     /// whatever is given) and `cap_mps[k]` on segment k (m/s, > 0), accelerating at
     /// `accel_mps2` (m/s², > 0). Steps 2 and 3 of the module doc.
+    ///
+    /// # Panics
+    /// When the lengths disagree or a cap or the acceleration is not a finite number > 0
+    /// (the scan problem's validation guarantees them).
     pub fn new(knots_m: &[f64], speed_mps: &[f64], cap_mps: &[f64], accel_mps2: f64) -> Self {
         let n = knots_m.len();
         assert!(n >= 2 && speed_mps.len() == n && cap_mps.len() == n - 1);
+        // A zero cap would leave a segment without a phase (the camera would jump).
+        assert!(
+            cap_mps.iter().all(|c| c.is_finite() && *c > 0.0) && accel_mps2 > 0.0,
+            "speed caps and the acceleration must be finite and > 0"
+        );
         let c = RAMP_SHAPE / accel_mps2;
         let ramp_time = |dv: f64| {
             if dv == 0.0 {
