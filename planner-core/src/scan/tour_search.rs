@@ -60,11 +60,12 @@ pub struct TourCoverage {
     pub evaluations: u64,
 }
 
-/// How many images the camera path takes near each walk node: half the length of every
-/// walk arc is attributed to each of its ends, and a node gets `round(length / interval)`
-/// images (at least one), each with its own orientation. This is the walk's proxy for the
-/// images every `image_interval_m` along the flown path (one camera per node would undercount
-/// long arcs and revisits).
+/// How many images the camera path takes near each walk node: the walk is walked from its
+/// start with an image every `interval_m`, and each image counts at the nearer end of the
+/// edge it falls on (at most [`MAX_IMAGES_PER_NODE`] per node), each with its own
+/// orientation. This is the walk's proxy for the images every `image_interval_m` along the
+/// flown path: the same number of images, each moved to a node (one camera per node would
+/// undercount long arcs and revisits).
 #[derive(Clone, Copy, Debug)]
 pub struct ImageSpacing<'a> {
     /// Position of every graph node, m.
@@ -75,23 +76,28 @@ pub struct ImageSpacing<'a> {
 
 impl ImageSpacing<'_> {
     fn multiplicities(&self, walk: &[usize], out: &mut [u8]) {
-        let mut len = vec![0.0f64; out.len()];
+        let (mut s, mut next) = (0.0, 0.0);
         for w in walk.windows(2) {
-            let d = (self.positions[w[1]] - self.positions[w[0]]).norm() * 0.5;
-            len[w[0]] += d;
-            len[w[1]] += d;
-        }
-        for &v in walk {
-            out[v] = ((len[v] / self.interval_m).round() as usize).clamp(1, 8) as u8;
+            let len = (self.positions[w[1]] - self.positions[w[0]]).norm();
+            while next <= s + len {
+                let v = if next - s <= 0.5 * len { w[0] } else { w[1] };
+                out[v] = (out[v] + 1).min(MAX_IMAGES_PER_NODE);
+                next += self.interval_m;
+            }
+            s += len;
         }
     }
 }
+
+/// Most cameras counted at one node.
+pub const MAX_IMAGES_PER_NODE: u8 = 8;
 
 /// Cameras of a walk: the images near each node ([`ImageSpacing`]), with counts.
 #[derive(Clone)]
 struct WalkState {
     counts: CoverageCounts,
     mult: Vec<u8>,
+    on_walk: Vec<bool>,
     cams: Vec<Vec<usize>>,
     walk: Vec<usize>,
 }
@@ -101,6 +107,7 @@ impl WalkState {
         WalkState {
             counts: CoverageCounts::new(model),
             mult: vec![0; model.nodes()],
+            on_walk: vec![false; model.nodes()],
             cams: vec![Vec::new(); model.nodes()],
             walk: Vec::new(),
         }
@@ -110,8 +117,9 @@ impl WalkState {
         self.counts.value()
     }
 
+    /// Whether node `v` is on the walk (it may carry no image).
     fn present(&self, v: usize) -> bool {
-        self.mult[v] > 0
+        self.on_walk[v]
     }
 
     /// Best orientation of one more camera at node `v` given the others: (gain sr, it).
@@ -142,6 +150,8 @@ impl WalkState {
         }
         for &v in walk {
             if self.mult[v] != next[v] {
+                // Set here, so that a node the walk passes twice gets its cameras once.
+                self.mult[v] = next[v];
                 for _ in 0..next[v] {
                     match self.best_orientation(model, v) {
                         (_, Some(o)) => {
@@ -158,8 +168,12 @@ impl WalkState {
                 self.mult[v] = 0;
             }
         }
+        for &v in &self.walk {
+            self.on_walk[v] = false;
+        }
         for &v in walk {
             self.mult[v] = next[v];
+            self.on_walk[v] = true;
         }
         self.walk = walk.to_vec();
     }
@@ -425,4 +439,32 @@ pub fn walk_value(model: &CoverageModel, spacing: ImageSpacing, walk: &[usize]) 
     let mut s = WalkState::new(model);
     s.set_walk(model, &spacing, walk);
     s.value()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector3;
+
+    #[test]
+    fn every_image_of_the_walk_counts_once_at_its_nearer_node() {
+        // Nodes 4 m apart on a line; images every 3.5 m from the start.
+        let positions: Vec<Vector3<f64>> = (0..4)
+            .map(|k| Vector3::new(4.0 * k as f64, 0.0, 5.0))
+            .collect();
+        let spacing = ImageSpacing {
+            positions: &positions,
+            interval_m: 3.5,
+        };
+        let mut out = vec![0u8; 4];
+        spacing.multiplicities(&[0, 1, 2, 3], &mut out);
+        // Images at 0, 3.5, 7, 10.5: nearer nodes 0, 1, 2, 3 (3.5 → 4, 7 → 8, 10.5 → 12).
+        assert_eq!(out, [1, 1, 1, 1]);
+        // Out and back over 24 m: 7 images (0, 3.5, …, 21), the revisited nodes counted for
+        // both passes, each image once.
+        let mut out = vec![0u8; 4];
+        spacing.multiplicities(&[0, 1, 2, 3, 2, 1, 0], &mut out);
+        assert_eq!(out.iter().map(|&m| m as usize).sum::<usize>(), 7);
+        assert_eq!(out, [1, 2, 2, 2]);
+    }
 }
