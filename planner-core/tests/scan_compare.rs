@@ -4,8 +4,8 @@
 //! The OVERHEAD and RANDOM margins hold and run by default, and every plan must be timed
 //! within the vehicle's limits. The NEXT-BEST-VIEW margins of the issue (≥ 5 % at 480 m on
 //! every scene, ≥ 1.20 × on Grass Lands) are NOT all met: measured ours / NBV at 480 m barn
-//! 1.036, office 1.113, industrial 1.095, Grass Lands 1.132; at 960 m barn 1.005, office
-//! 1.046, industrial 1.033, Grass Lands 1.076 (above NBV everywhere; barn at 480 m and Grass
+//! 1.035, office 1.101, industrial 1.088, Grass Lands 1.128; at 960 m barn 1.004, office
+//! 1.043, industrial 1.033, Grass Lands 1.071 (above NBV everywhere; barn at 480 m and Grass
 //! Lands miss). That test is `#[ignore]`d and runs with
 //! `cargo test -p planner-core --test scan_compare -- --ignored --nocapture`.
 

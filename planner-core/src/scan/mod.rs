@@ -625,23 +625,10 @@ impl ScanContext {
             evaluations += ts.evaluations;
             candidates.push(ts);
         }
-        // The greedy-order tour itself too (no moves): the search raises its walk's camera
-        // coverage, which is not always what its aimed images along the path cover.
-        candidates.push(tour_search::tour_search(
-            &self.model,
-            spacing,
-            &inst,
-            &paths,
-            &greedy_start,
-            &tour_search::TourSearchSettings {
-                rounds: 0,
-                ..self.settings.tour_search()
-            },
-        ));
         stage_ms.insert("tour_search".into(), ms(t));
         let t = Instant::now();
-        // The additive-reward walk, each search's walk and the greedy-order walk: keep the one
-        // whose aimed images along the path cover the most.
+        // The additive-reward walk, and each search's walk: keep the one whose aimed images
+        // along the path cover the most.
         // (coverage along the path, walk, poses, their coverage, path before aiming)
         type Candidate = (f64, Vec<usize>, Vec<CameraPose>, f64, CameraPath);
         let mut best: Option<Candidate> = None;

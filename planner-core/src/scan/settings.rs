@@ -50,7 +50,8 @@ pub struct ScanSettings {
     /// confirmed (and if need be fixed) by the retime (`crate::retime`).
     pub retime_trajectory: bool,
     /// Time limit of the orienteering MILP (it mostly supplies the upper bound), s. Zero
-    /// skips the solver.
+    /// skips the solver. Default 1 s: on the barn at 960 m the bound (gap 0.16 %) is the
+    /// same at 0.5, 1 and 2 s.
     pub milp_time_limit_s: f64,
     /// Seed of every random choice (surface samples, local search, RANDOM baseline).
     pub seed: u64,
@@ -81,7 +82,7 @@ impl Default for ScanSettings {
             image_orientations: 100,
             aim_passes: 4,
             retime_trajectory: true,
-            milp_time_limit_s: 2.0,
+            milp_time_limit_s: 1.0,
             seed: 0x5ca7_0001,
             threads: 0,
         }

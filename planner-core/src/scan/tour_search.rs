@@ -60,12 +60,16 @@ pub struct TourCoverage {
     pub evaluations: u64,
 }
 
-/// How many images the camera path takes near each walk node: the walk is walked from its
-/// start with an image every `interval_m`, and each image counts at the nearer end of the
-/// edge it falls on (at most [`MAX_IMAGES_PER_NODE`] per node), each with its own
-/// orientation. This is the walk's proxy for the images every `image_interval_m` along the
-/// flown path: the same number of images, each moved to a node (one camera per node would
-/// undercount long arcs and revisits).
+/// How many images the camera path takes near each walk node: half the length of every
+/// walk arc is attributed to each of its ends, and a node gets `round(length / interval)`
+/// images (at least one, at most [`MAX_IMAGES_PER_NODE`]), each with its own orientation.
+/// This is the walk's proxy for the images every `image_interval_m` along the flown path
+/// (one camera per node would undercount long arcs and revisits). It is local — a node's
+/// count depends on its own arcs only, so a move re-aims few cameras — and biased by the
+/// rounding: a 6 m arc at 3.5 m counts 2 images where the path takes 1.7. Counting the
+/// path's images exactly (each at its arc's nearer node) was measured: coverage along the
+/// path within +1.2 % on the eight test plans, but the tour search 5× slower (a change
+/// early in the walk shifts every later image).
 #[derive(Clone, Copy, Debug)]
 pub struct ImageSpacing<'a> {
     /// Position of every graph node, m.
@@ -76,15 +80,14 @@ pub struct ImageSpacing<'a> {
 
 impl ImageSpacing<'_> {
     fn multiplicities(&self, walk: &[usize], out: &mut [u8]) {
-        let (mut s, mut next) = (0.0, 0.0);
+        let mut len = vec![0.0f64; out.len()];
         for w in walk.windows(2) {
-            let len = (self.positions[w[1]] - self.positions[w[0]]).norm();
-            while next <= s + len {
-                let v = if next - s <= 0.5 * len { w[0] } else { w[1] };
-                out[v] = (out[v] + 1).min(MAX_IMAGES_PER_NODE);
-                next += self.interval_m;
-            }
-            s += len;
+            let d = (self.positions[w[1]] - self.positions[w[0]]).norm() * 0.5;
+            len[w[0]] += d;
+            len[w[1]] += d;
+        }
+        for &v in walk {
+            out[v] = ((len[v] / self.interval_m).round() as u8).clamp(1, MAX_IMAGES_PER_NODE);
         }
     }
 }
@@ -447,8 +450,8 @@ mod tests {
     use nalgebra::Vector3;
 
     #[test]
-    fn every_image_of_the_walk_counts_once_at_its_nearer_node() {
-        // Nodes 4 m apart on a line; images every 3.5 m from the start.
+    fn each_node_counts_the_images_of_half_its_arcs() {
+        // Nodes 4 m apart on a line; images every 3.5 m.
         let positions: Vec<Vector3<f64>> = (0..4)
             .map(|k| Vector3::new(4.0 * k as f64, 0.0, 5.0))
             .collect();
@@ -458,13 +461,11 @@ mod tests {
         };
         let mut out = vec![0u8; 4];
         spacing.multiplicities(&[0, 1, 2, 3], &mut out);
-        // Images at 0, 3.5, 7, 10.5: nearer nodes 0, 1, 2, 3 (3.5 → 4, 7 → 8, 10.5 → 12).
+        // Ends: 2 m → at least 1; inner nodes: 4 m → round(1.14) = 1.
         assert_eq!(out, [1, 1, 1, 1]);
-        // Out and back over 24 m: 7 images (0, 3.5, …, 21), the revisited nodes counted for
-        // both passes, each image once.
+        // Out and back: the inner nodes have 8 m of arcs (2 images), the far end 4 m (1).
         let mut out = vec![0u8; 4];
         spacing.multiplicities(&[0, 1, 2, 3, 2, 1, 0], &mut out);
-        assert_eq!(out.iter().map(|&m| m as usize).sum::<usize>(), 7);
-        assert_eq!(out, [1, 2, 2, 2]);
+        assert_eq!(out, [1, 2, 2, 1]);
     }
 }
