@@ -13,16 +13,8 @@ mod scan_scenes;
 use planner_core::scan::{ScanContext, ScanSettings};
 
 fn main() {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    let scene = args.first().map_or("barn", String::as_str);
-    let budget: f64 = args.get(1).and_then(|a| a.parse().ok()).unwrap_or(480.0);
-    let s = match scene {
-        "barn" => scan_scenes::barn(budget),
-        "office" => scan_scenes::office(budget),
-        "industrial" => scan_scenes::industrial(budget),
-        "grass_lands" => scan_scenes::grass_lands(budget),
-        other => panic!("unknown scene {other}"),
-    };
+    let s = scan_scenes::from_args();
+    let (scene, budget) = (s.name, s.problem.budget_m);
     // As in the scan_compare test.
     let settings = ScanSettings {
         milp_time_limit_s: 0.0,

@@ -279,3 +279,17 @@ pub fn grass_lands(budget: f64) -> TestScene {
         ),
     }
 }
+
+/// The scene named `name` (barn, office, industrial, grass_lands) at `budget` m, from the
+/// command line of an example: `[SCENE] [BUDGET_M]`, defaults barn and 480 m.
+pub fn from_args() -> TestScene {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let budget: f64 = args.get(1).and_then(|a| a.parse().ok()).unwrap_or(480.0);
+    match args.first().map_or("barn", String::as_str) {
+        "barn" => barn(budget),
+        "office" => office(budget),
+        "industrial" => industrial(budget),
+        "grass_lands" => grass_lands(budget),
+        other => panic!("unknown scene {other}: barn, office, industrial or grass_lands"),
+    }
+}
