@@ -13,34 +13,8 @@ use planner_core::scan::{Aabb, ScanSettings};
 use proptest::prelude::*;
 use scan_scenes::{barn, cuboid, v};
 
-/// A random sparse model: `nodes` × `orients` cameras over `samples` samples.
-fn random_model(nodes: usize, orients: usize, samples: usize, bits: &[u64]) -> CoverageModel {
-    let mut it = bits.iter().cycle().copied();
-    let mut node_pairs = Vec::new();
-    let mut cams = Vec::new();
-    for _ in 0..nodes {
-        let mut pairs: Vec<(u32, Mask)> = Vec::new();
-        for j in 0..samples {
-            if it.next().unwrap() % 3 != 0 {
-                let mask = [
-                    it.next().unwrap(),
-                    it.next().unwrap() & it.next().unwrap(),
-                    0,
-                    it.next().unwrap() >> 7,
-                ];
-                pairs.push((j as u32, mask));
-            }
-        }
-        for _ in 0..orients {
-            let list: Vec<u16> = (0..pairs.len() as u16)
-                .filter(|_| it.next().unwrap() % 2 == 0)
-                .collect();
-            cams.push(list);
-        }
-        node_pairs.push(pairs);
-    }
-    CoverageModel::from_parts(samples, node_pairs, cams)
-}
+mod scan_models;
+use scan_models::random_model;
 
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(64))]

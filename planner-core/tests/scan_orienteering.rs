@@ -7,24 +7,8 @@ use planner_core::scan::orienteering::{MilpStatus, big_m, solve};
 use proptest::prelude::*;
 use rand::{Rng, SeedableRng, rngs::SmallRng};
 
-/// A w × h planar grid with 8-neighbour arcs both ways, unit spacing.
-fn grid(w: usize, h: usize) -> (GridGraph, Vec<(usize, usize, f64)>) {
-    let mut arcs = Vec::new();
-    for y in 0..h {
-        for x in 0..w {
-            for (dx, dy) in [(1i64, 0i64), (0, 1), (1, 1), (1, -1)] {
-                let (nx, ny) = (x as i64 + dx, y as i64 + dy);
-                if nx >= 0 && ny >= 0 && (nx as usize) < w && (ny as usize) < h {
-                    let (a, b) = (y * w + x, ny as usize * w + nx as usize);
-                    let c = ((dx * dx + dy * dy) as f64).sqrt();
-                    arcs.push((a, b, c));
-                    arcs.push((b, a, c));
-                }
-            }
-        }
-    }
-    (GridGraph::from_arcs(w * h, &arcs), arcs)
-}
+mod scan_models;
+use scan_models::grid;
 
 #[cfg(feature = "milp")]
 /// Best reward of a simple cycle through `root` (≥ 2 arcs) within `budget` (m).
