@@ -61,13 +61,8 @@ pub fn aim(model: &CoverageModel, start: &[Option<usize>], max_passes: usize) ->
             if let Some(x) = *oi {
                 counts.remove(model, i * per + x);
             }
-            let mut best = (oi.map_or(0.0, |x| counts.gain(model, i * per + x)), *oi);
-            for x in 0..per {
-                let g = counts.gain(model, i * per + x);
-                if g > best.0 + 1e-12 {
-                    best = (g, Some(x));
-                }
-            }
+            let keep = (oi.map_or(0.0, |x| counts.gain(model, i * per + x)), *oi);
+            let best = counts.best_orientation(model, i, keep);
             if best.1 != *oi {
                 changed = true;
                 *oi = best.1;

@@ -40,6 +40,26 @@ impl CoverageCounts {
         model.gain(cam, &self.covered)
     }
 
+    /// The orientation of largest gain for one more camera at `node`, and that gain (sr):
+    /// starting from `start` (gain, orientation), each orientation in turn replaces the best
+    /// so far only when it gains more than 1e-12 sr more (ties keep the earlier one).
+    pub fn best_orientation(
+        &self,
+        model: &CoverageModel,
+        node: usize,
+        start: (f64, Option<usize>),
+    ) -> (f64, Option<usize>) {
+        let per = model.orientations();
+        let mut best = start;
+        for o in 0..per {
+            let g = self.gain(model, node * per + o);
+            if g > best.0 + 1e-12 {
+                best = (g, Some(o));
+            }
+        }
+        best
+    }
+
     /// Loss (sr) of removing one copy of camera `cam` (which must be in the multiset).
     pub fn loss(&self, model: &CoverageModel, cam: usize) -> f64 {
         let w = model.weights();

@@ -32,9 +32,11 @@ use nalgebra::Vector3;
 use super::camera_path::CameraPath;
 use super::occupancy::Occupancy;
 pub use super::scan_trajectory::LOOK_AT_DISTANCE_M;
-use super::scan_trajectory::{ScanTrajectory, ScanTrajectoryError, TimingReport, look_between};
+use super::scan_trajectory::{
+    ScanTrajectory, ScanTrajectoryError, TimingReport, heading_pitch, look_between, look_of,
+};
 use crate::dynamics::gimbal::gimbal_pitch;
-use crate::mission::{Keyframe, RetimeMode};
+use crate::mission::RetimeMode;
 use crate::retime::{ProgressCurve, RetimeError, RetimeInfo, RetimeSettings, RetimeStatus};
 use crate::vehicle::Vehicle;
 
@@ -67,15 +69,14 @@ pub const MIN_LOOK_HORIZONTAL_M: f64 = 1.0;
 /// [`MIN_LOOK_HORIZONTAL_M`].
 pub const NADIR_MARGIN_RAD: f64 = 0.15;
 
-/// `look` (unit) with its pitch clamped to [lo, hi] rad, its heading kept.
+/// `look` (unit) with its pitch clamped to [lo, hi] rad, its heading kept (a vertical look,
+/// which has none, is kept as it is).
 fn clamp_pitch(look: &Vector3<f64>, lo: f64, hi: f64) -> Vector3<f64> {
-    let h = look.x.hypot(look.y);
-    let pitch = look.z.atan2(h);
-    if (lo..=hi).contains(&pitch) || h < 1e-9 {
+    let (heading, pitch) = heading_pitch(look);
+    if (lo..=hi).contains(&pitch) || look.x.hypot(look.y) < 1e-9 {
         return *look;
     }
-    let p = pitch.clamp(lo, hi);
-    Vector3::new(look.x / h * p.cos(), look.y / h * p.cos(), p.sin())
+    look_of(heading, pitch.clamp(lo, hi))
 }
 
 /// A scan trajectory ready to fly.
@@ -83,8 +84,6 @@ fn clamp_pitch(look: &Vector3<f64>, lo: f64, hi: f64) -> Vector3<f64> {
 pub struct FlyableScan {
     /// The camera trajectory, timed for the vehicle.
     pub trajectory: ScanTrajectory,
-    /// Its keyframes, at the times the trajectory reaches them.
-    pub keyframes: Vec<Keyframe>,
     /// Times (s) at which the camera triggers.
     pub triggers_s: Vec<f64>,
     /// Keyframes inserted to keep the spline in free space.
@@ -116,7 +115,7 @@ pub enum FlyableError {
     /// After every fixing round the trajectory still leaves free space (or the camera's look
     /// leaves the gimbal's range or points straight down).
     #[error(
-        "scan trajectory leaves free space or the gimbal's pitch range at {s_m:.2} m along it, ({x:.2}, {y:.2}, {z:.2}) m, after {rounds} keyframe insertions: lower the safety margin"
+        "scan trajectory leaves free space, the gimbal's pitch range or looks straight down at {s_m:.2} m along it, ({x:.2}, {y:.2}, {z:.2}) m, after {rounds} keyframe insertions: lower safety_margin_m or widen flight_region there"
     )]
     LeavesFreeSpace {
         /// Distance along the trajectory, m.
@@ -259,25 +258,12 @@ pub fn flyable(
     retime: Option<&RetimeSettings>,
 ) -> Result<FlyableScan, FlyableError> {
     let (traj, inserted, timing) = design(path, speed_mps, occupancy, vehicle)?;
-    let keyframes = traj
-        .knots_m()
-        .iter()
-        .map(|&s| {
-            let (p, d) = traj.at_length(s);
-            Keyframe {
-                t: traj.timing().time_at(s),
-                look_from: p,
-                look_at: p + d,
-            }
-        })
-        .collect();
     let count = (traj.length_m() / image_interval_m).floor() as usize;
     let triggers_s: Vec<f64> = (0..=count)
         .map(|k| traj.timing().time_at(k as f64 * image_interval_m))
         .collect();
     let mut scan = FlyableScan {
         trajectory: traj,
-        keyframes,
         flown_triggers_s: triggers_s.clone(),
         triggers_s,
         inserted_keyframes: inserted,

@@ -40,21 +40,22 @@ impl GreedyResult {
     }
 }
 
-/// Heap entry ordered by gain, then by smaller camera index (the tie-break both greedy
-/// variants share).
+/// Max-heap entry: a `value` (a camera's gain here; a terminal's gain per metre in
+/// [`super::tour_search`]) and its `index`, ordered by value, then by the smaller index (the
+/// tie-break every greedy choice shares).
 #[derive(Clone, Copy, Debug, PartialEq)]
-struct Entry {
-    gain: f64,
-    cam: usize,
+pub(super) struct Entry {
+    pub(super) value: f64,
+    pub(super) index: usize,
 }
 
 impl Eq for Entry {}
 
 impl Ord for Entry {
     fn cmp(&self, o: &Self) -> Ordering {
-        self.gain
-            .total_cmp(&o.gain)
-            .then_with(|| o.cam.cmp(&self.cam))
+        self.value
+            .total_cmp(&o.value)
+            .then_with(|| o.index.cmp(&self.index))
     }
 }
 
@@ -133,31 +134,35 @@ fn lazy_phase(
         .map(|cam| {
             evaluations += 1;
             Entry {
-                gain: model.gain(cam, state_ro),
-                cam,
+                value: model.gain(cam, state_ro),
+                index: cam,
             }
         })
-        .filter(|e| e.gain > 0.0)
+        .filter(|e| e.value > 0.0)
         .collect();
     let mut fresh = vec![0u32; model.cameras()];
     let mut round = 0u32;
     while let Some(top) = heap.pop() {
-        let node = top.cam / model.orientations();
+        let cam = top.index;
+        let node = cam / model.orientations();
         if node_used[node] {
             continue;
         }
-        if fresh[top.cam] == round {
-            model.add(top.cam, state);
+        if fresh[cam] == round {
+            model.add(cam, state);
             node_used[node] = true;
-            order.push((top.cam, top.gain));
+            order.push((cam, top.value));
             round += 1;
             continue;
         }
         evaluations += 1;
-        let gain = model.gain(top.cam, state);
-        fresh[top.cam] = round;
+        let gain = model.gain(cam, state);
+        fresh[cam] = round;
         if gain > 0.0 {
-            heap.push(Entry { gain, cam: top.cam });
+            heap.push(Entry {
+                value: gain,
+                index: cam,
+            });
         }
     }
     evaluations
@@ -177,17 +182,17 @@ pub fn naive_greedy(model: &CoverageModel) -> GreedyResult {
             }
             evaluations += 1;
             let e = Entry {
-                gain: model.gain(cam, &state),
-                cam,
+                value: model.gain(cam, &state),
+                index: cam,
             };
-            if e.gain > 0.0 && best.is_none_or(|b| e > b) {
+            if e.value > 0.0 && best.is_none_or(|b| e > b) {
                 best = Some(e);
             }
         }
         let Some(b) = best else { break };
-        model.add(b.cam, &mut state);
-        node_used[b.cam / model.orientations()] = true;
-        order.push((b.cam, b.gain));
+        model.add(b.index, &mut state);
+        node_used[b.index / model.orientations()] = true;
+        order.push((b.index, b.value));
     }
     let value = model.state_value(&state);
     GreedyResult {

@@ -546,14 +546,18 @@ impl ScanContext {
         for (i, &v) in paths.terminals.iter().enumerate() {
             term_of[v] = i;
         }
+        // A walk's distinct nodes that are terminals, as a tour (terminal indices).
+        let tour_of = |walk: &[usize]| -> Vec<usize> {
+            Self::distinct(walk, nodes)
+                .into_iter()
+                .filter_map(|v| (term_of[v] != usize::MAX).then_some(term_of[v]))
+                .collect()
+        };
         for round in 1..=self.settings.refine_rounds {
             rewards = g_best.node_rewards(&self.model);
             // Start from the best walk with every node on it as a visit, so the start's
             // additive reward equals its coverage (the bound is tight there).
-            let start: Vec<usize> = Self::distinct(&best_walk, nodes)
-                .into_iter()
-                .filter_map(|v| (term_of[v] != usize::MAX).then_some(term_of[v]))
-                .collect();
+            let start = tour_of(&best_walk);
             tour = local_search_from(&self.instance(&paths, &rewards), Some(&start), &ls(round));
             walk = paths.expand(&tour.nodes);
             let (g, k, f) = seeded(&walk);
@@ -594,10 +598,7 @@ impl ScanContext {
         }
         let t = Instant::now();
         // Local search on the true coverage of the walk, from the additive-reward tour.
-        let start: Vec<usize> = Self::distinct(&walk, nodes)
-            .into_iter()
-            .filter_map(|v| (term_of[v] != usize::MAX).then_some(term_of[v]))
-            .collect();
+        let start = tour_of(&walk);
         let inst = self.instance(&paths, &rewards);
         let spacing = tour_search::ImageSpacing {
             positions: &self.ground.nodes,
@@ -632,29 +633,38 @@ impl ScanContext {
         // (coverage along the path, walk, poses, their coverage, path before aiming)
         type Candidate = (f64, Vec<usize>, Vec<CameraPose>, f64, CameraPath);
         let mut best: Option<Candidate> = None;
-        let additive = {
+        // Each node's look (its first camera's) and the cameras' poses, of (node, orientation)
+        // pairs.
+        let cameras = |cams: &mut dyn Iterator<Item = (usize, usize)>| {
             let mut looks = vec![None; nodes];
             let mut poses = Vec::new();
-            for &(c, _) in &g_best.order[..k_best] {
-                let (n, o) = (c / self.model.orientations(), c % self.model.orientations());
-                looks[n] = Some(self.ground.orientations[o]);
+            for (n, o) in cams {
+                let look = self.ground.orientations[o];
+                looks[n].get_or_insert(look);
                 poses.push(CameraPose {
                     position: self.ground.nodes[n],
-                    look: self.ground.orientations[o],
+                    look,
                 });
             }
+            (looks, poses)
+        };
+        let per = self.model.orientations();
+        let additive = {
+            let (looks, poses) = cameras(
+                &mut g_best.order[..k_best]
+                    .iter()
+                    .map(|&(c, _)| (c / per, c % per)),
+            );
             (walk.clone(), looks, poses, f_best)
         };
         let searched = candidates.into_iter().map(|ts| {
-            let mut looks = vec![None; nodes];
-            let mut poses = Vec::new();
-            for (n, os) in ts.orientations.iter().enumerate() {
-                looks[n] = os.first().map(|&o| self.ground.orientations[o]);
-                poses.extend(os.iter().map(|&o| CameraPose {
-                    position: self.ground.nodes[n],
-                    look: self.ground.orientations[o],
-                }));
-            }
+            let (looks, poses) = cameras(
+                &mut ts
+                    .orientations
+                    .iter()
+                    .enumerate()
+                    .flat_map(|(n, os)| os.iter().map(move |&o| (n, o))),
+            );
             (ts.walk, looks, poses, ts.value)
         });
         // Candidates are compared with a lighter aiming (half the directions, one pass);

@@ -83,7 +83,7 @@ impl FlightReport {
                     duration_s: Some(duration),
                     triggers: f.triggers_s.len(),
                     inserted_keyframes: f.inserted_keyframes,
-                    stops: f.timing.stops,
+                    stops: f.trajectory.stops(),
                     retime_status: f.retime.as_ref().map(|r| r.0),
                     retime: f.retime.as_ref().map(|r| r.1.clone()),
                 }

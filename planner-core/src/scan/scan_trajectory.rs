@@ -26,6 +26,7 @@ use nalgebra::Vector3;
 use super::timing::{SpeedProfile, segment_cap, stops};
 use crate::arclength::ArcLengthCurve;
 use crate::chain;
+use crate::dynamics::gimbal::gimbal_pitch;
 use crate::dynamics::{Dynamics, DynamicsError};
 use crate::feasibility::{FeasibilitySettings, Quantity, check};
 use crate::spline::{EndConditions, SplineCurve, SplineError};
@@ -60,9 +61,18 @@ pub const MAX_SLOWDOWN_ROUNDS: usize = 12;
 /// where the heading is undefined and the vehicle would have to spin.)
 pub const MAX_HEADING_STEP_RAD: f64 = std::f64::consts::FRAC_PI_4;
 
-/// Heading (rad, ENU) and pitch (rad) of a unit look.
-fn heading_pitch(look: &Vector3<f64>) -> (f64, f64) {
-    (look.y.atan2(look.x), look.z.atan2(look.x.hypot(look.y)))
+/// Heading (rad, ENU) and pitch (rad, [`gimbal_pitch`]) of a look.
+pub fn heading_pitch(look: &Vector3<f64>) -> (f64, f64) {
+    (look.y.atan2(look.x), gimbal_pitch(look))
+}
+
+/// The unit look of `heading` and `pitch` (rad).
+pub fn look_of(heading: f64, pitch: f64) -> Vector3<f64> {
+    Vector3::new(
+        heading.cos() * pitch.cos(),
+        heading.sin() * pitch.cos(),
+        pitch.sin(),
+    )
 }
 
 /// The look a fraction `u` of the way from `a` to `b` (unit): heading turned the short way
@@ -71,8 +81,7 @@ pub fn look_between(a: &Vector3<f64>, b: &Vector3<f64>, u: f64) -> Vector3<f64> 
     let (ha, pa) = heading_pitch(a);
     let (hb, pb) = heading_pitch(b);
     let dh = (hb - ha + PI).rem_euclid(TAU) - PI;
-    let (h, p) = (ha + u * dh, pa + u * (pb - pa));
-    Vector3::new(h.cos() * p.cos(), h.sin() * p.cos(), p.sin())
+    look_of(ha + u * dh, pa + u * (pb - pa))
 }
 
 /// A scan's camera trajectory (see the module doc).
@@ -95,8 +104,6 @@ pub struct ScanTrajectory {
 /// How the timing was fitted to the vehicle.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TimingReport {
-    /// Keyframes the camera stops at (sharp turns; the ends not counted).
-    pub stops: usize,
     /// Rounds of local slowdown run.
     pub slowdown_rounds: usize,
     /// Whether the trajectory met the tightened limits after the last round.
@@ -261,7 +268,6 @@ impl ScanTrajectory {
             }
             if !any {
                 return Ok(TimingReport {
-                    stops: self.stops(),
                     slowdown_rounds: round,
                     feasible: true,
                 });
@@ -284,7 +290,6 @@ impl ScanTrajectory {
             );
         }
         Ok(TimingReport {
-            stops: self.stops(),
             slowdown_rounds: MAX_SLOWDOWN_ROUNDS,
             feasible: false,
         })

@@ -12,11 +12,11 @@
 //! best walk seen is returned, so the result is never below the start. Deterministic; every
 //! loop is bounded by counts, never by the clock.
 
-use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
 use super::coverage::CoverageModel;
 use super::coverage_counts::CoverageCounts;
+use super::greedy::Entry;
 use super::grid_graph::TerminalPaths;
 use super::local_search::{OrienteeringInstance, best_insertion, improve_tour};
 
@@ -127,15 +127,7 @@ impl WalkState {
 
     /// Best orientation of one more camera at node `v` given the others: (gain sr, it).
     fn best_orientation(&self, model: &CoverageModel, v: usize) -> (f64, Option<usize>) {
-        let per = model.orientations();
-        let mut best = (0.0, None);
-        for o in 0..per {
-            let g = self.counts.gain(model, v * per + o);
-            if g > best.0 + 1e-12 {
-                best = (g, Some(o));
-            }
-        }
-        best
+        self.counts.best_orientation(model, v, (0.0, None))
     }
 
     /// Makes the cameras those of `walk`: nodes whose image count changes lose their
@@ -209,29 +201,6 @@ impl WalkState {
     }
 }
 
-/// Heap entry: gain per added length (sr/m), larger first, then the smaller terminal.
-#[derive(Clone, Copy, PartialEq)]
-struct Cand {
-    ratio: f64,
-    v: usize,
-}
-
-impl Eq for Cand {}
-
-impl Ord for Cand {
-    fn cmp(&self, o: &Self) -> Ordering {
-        self.ratio
-            .total_cmp(&o.ratio)
-            .then_with(|| o.v.cmp(&self.v))
-    }
-}
-
-impl PartialOrd for Cand {
-    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
-        Some(self.cmp(o))
-    }
-}
-
 struct Search<'a> {
     model: &'a CoverageModel,
     spacing: ImageSpacing<'a>,
@@ -275,13 +244,13 @@ impl Search<'_> {
         for &t in tour.iter() {
             in_tour[t] = true;
         }
-        let mut heap: BinaryHeap<Cand> = (0..self.inst.n)
+        let mut heap: BinaryHeap<Entry> = (0..self.inst.n)
             .filter(|&t| !in_tour[t] && self.ub[t] > 0.0)
             .map(|t| {
                 let (d, _) = best_insertion(self.inst, tour, t);
-                Cand {
-                    ratio: self.ub[t] / d.max(1e-3),
-                    v: t,
+                Entry {
+                    value: self.ub[t] / d.max(1e-3),
+                    index: t,
                 }
             })
             .collect();
@@ -291,7 +260,7 @@ impl Search<'_> {
             if checks >= self.settings.fill_evaluations {
                 break;
             }
-            let t = top.v;
+            let t = top.index;
             if in_tour[t] {
                 continue;
             }
@@ -309,8 +278,11 @@ impl Search<'_> {
                 continue;
             }
             let ratio = gain / d.max(1e-3);
-            if heap.peek().is_some_and(|n| n.ratio > ratio) {
-                heap.push(Cand { ratio, v: t });
+            if heap.peek().is_some_and(|n| n.value > ratio) {
+                heap.push(Entry {
+                    value: ratio,
+                    index: t,
+                });
                 continue;
             }
             // Accept; shorten the tour, keep the shorter order only if it keeps the gain.
