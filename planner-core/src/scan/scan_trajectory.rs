@@ -340,11 +340,7 @@ fn profile(
             )
         })
         .collect();
-    let speed: Vec<f64> = stop
-        .iter()
-        .map(|&s| if s { 0.0 } else { f64::INFINITY })
-        .collect();
-    SpeedProfile::new(knots_m, &speed, &cap, ACCEL_MPS2)
+    SpeedProfile::new(knots_m, stop, &cap, ACCEL_MPS2)
 }
 
 impl Trajectory for ScanTrajectory {

@@ -122,18 +122,32 @@ pub fn segment_cap(
     cruise_mps.min(vertical).min(flat)
 }
 
+/// The largest value in [`lo`, `hi`] for which `fits` holds (to 60 bisections), `fits`
+/// holding at `lo` and turning false once above some value.
+fn largest_fitting(mut lo: f64, mut hi: f64, fits: impl Fn(f64) -> bool) -> f64 {
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if fits(mid) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    lo
+}
+
 impl SpeedProfile {
     /// The profile through keyframes at distances `knots_m` (m, strictly increasing from 0):
-    /// at most `speed_mps[k]` at keyframe k (0 = a stop; the first and last are stops
-    /// whatever is given) and `cap_mps[k]` on segment k (m/s, > 0), accelerating at
-    /// `accel_mps2` (m/s², > 0). Steps 2 and 3 of the module doc.
+    /// at rest at keyframe k where `stop[k]` (the first and last are stops whatever is
+    /// given), at most `cap_mps[k]` on segment k (m/s, > 0), accelerating at `accel_mps2`
+    /// (m/s², > 0). Steps 2 and 3 of the module doc.
     ///
     /// # Panics
     /// When the lengths disagree or a cap or the acceleration is not a finite number > 0
     /// (the scan problem's validation guarantees them).
-    pub fn new(knots_m: &[f64], speed_mps: &[f64], cap_mps: &[f64], accel_mps2: f64) -> Self {
+    pub fn new(knots_m: &[f64], stop: &[bool], cap_mps: &[f64], accel_mps2: f64) -> Self {
         let n = knots_m.len();
-        assert!(n >= 2 && speed_mps.len() == n && cap_mps.len() == n - 1);
+        assert!(n >= 2 && stop.len() == n && cap_mps.len() == n - 1);
         // A zero cap would leave a segment without a phase (the camera would jump).
         assert!(
             cap_mps.iter().all(|c| c.is_finite() && *c > 0.0) && accel_mps2 > 0.0,
@@ -154,24 +168,15 @@ impl SpeedProfile {
             if to <= from || ramp_len(from, to) <= l {
                 return to.max(0.0);
             }
-            let (mut lo, mut hi) = (from, to);
-            for _ in 0..60 {
-                let mid = 0.5 * (lo + hi);
-                if ramp_len(from, mid) <= l {
-                    lo = mid;
-                } else {
-                    hi = mid;
-                }
-            }
-            lo
+            largest_fitting(from, to, |v| ramp_len(from, v) <= l)
         };
         let len: Vec<f64> = knots_m.windows(2).map(|w| w[1] - w[0]).collect();
         let mut v: Vec<f64> = (0..n)
             .map(|k| {
-                if k == 0 || k + 1 == n {
+                if k == 0 || k + 1 == n || stop[k] {
                     0.0
                 } else {
-                    speed_mps[k].min(cap_mps[k - 1]).min(cap_mps[k]).max(0.0)
+                    cap_mps[k - 1].min(cap_mps[k])
                 }
             })
             .collect();
@@ -209,19 +214,11 @@ impl SpeedProfile {
             // The highest peak whose two ramps fit the segment.
             let fits = |p: f64| ramp_len(va, p) + ramp_len(p, vb) <= l;
             let floor = va.max(vb);
-            let peak = if fits(cap_mps[k].max(floor)) {
-                cap_mps[k].max(floor)
+            let top = cap_mps[k].max(floor);
+            let peak = if fits(top) {
+                top
             } else {
-                let (mut lo, mut hi) = (floor, cap_mps[k].max(floor));
-                for _ in 0..60 {
-                    let mid = 0.5 * (lo + hi);
-                    if fits(mid) {
-                        lo = mid;
-                    } else {
-                        hi = mid;
-                    }
-                }
-                lo
+                largest_fitting(floor, top, fits)
             };
             let up = ramp_len(va, peak);
             let down = ramp_len(peak, vb);
@@ -322,7 +319,7 @@ mod tests {
     #[test]
     fn a_long_straight_run_cruises_between_two_ramps() {
         // 100 m at 2 m/s, 1 m/s²: ramps of 2·2.46 s covering 4.92 m each, cruise 90.16 m.
-        let p = SpeedProfile::new(&[0.0, 100.0], &[0.0, 0.0], &[2.0], 1.0);
+        let p = SpeedProfile::new(&[0.0, 100.0], &[true, true], &[2.0], 1.0);
         let ramp = RAMP_SHAPE * 2.0;
         let cruise = (100.0 - 2.0 * ramp) / 2.0;
         assert!(
@@ -346,7 +343,7 @@ mod tests {
         // Short and long segments, a stop in the middle, different caps.
         let p = SpeedProfile::new(
             &[0.0, 0.7, 4.0, 9.0, 9.5, 20.0],
-            &[9.0, 9.0, 0.0, 9.0, 9.0, 9.0],
+            &[true, false, true, false, false, true],
             &[2.0, 1.5, 2.0, 1.0, 2.5],
             1.3,
         );
