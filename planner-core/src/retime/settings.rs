@@ -63,9 +63,10 @@ pub struct RetimeSettings {
     /// violation (the raise is max(1.5 × the excess, this)) before the re-solve.
     /// Default 0.02 (2 % of each limit's range).
     pub tighten_step: f64,
-    /// Largest normalised margin of a sample. Default 0.2: a hovering iris-plus is 0.35–0.65 of
-    /// the thrust range from its thrust limits (2.59 N and 3.70 N in 0–7.5 N), so a margin near that would leave no timing
-    /// at all (the QP sequence then stalls instead of failing over to the stretch).
+    /// Largest normalised margin of a sample. Default 0.2: a hovering iris-plus is 0.35–0.65
+    /// of the thrust range from its thrust limits (2.59 N and 3.70 N in 0–7.5 N), so a margin
+    /// near that would leave no timing at all (the QP sequence then stalls instead of
+    /// failing over to the stretch).
     pub max_margin: f64,
     /// Re-solves after a failed fine-grid check before falling back to the stretch.
     /// Default 4.
@@ -89,8 +90,8 @@ pub struct RetimeSettings {
     /// step is above −`screen_distance` (within this fraction of its range of the bound), and
     /// stays in. Far-away limits cannot bind within one trust-region step, and a step that
     /// breaks one is rejected by the exact merit function (which sees every limit) and retried
-    /// with it added. Default 0.3: on the Horus and generated shots at N = 100 this keeps 0.5–6 % of the
-    /// 12 N limit rows (6–75 of 1 200).
+    /// with it added. Default 0.3: on the Horus and generated shots at N = 100 this keeps
+    /// 0.5–6 % of the 12 N limit rows (6–75 of 1 200).
     pub screen_distance: f64,
 }
 

@@ -212,11 +212,6 @@ impl CoverageState {
         }
     }
 
-    /// The covered directions of sample `j`.
-    pub fn mask(&self, j: usize) -> &Mask {
-        &self.covered[j]
-    }
-
     /// Sets or clears direction `k` of sample `j`.
     pub fn set(&mut self, j: usize, k: usize, on: bool) {
         let bit = 1u64 << (k & 63);

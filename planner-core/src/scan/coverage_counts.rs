@@ -30,11 +30,6 @@ impl CoverageCounts {
         self.value
     }
 
-    /// Directions covered at least once.
-    pub fn covered(&self) -> &CoverageState {
-        &self.covered
-    }
-
     /// Gain (sr) of adding camera `cam`.
     pub fn gain(&self, model: &CoverageModel, cam: usize) -> f64 {
         model.gain(cam, &self.covered)

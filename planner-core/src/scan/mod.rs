@@ -73,7 +73,7 @@ pub struct ScanProblem {
     pub root: Vector3<f64>,
     /// Clearance from the scene, m.
     pub safety_margin_m: f64,
-    /// The vehicle that flies the scan (limits for the retime).
+    /// The vehicle that flies the scan (limits for the trajectory's timing and the retime).
     pub vehicle: crate::vehicle::Vehicle,
 }
 

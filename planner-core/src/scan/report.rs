@@ -34,7 +34,7 @@ pub struct FlightReport {
     pub status: FlightStatus,
     /// Why it failed, when it did.
     pub message: Option<String>,
-    /// Duration of the design at `speed_mps`, s.
+    /// Duration of the trajectory as timed for the vehicle, before the retime, s.
     pub designed_duration_s: Option<f64>,
     /// Duration of the timing that is flown, s.
     pub duration_s: Option<f64>,

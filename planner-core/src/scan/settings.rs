@@ -149,26 +149,18 @@ impl ScanSettings {
                 });
             }
         }
-        if self.orientations == 0 {
-            return Err(SettingsError {
-                field: "orientations",
-                value: 0.0,
-                expected: "at least 1",
-            });
-        }
-        if self.image_orientations == 0 {
-            return Err(SettingsError {
-                field: "image_orientations",
-                value: 0.0,
-                expected: "at least 1",
-            });
-        }
-        if self.surface_samples == 0 {
-            return Err(SettingsError {
-                field: "surface_samples",
-                value: 0.0,
-                expected: "at least 1",
-            });
+        for (field, n) in [
+            ("orientations", self.orientations),
+            ("image_orientations", self.image_orientations),
+            ("surface_samples", self.surface_samples),
+        ] {
+            if n == 0 {
+                return Err(SettingsError {
+                    field,
+                    value: 0.0,
+                    expected: "at least 1",
+                });
+            }
         }
         if !(self.milp_time_limit_s.is_finite() && self.milp_time_limit_s >= 0.0) {
             return Err(SettingsError {
