@@ -8,39 +8,33 @@
 #[path = "../tests/scan_scenes/mod.rs"]
 mod scan_scenes;
 
-use std::time::Instant;
-
 use planner_core::dynamics::Dynamics;
 use planner_core::feasibility::{FeasibilitySettings, check};
-use planner_core::mission::RetimeMode;
-use planner_core::retime::{RetimeSettings, retime};
-use planner_core::scan::flyable::design;
 use planner_core::scan::{ScanContext, ScanSettings};
 use planner_core::trajectory::Trajectory;
 
 fn main() {
     let s = scan_scenes::from_args();
     let (scene, budget) = (s.name, s.problem.budget_m);
-    let settings = ScanSettings {
-        retime_trajectory: false,
-        ..ScanSettings::default()
-    };
-    let ctx = ScanContext::prepare(&s.problem, &s.scene, &settings).expect("scene prepares");
+    let ctx = ScanContext::prepare(&s.problem, &s.scene, &ScanSettings::default())
+        .expect("scene prepares");
     let out = ctx.plan();
-    let vehicle = &s.problem.vehicle;
-    let t = Instant::now();
-    let (traj, inserted, timing) =
-        design(&out.path, s.problem.speed_mps, &ctx.occupancy, vehicle).expect("design");
-    println!("timing {timing:?}");
+    let f = out
+        .flyable
+        .as_ref()
+        .unwrap_or_else(|| panic!("{:?}", out.flight));
+    let traj = &f.trajectory;
+    println!("timing {:?}, {} stops", f.timing, traj.stops());
     println!(
-        "{scene} {budget} m: path {:.0} m, {} keyframes ({inserted} inserted), designed {:.1} s, built in {:.0} ms",
+        "{scene} {budget} m: path {:.0} m, {} keyframes ({} inserted), designed {:.1} s, built in {:.0} ms",
         out.length_m,
         traj.knots_m().len(),
+        f.inserted_keyframes,
         traj.duration(),
-        t.elapsed().as_secs_f64() * 1e3
+        out.stage_ms["trajectory"]
     );
-    let dynamics = Dynamics::new(vehicle).expect("vehicle");
-    let report = check(&dynamics, &traj, &FeasibilitySettings::default()).expect("check");
+    let dynamics = Dynamics::new(&s.problem.vehicle).expect("vehicle");
+    let report = check(&dynamics, traj, &FeasibilitySettings::default()).expect("check");
     for e in &report.extremes {
         println!(
             "  {:<18} worst {:>10.3} at {:>7.2} s (limit {:.3}, margin {:.3})",
@@ -58,13 +52,10 @@ fn main() {
         broken,
         traj.duration()
     );
-    let t = Instant::now();
-    let r = retime(&traj, vehicle, RetimeMode::Auto, &RetimeSettings::default())
-        .expect("retime inputs");
     println!(
         "  retime: {:?}, flown {:?} s, {:.0} ms",
-        r.status,
-        r.trajectory.as_ref().map(|x| x.duration()),
-        t.elapsed().as_secs_f64() * 1e3
+        f.retime.as_ref().map(|r| r.0),
+        out.flight.duration_s,
+        out.stage_ms["retime"]
     );
 }

@@ -174,8 +174,7 @@ fn the_flyable_trajectory_stays_in_free_space_and_triggers_along_the_path() {
         (start - b.problem.root).norm() < 1e-6 && (end - b.problem.root).norm() < 1e-6,
         "closed at the root"
     );
-    // Never faster than the cruise speed on average (slower into turns; the spline
-    // shortens corners by little).
+    // Never faster than the cruise speed on average (it stops at sharp turns).
     assert!(traj.duration() >= 0.95 * out.length_m / b.problem.speed_mps);
     // One trigger per image interval of flown length.
     let flown: f64 = (1..=n)
