@@ -5,7 +5,7 @@
 //!    curve stays there: a pan from a fixed point, a look-at that stays put), get chordal
 //!    knots `uᵢ = Σ |pⱼ₊₁ − pⱼ|` (m);
 //! 2. a minimum-snap degree-7 [`SplineCurve`] through them with natural ends
-//!    ([`EndConditions::natural`]); one distinct point is a constant curve;
+//!    ([`crate::spline::EndConditions::natural`]); one distinct point is a constant curve;
 //! 3. the curve is reparameterised by arc length ([`ArcLengthCurve`]);
 //! 4. a [`ProgressCurve`] through the keyframe knots `(tᵢ, ℓ(uᵢ)/L)` and the easing points
 //!    gives the fraction of the length covered at each time.
@@ -17,7 +17,7 @@ use crate::arclength::ArcLengthCurve;
 use crate::chain;
 use crate::easing::{EasingError, EasingRepair, ProgressCurve, ProgressKnot};
 use crate::mission::{EasingPoint, Keyframe, ShotMission};
-use crate::spline::{EndConditions, SplineCurve, SplineError};
+use crate::spline::{SplineCurve, SplineError};
 use crate::trajectory::{CameraState, Trajectory};
 use nalgebra::Vector3;
 use std::fmt;
@@ -118,17 +118,13 @@ impl TimedCurve {
         let (shape, fractions): (Shape, Vec<f64>) = if distinct.len() == 1 {
             (Shape::Point(distinct[0]), vec![0.0; times.len()])
         } else {
-            let ends = EndConditions::natural(distinct.len());
-            let curve = SplineCurve::fit(
-                &knots,
-                &distinct,
-                CURVE_DEGREE,
-                &[ends.clone(), ends.clone(), ends],
-            )
-            .map_err(|source| ShotError::Spline {
-                curve: name,
-                source,
-            })?;
+            let curve =
+                SplineCurve::fit_natural(&knots, &distinct, CURVE_DEGREE).map_err(|source| {
+                    ShotError::Spline {
+                        curve: name,
+                        source,
+                    }
+                })?;
             let arc = ArcLengthCurve::new(curve);
             let total = arc.total_length();
             let mut fr: Vec<f64> = keyframe_knot

@@ -587,6 +587,17 @@ impl SplineCurve {
         Ok(SplineCurve { axes })
     }
 
+    /// [`SplineCurve::fit`] with natural (free) ends on every axis
+    /// ([`EndConditions::natural`]).
+    pub fn fit_natural(
+        knots: &[f64],
+        points: &[Vector3<f64>],
+        degree: usize,
+    ) -> Result<Self, SplineError> {
+        let ends = EndConditions::natural(knots.len());
+        Self::fit(knots, points, degree, &[ends.clone(), ends.clone(), ends])
+    }
+
     /// The knots (parameter values of the interpolated points).
     pub fn knots(&self) -> &[f64] {
         self.axes[0].knots()

@@ -29,7 +29,7 @@ use crate::chain;
 use crate::dynamics::gimbal::gimbal_pitch;
 use crate::dynamics::{Dynamics, DynamicsError};
 use crate::feasibility::{FeasibilitySettings, Quantity, check};
-use crate::spline::{EndConditions, SplineCurve, SplineError};
+use crate::spline::{SplineCurve, SplineError};
 use crate::trajectory::{CameraState, Trajectory};
 use crate::vehicle::Vehicle;
 
@@ -156,8 +156,7 @@ impl ScanTrajectory {
             for p in run.windows(2) {
                 u.push(u.last().expect("non-empty") + (p[1] - p[0]).norm());
             }
-            let ends = EndConditions::natural(run.len());
-            let curve = SplineCurve::fit(&u, run, DEGREE, &[ends.clone(), ends.clone(), ends])?;
+            let curve = SplineCurve::fit_natural(&u, run, DEGREE)?;
             let arc = ArcLengthCurve::new(curve);
             let start = *knots_m.last().expect("non-empty");
             knots_m.extend(u[1..].iter().map(|&x| start + arc.length_at(x)));
@@ -181,13 +180,7 @@ impl ScanTrajectory {
             look_s.push(knots_m[k]);
             offsets.push(looks[k] * LOOK_AT_DISTANCE_M);
         }
-        let look_ends = EndConditions::natural(look_s.len());
-        let look = SplineCurve::fit(
-            &look_s,
-            &offsets,
-            DEGREE,
-            &[look_ends.clone(), look_ends.clone(), look_ends],
-        )?;
+        let look = SplineCurve::fit_natural(&look_s, &offsets, DEGREE)?;
         let slow = vec![1.0; points.len() - 1];
         let timing = profile(&knots_m, points, &stop, cruise_mps, vehicle, &slow);
         Ok(ScanTrajectory {
