@@ -3,7 +3,9 @@
 mod scan_scenes;
 
 use planner_core::scan::bvh::RayCaster;
-use planner_core::scan::coverage::{CameraPose, CoverageModel, Mask, Visibility, hemisphere};
+use planner_core::scan::coverage::{
+    CameraPose, CoverageModel, CoverageState, Mask, Visibility, hemisphere,
+};
 use planner_core::scan::greedy::{lazy_greedy, naive_greedy};
 use planner_core::scan::ground_set::GroundSet;
 use planner_core::scan::occupancy::Occupancy;
@@ -38,6 +40,26 @@ proptest! {
         prop_assert!(with(&set_a) >= fa - 1e-12);
         prop_assert!(with(&set_a) - fa >= with(&set_b) - fb - 1e-12);
         prop_assert!(fb <= m.max_value() + 1e-9);
+    }
+
+    /// A node's orientation gains, computed together, are bitwise each camera's own gain.
+    #[test]
+    fn node_gains_are_each_cameras_gain(
+        bits in proptest::collection::vec(any::<u64>(), 64..256),
+        placed in proptest::collection::vec(0usize..24, 0..6),
+    ) {
+        let m = random_model(6, 4, 9, &bits);
+        let mut state = CoverageState::new(m.samples());
+        for &c in &placed {
+            m.add(c, &mut state);
+        }
+        let mut gains = vec![0.0; m.orientations()];
+        for node in 0..m.nodes() {
+            m.node_gains(node, &state, &mut gains);
+            for (o, &g) in gains.iter().enumerate() {
+                prop_assert_eq!(g.to_bits(), m.gain(node * m.orientations() + o, &state).to_bits());
+            }
+        }
     }
 
     /// Lazy greedy picks exactly what naive greedy picks, with fewer evaluations.

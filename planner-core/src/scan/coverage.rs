@@ -143,23 +143,49 @@ impl<'a> Visibility<'a> {
         Some(mask)
     }
 
-    /// Whether the point `x` (m) is inside the frustum of `pose` (camera roll zero: image x
-    /// axis horizontal).
-    pub fn in_frustum(&self, pose: &CameraPose, x: &Vector3<f64>) -> bool {
+    /// The frustum of `pose` (camera roll zero: image x axis horizontal).
+    pub fn frustum(&self, pose: &CameraPose) -> Frustum {
         let (right, up) = camera_axes(&pose.look);
-        let v = x - pose.position;
-        let z = v.dot(&pose.look);
-        z > 0.0
-            && v.dot(&right).abs() <= z * self.tan_half_h
-            && v.dot(&up).abs() <= z * self.tan_half_v
+        Frustum {
+            position: pose.position,
+            look: pose.look,
+            right,
+            up,
+            tan_half_h: self.tan_half_h,
+            tan_half_v: self.tan_half_v,
+        }
     }
 
     /// Every (sample, mask) an arbitrary pose covers.
     pub fn pose_pairs(&self, pose: &CameraPose) -> Vec<(u32, Mask)> {
+        let frustum = self.frustum(pose);
         (0..self.samples.len())
-            .filter(|&j| self.in_frustum(pose, &self.samples.points[j]))
+            .filter(|&j| frustum.contains(&self.samples.points[j]))
             .filter_map(|j| self.pair_mask(&pose.position, j).map(|m| (j as u32, m)))
             .collect()
+    }
+}
+
+/// A camera's field of view, its axes computed once for many points.
+#[derive(Clone, Copy, Debug)]
+pub struct Frustum {
+    position: Vector3<f64>,
+    look: Vector3<f64>,
+    right: Vector3<f64>,
+    up: Vector3<f64>,
+    tan_half_h: f64,
+    tan_half_v: f64,
+}
+
+impl Frustum {
+    /// Whether the point `x` (m) is inside.
+    #[inline]
+    pub fn contains(&self, x: &Vector3<f64>) -> bool {
+        let v = x - self.position;
+        let z = v.dot(&self.look);
+        z > 0.0
+            && v.dot(&self.right).abs() <= z * self.tan_half_h
+            && v.dot(&self.up).abs() <= z * self.tan_half_v
     }
 }
 
@@ -272,13 +298,13 @@ impl CoverageModel {
                             }
                             part.2.push(part.0.len() - first);
                             for o in 0..n_or {
-                                let pose = CameraPose {
+                                let frustum = vis.frustum(&CameraPose {
                                     position: p,
                                     look: look(i, o),
-                                };
+                                });
                                 let before = part.3.len();
                                 for (local, &j) in part.0[first..].iter().enumerate() {
-                                    if vis.in_frustum(&pose, &vis.samples.points[j as usize]) {
+                                    if frustum.contains(&vis.samples.points[j as usize]) {
                                         part.3.push(local as u16);
                                     }
                                 }
@@ -481,6 +507,32 @@ impl CoverageModel {
             g += self.mask_weight(&[m[0] & !c[0], m[1] & !c[1], m[2] & !c[2], m[3] & !c[3]]);
         }
         g
+    }
+
+    /// Marginal gain (sr) of every orientation of `node` given `state`, into `out` (one entry
+    /// per orientation). Each of the node's (sample, mask) pairs is weighed once and each
+    /// camera sums the weights of its pairs, so an entry is bitwise what [`Self::gain`]
+    /// gives for that camera (same terms, same order) at a fraction of the cost: a camera
+    /// sees a subset of its node's pairs, and the orientations share them.
+    pub fn node_gains(&self, node: usize, state: &CoverageState, out: &mut [f64]) {
+        assert_eq!(out.len(), self.orientations, "one entry per orientation");
+        let pairs = self.node_offsets[node]..self.node_offsets[node + 1];
+        let residual: Vec<f64> = pairs
+            .map(|p| {
+                let (m, c) = (
+                    &self.pair_mask[p],
+                    &state.covered[self.pair_sample[p] as usize],
+                );
+                self.mask_weight(&[m[0] & !c[0], m[1] & !c[1], m[2] & !c[2], m[3] & !c[3]])
+            })
+            .collect();
+        for (o, g) in out.iter_mut().enumerate() {
+            let cam = node * self.orientations + o;
+            *g = 0.0;
+            for &l in &self.cam_pairs[self.cam_offsets[cam]..self.cam_offsets[cam + 1]] {
+                *g += residual[l as usize];
+            }
+        }
     }
 
     /// Adds camera `cam` to `state`.

@@ -44,10 +44,10 @@ impl CoverageCounts {
         node: usize,
         start: (f64, Option<usize>),
     ) -> (f64, Option<usize>) {
-        let per = model.orientations();
+        let mut gains = vec![0.0; model.orientations()];
+        model.node_gains(node, &self.covered, &mut gains);
         let mut best = start;
-        for o in 0..per {
-            let g = self.gain(model, node * per + o);
+        for (o, &g) in gains.iter().enumerate() {
             if g > best.0 + 1e-12 {
                 best = (g, Some(o));
             }
