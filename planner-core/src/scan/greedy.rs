@@ -125,21 +125,22 @@ fn lazy_phase(
     node_used: &mut [bool],
     order: &mut Vec<(usize, f64)>,
 ) -> u64 {
-    let state_ro: &CoverageState = state;
+    let per = model.orientations();
     let mut evaluations = 0u64;
-    let mut heap: BinaryHeap<Entry> = (0..model.cameras())
-        .filter(|&cam| {
-            allowed[cam / model.orientations()] && !node_used[cam / model.orientations()]
-        })
-        .map(|cam| {
-            evaluations += 1;
-            Entry {
-                value: model.gain(cam, state_ro),
-                index: cam,
+    let mut heap = BinaryHeap::new();
+    let mut gains = vec![0.0; per];
+    for node in (0..model.nodes()).filter(|&n| allowed[n] && !node_used[n]) {
+        model.node_gains(node, state, &mut gains);
+        evaluations += per as u64;
+        for (o, &value) in gains.iter().enumerate() {
+            if value > 0.0 {
+                heap.push(Entry {
+                    value,
+                    index: node * per + o,
+                });
             }
-        })
-        .filter(|e| e.value > 0.0)
-        .collect();
+        }
+    }
     let mut fresh = vec![0u32; model.cameras()];
     let mut round = 0u32;
     while let Some(top) = heap.pop() {
