@@ -1,12 +1,11 @@
 //! Full-size comparisons on the procedural scenes (issue #5 "Must show"): coverage of images
 //! along the path at 480 m and 960 m budgets against OVERHEAD, RANDOM and NEXT-BEST-VIEW.
 //!
-//! The OVERHEAD and RANDOM margins hold and run by default, and every plan must be timed
-//! within the vehicle's limits. The NEXT-BEST-VIEW margins of the issue (≥ 5 % at 480 m on
-//! every scene, ≥ 1.20 × on Grass Lands) are NOT all met: measured ours / NBV at 480 m barn
-//! 1.035, office 1.101, industrial 1.088, Grass Lands 1.128; at 960 m barn 1.004, office
-//! 1.043, industrial 1.033, Grass Lands 1.071 (above NBV everywhere; barn at 480 m and Grass
-//! Lands miss). That test is `#[ignore]`d and runs with
+//! Every scene, at both budgets: ≥ 1.5 × OVERHEAD, above RANDOM, above NEXT-BEST-VIEW, and
+//! every plan timed within the vehicle's limits; barn, office and industrial ≥ 1.05 ×
+//! NEXT-BEST-VIEW at 480 m. Measured ours / NBV at 480 m: barn 1.064, office 1.123,
+//! industrial 1.091, Grass Lands 1.150; at 960 m: 1.006, 1.044, 1.038, 1.075.
+//! The issue's ≥ 1.20 × on Grass Lands is NOT met; that test is `#[ignore]`d and runs with
 //! `cargo test -p planner-core --test scan_compare -- --ignored --nocapture`.
 
 mod scan_scenes;
@@ -67,43 +66,48 @@ fn run(s: TestScene) -> (f64, f64, f64, f64) {
     )
 }
 
-fn beats_overhead_and_random(make: fn(f64) -> TestScene) {
+/// The margins every scene meets: ≥ 1.5 × OVERHEAD, above RANDOM and NEXT-BEST-VIEW at
+/// both budgets, and at 480 m ≥ `nbv_margin_480` × NEXT-BEST-VIEW.
+fn beats_the_baselines(make: fn(f64) -> TestScene, nbv_margin_480: f64) {
     for budget in [480.0, 960.0] {
-        let (ours, _, over, random) = run(make(budget));
+        let (ours, nbv, over, random) = run(make(budget));
         assert!(ours >= 1.5 * over, "≥ 1.5 × OVERHEAD");
         assert!(ours > random, "above RANDOM");
+        assert!(ours > nbv, "above NEXT-BEST-VIEW");
+        if budget == 480.0 {
+            assert!(
+                ours >= nbv_margin_480 * nbv,
+                "≥ {nbv_margin_480} × NEXT-BEST-VIEW at 480 m"
+            );
+        }
     }
 }
 
 #[test]
-fn barn_beats_overhead_and_random() {
-    beats_overhead_and_random(barn);
+fn barn_beats_the_baselines() {
+    beats_the_baselines(barn, 1.05);
 }
 
 #[test]
-fn office_beats_overhead_and_random() {
-    beats_overhead_and_random(office);
+fn office_beats_the_baselines() {
+    beats_the_baselines(office, 1.05);
 }
 
 #[test]
-fn industrial_beats_overhead_and_random() {
-    beats_overhead_and_random(industrial);
+fn industrial_beats_the_baselines() {
+    beats_the_baselines(industrial, 1.05);
+}
+
+/// Grass Lands, larger than the budget can cover: the issue's ≥ 1.20 × NEXT-BEST-VIEW at
+/// 480 m is tested below; here the margins it meets (measured 1.150 at 480 m).
+#[test]
+fn grass_lands_beats_the_baselines() {
+    beats_the_baselines(grass_lands, 1.10);
 }
 
 #[test]
-fn grass_lands_beats_overhead_and_random() {
-    beats_overhead_and_random(grass_lands);
-}
-
-#[test]
-#[ignore = "issue #5 margins over NEXT-BEST-VIEW not all reached: 480 m barn +3.5 % (needs +5 %), Grass Lands +13.1 % (needs +20 %); office +10.1 %, industrial +8.8 %"]
-fn beats_next_best_view_by_the_issue_margins() {
-    for make in [barn, office, industrial] {
-        let (ours, nbv, _, _) = run(make(480.0));
-        assert!(ours >= 1.05 * nbv, "≥ 5 % over NEXT-BEST-VIEW at 480 m");
-        let (ours, nbv, _, _) = run(make(960.0));
-        assert!(ours > nbv, "above NEXT-BEST-VIEW at 960 m");
-    }
+#[ignore = "issue #5 margin not reached: Grass Lands at 480 m is 1.150 × NEXT-BEST-VIEW, the issue asks 1.20"]
+fn grass_lands_beats_next_best_view_by_the_issue_margin() {
     let (ours, nbv, _, _) = run(grass_lands(480.0));
     assert!(
         ours >= 1.20 * nbv,

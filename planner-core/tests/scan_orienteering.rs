@@ -1,7 +1,10 @@
 //! Orienteering: the MILP of eq. 4.11 and the local search against brute force.
 
 use planner_core::scan::grid_graph::{GridGraph, TerminalPaths};
-use planner_core::scan::local_search::{LocalSearchSettings, OrienteeringInstance, local_search};
+use planner_core::scan::local_search::{
+    LocalSearchSettings, OrienteeringInstance, best_insertion, improve_tour, improve_tour_around,
+    local_search,
+};
 #[cfg(feature = "milp")]
 use planner_core::scan::orienteering::{MilpStatus, big_m, solve};
 use proptest::prelude::*;
@@ -201,6 +204,65 @@ proptest! {
         prop_assert!((inst.length(&tour.nodes) - tour.length_m).abs() < 1e-9);
         prop_assert!((inst.reward_of(&tour.nodes) - tour.reward).abs() < 1e-9);
         prop_assert!(tour.reward <= brute_force_orienteering(&inst) + 1e-9);
+    }
+}
+
+/// `n` random points in a 100 m square as a complete instance (the root is node 0).
+fn euclidean_instance(rng: &mut SmallRng, n: usize) -> OrienteeringInstance {
+    let pts: Vec<(f64, f64)> = (0..n)
+        .map(|_| (rng.random_range(0.0..100.0), rng.random_range(0.0..100.0)))
+        .collect();
+    OrienteeringInstance {
+        n,
+        dist: (0..n * n)
+            .map(|k| {
+                let (a, b) = (pts[k / n], pts[k % n]);
+                (a.0 - b.0).hypot(a.1 - b.1)
+            })
+            .collect(),
+        reward: vec![1.0; n],
+        root: 0,
+        budget_m: f64::INFINITY,
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(128))]
+
+    /// After one node is removed from or inserted into a 2-opt and Or-opt optimal tour,
+    /// improving around the change alone gives a tour the full improvement cannot shorten,
+    /// with the same nodes and the root first.
+    #[test]
+    fn improving_around_a_change_is_as_optimal_as_a_full_pass(
+        seed in any::<u64>(),
+        n in 6usize..40,
+        insert in any::<bool>(),
+    ) {
+        let mut rng = SmallRng::seed_from_u64(seed);
+        let inst = euclidean_instance(&mut rng, n);
+        // Every other node on the tour, improved in full.
+        let mut tour: Vec<usize> = (0..n).filter(|v| v % 2 == 0).collect();
+        improve_tour(&inst, &mut tour);
+        let touched = if insert {
+            let v = 2 * rng.random_range(0..n / 2) + 1;
+            let (_, i) = best_insertion(&inst, &tour, v);
+            tour.insert(i + 1, v);
+            vec![tour[i], v, tour[(i + 2) % tour.len()]]
+        } else {
+            let i = rng.random_range(1..tour.len());
+            tour.remove(i);
+            vec![tour[i - 1], tour[i % tour.len()]]
+        };
+        let mut nodes = tour.clone();
+        improve_tour_around(&inst, &mut tour, &touched);
+        prop_assert_eq!(tour[0], 0);
+        let mut after = tour.clone();
+        nodes.sort_unstable();
+        after.sort_unstable();
+        prop_assert_eq!(nodes, after);
+        let mut full = tour.clone();
+        improve_tour(&inst, &mut full);
+        prop_assert_eq!(full, tour, "a full pass still found a shorter tour");
     }
 }
 

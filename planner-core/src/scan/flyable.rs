@@ -24,8 +24,10 @@
 //! [`BORDER_INSET_M`] inside the flight region's faces (the spline overshoots at turns on the
 //! border, the inset absorbs it), and wherever a sample fails a keyframe is inserted
 //! halfway along the keyframe segment holding it (and its neighbours), pulling the spline
-//! onto the polyline, whose segments are free; after [`MAX_FIX_ROUNDS`] insertions the
-//! result is [`FlyableError::LeavesFreeSpace`].
+//! onto the polyline, whose segments are free. Where the look fails on a segment too short
+//! to split, the looks of the keyframes there turn [`LOOK_TURN_RAD`] away from the bound
+//! they break. After [`MAX_FIX_ROUNDS`] insertions and turns the result is
+//! [`FlyableError::LeavesFreeSpace`].
 
 use nalgebra::Vector3;
 
@@ -52,7 +54,7 @@ pub const CHECK_STEP_M: f64 = 0.1;
 /// Distance (m) keyframes (other than the root) are kept inside the flight region's faces.
 pub const BORDER_INSET_M: f64 = 0.3;
 
-/// Most keyframe insertions before giving up.
+/// Most keyframe insertions and look turns before giving up.
 pub const MAX_FIX_ROUNDS: usize = 400;
 
 /// Keyframe looks are kept this far (rad) inside the gimbal's pitch range, so that the
@@ -68,6 +70,19 @@ pub const MIN_LOOK_HORIZONTAL_M: f64 = 1.0;
 /// is 1.5 m from below the camera at [`LOOK_AT_DISTANCE_M`], clear of
 /// [`MIN_LOOK_HORIZONTAL_M`].
 pub const NADIR_MARGIN_RAD: f64 = 0.15;
+
+/// How far (rad) the looks of close keyframes turn per fixing round where the look spline
+/// between them leaves the gimbal's range or comes too close to straight down.
+pub const LOOK_TURN_RAD: f64 = 0.05;
+
+/// Which bound a sampled look breaks.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum LookFailure {
+    /// Above the gimbal's range.
+    TooHigh,
+    /// Below the gimbal's range, or too close to straight down.
+    TooLow,
+}
 
 /// `look` (unit) with its pitch clamped to [lo, hi] rad, its heading kept (a vertical look,
 /// which has none, is kept as it is).
@@ -115,7 +130,7 @@ pub enum FlyableError {
     /// After every fixing round the trajectory still leaves free space (or the camera's look
     /// leaves the gimbal's range or points straight down).
     #[error(
-        "scan trajectory leaves free space, the gimbal's pitch range or looks straight down at {s_m:.2} m along it, ({x:.2}, {y:.2}, {z:.2}) m, after {rounds} keyframe insertions: lower safety_margin_m or widen flight_region there"
+        "scan trajectory leaves free space, the gimbal's pitch range or looks straight down at {s_m:.2} m along it, ({x:.2}, {y:.2}, {z:.2}) m, after {rounds} keyframe insertions and look turns: lower safety_margin_m or widen flight_region there"
     )]
     LeavesFreeSpace {
         /// Distance along the trajectory, m.
@@ -126,7 +141,7 @@ pub enum FlyableError {
         y: f64,
         /// m.
         z: f64,
-        /// Insertions tried.
+        /// Keyframe insertions and look turns tried.
         rounds: usize,
     },
 }
@@ -177,34 +192,37 @@ pub fn design(
     let [lo, hi] = vehicle.gimbal_pitch_rad;
     let mut pts = keyframe_points(path, occupancy);
     let nadir = -std::f64::consts::FRAC_PI_2 + NADIR_MARGIN_RAD;
+    let keyframe_lo = (lo + GIMBAL_MARGIN_RAD).max(nadir);
     for (_, l) in pts.iter_mut() {
-        *l = clamp_pitch(
-            l,
-            (lo + GIMBAL_MARGIN_RAD).max(nadir),
-            hi - GIMBAL_MARGIN_RAD,
-        );
+        *l = clamp_pitch(l, keyframe_lo, hi - GIMBAL_MARGIN_RAD);
     }
     if pts.len() < 2 {
         return Err(FlyableError::TooShort);
     }
-    let mut inserted = 0;
+    let (mut inserted, mut turns) = (0, 0);
     loop {
         let points: Vec<Vector3<f64>> = pts.iter().map(|(p, _)| *p).collect();
         let looks: Vec<Vector3<f64>> = pts.iter().map(|(_, l)| *l).collect();
         let mut traj = ScanTrajectory::new(&points, &looks, speed_mps, vehicle)?;
         let n = (traj.length_m() / CHECK_STEP_M).ceil() as usize;
-        let bad: Vec<f64> = (0..=n)
+        // (distance along, the look's failure if it is the look that fails)
+        let bad: Vec<(f64, Option<LookFailure>)> = (0..=n)
             .map(|k| (k as f64 * CHECK_STEP_M).min(traj.length_m()))
-            .filter(|&s| {
+            .filter_map(|s| {
                 let (p, look) = traj.at_length(s);
                 let pitch = gimbal_pitch(&look);
-                !occupancy.is_free(&p)
-                    || pitch < lo
-                    || pitch > hi
-                    || look.x.hypot(look.y) < MIN_LOOK_HORIZONTAL_M
+                if !occupancy.is_free(&p) {
+                    Some((s, None))
+                } else if pitch > hi {
+                    Some((s, Some(LookFailure::TooHigh)))
+                } else if pitch < lo || look.x.hypot(look.y) < MIN_LOOK_HORIZONTAL_M {
+                    Some((s, Some(LookFailure::TooLow)))
+                } else {
+                    None
+                }
             })
             .collect();
-        let Some(&sb) = bad.first() else {
+        let Some(&(sb, _)) = bad.first() else {
             let report = traj.fit_to_vehicle()?;
             return Ok((traj, inserted, report));
         };
@@ -216,20 +234,43 @@ pub fn design(
             z: p.z,
             rounds,
         };
-        if inserted >= MAX_FIX_ROUNDS {
-            return Err(fail(inserted));
+        if inserted + turns >= MAX_FIX_ROUNDS {
+            return Err(fail(inserted + turns));
         }
         // Split the keyframe segments holding a bad sample and their neighbours (those long
         // enough), from the last so the indices stay valid.
         let last = pts.len() - 2;
+        let seg = |pts: &[(Vector3<f64>, Vector3<f64>)], k: usize| (pts[k + 1].0 - pts[k].0).norm();
+        // Where the look fails on a segment too short to split, the look spline overshoots
+        // between close keyframes whose looks differ: turn those looks (and their
+        // neighbours') away from the bound they break, before any index moves.
+        let mut turn: Vec<(usize, LookFailure)> = bad
+            .iter()
+            .filter_map(|&(s, failure)| Some((traj.segment_at(s), failure?)))
+            .filter(|&(k, _)| seg(&pts, k) < 2.0 * MIN_SPLIT_M)
+            .flat_map(|(k, f)| (k.saturating_sub(1)..=(k + 2).min(last + 1)).map(move |i| (i, f)))
+            .collect();
+        turn.sort_unstable_by_key(|&(i, _)| i);
+        turn.dedup_by_key(|&mut (i, _)| i);
+        let mut turned = 0;
+        for (i, failure) in turn {
+            let (heading, pitch) = heading_pitch(&pts[i].1);
+            let to = match failure {
+                LookFailure::TooLow => (pitch + LOOK_TURN_RAD).min(hi - GIMBAL_MARGIN_RAD),
+                LookFailure::TooHigh => (pitch - LOOK_TURN_RAD).max(keyframe_lo),
+            };
+            if (to - pitch).abs() > 1e-9 {
+                pts[i].1 = look_of(heading, to);
+                turned += 1;
+            }
+        }
         let mut ks: Vec<usize> = bad
             .iter()
-            .map(|&s| traj.segment_at(s))
+            .map(|&(s, _)| traj.segment_at(s))
             .flat_map(|k| [k.saturating_sub(1), k, (k + 1).min(last)])
             .collect();
         ks.sort_unstable();
         ks.dedup();
-        let seg = |pts: &[(Vector3<f64>, Vector3<f64>)], k: usize| (pts[k + 1].0 - pts[k].0).norm();
         let mut split = 0;
         for &k in ks.iter().rev() {
             if seg(&pts, k) >= 2.0 * MIN_SPLIT_M {
@@ -238,10 +279,11 @@ pub fn design(
                 split += 1;
             }
         }
-        if split == 0 {
-            return Err(fail(inserted));
+        if split + turned == 0 {
+            return Err(fail(inserted + turns));
         }
         inserted += split;
+        turns += turned;
     }
 }
 
@@ -284,4 +326,60 @@ pub fn flyable(
         scan.retime = Some((out.status, out.info));
     }
     Ok(scan)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mission::Aabb;
+    use crate::scan::Scene;
+
+    fn v(x: f64, y: f64, z: f64) -> Vector3<f64> {
+        Vector3::new(x, y, z)
+    }
+
+    /// Open space above a ground triangle: free from 4 m up.
+    fn open_space() -> Occupancy {
+        let ground = [[v(-50.0, -50.0, 0.0), v(50.0, -50.0, 0.0), v(0.0, 50.0, 0.0)]];
+        let scene = Scene::from_triangles(ground.to_vec()).unwrap();
+        Occupancy::build(
+            &scene,
+            &Aabb::new(v(-10.0, -10.0, 0.0), v(30.0, 30.0, 30.0)),
+            1.0,
+            4.0,
+        )
+    }
+
+    /// A climb with keyframes 0.65 m apart: three looks 17° down, then one 8.6° off straight
+    /// down (the clamp) and two more there. Splitting halves the segments to 0.33 m, and
+    /// the look spline still comes within 1 m (horizontally) of below the camera after the
+    /// turn of the look (it did in a plan of the office at 960 m, where the scan failed
+    /// with `LeavesFreeSpace`); the looks there are turned up until every sample is clear.
+    #[test]
+    fn close_keyframes_whose_look_dips_under_the_camera_are_turned_up() {
+        let nadir = -std::f64::consts::FRAC_PI_2 + NADIR_MARGIN_RAD;
+        let mut path = CameraPath::default();
+        for k in 0..6 {
+            let pitch = if k < 3 { -0.3 } else { nadir };
+            path.push(v(5.0, 5.0, 8.0 + 0.65 * k as f64), look_of(0.0, pitch));
+        }
+        let occupancy = open_space();
+        let vehicle = Vehicle::iris_plus();
+        let (traj, inserted, _) = design(&path, 2.0, &occupancy, &vehicle).unwrap();
+        let [lo, hi] = vehicle.gimbal_pitch_rad;
+        let n = (traj.length_m() / 0.01).ceil() as usize;
+        let mut closest = f64::INFINITY;
+        for k in 0..=n {
+            let (p, look) = traj.at_length((k as f64 * 0.01).min(traj.length_m()));
+            assert!(occupancy.is_free(&p));
+            let pitch = gimbal_pitch(&look);
+            assert!((lo..=hi).contains(&pitch), "pitch {pitch} at sample {k}");
+            closest = closest.min(look.x.hypot(look.y));
+        }
+        assert!(
+            closest >= MIN_LOOK_HORIZONTAL_M,
+            "look-at {closest} m from below"
+        );
+        assert!(inserted > 0, "the segments were split first");
+    }
 }

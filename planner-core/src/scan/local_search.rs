@@ -3,6 +3,8 @@
 //! 2-opt, and refill by reward per added length, keeping the best tour. Deterministic for a
 //! given seed; the work is bounded by an iteration count, never by the clock.
 
+use std::collections::VecDeque;
+
 use rand::{Rng, SeedableRng, rngs::SmallRng};
 
 /// An orienteering instance on a complete graph with a symmetric metric.
@@ -137,6 +139,159 @@ fn or_opt_pass(inst: &OrienteeringInstance, tour: &mut [usize]) -> bool {
         }
     }
     false
+}
+
+/// [`improve_tour`] after a local change to a tour that was 2-opt and Or-opt optimal:
+/// `touched` are the ends of the edges that changed. Only moves that remove an edge at a
+/// touched node are examined, and the ends of every new edge are touched in turn
+/// (don't-look bits). A move that removes no changed edge shortened nothing before the
+/// change and still does not, so the result is as optimal as [`improve_tour`]'s, at
+/// O(n) per touched node instead of O(n²) per pass. When the tour was not optimal before
+/// the change, it is improved around the change only. Every node appears at most once.
+pub fn improve_tour_around(inst: &OrienteeringInstance, tour: &mut [usize], touched: &[usize]) {
+    let n = tour.len();
+    if n < 4 {
+        return;
+    }
+    let mut pos = vec![usize::MAX; inst.n];
+    let index = |tour: &[usize], pos: &mut [usize]| {
+        for (i, &v) in tour.iter().enumerate() {
+            pos[v] = i;
+        }
+    };
+    index(tour, &mut pos);
+    debug_assert!(
+        tour.iter().enumerate().all(|(i, &v)| pos[v] == i),
+        "a node appears twice"
+    );
+    let mut queued = vec![false; inst.n];
+    let mut queue = VecDeque::new();
+    for &v in touched {
+        if !std::mem::replace(&mut queued[v], true) {
+            queue.push_back(v);
+        }
+    }
+    let mut scratch = Vec::with_capacity(n);
+    while let Some(a) = queue.pop_front() {
+        queued[a] = false;
+        let i = pos[a];
+        if i == usize::MAX {
+            continue; // not on the tour
+        }
+        let ends = two_opt_at(inst, tour, i).or_else(|| or_opt_at(inst, tour, i, &mut scratch));
+        if let Some(ends) = ends {
+            index(tour, &mut pos);
+            for v in ends {
+                if !std::mem::replace(&mut queued[v], true) {
+                    queue.push_back(v);
+                }
+            }
+        }
+    }
+}
+
+/// The first 2-opt move removing the edge (tour[i], tour[i + 1]) that shortens the tour by
+/// more than 1e-7 m, applied; the ends of its new edges.
+fn two_opt_at(inst: &OrienteeringInstance, tour: &mut [usize], i: usize) -> Option<Vec<usize>> {
+    let n = tour.len();
+    for f in 0..n {
+        let (lo, hi) = (i.min(f), i.max(f));
+        if hi < lo + 2 {
+            continue;
+        }
+        let (a, b, c, d) = (tour[lo], tour[lo + 1], tour[hi], tour[(hi + 1) % n]);
+        if a == d {
+            continue;
+        }
+        if inst.d(a, b) + inst.d(c, d) - inst.d(a, c) - inst.d(b, d) > 1e-7 {
+            tour[lo + 1..=hi].reverse();
+            return Some(vec![a, b, c, d]);
+        }
+    }
+    None
+}
+
+/// The first Or-opt move that removes an edge at `tour[i]` (a segment starting or ending
+/// there, or any segment inserted after it) and shortens the tour by more than 1e-7 m,
+/// applied; the ends of its new edges.
+fn or_opt_at(
+    inst: &OrienteeringInstance,
+    tour: &mut [usize],
+    i: usize,
+    scratch: &mut Vec<usize>,
+) -> Option<Vec<usize>> {
+    let n = tour.len();
+    let max_len = 3usize.min(n - 2);
+    let valid = |s: usize, len: usize| s >= 1 && s + len <= n;
+    for len in 1..=max_len {
+        // The segments starting and ending at i (one when len is 1).
+        let ending = (len > 1).then(|| (i + 1).checked_sub(len)).flatten();
+        for s in std::iter::once(i).chain(ending) {
+            if valid(s, len)
+                && let Some(ends) = or_opt_segment(inst, tour, s, len, None, scratch)
+            {
+                return Some(ends);
+            }
+        }
+    }
+    for len in 1..=max_len {
+        for s in 1..=n - len {
+            if let Some(ends) = or_opt_segment(inst, tour, s, len, Some(i), scratch) {
+                return Some(ends);
+            }
+        }
+    }
+    None
+}
+
+/// Moves the segment `tour[s..s + len]` (s ≥ 1) after the first tour edge (`only`: just
+/// the edge starting at that position) where that shortens the tour by more than 1e-7 m,
+/// reversed if that is shorter; the ends of the new edges.
+fn or_opt_segment(
+    inst: &OrienteeringInstance,
+    tour: &mut [usize],
+    s: usize,
+    len: usize,
+    only: Option<usize>,
+    scratch: &mut Vec<usize>,
+) -> Option<Vec<usize>> {
+    let n = tour.len();
+    let (s0, s1) = (tour[s], tour[s + len - 1]);
+    let prev = tour[s - 1];
+    let next = tour[(s + len) % n];
+    let removed = inst.d(prev, s0) + inst.d(s1, next) - inst.d(prev, next);
+    let edges = match only {
+        Some(j) => j..j + 1,
+        None => 0..n,
+    };
+    for j in edges {
+        if j + 1 >= s && j < s + len {
+            continue; // edge touches the segment or is (prev, s0)
+        }
+        let (p, q) = (tour[j], tour[(j + 1) % n]);
+        let fwd = inst.d(p, s0) + inst.d(s1, q) - inst.d(p, q);
+        let rev = inst.d(p, s1) + inst.d(s0, q) - inst.d(p, q);
+        let (added, reversed) = if rev < fwd { (rev, true) } else { (fwd, false) };
+        if removed - added > 1e-7 {
+            scratch.clear();
+            for (k, &v) in tour.iter().enumerate() {
+                if (s..s + len).contains(&k) {
+                    continue;
+                }
+                scratch.push(v);
+                if k == j {
+                    if reversed {
+                        scratch.extend(tour[s..s + len].iter().rev());
+                    } else {
+                        scratch.extend(&tour[s..s + len]);
+                    }
+                }
+            }
+            tour.copy_from_slice(scratch);
+            return Some(vec![prev, next, p, q, s0, s1]);
+        }
+    }
+    None
 }
 
 /// Cheapest insertion of `v`: (added length m, index of the edge's first node).
