@@ -6,10 +6,11 @@
 //!
 //! What is guaranteed about free space: the look-from curve is sampled every
 //! [`CHECK_STEP_M`] of arc length and every sample is [`Occupancy::is_free`] — inside the
-//! flight region (within its [`super::occupancy::BORDER_TOLERANCE_M`]) and in a free voxel,
-//! every point of which is at least `safety_margin_m` from every point of every occupied
-//! voxel (see [`super::occupancy`]). Between samples the curve moves at most `CHECK_STEP_M`,
-//! so the clearance from the mesh is at least `safety_margin_m − CHECK_STEP_M`. Timing (the
+//! flight region (within its [`super::occupancy::BORDER_TOLERANCE_M`]) and in (or within
+//! [`super::occupancy::FACE_TOLERANCE_M`] of) a free voxel, every point of which is at least
+//! `safety_margin_m` from every point of every occupied voxel (see [`super::occupancy`]).
+//! Between samples the curve moves at most `CHECK_STEP_M`, so the clearance from the mesh is
+//! at least `safety_margin_m − CHECK_STEP_M` (less a millimetre). Timing (the
 //! slowdown, the retime) changes only when the camera is where, so the flown path is the
 //! checked one.
 //!

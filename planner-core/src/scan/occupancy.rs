@@ -20,6 +20,9 @@ use crate::mission::Aabb;
 /// the border overshoot it by millimetres; the border is a geofence, not an obstacle).
 pub const BORDER_TOLERANCE_M: f64 = 0.05;
 
+/// Points this close (m) to a free voxel count as free (see [`Occupancy::is_free`]).
+pub const FACE_TOLERANCE_M: f64 = 1e-3;
+
 /// State of one voxel.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[repr(u8)]
@@ -203,9 +206,31 @@ impl Occupancy {
         self.cell_of(p).map(|c| self.cells[c])
     }
 
-    /// Whether `p` (m) is in free space inside the flight region.
+    /// Whether `p` (m) is in free space inside the flight region: in a free voxel or within
+    /// [`FACE_TOLERANCE_M`] of one. A point on the face between a free voxel and a margin
+    /// voxel belongs to both, and round-off must not decide which (grid nodes lie on voxel
+    /// faces, and a spline along a row of them wanders by micrometres near a gentle turn);
+    /// its clearance from the mesh is at least `safety_margin_m − FACE_TOLERANCE_M`.
     pub fn is_free(&self, p: &Vector3<f64>) -> bool {
-        self.voxel(p) == Some(Voxel::Free)
+        match self.voxel(p) {
+            None => false,
+            Some(Voxel::Free) => true,
+            Some(_) => {
+                let q = p.sup(&self.region.min).inf(&self.region.max);
+                // Per axis, the voxels whose box, grown by the tolerance, holds q.
+                let range = |a: usize| {
+                    let f = |x: f64| {
+                        (((x - self.region.min[a]) / self.voxel_m).max(0.0) as usize)
+                            .min(self.dims[a] - 1)
+                    };
+                    f(q[a] - FACE_TOLERANCE_M)..=f(q[a] + FACE_TOLERANCE_M)
+                };
+                range(2).any(|z| {
+                    range(1)
+                        .any(|y| range(0).any(|x| self.cells[self.index([x, y, z])] == Voxel::Free))
+                })
+            }
+        }
     }
 
     /// Whether every point of the segment `a`–`b` (m) is free, checked every quarter voxel.
