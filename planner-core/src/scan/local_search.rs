@@ -96,49 +96,17 @@ pub fn improve_tour(inst: &OrienteeringInstance, tour: &mut [usize]) {
     }
 }
 
-/// One Or-opt move, the first that shortens the tour by more than 1e-7 m; false if none.
+/// One Or-opt move, the first that shortens the tour by more than 1e-7 m (segments by
+/// length, then start; edges in tour order); false if none.
 fn or_opt_pass(inst: &OrienteeringInstance, tour: &mut [usize]) -> bool {
     let n = tour.len();
     if n < 4 {
         return false;
     }
-    for len in 1..=3usize.min(n - 2) {
-        for i in 1..=n - len {
-            let (s0, s1) = (tour[i], tour[i + len - 1]);
-            let prev = tour[i - 1];
-            let next = tour[(i + len) % n];
-            let removed = inst.d(prev, s0) + inst.d(s1, next) - inst.d(prev, next);
-            // Candidate edges (p, q) of the tour without the segment.
-            for j in 0..n {
-                if j + 1 >= i && j < i + len {
-                    continue; // edge touches the segment or is (prev, s0)
-                }
-                let (p, q) = (tour[j], tour[(j + 1) % n]);
-                let fwd = inst.d(p, s0) + inst.d(s1, q) - inst.d(p, q);
-                let rev = inst.d(p, s1) + inst.d(s0, q) - inst.d(p, q);
-                let (added, reversed) = if rev < fwd { (rev, true) } else { (fwd, false) };
-                if removed - added > 1e-7 {
-                    let mut seg: Vec<usize> = tour[i..i + len].to_vec();
-                    if reversed {
-                        seg.reverse();
-                    }
-                    let rest: Vec<usize> =
-                        tour[..i].iter().chain(&tour[i + len..]).copied().collect();
-                    // Position of edge start p in `rest`.
-                    let jp = if j < i { j } else { j - len };
-                    let out: Vec<usize> = rest[..=jp]
-                        .iter()
-                        .chain(&seg)
-                        .chain(&rest[jp + 1..])
-                        .copied()
-                        .collect();
-                    tour.copy_from_slice(&out);
-                    return true;
-                }
-            }
-        }
-    }
-    false
+    let mut scratch = Vec::with_capacity(n);
+    (1..=3usize.min(n - 2)).any(|len| {
+        (1..=n - len).any(|i| or_opt_segment(inst, tour, i, len, None, &mut scratch).is_some())
+    })
 }
 
 /// [`improve_tour`] after a local change to a tour that was 2-opt and Or-opt optimal:
