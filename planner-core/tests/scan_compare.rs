@@ -4,7 +4,7 @@
 //! Every scene, at both budgets: ≥ 1.5 × OVERHEAD, above RANDOM, above NEXT-BEST-VIEW, and
 //! every plan timed within the vehicle's limits; barn, office and industrial ≥ 1.05 ×
 //! NEXT-BEST-VIEW at 480 m. Measured ours / NBV at 480 m: barn 1.064, office 1.123,
-//! industrial 1.111, Grass Lands 1.123; at 960 m: 1.006, 1.044, 1.035, 1.078.
+//! industrial 1.091, Grass Lands 1.150; at 960 m: 1.006, 1.044, 1.038, 1.075.
 //! The issue's ≥ 1.20 × on Grass Lands is NOT met; that test is `#[ignore]`d and runs with
 //! `cargo test -p planner-core --test scan_compare -- --ignored --nocapture`.
 
@@ -99,14 +99,14 @@ fn industrial_beats_the_baselines() {
 }
 
 /// Grass Lands, larger than the budget can cover: the issue's ≥ 1.20 × NEXT-BEST-VIEW at
-/// 480 m is tested below; here the margins it meets (measured 1.123 at 480 m).
+/// 480 m is tested below; here the margins it meets (measured 1.150 at 480 m).
 #[test]
 fn grass_lands_beats_the_baselines() {
     beats_the_baselines(grass_lands, 1.10);
 }
 
 #[test]
-#[ignore = "issue #5 margin not reached: Grass Lands at 480 m is 1.123 × NEXT-BEST-VIEW, the issue asks 1.20"]
+#[ignore = "issue #5 margin not reached: Grass Lands at 480 m is 1.150 × NEXT-BEST-VIEW, the issue asks 1.20"]
 fn grass_lands_beats_next_best_view_by_the_issue_margin() {
     let (ours, nbv, _, _) = run(grass_lands(480.0));
     assert!(

@@ -163,7 +163,7 @@ fn the_flyable_trajectory_stays_in_free_space_and_triggers_along_the_path() {
     for k in 0..=n {
         let p = traj.state((k as f64 * dt).min(traj.duration())).from[0];
         assert!(
-            ctx.occupancy.is_free(&p),
+            ctx.occupancy.is_free_within_tolerance(&p),
             "t = {:.2} s at {p:?} leaves free space",
             k as f64 * dt
         );

@@ -217,7 +217,7 @@ fn occupancy_fills_enclosed_space_dilates_and_keeps_the_ceiling_free() {
             if occ.is_free(&p) {
                 free += 1;
                 assert!(
-                    dist(p) >= 3.0 - FACE_TOLERANCE_M - 1e-9,
+                    dist(p) >= 3.0 - 1e-9,
                     "{p:?} is free {} m from the box",
                     dist(p)
                 );
@@ -226,8 +226,8 @@ fn occupancy_fills_enclosed_space_dilates_and_keeps_the_ceiling_free() {
     }
     assert!(free > 0, "the lattice reaches free space");
     // The face between the last margin voxel and the first free one along +x belongs to
-    // both: round-off or a spline's wander below it does not make a point unfree, a
-    // centimetre does.
+    // both: for a trajectory's samples, round-off or a spline's wander below it does not
+    // make a point unfree, a centimetre does; candidate positions stay strict.
     let face = (6..15)
         .map(|x| x as f64)
         .find(|&x| occ.voxel(&v(x + 0.5, 0.5, 5.5)) == Some(Voxel::Free))
@@ -235,10 +235,12 @@ fn occupancy_fills_enclosed_space_dilates_and_keeps_the_ceiling_free() {
     for below in [1e-12, 1e-5] {
         let p = v(face - below, 0.5, 5.5);
         assert_eq!(occ.voxel(&p), Some(Voxel::Margin));
-        assert!(occ.is_free(&p), "{below} m below the face");
+        assert!(!occ.is_free(&p));
+        assert!(occ.is_free_within_tolerance(&p), "{below} m below the face");
+        assert!(dist(p) >= 3.0 - FACE_TOLERANCE_M);
     }
     assert!(
-        !occ.is_free(&v(face - 1e-2, 0.5, 5.5)),
+        !occ.is_free_within_tolerance(&v(face - 1e-2, 0.5, 5.5)),
         "inside the margin voxel"
     );
     assert!(dist(v(face, 0.5, 5.5)) >= 3.0);

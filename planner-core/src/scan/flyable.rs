@@ -5,8 +5,9 @@
 //! triggers every `image_interval_m` of arc length.
 //!
 //! What is guaranteed about free space: the look-from curve is sampled every
-//! [`CHECK_STEP_M`] of arc length and every sample is [`Occupancy::is_free`] — inside the
-//! flight region (within its [`super::occupancy::BORDER_TOLERANCE_M`]) and in (or within
+//! [`CHECK_STEP_M`] of arc length and every sample is
+//! [`Occupancy::is_free_within_tolerance`] — inside the flight region (within its
+//! [`super::occupancy::BORDER_TOLERANCE_M`]) and in (or within
 //! [`super::occupancy::FACE_TOLERANCE_M`] of) a free voxel, every point of which is at least
 //! `safety_margin_m` from every point of every occupied voxel (see [`super::occupancy`]).
 //! Between samples the curve moves at most `CHECK_STEP_M`, so the clearance from the mesh is
@@ -212,7 +213,7 @@ pub fn design(
             .filter_map(|s| {
                 let (p, look) = traj.at_length(s);
                 let pitch = gimbal_pitch(&look);
-                if !occupancy.is_free(&p) {
+                if !occupancy.is_free_within_tolerance(&p) {
                     Some((s, None))
                 } else if pitch > hi {
                     Some((s, Some(LookFailure::TooHigh)))
@@ -372,7 +373,7 @@ mod tests {
         let mut closest = f64::INFINITY;
         for k in 0..=n {
             let (p, look) = traj.at_length((k as f64 * 0.01).min(traj.length_m()));
-            assert!(occupancy.is_free(&p));
+            assert!(occupancy.is_free_within_tolerance(&p));
             let pitch = gimbal_pitch(&look);
             assert!((lo..=hi).contains(&pitch), "pitch {pitch} at sample {k}");
             closest = closest.min(look.x.hypot(look.y));

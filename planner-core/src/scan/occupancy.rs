@@ -20,7 +20,8 @@ use crate::mission::Aabb;
 /// the border overshoot it by millimetres; the border is a geofence, not an obstacle).
 pub const BORDER_TOLERANCE_M: f64 = 0.05;
 
-/// Points this close (m) to a free voxel count as free (see [`Occupancy::is_free`]).
+/// Trajectory samples this close (m) to a free voxel count as free (see
+/// [`Occupancy::is_free_within_tolerance`]).
 pub const FACE_TOLERANCE_M: f64 = 1e-3;
 
 /// State of one voxel.
@@ -206,12 +207,18 @@ impl Occupancy {
         self.cell_of(p).map(|c| self.cells[c])
     }
 
-    /// Whether `p` (m) is in free space inside the flight region: in a free voxel or within
-    /// [`FACE_TOLERANCE_M`] of one. A point on the face between a free voxel and a margin
-    /// voxel belongs to both, and round-off must not decide which (grid nodes lie on voxel
-    /// faces, and a spline along a row of them wanders by micrometres near a gentle turn);
-    /// its clearance from the mesh is at least `safety_margin_m − FACE_TOLERANCE_M`.
+    /// Whether `p` (m) is in free space inside the flight region: in a free voxel.
     pub fn is_free(&self, p: &Vector3<f64>) -> bool {
+        self.voxel(p) == Some(Voxel::Free)
+    }
+
+    /// Whether `p` (m) is free or within [`FACE_TOLERANCE_M`] of a free voxel: the test for
+    /// a sampled trajectory. Grid nodes lie on voxel faces, and a point on the face between
+    /// a free voxel and a margin voxel belongs to both; round-off and a spline's wander by
+    /// micrometres along a row of such nodes must not decide which. The clearance from the
+    /// mesh of such a point is at least `safety_margin_m − FACE_TOLERANCE_M`. Candidate
+    /// positions (the ground set, the grid graph) use the strict [`Self::is_free`].
+    pub fn is_free_within_tolerance(&self, p: &Vector3<f64>) -> bool {
         match self.voxel(p) {
             None => false,
             Some(Voxel::Free) => true,
