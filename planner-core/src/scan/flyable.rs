@@ -132,9 +132,13 @@ pub enum FlyableError {
     /// After every fixing round the trajectory still leaves free space (or the camera's look
     /// leaves the gimbal's range or points straight down).
     #[error(
-        "scan trajectory leaves free space, the gimbal's pitch range or looks straight down at {s_m:.2} m along it, ({x:.2}, {y:.2}, {z:.2}) m, after {rounds} keyframe insertions and look turns: lower safety_margin_m or widen flight_region there"
+        "scan trajectory: {what} at {s_m:.2} m along it, ({x:.2}, {y:.2}, {z:.2}) m, after {rounds} keyframe insertions and look turns: {fix}"
     )]
     LeavesFreeSpace {
+        /// What the first failing sample breaks.
+        what: &'static str,
+        /// What to change in the mission.
+        fix: &'static str,
         /// Distance along the trajectory, m.
         s_m: f64,
         /// m.
@@ -229,15 +233,31 @@ pub fn design(
             return Ok((traj, inserted, report));
         };
         let p = traj.at_length(sb).0;
-        let fail = |rounds| FlyableError::LeavesFreeSpace {
+        let (what, fix) = match bad[0].1 {
+            None => (
+                "the camera leaves free space",
+                "lower safety_margin_m or widen flight_region there",
+            ),
+            Some(LookFailure::TooHigh) => (
+                "the camera's look rises above the gimbal's pitch range",
+                "widen the vehicle's gimbal_pitch_deg",
+            ),
+            Some(LookFailure::TooLow) => (
+                "the camera's look falls below the gimbal's pitch range or within 1 m of straight down",
+                "widen the vehicle's gimbal_pitch_deg, or (straight down, where the heading is undefined) move flight_region so the camera need not look straight down there",
+            ),
+        };
+        let fail = || FlyableError::LeavesFreeSpace {
+            what,
+            fix,
             s_m: sb,
             x: p.x,
             y: p.y,
             z: p.z,
-            rounds,
+            rounds: inserted + turns,
         };
         if inserted + turns >= MAX_FIX_ROUNDS {
-            return Err(fail(inserted + turns));
+            return Err(fail());
         }
         // Split the keyframe segments holding a bad sample and their neighbours (those long
         // enough), from the last so the indices stay valid.
@@ -282,7 +302,7 @@ pub fn design(
             }
         }
         if split + turned == 0 {
-            return Err(fail(inserted + turns));
+            return Err(fail());
         }
         inserted += split;
         turns += turned;

@@ -222,21 +222,15 @@ impl Occupancy {
         match self.voxel(p) {
             None => false,
             Some(Voxel::Free) => true,
-            Some(_) => {
-                let q = p.sup(&self.region.min).inf(&self.region.max);
-                // Per axis, the voxels whose box, grown by the tolerance, holds q.
-                let range = |a: usize| {
-                    let f = |x: f64| {
-                        (((x - self.region.min[a]) / self.voxel_m).max(0.0) as usize)
-                            .min(self.dims[a] - 1)
-                    };
-                    f(q[a] - FACE_TOLERANCE_M)..=f(q[a] + FACE_TOLERANCE_M)
-                };
-                range(2).any(|z| {
-                    range(1)
-                        .any(|y| range(0).any(|x| self.cells[self.index([x, y, z])] == Voxel::Free))
-                })
-            }
+            // The tolerance is far below a voxel, so the voxels within it of p are those
+            // of the corners of the cube of that half-width around p.
+            Some(_) => (0..8).any(|c| {
+                let corner = Vector3::from_fn(|a, _| {
+                    let sign = if c >> a & 1 == 1 { 1.0 } else { -1.0 };
+                    p[a] + sign * FACE_TOLERANCE_M
+                });
+                self.voxel(&corner) == Some(Voxel::Free)
+            }),
         }
     }
 
