@@ -1,5 +1,6 @@
 //! `flightd link` against the real `flightd sim` over UDP on localhost: stale setpoints,
-//! pilot override, link loss, the daemon disappearing, and the vehicle-state rate.
+//! pilot override, link loss, the daemon disappearing, SIGTERM while flying, and the
+//! vehicle-state rate.
 //! Every wait polls with a generous deadline; nothing asserts on wall-clock durations
 //! (the 250 ms / 1 s / 2 s thresholds are checked with a fake clock in hal's unit tests).
 
@@ -13,7 +14,7 @@ use std::time::{Duration, Instant};
 
 struct Flight {
     sim: Sim,
-    _link: Guard,
+    link: Guard,
     watcher: Watcher,
     inst: String,
 }
@@ -49,7 +50,7 @@ fn airborne(name: &str) -> Flight {
     watcher.wait_for("climb to 9 m", |s| s.position_enu_m[2] > 9.0);
     Flight {
         sim,
-        _link: link,
+        link,
         watcher,
         inst,
     }
@@ -190,12 +191,70 @@ fn daemon_gone_brakes_then_loiters() {
     assert_eq!(f.watcher.last.unwrap().safety(), Some(SafetyState::Loiter));
 }
 
+/// Sends SIGTERM to `child` and waits (polling, up to DEADLINE) for it to exit.
+fn terminate(child: &mut std::process::Child) -> std::process::ExitStatus {
+    let pid = child.id().to_string();
+    let sent = std::process::Command::new("kill")
+        .args(["-TERM", &pid])
+        .status()
+        .expect("run kill");
+    assert!(sent.success(), "kill -TERM {pid}");
+    let start = Instant::now();
+    loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            return status;
+        }
+        assert!(
+            start.elapsed() < DEADLINE,
+            "flightd link still running after SIGTERM"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+fn norm(v: &serde_json::Value) -> f64 {
+    let v: Vec<f64> = serde_json::from_value(v.clone()).unwrap();
+    v.iter().map(|x| x * x).sum::<f64>().sqrt()
+}
+
+#[test]
+fn sigterm_while_flying_holds_brakes_loiters_then_exits() {
+    let mut f = airborne("sigterm");
+    // A target 40 m east with 4 m/s feed-forward: the vehicle is moving at the stop.
+    let mut sp = setpoint_at([40.0, 0.0, 10.0], 0.0);
+    sp.velocity_enu_mps = [4.0, 0.0, 0.0];
+    let _publisher = Publisher::start(&f.inst, sp);
+    let at_stop = f.watcher.wait_for("moving east at > 1.5 m/s", |s| {
+        s.safety() == Some(SafetyState::Streaming) && s.velocity_enu_mps[0] > 1.5
+    });
+    let status = terminate(&mut f.link.0);
+    assert!(status.success(), "flightd link exit: {status}");
+    // The publisher kept going; the link stopped streaming, braked and handed over to
+    // LOITER (once slower than 0.3 m/s) before it exited.
+    let sim = f.sim.status();
+    assert_eq!(sim["mode"], "LOITER", "sim after the link exited: {sim}");
+    assert!(
+        norm(&sim["vel_enu"]) < 0.5,
+        "still moving after the stop: {sim}"
+    );
+    // Its last target was the position-only hold where the vehicle was at the stop, not
+    // the 40 m target.
+    let target = &sim["last_target"];
+    assert_eq!(target["type_mask"].as_u64(), Some(2552), "{sim}");
+    let held: Vec<f64> = serde_json::from_value(target["pos_enu"].clone()).unwrap();
+    assert!(
+        held[0] < 30.0 && held[0] >= at_stop.position_enu_m[0] - 0.5,
+        "hold at {held:?}, vehicle at {:?} when the stop was sent",
+        at_stop.position_enu_m
+    );
+}
+
 #[test]
 fn vehicle_state_is_published_at_20_hz_or_more() {
     // No autopilot needed: the state (with infinite ages) is published regardless.
     let port = free_udp_port();
     let inst = instance("rate");
-    let _link = spawn_link(&format!("udpout:127.0.0.1:{port}"), &inst, &[]);
+    let mut link = spawn_link(&format!("udpout:127.0.0.1:{port}"), &inst, &[]);
     let mut w = Watcher::new(&inst);
     w.wait_for("first state", |_| true);
     // Count by the publisher's own stamps (CLOCK_MONOTONIC), not by how fast we poll.
@@ -207,4 +266,7 @@ fn vehicle_state_is_published_at_20_hz_or_more() {
     assert!(rate >= 20.0, "vehicle-state at {rate:.1} Hz");
     assert_eq!(s.link(), Some(LinkStatus::Connecting));
     assert!(s.heartbeat_age_s.is_infinite());
+    // Flying nothing, the link exits cleanly on SIGTERM.
+    let status = terminate(&mut link.0);
+    assert!(status.success(), "flightd link exit: {status}");
 }

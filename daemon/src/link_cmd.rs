@@ -53,18 +53,34 @@ pub struct LinkArgs {
     state_rate_hz: f64,
 }
 
-/// Runs `flightd link`.
+/// Runs `flightd link`. The first SIGTERM or SIGINT asks the link to stop: a vehicle it
+/// is flying is brought to rest first (hold, BRAKE, LOITER; at most
+/// `SafetyConfig::stop_max_s`). A second one while stopping exits at once (status 1).
 pub fn run_link(args: LinkArgs) -> ExitCode {
     crate::init_logging();
-    match build(&args)
-        .and_then(|c| run(c, Arc::new(AtomicBool::new(false))).map_err(|e| e.to_string()))
-    {
+    let stop = Arc::new(AtomicBool::new(false));
+    if let Err(e) = stop_on_signals(&stop) {
+        eprintln!("flightd link: cannot install the signal handlers: {e}");
+        return ExitCode::FAILURE;
+    }
+    match build(&args).and_then(|c| run(c, stop).map_err(|e| e.to_string())) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("flightd link: {e}");
             ExitCode::FAILURE
         }
     }
+}
+
+/// SIGTERM and SIGINT set `stop`; once it is set, another one terminates the process.
+fn stop_on_signals(stop: &Arc<AtomicBool>) -> std::io::Result<()> {
+    use signal_hook::consts::{SIGINT, SIGTERM};
+    for sig in [SIGTERM, SIGINT] {
+        // Order matters: the conditional shutdown sees the flag before this signal sets it.
+        signal_hook::flag::register_conditional_shutdown(sig, 1, Arc::clone(stop))?;
+        signal_hook::flag::register(sig, Arc::clone(stop))?;
+    }
+    Ok(())
 }
 
 fn build(args: &LinkArgs) -> Result<LinkConfig, String> {

@@ -66,6 +66,8 @@ fn main() {
     let mut config = LinkConfig::new(Endpoint::UdpOut(format!("127.0.0.1:{port}")));
     config.instance = instance.clone();
     config.latency = Some(probe.clone());
+    // This fake autopilot stops with the bench and will not answer BRAKE: do not wait for it.
+    config.safety.stop_max_s = 0.5;
     let stop = Arc::new(AtomicBool::new(false));
     let link_stop = stop.clone();
     let link = std::thread::spawn(move || run(config, link_stop).unwrap());

@@ -31,7 +31,7 @@ use mavlink::dialects::ardupilotmega::{
 };
 use mavlink::error::MessageReadError;
 use nalgebra::Vector3;
-use safety::{Safety, SafetyConfig, SafetyInputs, SetpointAction};
+use safety::{Safety, SafetyConfig, SafetyInputs, SetpointAction, StopStatus};
 use setpoint_writer::{SetpointWriter, WriterConfig};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
@@ -518,7 +518,10 @@ impl Link {
     }
 }
 
-/// Runs the link until `stop` is set. Returns only on a start-up failure or on stop.
+/// Runs the link until `stop` is set (by SIGTERM or SIGINT in `flightd link`). A vehicle
+/// the link is flying is first brought to rest: a position hold where it is, BRAKE, then
+/// LOITER, at most [`SafetyConfig::stop_max_s`] (see [`safety`]). Returns only on a
+/// start-up failure or after the stop.
 pub fn run(config: LinkConfig, stop: Arc<AtomicBool>) -> Result<(), LinkError> {
     if !(config.state_rate_hz >= 20.0 && config.state_rate_hz <= 1000.0) {
         return Err(LinkError::Config(format!(
@@ -547,13 +550,16 @@ pub fn run(config: LinkConfig, stop: Arc<AtomicBool>) -> Result<(), LinkError> {
     let slot: ConnSlot = Arc::new(RwLock::new(Some(Arc::from(conn))));
     let counters = Arc::new(RxCounters::default());
     let (tx, rx): (SyncSender<Frame>, Receiver<Frame>) = sync_channel(1024);
+    // The receive thread runs until the main loop ends, not until `stop`: acknowledgements
+    // and telemetry are still needed while the vehicle is brought to rest.
+    let rx_stop = Arc::new(AtomicBool::new(false));
     {
         let (endpoint, signing, slot, counters, stop) = (
             config.endpoint.clone(),
             config.signing.clone(),
             slot.clone(),
             counters.clone(),
-            stop.clone(),
+            rx_stop.clone(),
         );
         std::thread::Builder::new()
             .name("link-rx".into())
@@ -597,9 +603,15 @@ pub fn run(config: LinkConfig, stop: Arc<AtomicBool>) -> Result<(), LinkError> {
     let mut next_heartbeat = start;
     let mut next_state = start;
     let mut invalid_setpoints = 0u64;
+    let mut stop_logged = false;
 
-    while !stop.load(Ordering::Relaxed) {
+    loop {
         let now = now_s();
+        let stop_requested = stop.load(Ordering::Relaxed);
+        if stop_requested && !stop_logged {
+            stop_logged = true;
+            tracing::info!(safety = ?link.safety.state(), "stop requested");
+        }
 
         // 1. Telemetry and acknowledgements.
         while let Ok((h, m)) = rx.try_recv() {
@@ -660,6 +672,7 @@ pub fn run(config: LinkConfig, stop: Arc<AtomicBool>) -> Result<(), LinkError> {
             mode: link.state.mode(),
             heartbeat_age_s: link.state.heartbeat_age_s(now),
             speed_mps: link.state.velocity_enu_mps.norm(),
+            stop_requested,
         };
         let o = link.safety.step(&inputs);
         match o.setpoint {
@@ -704,7 +717,11 @@ pub fn run(config: LinkConfig, stop: Arc<AtomicBool>) -> Result<(), LinkError> {
         }
         if ev.brake {
             link.out.brakes += 1;
-            tracing::warn!("no setpoint for 1 s: BRAKE");
+            if ev.stop_brake {
+                tracing::warn!("stop requested while flying: holding here, BRAKE");
+            } else {
+                tracing::warn!("no setpoint for 1 s: BRAKE");
+            }
         }
         if ev.loiter {
             tracing::warn!("braked: LOITER");
@@ -770,8 +787,27 @@ pub fn run(config: LinkConfig, stop: Arc<AtomicBool>) -> Result<(), LinkError> {
             }
         }
 
+        // 8. Exit once stopped and safe (with the last mode command answered).
+        match o.stop {
+            StopStatus::Running | StopStatus::Stopping => {}
+            StopStatus::Safe if link.commands.in_flight() > 0 => {}
+            StopStatus::Safe => {
+                tracing::info!(safety = ?link.safety.state(), "stopped");
+                break;
+            }
+            StopStatus::GaveUp => {
+                tracing::error!(
+                    safety = ?link.safety.state(),
+                    commands_in_flight = link.commands.in_flight(),
+                    "stopped without BRAKE/LOITER confirmed; the last hold target stands"
+                );
+                break;
+            }
+        }
+
         // The safety state machine also runs on a clock: wake at least every 0.5 ms.
         std::thread::sleep(Duration::from_micros(500));
     }
+    rx_stop.store(true, Ordering::Relaxed);
     Ok(())
 }

@@ -11,6 +11,11 @@
 //!   and report [`SafetyState::PilotOverride`].
 //! - No autopilot heartbeat for [`SafetyConfig::link_lost_after_s`] (2 s): report
 //!   [`LinkStatus::LinkLost`]; the connection keeps retrying.
+//! - A stop request (SIGTERM, SIGINT) while the link flies the vehicle: a position hold
+//!   where the vehicle is, BRAKE, then LOITER as above; no new streaming. The process may
+//!   exit once the link no longer flies the vehicle ([`StopStatus::Safe`]), or after
+//!   [`SafetyConfig::stop_max_s`] at the latest ([`StopStatus::GaveUp`]; the hold target
+//!   stands, and position targets do not time out in GUIDED).
 //! - There is no output that terminates the flight.
 
 use crate::frames::CopterMode;
@@ -32,6 +37,10 @@ pub struct SafetyConfig {
     pub hold_resend_period_s: f64,
     /// No autopilot heartbeat for this long is a lost link, s. Default 2.0.
     pub link_lost_after_s: f64,
+    /// After a stop request, the link exits at the latest this long after it, even if
+    /// BRAKE and LOITER were not confirmed, s. Default 10.0: BRAKE for at most
+    /// `brake_max_s`, then a LOITER command's four 1-s attempts, with room to spare.
+    pub stop_max_s: f64,
 }
 
 impl Default for SafetyConfig {
@@ -43,6 +52,7 @@ impl Default for SafetyConfig {
             brake_max_s: 3.0,
             hold_resend_period_s: 0.5,
             link_lost_after_s: 2.0,
+            stop_max_s: 10.0,
         }
     }
 }
@@ -64,6 +74,8 @@ pub struct SafetyInputs {
     pub heartbeat_age_s: Option<f64>,
     /// Horizontal + vertical speed of the vehicle, m/s.
     pub speed_mps: f64,
+    /// The process was asked to stop (SIGTERM, SIGINT); stays `true` once set.
+    pub stop_requested: bool,
 }
 
 /// What to send about setpoints at this step.
@@ -96,6 +108,24 @@ pub struct SafetyEvents {
     pub link_lost: bool,
     /// The heartbeat came back after a loss.
     pub link_recovered: bool,
+    /// A stop request reached the link while it flew the vehicle: a hold here was sent
+    /// and BRAKE commanded (`brake` is set too).
+    pub stop_brake: bool,
+}
+
+/// Whether the process may exit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StopStatus {
+    /// No stop was requested.
+    Running,
+    /// A stop was requested and the link still flies the vehicle: keep running (BRAKE,
+    /// then LOITER).
+    Stopping,
+    /// A stop was requested and the link does not fly the vehicle (idle, LOITER, the
+    /// pilot's mode): exit once the commands in flight have finished.
+    Safe,
+    /// [`SafetyConfig::stop_max_s`] passed since the stop request: exit now.
+    GaveUp,
 }
 
 /// The decisions of one step.
@@ -111,6 +141,8 @@ pub struct SafetyOutputs {
     pub command_mode: Option<CopterMode>,
     /// What happened at this step.
     pub events: SafetyEvents,
+    /// Whether the process may exit.
+    pub stop: StopStatus,
 }
 
 /// The safety state machine.
@@ -121,6 +153,8 @@ pub struct Safety {
     link: LinkStatus,
     entered_s: f64,
     last_hold_sent_s: f64,
+    /// When the stop request was first seen, s.
+    stop_requested_s: Option<f64>,
 }
 
 impl Safety {
@@ -132,6 +166,7 @@ impl Safety {
             link: LinkStatus::Connecting,
             entered_s: 0.0,
             last_hold_sent_s: f64::NEG_INFINITY,
+            stop_requested_s: None,
         }
     }
 
@@ -148,6 +183,17 @@ impl Safety {
     /// The configuration in use.
     pub fn config(&self) -> &SafetyConfig {
         &self.config
+    }
+
+    /// Whether the link is flying the vehicle: streaming, holding or braking it in GUIDED.
+    pub fn flying(&self) -> bool {
+        matches!(
+            self.state,
+            SafetyState::Streaming
+                | SafetyState::HoldRequested
+                | SafetyState::HoldStale
+                | SafetyState::Brake
+        )
     }
 
     fn enter(&mut self, state: SafetyState, now_s: f64) {
@@ -181,13 +227,27 @@ impl Safety {
         let guided = i.mode == Some(CopterMode::Guided);
         // A known mode that is not GUIDED while the link is flying the vehicle.
         let left_guided = matches!(i.mode, Some(m) if m != CopterMode::Guided);
+        if i.stop_requested && self.stop_requested_s.is_none() {
+            self.stop_requested_s = Some(i.now_s);
+        }
+        let stopping = self.stop_requested_s.is_some();
 
         match self.state {
             SafetyState::Idle | SafetyState::Loiter | SafetyState::PilotOverride => {
-                if guided && fresh && i.new_setpoint {
+                if guided && fresh && i.new_setpoint && !stopping {
                     self.enter(SafetyState::Streaming, i.now_s);
                     action = self.streaming_action(i);
                 }
+            }
+            SafetyState::Streaming | SafetyState::HoldRequested | SafetyState::HoldStale
+                if stopping && !left_guided =>
+            {
+                self.enter(SafetyState::Brake, i.now_s);
+                ev.stop_brake = true;
+                ev.brake = true;
+                action = SetpointAction::HoldHere;
+                self.last_hold_sent_s = i.now_s;
+                command_mode = Some(CopterMode::Brake);
             }
             SafetyState::Streaming | SafetyState::HoldRequested => {
                 if left_guided {
@@ -235,12 +295,19 @@ impl Safety {
             }
         }
 
+        let stop = match self.stop_requested_s {
+            None => StopStatus::Running,
+            Some(t) if i.now_s - t >= c.stop_max_s => StopStatus::GaveUp,
+            Some(_) if self.flying() => StopStatus::Stopping,
+            Some(_) => StopStatus::Safe,
+        };
         SafetyOutputs {
             state: self.state,
             link: self.link,
             setpoint: action,
             command_mode,
             events: ev,
+            stop,
         }
     }
 
@@ -275,6 +342,7 @@ mod tests {
         mode: Option<CopterMode>,
         last_heartbeat: Option<f64>,
         speed: f64,
+        stop: bool,
     }
 
     impl World {
@@ -288,6 +356,7 @@ mod tests {
                 mode: Some(CopterMode::Guided),
                 last_heartbeat: Some(0.0),
                 speed: 2.0,
+                stop: false,
             }
         }
         fn publish(&mut self) {
@@ -304,6 +373,7 @@ mod tests {
                 mode: self.mode,
                 heartbeat_age_s: self.last_heartbeat.map(|h| self.now - h),
                 speed_mps: self.speed,
+                stop_requested: self.stop,
             };
             self.safety.step(&inputs)
         }
@@ -540,18 +610,102 @@ mod tests {
     }
 
     #[test]
+    fn stop_while_streaming_holds_here_brakes_then_loiters_then_is_safe() {
+        let mut w = World::new();
+        w.stream(1.0);
+        w.stop = true;
+        w.publish();
+        let o = w.step(0.005);
+        assert_eq!(o.setpoint, SetpointAction::HoldHere, "a hold where it is");
+        assert_eq!(o.command_mode, Some(CopterMode::Brake));
+        assert!(o.events.stop_brake && o.events.brake);
+        assert_eq!(o.stop, StopStatus::Stopping);
+        w.mode = Some(CopterMode::Brake);
+        // The daemon keeps publishing: nothing more is forwarded.
+        let mut loiter = false;
+        for k in 0..100 {
+            if k == 50 {
+                w.speed = 0.1;
+            }
+            let o = w.stream(0.01).pop().unwrap();
+            assert_ne!(o.setpoint, SetpointAction::Forward);
+            if o.command_mode == Some(CopterMode::Loiter) {
+                loiter = true;
+                w.mode = Some(CopterMode::Loiter);
+            }
+            assert_eq!(
+                o.stop,
+                if loiter {
+                    StopStatus::Safe
+                } else {
+                    StopStatus::Stopping
+                }
+            );
+        }
+        assert!(loiter, "LOITER once slower than 0.3 m/s");
+        assert_eq!(w.safety.state(), SafetyState::Loiter);
+    }
+
+    #[test]
+    fn stop_while_idle_is_safe_at_once_and_never_starts_streaming() {
+        let mut w = World::new();
+        w.stop = true;
+        let outs = w.stream(0.5);
+        assert!(outs.iter().all(|o| o.setpoint == SetpointAction::None
+            && o.command_mode.is_none()
+            && o.stop == StopStatus::Safe));
+        assert_eq!(w.safety.state(), SafetyState::Idle);
+    }
+
+    #[test]
+    fn stop_during_a_pilot_override_leaves_the_pilot_alone() {
+        let mut w = World::new();
+        w.stream(0.5);
+        w.mode = Some(CopterMode::Loiter);
+        w.stop = true;
+        let o = w.step(0.01);
+        assert!(o.events.pilot_override);
+        assert_eq!(o.command_mode, None);
+        assert_eq!(o.stop, StopStatus::Safe);
+    }
+
+    #[test]
+    fn stop_gives_up_after_stop_max_s() {
+        let mut w = World::new();
+        w.stream(0.5);
+        w.stop = true;
+        let start = w.now;
+        let mut gave_up_at = None;
+        // An autopilot that never leaves GUIDED nor slows down: BRAKE, LOITER after 3 s
+        // (safe from then on), and the deadline still ends the wait.
+        for _ in 0..1200 {
+            let o = w.step(0.01);
+            if o.stop == StopStatus::GaveUp && gave_up_at.is_none() {
+                gave_up_at = Some(w.now - start);
+            }
+            w.heartbeat();
+        }
+        // The request is first seen at the first step, 0.01 s after `start`.
+        let t = gave_up_at.expect("gave up") - 0.01;
+        assert!((10.0 - 1e-9..10.011).contains(&t), "{t}");
+    }
+
+    #[test]
     fn never_commands_anything_but_brake_and_loiter() {
         // Drive the machine through random inputs; the only modes it ever commands are
         // BRAKE and LOITER (never a termination, never a disarm).
         use proptest::prelude::*;
-        proptest!(|(steps in proptest::collection::vec((0.0..0.5f64, any::<bool>(), 0usize..6, any::<bool>()), 1..300))| {
+        proptest!(|(steps in proptest::collection::vec((0.0..0.5f64, any::<bool>(), 0usize..6, any::<bool>(), 0u8..40), 1..300))| {
             let mut s = Safety::new(SafetyConfig::default());
+            let mut stop = false;
             let modes = [CopterMode::Guided, CopterMode::Loiter, CopterMode::Brake, CopterMode::Rtl, CopterMode::Land, CopterMode::Stabilize];
             let mut now = 0.0;
             let mut stamp: Option<f64> = None;
-            for (dt, publish, mode, hb) in steps {
+            for (dt, publish, mode, hb, stop_draw) in steps {
                 now += dt;
                 if publish { stamp = Some(now); }
+                // A stop request arrives at a random step and stays.
+                stop |= stop_draw == 0;
                 let o = s.step(&SafetyInputs {
                     now_s: now,
                     setpoint_age_s: stamp.map(|t| now - t),
@@ -560,6 +714,7 @@ mod tests {
                     mode: Some(modes[mode]),
                     heartbeat_age_s: Some(if hb { 0.0 } else { 3.0 }),
                     speed_mps: 1.0,
+                    stop_requested: stop,
                 });
                 if let Some(m) = o.command_mode {
                     prop_assert!(m == CopterMode::Brake || m == CopterMode::Loiter);
@@ -567,6 +722,12 @@ mod tests {
                 if o.setpoint == SetpointAction::Forward {
                     prop_assert_eq!(modes[mode], CopterMode::Guided);
                     prop_assert!(stamp.map(|t| now - t).unwrap() <= 0.25);
+                    // After a stop request nothing is streamed.
+                    prop_assert!(!stop);
+                }
+                prop_assert_eq!(o.stop == StopStatus::Running, !stop);
+                if o.stop == StopStatus::Safe {
+                    prop_assert!(!s.flying());
                 }
             }
         });
