@@ -1,15 +1,23 @@
 //! The link's setpoint path allocates nothing once warm. A global allocator counts the
 //! allocations made on the test thread while it does, per setpoint, what the link's main
 //! loop does: receive the iceoryx2 sample, validate it, step the safety machine, encode
-//! SET_POSITION_TARGET_LOCAL_NED (and the gimbal ROI and camera trigger) and send them over
-//! UDP with rust-mavlink. The autopilot side (a plain socket) decodes what arrived.
+//! SET_POSITION_TARGET_LOCAL_NED (and the gimbal ROI and camera trigger, and every tenth
+//! round a position-only hold) and send them over UDP with rust-mavlink; apply a telemetry
+//! frame and fill the vehicle state. The autopilot side (a plain socket) decodes what
+//! arrived.
+//!
+//! Publishing on iceoryx2 0.10 (`loan_uninit` → `send`, which `send_copy` uses) allocates
+//! one small block per sample: each loan wraps its chunk's state in an `Rc`
+//! (`ChunkMutSharedState::new`, `SingleThreaded::new`). The link publishes the vehicle state
+//! at 25 Hz, so that publish is counted apart and held to at most one per sample.
 
 use hal::link::bus;
 use hal::link::connection::{self, Endpoint, Signing, SigningKey};
 use hal::link::safety::{Safety, SafetyConfig, SafetyInputs, SetpointAction};
 use hal::link::setpoint_writer::{SetpointWriter, WriterConfig};
-use hal::msg::{GeoOrigin, Setpoint, monotonic_now_ns, setpoint_flags};
-use mavlink::dialects::ardupilotmega::MavMessage;
+use hal::link::vehicle_state::VehicleState;
+use hal::msg::{GeoOrigin, Setpoint, VehicleStateMsg, monotonic_now_ns, setpoint_flags};
+use mavlink::dialects::ardupilotmega::{LOCAL_POSITION_NED_DATA, MavMessage};
 use mavlink::{MavHeader, MavlinkReader};
 use nalgebra::Vector3;
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -24,6 +32,8 @@ struct CountingAllocator;
 thread_local! {
     static COUNTING: Cell<bool> = const { Cell::new(false) };
     static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
+    /// Allocations of the vehicle-state publish, kept apart from [`ALLOCATIONS`].
+    static PUBLISH_ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
 }
 
 fn count() {
@@ -90,6 +100,18 @@ fn setpoint_path(signing: Option<Signing>, name: &str) {
     let service = bus::setpoint_service(&node, &instance).unwrap();
     let publisher = service.publisher_builder().create().unwrap();
     let subscriber = service.subscriber_builder().create().unwrap();
+    let state_service = bus::vehicle_state_service(&node, &instance).unwrap();
+    let state_publisher = state_service.publisher_builder().create().unwrap();
+    let _state_subscriber = state_service.subscriber_builder().create().unwrap();
+    let mut state = VehicleState::default();
+    let mut state_msg = VehicleStateMsg::unknown();
+    let position = MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
+        x: 1.0,
+        y: 2.0,
+        z: -10.0,
+        vx: 5.0,
+        ..Default::default()
+    });
 
     let mut writer = SetpointWriter::new(WriterConfig::default());
     let mut safety = Safety::new(SafetyConfig::default());
@@ -138,6 +160,20 @@ fn setpoint_path(signing: Option<Signing>, name: &str) {
             let trigger = writer.camera_trigger();
             conn.send(&header, &trigger).unwrap();
             sent += 1;
+            if k % 10 == 0 {
+                let hold = writer
+                    .hold_at(&vehicle, 0.3, Some(&HOME), (now_s * 1e3) as u32)
+                    .unwrap();
+                conn.send(&header, &hold).unwrap();
+                sent += 1;
+            }
+            state.apply(now_s, &position);
+            state.fill(now_s, &mut state_msg);
+            let before = ALLOCATIONS.with(Cell::get);
+            state_publisher.send_copy(state_msg).unwrap();
+            let after = ALLOCATIONS.with(Cell::get);
+            ALLOCATIONS.with(|a| a.set(before));
+            PUBLISH_ALLOCATIONS.with(|a| a.set(a.get() + after - before));
         }
         COUNTING.with(|c| c.set(false));
         sent
@@ -167,6 +203,7 @@ fn setpoint_path(signing: Option<Signing>, name: &str) {
         receive(round(k, false));
     }
     ALLOCATIONS.with(|a| a.set(0));
+    PUBLISH_ALLOCATIONS.with(|a| a.set(0));
     for k in 21..=520 {
         let frames = round(k, true);
         receive(frames);
@@ -176,6 +213,11 @@ fn setpoint_path(signing: Option<Signing>, name: &str) {
         allocations, 0,
         "the {name} setpoint path allocated {allocations} times in 500 setpoints"
     );
-    assert_eq!(targets, 520);
+    let publish = PUBLISH_ALLOCATIONS.with(Cell::get);
+    assert!(
+        publish <= 500,
+        "the vehicle-state publish allocated {publish} times in 500 samples (iceoryx2 0.10: one each)"
+    );
+    assert_eq!(targets, 520 + 52, "520 setpoints and 52 holds");
     assert!(commands > 520, "ROI and camera-trigger commands: {commands}");
 }
