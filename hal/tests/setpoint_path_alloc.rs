@@ -92,8 +92,7 @@ fn setpoint_path(signing: Option<Signing>, name: &str) {
         .set_read_timeout(Some(Duration::from_secs(5)))
         .unwrap();
     let address = autopilot.local_addr().unwrap();
-    let conn =
-        connection::open(&Endpoint::UdpOut(address.to_string()), signing.as_ref()).unwrap();
+    let conn = connection::open(&Endpoint::UdpOut(address.to_string()), signing.as_ref()).unwrap();
 
     let instance = format!("alloc{}{name}", std::process::id());
     let node = bus::node().unwrap();
@@ -160,7 +159,7 @@ fn setpoint_path(signing: Option<Signing>, name: &str) {
             let trigger = writer.camera_trigger();
             conn.send(&header, &trigger).unwrap();
             sent += 1;
-            if k % 10 == 0 {
+            if k.is_multiple_of(10) {
                 let hold = writer
                     .hold_at(&vehicle, 0.3, Some(&HOME), (now_s * 1e3) as u32)
                     .unwrap();
@@ -219,5 +218,8 @@ fn setpoint_path(signing: Option<Signing>, name: &str) {
         "the vehicle-state publish allocated {publish} times in 500 samples (iceoryx2 0.10: one each)"
     );
     assert_eq!(targets, 520 + 52, "520 setpoints and 52 holds");
-    assert!(commands > 520, "ROI and camera-trigger commands: {commands}");
+    assert!(
+        commands > 520,
+        "ROI and camera-trigger commands: {commands}"
+    );
 }
