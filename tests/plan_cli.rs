@@ -317,6 +317,7 @@ fn scan_mission_plans_and_compares_with_the_baselines() {
     assert_eq!(p["flight"]["status"], "feasible", "{}", p["flight"]);
     assert!(p["flight"]["duration_s"].as_f64().unwrap() > 0.0);
     assert!(p["flight"]["stops"].as_u64().is_some());
+    assert!(p["flight"]["turned_looks"].as_u64().is_some());
     for b in ["overhead", "random", "next_best_view"] {
         assert!(
             r["report"]["baselines"][b]["length_m"].as_f64().unwrap() <= 120.0 + 1e-6,

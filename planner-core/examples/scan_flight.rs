@@ -26,10 +26,11 @@ fn main() {
     let traj = &f.trajectory;
     println!("timing {:?}, {} stops", f.timing, traj.stops());
     println!(
-        "{scene} {budget} m: path {:.0} m, {} keyframes ({} inserted), designed {:.1} s, built in {:.0} ms",
+        "{scene} {budget} m: path {:.0} m, {} keyframes ({} inserted, {} looks turned), designed {:.1} s, built in {:.0} ms",
         out.length_m,
         traj.knots_m().len(),
         f.inserted_keyframes,
+        f.turned_looks,
         traj.duration(),
         out.stage_ms["trajectory"]
     );

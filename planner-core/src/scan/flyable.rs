@@ -105,6 +105,10 @@ pub struct FlyableScan {
     pub triggers_s: Vec<f64>,
     /// Keyframes inserted to keep the spline in free space.
     pub inserted_keyframes: usize,
+    /// Keyframe looks turned by [`LOOK_TURN_RAD`] to keep the look in the gimbal's range
+    /// (a look turned twice counts twice). The coverage along the path is that of the
+    /// looks before these turns.
+    pub turned_looks: usize,
     /// How the timing was fitted to the vehicle.
     pub timing: TimingReport,
     /// How the retime ended and its report (`None` when not retimed).
@@ -186,15 +190,24 @@ fn keyframe_points(path: &CameraPath, occupancy: &Occupancy) -> Vec<(Vector3<f64
     pts
 }
 
+/// What [`design`] changed to keep the trajectory in free space and the look in range.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Fixes {
+    /// Keyframes inserted (segments split in two).
+    pub inserted_keyframes: usize,
+    /// Keyframe looks turned by [`LOOK_TURN_RAD`] (a look turned twice counts twice).
+    pub turned_looks: usize,
+}
+
 /// Builds the trajectory of `path` at up to `speed_mps` (m/s) for `vehicle`, keeping it in
 /// `occupancy`'s free space and the camera's look in range (module doc), timed for the
-/// vehicle; returns it with the keyframe insertions made.
+/// vehicle; returns it with the keyframe insertions and look turns made.
 pub fn design(
     path: &CameraPath,
     speed_mps: f64,
     occupancy: &Occupancy,
     vehicle: &Vehicle,
-) -> Result<(ScanTrajectory, usize, TimingReport), FlyableError> {
+) -> Result<(ScanTrajectory, Fixes, TimingReport), FlyableError> {
     let [lo, hi] = vehicle.gimbal_pitch_rad;
     let mut pts = keyframe_points(path, occupancy);
     let nadir = -std::f64::consts::FRAC_PI_2 + NADIR_MARGIN_RAD;
@@ -230,7 +243,11 @@ pub fn design(
             .collect();
         let Some(&(sb, _)) = bad.first() else {
             let report = traj.fit_to_vehicle()?;
-            return Ok((traj, inserted, report));
+            let fixes = Fixes {
+                inserted_keyframes: inserted,
+                turned_looks: turns,
+            };
+            return Ok((traj, fixes, report));
         };
         let p = traj.at_length(sb).0;
         let (what, fix) = match bad[0].1 {
@@ -321,7 +338,7 @@ pub fn flyable(
     vehicle: &Vehicle,
     retime: Option<&RetimeSettings>,
 ) -> Result<FlyableScan, FlyableError> {
-    let (traj, inserted, timing) = design(path, speed_mps, occupancy, vehicle)?;
+    let (traj, fixes, timing) = design(path, speed_mps, occupancy, vehicle)?;
     let count = (traj.length_m() / image_interval_m).floor() as usize;
     let triggers_s: Vec<f64> = (0..=count)
         .map(|k| traj.timing().time_at(k as f64 * image_interval_m))
@@ -330,7 +347,8 @@ pub fn flyable(
         trajectory: traj,
         flown_triggers_s: triggers_s.clone(),
         triggers_s,
-        inserted_keyframes: inserted,
+        inserted_keyframes: fixes.inserted_keyframes,
+        turned_looks: fixes.turned_looks,
         timing,
         retime: None,
         progress: None,
@@ -387,7 +405,7 @@ mod tests {
         }
         let occupancy = open_space();
         let vehicle = Vehicle::iris_plus();
-        let (traj, inserted, _) = design(&path, 2.0, &occupancy, &vehicle).unwrap();
+        let (traj, fixes, _) = design(&path, 2.0, &occupancy, &vehicle).unwrap();
         let [lo, hi] = vehicle.gimbal_pitch_rad;
         let n = (traj.length_m() / 0.01).ceil() as usize;
         let mut closest = f64::INFINITY;
@@ -402,6 +420,10 @@ mod tests {
             closest >= MIN_LOOK_HORIZONTAL_M,
             "look-at {closest} m from below"
         );
-        assert!(inserted > 0, "the segments were split first");
+        assert!(
+            fixes.inserted_keyframes > 0,
+            "the segments were split first"
+        );
+        assert!(fixes.turned_looks > 0, "then the looks were turned");
     }
 }

@@ -42,6 +42,9 @@ pub struct FlightReport {
     pub triggers: usize,
     /// Keyframes inserted to keep the spline in free space.
     pub inserted_keyframes: usize,
+    /// Keyframe looks turned to keep the look in the gimbal's range (coverages are of the
+    /// looks before these turns).
+    pub turned_looks: usize,
     /// Sharp turns the camera stops at.
     pub stops: usize,
     /// How the retime ended.
@@ -60,6 +63,7 @@ impl FlightReport {
             duration_s: None,
             triggers: 0,
             inserted_keyframes: 0,
+            turned_looks: 0,
             stops: 0,
             retime_status: None,
             retime: None,
@@ -83,6 +87,7 @@ impl FlightReport {
                     duration_s: Some(duration),
                     triggers: f.triggers_s.len(),
                     inserted_keyframes: f.inserted_keyframes,
+                    turned_looks: f.turned_looks,
                     stops: f.trajectory.stops(),
                     retime_status: f.retime.as_ref().map(|r| r.0),
                     retime: f.retime.as_ref().map(|r| r.1.clone()),
