@@ -654,10 +654,17 @@ pub fn run(config: LinkConfig, stop: Arc<AtomicBool>) -> Result<(), LinkError> {
             }
         }
 
-        // 3. Commands from the daemon.
+        // 3. Commands from the daemon; none once stopping (a mode command would replace
+        // our BRAKE or LOITER, the same MAV_CMD).
         while let Ok(Some(sample)) = cmd_sub.receive() {
             let c = *sample.payload();
-            link.on_link_command(now, &c);
+            if stop_requested {
+                tracing::warn!(id = c.id, kind = c.kind, "link command refused: stopping");
+                link.out.last_command_id = c.id;
+                link.out.last_command_outcome = CommandOutcome::Refused as u32;
+            } else {
+                link.on_link_command(now, &c);
+            }
         }
 
         // 4. Safety.
