@@ -35,6 +35,8 @@ fn main() {
     let mean = ratios.iter().sum::<f64>() / ratios.len() as f64;
     let (lo, hi) = ratios
         .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &r| (a.min(r), b.max(r)));
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &r| {
+            (a.min(r), b.max(r))
+        });
     println!("ours/NBV over {seeds} seeds: mean {mean:.3}, min {lo:.3}, max {hi:.3}");
 }
