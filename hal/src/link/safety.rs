@@ -185,7 +185,8 @@ impl Safety {
         &self.config
     }
 
-    /// Whether the link is flying the vehicle: streaming, holding or braking it in GUIDED.
+    /// Whether the link is flying the vehicle: streaming setpoints to it, holding it in
+    /// GUIDED, or braking it.
     pub fn flying(&self) -> bool {
         matches!(
             self.state,
