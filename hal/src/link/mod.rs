@@ -390,8 +390,7 @@ impl Link {
             Err(refusal) => {
                 tracing::warn!(id, request = ?req, %refusal, "command refused");
                 if id != 0 {
-                    self.out.last_command_id = id;
-                    self.out.last_command_outcome = CommandOutcome::Refused as u32;
+                    self.refuse(id);
                 }
             }
         }
@@ -422,7 +421,15 @@ impl Link {
         }
     }
 
-    fn on_link_command(&mut self, now: f64, c: &LinkCommand) {
+    /// Publishes that the daemon's command `id` was refused.
+    fn refuse(&mut self, id: u64) {
+        self.out.last_command_id = id;
+        self.out.last_command_outcome = CommandOutcome::Refused as u32;
+    }
+
+    /// A command from the daemon. Once `stopping`, every one is refused: a mode command
+    /// would replace our BRAKE or LOITER (the same MAV_CMD).
+    fn on_link_command(&mut self, now: f64, c: &LinkCommand, stopping: bool) {
         if c.version != LINK_COMMAND_VERSION {
             tracing::warn!(
                 version = c.version,
@@ -430,25 +437,22 @@ impl Link {
             );
             return;
         }
+        if stopping {
+            tracing::warn!(id = c.id, kind = c.kind, "link command refused: stopping");
+            self.refuse(c.id);
+            return;
+        }
         let req = match CommandKind::from_u32(c.kind) {
             Some(CommandKind::SetMode) => match CopterMode::from_custom_mode(c.custom_mode) {
                 Some(m) => CommandRequest::SetMode(m),
-                None => {
-                    self.out.last_command_id = c.id;
-                    self.out.last_command_outcome = CommandOutcome::Refused as u32;
-                    return;
-                }
+                None => return self.refuse(c.id),
             },
             Some(CommandKind::Arm) => CommandRequest::Arm,
             Some(CommandKind::Disarm) => CommandRequest::Disarm,
             Some(CommandKind::Takeoff) => CommandRequest::Takeoff {
                 altitude_m: c.altitude_m,
             },
-            None => {
-                self.out.last_command_id = c.id;
-                self.out.last_command_outcome = CommandOutcome::Refused as u32;
-                return;
-            }
+            None => return self.refuse(c.id),
         };
         self.start_command(now, c.id, req);
     }
@@ -603,15 +607,10 @@ pub fn run(config: LinkConfig, stop: Arc<AtomicBool>) -> Result<(), LinkError> {
     let mut next_heartbeat = start;
     let mut next_state = start;
     let mut invalid_setpoints = 0u64;
-    let mut stop_logged = false;
 
     loop {
         let now = now_s();
         let stop_requested = stop.load(Ordering::Relaxed);
-        if stop_requested && !stop_logged {
-            stop_logged = true;
-            tracing::info!(safety = ?link.safety.state(), "stop requested");
-        }
 
         // 1. Telemetry and acknowledgements.
         while let Ok((h, m)) = rx.try_recv() {
@@ -654,17 +653,10 @@ pub fn run(config: LinkConfig, stop: Arc<AtomicBool>) -> Result<(), LinkError> {
             }
         }
 
-        // 3. Commands from the daemon; none once stopping (a mode command would replace
-        // our BRAKE or LOITER, the same MAV_CMD).
+        // 3. Commands from the daemon.
         while let Ok(Some(sample)) = cmd_sub.receive() {
             let c = *sample.payload();
-            if stop_requested {
-                tracing::warn!(id = c.id, kind = c.kind, "link command refused: stopping");
-                link.out.last_command_id = c.id;
-                link.out.last_command_outcome = CommandOutcome::Refused as u32;
-            } else {
-                link.on_link_command(now, &c);
-            }
+            link.on_link_command(now, &c, stop_requested);
         }
 
         // 4. Safety.
@@ -708,6 +700,9 @@ pub fn run(config: LinkConfig, stop: Arc<AtomicBool>) -> Result<(), LinkError> {
             link.start_command(now, 0, CommandRequest::SetMode(mode));
         }
         let ev = o.events;
+        if ev.stop_requested {
+            tracing::info!(safety = ?o.state, "stop requested");
+        }
         if ev.stale_hold {
             link.out.stale_holds += 1;
             let p = link.hold_position;

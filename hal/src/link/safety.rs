@@ -108,6 +108,8 @@ pub struct SafetyEvents {
     pub link_lost: bool,
     /// The heartbeat came back after a loss.
     pub link_recovered: bool,
+    /// The stop request was first seen.
+    pub stop_requested: bool,
     /// A stop request reached the link while it flew the vehicle: a hold here was sent
     /// and BRAKE commanded (`brake` is set too).
     pub stop_brake: bool,
@@ -230,6 +232,7 @@ impl Safety {
         let left_guided = matches!(i.mode, Some(m) if m != CopterMode::Guided);
         if i.stop_requested && self.stop_requested_s.is_none() {
             self.stop_requested_s = Some(i.now_s);
+            ev.stop_requested = true;
         }
         let stopping = self.stop_requested_s.is_some();
 
@@ -619,7 +622,7 @@ mod tests {
         let o = w.step(0.005);
         assert_eq!(o.setpoint, SetpointAction::HoldHere, "a hold where it is");
         assert_eq!(o.command_mode, Some(CopterMode::Brake));
-        assert!(o.events.stop_brake && o.events.brake);
+        assert!(o.events.stop_requested && o.events.stop_brake && o.events.brake);
         assert_eq!(o.stop, StopStatus::Stopping);
         w.mode = Some(CopterMode::Brake);
         // The daemon keeps publishing: nothing more is forwarded.
@@ -677,8 +680,9 @@ mod tests {
         w.stop = true;
         let start = w.now;
         let mut gave_up_at = None;
-        // An autopilot that never leaves GUIDED nor slows down: BRAKE, LOITER after 3 s
-        // (safe from then on), and the deadline still ends the wait.
+        // An autopilot that never leaves GUIDED nor slows down: BRAKE, LOITER after 3 s,
+        // safe from then on. The deadline is what ends the run loop's wait for mode
+        // commands still unanswered (a lost link).
         for _ in 0..1200 {
             let o = w.step(0.01);
             if o.stop == StopStatus::GaveUp && gave_up_at.is_none() {

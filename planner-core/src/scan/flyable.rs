@@ -199,6 +199,13 @@ pub struct Fixes {
     pub turned_looks: usize,
 }
 
+impl Fixes {
+    /// Insertions and turns together, the count [`MAX_FIX_ROUNDS`] bounds.
+    fn rounds(&self) -> usize {
+        self.inserted_keyframes + self.turned_looks
+    }
+}
+
 /// Builds the trajectory of `path` at up to `speed_mps` (m/s) for `vehicle`, keeping it in
 /// `occupancy`'s free space and the camera's look in range (module doc), timed for the
 /// vehicle; returns it with the keyframe insertions and look turns made.
@@ -218,7 +225,7 @@ pub fn design(
     if pts.len() < 2 {
         return Err(FlyableError::TooShort);
     }
-    let (mut inserted, mut turns) = (0, 0);
+    let mut fixes = Fixes::default();
     loop {
         let points: Vec<Vector3<f64>> = pts.iter().map(|(p, _)| *p).collect();
         let looks: Vec<Vector3<f64>> = pts.iter().map(|(_, l)| *l).collect();
@@ -243,10 +250,6 @@ pub fn design(
             .collect();
         let Some(&(sb, _)) = bad.first() else {
             let report = traj.fit_to_vehicle()?;
-            let fixes = Fixes {
-                inserted_keyframes: inserted,
-                turned_looks: turns,
-            };
             return Ok((traj, fixes, report));
         };
         let p = traj.at_length(sb).0;
@@ -271,9 +274,9 @@ pub fn design(
             x: p.x,
             y: p.y,
             z: p.z,
-            rounds: inserted + turns,
+            rounds: fixes.rounds(),
         };
-        if inserted + turns >= MAX_FIX_ROUNDS {
+        if fixes.rounds() >= MAX_FIX_ROUNDS {
             return Err(fail());
         }
         // Split the keyframe segments holding a bad sample and their neighbours (those long
@@ -321,8 +324,8 @@ pub fn design(
         if split + turned == 0 {
             return Err(fail());
         }
-        inserted += split;
-        turns += turned;
+        fixes.inserted_keyframes += split;
+        fixes.turned_looks += turned;
     }
 }
 
