@@ -1,22 +1,174 @@
 //! The daemon's configuration file (`config/flightd.toml`).
 //!
-//! Today it carries the vehicle presets missions may name; every table is documented in the
-//! shipped `config/flightd.toml`.
+//! Every table and field is documented in the shipped `config/flightd.toml` and in
+//! `docs/config.md`. Unknown fields are refused with their name; every value is checked
+//! at start ([`Config::load`]) so a bad file fails before anything runs. Relative paths are
+//! relative to the directory of the configuration file.
 
 use planner_core::mission::VehiclePresets;
 use planner_core::vehicle::Vehicle;
 use serde::Deserialize;
 use std::collections::BTreeMap;
+use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 
 /// The parsed configuration file.
 #[derive(Clone, Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Config {
+    /// Where missions, scenes and plans are kept.
+    #[serde(default)]
+    pub store: StoreConfig,
+    /// The operator HTTP API.
+    #[serde(default)]
+    pub api: ApiConfig,
+    /// Planning jobs.
+    #[serde(default)]
+    pub planner: PlannerConfig,
+    /// The link process the daemon talks to.
+    #[serde(default)]
+    pub link: LinkConfig,
+    /// The vehicle this daemon flies.
+    #[serde(default)]
+    pub vehicle: VehicleConfig,
     /// Vehicle presets by name, added to (or replacing) the built-in ones. Fields are the
     /// [`Vehicle`] fields, SI units (angles in radians).
     #[serde(default)]
     pub vehicles: BTreeMap<String, Vehicle>,
+}
+
+/// `[store]`: the on-disk mission, scene and plan store.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct StoreConfig {
+    /// Directory of the store (created when absent). Default `/var/lib/flightd/store`.
+    pub dir: PathBuf,
+    /// Largest total size of everything stored, bytes. Default 2 GiB.
+    pub max_bytes: u64,
+    /// Largest number of missions. Default 10 000.
+    pub max_missions: usize,
+    /// Largest number of scenes. Default 200.
+    pub max_scenes: usize,
+    /// Largest number of plans. Default 10 000.
+    pub max_plans: usize,
+}
+
+impl Default for StoreConfig {
+    fn default() -> Self {
+        StoreConfig {
+            dir: PathBuf::from("/var/lib/flightd/store"),
+            max_bytes: 2 << 30,
+            max_missions: 10_000,
+            max_scenes: 200,
+            max_plans: 10_000,
+        }
+    }
+}
+
+/// `[api]`: the operator HTTP API.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ApiConfig {
+    /// Address and port to listen on. Port 0 picks a free port (printed at start).
+    /// Default `127.0.0.1:8080`; bind the companion computer's Wi-Fi address to serve
+    /// operators, never `0.0.0.0` on a vehicle with several interfaces.
+    pub bind: SocketAddr,
+    /// File holding the bearer token (created with mode 0600 when absent; refused when
+    /// readable by group or others). Default `/var/lib/flightd/token`.
+    pub token_file: PathBuf,
+    /// Largest mission upload, bytes. Default 1 MiB.
+    pub max_mission_bytes: usize,
+    /// Largest scene upload, bytes. Default 64 MiB.
+    pub max_scene_bytes: usize,
+    /// Largest number of requests handled at once; more wait. Default 256.
+    pub max_concurrent_requests: usize,
+}
+
+impl Default for ApiConfig {
+    fn default() -> Self {
+        ApiConfig {
+            bind: SocketAddr::from(([127, 0, 0, 1], 8080)),
+            token_file: PathBuf::from("/var/lib/flightd/token"),
+            max_mission_bytes: 1 << 20,
+            max_scene_bytes: 64 << 20,
+            max_concurrent_requests: 256,
+        }
+    }
+}
+
+/// `[planner]`: planning jobs, each a `flightd plan` child process.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlannerConfig {
+    /// Jobs planned at once; 0 = one per core less `reserved_cores` (at least 1). Default 0.
+    pub max_jobs: usize,
+    /// Cores kept free of planning for the flight path (the follower, the link): planner
+    /// processes are pinned to the other cores when the machine has more than this.
+    /// Default 1.
+    pub reserved_cores: usize,
+    /// Jobs waiting for a free slot at most; more are refused (503). Default 32.
+    pub max_queued_jobs: usize,
+    /// Wall-clock limit of one job, s: a job still running then is ended and reported
+    /// `timed-out`. Default 120 s.
+    pub time_limit_s: f64,
+    /// Address-space limit of a planner process, MiB (0 = none). Default 4096 MiB.
+    pub max_memory_mib: u64,
+}
+
+impl Default for PlannerConfig {
+    fn default() -> Self {
+        PlannerConfig {
+            max_jobs: 0,
+            reserved_cores: 1,
+            max_queued_jobs: 32,
+            time_limit_s: 120.0,
+            max_memory_mib: 4096,
+        }
+    }
+}
+
+impl PlannerConfig {
+    /// Jobs planned at once on a machine with `cores` cores.
+    pub fn jobs(&self, cores: usize) -> usize {
+        if self.max_jobs > 0 {
+            self.max_jobs
+        } else {
+            cores.saturating_sub(self.reserved_cores).max(1)
+        }
+    }
+}
+
+/// `[link]`: the `flightd link` process.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LinkConfig {
+    /// iceoryx2 instance name: the link's services are `<instance>/vehicle-state`, …
+    /// Default `flightd`.
+    pub instance: String,
+}
+
+impl Default for LinkConfig {
+    fn default() -> Self {
+        LinkConfig {
+            instance: "flightd".into(),
+        }
+    }
+}
+
+/// `[vehicle]`: the vehicle this daemon flies.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct VehicleConfig {
+    /// Name of its preset (built in, or from `[vehicles.NAME]`). Default `iris-plus`.
+    pub preset: String,
+}
+
+impl Default for VehicleConfig {
+    fn default() -> Self {
+        VehicleConfig {
+            preset: VehiclePresets::DEFAULT.into(),
+        }
+    }
 }
 
 /// A configuration file that cannot be used.
@@ -38,16 +190,31 @@ pub enum ConfigError {
         name: String,
         source: planner_core::vehicle::VehicleError,
     },
+    /// A field is out of range.
+    #[error("config {path}: {field}: {reason}")]
+    Field {
+        path: PathBuf,
+        field: &'static str,
+        reason: String,
+    },
 }
 
 impl Config {
-    /// Reads and validates a configuration file.
+    /// Reads and validates a configuration file; relative paths in it are made relative to
+    /// the file's directory.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
             path: path.into(),
             source,
         })?;
-        Self::parse(&text, path)
+        let mut config = Self::parse(&text, path)?;
+        let base = path.parent().unwrap_or(Path::new("."));
+        for p in [&mut config.store.dir, &mut config.api.token_file] {
+            if p.is_relative() {
+                *p = base.join(&*p);
+            }
+        }
+        Ok(config)
     }
 
     /// Parses and validates configuration text; `path` names it in errors.
@@ -63,7 +230,80 @@ impl Config {
                 source,
             })?;
         }
+        config
+            .check()
+            .map_err(|(field, reason)| ConfigError::Field {
+                path: path.into(),
+                field,
+                reason,
+            })?;
         Ok(config)
+    }
+
+    /// The range checks of every field, as `(field, reason)`.
+    fn check(&self) -> Result<(), (&'static str, String)> {
+        fn at_least<T: PartialOrd + std::fmt::Display>(
+            field: &'static str,
+            v: T,
+            min: T,
+        ) -> Result<(), (&'static str, String)> {
+            if v >= min {
+                Ok(())
+            } else {
+                Err((field, format!("must be at least {min}, got {v}")))
+            }
+        }
+        at_least("store.max_bytes", self.store.max_bytes, 1 << 20)?;
+        at_least("store.max_missions", self.store.max_missions, 1)?;
+        at_least("store.max_scenes", self.store.max_scenes, 1)?;
+        at_least("store.max_plans", self.store.max_plans, 1)?;
+        at_least("api.max_mission_bytes", self.api.max_mission_bytes, 1024)?;
+        at_least("api.max_scene_bytes", self.api.max_scene_bytes, 1024)?;
+        at_least(
+            "api.max_concurrent_requests",
+            self.api.max_concurrent_requests,
+            1,
+        )?;
+        at_least("planner.max_queued_jobs", self.planner.max_queued_jobs, 1)?;
+        let t = self.planner.time_limit_s;
+        if !(t.is_finite() && (1.0..=3600.0).contains(&t)) {
+            return Err((
+                "planner.time_limit_s",
+                format!("must be a number of seconds in [1, 3600], got {t}"),
+            ));
+        }
+        if self.store.dir.as_os_str().is_empty() {
+            return Err(("store.dir", "must name a directory".into()));
+        }
+        if self.api.token_file.as_os_str().is_empty() {
+            return Err(("api.token_file", "must name a file".into()));
+        }
+        if self.link.instance.is_empty()
+            || !self
+                .link
+                .instance
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+        {
+            return Err((
+                "link.instance",
+                format!(
+                    "must be a non-empty name of letters, digits, '-' and '_', got {:?}",
+                    self.link.instance
+                ),
+            ));
+        }
+        if self.presets().get(&self.vehicle.preset).is_none() {
+            return Err((
+                "vehicle.preset",
+                format!(
+                    "{:?} is neither built in nor defined under [vehicles]; known: {:?}",
+                    self.vehicle.preset,
+                    self.presets().names().collect::<Vec<_>>()
+                ),
+            ));
+        }
+        Ok(())
     }
 
     /// The built-in presets plus the configured ones.
@@ -104,6 +344,68 @@ mod tests {
     }
 
     #[test]
+    fn shipped_config_states_the_defaults() {
+        let path = Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../config/flightd.toml"
+        ));
+        let text = std::fs::read_to_string(path).unwrap();
+        let shipped = Config::parse(&text, path).unwrap();
+        let d = Config::default();
+        assert_eq!(shipped.store.dir, d.store.dir);
+        assert_eq!(shipped.store.max_bytes, d.store.max_bytes);
+        assert_eq!(
+            [
+                shipped.store.max_missions,
+                shipped.store.max_scenes,
+                shipped.store.max_plans
+            ],
+            [d.store.max_missions, d.store.max_scenes, d.store.max_plans]
+        );
+        assert_eq!(shipped.api.bind, d.api.bind);
+        assert_eq!(shipped.api.token_file, d.api.token_file);
+        assert_eq!(shipped.api.max_mission_bytes, d.api.max_mission_bytes);
+        assert_eq!(shipped.api.max_scene_bytes, d.api.max_scene_bytes);
+        assert_eq!(
+            shipped.api.max_concurrent_requests,
+            d.api.max_concurrent_requests
+        );
+        assert_eq!(shipped.planner.max_jobs, d.planner.max_jobs);
+        assert_eq!(shipped.planner.reserved_cores, d.planner.reserved_cores);
+        assert_eq!(shipped.planner.max_queued_jobs, d.planner.max_queued_jobs);
+        assert_eq!(shipped.planner.time_limit_s, d.planner.time_limit_s);
+        assert_eq!(shipped.planner.max_memory_mib, d.planner.max_memory_mib);
+        assert_eq!(shipped.link.instance, d.link.instance);
+        assert_eq!(shipped.vehicle.preset, d.vehicle.preset);
+    }
+
+    #[test]
+    fn relative_paths_are_relative_to_the_file_and_ranges_are_checked() {
+        let dir = std::env::temp_dir().join(format!("flightd-config-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("f.toml");
+        std::fs::write(&path, "[store]\ndir = \"s\"\n[api]\ntoken_file = \"t\"\n").unwrap();
+        let c = Config::load(&path).unwrap();
+        assert_eq!(c.store.dir, dir.join("s"));
+        assert_eq!(c.api.token_file, dir.join("t"));
+        for (text, field) in [
+            ("[planner]\ntime_limit_s = 0.5\n", "planner.time_limit_s"),
+            ("[store]\nmax_missions = 0\n", "store.max_missions"),
+            ("[link]\ninstance = \"a/b\"\n", "link.instance"),
+            ("[vehicle]\npreset = \"x500\"\n", "vehicle.preset"),
+            ("[api]\nbind = \"nowhere\"\n", "bind"),
+        ] {
+            let e = Config::parse(text, Path::new("x.toml"))
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(field), "{text}: {e}");
+        }
+        assert_eq!(PlannerConfig::default().jobs(1), 1);
+        assert_eq!(PlannerConfig::default().jobs(4), 3);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
     fn bad_preset_names_the_field() {
         let mut text = std::fs::read_to_string(concat!(
             env!("CARGO_MANIFEST_DIR"),
@@ -122,9 +424,9 @@ mod tests {
 
     #[test]
     fn unknown_field_is_an_error() {
-        let e = Config::parse("[vehicle]\n", Path::new("x.toml"))
+        let e = Config::parse("[vehicel]\n", Path::new("x.toml"))
             .unwrap_err()
             .to_string();
-        assert!(e.contains("x.toml") && e.contains("vehicle"), "{e}");
+        assert!(e.contains("x.toml") && e.contains("vehicel"), "{e}");
     }
 }

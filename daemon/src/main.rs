@@ -5,13 +5,19 @@
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
+mod api;
 mod config;
+mod daemon;
+mod demo;
+mod jobs;
 mod link_cmd;
+mod link_monitor;
 mod plan;
 mod sim_cmd;
+mod store;
 
 /// Logs to stderr at `info`, or as `RUST_LOG` says; a second call is a no-op.
-fn init_logging() {
+pub(crate) fn init_logging() {
     let _ = tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
         .with_env_filter(
@@ -40,6 +46,10 @@ enum Command {
     Link(link_cmd::LinkArgs),
     /// Run the simulated ArduPilot-Copter autopilot (MAVLink over UDP, like SITL).
     Sim(sim_cmd::SimArgs),
+    /// Run the daemon: the operator API, the mission store and the planning jobs.
+    Daemon(daemon::DaemonArgs),
+    /// Run the sim, the link and the daemon on localhost with the example missions.
+    Demo(demo::DemoArgs),
 }
 
 fn main() -> ExitCode {
@@ -48,5 +58,7 @@ fn main() -> ExitCode {
         Command::Plan(args) => plan::run(args),
         Command::Link(args) => link_cmd::run_link(args),
         Command::Sim(args) => sim_cmd::run_sim(args),
+        Command::Daemon(args) => daemon::run(args),
+        Command::Demo(args) => demo::run(args),
     }
 }

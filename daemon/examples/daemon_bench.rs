@@ -1,0 +1,201 @@
+//! Measures the daemon's performance figures of `docs/PERFORMANCE.md`: cold start to a
+//! `/health` answer with a store of 1 000 missions, idle RSS, and `GET /status` latency
+//! under 200 concurrent clients while a scan plan runs.
+//!
+//!     cargo build --release -p flightd
+//!     cargo run --release -p flightd --example daemon_bench [-- target/release/flightd]
+//!
+//! Every request goes to 127.0.0.1 only; the load is bounded (200 clients × 50 requests)
+//! and ends by itself.
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+const ORBIT: &str = include_str!("../../examples/shots/tower-orbit.json");
+const SHED_SCAN: &str = include_str!("../../examples/scans/shed-scan.json");
+const SHED_OBJ: &str = include_str!("../../examples/scenes/shed-coarse.obj");
+
+fn agent() -> ureq::Agent {
+    ureq::Agent::config_builder()
+        .http_status_as_error(false)
+        .timeout_global(Some(Duration::from_secs(60)))
+        .build()
+        .into()
+}
+
+struct Daemon {
+    child: Child,
+    url: String,
+    token: String,
+}
+
+impl Drop for Daemon {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn start(exe: &Path, dir: &Path) -> (Daemon, Duration) {
+    let t0 = Instant::now();
+    let mut child = Command::new(exe)
+        .arg("daemon")
+        .arg("--config")
+        .arg(dir.join("flightd.toml"))
+        .env("RUST_LOG", "warn")
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("the daemon starts");
+    let out = child.stdout.take().unwrap();
+    let mut line = String::new();
+    BufReader::new(out).read_line(&mut line).unwrap();
+    let url = line
+        .trim()
+        .strip_prefix("flightd daemon: listening on ")
+        .expect("listening line")
+        .to_string();
+    let a = agent();
+    loop {
+        if let Ok(r) = a.get(&format!("{url}/health")).call()
+            && r.status() == 200
+        {
+            break;
+        }
+    }
+    let ready = t0.elapsed();
+    let token = std::fs::read_to_string(dir.join("token"))
+        .unwrap()
+        .trim()
+        .to_string();
+    (Daemon { child, url, token }, ready)
+}
+
+fn post(a: &ureq::Agent, d: &Daemon, path: &str, body: &[u8]) -> (u16, serde_json::Value) {
+    let mut r = a
+        .post(&format!("{}{path}", d.url))
+        .header("Authorization", &format!("Bearer {}", d.token))
+        .send(body)
+        .unwrap();
+    let s = r.status().as_u16();
+    (
+        s,
+        serde_json::from_slice(&r.body_mut().read_to_vec().unwrap()).unwrap(),
+    )
+}
+
+fn rss_kib(pid: u32) -> u64 {
+    let s = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();
+    s.lines()
+        .find_map(|l| l.strip_prefix("VmRSS:"))
+        .and_then(|v| v.trim().trim_end_matches(" kB").trim().parse().ok())
+        .unwrap_or(0)
+}
+
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    sorted[((sorted.len() as f64 - 1.0) * p).round() as usize]
+}
+
+fn main() {
+    let exe = PathBuf::from(
+        std::env::args()
+            .nth(1)
+            .unwrap_or_else(|| "target/release/flightd".into()),
+    );
+    let dir = std::env::temp_dir().join(format!("flightd-bench-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(
+        dir.join("flightd.toml"),
+        "[store]\ndir = \"store\"\n[api]\nbind = \"127.0.0.1:0\"\ntoken_file = \"token\"\n[link]\ninstance = \"bench\"\n",
+    )
+    .unwrap();
+    let a = agent();
+
+    // A store of 1 000 missions.
+    let (d, _) = start(&exe, &dir);
+    for i in 0..1000 {
+        let body = ORBIT.replace("\"tower-orbit\"", &format!("\"orbit-{i}\""));
+        let (s, _) = post(&a, &d, "/missions", body.as_bytes());
+        assert_eq!(s, 201);
+    }
+    drop(d);
+    let mut starts = Vec::new();
+    for _ in 0..10 {
+        let (d, ready) = start(&exe, &dir);
+        starts.push(ready.as_secs_f64() * 1e3);
+        drop(d);
+    }
+    starts.sort_by(f64::total_cmp);
+    println!(
+        "cold start to /health with 1000 missions: min {:.1} ms, median {:.1} ms, max {:.1} ms (10 starts)",
+        starts[0],
+        percentile(&starts, 0.5),
+        starts[starts.len() - 1]
+    );
+
+    let (d, _) = start(&exe, &dir);
+    std::thread::sleep(Duration::from_secs(2));
+    println!("idle RSS with 1000 missions: {} KiB", rss_kib(d.child.id()));
+
+    // A scan plan keeps a core busy while 200 clients ask for /status.
+    post(&a, &d, "/scenes?name=shed-coarse", SHED_OBJ.as_bytes());
+    let big = SHED_SCAN
+        .replace("\"grid_spacing_m\": 4.0", "\"grid_spacing_m\": 2.0")
+        .replace("\"distance_m\": 160", "\"distance_m\": 600");
+    let (_, m) = post(&a, &d, "/missions", big.as_bytes());
+    let id = m["id"].as_str().unwrap().to_string();
+    let (s, job) = post(
+        &a,
+        &d,
+        &format!("/missions/{id}/plan"),
+        br#"{"compare": true}"#,
+    );
+    assert_eq!(s, 202);
+    let job_id = job["id"].as_u64().unwrap();
+    std::thread::sleep(Duration::from_millis(500));
+    let clients: Vec<_> = (0..200)
+        .map(|_| {
+            let (url, token) = (d.url.clone(), d.token.clone());
+            std::thread::spawn(move || {
+                let a = agent();
+                let mut lat = Vec::with_capacity(50);
+                for _ in 0..50 {
+                    let t = Instant::now();
+                    let mut r = a
+                        .get(&format!("{url}/status"))
+                        .header("Authorization", &format!("Bearer {token}"))
+                        .call()
+                        .unwrap();
+                    let _ = r.body_mut().read_to_vec().unwrap();
+                    assert_eq!(r.status(), 200);
+                    lat.push(t.elapsed().as_secs_f64() * 1e3);
+                }
+                lat
+            })
+        })
+        .collect();
+    let mut lat: Vec<f64> = clients
+        .into_iter()
+        .flat_map(|c| c.join().unwrap())
+        .collect();
+    lat.sort_by(f64::total_cmp);
+    let mut r = a
+        .get(&format!("{}/jobs/{job_id}", d.url))
+        .header("Authorization", &format!("Bearer {}", d.token))
+        .call()
+        .unwrap();
+    let j: serde_json::Value =
+        serde_json::from_slice(&r.body_mut().read_to_vec().unwrap()).unwrap();
+    println!(
+        "GET /status, 200 clients x 50 requests, scan plan job {} while measuring: p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms ({} requests)",
+        j["state"],
+        percentile(&lat, 0.5),
+        percentile(&lat, 0.99),
+        lat[lat.len() - 1],
+        lat.len()
+    );
+    drop(d);
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -1,0 +1,214 @@
+//! `flightd daemon`: the operator API, the store and the planning jobs, wired together.
+//!
+//! Start-up: read and check the config (exit 2 naming the field when it is wrong), open the
+//! store (cleaning what a kill left), read or create the token, bind the API, print
+//! `flightd daemon: listening on http://ADDR` on stdout, serve until SIGTERM or SIGINT.
+//! Nothing flies at start: the daemon only plans until a flight is started through the API.
+
+use crate::api::{self, AppState};
+use crate::config::Config;
+use crate::jobs::{JobSettings, Jobs};
+use crate::link_monitor::LinkMonitor;
+use crate::store::{Quotas, Store};
+use clap::Args;
+use std::io::Write as _;
+use std::os::unix::fs::{OpenOptionsExt, PermissionsExt};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// Arguments of `flightd daemon`.
+#[derive(Args, Debug)]
+pub struct DaemonArgs {
+    /// Configuration file (see config/flightd.toml and docs/config.md).
+    #[arg(long, value_name = "FILE")]
+    pub config: PathBuf,
+    /// Check the configuration and exit: 0 when usable, 2 naming the field and reason.
+    #[arg(long)]
+    pub check_config: bool,
+}
+
+/// Exit status of a configuration or start-up error.
+const EXIT_CONFIG: u8 = 2;
+
+/// Runs `flightd daemon`.
+pub fn run(args: DaemonArgs) -> ExitCode {
+    let started = Instant::now();
+    let config = match Config::load(&args.config) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("flightd daemon: {e}");
+            return ExitCode::from(EXIT_CONFIG);
+        }
+    };
+    if args.check_config {
+        println!("flightd daemon: config {} is valid", args.config.display());
+        return ExitCode::SUCCESS;
+    }
+    crate::init_logging();
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .max_blocking_threads(8)
+        .thread_name("api")
+        .enable_all()
+        .build()
+        .expect("building the tokio runtime");
+    match runtime.block_on(serve(config, &args.config, started)) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            tracing::error!("{e}");
+            eprintln!("flightd daemon: {e}");
+            ExitCode::from(EXIT_CONFIG)
+        }
+    }
+}
+
+/// Reads the token file, or creates it (mode 0600, 32 random bytes in hex) when absent.
+/// A file readable by group or others is refused, naming it and its mode.
+pub fn load_or_create_token(path: &Path) -> Result<String, String> {
+    match std::fs::metadata(path) {
+        Ok(meta) => {
+            let mode = meta.permissions().mode() & 0o777;
+            if mode & 0o077 != 0 {
+                return Err(format!(
+                    "token file {} has mode {mode:04o}: it must be readable by the daemon's user only (chmod 600 {})",
+                    path.display(),
+                    path.display()
+                ));
+            }
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| format!("cannot read token file {}: {e}", path.display()))?;
+            let token = text.trim().to_string();
+            if token.len() < 16 || !token.chars().all(|c| c.is_ascii_graphic()) {
+                return Err(format!(
+                    "token file {} must hold one token of at least 16 printable characters",
+                    path.display()
+                ));
+            }
+            Ok(token)
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            if let Some(dir) = path.parent() {
+                std::fs::create_dir_all(dir)
+                    .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+            }
+            let mut raw = [0u8; 32];
+            getrandom::fill(&mut raw).map_err(|e| format!("no randomness for the token: {e}"))?;
+            let token: String = raw.iter().map(|b| format!("{b:02x}")).collect();
+            let mut f = std::fs::OpenOptions::new()
+                .write(true)
+                .create_new(true)
+                .mode(0o600)
+                .open(path)
+                .map_err(|e| format!("cannot create token file {}: {e}", path.display()))?;
+            f.write_all(format!("{token}\n").as_bytes())
+                .and_then(|()| f.sync_all())
+                .map_err(|e| format!("cannot write token file {}: {e}", path.display()))?;
+            tracing::info!(file = %path.display(), "created a new API token (mode 0600)");
+            Ok(token)
+        }
+        Err(e) => Err(format!("cannot read token file {}: {e}", path.display())),
+    }
+}
+
+async fn serve(config: Config, config_path: &Path, started: Instant) -> Result<(), String> {
+    let quotas = Quotas {
+        max_bytes: config.store.max_bytes,
+        max_count: [
+            config.store.max_missions,
+            config.store.max_scenes,
+            config.store.max_plans,
+        ],
+    };
+    let (store, recovery) = Store::open(&config.store.dir, quotas)
+        .map_err(|e| format!("cannot open the store: {e}"))?;
+    let usage = store.usage();
+    tracing::info!(
+        dir = %config.store.dir.display(),
+        missions = usage.missions,
+        scenes = usage.scenes,
+        plans = usage.plans,
+        temporary_files_removed = recovery.temporary_files_removed,
+        partial_objects_removed = recovery.partial_objects_removed,
+        stray_files_removed = recovery.stray_files_removed,
+        "store opened"
+    );
+    let token = load_or_create_token(&config.api.token_file)?;
+    let store = Arc::new(store);
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let jobs = Jobs::new(
+        JobSettings {
+            exe: std::env::current_exe().map_err(|e| format!("cannot find my executable: {e}"))?,
+            config: Some(
+                std::fs::canonicalize(config_path).unwrap_or_else(|_| config_path.to_path_buf()),
+            ),
+            max_jobs: config.planner.jobs(cores),
+            max_queued: config.planner.max_queued_jobs,
+            time_limit: Duration::from_secs_f64(config.planner.time_limit_s),
+            max_memory_bytes: config.planner.max_memory_mib << 20,
+            reserved_cores: config.planner.reserved_cores,
+            max_report_bytes: 256 << 20,
+        },
+        store.clone(),
+    );
+    let state = Arc::new(AppState {
+        store,
+        jobs,
+        link: LinkMonitor::start(&config.link.instance),
+        presets: config.presets(),
+        token_digest: api::token_digest(&token),
+        max_mission_bytes: config.api.max_mission_bytes,
+        max_scene_bytes: config.api.max_scene_bytes,
+        started,
+        recovery,
+    });
+    drop(token);
+    let listener = tokio::net::TcpListener::bind(config.api.bind)
+        .await
+        .map_err(|e| format!("api.bind {}: cannot listen: {e}", config.api.bind))?;
+    let addr = listener
+        .local_addr()
+        .map_err(|e| format!("api.bind: {e}"))?;
+    tracing::info!(%addr, ready_ms = started.elapsed().as_millis() as u64, "API listening");
+    println!("flightd daemon: listening on http://{addr}");
+    let _ = std::io::stdout().flush();
+    let app = api::router(state, config.api.max_concurrent_requests);
+    axum::serve(listener, app)
+        .with_graceful_shutdown(shutdown_signal())
+        .await
+        .map_err(|e| format!("API server failed: {e}"))?;
+    tracing::info!("stopped");
+    Ok(())
+}
+
+async fn shutdown_signal() {
+    use tokio::signal::unix::{SignalKind, signal};
+    let mut term = signal(SignalKind::terminate()).expect("SIGTERM handler");
+    let mut int = signal(SignalKind::interrupt()).expect("SIGINT handler");
+    tokio::select! {
+        _ = term.recv() => tracing::info!("SIGTERM: stopping"),
+        _ = int.recv() => tracing::info!("SIGINT: stopping"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn token_is_created_0600_then_read_back_and_loose_modes_are_refused() {
+        let dir = std::env::temp_dir().join(format!("flightd-token-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let path = dir.join("sub/token");
+        let t = load_or_create_token(&path).unwrap();
+        assert_eq!(t.len(), 64);
+        let mode = std::fs::metadata(&path).unwrap().permissions().mode() & 0o777;
+        assert_eq!(mode, 0o600);
+        assert_eq!(load_or_create_token(&path).unwrap(), t);
+        std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o644)).unwrap();
+        let e = load_or_create_token(&path).unwrap_err();
+        assert!(e.contains("0644") && e.contains("chmod 600"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

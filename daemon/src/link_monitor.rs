@@ -1,0 +1,186 @@
+//! Watches the link process's `<instance>/vehicle-state` service for `/status`.
+//!
+//! The link publishes the vehicle state at ≥ 20 Hz; the age of the newest message the
+//! daemon received is how it knows the link is alive (a link that stopped publishing is
+//! dead or hung, whatever its last message said). A thread of its own polls the iceoryx2
+//! subscriber every 50 ms and keeps the newest message; the API only copies it.
+
+use hal::link::bus;
+use hal::msg::{LinkStatus, SafetyState, VehicleStateMsg};
+use serde::Serialize;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+/// What `/status` shows of the link.
+#[derive(Clone, Debug, Serialize)]
+pub struct LinkView {
+    /// iceoryx2 instance watched.
+    pub instance: String,
+    /// Whether a vehicle state arrived within the last second.
+    pub alive: bool,
+    /// Time since the newest vehicle state arrived, s (`null`: none yet).
+    pub vehicle_state_age_s: Option<f64>,
+    /// Why the daemon cannot watch the link, if it cannot.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub monitor_error: Option<String>,
+    /// The newest vehicle state, when one arrived.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub state: Option<LinkState>,
+}
+
+/// The fields of the newest vehicle state that tell how the link stands.
+#[derive(Clone, Debug, Serialize)]
+pub struct LinkState {
+    /// `connecting`, `connected` or `link-lost`.
+    pub link_status: &'static str,
+    /// The link's safety state (`idle`, `streaming`, `hold-stale`, …).
+    pub safety_state: &'static str,
+    /// Autopilot armed.
+    pub armed: bool,
+    /// ArduCopter mode number.
+    pub custom_mode: u32,
+    /// Age of the last autopilot heartbeat, s (`null`: never).
+    pub heartbeat_age_s: Option<f64>,
+    /// Battery remaining, % (negative: unknown).
+    pub battery_remaining_pct: f64,
+    /// GPS fix type (GPS_FIX_TYPE).
+    pub gps_fix_type: u32,
+    /// Setpoints forwarded.
+    pub setpoints_sent: u64,
+    /// Stale holds.
+    pub stale_holds: u64,
+    /// Pilot overrides.
+    pub pilot_overrides: u64,
+    /// Autopilot link losses.
+    pub link_losses: u64,
+    /// Brakes commanded.
+    pub brakes: u64,
+    /// MAVLink frames received.
+    pub rx_frames: u64,
+    /// Inbound frames rejected.
+    pub rx_errors: u64,
+}
+
+fn finite(v: f64) -> Option<f64> {
+    v.is_finite().then_some(v)
+}
+
+impl LinkState {
+    fn of(m: &VehicleStateMsg) -> Self {
+        LinkState {
+            link_status: match LinkStatus::from_u32(m.link_status) {
+                Some(LinkStatus::Connecting) => "connecting",
+                Some(LinkStatus::Connected) => "connected",
+                Some(LinkStatus::LinkLost) => "link-lost",
+                None => "unknown",
+            },
+            safety_state: SafetyState::from_u32(m.safety_state).map_or("unknown", |s| s.name()),
+            armed: m.armed != 0,
+            custom_mode: m.custom_mode,
+            heartbeat_age_s: finite(m.heartbeat_age_s),
+            battery_remaining_pct: m.battery_remaining_pct,
+            gps_fix_type: m.gps_fix_type,
+            setpoints_sent: m.setpoints_sent,
+            stale_holds: m.stale_holds,
+            pilot_overrides: m.pilot_overrides,
+            link_losses: m.link_losses,
+            brakes: m.brakes,
+            rx_frames: m.rx_frames,
+            rx_errors: m.rx_errors,
+        }
+    }
+}
+
+#[derive(Default)]
+struct Latest {
+    msg: Option<(Instant, VehicleStateMsg)>,
+    error: Option<String>,
+}
+
+/// The watcher; stops its thread when dropped.
+pub struct LinkMonitor {
+    instance: String,
+    latest: Arc<Mutex<Latest>>,
+    stop: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+/// A vehicle state older than this means the link is not alive.
+const ALIVE_WITHIN: Duration = Duration::from_secs(1);
+
+impl LinkMonitor {
+    /// Starts watching `<instance>/vehicle-state`.
+    pub fn start(instance: &str) -> LinkMonitor {
+        let latest = Arc::new(Mutex::new(Latest::default()));
+        let stop = Arc::new(AtomicBool::new(false));
+        let thread = {
+            let (latest, stop, instance) = (latest.clone(), stop.clone(), instance.to_string());
+            std::thread::Builder::new()
+                .name("link-monitor".into())
+                .spawn(move || {
+                    if let Err(e) = watch(&instance, &latest, &stop) {
+                        tracing::warn!(instance, error = %e, "cannot watch the link's vehicle state");
+                        lock(&latest).error = Some(e);
+                    }
+                })
+                .expect("spawning the link monitor thread")
+        };
+        LinkMonitor {
+            instance: instance.to_string(),
+            latest,
+            stop,
+            thread: Some(thread),
+        }
+    }
+
+    /// How the link stands now.
+    pub fn view(&self) -> LinkView {
+        let latest = lock(&self.latest);
+        let age = latest.msg.as_ref().map(|(t, _)| t.elapsed());
+        LinkView {
+            instance: self.instance.clone(),
+            alive: age.is_some_and(|a| a < ALIVE_WITHIN),
+            vehicle_state_age_s: age.map(|a| a.as_secs_f64()),
+            monitor_error: latest.error.clone(),
+            state: latest.msg.as_ref().map(|(_, m)| LinkState::of(m)),
+        }
+    }
+}
+
+impl Drop for LinkMonitor {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+fn lock(m: &Mutex<Latest>) -> std::sync::MutexGuard<'_, Latest> {
+    m.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+fn watch(instance: &str, latest: &Mutex<Latest>, stop: &AtomicBool) -> Result<(), String> {
+    let node = bus::node().map_err(|e| e.to_string())?;
+    let service = bus::vehicle_state_service(&node, instance).map_err(|e| e.to_string())?;
+    let sub = service
+        .subscriber_builder()
+        .create()
+        .map_err(|e| format!("vehicle-state subscriber: {e:?}"))?;
+    while !stop.load(Ordering::Relaxed) {
+        let mut newest = None;
+        loop {
+            match sub.receive() {
+                Ok(Some(sample)) => newest = Some(*sample.payload()),
+                Ok(None) => break,
+                Err(e) => return Err(format!("vehicle-state receive: {e:?}")),
+            }
+        }
+        if let Some(m) = newest.filter(|m| m.version == hal::msg::VEHICLE_STATE_VERSION) {
+            lock(latest).msg = Some((Instant::now(), m));
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    Ok(())
+}

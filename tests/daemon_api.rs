@@ -1,0 +1,509 @@
+//! End-to-end tests of `flightd daemon`: the real binary, real HTTP on a random localhost
+//! port, its own store in a temporary directory.
+
+#[path = "daemon_support/mod.rs"]
+mod daemon_support;
+
+use daemon_support::*;
+use serde_json::Value;
+use std::io::{BufRead, BufReader, Read};
+use std::time::Duration;
+
+const SHED_SCAN: &str = include_str!("../examples/scans/shed-scan.json");
+const SHED_OBJ: &str = include_str!("../examples/scenes/shed-coarse.obj");
+
+fn listing(d: &Daemon) -> (Value, Value, Value) {
+    (
+        d.req("GET", "/missions", None).json(),
+        d.req("GET", "/scenes", None).json(),
+        d.req("GET", "/plans", None).json(),
+    )
+}
+
+#[test]
+fn health_needs_no_token_and_everything_else_does() {
+    let dir = test_dir("auth");
+    write_config(&dir, "");
+    let d = Daemon::start(&dir);
+    let h = d.req_anon("GET", "/health");
+    assert_eq!(h.status, 200);
+    assert_eq!(h.json()["status"], "ok");
+    for path in [
+        "/status",
+        "/missions",
+        "/scenes",
+        "/jobs",
+        "/plans",
+        "/events",
+    ] {
+        let r = d.req_anon("GET", path);
+        assert_eq!(r.status, 401, "{path}: {}", r.text());
+        assert!(r.text().contains("Authorization: Bearer"), "{path}");
+        let wrong = request(
+            "GET",
+            &format!("{}{path}", d.url),
+            Some("0000000000000000000000000000000000000000000000000000000000000000"),
+            None,
+        );
+        assert_eq!(wrong.status, 401, "{path}");
+    }
+    let up = request(
+        "POST",
+        &format!("{}/missions", d.url),
+        None,
+        Some(SHED_SCAN.as_bytes()),
+    );
+    assert_eq!(up.status, 401);
+    assert_eq!(
+        d.req("GET", "/missions", None).json()["missions"],
+        Value::Array(vec![])
+    );
+    // The token file is the daemon's user's only, and the token is in no log line.
+    use std::os::unix::fs::PermissionsExt;
+    let mode = std::fs::metadata(dir.join("token"))
+        .unwrap()
+        .permissions()
+        .mode();
+    assert_eq!(mode & 0o777, 0o600);
+    let status = d.req("GET", "/status", None);
+    assert_eq!(status.status, 200);
+    assert!(!status.text().contains(&d.token));
+}
+
+#[test]
+fn check_config_names_the_bad_field() {
+    let dir = test_dir("config");
+    let path = write_config(&dir, "[planner]\ntime_limit_s = -3\n");
+    let out = flightd()
+        .args(["daemon", "--check-config", "--config"])
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("planner.time_limit_s"), "{err}");
+    let path = write_config(&dir, "[planner]\ntime_limt_s = 3\n");
+    let out = flightd()
+        .args(["daemon", "--check-config", "--config"])
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("time_limt_s"));
+    let shipped = repo().join("config/flightd.toml");
+    let out = flightd()
+        .args(["daemon", "--check-config", "--config"])
+        .arg(&shipped)
+        .output()
+        .unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+#[test]
+fn a_horus_shot_plans_to_the_same_report_as_the_command_line() {
+    let dir = test_dir("horus");
+    write_config(&dir, "");
+    let d = Daemon::start(&dir);
+    let file = horus("NJ_TowerTilt.json");
+    let bytes = std::fs::read(&file).unwrap();
+    let up = d.req("POST", "/missions", Some(&bytes));
+    assert_eq!(up.status, 201, "{}", up.text());
+    let meta = up.json();
+    assert_eq!(meta["format"], "horus-shot");
+    assert_eq!(meta["details"]["kind"], "shot");
+    let id = meta["id"].as_str().unwrap().to_string();
+    // The same document again is the same object.
+    let again = d.req("POST", "/missions", Some(&bytes));
+    assert_eq!(again.status, 200);
+    assert_eq!(again.json()["id"], id);
+
+    let job = d.req("POST", &format!("/missions/{id}/plan"), Some(b"{}"));
+    assert_eq!(job.status, 202, "{}", job.text());
+    let job = d.wait_job(job.json()["id"].as_u64().unwrap());
+    assert_eq!(job["state"], "done", "{job}");
+    let report = d.req(
+        "GET",
+        &format!("/plans/{}", job["plan_id"].as_str().unwrap()),
+        None,
+    );
+    assert_eq!(report.status, 200);
+
+    let cli = flightd()
+        .arg("plan")
+        .arg(&file)
+        .arg("--json")
+        .output()
+        .unwrap();
+    let code = cli.status.code().unwrap();
+    assert_eq!(job["feasible"], code == 0, "exit {code}");
+    assert_eq!(
+        without_timings(&report.body),
+        without_timings(&cli.stdout),
+        "the API's report is the command line's --json"
+    );
+    let listed = d.req("GET", "/plans", None).json();
+    assert_eq!(listed["plans"][0]["details"]["mission_id"], id);
+}
+
+#[test]
+fn a_scan_plans_with_progress_on_the_event_stream_and_a_cancelled_job_leaves_nothing() {
+    let dir = test_dir("scan");
+    write_config(&dir, "");
+    let d = Daemon::start(&dir);
+    let scene = d.req(
+        "POST",
+        "/scenes?name=shed-coarse",
+        Some(SHED_OBJ.as_bytes()),
+    );
+    assert_eq!(scene.status, 201, "{}", scene.text());
+    assert_eq!(scene.json()["details"]["triangles"], 10);
+    let m = d.req("POST", "/missions", Some(SHED_SCAN.as_bytes()));
+    assert_eq!(m.status, 201, "{}", m.text());
+    let id = m.json()["id"].as_str().unwrap().to_string();
+
+    // Listen to the event stream before starting the job.
+    let events = std::thread::spawn({
+        let (url, token) = (d.url.clone(), d.token.clone());
+        move || {
+            let mut stream =
+                std::net::TcpStream::connect(url.trim_start_matches("http://")).unwrap();
+            use std::io::Write;
+            write!(
+                stream,
+                "GET /events HTTP/1.1\r\nHost: x\r\nAuthorization: Bearer {token}\r\nAccept: text/event-stream\r\n\r\n"
+            )
+            .unwrap();
+            stream
+                .set_read_timeout(Some(Duration::from_secs(300)))
+                .unwrap();
+            let mut job_events = Vec::new();
+            let mut event = String::new();
+            for line in BufReader::new(stream).lines() {
+                let line = line.unwrap();
+                if let Some(e) = line.strip_prefix("event: ") {
+                    event = e.to_string();
+                } else if let Some(data) = line.strip_prefix("data: ")
+                    && event == "job"
+                {
+                    let j: Value = serde_json::from_str(data).unwrap();
+                    let done = j["state"] == "done" || j["state"] == "failed";
+                    job_events.push(j);
+                    if done {
+                        break;
+                    }
+                }
+            }
+            job_events
+        }
+    });
+    std::thread::sleep(Duration::from_millis(300));
+    let job = d.req("POST", &format!("/missions/{id}/plan"), None);
+    assert_eq!(job.status, 202, "{}", job.text());
+    let job_id = job.json()["id"].as_u64().unwrap();
+    let job = d.wait_job(job_id);
+    assert_eq!(job["state"], "done", "{job}");
+    let events = events.join().unwrap();
+    let states: Vec<&str> = events
+        .iter()
+        .map(|e| e["state"].as_str().unwrap())
+        .collect();
+    assert!(
+        states.contains(&"running") && states.last() == Some(&"done"),
+        "{states:?}"
+    );
+    let stages: Vec<&str> = events.iter().filter_map(|e| e["stage"].as_str()).collect();
+    assert!(
+        !stages.is_empty(),
+        "progress with stages on the stream: {events:?}"
+    );
+    let fractions: Vec<f64> = events
+        .iter()
+        .map(|e| e["fraction"].as_f64().unwrap())
+        .collect();
+    assert!(fractions.iter().all(|f| (0.0..=1.0).contains(f)));
+    let report = d
+        .req(
+            "GET",
+            &format!("/plans/{}", job["plan_id"].as_str().unwrap()),
+            None,
+        )
+        .json();
+    assert_eq!(report["kind"], "scan");
+    assert!(
+        report["report"]["plan"]["coverage_along_path"]
+            .as_f64()
+            .unwrap()
+            > 0.0
+    );
+
+    // Cancel a second plan (with baselines, so it runs longer) at once: nothing is stored.
+    let before = listing(&d);
+    let job = d.req(
+        "POST",
+        &format!("/missions/{id}/plan"),
+        Some(br#"{"compare": true}"#),
+    );
+    assert_eq!(job.status, 202);
+    let job_id = job.json()["id"].as_u64().unwrap();
+    let c = d.req("DELETE", &format!("/jobs/{job_id}"), None);
+    assert_eq!(c.status, 200);
+    let job = d.wait_job(job_id);
+    assert_eq!(job["state"], "cancelled", "{job}");
+    assert_eq!(listing(&d), before, "a cancelled job leaves nothing behind");
+    let leftovers: Vec<_> = std::fs::read_dir(dir.join("store/plans"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .filter(|n| n.to_string_lossy().starts_with(".tmp"))
+        .collect();
+    assert!(leftovers.is_empty(), "{leftovers:?}");
+}
+
+fn shot_with(keyframes: &str) -> String {
+    format!(
+        r#"{{"format": "flightd/mission@1", "kind": "shot", "name": "t", "keyframes": [{keyframes}]}}"#
+    )
+}
+
+#[test]
+fn bad_uploads_are_refused_with_the_path_and_change_nothing() {
+    let dir = test_dir("bad");
+    write_config(&dir, "");
+    let d = Daemon::start(&dir);
+    let good = d.req("POST", "/missions", Some(SHED_SCAN.as_bytes()));
+    assert_eq!(good.status, 201);
+    let before = listing(&d);
+
+    let many: Vec<String> = (0..10_000)
+        .map(|i| format!(r#"{{"t": {i}, "look_from": [{i}, 0, 10], "look_at": [{i}, 10, 0]}}"#))
+        .collect();
+    let cases: Vec<(&str, String, &str)> = vec![
+        ("malformed JSON", "{\"format\": ".into(), "(document)"),
+        (
+            "unknown field",
+            SHED_SCAN.replace("\"speed_mps\"", "\"sped_mps\""),
+            "sped_mps",
+        ),
+        (
+            "wrong type",
+            SHED_SCAN.replace("\"grid_spacing_m\": 4.0", "\"grid_spacing_m\": \"four\""),
+            "grid_spacing_m",
+        ),
+        ("10 000 keyframes", shot_with(&many.join(",")), "keyframes"),
+        (
+            "keyframes 10^7 s apart",
+            shot_with(
+                r#"{"t": 0, "look_from": [0, 0, 10], "look_at": [0, 10, 0]},
+                   {"t": 10000000, "look_from": [5, 0, 10], "look_at": [5, 10, 0]}"#,
+            ),
+            "keyframes[1].t",
+        ),
+        (
+            "a 100 000-character name",
+            SHED_SCAN.replace("\"shed-scan\"", &format!("\"{}\"", "n".repeat(100_000))),
+            "name",
+        ),
+    ];
+    for (what, body, path) in &cases {
+        let r = d.req("POST", "/missions", Some(body.as_bytes()));
+        let j = r.json();
+        if r.status == 413 {
+            assert_eq!(
+                *what, "10 000 keyframes",
+                "only the huge shot may exceed the limit"
+            );
+            continue;
+        }
+        assert_eq!(r.status, 400, "{what}: {j}");
+        let msg = j["message"].as_str().unwrap();
+        assert!(
+            j["path"].as_str().is_some_and(|p| p.starts_with(path)) || msg.contains(path),
+            "{what}: {j}"
+        );
+        // Worded exactly as `flightd plan` words it.
+        let f = dir.join("case.json");
+        std::fs::write(&f, body).unwrap();
+        let cli = flightd().arg("plan").arg(&f).output().unwrap();
+        assert_eq!(cli.status.code(), Some(2), "{what}");
+        let cli_err = String::from_utf8_lossy(&cli.stderr);
+        assert!(
+            cli_err.contains(msg),
+            "{what}: CLI said {cli_err:?}, API said {msg:?}"
+        );
+    }
+
+    let over = vec![b' '; 262_145];
+    let r = d.req("POST", "/missions", Some(&over));
+    assert_eq!(r.status, 413, "{}", r.text());
+
+    let lying_ply = b"ply\nformat ascii 1.0\nelement vertex 1000000000\nproperty float x\nproperty float y\nproperty float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n";
+    let r = d.req("POST", "/scenes?name=liar", Some(lying_ply));
+    assert_eq!(r.status, 400, "{}", r.text());
+    assert!(r.json()["message"].as_str().unwrap().starts_with("scene:"));
+    let r = d.req("POST", "/scenes?name=bad%20name", Some(SHED_OBJ.as_bytes()));
+    assert_eq!(r.status, 400, "{}", r.text());
+    let r = d.req(
+        "POST",
+        &format!("/missions/{}/plan", good.json()["id"].as_str().unwrap()),
+        Some(br#"{"dt_s": 7}"#),
+    );
+    assert_eq!(r.status, 400, "{}", r.text());
+    assert!(r.text().contains("dt_s"));
+    let r = d.req("GET", "/missions/../../etc/passwd", None);
+    assert_eq!(r.status, 404);
+    let r = d.req("GET", "/missions/0123456789abcdef0123456789abcdef", None);
+    assert_eq!(r.status, 404);
+
+    assert_eq!(listing(&d), before, "refused uploads change nothing");
+}
+
+#[test]
+fn a_job_past_its_time_limit_is_ended_and_the_daemon_stays_responsive() {
+    let dir = test_dir("limit");
+    write_config(&dir, "[planner]\ntime_limit_s = 1\nmax_jobs = 2\n");
+    let d = Daemon::start(&dir);
+    d.req(
+        "POST",
+        "/scenes?name=shed-coarse",
+        Some(SHED_OBJ.as_bytes()),
+    );
+    // A scan with the baselines over a wide flight region at a fine grid takes far more
+    // than a second of planning.
+    let big = SHED_SCAN
+        .replace("\"grid_spacing_m\": 4.0", "\"grid_spacing_m\": 1.0")
+        .replace(
+            "[-12, -12, 0], \"max\": [12, 12, 16]",
+            "[-40, -40, 0], \"max\": [40, 40, 30]",
+        )
+        .replace("\"root\": [-12, -12, 16]", "\"root\": [-40, -40, 30]")
+        .replace("\"distance_m\": 160", "\"distance_m\": 1500");
+    let m = d.req("POST", "/missions", Some(big.as_bytes()));
+    assert_eq!(m.status, 201, "{}", m.text());
+    let id = m.json()["id"].as_str().unwrap().to_string();
+    let a = d
+        .req(
+            "POST",
+            &format!("/missions/{id}/plan"),
+            Some(br#"{"compare": true}"#),
+        )
+        .json();
+    let b = d
+        .req(
+            "POST",
+            &format!("/missions/{id}/plan"),
+            Some(br#"{"compare": true, "dt_s": 0.05}"#),
+        )
+        .json();
+    // While both plan, the daemon answers.
+    let mut answered = 0;
+    for _ in 0..10 {
+        let h = d.req_anon("GET", "/health");
+        assert_eq!(h.status, 200);
+        let s = d.req("GET", "/status", None);
+        assert_eq!(s.status, 200);
+        answered += 1;
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    assert_eq!(answered, 10);
+    for j in [a, b] {
+        let end = d.wait_job(j["id"].as_u64().unwrap());
+        assert_eq!(end["state"], "timed-out", "{end}");
+        assert!(
+            end["error"]
+                .as_str()
+                .unwrap()
+                .contains("planner.time_limit_s")
+        );
+    }
+    assert_eq!(
+        d.req("GET", "/plans", None).json()["plans"],
+        Value::Array(vec![])
+    );
+    let s = d.req("GET", "/status", None).json();
+    assert_eq!(s["jobs"]["by_state"]["timed_out"], 2, "{s}");
+}
+
+#[test]
+fn kill_9_during_uploads_keeps_every_acknowledged_mission_and_no_partial_one() {
+    let dir = test_dir("kill9");
+    write_config(&dir, "");
+    let mut acknowledged: Vec<String> = Vec::new();
+    let mut seed: u64 = 0x9e37_79b9_7f4a_7c15;
+    let mut next = move || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        seed
+    };
+    let mut n = 0;
+    for round in 0..50 {
+        let mut d = Daemon::start(&dir);
+        // Everything acknowledged before is there, byte for byte what was sent.
+        let listed = d.req("GET", "/missions", None).json();
+        let ids: Vec<&str> = listed["missions"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|m| m["id"].as_str().unwrap())
+            .collect();
+        for id in &acknowledged {
+            assert!(ids.contains(&id.as_str()), "round {round}: {id} lost");
+            let m = d.req("GET", &format!("/missions/{id}"), None);
+            assert_eq!(m.status, 200, "round {round}: {id}");
+        }
+        let status = d.req("GET", "/status", None).json();
+        assert_eq!(status["store"]["missions"], ids.len(), "{status}");
+        // Upload from a thread and kill the daemon at a random moment.
+        let (url, token) = (d.url.clone(), d.token.clone());
+        let start = n;
+        let uploader = std::thread::spawn(move || {
+            let mut acked = Vec::new();
+            for i in start..start + 40 {
+                let body = SHED_SCAN.replace("\"shed-scan\"", &format!("\"kill9-{i}\""));
+                match try_request(
+                    "POST",
+                    &format!("{url}/missions"),
+                    Some(&token),
+                    Some(body.as_bytes()),
+                ) {
+                    Ok(r) if r.status == 201 => {
+                        acked.push(r.json()["id"].as_str().unwrap().to_string())
+                    }
+                    Ok(r) => panic!("upload refused: {} {}", r.status, r.text()),
+                    Err(_) => break,
+                }
+            }
+            acked
+        });
+        std::thread::sleep(Duration::from_micros(next() % 60_000));
+        d.kill();
+        acknowledged.extend(uploader.join().unwrap());
+        n += 40;
+    }
+    // Last open: every file in the store is a complete object.
+    let d = Daemon::start(&dir);
+    let listed = d.req("GET", "/missions", None).json();
+    let missions = listed["missions"].as_array().unwrap();
+    assert!(missions.len() >= acknowledged.len());
+    assert!(
+        acknowledged.len() > 20,
+        "the kills left too few uploads to check: {}",
+        acknowledged.len()
+    );
+    for m in missions {
+        let id = m["id"].as_str().unwrap();
+        let mut f = std::fs::File::open(dir.join(format!("store/missions/{id}.json"))).unwrap();
+        let mut bytes = Vec::new();
+        f.read_to_end(&mut bytes).unwrap();
+        let v: Value = serde_json::from_slice(&bytes).expect("a stored mission is whole");
+        assert!(v["name"].as_str().unwrap().starts_with("kill9-"));
+    }
+    for e in std::fs::read_dir(dir.join("store/missions")).unwrap() {
+        let name = e.unwrap().file_name().to_string_lossy().into_owned();
+        assert!(!name.starts_with(".tmp"), "{name} left behind");
+    }
+}
