@@ -279,10 +279,10 @@ fn bad_uploads_are_refused_with_the_path_and_change_nothing() {
     let before = listing(&d);
 
     let many: Vec<String> = (0..10_000)
-        .map(|i| format!(r#"{{"t": {i}, "look_from": [{i}, 0, 10], "look_at": [{i}, 10, 0]}}"#))
+        .map(|i| format!(r#"{{"t":{i},"look_from":[{i},0,10],"look_at":[{i},10,0]}}"#))
         .collect();
     let cases: Vec<(&str, String, &str)> = vec![
-        ("malformed JSON", "{\"format\": ".into(), "(document)"),
+        ("malformed JSON", "{\"format\": ".into(), "format"),
         (
             "unknown field",
             SHED_SCAN.replace("\"speed_mps\"", "\"sped_mps\""),
@@ -336,9 +336,10 @@ fn bad_uploads_are_refused_with_the_path_and_change_nothing() {
         );
     }
 
-    let over = vec![b' '; 262_145];
-    let r = d.req("POST", "/missions", Some(&over));
-    assert_eq!(r.status, 413, "{}", r.text());
+    let status = post_head_only(&d.url, "/missions", &d.token, (1 << 20) + 1);
+    assert!(status.starts_with("HTTP/1.1 413"), "{status}");
+    let status = post_head_only(&d.url, "/scenes?name=big", &d.token, (64 << 20) + 1);
+    assert!(status.starts_with("HTTP/1.1 413"), "{status}");
 
     let lying_ply = b"ply\nformat ascii 1.0\nelement vertex 1000000000\nproperty float x\nproperty float y\nproperty float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n";
     let r = d.req("POST", "/scenes?name=liar", Some(lying_ply));

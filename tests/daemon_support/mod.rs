@@ -50,7 +50,7 @@ pub fn write_config(dir: &Path, extra: &str) -> PathBuf {
     std::fs::write(
         &path,
         format!(
-            "[store]\ndir = \"store\"\n\n[api]\nbind = \"127.0.0.1:0\"\ntoken_file = \"token\"\nmax_mission_bytes = 262144\n\n[link]\ninstance = \"td{}\"\n\n{extra}",
+            "[store]\ndir = \"store\"\n\n[api]\nbind = \"127.0.0.1:0\"\ntoken_file = \"token\"\n\n[link]\ninstance = \"td{}\"\n\n{extra}",
             std::process::id()
         ),
     )
@@ -233,6 +233,27 @@ pub fn try_request(
         .limit(512 << 20)
         .read_to_vec()?;
     Ok(Resp { status, body })
+}
+
+/// Sends only the head of a POST announcing `content_length` bytes and returns the status
+/// line of the answer: a server that refuses a body by its announced size answers before
+/// the body is sent.
+pub fn post_head_only(url: &str, path: &str, token: &str, content_length: usize) -> String {
+    use std::io::{Read, Write};
+    let mut s = std::net::TcpStream::connect(url.trim_start_matches("http://")).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(60))).unwrap();
+    write!(
+        s,
+        "POST {path} HTTP/1.1\r\nHost: x\r\nAuthorization: Bearer {token}\r\nContent-Length: {content_length}\r\n\r\n"
+    )
+    .unwrap();
+    let mut buf = [0u8; 512];
+    let n = s.read(&mut buf).unwrap();
+    String::from_utf8_lossy(&buf[..n])
+        .lines()
+        .next()
+        .unwrap_or("")
+        .to_string()
 }
 
 /// The report with its wall-clock measurements (`solve_ms`, `stage_ms` values) blanked: the
