@@ -16,10 +16,13 @@ mod plan;
 mod sim_cmd;
 mod store;
 
-/// Logs to stderr at `info`, or as `RUST_LOG` says; a second call is a no-op.
+/// Logs to stderr at `info`, or as `RUST_LOG` says, in colour only on a terminal (journald
+/// stores escape codes verbatim); a second call is a no-op.
 pub(crate) fn init_logging() {
+    use std::io::IsTerminal;
     let _ = tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
+        .with_ansi(std::io::stderr().is_terminal())
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
