@@ -1,10 +1,13 @@
-//! Every real Horus shot through flatness and the feasibility check: the dynamics stay finite
-//! on real inputs, and the shots their authors named infeasible are reported infeasible.
+//! Every real Horus shot through flatness and the feasibility check: every shot designs, the
+//! dynamics stay finite on real inputs, the verdict of each shot is the one measured (pinned
+//! below), and the shots their authors named infeasible break the limits they were built
+//! to break (all but `INFEASIBLY_FLY_Idea1`, which is feasible as designed).
 
 mod horus_files;
 
 use planner_core::dynamics::Dynamics;
-use planner_core::feasibility::{FeasibilitySettings, check};
+use planner_core::feasibility::{FeasibilitySettings, Quantity, check};
+use std::collections::{BTreeMap, BTreeSet};
 use planner_core::mission::{Mission, ShotMission, VehiclePresets, parse_mission};
 use planner_core::shot::ShotTrajectory;
 
@@ -24,30 +27,89 @@ fn shots() -> Vec<(String, ShotMission)> {
         .collect()
 }
 
+/// The shots feasible as designed for their vehicle (the IRIS+ preset), measured
+/// 2026-12-17; every other shot breaks at least one limit. Pinned, so that a check that
+/// flags everything, or nothing, or one limit less, fails here.
+const FEASIBLE: [&str; 18] = [
+    "ANH3",
+    "ANH_NightTe1",
+    "DEBUG_EasingMINSNAP",
+    "DEBUG_IdenticalLookAts",
+    "DEBUG_NeedsNEDNonUniformSpace",
+    "DEBUG_StraightLineEasing",
+    "HYPER_2",
+    "INFEASIBLY_FLY_Idea1",
+    "JH_hvac",
+    "Kats_Test",
+    "MISSIONPLANNER_Shot1",
+    "NJ_BioXEpic",
+    "NJ_Hoover_Awesome",
+    "rd_ap",
+    "sab_simpleDown",
+    "test2",
+    "trent",
+    "trent_shot3",
+];
+
+/// Every shot whose author put "infeasib" in its name, with the limits it breaks as
+/// designed. `INFEASIBLY_FLY_Idea1` breaks none: two keyframes 108 m apart, 30.6 s
+/// between them, so its peak speed stays under the IRIS+'s 10 m/s (checked below from
+/// the report's extreme); it is listed so that a change to that verdict is seen.
+const NAMED_INFEASIBLE: [(&str, &[&str]); 5] = [
+    ("INFEASIBLY_FLY_Idea1", &[]),
+    ("SIGASIA_ShotInfeasible_Template1", &["speed_horizontal", "tilt"]),
+    (
+        "SIGASIA_ShotInfeasible_Template2",
+        &[
+            "thrust_max[0]",
+            "thrust_max[1]",
+            "thrust_max[2]",
+            "thrust_max[3]",
+            "thrust_min[0]",
+            "thrust_min[1]",
+            "thrust_min[2]",
+            "thrust_min[3]",
+            "tilt",
+        ],
+    ),
+    (
+        "VIS_InfeasibleFromGeometry",
+        &[
+            "thrust_max[0]",
+            "thrust_max[1]",
+            "thrust_max[2]",
+            "thrust_max[3]",
+            "thrust_min[0]",
+            "thrust_min[1]",
+            "thrust_min[2]",
+            "thrust_min[3]",
+            "tilt",
+        ],
+    ),
+    ("VIS_SimpleInfeasible", &["speed_horizontal"]),
+];
+
 #[test]
 fn every_horus_shot_has_finite_dynamics_and_a_consistent_report() {
-    let mut checked = 0;
-    let mut infeasible = Vec::new();
-    for (name, mission) in shots() {
-        let traj = match ShotTrajectory::from_mission(&mission) {
-            Ok(t) => t,
-            Err(e) => {
-                eprintln!("{name}: no designed trajectory ({e})");
-                continue;
-            }
-        };
-        checked += 1;
+    let shots = shots();
+    assert_eq!(shots.len(), 45, "the Horus shot files");
+    let mut feasible = BTreeSet::new();
+    let mut broken_by: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
+    for (name, mission) in &shots {
+        // Every shot designs: a design error is a failure, not a skip.
+        let traj = ShotTrajectory::from_mission(mission)
+            .unwrap_or_else(|e| panic!("{name}: no designed trajectory ({e})"));
         let dynamics = Dynamics::new(&mission.vehicle).unwrap();
         let report = check(&dynamics, &traj, &FeasibilitySettings::default()).unwrap();
+        let broken: BTreeSet<String> = report
+            .violations
+            .iter()
+            .map(|v| v.quantity.to_string())
+            .collect();
         eprintln!(
-            "{name}: {} samples, feasible {}, broken {:?}",
+            "{name}: {} samples, feasible {}, broken {broken:?}",
             report.samples.len(),
             report.feasible,
-            report
-                .violations
-                .iter()
-                .map(|v| v.quantity.to_string())
-                .collect::<std::collections::BTreeSet<_>>()
         );
         for s in &report.samples {
             let finite = s.thrusts_n.iter().all(|f| f.is_finite())
@@ -58,33 +120,47 @@ fn every_horus_shot_has_finite_dynamics_and_a_consistent_report() {
                 && s.yaw_rad.is_finite();
             assert!(finite, "{name}: non-finite dynamics at t = {}: {s:?}", s.t);
         }
-        if !report.feasible {
-            infeasible.push(name.clone());
-        }
         assert_eq!(report.feasible, report.violations.is_empty(), "{name}");
         assert_eq!(
             report.samples.last().unwrap().t,
             mission.duration_s(),
             "{name}"
         );
+        // Each extreme is consistent with the violations: broken exactly when its margin
+        // is below the slack.
+        for e in &report.extremes {
+            assert_eq!(
+                e.margin < -FeasibilitySettings::default().slack,
+                broken.contains(&e.quantity.to_string()),
+                "{name}: {e:?}"
+            );
+        }
+        if name == "INFEASIBLY_FLY_Idea1" {
+            let v = report.extreme(Quantity::SpeedHorizontal);
+            assert!(v.value < v.limit, "{name}: {v:?}");
+        }
+        if report.feasible {
+            feasible.insert(name.as_str());
+        }
+        broken_by.insert(name.clone(), broken);
     }
-    assert!(
-        checked > 20,
-        "only {checked} shots had a designed trajectory"
+    assert_eq!(
+        feasible,
+        BTreeSet::from(FEASIBLE),
+        "the shots feasible as designed"
     );
-    // The shots their authors built to be infeasible.
-    for name in [
-        "VIS_SimpleInfeasible",
-        "VIS_InfeasibleFromGeometry",
-        "SIGASIA_ShotInfeasible_Template2",
-    ] {
-        assert!(
-            infeasible.iter().any(|n| n == name),
-            "{name} should be infeasible; infeasible: {infeasible:?}"
-        );
+    let named: Vec<&str> = shots
+        .iter()
+        .map(|(n, _)| n.as_str())
+        .filter(|n| n.to_lowercase().contains("infeasib"))
+        .collect();
+    assert_eq!(
+        named,
+        NAMED_INFEASIBLE.map(|(n, _)| n),
+        "every shot named infeasible is listed"
+    );
+    for (name, limits) in NAMED_INFEASIBLE {
+        let expected: BTreeSet<String> = limits.iter().map(|l| l.to_string()).collect();
+        assert_eq!(broken_by[name], expected, "{name}: the limits it breaks");
     }
-    assert!(
-        infeasible.len() < checked,
-        "some Horus shots are feasible as designed"
-    );
 }
