@@ -2,15 +2,17 @@
 //! along the path at 480 m and 960 m budgets against OVERHEAD, RANDOM and NEXT-BEST-VIEW.
 //!
 //! Every scene, at both budgets: ≥ 1.5 × OVERHEAD, above RANDOM, above NEXT-BEST-VIEW, and
-//! every plan timed within the vehicle's limits; barn, office and industrial ≥ 1.05 ×
-//! NEXT-BEST-VIEW at 480 m. Measured ours / NBV at 480 m: barn 1.064, office 1.123,
-//! industrial 1.091, Grass Lands 1.150; at 960 m: 1.006, 1.044, 1.038, 1.075.
+//! every plan timed within the vehicle's limits (by finite differences of its positions);
+//! barn, office and industrial ≥ 1.05 × NEXT-BEST-VIEW at 480 m. Measured ours / NBV at
+//! 480 m: barn 1.064, office 1.123, industrial 1.091, Grass Lands 1.150; at 960 m: 1.006,
+//! 1.044, 1.038, 1.075.
 //! The issue's ≥ 1.20 × on Grass Lands is NOT met; that test is `#[ignore]`d and runs with
 //! `cargo test -p planner-core --test scan_compare -- --ignored --nocapture`.
 
 mod scan_scenes;
 
 use planner_core::scan::{ScanSettings, compare_scan};
+use scan_scenes::by_differences::assert_within_limits;
 use scan_scenes::{TestScene, barn, grass_lands, industrial, office};
 
 /// Coverages along the path: (ours, next-best-view, overhead, random).
@@ -23,12 +25,17 @@ fn run(s: TestScene) -> (f64, f64, f64, f64) {
         ..ScanSettings::default()
     };
     let (plan, r) = compare_scan(&s.problem, &s.scene, &settings).unwrap();
-    // The plan is flyable: in free space, and timed within the vehicle's limits.
+    // The plan is flyable: in free space, and timed within the vehicle's limits (checked
+    // by finite differences of its positions every 5 ms, not by the builder's own flag).
     let f = plan
         .flyable
         .as_ref()
         .unwrap_or_else(|| panic!("{}: {:?}", s.name, plan.flight));
-    assert!(f.timing.feasible, "{}: {:?}", s.name, f.timing);
+    assert_within_limits(
+        &format!("{} {} m", s.name, s.problem.budget_m),
+        &f.trajectory,
+        &s.problem.vehicle,
+    );
     let b = &r.baselines;
     eprintln!(
         "{:12} {:4.0} m: ours {:.1} (poses {:.1}, {:.1} m) nbv {:.1} ({:.1} m) overhead {:.1} ({:.1} m) random {:.1}; max {:.1}; ours/nbv {:.3} ours/overhead {:.2}",

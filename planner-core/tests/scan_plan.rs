@@ -6,6 +6,7 @@ use planner_core::scan::{
     FlightStatus, ScanContext, ScanSettings, ScanStatus, compare_scan, plan_scan,
 };
 use scan_scenes::barn;
+use scan_scenes::by_differences::assert_within_limits;
 
 fn small() -> ScanSettings {
     ScanSettings {
@@ -119,8 +120,6 @@ fn the_plan_equals_plan_scan_and_the_report_has_the_issue_fields() {
 
 #[test]
 fn the_flyable_trajectory_stays_in_free_space_and_triggers_along_the_path() {
-    use planner_core::dynamics::Dynamics;
-    use planner_core::feasibility::{FeasibilitySettings, check};
     use planner_core::retime::RetimedTrajectory;
     use planner_core::trajectory::Trajectory;
     let b = barn(240.0);
@@ -139,16 +138,16 @@ fn the_flyable_trajectory_stays_in_free_space_and_triggers_along_the_path() {
     );
     let info = out.flight.retime.as_ref().expect("retimed");
     assert!(info.feasible && info.duration_s >= 0.999 * info.original_duration_s - 1e-9);
-    // The timing is made for the vehicle: an independent check of every limit at 0.02 s
-    // passes on the trajectory (or on its retime, which flies the same path).
+    // The timing is made for the vehicle: checked by finite differences of the positions
+    // every 5 ms (not by the flatness and the 0.02 s grid the timing and the retime loop
+    // on), on the timed trajectory and on the retime that is flown.
     assert!(f.timing.feasible, "{:?}", f.timing);
     let flown: Box<dyn Trajectory> = match f.progress.clone() {
         Some(p) => Box::new(RetimedTrajectory::new(&f.trajectory, p)),
         None => Box::new(f.trajectory.clone()),
     };
-    let dynamics = Dynamics::new(&b.problem.vehicle).unwrap();
-    let report = check(&dynamics, &*flown, &FeasibilitySettings::default()).unwrap();
-    assert!(report.feasible, "{:?}", report.violations.first());
+    assert_within_limits("barn 240 m, timed", &f.trajectory, &b.problem.vehicle);
+    assert_within_limits("barn 240 m, flown", &*flown, &b.problem.vehicle);
     assert!((flown.duration() - info.duration_s).abs() < 1e-6 * info.duration_s);
     assert!(
         (flown.state(flown.duration()).from[0] - b.problem.root).norm() < 1e-6,

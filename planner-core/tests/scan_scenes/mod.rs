@@ -5,6 +5,9 @@
 //! alike.
 #![allow(dead_code)]
 
+/// The vehicle's limits on a trajectory by finite differences of its positions.
+pub mod by_differences;
+
 use nalgebra::Vector3;
 use planner_core::scan::{Aabb, ScanProblem, Scene};
 
