@@ -7,9 +7,9 @@ mod horus_files;
 
 use planner_core::dynamics::Dynamics;
 use planner_core::feasibility::{FeasibilitySettings, Quantity, check};
-use std::collections::{BTreeMap, BTreeSet};
 use planner_core::mission::{Mission, ShotMission, VehiclePresets, parse_mission};
 use planner_core::shot::ShotTrajectory;
+use std::collections::{BTreeMap, BTreeSet};
 
 fn shots() -> Vec<(String, ShotMission)> {
     horus_files::horus_files()
@@ -57,7 +57,10 @@ const FEASIBLE: [&str; 18] = [
 /// the report's extreme); it is listed so that a change to that verdict is seen.
 const NAMED_INFEASIBLE: [(&str, &[&str]); 5] = [
     ("INFEASIBLY_FLY_Idea1", &[]),
-    ("SIGASIA_ShotInfeasible_Template1", &["speed_horizontal", "tilt"]),
+    (
+        "SIGASIA_ShotInfeasible_Template1",
+        &["speed_horizontal", "tilt"],
+    ),
     (
         "SIGASIA_ShotInfeasible_Template2",
         &[
