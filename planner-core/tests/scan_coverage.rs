@@ -139,7 +139,11 @@ fn a_head_on_camera_covers_the_theta_disk_and_it_shrinks_with_distance() {
         weight(&far),
         cap(theta / 2.0)
     );
-    assert!(settings.disk_radius_rad(16.0) - theta / 2.0 < 1e-12);
+    assert!((settings.disk_radius_rad(16.0) - theta / 2.0).abs() < 1e-12);
+    assert!(
+        (settings.disk_radius_rad(3.0) - theta).abs() < 1e-12,
+        "θ_max within t0"
+    );
     // Behind the wall or occluded: nothing.
     assert!(vis.pair_mask(&v(-3.0, 0.0, 10.0), 0).is_none());
     // The frustum: looking at the sample versus away from it.

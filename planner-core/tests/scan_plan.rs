@@ -64,8 +64,22 @@ fn tours_are_closed_start_at_the_root_respect_the_budget_and_stay_free() {
             "{:?}",
             out.flight
         );
-        if let Some(g) = out.mip_gap {
-            assert!(g >= 0.0);
+        // The MILP's bound holds for every walk within the budget, so for the one kept: a
+        // bound below its additive reward is a wrong model or solve, not a gap of zero.
+        match (out.milp.bound, out.mip_gap) {
+            (Some(bound), Some(g)) => {
+                assert!(
+                    bound >= out.reward * (1.0 - 1e-9),
+                    "MILP bound {bound} below the walk's reward {}",
+                    out.reward
+                );
+                assert!(
+                    (g - (bound - out.reward) / out.reward).abs() <= 1e-12 * (1.0 + g.abs()),
+                    "gap {g} is (bound − reward) / reward"
+                );
+            }
+            (None, None) => {}
+            other => panic!("a gap exactly when there is a bound: {other:?}"),
         }
         for stage in [
             "occupancy",

@@ -185,7 +185,8 @@ pub struct ScanOutcome {
     pub reward: f64,
     /// The MILP's result.
     pub milp: MilpOutcome,
-    /// Relative gap (bound − reward) / reward, if the solver gave a bound.
+    /// Relative gap (bound − reward) / reward, if the solver gave a bound; not clamped, so a
+    /// negative gap (a bound below the reward achieved: a wrong model or solve) shows.
     pub mip_gap: Option<f64>,
     /// Marginal-gain evaluations of the lazy greedy.
     pub greedy_evaluations: u64,
@@ -697,7 +698,7 @@ impl ScanContext {
         stage_ms.insert("retime".into(), retime_ms);
         let mip_gap = milp.bound.map(|b| {
             if reward > 0.0 {
-                ((b - reward) / reward).max(0.0)
+                (b - reward) / reward
             } else {
                 0.0
             }
