@@ -1,6 +1,7 @@
 //! Independent peer: pymavlink plays the autopilot and decodes what `flightd link` sends
-//! (heartbeat identity, SET_MESSAGE_INTERVAL, SET_POSITION_TARGET_LOCAL_NED values and
-//! type_mask), unsigned and MAVLink 2 signed. Needs python3 with pymavlink==2.4.50 (CI
+//! (heartbeat identity, SET_MESSAGE_INTERVAL, the GPS_GLOBAL_ORIGIN request,
+//! SET_POSITION_TARGET_LOCAL_NED values about the EKF origin and type_mask), unsigned and
+//! MAVLink 2 signed. Needs python3 with pymavlink==2.4.50 (CI
 //! installs it); fails with a clear message when it is missing.
 
 mod link_support;
@@ -84,6 +85,9 @@ fn pymavlink_decodes_heartbeat_streams_and_setpoints() {
     assert_eq!(r["heartbeat"]["compid"], 191);
     assert_eq!(r["target"]["type_mask"], 2048);
     assert_eq!(r["target"]["frame"], 1);
+    // The peer's EKF origin is ~35 m from home: the target is about the origin.
+    assert!(r["origin_requests"].as_u64().unwrap() >= 1);
+    assert_eq!(r["targets_before_origin"], 0);
 }
 
 #[test]

@@ -21,8 +21,13 @@ struct Flight {
 
 /// Sim + link, GUIDED, armed, hovering 10 m above home.
 fn airborne(name: &str) -> Flight {
+    airborne_with(name, &[])
+}
+
+/// [`airborne`] with extra `flightd sim` arguments.
+fn airborne_with(name: &str, sim_args: &[&str]) -> Flight {
     let port = free_udp_port();
-    let sim = spawn_sim(port);
+    let sim = spawn_sim_with(port, sim_args);
     let inst = instance(name);
     let link = spawn_link(&format!("udpout:127.0.0.1:{port}"), &inst, &[]);
     let mut watcher = Watcher::new(&inst);
@@ -54,6 +59,66 @@ fn airborne(name: &str) -> Flight {
         watcher,
         inst,
     }
+}
+
+/// Polls the sim until the vehicle is within `tolerance_m` of `target` (ENU about HOME).
+fn wait_near(sim: &mut Sim, target: [f64; 3], tolerance_m: f64, what: &str) -> [f64; 3] {
+    let start = Instant::now();
+    loop {
+        let status = sim.status();
+        let p = geo_about_home(&status["pos_geo"]);
+        if distance(&p, &target) < tolerance_m {
+            return p;
+        }
+        assert!(
+            start.elapsed() < DEADLINE,
+            "{what}: vehicle at {p:?} (about home), {:.2} m from {target:?}; sim {status}",
+            distance(&p, &target)
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+#[test]
+fn flies_to_the_planned_point_with_home_50_m_from_the_ekf_origin() {
+    // Powered up 30 m east and 40 m south of the launch point, carried there and armed:
+    // ArduCopter's EKF origin (the origin of LOCAL_NED) is 50 m from home.
+    let mut f = airborne_with("origin", &["--power-up-offset", "30,-40"]);
+    let s = f
+        .watcher
+        .wait_for("EKF origin known", |s| s.ekf_origin_age_s.is_finite());
+    let origin = planner_core::geo::Geodetic::new(
+        s.ekf_origin.lat_deg,
+        s.ekf_origin.lon_deg,
+        s.ekf_origin.alt_amsl_m,
+    );
+    let o = geo_about_home(&serde_json::json!([
+        origin.lat_deg,
+        origin.lon_deg,
+        origin.alt_m
+    ]));
+    assert!(
+        (distance(&o, &[30.0, -40.0, 0.0])) < 0.05,
+        "published EKF origin {o:?} about home"
+    );
+    // The plan's origin is home: the vehicle must reach the planned point, not one 50 m
+    // off.
+    let target = [5.0, 3.0, 12.0];
+    let _publisher = Publisher::start(&f.inst, setpoint_at(target, 0.0));
+    wait_near(&mut f.sim, target, 0.3, "planned point");
+    // Home moves under the vehicle (a GCS's "set home here" in flight): the target about
+    // the EKF origin does not jump.
+    f.sim.command("sethome");
+    let moved = f.watcher.wait_for("home moved", |s| {
+        (s.home.alt_amsl_m - HOME.alt_amsl_m).abs() > 5.0
+    });
+    assert_eq!(moved.ekf_origin, s.ekf_origin, "the EKF origin stays");
+    std::thread::sleep(Duration::from_millis(1500));
+    wait_near(&mut f.sim, target, 0.3, "planned point after sethome");
+    assert_eq!(
+        f.watcher.last.unwrap().safety(),
+        Some(SafetyState::Streaming)
+    );
 }
 
 #[test]

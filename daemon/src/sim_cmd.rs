@@ -1,7 +1,7 @@
 //! `flightd sim`: argument parsing for the simulated autopilot (logic in `hal::sim`).
 
 use clap::Args;
-use hal::sim::{SimConfig, parse_triple, parse_udpin};
+use hal::sim::{SimConfig, parse_pair, parse_triple, parse_udpin};
 use planner_core::geo::Geodetic;
 use planner_core::vehicle::Vehicle;
 use std::path::PathBuf;
@@ -10,7 +10,7 @@ use std::process::ExitCode;
 /// Run the simulated ArduPilot-Copter autopilot: a rigid-body quadrotor that speaks MAVLink
 /// over UDP like ArduPilot SITL. Prints `ready` on stdout when listening; reads fault
 /// injection commands on stdin (loss PCT, freeze SECONDS, mode NAME, battery PCT,
-/// gps off|on, wind E N U, status, quit).
+/// gps off|on, wind E N U, sethome, status, quit).
 #[derive(Args, Debug)]
 pub struct SimArgs {
     /// Where to listen: udpin:IP:PORT. Telemetry goes to whoever sent to it last.
@@ -24,6 +24,16 @@ pub struct SimArgs {
         default_value = "-35.363261,149.165230,584"
     )]
     home: String,
+    /// Where the autopilot was powered up: E,N metres from --home. Its EKF origin (the
+    /// origin of LOCAL_POSITION_NED and LOCAL_NED targets) is there, and so is home until
+    /// arming moves it to the launch point, as on ArduCopter.
+    #[arg(
+        long,
+        value_name = "E,N",
+        allow_hyphen_values = true,
+        default_value = "0,0"
+    )]
+    power_up_offset: String,
     /// Write the truth log (JSON lines, one per 20 ms of sim time) to this file.
     #[arg(long, value_name = "FILE.jsonl")]
     truth_log: Option<PathBuf>,
@@ -53,6 +63,14 @@ fn config(args: SimArgs) -> Result<SimConfig, String> {
     let listen = parse_udpin(&args.mavlink).map_err(|e| e.to_string())?;
     let [lat, lon, alt] = parse_triple(&args.home).map_err(|e| format!("--home: {e}"))?;
     let [e, n, u] = parse_triple(&args.wind).map_err(|e| format!("--wind: {e}"))?;
+    let offset =
+        parse_pair(&args.power_up_offset).map_err(|e| format!("--power-up-offset: {e}"))?;
+    if offset.iter().any(|v| v.abs() > 10_000.0) {
+        return Err(format!(
+            "--power-up-offset {:?}: each of E,N must be within ±10 km",
+            args.power_up_offset
+        ));
+    }
     let vehicle = Vehicle::preset(&args.vehicle).ok_or_else(|| {
         format!(
             "--vehicle {:?}: unknown preset, use one of {:?}",
@@ -75,6 +93,7 @@ fn config(args: SimArgs) -> Result<SimConfig, String> {
     Ok(SimConfig {
         listen,
         home: Geodetic::new(lat, lon, alt),
+        power_up_offset_en_m: offset,
         truth_log: args.truth_log,
         loss_pct: args.loss_pct,
         wind_enu_mps: [e, n, u],

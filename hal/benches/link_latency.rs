@@ -95,9 +95,17 @@ fn main() {
             altitude: (HOME.alt_amsl_m * 1e3) as i32,
             ..Default::default()
         }));
+        let origin = encode(&apm::MavMessage::GPS_GLOBAL_ORIGIN(
+            apm::GPS_GLOBAL_ORIGIN_DATA {
+                latitude: (HOME.lat_deg * 1e7) as i32,
+                longitude: (HOME.lon_deg * 1e7) as i32,
+                altitude: (HOME.alt_amsl_m * 1e3) as i32,
+            },
+        ));
         while !telemetry_stop.load(Ordering::Relaxed) {
             let _ = tx.send_to(&hb, link_addr);
             let _ = tx.send_to(&home, link_addr);
+            let _ = tx.send_to(&origin, link_addr);
             std::thread::sleep(Duration::from_millis(200));
         }
     });

@@ -76,31 +76,36 @@ pub fn deg_to_e7(deg: f64) -> i32 {
 }
 
 /// From the ENU frame about a setpoint's origin (the mission origin) to the autopilot's
-/// frames about home (EKF origin): LOCAL_NED and GLOBAL_RELATIVE_ALT_INT.
+/// frames: MAV_FRAME_LOCAL_NED about its **EKF origin** (GPS_GLOBAL_ORIGIN), which is what
+/// ArduCopter reads LOCAL_NED x/y/z about and what LOCAL_POSITION_NED reports, and
+/// latitude/longitude with an altitude relative to **home** (GLOBAL_RELATIVE_ALT_INT).
+/// Home and the EKF origin are different points: home moves at arming and on DO_SET_HOME,
+/// the EKF origin does not.
 ///
 /// Positions go through WGS84 (`planner_core::geo`); vectors (velocity, acceleration,
-/// heading) are rotated from the origin's tangent plane into home's, which matters only
-/// when the two are kilometres apart.
+/// heading) are rotated from the origin's tangent plane into the EKF origin's, which
+/// matters only when the two are kilometres apart.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FrameLink {
     origin: LocalFrame,
-    home: LocalFrame,
-    origin_to_home: Matrix3<f64>,
+    local: LocalFrame,
+    origin_to_local: Matrix3<f64>,
     same: bool,
 }
 
 impl FrameLink {
-    /// The link from ENU about `origin` to frames about `home` (heights AMSL for both).
-    pub fn new(origin: Geodetic, home: Geodetic) -> Result<Self, GeoError> {
+    /// The link from ENU about `origin` to LOCAL_NED about `ekf_origin` (heights AMSL for
+    /// both).
+    pub fn new(origin: Geodetic, ekf_origin: Geodetic) -> Result<Self, GeoError> {
         let origin_frame = LocalFrame::new(origin)?;
-        let home_frame = LocalFrame::new(home)?;
-        let r = enu_from_ecef(home.lat_deg, home.lon_deg)
+        let local_frame = LocalFrame::new(ekf_origin)?;
+        let r = enu_from_ecef(ekf_origin.lat_deg, ekf_origin.lon_deg)
             * enu_from_ecef(origin.lat_deg, origin.lon_deg).transpose();
         Ok(FrameLink {
             origin: origin_frame,
-            home: home_frame,
-            origin_to_home: r,
-            same: origin == home,
+            local: local_frame,
+            origin_to_local: r,
+            same: origin == ekf_origin,
         })
     }
 
@@ -109,49 +114,55 @@ impl FrameLink {
         self.origin.origin()
     }
 
-    /// Home, the origin of LOCAL_NED.
-    pub fn home(&self) -> Geodetic {
-        self.home.origin()
+    /// The EKF origin, the origin of LOCAL_NED.
+    pub fn ekf_origin(&self) -> Geodetic {
+        self.local.origin()
     }
 
-    /// A position ENU about the origin → ENU about home, m.
-    pub fn position_to_home_enu(&self, p_enu: &Vector3<f64>) -> Vector3<f64> {
+    /// A position ENU about the origin → ENU about the EKF origin, m.
+    pub fn position_to_local_enu(&self, p_enu: &Vector3<f64>) -> Vector3<f64> {
         if self.same {
             return *p_enu;
         }
-        self.home.to_enu(&self.origin.to_geodetic(p_enu))
+        self.local.to_enu(&self.origin.to_geodetic(p_enu))
     }
 
-    /// A position ENU about the origin → LOCAL_NED about home, m.
+    /// A position ENU about the origin → LOCAL_NED about the EKF origin, m.
     pub fn position_to_local_ned(&self, p_enu: &Vector3<f64>) -> Vector3<f64> {
-        enu_to_ned(&self.position_to_home_enu(p_enu))
+        enu_to_ned(&self.position_to_local_enu(p_enu))
     }
 
-    /// A vector (velocity, acceleration) in the origin's ENU axes → NED axes at home.
+    /// A vector (velocity, acceleration) in the origin's ENU axes → NED axes at the EKF
+    /// origin.
     pub fn vector_to_ned(&self, v_enu: &Vector3<f64>) -> Vector3<f64> {
         if self.same {
             return enu_to_ned(v_enu);
         }
-        enu_to_ned(&(self.origin_to_home * v_enu))
+        enu_to_ned(&(self.origin_to_local * v_enu))
     }
 
-    /// A yaw in the origin's ENU axes (rad, CCW from east) → NED yaw at home (rad, CW from
-    /// north).
+    /// A yaw in the origin's ENU axes (rad, CCW from east) → NED yaw at the EKF origin
+    /// (rad, CW from north).
     pub fn yaw_to_ned(&self, yaw_enu_rad: f64) -> f64 {
         if self.same {
             return yaw_enu_to_ned(yaw_enu_rad);
         }
-        let h = self.origin_to_home * Vector3::new(yaw_enu_rad.cos(), yaw_enu_rad.sin(), 0.0);
+        let h = self.origin_to_local * Vector3::new(yaw_enu_rad.cos(), yaw_enu_rad.sin(), 0.0);
         yaw_enu_to_ned(h.y.atan2(h.x))
     }
 
-    /// A position ENU about the origin → latitude/longitude × 10⁷ and altitude above home.
-    pub fn position_to_global_int(&self, p_enu: &Vector3<f64>) -> GlobalIntPosition {
+    /// A position ENU about the origin → latitude/longitude × 10⁷ and altitude above
+    /// home (`home_alt_amsl_m`, HOME_POSITION's altitude).
+    pub fn position_to_global_int(
+        &self,
+        p_enu: &Vector3<f64>,
+        home_alt_amsl_m: f64,
+    ) -> GlobalIntPosition {
         let g = self.origin.to_geodetic(p_enu);
         GlobalIntPosition {
             lat_int: deg_to_e7(g.lat_deg),
             lon_int: deg_to_e7(g.lon_deg),
-            relative_alt_m: g.alt_m - self.home.origin().alt_m,
+            relative_alt_m: g.alt_m - home_alt_amsl_m,
         }
     }
 }
@@ -518,7 +529,7 @@ mod tests {
     }
 
     #[test]
-    fn same_origin_and_home_is_a_plain_axis_swap() {
+    fn same_origin_and_ekf_origin_is_a_plain_axis_swap() {
         let l = FrameLink::new(stanford(), stanford()).unwrap();
         let p = Vector3::new(10.0, -5.0, 20.0);
         assert_eq!(l.position_to_local_ned(&p), Vector3::new(-5.0, 10.0, -20.0));
@@ -530,7 +541,7 @@ mod tests {
     }
 
     #[test]
-    fn mission_origin_offset_from_home_is_applied() {
+    fn mission_origin_offset_from_the_ekf_origin_is_applied() {
         // Mission origin 100 m north and 50 m east of home, 5 m higher: a setpoint at the
         // mission origin is at NED (100, 50, -5) about home.
         let home = stanford();
@@ -580,12 +591,15 @@ mod tests {
     fn global_int_is_degrees_e7_and_relative_altitude() {
         let home = stanford();
         let l = FrameLink::new(home, home).unwrap();
-        let g = l.position_to_global_int(&Vector3::new(0.0, 0.0, 12.5));
+        let g = l.position_to_global_int(&Vector3::new(0.0, 0.0, 12.5), home.alt_m);
         assert_eq!(g.lat_int, 374_275_000);
         assert_eq!(g.lon_int, -1_221_702_000);
         assert!((g.relative_alt_m - 12.5).abs() < 1e-6);
+        // Home 2 m above the setpoints' origin: the relative altitude is 2 m less.
+        let g = l.position_to_global_int(&Vector3::new(0.0, 0.0, 12.5), home.alt_m + 2.0);
+        assert!((g.relative_alt_m - 10.5).abs() < 1e-6);
         // 111 m north ≈ 0.001° of latitude.
-        let g = l.position_to_global_int(&Vector3::new(0.0, 110.99, 0.0));
+        let g = l.position_to_global_int(&Vector3::new(0.0, 110.99, 0.0), home.alt_m);
         assert!((g.lat_int - 374_285_000).abs() < 20, "{}", g.lat_int);
         assert_eq!(deg_to_e7(-0.000_000_05), -1);
     }

@@ -18,7 +18,7 @@ use iceoryx2::prelude::*;
 /// Version of [`Setpoint`] this build writes and reads.
 pub const SETPOINT_VERSION: u32 = 1;
 /// Version of [`VehicleStateMsg`] this build writes and reads.
-pub const VEHICLE_STATE_VERSION: u32 = 1;
+pub const VEHICLE_STATE_VERSION: u32 = 2;
 /// Version of [`LinkCommand`] this build writes and reads.
 pub const LINK_COMMAND_VERSION: u32 = 1;
 
@@ -303,17 +303,23 @@ pub struct VehicleStateMsg {
     pub seq: u64,
     /// Age of the last autopilot HEARTBEAT, s.
     pub heartbeat_age_s: f64,
-    /// Home (EKF origin) from HOME_POSITION.
+    /// Home from HOME_POSITION (altitude AMSL): relative altitudes are above it. It moves
+    /// at arming and on DO_SET_HOME; it is **not** the origin of `position_enu_m`.
     pub home: GeoOrigin,
     /// Age of HOME_POSITION, s.
     pub home_age_s: f64,
+    /// The EKF origin from GPS_GLOBAL_ORIGIN (altitude AMSL): `position_enu_m` is about it.
+    pub ekf_origin: GeoOrigin,
+    /// Age of GPS_GLOBAL_ORIGIN, s ([`NEVER_S`] until the autopilot answered; the link
+    /// streams nothing before).
+    pub ekf_origin_age_s: f64,
     /// Global position from GLOBAL_POSITION_INT (altitude AMSL).
     pub position_global: GeoOrigin,
     /// Altitude above home from GLOBAL_POSITION_INT, m.
     pub relative_alt_m: f64,
     /// Age of GLOBAL_POSITION_INT, s.
     pub global_position_age_s: f64,
-    /// Position about home, ENU, m (from LOCAL_POSITION_NED).
+    /// Position about `ekf_origin`, ENU, m (from LOCAL_POSITION_NED).
     pub position_enu_m: [f64; 3],
     /// Velocity, ENU, m/s (from LOCAL_POSITION_NED).
     pub velocity_enu_mps: [f64; 3],
@@ -385,6 +391,8 @@ impl VehicleStateMsg {
             heartbeat_age_s: NEVER_S,
             home: GeoOrigin::default(),
             home_age_s: NEVER_S,
+            ekf_origin: GeoOrigin::default(),
+            ekf_origin_age_s: NEVER_S,
             position_global: GeoOrigin::default(),
             relative_alt_m: 0.0,
             global_position_age_s: NEVER_S,

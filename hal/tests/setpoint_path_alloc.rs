@@ -14,7 +14,7 @@
 use hal::link::bus;
 use hal::link::connection::{self, Endpoint, Signing, SigningKey};
 use hal::link::safety::{Safety, SafetyConfig, SafetyInputs, SetpointAction};
-use hal::link::setpoint_writer::{SetpointWriter, WriterConfig};
+use hal::link::setpoint_writer::{AutopilotFrames, SetpointWriter, WriterConfig};
 use hal::link::vehicle_state::VehicleState;
 use hal::msg::{GeoOrigin, Setpoint, VehicleStateMsg, monotonic_now_ns, setpoint_flags};
 use mavlink::dialects::ardupilotmega::{LOCAL_POSITION_NED_DATA, MavMessage};
@@ -120,6 +120,10 @@ fn setpoint_path(signing: Option<Signing>, name: &str) {
         sequence: 0,
     };
     let vehicle = Vector3::new(0.0, 0.0, 10.0);
+    let frames = AutopilotFrames {
+        ekf_origin: Some(HOME),
+        home: Some(HOME),
+    };
 
     // One setpoint per round, as the link's main loop handles it; returns the frames sent.
     let mut round = |k: u64, counted: bool| -> u64 {
@@ -145,14 +149,16 @@ fn setpoint_path(signing: Option<Signing>, name: &str) {
                 heartbeat_age_s: Some(0.0),
                 speed_mps: 5.0,
                 stop_requested: false,
+                frame_ready: true,
+                frame_changed: false,
             });
             assert_eq!(o.setpoint, SetpointAction::Forward);
             let target = writer
-                .position_target(&sp, Some(&HOME), false, (now_s * 1e3) as u32)
+                .position_target(&sp, &frames, false, (now_s * 1e3) as u32)
                 .unwrap();
             conn.send(&header, &target).unwrap();
             sent += 1;
-            if let Some(roi) = writer.gimbal(now_s, &sp, Some(&HOME), &vehicle).unwrap() {
+            if let Some(roi) = writer.gimbal(now_s, &sp, &frames, &vehicle).unwrap() {
                 conn.send(&header, &roi).unwrap();
                 sent += 1;
             }
@@ -161,7 +167,7 @@ fn setpoint_path(signing: Option<Signing>, name: &str) {
             sent += 1;
             if k.is_multiple_of(10) {
                 let hold = writer
-                    .hold_at(&vehicle, 0.3, Some(&HOME), (now_s * 1e3) as u32)
+                    .hold_at(&vehicle, 0.3, &frames, (now_s * 1e3) as u32)
                     .unwrap();
                 conn.send(&header, &hold).unwrap();
                 sent += 1;

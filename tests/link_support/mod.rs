@@ -56,11 +56,40 @@ pub const HOME: GeoOrigin = GeoOrigin {
 
 /// Starts `flightd sim` at [`HOME`] listening on `port`.
 pub fn spawn_sim(port: u16) -> Sim {
+    spawn_sim_with(port, &[])
+}
+
+/// Starts `flightd sim` at [`HOME`] listening on `port`, with extra arguments
+/// (`--power-up-offset E,N` …).
+pub fn spawn_sim_with(port: u16, extra: &[&str]) -> Sim {
     SimConsole::spawn(
         port,
         &format!("{},{},{}", HOME.lat_deg, HOME.lon_deg, HOME.alt_amsl_m),
-        &[],
+        extra,
     )
+}
+
+/// A position the sim's `status` reports (`pos_geo`: lat, lon, alt AMSL) as ENU about
+/// [`HOME`], m.
+pub fn geo_about_home(v: &serde_json::Value) -> [f64; 3] {
+    let g: Vec<f64> = serde_json::from_value(v.clone()).expect("[lat, lon, alt]");
+    let home = planner_core::geo::LocalFrame::new(planner_core::geo::Geodetic::new(
+        HOME.lat_deg,
+        HOME.lon_deg,
+        HOME.alt_amsl_m,
+    ))
+    .unwrap();
+    home.to_enu(&planner_core::geo::Geodetic::new(g[0], g[1], g[2]))
+        .into()
+}
+
+/// Distance between two points, m.
+pub fn distance(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y) * (x - y))
+        .sum::<f64>()
+        .sqrt()
 }
 
 /// Publishes setpoints on `<instance>/setpoint` at 50 Hz from a thread until stopped.

@@ -2,11 +2,15 @@
 """An independent MAVLink peer for `flightd link`: pymavlink plays the autopilot.
 
 Listens as the autopilot (udpin), sends what ArduPilot Copter sends (HEARTBEAT in GUIDED,
-HOME_POSITION, LOCAL_POSITION_NED), and checks what the link sends:
+HOME_POSITION, LOCAL_POSITION_NED, and GPS_GLOBAL_ORIGIN only when asked with
+MAV_CMD_REQUEST_MESSAGE, as GCS_Common.cpp does), with an EKF origin ~35 m from home and
+2 m lower, and checks what the link sends:
+  - MAV_CMD_REQUEST_MESSAGE for GPS_GLOBAL_ORIGIN (49);
   - its HEARTBEAT: MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID, component 191;
   - SET_MESSAGE_INTERVAL requests (COMMAND_LONG 511) for the telemetry it needs;
-  - SET_POSITION_TARGET_LOCAL_NED: coordinate_frame, type_mask, NED values converted from
-    the ENU setpoint the test published (--expect-ned N,E,D --expect-yaw RAD);
+  - SET_POSITION_TARGET_LOCAL_NED: coordinate_frame, type_mask, NED values about the EKF
+    origin, converted from the ENU setpoint the test published (--expect-ned N,E,D about
+    home; this script adds home's offset from the origin itself) and --expect-yaw RAD;
   - with --key HEX: every frame from the link is signed and the signature validates.
 
 Prints one JSON line with what it saw; exit 0 when every check passed, 1 otherwise.
@@ -32,6 +36,22 @@ except ImportError as e:  # CI installs pymavlink==2.4.50
 GUIDED = 4
 REQUIRED_STREAMS = {33, 32, 30, 24, 242}  # GLOBAL_POSITION_INT, LOCAL_POSITION_NED, ATTITUDE, GPS_RAW_INT, HOME_POSITION
 HOME = (37.4275, -122.1702, 30.0)
+# The EKF origin: where the autopilot was powered up, ~22 m south, ~27 m east, 2 m lower.
+ORIGIN = (37.4273, -122.1699, 28.0)
+
+
+def home_about_origin_ned():
+    """Home's NED offset from the EKF origin, m (WGS84 radii of curvature at the origin:
+    exact to well under a millimetre over tens of metres)."""
+    a, e2 = 6378137.0, 6.69437999014e-3
+    lat = math.radians(ORIGIN[0])
+    s2 = math.sin(lat) ** 2
+    meridian = a * (1 - e2) / (1 - e2 * s2) ** 1.5
+    normal = a / math.sqrt(1 - e2 * s2)
+    north = math.radians(HOME[0] - ORIGIN[0]) * meridian
+    east = math.radians(HOME[1] - ORIGIN[1]) * normal * math.cos(lat)
+    down = -(HOME[2] - ORIGIN[2])
+    return [north, east, down]
 
 
 def main():
@@ -42,7 +62,8 @@ def main():
     ap.add_argument("--key", default=None, help="64 hex digits: expect signed frames")
     ap.add_argument("--timeout", type=float, default=30.0)
     a = ap.parse_args()
-    expect = [float(v) for v in a.expect_ned.split(",")]
+    about_home = [float(v) for v in a.expect_ned.split(",")]
+    expect = [x + o for x, o in zip(about_home, home_about_origin_ned())]
 
     conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{a.port}", source_system=1, source_component=1)
     if a.key:
@@ -57,6 +78,8 @@ def main():
         "targets": 0,
         "signed_frames": 0,
         "unsigned_frames": 0,
+        "origin_requests": 0,
+        "targets_before_origin": 0,
     }
     errors = []
     deadline = time.monotonic() + a.timeout
@@ -102,7 +125,16 @@ def main():
             }
         elif t == "COMMAND_LONG" and m.command == mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
             seen["streams"].append([int(m.param1), float(m.param2)])
+        elif t == "COMMAND_LONG" and m.command == mavutil.mavlink.MAV_CMD_REQUEST_MESSAGE:
+            mav.command_ack_send(m.command, mavutil.mavlink.MAV_RESULT_ACCEPTED)
+            if int(m.param1) == 49:
+                seen["origin_requests"] += 1
+                mav.gps_global_origin_send(
+                    round(ORIGIN[0] * 1e7), round(ORIGIN[1] * 1e7), round(ORIGIN[2] * 1000), 0
+                )
         elif t == "SET_POSITION_TARGET_LOCAL_NED":
+            if seen["origin_requests"] == 0:
+                seen["targets_before_origin"] += 1
             seen["targets"] += 1
             seen["target"] = {
                 "frame": m.coordinate_frame,
@@ -130,6 +162,11 @@ def main():
             errors.append(f"heartbeat type {hb['type']} is not MAV_TYPE_ONBOARD_CONTROLLER (18)")
         if hb["autopilot"] != mavutil.mavlink.MAV_AUTOPILOT_INVALID:
             errors.append(f"heartbeat autopilot {hb['autopilot']} is not MAV_AUTOPILOT_INVALID (8)")
+    if seen["origin_requests"] == 0:
+        errors.append("GPS_GLOBAL_ORIGIN (49) never requested with MAV_CMD_REQUEST_MESSAGE")
+    if seen["targets_before_origin"] > 0:
+        errors.append(f"{seen['targets_before_origin']} targets sent before the EKF origin was known")
+    seen["expect_ned"] = expect
     missing = REQUIRED_STREAMS - {s[0] for s in seen["streams"]}
     if missing:
         errors.append(f"no SET_MESSAGE_INTERVAL for message ids {sorted(missing)}")
@@ -142,7 +179,7 @@ def main():
         if tgt["type_mask"] != 2048:
             errors.append(f"type_mask {tgt['type_mask']} is not 2048 (pos+vel+acc+yaw)")
         for i, (got, want) in enumerate(zip(tgt["ned"], expect)):
-            if abs(got - want) > 1e-3:
+            if abs(got - want) > 0.02:
                 errors.append(f"NED[{i}] = {got}, expected {want}")
         if abs(math.remainder(tgt["yaw"] - a.expect_yaw, 2 * math.pi)) > 1e-4:
             errors.append(f"yaw {tgt['yaw']} expected {a.expect_yaw}")

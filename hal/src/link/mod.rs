@@ -32,7 +32,7 @@ use mavlink::dialects::ardupilotmega::{
 use mavlink::error::MessageReadError;
 use nalgebra::Vector3;
 use safety::{Safety, SafetyConfig, SafetyInputs, SetpointAction, StopStatus};
-use setpoint_writer::{SetpointWriter, WriterConfig};
+use setpoint_writer::{AutopilotFrames, SetpointWriter, WriterConfig};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
 use std::sync::{Arc, RwLock};
@@ -150,6 +150,21 @@ pub const STREAMS: [(u32, f64); 9] = [
     (242, 1.0), // HOME_POSITION, 1 Hz
     (193, 0.5), // EKF_STATUS_REPORT, 2 Hz
 ];
+
+/// Message id of GPS_GLOBAL_ORIGIN.
+pub const GPS_GLOBAL_ORIGIN_ID: u32 = 49;
+
+/// MAV_CMD_REQUEST_MESSAGE for message `id` (param1). ArduPilot sends GPS_GLOBAL_ORIGIN on
+/// this request and when home or the origin is set (GCS_Common.cpp); it is in no stream.
+pub fn request_message(target_system: u8, target_component: u8, id: u32) -> COMMAND_LONG_DATA {
+    COMMAND_LONG_DATA {
+        command: MavCmd::MAV_CMD_REQUEST_MESSAGE,
+        param1: id as f32,
+        target_system,
+        target_component,
+        ..COMMAND_LONG_DATA::DEFAULT
+    }
+}
 
 /// The SET_MESSAGE_INTERVAL command for one stream (param1 id, param2 interval µs).
 pub fn message_interval(
@@ -321,6 +336,8 @@ struct Link {
     wrong_system: u64,
     streams_requested_s: f64,
     streams_received: bool,
+    origin_requested_s: f64,
+    origin_changed: bool,
 }
 
 impl Link {
@@ -348,6 +365,34 @@ impl Link {
 
     fn send_command(&mut self, now: f64, c: &COMMAND_LONG_DATA) {
         self.send(now, &MavMessage::COMMAND_LONG(c.clone()));
+    }
+
+    /// The autopilot's reference points as known now.
+    fn frames(&self) -> AutopilotFrames {
+        AutopilotFrames {
+            ekf_origin: self.state.ekf_origin_s.map(|_| self.state.ekf_origin),
+            home: self.state.home_s.map(|_| self.state.home),
+        }
+    }
+
+    /// Asks for GPS_GLOBAL_ORIGIN: every 1 s until it is known, then every 10 s (it is
+    /// also broadcast whenever home is set).
+    fn request_origin(&mut self, now: f64) {
+        let period = if self.state.ekf_origin_s.is_some() {
+            10.0
+        } else {
+            1.0
+        };
+        if self.state.heartbeat_s.is_none() || now - self.origin_requested_s < period {
+            return;
+        }
+        self.origin_requested_s = now;
+        let c = request_message(
+            self.config.target_system,
+            self.target_component,
+            GPS_GLOBAL_ORIGIN_ID,
+        );
+        self.send_command(now, &c);
     }
 
     fn request_streams(&mut self, now: f64) {
@@ -407,9 +452,18 @@ impl Link {
             }
             return;
         }
-        if self.state.apply(now, msg) == Applied::Heartbeat
-            && header.component_id != self.target_component
-        {
+        let applied = self.state.apply(now, msg);
+        if applied == Applied::OriginChanged {
+            self.origin_changed = true;
+            let o = self.state.ekf_origin;
+            tracing::warn!(
+                lat = o.lat_deg,
+                lon = o.lon_deg,
+                alt_amsl = o.alt_amsl_m,
+                "EKF origin changed: holding"
+            );
+        }
+        if applied == Applied::Heartbeat && header.component_id != self.target_component {
             self.target_component = header.component_id;
             self.commands
                 .set_target(self.config.target_system, header.component_id);
@@ -458,10 +512,10 @@ impl Link {
     }
 
     fn forward(&mut self, now: f64, sp: &Setpoint, hold: bool) {
-        let home = self.state.home_s.map(|_| self.state.home);
+        let frames = self.frames();
         match self
             .writer
-            .position_target(sp, home.as_ref(), hold, self.time_boot_ms(now))
+            .position_target(sp, &frames, hold, self.time_boot_ms(now))
         {
             Ok(m) => {
                 if self.send(now, &m) {
@@ -477,7 +531,7 @@ impl Link {
         }
         if sp.has(setpoint_flags::LOOK_AT_VALID) {
             let vehicle = self.state.position_enu_m;
-            if let Ok(Some(m)) = self.writer.gimbal(now, sp, home.as_ref(), &vehicle) {
+            if let Ok(Some(m)) = self.writer.gimbal(now, sp, &frames, &vehicle) {
                 self.send(now, &m);
             }
         }
@@ -488,11 +542,11 @@ impl Link {
     }
 
     fn hold(&mut self, now: f64) {
-        let home = self.state.home_s.map(|_| self.state.home);
+        let frames = self.frames();
         match self.writer.hold_at(
             &self.hold_position,
             self.hold_yaw,
-            home.as_ref(),
+            &frames,
             self.time_boot_ms(now),
         ) {
             Ok(m) => {
@@ -598,6 +652,8 @@ pub fn run(config: LinkConfig, stop: Arc<AtomicBool>) -> Result<(), LinkError> {
         wrong_system: 0,
         streams_requested_s: f64::NEG_INFINITY,
         streams_received: false,
+        origin_requested_s: f64::NEG_INFINITY,
+        origin_changed: false,
         slot,
         counters,
         config,
@@ -672,6 +728,8 @@ pub fn run(config: LinkConfig, stop: Arc<AtomicBool>) -> Result<(), LinkError> {
             heartbeat_age_s: link.state.heartbeat_age_s(now),
             speed_mps: link.state.velocity_enu_mps.norm(),
             stop_requested,
+            frame_ready: link.writer.ready(&link.frames()).is_ok(),
+            frame_changed: std::mem::take(&mut link.origin_changed),
         };
         let o = link.safety.step(&inputs);
         match o.setpoint {
@@ -712,6 +770,10 @@ pub fn run(config: LinkConfig, stop: Arc<AtomicBool>) -> Result<(), LinkError> {
                 z = p.z,
                 "setpoints stale: holding at the current position"
             );
+        }
+        if ev.frame_hold {
+            link.out.stale_holds += 1;
+            tracing::warn!("EKF origin changed while flying: holding at the current position");
         }
         if ev.pilot_override {
             link.out.pilot_overrides += 1;
@@ -774,6 +836,7 @@ pub fn run(config: LinkConfig, stop: Arc<AtomicBool>) -> Result<(), LinkError> {
         if link.state.heartbeat_s.is_some() && now - link.streams_requested_s >= streams_due {
             link.request_streams(now);
         }
+        link.request_origin(now);
 
         // 7. Vehicle state at ≥ 20 Hz.
         if now >= next_state {

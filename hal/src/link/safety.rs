@@ -11,6 +11,12 @@
 //!   and report [`SafetyState::PilotOverride`].
 //! - No autopilot heartbeat for [`SafetyConfig::link_lost_after_s`] (2 s): report
 //!   [`LinkStatus::LinkLost`]; the connection keeps retrying.
+//! - Nothing is streamed before the autopilot's frames are known (the EKF origin for
+//!   local-ned, also home for global-int): ArduCopter reads LOCAL_NED targets about its
+//!   EKF origin, and a target converted about anything else is off by the difference. A
+//!   change of the EKF origin while the link flies the vehicle holds it where it is
+//!   ([`SafetyState::HoldStale`], as stale setpoints do); fresh setpoints, converted about
+//!   the new origin, resume.
 //! - A stop request (SIGTERM, SIGINT) while the link flies the vehicle: a position hold
 //!   where the vehicle is, BRAKE, then LOITER as above; no new streaming. The process may
 //!   exit once the link no longer flies the vehicle ([`StopStatus::Safe`]), or after
@@ -76,6 +82,11 @@ pub struct SafetyInputs {
     pub speed_mps: f64,
     /// The process was asked to stop (SIGTERM, SIGINT); stays `true` once set.
     pub stop_requested: bool,
+    /// The reference points setpoints are converted about are known (EKF origin; home too
+    /// for global-int).
+    pub frame_ready: bool,
+    /// The EKF origin changed since the previous step.
+    pub frame_changed: bool,
 }
 
 /// What to send about setpoints at this step.
@@ -113,6 +124,8 @@ pub struct SafetyEvents {
     /// A stop request reached the link while it flew the vehicle: a hold here was sent
     /// and BRAKE commanded (`brake` is set too).
     pub stop_brake: bool,
+    /// The EKF origin changed while the link flew the vehicle: a hold here was sent.
+    pub frame_hold: bool,
 }
 
 /// Whether the process may exit.
@@ -238,7 +251,7 @@ impl Safety {
 
         match self.state {
             SafetyState::Idle | SafetyState::Loiter | SafetyState::PilotOverride => {
-                if guided && fresh && i.new_setpoint && !stopping {
+                if guided && fresh && i.new_setpoint && !stopping && i.frame_ready {
                     self.enter(SafetyState::Streaming, i.now_s);
                     action = self.streaming_action(i);
                 }
@@ -257,6 +270,11 @@ impl Safety {
                 if left_guided {
                     self.enter(SafetyState::PilotOverride, i.now_s);
                     ev.pilot_override = true;
+                } else if i.frame_changed || !i.frame_ready {
+                    self.enter(SafetyState::HoldStale, i.now_s);
+                    ev.frame_hold = true;
+                    action = SetpointAction::HoldHere;
+                    self.last_hold_sent_s = i.now_s;
                 } else if !fresh {
                     self.enter(SafetyState::HoldStale, i.now_s);
                     ev.stale_hold = true;
@@ -270,9 +288,13 @@ impl Safety {
                 if left_guided {
                     self.enter(SafetyState::PilotOverride, i.now_s);
                     ev.pilot_override = true;
-                } else if fresh && i.new_setpoint {
+                } else if fresh && i.new_setpoint && i.frame_ready && !i.frame_changed {
                     self.enter(SafetyState::Streaming, i.now_s);
                     action = self.streaming_action(i);
+                } else if i.frame_changed {
+                    action = SetpointAction::HoldHere;
+                    ev.frame_hold = true;
+                    self.last_hold_sent_s = i.now_s;
                 } else if age > c.brake_after_s {
                     self.enter(SafetyState::Brake, i.now_s);
                     ev.brake = true;
@@ -347,6 +369,8 @@ mod tests {
         last_heartbeat: Option<f64>,
         speed: f64,
         stop: bool,
+        frame_ready: bool,
+        frame_changed: bool,
     }
 
     impl World {
@@ -361,6 +385,8 @@ mod tests {
                 last_heartbeat: Some(0.0),
                 speed: 2.0,
                 stop: false,
+                frame_ready: true,
+                frame_changed: false,
             }
         }
         fn publish(&mut self) {
@@ -378,6 +404,8 @@ mod tests {
                 heartbeat_age_s: self.last_heartbeat.map(|h| self.now - h),
                 speed_mps: self.speed,
                 stop_requested: self.stop,
+                frame_ready: self.frame_ready,
+                frame_changed: std::mem::take(&mut self.frame_changed),
             };
             self.safety.step(&inputs)
         }
@@ -588,6 +616,26 @@ mod tests {
     }
 
     #[test]
+    fn nothing_is_streamed_before_the_ekf_origin_and_a_change_holds() {
+        let mut w = World::new();
+        w.frame_ready = false;
+        let outs = w.stream(0.5);
+        assert!(outs.iter().all(|o| o.setpoint == SetpointAction::None));
+        assert_eq!(w.safety.state(), SafetyState::Idle);
+        w.frame_ready = true;
+        assert_eq!(w.stream(0.02)[0].setpoint, SetpointAction::Forward);
+        // The origin moves under a streaming link: hold where the vehicle is, even though
+        // a fresh setpoint arrives at that very step.
+        w.frame_changed = true;
+        let o = w.stream(0.02).pop().unwrap();
+        assert_eq!(o.setpoint, SetpointAction::HoldHere);
+        assert!(o.events.frame_hold);
+        assert_eq!(o.state, SafetyState::HoldStale);
+        // The next fresh setpoint (converted about the new origin) resumes.
+        assert_eq!(w.stream(0.02)[0].setpoint, SetpointAction::Forward);
+    }
+
+    #[test]
     fn connecting_until_the_first_heartbeat() {
         let mut w = World::new();
         w.last_heartbeat = None;
@@ -720,6 +768,8 @@ mod tests {
                     heartbeat_age_s: Some(if hb { 0.0 } else { 3.0 }),
                     speed_mps: 1.0,
                     stop_requested: stop,
+                    frame_ready: true,
+                    frame_changed: false,
                 });
                 if let Some(m) = o.command_mode {
                     prop_assert!(m == CopterMode::Brake || m == CopterMode::Loiter);

@@ -17,7 +17,7 @@ use std::str::FromStr;
 /// Which SET_POSITION_TARGET_* message carries the setpoints.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum TargetFrame {
-    /// SET_POSITION_TARGET_LOCAL_NED in MAV_FRAME_LOCAL_NED about home (EKF origin).
+    /// SET_POSITION_TARGET_LOCAL_NED in MAV_FRAME_LOCAL_NED about the EKF origin.
     #[default]
     LocalNed,
     /// SET_POSITION_TARGET_GLOBAL_INT in MAV_FRAME_GLOBAL_RELATIVE_ALT_INT.
@@ -113,11 +113,28 @@ impl Default for WriterConfig {
     }
 }
 
+/// The autopilot's reference points as its telemetry last reported them.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct AutopilotFrames {
+    /// The EKF origin (GPS_GLOBAL_ORIGIN): origin of LOCAL_NED targets and of
+    /// LOCAL_POSITION_NED.
+    pub ekf_origin: Option<GeoOrigin>,
+    /// Home (HOME_POSITION): relative altitudes (GLOBAL_RELATIVE_ALT_INT, ROI) are above it.
+    pub home: Option<GeoOrigin>,
+}
+
 /// Why a setpoint could not be encoded.
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 pub enum WriteError {
-    /// No HOME_POSITION from the autopilot yet: LOCAL_NED and relative altitude are about
-    /// home, so nothing can be sent before it is known.
+    /// No GPS_GLOBAL_ORIGIN from the autopilot yet: LOCAL_NED targets and
+    /// LOCAL_POSITION_NED are about the EKF origin, so nothing can be sent before it is
+    /// known.
+    #[error(
+        "EKF origin not known yet: the autopilot has not answered GPS_GLOBAL_ORIGIN (no GPS fix?)"
+    )]
+    NoEkfOrigin,
+    /// No HOME_POSITION from the autopilot yet: relative altitudes (global-int targets,
+    /// ROI) are above home.
     #[error("home position not known yet: the autopilot has not sent HOME_POSITION")]
     NoHome,
     /// The setpoint's origin or home is not a valid geodetic position.
@@ -162,17 +179,34 @@ impl SetpointWriter {
         self.config.target_component = target_component;
     }
 
+    /// Whether setpoints can be encoded with these reference points: local-ned needs the
+    /// EKF origin, global-int also home (its stale hold converts LOCAL_POSITION_NED about
+    /// the EKF origin to an altitude above home).
+    pub fn ready(&self, frames: &AutopilotFrames) -> Result<(), WriteError> {
+        frames.ekf_origin.ok_or(WriteError::NoEkfOrigin)?;
+        if self.config.frame == TargetFrame::GlobalInt {
+            frames.home.ok_or(WriteError::NoHome)?;
+        }
+        Ok(())
+    }
+
+    /// Home altitude AMSL for relative altitudes, m.
+    fn home_alt(&self, frames: &AutopilotFrames) -> Result<f64, WriteError> {
+        Ok(frames.home.ok_or(WriteError::NoHome)?.alt_amsl_m)
+    }
+
     fn frame_link(
         &mut self,
         origin: &GeoOrigin,
-        home: Option<&GeoOrigin>,
+        frames: &AutopilotFrames,
     ) -> Result<FrameLink, WriteError> {
-        let home = geodetic(home.ok_or(WriteError::NoHome)?);
+        self.ready(frames)?;
+        let local = geodetic(&frames.ekf_origin.ok_or(WriteError::NoEkfOrigin)?);
         let origin = geodetic(origin);
         match self.link {
-            Some(l) if l.origin() == origin && l.home() == home => Ok(l),
+            Some(l) if l.origin() == origin && l.ekf_origin() == local => Ok(l),
             _ => {
-                let l = FrameLink::new(origin, home)?;
+                let l = FrameLink::new(origin, local)?;
                 self.link = Some(l);
                 Ok(l)
             }
@@ -184,11 +218,11 @@ impl SetpointWriter {
     pub fn position_target(
         &mut self,
         sp: &Setpoint,
-        home: Option<&GeoOrigin>,
+        frames: &AutopilotFrames,
         hold: bool,
         time_boot_ms: u32,
     ) -> Result<MavMessage, WriteError> {
-        let l = self.frame_link(&sp.origin, home)?;
+        let l = self.frame_link(&sp.origin, frames)?;
         let fields = if hold {
             TargetFields::POSITION_YAW
         } else {
@@ -204,45 +238,48 @@ impl SetpointWriter {
             )
         };
         let yaw = l.yaw_to_ned(sp.yaw_rad);
-        Ok(self.encode(&l, &p, &v, &a, yaw, fields, time_boot_ms))
+        self.encode(&l, frames, &p, &v, &a, yaw, fields, time_boot_ms)
     }
 
-    /// A position-only hold (with yaw) at `position_enu_m` about home: what the link sends
-    /// when setpoints go stale. `yaw_enu_rad` is the vehicle's current yaw.
+    /// A position-only hold (with yaw) at `position_enu_m` about the EKF origin (where
+    /// LOCAL_POSITION_NED puts the vehicle), in the configured target frame: what the link
+    /// sends when setpoints go stale. `yaw_enu_rad` is the vehicle's current yaw.
     pub fn hold_at(
         &mut self,
         position_enu_m: &Vector3<f64>,
         yaw_enu_rad: f64,
-        home: Option<&GeoOrigin>,
+        frames: &AutopilotFrames,
         time_boot_ms: u32,
     ) -> Result<MavMessage, WriteError> {
-        let home_o = *home.ok_or(WriteError::NoHome)?;
-        let l = self.frame_link(&home_o, Some(&home_o))?;
+        let ekf = frames.ekf_origin.ok_or(WriteError::NoEkfOrigin)?;
+        let l = self.frame_link(&ekf, frames)?;
         let z = Vector3::zeros();
-        Ok(self.encode(
+        self.encode(
             &l,
+            frames,
             position_enu_m,
             &z,
             &z,
             yaw_enu_to_ned(yaw_enu_rad),
             TargetFields::POSITION_YAW,
             time_boot_ms,
-        ))
+        )
     }
 
     #[allow(clippy::too_many_arguments)]
     fn encode(
         &self,
         l: &FrameLink,
+        frames: &AutopilotFrames,
         p_enu: &Vector3<f64>,
         v_ned: &Vector3<f64>,
         a_ned: &Vector3<f64>,
         yaw_ned: f64,
         fields: TargetFields,
         time_boot_ms: u32,
-    ) -> MavMessage {
+    ) -> Result<MavMessage, WriteError> {
         let type_mask = PositionTargetTypemask::from_bits_truncate(fields.type_mask());
-        match self.config.frame {
+        Ok(match self.config.frame {
             TargetFrame::LocalNed => {
                 let p = l.position_to_local_ned(p_enu);
                 MavMessage::SET_POSITION_TARGET_LOCAL_NED(SET_POSITION_TARGET_LOCAL_NED_DATA {
@@ -265,7 +302,7 @@ impl SetpointWriter {
                 })
             }
             TargetFrame::GlobalInt => {
-                let g = l.position_to_global_int(p_enu);
+                let g = l.position_to_global_int(p_enu, self.home_alt(frames)?);
                 // Frame 6, the one ArduPilot and PX4 documents name for this message (the
                 // XML marks it superseded by 3; ArduPilot accepts both).
                 #[allow(deprecated)]
@@ -289,21 +326,21 @@ impl SetpointWriter {
                     coordinate_frame,
                 })
             }
-        }
+        })
     }
 
     /// The gimbal command for this setpoint's look-at point, if one is due: ROI when the
     /// point moved or the last ROI is old; GIMBAL_MANAGER_SET_PITCHYAW at its period, aimed
-    /// from `vehicle_enu_m` (about home).
+    /// from `vehicle_enu_m` (about the EKF origin).
     pub fn gimbal(
         &mut self,
         now_s: f64,
         sp: &Setpoint,
-        home: Option<&GeoOrigin>,
+        frames: &AutopilotFrames,
         vehicle_enu_m: &Vector3<f64>,
     ) -> Result<Option<MavMessage>, WriteError> {
-        let l = self.frame_link(&sp.origin, home)?;
-        let look_home = l.position_to_home_enu(&Vector3::from(sp.look_at_enu_m));
+        let l = self.frame_link(&sp.origin, frames)?;
+        let look_home = l.position_to_local_enu(&Vector3::from(sp.look_at_enu_m));
         match self.config.gimbal {
             GimbalProtocol::Roi => {
                 let due = match self.last_roi {
@@ -316,8 +353,11 @@ impl SetpointWriter {
                 if !due {
                     return Ok(None);
                 }
+                let g = l.position_to_global_int(
+                    &Vector3::from(sp.look_at_enu_m),
+                    self.home_alt(frames)?,
+                );
                 self.last_roi = Some((now_s, look_home));
-                let g = l.position_to_global_int(&Vector3::from(sp.look_at_enu_m));
                 Ok(Some(MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
                     command: MavCmd::MAV_CMD_DO_SET_ROI_LOCATION,
                     param1: 0.0, // gimbal device id: all
@@ -403,6 +443,13 @@ mod tests {
         }
     }
 
+    fn frames() -> AutopilotFrames {
+        AutopilotFrames {
+            ekf_origin: Some(home()),
+            home: Some(home()),
+        }
+    }
+
     fn sp() -> Setpoint {
         let mut s = Setpoint::at_rest(1, home(), [10.0, 20.0, 5.0], 0.0);
         s.velocity_enu_mps = [1.0, 2.0, 0.5];
@@ -415,7 +462,7 @@ mod tests {
     fn local_ned_target_has_the_guided_mask_and_ned_values() {
         let mut w = SetpointWriter::new(WriterConfig::default());
         let MavMessage::SET_POSITION_TARGET_LOCAL_NED(m) =
-            w.position_target(&sp(), Some(&home()), false, 42).unwrap()
+            w.position_target(&sp(), &frames(), false, 42).unwrap()
         else {
             panic!("wrong message")
         };
@@ -436,7 +483,7 @@ mod tests {
     fn hold_is_position_and_yaw_only() {
         let mut w = SetpointWriter::new(WriterConfig::default());
         let MavMessage::SET_POSITION_TARGET_LOCAL_NED(m) = w
-            .hold_at(&Vector3::new(1.0, 2.0, 3.0), 0.0, Some(&home()), 0)
+            .hold_at(&Vector3::new(1.0, 2.0, 3.0), 0.0, &frames(), 0)
             .unwrap()
         else {
             panic!()
@@ -460,7 +507,7 @@ mod tests {
         let mut s = sp();
         s.position_enu_m = [0.0, 0.0, 15.0];
         let MavMessage::SET_POSITION_TARGET_GLOBAL_INT(m) =
-            w.position_target(&s, Some(&home()), false, 0).unwrap()
+            w.position_target(&s, &frames(), false, 0).unwrap()
         else {
             panic!()
         };
@@ -474,12 +521,92 @@ mod tests {
     }
 
     #[test]
-    fn nothing_without_home() {
+    fn nothing_without_the_ekf_origin_and_global_int_needs_home() {
         let mut w = SetpointWriter::new(WriterConfig::default());
+        let only_home = AutopilotFrames {
+            ekf_origin: None,
+            home: Some(home()),
+        };
         assert_eq!(
-            w.position_target(&sp(), None, false, 0),
+            w.position_target(&sp(), &only_home, false, 0),
+            Err(WriteError::NoEkfOrigin)
+        );
+        let only_origin = AutopilotFrames {
+            ekf_origin: Some(home()),
+            home: None,
+        };
+        assert!(w.position_target(&sp(), &only_origin, false, 0).is_ok());
+        let mut g = SetpointWriter::new(WriterConfig {
+            frame: TargetFrame::GlobalInt,
+            ..WriterConfig::default()
+        });
+        assert_eq!(g.ready(&only_origin), Err(WriteError::NoHome));
+        assert_eq!(
+            g.position_target(&sp(), &only_origin, false, 0),
             Err(WriteError::NoHome)
         );
+    }
+
+    #[test]
+    fn local_ned_is_about_the_ekf_origin_not_home() {
+        // The autopilot was powered up 30 m east and 40 m south of home (the launch point,
+        // the setpoints' origin): a setpoint at home is at NED (40, −30) about the origin.
+        let ekf = planner_core::geo::LocalFrame::new(geodetic(&home()))
+            .unwrap()
+            .to_geodetic(&Vector3::new(30.0, -40.0, 0.0));
+        let f = AutopilotFrames {
+            ekf_origin: Some(GeoOrigin {
+                lat_deg: ekf.lat_deg,
+                lon_deg: ekf.lon_deg,
+                alt_amsl_m: ekf.alt_m,
+            }),
+            home: Some(home()),
+        };
+        let mut w = SetpointWriter::new(WriterConfig::default());
+        let mut s = sp();
+        s.position_enu_m = [0.0, 0.0, 10.0];
+        let MavMessage::SET_POSITION_TARGET_LOCAL_NED(m) =
+            w.position_target(&s, &f, false, 0).unwrap()
+        else {
+            panic!()
+        };
+        assert!(
+            (m.x - 40.0).abs() < 1e-3 && (m.y + 30.0).abs() < 1e-3,
+            "{m:?}"
+        );
+        assert!((m.z + 10.0).abs() < 1e-3);
+        // The hold is given about the EKF origin already (LOCAL_POSITION_NED): unchanged.
+        let MavMessage::SET_POSITION_TARGET_LOCAL_NED(h) =
+            w.hold_at(&Vector3::new(1.0, 2.0, 3.0), 0.0, &f, 0).unwrap()
+        else {
+            panic!()
+        };
+        assert!((h.x - 2.0).abs() < 1e-4 && (h.y - 1.0).abs() < 1e-4 && (h.z + 3.0).abs() < 1e-4);
+    }
+
+    #[test]
+    fn global_int_hold_is_above_home() {
+        // Home 4 m above the EKF origin (set in flight): a hold 10 m above the origin is
+        // 6 m above home, at the origin's latitude and longitude.
+        let mut h = home();
+        h.alt_amsl_m += 4.0;
+        let f = AutopilotFrames {
+            ekf_origin: Some(home()),
+            home: Some(h),
+        };
+        let mut w = SetpointWriter::new(WriterConfig {
+            frame: TargetFrame::GlobalInt,
+            ..WriterConfig::default()
+        });
+        let MavMessage::SET_POSITION_TARGET_GLOBAL_INT(m) = w
+            .hold_at(&Vector3::new(0.0, 0.0, 10.0), 0.0, &f, 0)
+            .unwrap()
+        else {
+            panic!()
+        };
+        assert_eq!((m.lat_int, m.lon_int), (374_275_000, -1_221_702_000));
+        assert!((m.alt - 6.0).abs() < 1e-4, "{}", m.alt);
+        assert_eq!(m.type_mask.bits(), type_mask::POSITION_YAW);
     }
 
     #[test]
@@ -489,17 +616,16 @@ mod tests {
         s.flags |= setpoint_flags::LOOK_AT_VALID;
         s.look_at_enu_m = [0.0, 0.0, 2.0];
         let v = Vector3::zeros();
-        let Some(MavMessage::COMMAND_LONG(c)) = w.gimbal(0.0, &s, Some(&home()), &v).unwrap()
-        else {
+        let Some(MavMessage::COMMAND_LONG(c)) = w.gimbal(0.0, &s, &frames(), &v).unwrap() else {
             panic!()
         };
         assert_eq!(c.command, MavCmd::MAV_CMD_DO_SET_ROI_LOCATION);
         assert!((c.param5 as f64 - 37.4275).abs() < 1e-5);
         assert!((c.param7 - 2.0).abs() < 1e-4);
-        assert_eq!(w.gimbal(0.1, &s, Some(&home()), &v).unwrap(), None);
+        assert_eq!(w.gimbal(0.1, &s, &frames(), &v).unwrap(), None);
         s.look_at_enu_m = [1.0, 0.0, 2.0];
-        assert!(w.gimbal(0.2, &s, Some(&home()), &v).unwrap().is_some());
-        assert!(w.gimbal(1.3, &s, Some(&home()), &v).unwrap().is_some());
+        assert!(w.gimbal(0.2, &s, &frames(), &v).unwrap().is_some());
+        assert!(w.gimbal(1.3, &s, &frames(), &v).unwrap().is_some());
     }
 
     #[test]
@@ -517,7 +643,7 @@ mod tests {
         let s = sp();
         let v = Vector3::new(0.0, 0.0, 10.0);
         let Some(MavMessage::GIMBAL_MANAGER_SET_PITCHYAW(g)) =
-            w.gimbal(0.0, &s, Some(&home()), &v).unwrap()
+            w.gimbal(0.0, &s, &frames(), &v).unwrap()
         else {
             panic!()
         };
@@ -526,7 +652,7 @@ mod tests {
                 .contains(GimbalManagerFlags::GIMBAL_MANAGER_FLAGS_YAW_LOCK)
         );
         assert!(g.pitch < 0.0);
-        assert_eq!(w.gimbal(0.05, &s, Some(&home()), &v).unwrap(), None);
+        assert_eq!(w.gimbal(0.05, &s, &frames(), &v).unwrap(), None);
     }
 
     #[test]

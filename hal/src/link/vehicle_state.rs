@@ -17,17 +17,22 @@ pub struct VehicleState {
     pub system_status: u32,
     /// When the last autopilot heartbeat arrived, s.
     pub heartbeat_s: Option<f64>,
-    /// Home position (EKF origin).
+    /// Home (HOME_POSITION): relative altitudes are above it. Not the EKF origin.
     pub home: GeoOrigin,
     /// When HOME_POSITION arrived, s.
     pub home_s: Option<f64>,
+    /// The EKF origin (GPS_GLOBAL_ORIGIN): LOCAL_POSITION_NED and LOCAL_NED targets are
+    /// about it.
+    pub ekf_origin: GeoOrigin,
+    /// When GPS_GLOBAL_ORIGIN arrived, s.
+    pub ekf_origin_s: Option<f64>,
     /// Global position, altitude AMSL.
     pub global: GeoOrigin,
     /// Altitude above home, m.
     pub relative_alt_m: f64,
     /// When GLOBAL_POSITION_INT arrived, s.
     pub global_s: Option<f64>,
-    /// Position about home, ENU, m.
+    /// Position about the EKF origin, ENU, m (LOCAL_POSITION_NED).
     pub position_enu_m: Vector3<f64>,
     /// Velocity, ENU, m/s.
     pub velocity_enu_mps: Vector3<f64>,
@@ -66,6 +71,8 @@ impl Default for VehicleState {
             heartbeat_s: None,
             home: GeoOrigin::default(),
             home_s: None,
+            ekf_origin: GeoOrigin::default(),
+            ekf_origin_s: None,
             global: GeoOrigin::default(),
             relative_alt_m: 0.0,
             global_s: None,
@@ -92,6 +99,8 @@ impl Default for VehicleState {
 pub enum Applied {
     /// A telemetry field group was updated.
     Telemetry,
+    /// A GPS_GLOBAL_ORIGIN different from the one known before (not the first one).
+    OriginChanged,
     /// An autopilot heartbeat.
     Heartbeat,
     /// Not telemetry this state keeps (COMMAND_ACK, STATUSTEXT, a GCS heartbeat …).
@@ -202,6 +211,21 @@ impl VehicleState {
                 self.home_s = Some(now_s);
                 Applied::Telemetry
             }
+            MavMessage::GPS_GLOBAL_ORIGIN(o) => {
+                let origin = GeoOrigin {
+                    lat_deg: o.latitude as f64 * 1e-7,
+                    lon_deg: o.longitude as f64 * 1e-7,
+                    alt_amsl_m: o.altitude as f64 * 1e-3,
+                };
+                let changed = self.ekf_origin_s.is_some() && origin != self.ekf_origin;
+                self.ekf_origin = origin;
+                self.ekf_origin_s = Some(now_s);
+                if changed {
+                    Applied::OriginChanged
+                } else {
+                    Applied::Telemetry
+                }
+            }
             MavMessage::EKF_STATUS_REPORT(e) => {
                 self.ekf_flags = e.flags.bits() as u32;
                 self.ekf_s = Some(now_s);
@@ -220,6 +244,8 @@ impl VehicleState {
         m.heartbeat_age_s = age(now_s, self.heartbeat_s);
         m.home = self.home;
         m.home_age_s = age(now_s, self.home_s);
+        m.ekf_origin = self.ekf_origin;
+        m.ekf_origin_age_s = age(now_s, self.ekf_origin_s);
         m.position_global = self.global;
         m.relative_alt_m = self.relative_alt_m;
         m.global_position_age_s = age(now_s, self.global_s);
@@ -333,6 +359,28 @@ mod tests {
             }),
         );
         assert_eq!(s.home.alt_amsl_m, 15.0);
+    }
+
+    #[test]
+    fn the_ekf_origin_is_kept_apart_from_home_and_a_change_is_reported() {
+        let mut s = VehicleState::default();
+        let origin = |lat: i32| {
+            MavMessage::GPS_GLOBAL_ORIGIN(apm::GPS_GLOBAL_ORIGIN_DATA {
+                latitude: lat,
+                longitude: -1_221_000_000,
+                altitude: 12_500,
+            })
+        };
+        assert_eq!(s.apply(1.0, &origin(374_000_000)), Applied::Telemetry);
+        assert_eq!(s.ekf_origin.alt_amsl_m, 12.5);
+        assert!((s.ekf_origin.lat_deg - 37.4).abs() < 1e-12);
+        assert_eq!(s.home_s, None, "the origin is not home");
+        assert_eq!(s.apply(2.0, &origin(374_000_000)), Applied::Telemetry);
+        assert_eq!(s.apply(3.0, &origin(374_000_100)), Applied::OriginChanged);
+        let mut m = VehicleStateMsg::unknown();
+        s.fill(3.5, &mut m);
+        assert_eq!(m.ekf_origin, s.ekf_origin);
+        assert_eq!(m.ekf_origin_age_s, 0.5);
     }
 
     #[test]

@@ -3,8 +3,10 @@
 //! RTL, BRAKE, LOITER, the battery, the gimbal and camera triggers.
 //!
 //! Pure logic: [`Autopilot::step`] takes the sim time, the true vehicle state and returns
-//! the [`ControlCommand`] for the controller. Everything is ENU about home (m, s, rad); the
-//! MAVLink layer converts frames before calling in.
+//! the [`ControlCommand`] for the controller. Everything is ENU about the EKF origin (m, s,
+//! rad), as ArduCopter's own local frame: the origin is where the autopilot got its first
+//! GPS fix (its power-up position), home is a separate point that moves at arming and on
+//! DO_SET_HOME. The MAVLink layer converts frames before calling in.
 
 use super::battery::{Battery, BatterySettings};
 use super::controller::{ControlCommand, TrackTarget};
@@ -68,7 +70,7 @@ impl Default for AutopilotSettings {
 /// The part of the true state the flight logic sees (the sim's "EKF" is perfect).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct VehicleView {
-    /// Position, ENU about home, m.
+    /// Position, ENU about the EKF origin, m.
     pub position_enu_m: Vector3<f64>,
     /// Velocity, ENU, m/s.
     pub velocity_enu_mps: Vector3<f64>,
@@ -292,6 +294,15 @@ pub struct Autopilot {
     last_target: Option<LastTarget>,
     notices: Vec<Notice>,
     now_s: f64,
+    /// Home, ENU about the EKF origin; `None` until the first GPS fix.
+    home_enu_m: Option<Vector3<f64>>,
+    /// The EKF origin is set (first GPS fix seen).
+    origin_known: bool,
+    /// Home (and so the origin) was set since the last [`Autopilot::take_home_changed`]:
+    /// ArduPilot's AP_AHRS::set_home sends HOME_POSITION and GPS_GLOBAL_ORIGIN then.
+    home_changed: bool,
+    /// The vehicle's position at the last step (arming sets home there).
+    position_enu_m: Vector3<f64>,
 }
 
 impl Autopilot {
@@ -328,7 +339,60 @@ impl Autopilot {
             last_target: None,
             notices: Vec::new(),
             now_s: 0.0,
+            // Powered up at the EKF origin with a fix: origin and home set there, as
+            // Copter::update_home_from_EKF does at the first fix.
+            home_enu_m: Some(Vector3::zeros()),
+            origin_known: true,
+            home_changed: true,
+            position_enu_m: Vector3::zeros(),
         }
+    }
+
+    /// A GUIDED take-off is climbing (ModeGuided::is_taking_off): EXTENDED_SYS_STATE
+    /// reports MAV_LANDED_STATE_TAKEOFF.
+    pub fn taking_off(&self) -> bool {
+        self.mode == CopterMode::Guided
+            && self.flying
+            && matches!(self.guided, GuidedState::Takeoff { .. })
+    }
+
+    /// Home, ENU about the EKF origin, m; `None` before the first GPS fix.
+    pub fn home_enu_m(&self) -> Option<Vector3<f64>> {
+        self.home_enu_m
+    }
+
+    /// Whether the EKF origin is set (GPS_GLOBAL_ORIGIN is only sent once it is).
+    pub fn origin_known(&self) -> bool {
+        self.origin_known
+    }
+
+    /// Height of home above the EKF origin, m (0 before home is set).
+    pub fn home_z_m(&self) -> f64 {
+        self.home_enu_m.map_or(0.0, |h| h.z)
+    }
+
+    /// Whether home was set since the last call (then HOME_POSITION and GPS_GLOBAL_ORIGIN
+    /// are broadcast).
+    pub fn take_home_changed(&mut self) -> bool {
+        std::mem::take(&mut self.home_changed)
+    }
+
+    /// DO_SET_HOME / the console's `sethome`: home moves to `home_enu_m` (ENU about the
+    /// EKF origin). Refused before the EKF origin is known.
+    pub fn set_home(&mut self, home_enu_m: Vector3<f64>) -> bool {
+        if !self.origin_known {
+            return false;
+        }
+        self.home_enu_m = Some(home_enu_m);
+        self.home_changed = true;
+        true
+    }
+
+    /// Simulates a boot where the autopilot had no GPS fix yet: no EKF origin, no home.
+    pub fn boot_without_fix(&mut self) {
+        self.home_enu_m = None;
+        self.origin_known = false;
+        self.home_changed = false;
     }
 
     /// Flight mode now.
@@ -433,7 +497,7 @@ impl Autopilot {
             }
             CopterMode::Rtl => {
                 self.rtl = RtlPhase::Climb {
-                    z_goal: p.z.max(self.settings.rtl_altitude_m),
+                    z_goal: p.z.max(self.home_z_m() + self.settings.rtl_altitude_m),
                 };
                 self.stop_point = self.stopping_point(view, self.settings.loiter_decel_mps2);
             }
@@ -483,6 +547,10 @@ impl Autopilot {
         self.armed = true;
         self.flying = false;
         self.armed_at_s = self.now_s;
+        // AP_Arming_Copter::arm: home (set, not locked) is reset to the current location.
+        if self.home_enu_m.is_some() {
+            self.set_home(self.position_enu_m);
+        }
         self.notice(Severity::Info, "Arming motors");
         Ok(())
     }
@@ -516,7 +584,7 @@ impl Autopilot {
         }
         let p = view.position_enu_m;
         self.guided = GuidedState::Takeoff {
-            goal: Vector3::new(p.x, p.y, altitude_m),
+            goal: Vector3::new(p.x, p.y, self.home_z_m() + altitude_m),
             carrot_z: p.z,
         };
         self.flying = true;
@@ -656,6 +724,15 @@ impl Autopilot {
         total_thrust_n: f64,
     ) -> ControlCommand {
         self.now_s = now_s;
+        self.position_enu_m = view.position_enu_m;
+        if self.gps_ok && !self.origin_known {
+            // First fix: the EKF origin is set, home at the current location
+            // (Copter::update_home_from_EKF). The sim keeps its frame's origin as the
+            // EKF origin.
+            self.origin_known = true;
+            let p = view.position_enu_m;
+            self.set_home(p);
+        }
         self.battery.drain(dt_s, total_thrust_n);
         self.gimbal.step(dt_s, &view.position_enu_m);
         if self.battery.remaining_pct() < self.settings.battery_low_pct && !self.battery_warned {
@@ -843,7 +920,8 @@ impl Autopilot {
                 ControlCommand::Track(TrackTarget::hold(goal, yaw))
             }
             RtlPhase::Return { carrot } => {
-                let to_home = Vector2::new(-carrot.x, -carrot.y);
+                let home = self.home_enu_m.unwrap_or_else(Vector3::zeros);
+                let to_home = Vector2::new(home.x - carrot.x, home.y - carrot.y);
                 let d = to_home.norm();
                 let step = self.settings.rtl_speed_mps * dt_s;
                 let (dir, vel) = if d > step {
@@ -855,9 +933,9 @@ impl Autopilot {
                 carrot.x += dir.x;
                 carrot.y += dir.y;
                 let c = *carrot;
-                if d <= step && Vector2::new(p.x, p.y).norm() < 1.0 {
+                if d <= step && Vector2::new(p.x - home.x, p.y - home.y).norm() < 1.0 {
                     self.rtl = RtlPhase::Land;
-                    self.start_landing(Vector3::new(0.0, 0.0, p.z));
+                    self.start_landing(Vector3::new(home.x, home.y, p.z));
                 }
                 ControlCommand::Track(TrackTarget {
                     position_enu_m: Some(c),

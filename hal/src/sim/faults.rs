@@ -77,6 +77,9 @@ pub enum ConsoleCommand {
     Gps(bool),
     /// `wind E N U`, m/s.
     Wind(Vector3<f64>),
+    /// `sethome`: home moves to where the vehicle is now, as a GCS's DO_SET_HOME
+    /// (param1 = 1) does; the EKF origin stays.
+    SetHome,
     /// `status`: print one JSON line of state on stdout.
     Status,
     /// `quit`.
@@ -86,7 +89,7 @@ pub enum ConsoleCommand {
 /// A console line that is not a command.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 #[error(
-    "console: {reason} in {line:?}; commands: loss PCT, freeze SECONDS, mode NAME, battery PCT, gps off|on, wind E N U, status, quit"
+    "console: {reason} in {line:?}; commands: loss PCT, freeze SECONDS, mode NAME, battery PCT, gps off|on, wind E N U, sethome, status, quit"
 )]
 pub struct ConsoleError {
     /// The line as typed.
@@ -138,6 +141,7 @@ impl ConsoleCommand {
                 _ => return Err(err("wind takes three numbers E N U")),
             },
             "status" => ConsoleCommand::Status,
+            "sethome" => ConsoleCommand::SetHome,
             "quit" | "exit" => ConsoleCommand::Quit,
             _ => return Err(err("unknown command")),
         };
@@ -182,6 +186,10 @@ mod tests {
         assert_eq!(
             ConsoleCommand::parse("quit").unwrap(),
             Some(ConsoleCommand::Quit)
+        );
+        assert_eq!(
+            ConsoleCommand::parse("sethome").unwrap(),
+            Some(ConsoleCommand::SetHome)
         );
         assert_eq!(ConsoleCommand::parse("   ").unwrap(), None);
         assert!(

@@ -1,6 +1,6 @@
 //! What the sim does with each inbound MAVLink message, as ArduCopter does: COMMAND_LONG /
 //! COMMAND_INT with COMMAND_ACK, SET_MODE, SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT
-//! (frames converted to ENU about home, type_mask honoured), gimbal and camera messages.
+//! (frames converted to ENU about the EKF origin, type_mask honoured), gimbal and camera messages.
 //!
 //! ArduPilot still accepts the superseded SET_MODE, DO_SET_ROI, DO_MOUNT_CONTROL and
 //! GET_HOME_POSITION, and so does the sim.
@@ -212,16 +212,33 @@ fn command(
                 IntervalOutcome::UnknownMessage => MAV_RESULT_UNSUPPORTED,
             }
         }
-        MavCmd::MAV_CMD_REQUEST_MESSAGE => match telemetry::build(p[0] as u32, ctx.world) {
-            Some(m) => {
+        // GCS_MAVLINK::handle_command_request_message: accepted for any message it can
+        // send; HOME_POSITION / GPS_GLOBAL_ORIGIN go out only once set.
+        MavCmd::MAV_CMD_REQUEST_MESSAGE if telemetry::publishes(p[0] as u32) => {
+            if let Some(m) = telemetry::build(p[0] as u32, ctx.world) {
                 reply(m);
-                MAV_RESULT_ACCEPTED
             }
-            None => MAV_RESULT_UNSUPPORTED,
-        },
-        MavCmd::MAV_CMD_GET_HOME_POSITION => {
-            reply(telemetry::home_position(ctx.world));
             MAV_RESULT_ACCEPTED
+        }
+        MavCmd::MAV_CMD_REQUEST_MESSAGE => MAV_RESULT_UNSUPPORTED,
+        MavCmd::MAV_CMD_GET_HOME_POSITION => {
+            if let Some(m) = telemetry::home_position(ctx.world) {
+                reply(m);
+            }
+            MAV_RESULT_ACCEPTED
+        }
+        // DO_SET_HOME: param1 = 1 current location, else params 5–7 (lat, lon, alt AMSL).
+        MavCmd::MAV_CMD_DO_SET_HOME => {
+            let home = if p[0] == 1.0 {
+                Some(view.position_enu_m)
+            } else {
+                let g = Geodetic::new(f64::from(p[4]), f64::from(p[5]), f64::from(p[6]));
+                g.validate().ok().map(|_| ctx.world.frame.to_enu(&g))
+            };
+            match home {
+                Some(h) if ctx.world.autopilot.set_home(h) => MAV_RESULT_ACCEPTED,
+                _ => MAV_RESULT_FAILED,
+            }
         }
         MavCmd::MAV_CMD_DO_SET_ROI_LOCATION | MavCmd::MAV_CMD_DO_SET_ROI => {
             let Some(roi) = roi_location(ctx.world, p, location) else {
@@ -267,7 +284,7 @@ fn roi_location(
     p: [f32; 7],
     location: Option<(MavFrame, i32, i32, f32)>,
 ) -> Option<Vector3<f64>> {
-    let home = world.frame.origin();
+    let home = home_geodetic(world);
     let g = match location {
         Some((frame, x, y, z)) => {
             let alt = altitude_in_frame(frame, f64::from(z), home.alt_m)?;
@@ -281,6 +298,15 @@ fn roi_location(
     };
     g.validate().ok()?;
     Some(world.frame.to_enu(&g))
+}
+
+/// Home as a geodetic point (the EKF origin before home is set): relative altitudes are
+/// above it.
+fn home_geodetic(world: &World) -> Geodetic {
+    match world.autopilot.home_enu_m() {
+        Some(h) => world.to_geodetic(&h),
+        None => world.frame.origin(),
+    }
 }
 
 /// An altitude given in a global `frame` as a height in home's system (AMSL), m.
@@ -377,7 +403,7 @@ pub fn global_target(
     t: &apm::SET_POSITION_TARGET_GLOBAL_INT_DATA,
 ) -> Option<GuidedTarget> {
     let fields = TargetFields::from_type_mask(t.type_mask.bits());
-    let home = world.frame.origin();
+    let home = home_geodetic(world);
     let alt = altitude_in_frame(t.coordinate_frame, f64::from(t.alt), home.alt_m)?;
     let position = if fields.position {
         let g = Geodetic::new(

@@ -191,6 +191,18 @@ impl MavlinkServer {
             }
         }
         self.due = due;
+        if world.autopilot.take_home_changed() {
+            // AP_AHRS::set_home: GCS_SEND_MESSAGE(MSG_HOME), GCS_SEND_MESSAGE(MSG_ORIGIN).
+            for m in [
+                telemetry::home_position(world),
+                telemetry::gps_global_origin(world),
+            ]
+            .into_iter()
+            .flatten()
+            {
+                self.send(&m, now);
+            }
+        }
         for n in world.autopilot.take_notices() {
             tracing::info!(text = %n.text, "autopilot");
             self.send(&telemetry::status_text(n.severity, &n.text), now);

@@ -46,8 +46,12 @@ pub const SIM_RATE_HZ: f64 = 400.0;
 pub struct SimConfig {
     /// UDP address to listen on.
     pub listen: SocketAddr,
-    /// Home: where the vehicle starts, on the ground (altitude AMSL, m).
+    /// Home: where the vehicle starts, on the ground (altitude AMSL, m): the launch point,
+    /// home from arming on.
     pub home: Geodetic,
+    /// Where the autopilot was powered up, east and north of `home`, m: its EKF origin
+    /// (and its home until arming). `[0, 0]`: powered up at the launch point.
+    pub power_up_offset_en_m: [f64; 2],
     /// Truth log path (JSON lines), if any.
     pub truth_log: Option<PathBuf>,
     /// Random packet loss, percent, both directions.
@@ -130,6 +134,21 @@ pub fn parse_triple(s: &str) -> Result<[f64; 3], String> {
     Ok([num(a)?, num(b)?, num(c)?])
 }
 
+/// Parses two comma-separated numbers (`E,N`).
+pub fn parse_pair(s: &str) -> Result<[f64; 2], String> {
+    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    let [a, b] = parts.as_slice() else {
+        return Err(format!("expected two comma-separated numbers, got {s:?}"));
+    };
+    let num = |x: &str| {
+        x.parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite())
+            .ok_or_else(|| format!("{x:?} is not a finite number"))
+    };
+    Ok([num(a)?, num(b)?])
+}
+
 /// The one JSON line the `status` console command prints.
 pub fn status_json(world: &World, server: &MavlinkServer) -> serde_json::Value {
     let s = world.body.state();
@@ -155,8 +174,16 @@ pub fn status_json(world: &World, server: &MavlinkServer) -> serde_json::Value {
         })
     });
     let i = server.inbound_stats();
+    let geo = |v: &Vector3<f64>| {
+        let g = world.to_geodetic(v);
+        json!([g.lat_deg, g.lon_deg, g.alt_m])
+    };
+    let origin = world.frame.origin();
     json!({
         "t": world.time_s,
+        "pos_geo": geo(&s.position_enu_m),
+        "home_geo": ap.home_enu_m().as_ref().map(geo),
+        "ekf_origin_geo": [origin.lat_deg, origin.lon_deg, origin.alt_m],
         "mode": ap.mode().name(),
         "armed": ap.armed(),
         "flying": ap.flying(),
@@ -201,6 +228,12 @@ fn apply_console(
         ConsoleCommand::Battery(p) => world.autopilot.set_battery_pct(p),
         ConsoleCommand::Gps(on) => world.autopilot.set_gps(on),
         ConsoleCommand::Wind(w) => world.env.wind_enu_mps = w,
+        ConsoleCommand::SetHome => {
+            let p = world.body.state().position_enu_m;
+            if !world.autopilot.set_home(p) {
+                tracing::warn!("sethome refused: no EKF origin yet");
+            }
+        }
         ConsoleCommand::Status => {
             let line = status_json(world, server).to_string();
             let mut out = io::stdout().lock();
@@ -216,10 +249,16 @@ fn apply_console(
 /// Runs the sim in real time until `quit` on stdin (or the process is killed).
 pub fn run(config: SimConfig) -> Result<(), SimError> {
     config.vehicle.validate()?;
-    let mut world = World::new(&config.vehicle, config.home, config.battery_pct)?;
+    let mut world = World::new(
+        &config.vehicle,
+        config.home,
+        config.battery_pct,
+        config.power_up_offset_en_m,
+    )?;
     world.env.wind_enu_mps = Vector3::from(config.wind_enu_mps);
     if config.gps_loss {
         world.autopilot.set_gps(false);
+        world.autopilot.boot_without_fix();
         world.autopilot.take_notices();
     }
     let mut truth = match &config.truth_log {
@@ -321,5 +360,7 @@ mod tests {
         );
         assert!(parse_triple("1,2").is_err());
         assert!(parse_triple("1,x,3").is_err());
+        assert_eq!(parse_pair("30,-40").unwrap(), [30.0, -40.0]);
+        assert!(parse_pair("30").is_err());
     }
 }

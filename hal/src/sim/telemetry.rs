@@ -19,6 +19,8 @@ pub mod ids {
     pub const SYS_STATUS: u32 = 1;
     /// GPS_RAW_INT.
     pub const GPS_RAW_INT: u32 = 24;
+    /// GPS_GLOBAL_ORIGIN (the EKF origin).
+    pub const GPS_GLOBAL_ORIGIN: u32 = 49;
     /// ATTITUDE.
     pub const ATTITUDE: u32 = 30;
     /// LOCAL_POSITION_NED.
@@ -41,7 +43,10 @@ pub mod ids {
 
 /// Default interval of each stream, s (0 = off until requested), like a SITL with its
 /// SRx_ stream rates at modest values. HEARTBEAT (1 Hz) can be re-timed but not disabled.
-const DEFAULTS: [(u32, f64); 12] = [
+/// HOME_POSITION and GPS_GLOBAL_ORIGIN are in no SRx_ stream group: ArduPilot sends them
+/// when home is set (AP_AHRS::set_home → MSG_HOME, MSG_ORIGIN), when asked
+/// (MAV_CMD_REQUEST_MESSAGE) or at an interval a GCS set.
+const DEFAULTS: [(u32, f64); 13] = [
     (ids::HEARTBEAT, 1.0),
     (ids::SYS_STATUS, 0.5),
     (ids::GPS_RAW_INT, 0.5),
@@ -53,6 +58,7 @@ const DEFAULTS: [(u32, f64); 12] = [
     (ids::MOUNT_STATUS, 1.0),
     (ids::EKF_STATUS_REPORT, 1.0),
     (ids::HOME_POSITION, 0.0),
+    (ids::GPS_GLOBAL_ORIGIN, 0.0),
     (ids::EXTENDED_SYS_STATE, 1.0),
 ];
 
@@ -70,7 +76,7 @@ pub enum IntervalOutcome {
 /// Per-message interval scheduler.
 #[derive(Clone, Debug)]
 pub struct Streams {
-    entries: [(u32, f64, f64); 12],
+    entries: [(u32, f64, f64); 13],
 }
 
 impl Default for Streams {
@@ -129,7 +135,14 @@ impl Streams {
     }
 }
 
-/// Builds the message `id` from the world, `None` for ids the sim does not publish.
+/// Whether the sim publishes message `id` at all (some only once their data exists).
+pub fn publishes(id: u32) -> bool {
+    DEFAULTS.iter().any(|d| d.0 == id)
+}
+
+/// Builds the message `id` from the world, `None` for ids the sim does not publish and for
+/// HOME_POSITION / GPS_GLOBAL_ORIGIN before home / the EKF origin are set (ArduPilot's
+/// send_home_position and send_gps_global_origin send nothing then).
 pub fn build(id: u32, world: &World) -> Option<MavMessage> {
     Some(match id {
         ids::HEARTBEAT => heartbeat(world),
@@ -142,7 +155,8 @@ pub fn build(id: u32, world: &World) -> Option<MavMessage> {
         ids::BATTERY_STATUS => battery_status(world),
         ids::MOUNT_STATUS => mount_status(world),
         ids::EKF_STATUS_REPORT => ekf_status(world),
-        ids::HOME_POSITION => home_position(world),
+        ids::HOME_POSITION => home_position(world)?,
+        ids::GPS_GLOBAL_ORIGIN => gps_global_origin(world)?,
         ids::EXTENDED_SYS_STATE => extended_sys_state(world),
         _ => return None,
     })
@@ -278,7 +292,8 @@ fn attitude(world: &World) -> MavMessage {
     })
 }
 
-/// LOCAL_POSITION_NED relative to home (the EKF origin).
+/// LOCAL_POSITION_NED relative to the EKF origin (not home), as ArduPilot's
+/// get_relative_position_NED_origin.
 pub fn local_position_ned(world: &World) -> MavMessage {
     let s = world.body.state();
     let p = enu_to_ned(&s.position_enu_m);
@@ -305,7 +320,7 @@ pub fn global_position_int(world: &World) -> MavMessage {
         lat: deg_to_e7(g.lat_deg),
         lon: deg_to_e7(g.lon_deg),
         alt: (g.alt_m * 1000.0).round() as i32,
-        relative_alt: (s.position_enu_m.z * 1000.0).round() as i32,
+        relative_alt: ((s.position_enu_m.z - world.autopilot.home_z_m()) * 1000.0).round() as i32,
         vx: (v.x * 100.0).round() as i16,
         vy: (v.y * 100.0).round() as i16,
         vz: (v.z * 100.0).round() as i16,
@@ -365,24 +380,42 @@ fn ekf_status(world: &World) -> MavMessage {
     })
 }
 
-/// HOME_POSITION: home is the EKF origin, so its local position is zero.
-pub fn home_position(world: &World) -> MavMessage {
-    let h = world.frame.origin();
-    MavMessage::HOME_POSITION(apm::HOME_POSITION_DATA {
+/// HOME_POSITION once home is set: latitude, longitude, altitude AMSL; x, y, z and the
+/// approach vector zero, as GCS_MAVLINK::send_home_position sends them.
+pub fn home_position(world: &World) -> Option<MavMessage> {
+    let h = world.to_geodetic(&world.autopilot.home_enu_m()?);
+    Some(MavMessage::HOME_POSITION(apm::HOME_POSITION_DATA {
         latitude: deg_to_e7(h.lat_deg),
         longitude: deg_to_e7(h.lon_deg),
         altitude: (h.alt_m * 1000.0).round() as i32,
         q: [1.0, 0.0, 0.0, 0.0],
         ..apm::HOME_POSITION_DATA::DEFAULT
-    })
+    }))
+}
+
+/// GPS_GLOBAL_ORIGIN once the EKF origin is set (GCS_MAVLINK::send_gps_global_origin):
+/// latitude, longitude × 10⁷, altitude AMSL mm.
+pub fn gps_global_origin(world: &World) -> Option<MavMessage> {
+    if !world.autopilot.origin_known() {
+        return None;
+    }
+    let o = world.frame.origin();
+    Some(MavMessage::GPS_GLOBAL_ORIGIN(apm::GPS_GLOBAL_ORIGIN_DATA {
+        latitude: deg_to_e7(o.lat_deg),
+        longitude: deg_to_e7(o.lon_deg),
+        altitude: (o.alt_m * 1000.0).round() as i32,
+    }))
 }
 
 fn extended_sys_state(world: &World) -> MavMessage {
     let ap = &world.autopilot;
+    // GCS_MAVLINK_Copter::landed_state: land_complete, is_landing(), is_taking_off().
     let landed = if !ap.flying() {
         apm::MavLandedState::MAV_LANDED_STATE_ON_GROUND
     } else if ap.mode() == CopterMode::Land {
         apm::MavLandedState::MAV_LANDED_STATE_LANDING
+    } else if ap.taking_off() {
+        apm::MavLandedState::MAV_LANDED_STATE_TAKEOFF
     } else {
         apm::MavLandedState::MAV_LANDED_STATE_IN_AIR
     };
@@ -402,7 +435,7 @@ pub fn camera_feedback(world: &World, index: u32) -> MavMessage {
         lat: deg_to_e7(g.lat_deg),
         lng: deg_to_e7(g.lon_deg),
         alt_msl: g.alt_m as f32,
-        alt_rel: s.position_enu_m.z as f32,
+        alt_rel: (s.position_enu_m.z - world.autopilot.home_z_m()) as f32,
         roll: roll.to_degrees() as f32,
         pitch: pitch.to_degrees() as f32,
         yaw: yaw.to_degrees() as f32,
@@ -532,7 +565,7 @@ mod tests {
             st.set_interval(ids::HEARTBEAT, 1e6, 0.0),
             IntervalOutcome::Set
         );
-        for id in [0, 1, 24, 30, 32, 33, 74, 147, 158, 193, 242, 245] {
+        for id in [0, 1, 24, 30, 32, 33, 49, 74, 147, 158, 193, 242, 245] {
             assert!(build(id, &world()).is_some(), "id {id}");
         }
     }

@@ -2,7 +2,8 @@
 //! demo can measure tracking error against what the vehicle really did.
 //!
 //! `{"t":12.34,"pos_enu":[e,n,u],"vel_enu":[e,n,u],"att_q_wxyz":[w,x,y,z],"mode":"GUIDED","armed":true}`
-//! — t in s of sim time, positions in m ENU about home, velocity in m/s, attitude the
+//! — t in s of sim time, positions in m ENU about the EKF origin (home unless
+//! `--power-up-offset`), velocity in m/s, attitude the
 //! rotation body FLU → ENU.
 
 use super::world::World;
@@ -79,6 +80,7 @@ mod tests {
             &Vehicle::iris_plus(),
             Geodetic::new(37.4, -122.1, 10.0),
             100.0,
+            [0.0, 0.0],
         )
         .unwrap();
         for _ in 0..400 {

@@ -20,7 +20,9 @@ pub struct World {
     pub autopilot: Autopilot,
     /// Wind.
     pub env: Environment,
-    /// ENU frame about home (home is on the ground at z = 0).
+    /// ENU frame about the EKF origin (on the ground at z = 0): where the autopilot was
+    /// powered up and got its first fix. LOCAL_POSITION_NED and LOCAL_NED targets are
+    /// about it; home is [`Autopilot::home_enu_m`].
     pub frame: LocalFrame,
     /// Sim time since start, s.
     pub time_s: f64,
@@ -31,14 +33,25 @@ pub struct World {
 }
 
 impl World {
-    /// A world with `vehicle` resting at `home`, facing north like a freshly booted SITL.
+    /// A world with `vehicle` resting at `launch`, facing north like a freshly booted SITL.
+    /// The autopilot was powered up `power_up_offset_en_m` (east, north, m) away from
+    /// `launch` and carried there: its EKF origin (and its home until arming) is at the
+    /// power-up point, as on a vehicle switched on at the car and walked to the field.
     pub fn new(
         vehicle: &Vehicle,
-        home: Geodetic,
+        launch: Geodetic,
         battery_pct: f64,
+        power_up_offset_en_m: [f64; 2],
     ) -> Result<Self, planner_core::geo::GeoError> {
-        let frame = LocalFrame::new(home)?;
-        let start = BodyState::at_rest(Vector3::zeros(), std::f64::consts::FRAC_PI_2);
+        let launch_frame = LocalFrame::new(launch)?;
+        let [e, n] = power_up_offset_en_m;
+        let mut origin = launch_frame.to_geodetic(&Vector3::new(e, n, 0.0));
+        // Flat ground: the origin at the launch point's height.
+        origin.alt_m = launch.alt_m;
+        let frame = LocalFrame::new(origin)?;
+        let mut at = frame.to_enu(&launch);
+        at.z = 0.0;
+        let start = BodyState::at_rest(at, std::f64::consts::FRAC_PI_2);
         Ok(World {
             body: RigidBody::new(vehicle, PhysicsSettings::default(), start),
             controller: Controller::new(vehicle, ControllerGains::default()),
@@ -73,7 +86,7 @@ impl World {
         self.last_command = cmd;
     }
 
-    /// Geodetic position of an ENU point (m about home).
+    /// Geodetic position of an ENU point (m about the EKF origin).
     pub fn to_geodetic(&self, enu: &Vector3<f64>) -> Geodetic {
         self.frame.to_geodetic(enu)
     }
@@ -86,6 +99,7 @@ pub(crate) fn test_world() -> World {
         &Vehicle::iris_plus(),
         Geodetic::new(-35.363261, 149.165230, 584.0),
         100.0,
+        [0.0, 0.0],
     )
     .expect("the iris-plus preset is valid")
 }
@@ -108,5 +122,35 @@ mod tests {
         let g = w.to_geodetic(&w.body.state().position_enu_m);
         assert!((g.alt_m - 589.0).abs() < 0.2, "{g:?}");
         assert!((w.time_s - 6.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn powered_up_away_from_the_launch_point_home_moves_at_arming() {
+        let launch = Geodetic::new(-35.363261, 149.165230, 584.0);
+        let mut w = World::new(&Vehicle::iris_plus(), launch, 100.0, [30.0, -40.0]).unwrap();
+        // The vehicle stands 50 m from the EKF origin, which is home until arming.
+        let p = w.body.state().position_enu_m;
+        assert!(
+            (p.x + 30.0).abs() < 1e-3 && (p.y - 40.0).abs() < 1e-3,
+            "{p}"
+        );
+        assert_eq!(w.autopilot.home_enu_m(), Some(Vector3::zeros()));
+        let o = w.frame.origin();
+        assert!(
+            planner_core::geo::LocalFrame::new(launch)
+                .unwrap()
+                .to_enu(&o)
+                .xy()
+                .norm()
+                > 49.9
+        );
+        w.step(1.0 / 400.0);
+        assert!(w.autopilot.take_home_changed());
+        let v = w.view();
+        w.autopilot.set_mode(CopterMode::Guided, &v).unwrap();
+        w.autopilot.arm(false).unwrap();
+        let h = w.autopilot.home_enu_m().unwrap();
+        assert!((h - p).norm() < 1e-6, "home {h} is the launch point {p}");
+        assert!(w.autopilot.take_home_changed());
     }
 }
