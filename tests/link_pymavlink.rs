@@ -66,6 +66,10 @@ fn run_peer(name: &str, key: Option<&str>) -> serde_json::Value {
     let extra_refs: Vec<&str> = extra.iter().map(|s| s.as_str()).collect();
     let _link = spawn_link(&format!("udpout:127.0.0.1:{port}"), &inst, &extra_refs);
     let _publisher = Publisher::start(&inst, setpoint_at([3.0, 4.0, 10.0], 0.0));
+    // The link forwards nothing before a session is engaged (and engage waits for the
+    // peer's GUIDED heartbeat, its EKF origin and its EXTENDED_SYS_STATE).
+    let mut watcher = Watcher::new(&inst);
+    watcher.engage(SESSION);
     let out = peer.wait_with_output().expect("peer finished");
     let text = String::from_utf8_lossy(&out.stdout);
     let report: serde_json::Value = serde_json::from_str(text.trim())

@@ -7,7 +7,10 @@
 mod link_support;
 
 use hal::frames::CopterMode;
-use hal::msg::{CommandKind, CommandOutcome, LinkCommand, LinkStatus, SafetyState};
+use hal::msg::{
+    CommandKind, CommandOutcome, LinkCommand, LinkStatus, RefusalReason, RejectReason, SafetyState,
+    landed_state,
+};
 use link_support::*;
 use std::process::Stdio;
 use std::time::{Duration, Instant};
@@ -19,17 +22,25 @@ struct Flight {
     inst: String,
 }
 
-/// Sim + link, GUIDED, armed, hovering 10 m above home.
+/// Sim + link, GUIDED, armed, hovering 10 m above home, session [`SESSION`] engaged.
+/// The link accepts a first setpoint up to 50 m away (these tests fly to targets).
 fn airborne(name: &str) -> Flight {
     airborne_with(name, &[])
 }
 
 /// [`airborne`] with extra `flightd sim` arguments.
 fn airborne_with(name: &str, sim_args: &[&str]) -> Flight {
+    let mut f = taken_off(name, sim_args, &["--engage-max-distance-m", "50"]);
+    f.watcher.engage(SESSION);
+    f
+}
+
+/// Sim + link, GUIDED, armed, take-off to 10 m complete, nothing engaged.
+fn taken_off(name: &str, sim_args: &[&str], link_args: &[&str]) -> Flight {
     let port = free_udp_port();
     let sim = spawn_sim_with(port, sim_args);
     let inst = instance(name);
-    let link = spawn_link(&format!("udpout:127.0.0.1:{port}"), &inst, &[]);
+    let link = spawn_link(&format!("udpout:127.0.0.1:{port}"), &inst, link_args);
     let mut watcher = Watcher::new(&inst);
     watcher.wait_for("link connected with home and position", |s| {
         s.link() == Some(LinkStatus::Connected)
@@ -52,7 +63,7 @@ fn airborne_with(name: &str, sim_args: &[&str]) -> Flight {
         CommandOutcome::Accepted,
         "takeoff"
     );
-    watcher.wait_for("climb to 9 m", |s| s.position_enu_m[2] > 9.0);
+    watcher.wait_for("take-off complete", |s| s.takeoff_complete == 1);
     Flight {
         sim,
         link,
@@ -334,4 +345,118 @@ fn vehicle_state_is_published_at_20_hz_or_more() {
     // Flying nothing, the link exits cleanly on SIGTERM.
     let status = terminate(&mut link.0);
     assert!(status.success(), "flightd link exit: {status}");
+}
+
+#[test]
+fn nothing_is_forwarded_before_engage_during_takeoff_or_after_an_override() {
+    let port = free_udp_port();
+    let mut sim = spawn_sim(port);
+    let inst = instance("engage");
+    // Default limits: a first setpoint must lie within 2 m of the vehicle.
+    let _link = spawn_link(&format!("udpout:127.0.0.1:{port}"), &inst, &[]);
+    let mut w = Watcher::new(&inst);
+    w.wait_for("link connected with the EKF origin", |s| {
+        s.link() == Some(LinkStatus::Connected) && s.ekf_origin_age_s.is_finite()
+    });
+    // The follower publishes from the start, 10 m above the take-off point.
+    let publisher = Publisher::start(&inst, setpoint_at([0.0, 0.0, 10.0], 0.0));
+    let mut mode = LinkCommand::new(0, CommandKind::SetMode);
+    mode.custom_mode = CopterMode::Guided.custom_mode();
+    assert_eq!(w.command(mode), CommandOutcome::Accepted);
+    let start = Instant::now();
+    while w.command(LinkCommand::new(0, CommandKind::Arm)) != CommandOutcome::Accepted {
+        assert!(start.elapsed() < DEADLINE, "sim never accepted arming");
+        std::thread::sleep(Duration::from_millis(500));
+    }
+    let mut takeoff = LinkCommand::new(0, CommandKind::Takeoff);
+    takeoff.altitude_m = 10.0;
+    assert_eq!(w.command(takeoff), CommandOutcome::Accepted);
+    // Climbing in NAV_TAKEOFF (a position target would abort it): engage is refused.
+    // (The heartbeat, at 1 Hz, must show GUIDED and armed first.)
+    w.wait_for("GUIDED, armed, EXTENDED_SYS_STATE TAKEOFF", |s| {
+        s.landed_state == landed_state::TAKEOFF
+            && s.custom_mode == CopterMode::Guided.custom_mode()
+            && s.armed == 1
+    });
+    let mut engage = LinkCommand::new(0, CommandKind::Engage);
+    engage.session_id = SESSION;
+    let r = w.command_report(engage);
+    assert_eq!(r.outcome, CommandOutcome::Refused as u32, "{r:?}");
+    assert_eq!(r.refusal, RefusalReason::NotAirborne as u32, "{r:?}");
+    let s = w.wait_for("take-off complete", |s| s.takeoff_complete == 1);
+    // Before engage nothing was forwarded: the autopilot saw no target at all.
+    assert_eq!(s.setpoints_sent, 0);
+    assert!(s.setpoints_rejected > 0);
+    assert_eq!(s.last_reject_reason, RejectReason::NotEngaged as u32);
+    assert_eq!(sim.status()["targets_received"], 0, "targets before engage");
+
+    // A first setpoint 30 m away is refused.
+    publisher.target.lock().unwrap().position_enu_m = [30.0, 0.0, 10.0];
+    std::thread::sleep(Duration::from_millis(100));
+    w.engage(SESSION);
+    let far = w.wait_for("far first setpoint rejected", |s| {
+        s.last_reject_reason == RejectReason::FarFirstSetpoint as u32
+    });
+    let later = w.wait_for("more rejections", |s| {
+        s.setpoints_rejected >= far.setpoints_rejected + 20
+    });
+    assert_eq!(
+        later.setpoints_sent, 0,
+        "a far first setpoint was forwarded"
+    );
+    assert_eq!(later.safety(), Some(SafetyState::Engaged));
+    // One near the vehicle starts the session; the plan may then move away.
+    publisher.target.lock().unwrap().position_enu_m = [1.0, 0.0, 10.0];
+    w.wait_for("streaming", |s| {
+        s.safety() == Some(SafetyState::Streaming) && s.setpoints_sent > 10
+    });
+
+    // The pilot takes over and flips back to GUIDED: nothing until the daemon engages
+    // again.
+    sim.command("mode LOITER");
+    w.wait_for("pilot override", |s| {
+        s.safety() == Some(SafetyState::PilotOverride) && s.session_id == 0
+    });
+    sim.command("mode GUIDED");
+    let back = w.wait_for("GUIDED again", |s| {
+        s.custom_mode == CopterMode::Guided.custom_mode()
+    });
+    let until = w.received + 50;
+    while w.received < until {
+        w.drain();
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let s = w.last.unwrap();
+    assert_eq!(
+        s.setpoints_sent, back.setpoints_sent,
+        "setpoints forwarded after the override without a new engage"
+    );
+    assert_eq!(s.safety(), Some(SafetyState::PilotOverride));
+    publisher.target.lock().unwrap().session_id = SESSION + 1;
+    w.engage(SESSION + 1);
+    w.wait_for("streaming again", |s| {
+        s.safety() == Some(SafetyState::Streaming) && s.setpoints_sent > back.setpoints_sent
+    });
+}
+
+#[test]
+fn setpoints_stamped_in_the_future_are_rejected_and_go_stale() {
+    let mut f = airborne("future");
+    let publisher = Publisher::start(&f.inst, setpoint_at([0.0, 0.0, 10.0], 0.0));
+    f.watcher.wait_for("streaming", |s| {
+        s.safety() == Some(SafetyState::Streaming) && s.setpoints_sent > 10
+    });
+    // The publisher switches to a clock 10 s ahead (CLOCK_REALTIME would be decades).
+    publisher
+        .stamp_offset_ns
+        .store(10_000_000_000, std::sync::atomic::Ordering::Relaxed);
+    let s = f
+        .watcher
+        .wait_for("hold after future stamps", |s| s.stale_holds >= 1);
+    assert!(s.future_stamps > 0);
+    assert_eq!(s.last_reject_reason, RejectReason::FutureStamp as u32);
+    let sent = s.setpoints_sent;
+    f.watcher
+        .wait_for("BRAKE", |s| s.brakes >= 1 && s.future_stamps > 50);
+    assert_eq!(f.watcher.last.unwrap().setpoints_sent, sent);
 }

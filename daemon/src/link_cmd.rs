@@ -21,7 +21,7 @@ pub struct LinkArgs {
     /// <instance>/link-command).
     #[arg(long, default_value = "flightd")]
     instance: String,
-    /// Setpoint message: local-ned (SET_POSITION_TARGET_LOCAL_NED about home) or
+    /// Setpoint message: local-ned (SET_POSITION_TARGET_LOCAL_NED about the EKF origin) or
     /// global-int (SET_POSITION_TARGET_GLOBAL_INT, altitude relative to home).
     #[arg(long, default_value = "local-ned")]
     target_frame: TargetFrame,
@@ -51,6 +51,18 @@ pub struct LinkArgs {
     /// Vehicle-state publication rate, Hz (20..=1000).
     #[arg(long, default_value_t = 25.0)]
     state_rate_hz: f64,
+    /// The first setpoint of a session must lie within this distance of the vehicle, m.
+    #[arg(long, default_value_t = 2.0)]
+    engage_max_distance_m: f64,
+    /// Largest velocity feed-forward a setpoint may carry, m/s.
+    #[arg(long, default_value_t = 15.0)]
+    max_speed_mps: f64,
+    /// Largest acceleration feed-forward a setpoint may carry, m/s².
+    #[arg(long, default_value_t = 10.0)]
+    max_acceleration_mps2: f64,
+    /// Lowest setpoint altitude above home, m.
+    #[arg(long, default_value_t = 2.0, allow_hyphen_values = true)]
+    min_altitude_m: f64,
 }
 
 /// Runs `flightd link`. The first SIGTERM or SIGINT asks the link to stop: a vehicle it
@@ -91,6 +103,16 @@ fn build(args: &LinkArgs) -> Result<LinkConfig, String> {
     c.compid = args.compid;
     c.target_system = args.target_sysid;
     c.state_rate_hz = args.state_rate_hz;
+    c.admission = hal::link::admission::AdmissionConfig {
+        engage_max_distance_m: args.engage_max_distance_m,
+        max_speed_mps: args.max_speed_mps,
+        max_acceleration_mps2: args.max_acceleration_mps2,
+        min_altitude_m: args.min_altitude_m,
+        ..hal::link::admission::AdmissionConfig::default()
+    };
+    c.admission
+        .validate()
+        .map_err(|e| format!("setpoint limits: {e}"))?;
     c.writer = WriterConfig {
         frame: args.target_frame,
         gimbal: args.gimbal,

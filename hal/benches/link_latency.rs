@@ -10,7 +10,7 @@
 use hal::frames::BASE_MODE_SAFETY_ARMED;
 use hal::link::connection::Endpoint;
 use hal::link::{LatencyRecorder, LinkConfig, bus, run};
-use hal::msg::{GeoOrigin, Setpoint, monotonic_now_ns};
+use hal::msg::{CommandKind, CommandOutcome, GeoOrigin, LinkCommand, Setpoint, monotonic_now_ns};
 use mavlink::dialects::ardupilotmega as apm;
 use mavlink::{MavHeader, MavlinkReader};
 use std::net::UdpSocket;
@@ -102,10 +102,25 @@ fn main() {
                 altitude: (HOME.alt_amsl_m * 1e3) as i32,
             },
         ));
+        // Hovering 10 m above home, take-off complete.
+        let air = encode(&apm::MavMessage::EXTENDED_SYS_STATE(
+            apm::EXTENDED_SYS_STATE_DATA {
+                vtol_state: apm::MavVtolState::MAV_VTOL_STATE_UNDEFINED,
+                landed_state: apm::MavLandedState::MAV_LANDED_STATE_IN_AIR,
+            },
+        ));
+        let local = encode(&apm::MavMessage::LOCAL_POSITION_NED(
+            apm::LOCAL_POSITION_NED_DATA {
+                z: -10.0,
+                ..Default::default()
+            },
+        ));
         while !telemetry_stop.load(Ordering::Relaxed) {
             let _ = tx.send_to(&hb, link_addr);
             let _ = tx.send_to(&home, link_addr);
             let _ = tx.send_to(&origin, link_addr);
+            let _ = tx.send_to(&air, link_addr);
+            let _ = tx.send_to(&local, link_addr);
             std::thread::sleep(Duration::from_millis(200));
         }
     });
@@ -116,12 +131,42 @@ fn main() {
         .publisher_builder()
         .create()
         .unwrap();
+    // Engage session 1 (retried until the link has the fake autopilot's telemetry).
+    let commands = bus::link_command_service(&node, &instance)
+        .unwrap()
+        .publisher_builder()
+        .create()
+        .unwrap();
+    let states = bus::vehicle_state_service(&node, &instance)
+        .unwrap()
+        .subscriber_builder()
+        .create()
+        .unwrap();
+    let mut id = 0;
+    'engage: loop {
+        id += 1;
+        let mut engage = LinkCommand::new(id, CommandKind::Engage);
+        engage.session_id = 1;
+        commands.send_copy(engage).unwrap();
+        let deadline = monotonic_now_ns() + 500_000_000;
+        while monotonic_now_ns() < deadline {
+            while let Ok(Some(s)) = states.receive() {
+                if s.payload().command(id).map(|r| r.outcome)
+                    == Some(CommandOutcome::Accepted as u32)
+                {
+                    break 'engage;
+                }
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        assert!(id < 60, "the link never accepted the engage");
+    }
     let mut e2e = Vec::with_capacity(samples);
     let mut seq = 0u64;
     let warmup = 50;
     while e2e.len() < samples {
         seq += 1;
-        let mut sp = Setpoint::at_rest(seq, HOME, [seq as f64 % 1000.0, 0.0, 10.0], 0.0);
+        let mut sp = Setpoint::at_rest(seq, 1, HOME, [seq as f64 % 1000.0, 0.0, 10.0], 0.0);
         sp.stamp_ns = monotonic_now_ns();
         publisher.send_copy(sp).unwrap();
         let want = (seq as f64 % 1000.0) as f32;

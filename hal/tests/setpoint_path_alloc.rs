@@ -11,9 +11,11 @@
 //! (`ChunkMutSharedState::new`, `SingleThreaded::new`). The link publishes the vehicle state
 //! at 25 Hz, so that publish is counted apart and held to at most one per sample.
 
+use hal::link::admission::{Admission, AdmissionConfig, AdmissionContext};
 use hal::link::bus;
+use hal::link::captures::Captures;
 use hal::link::connection::{self, Endpoint, Signing, SigningKey};
-use hal::link::safety::{Safety, SafetyConfig, SafetyInputs, SetpointAction};
+use hal::link::safety::{Safety, SafetyConfig, SafetyInputs, SessionRequest, SetpointAction};
 use hal::link::setpoint_writer::{AutopilotFrames, SetpointWriter, WriterConfig};
 use hal::link::vehicle_state::VehicleState;
 use hal::msg::{GeoOrigin, Setpoint, VehicleStateMsg, monotonic_now_ns, setpoint_flags};
@@ -114,6 +116,26 @@ fn setpoint_path(signing: Option<Signing>, name: &str) {
 
     let mut writer = SetpointWriter::new(WriterConfig::default());
     let mut safety = Safety::new(SafetyConfig::default());
+    let mut admission = Admission::new(AdmissionConfig::default());
+    let mut captures = Captures::new(1.0);
+    let inputs = |now_s: f64, request: Option<SessionRequest>| SafetyInputs {
+        now_s,
+        setpoint_age_s: Some(0.0),
+        new_setpoint: request.is_none(),
+        setpoint_hold: false,
+        custom_mode: Some(hal::frames::CopterMode::Guided.custom_mode()),
+        heartbeat_age_s: Some(0.0),
+        speed_mps: 5.0,
+        position_fresh: true,
+        airborne: true,
+        stop_requested: false,
+        frame_ready: true,
+        frame_changed: false,
+        send_failed: false,
+        request,
+    };
+    safety.step(&inputs(0.0, Some(SessionRequest::Engage { session: 1 })));
+    assert_eq!(safety.session(), Some(1));
     let header = MavHeader {
         system_id: 1,
         component_id: 191,
@@ -127,9 +149,10 @@ fn setpoint_path(signing: Option<Signing>, name: &str) {
 
     // One setpoint per round, as the link's main loop handles it; returns the frames sent.
     let mut round = |k: u64, counted: bool| -> u64 {
-        let mut sp = Setpoint::at_rest(k, HOME, [k as f64 * 0.1, 0.0, 10.0], 0.0);
+        let mut sp = Setpoint::at_rest(k, 1, HOME, [k as f64 * 0.1, 0.0, 10.0], 0.0);
         sp.velocity_enu_mps = [5.0, 0.0, 0.0];
-        sp.flags = setpoint_flags::LOOK_AT_VALID | setpoint_flags::CAMERA_TRIGGER;
+        sp.flags = setpoint_flags::LOOK_AT_VALID;
+        sp.trigger_count = k; // one photo per setpoint
         sp.look_at_enu_m = [k as f64, 20.0, 0.0];
         sp.stamp_ns = monotonic_now_ns();
         publisher.send_copy(sp).unwrap();
@@ -138,20 +161,19 @@ fn setpoint_path(signing: Option<Signing>, name: &str) {
         let mut sent = 0;
         while let Some(sample) = subscriber.receive().unwrap() {
             let sp = *sample.payload();
-            sp.validate().unwrap();
             let now_s = k as f64 * 0.02;
-            let o = safety.step(&SafetyInputs {
-                now_s,
-                setpoint_age_s: Some(0.0),
-                new_setpoint: true,
-                setpoint_hold: false,
-                mode: Some(hal::frames::CopterMode::Guided),
-                heartbeat_age_s: Some(0.0),
-                speed_mps: 5.0,
-                stop_requested: false,
-                frame_ready: true,
-                frame_changed: false,
-            });
+            let cx = AdmissionContext {
+                received_ns: monotonic_now_ns(),
+                session: safety.session(),
+                first_of_session: k == 1,
+                last_trigger_count: captures.seen(),
+                ekf_origin: Some(HOME),
+                home: Some(HOME),
+                vehicle_enu_m: Some(Vector3::new(0.0, 0.0, 10.0)),
+            };
+            admission.check(&sp, &cx).unwrap();
+            captures.on_setpoint(sp.trigger_count);
+            let o = safety.step(&inputs(now_s, None));
             assert_eq!(o.setpoint, SetpointAction::Forward);
             let target = writer
                 .position_target(&sp, &frames, false, (now_s * 1e3) as u32)
@@ -162,9 +184,12 @@ fn setpoint_path(signing: Option<Signing>, name: &str) {
                 conn.send(&header, &roi).unwrap();
                 sent += 1;
             }
-            let trigger = writer.camera_trigger();
-            conn.send(&header, &trigger).unwrap();
-            sent += 1;
+            while captures.take_due(now_s) {
+                let trigger = writer.camera_trigger();
+                conn.send(&header, &trigger).unwrap();
+                sent += 1;
+                captures.on_ack(true);
+            }
             if k.is_multiple_of(10) {
                 let hold = writer
                     .hold_at(&vehicle, 0.3, &frames, (now_s * 1e3) as u32)

@@ -97,6 +97,8 @@ pub struct Publisher {
     stop: Arc<AtomicBool>,
     pub sent: Arc<AtomicU64>,
     pub target: Arc<Mutex<Setpoint>>,
+    /// Added to every stamp, ns (a publisher on another clock stamps in the future).
+    pub stamp_offset_ns: Arc<AtomicU64>,
     handle: Option<std::thread::JoinHandle<()>>,
 }
 
@@ -105,10 +107,12 @@ impl Publisher {
         let stop = Arc::new(AtomicBool::new(false));
         let sent = Arc::new(AtomicU64::new(0));
         let target = Arc::new(Mutex::new(first));
-        let (s, n, t, inst) = (
+        let offset = Arc::new(AtomicU64::new(0));
+        let (s, n, t, o, inst) = (
             stop.clone(),
             sent.clone(),
             target.clone(),
+            offset.clone(),
             instance.to_string(),
         );
         let handle = std::thread::spawn(move || {
@@ -120,7 +124,7 @@ impl Publisher {
                 seq += 1;
                 let mut sp = *t.lock().unwrap();
                 sp.seq = seq;
-                sp.stamp_ns = hal::msg::monotonic_now_ns();
+                sp.stamp_ns = hal::msg::monotonic_now_ns() + o.load(Ordering::Relaxed);
                 publisher.send_copy(sp).unwrap();
                 n.fetch_add(1, Ordering::Relaxed);
                 std::thread::sleep(Duration::from_millis(20));
@@ -130,6 +134,7 @@ impl Publisher {
             stop,
             sent,
             target,
+            stamp_offset_ns: offset,
             handle: Some(handle),
         }
     }
@@ -216,22 +221,56 @@ impl Watcher {
     }
 
     /// Sends a link command and waits for its outcome.
-    pub fn command(&mut self, mut c: LinkCommand) -> hal::msg::CommandOutcome {
+    pub fn command(&mut self, c: LinkCommand) -> hal::msg::CommandOutcome {
+        let r = self.command_report(c);
+        hal::msg::CommandOutcome::from_u32(r.outcome).unwrap()
+    }
+
+    /// Sends a link command and waits for its full report (outcome, MAV_RESULT, reason).
+    pub fn command_report(&mut self, mut c: LinkCommand) -> hal::msg::CommandReport {
         self.next_id += 1;
         c.id = self.next_id + 1000;
         let id = c.id;
         self.cmd.send_copy(c).unwrap();
         let s = self.wait_for("command outcome", |s| {
-            s.last_command_id == id
-                && !matches!(
-                    s.command_outcome(),
+            s.command(id).is_some_and(|r| {
+                !matches!(
+                    hal::msg::CommandOutcome::from_u32(r.outcome),
                     Some(hal::msg::CommandOutcome::Pending) | None
                 )
+            })
         });
-        s.command_outcome().unwrap()
+        s.command(id).unwrap()
+    }
+
+    /// Engages `session`, retrying while the link refuses because it is not ready yet
+    /// (telemetry still arriving); panics after DEADLINE.
+    pub fn engage(&mut self, session: u64) {
+        // A state from the link means its command subscriber exists (created first): a
+        // command published before would be lost.
+        self.wait_for("a vehicle state from the link", |_| true);
+        let start = Instant::now();
+        loop {
+            let mut c = LinkCommand::new(0, hal::msg::CommandKind::Engage);
+            c.session_id = session;
+            let r = self.command_report(c);
+            if r.outcome == hal::msg::CommandOutcome::Accepted as u32 {
+                return;
+            }
+            assert!(
+                start.elapsed() < DEADLINE,
+                "engage refused: {r:?}; last state {:?}",
+                self.last
+            );
+            std::thread::sleep(Duration::from_millis(200));
+        }
     }
 }
 
+/// The session the tests engage.
+pub const SESSION: u64 = 42;
+
+/// A setpoint of [`SESSION`] at rest at `position_enu_m` about [`HOME`].
 pub fn setpoint_at(position_enu_m: [f64; 3], yaw_rad: f64) -> Setpoint {
-    Setpoint::at_rest(0, HOME, position_enu_m, yaw_rad)
+    Setpoint::at_rest(0, SESSION, HOME, position_enu_m, yaw_rad)
 }

@@ -2,7 +2,7 @@
 """An independent MAVLink peer for `flightd link`: pymavlink plays the autopilot.
 
 Listens as the autopilot (udpin), sends what ArduPilot Copter sends (HEARTBEAT in GUIDED,
-HOME_POSITION, LOCAL_POSITION_NED, and GPS_GLOBAL_ORIGIN only when asked with
+HOME_POSITION, LOCAL_POSITION_NED, EXTENDED_SYS_STATE in the air, and GPS_GLOBAL_ORIGIN only when asked with
 MAV_CMD_REQUEST_MESSAGE, as GCS_Common.cpp does), with an EKF origin ~35 m from home and
 2 m lower, and checks what the link sends:
   - MAV_CMD_REQUEST_MESSAGE for GPS_GLOBAL_ORIGIN (49);
@@ -100,7 +100,12 @@ def main():
                 mav.home_position_send(
                     int(HOME[0] * 1e7), int(HOME[1] * 1e7), int(HOME[2] * 1000), 0, 0, 0, [1, 0, 0, 0], 0, 0, 0
                 )
-                mav.local_position_ned_send(int((now - boot) * 1000), 0, 0, -10.0, 0, 0, 0)
+                # Hovering at the planned point (the first setpoint of a session must be
+                # near the vehicle), airborne with the take-off complete.
+                mav.local_position_ned_send(int((now - boot) * 1000), expect[0], expect[1], expect[2], 0, 0, 0)
+                mav.extended_sys_state_send(
+                    mavutil.mavlink.MAV_VTOL_STATE_UNDEFINED, mavutil.mavlink.MAV_LANDED_STATE_IN_AIR
+                )
             except Exception:
                 # No peer address yet (udpin learns it from the first datagram).
                 pass

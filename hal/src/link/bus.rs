@@ -51,11 +51,12 @@ fn open<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
     node: &Node<ipc::Service>,
     name: &str,
     history: usize,
+    max_publishers: usize,
 ) -> Result<Service<T>, BusError> {
     let service_name: ServiceName = name.try_into().map_err(|e| err("service name", name, e))?;
     node.service_builder(&service_name)
         .publish_subscribe::<T>()
-        .max_publishers(8)
+        .max_publishers(max_publishers)
         .max_subscribers(16)
         .subscriber_max_buffer_size(64)
         .history_size(history)
@@ -64,20 +65,22 @@ fn open<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
         .map_err(|e| err("open_or_create", name, e))
 }
 
-/// `<instance>/setpoint`.
+/// `<instance>/setpoint`: **one** publisher (the follower). A second publisher cannot be
+/// created, so two followers can never interleave setpoints.
 pub fn setpoint_service(
     node: &Node<ipc::Service>,
     instance: &str,
 ) -> Result<Service<Setpoint>, BusError> {
-    open(node, &setpoint_service_name(instance), 0)
+    open(node, &setpoint_service_name(instance), 0, 1)
 }
 
-/// `<instance>/vehicle-state` (history 1: a new subscriber gets the latest state).
+/// `<instance>/vehicle-state` (history 1: a new subscriber gets the latest state; one
+/// publisher, the link).
 pub fn vehicle_state_service(
     node: &Node<ipc::Service>,
     instance: &str,
 ) -> Result<Service<VehicleStateMsg>, BusError> {
-    open(node, &vehicle_state_service_name(instance), 1)
+    open(node, &vehicle_state_service_name(instance), 1, 1)
 }
 
 /// `<instance>/link-command`.
@@ -85,5 +88,5 @@ pub fn link_command_service(
     node: &Node<ipc::Service>,
     instance: &str,
 ) -> Result<Service<LinkCommand>, BusError> {
-    open(node, &link_command_service_name(instance), 0)
+    open(node, &link_command_service_name(instance), 0, 8)
 }

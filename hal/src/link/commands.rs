@@ -1,11 +1,16 @@
 //! COMMAND_LONG with acknowledgement, retries and timeouts: set mode, arm, take off, and
 //! disarm (on the ground only). A fixed table of in-flight commands, no allocation.
 //!
+//! A mode command never undoes the pilot: its retries stop as soon as the autopilot's
+//! heartbeat shows the mode reached (done, even if the ACK was lost) or a mode that is
+//! neither the one asked for nor the one when it was sent (someone else chose it:
+//! [`CommandOutcome::Superseded`]).
+//!
 //! There is deliberately no way to build MAV_CMD_DO_FLIGHTTERMINATION (or a forced disarm)
 //! here: the link never terminates a flight.
 
 use crate::frames::{BASE_MODE_CUSTOM_MODE_ENABLED, CopterMode};
-use crate::msg::CommandOutcome;
+use crate::msg::{CommandOutcome, RefusalReason};
 use mavlink::dialects::ardupilotmega::{COMMAND_ACK_DATA, COMMAND_LONG_DATA, MavCmd, MavResult};
 
 /// A command the link can send.
@@ -41,6 +46,17 @@ pub enum CommandRefusal {
     Busy,
 }
 
+impl CommandRefusal {
+    /// The refusal as the contract numbers it.
+    pub fn reason(&self) -> RefusalReason {
+        match self {
+            CommandRefusal::DisarmInFlight => RefusalReason::Flying,
+            CommandRefusal::TakeoffAltitude { .. } => RefusalReason::Altitude,
+            CommandRefusal::Busy => RefusalReason::Busy,
+        }
+    }
+}
+
 /// Retry policy.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CommandConfig {
@@ -73,6 +89,8 @@ struct InFlight {
     packet: COMMAND_LONG_DATA,
     deadline_s: f64,
     sent: u8,
+    /// The autopilot's custom mode when the command was started.
+    mode_at_start: Option<u32>,
 }
 
 /// A command that finished, for the caller to report.
@@ -95,6 +113,8 @@ pub struct Commands {
     target_system: u8,
     target_component: u8,
     slots: [Option<InFlight>; MAX_IN_FLIGHT],
+    /// The custom mode of the last autopilot heartbeat.
+    mode: Option<u32>,
 }
 
 /// The COMMAND_LONG for a request (confirmation 0).
@@ -140,6 +160,51 @@ impl Commands {
             target_system,
             target_component,
             slots: [const { None }; MAX_IN_FLIGHT],
+            mode: None,
+        }
+    }
+
+    /// An autopilot heartbeat in `custom_mode`: mode commands that see their mode reached
+    /// finish as accepted, those that see another mode chosen by someone else finish as
+    /// superseded — neither is sent again.
+    pub fn on_heartbeat(&mut self, custom_mode: u32, finished: &mut dyn FnMut(Finished)) {
+        self.mode = Some(custom_mode);
+        for slot in self.slots.iter_mut() {
+            let Some(f) = slot else { continue };
+            let CommandRequest::SetMode(asked) = f.request else {
+                continue;
+            };
+            let outcome = if custom_mode == asked.custom_mode() {
+                CommandOutcome::Accepted
+            } else if f.mode_at_start.is_some_and(|m| m != custom_mode) {
+                CommandOutcome::Superseded
+            } else {
+                continue;
+            };
+            finished(Finished {
+                id: f.id,
+                request: f.request,
+                outcome,
+                result: None,
+            });
+            *slot = None;
+        }
+    }
+
+    /// Cancels the mode commands still waiting (the pilot took over): reported as
+    /// superseded, never re-sent.
+    pub fn cancel_mode_commands(&mut self, finished: &mut dyn FnMut(Finished)) {
+        for slot in self.slots.iter_mut() {
+            let Some(f) = slot else { continue };
+            if matches!(f.request, CommandRequest::SetMode(_)) {
+                finished(Finished {
+                    id: f.id,
+                    request: f.request,
+                    outcome: CommandOutcome::Superseded,
+                    result: None,
+                });
+                *slot = None;
+            }
         }
     }
 
@@ -200,6 +265,7 @@ impl Commands {
             packet: packet.clone(),
             deadline_s: now_s + self.config.ack_timeout_s,
             sent: 1,
+            mode_at_start: self.mode,
         });
         Ok(packet)
     }
@@ -444,6 +510,67 @@ mod tests {
     }
 
     #[test]
+    fn a_lost_ack_does_not_undo_the_pilots_mode() {
+        // GUIDED; the link commands BRAKE; the ACK is lost and the pilot flips to LOITER
+        // before the retry: the retry must not happen.
+        let mut t = Commands::new(CommandConfig::default(), 1, 1);
+        t.on_heartbeat(CopterMode::Guided.custom_mode(), &mut |_| panic!());
+        t.start(
+            0.0,
+            0,
+            CommandRequest::SetMode(CopterMode::Brake),
+            true,
+            &mut |_| {},
+        )
+        .unwrap();
+        t.on_heartbeat(CopterMode::Guided.custom_mode(), &mut |_| {
+            panic!("no change yet")
+        });
+        let mut done = vec![];
+        t.on_heartbeat(CopterMode::Loiter.custom_mode(), &mut |f| done.push(f));
+        assert_eq!(done.len(), 1);
+        assert_eq!(done[0].outcome, CommandOutcome::Superseded);
+        let mut resent = 0;
+        t.poll(5.0, &mut |_| resent += 1, &mut |_| {
+            panic!("finished already")
+        });
+        assert_eq!(resent, 0, "BRAKE re-sent over the pilot's LOITER");
+    }
+
+    #[test]
+    fn a_mode_seen_reached_ends_the_retries_without_the_ack() {
+        let mut t = Commands::new(CommandConfig::default(), 1, 1);
+        t.on_heartbeat(CopterMode::Guided.custom_mode(), &mut |_| {});
+        t.start(
+            0.0,
+            4,
+            CommandRequest::SetMode(CopterMode::Brake),
+            true,
+            &mut |_| {},
+        )
+        .unwrap();
+        let mut done = vec![];
+        t.on_heartbeat(CopterMode::Brake.custom_mode(), &mut |f| done.push(f));
+        assert_eq!((done[0].id, done[0].outcome), (4, CommandOutcome::Accepted));
+        assert_eq!(t.in_flight(), 0);
+        // A pilot override cancels what is left.
+        t.start(
+            1.0,
+            5,
+            CommandRequest::SetMode(CopterMode::Loiter),
+            true,
+            &mut |_| {},
+        )
+        .unwrap();
+        t.start(1.0, 6, CommandRequest::Arm, true, &mut |_| {})
+            .unwrap();
+        let mut cancelled = vec![];
+        t.cancel_mode_commands(&mut |f| cancelled.push((f.id, f.outcome)));
+        assert_eq!(cancelled, vec![(5, CommandOutcome::Superseded)]);
+        assert_eq!(t.in_flight(), 1, "arm still waits");
+    }
+
+    #[test]
     fn the_table_is_bounded() {
         let mut t = Commands::new(CommandConfig::default(), 1, 1);
         // Only 3 distinct MAV_CMDs exist among requests, so the table never fills from
@@ -455,6 +582,7 @@ mod tests {
                 packet: command_long(CommandRequest::Arm, 1, 1),
                 deadline_s: 10.0,
                 sent: 1,
+                mode_at_start: None,
             });
         }
         for slot in t.slots.iter_mut() {

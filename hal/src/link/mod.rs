@@ -4,12 +4,16 @@
 //! - the **receive thread** blocks on the MAVLink connection and hands decoded frames to
 //!   the main loop through a bounded, pre-allocated channel (re-opening serial/TCP
 //!   transports that vanish);
-//! - the **main loop** polls the iceoryx2 setpoint and command subscribers, applies
-//!   telemetry, steps the [`safety`] state machine and writes MAVLink. Its setpoint path
-//!   (receive → encode → send) does not allocate, does not take a lock another thread holds
-//!   for long, and does no blocking I/O other than the datagram `send` itself.
+//! - the **main loop** runs named steps: receive telemetry, poll setpoints (admitted by
+//!   [`admission`]), poll link commands, step the [`safety`] state machine, apply its
+//!   outputs, log its events, retry commands, periodic sends, publish the vehicle state.
+//!   Its setpoint path (receive → admit → encode → send) does not allocate, does not take
+//!   a lock another thread holds for long, and does no blocking I/O other than the
+//!   datagram `send` itself.
 
+pub mod admission;
 pub mod bus;
+pub mod captures;
 pub mod commands;
 pub mod connection;
 pub mod inbound;
@@ -19,9 +23,12 @@ pub mod vehicle_state;
 
 use crate::frames::CopterMode;
 use crate::msg::{
-    CommandKind, CommandOutcome, LINK_COMMAND_VERSION, LinkCommand, Setpoint, VehicleStateMsg,
-    monotonic_now_ns, setpoint_flags,
+    CommandKind, CommandOutcome, CommandReport, LINK_COMMAND_VERSION, LinkCommand, NO_MAV_RESULT,
+    RefusalReason, RejectReason, ReleaseEnd, Setpoint, VehicleStateMsg, monotonic_now_ns,
+    setpoint_flags,
 };
+use admission::{Admission, AdmissionConfig, AdmissionContext};
+use captures::Captures;
 use commands::{CommandConfig, CommandRequest, Commands, Finished};
 use connection::{ConnectionError, Endpoint, SharedConnection, Signing};
 use mavlink::MavHeader;
@@ -31,7 +38,10 @@ use mavlink::dialects::ardupilotmega::{
 };
 use mavlink::error::MessageReadError;
 use nalgebra::Vector3;
-use safety::{Safety, SafetyConfig, SafetyInputs, SetpointAction, StopStatus};
+use safety::{
+    RequestResult, Safety, SafetyConfig, SafetyInputs, SafetyOutputs, SessionRequest,
+    SetpointAction, StopStatus,
+};
 use setpoint_writer::{AutopilotFrames, SetpointWriter, WriterConfig};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
@@ -59,6 +69,8 @@ pub struct LinkConfig {
     pub signing: Option<Signing>,
     /// Safety thresholds.
     pub safety: SafetyConfig,
+    /// Limits every setpoint must respect.
+    pub admission: AdmissionConfig,
     /// Command retries.
     pub commands: CommandConfig,
     /// Vehicle-state publication rate, Hz. Default 25 (≥ 20 required).
@@ -117,6 +129,7 @@ impl LinkConfig {
             writer: WriterConfig::default(),
             signing: None,
             safety: SafetyConfig::default(),
+            admission: AdmissionConfig::default(),
             commands: CommandConfig::default(),
             state_rate_hz: 25.0,
             latency: None,
@@ -139,7 +152,7 @@ pub enum LinkError {
 }
 
 /// Telemetry streams requested with MAV_CMD_SET_MESSAGE_INTERVAL: (message id, period s).
-pub const STREAMS: [(u32, f64); 9] = [
+pub const STREAMS: [(u32, f64); 12] = [
     (0, 1.0),   // HEARTBEAT (the autopilot sends it anyway)
     (33, 0.04), // GLOBAL_POSITION_INT, 25 Hz
     (32, 0.04), // LOCAL_POSITION_NED, 25 Hz
@@ -149,6 +162,9 @@ pub const STREAMS: [(u32, f64); 9] = [
     (24, 0.2),  // GPS_RAW_INT, 5 Hz
     (242, 1.0), // HOME_POSITION, 1 Hz
     (193, 0.5), // EKF_STATUS_REPORT, 2 Hz
+    (245, 0.5), // EXTENDED_SYS_STATE (landed state), 2 Hz
+    (85, 0.2),  // POSITION_TARGET_LOCAL_NED (what GUIDED tracks), 5 Hz
+    (158, 0.5), // MOUNT_STATUS (gimbal), 2 Hz
 ];
 
 /// Message id of GPS_GLOBAL_ORIGIN.
@@ -314,6 +330,49 @@ fn receive_thread(
     }
 }
 
+/// A periodic send: due every `period_s`, never in a burst after a pause.
+#[derive(Debug, Clone, Copy)]
+struct Ticker {
+    next_s: f64,
+    period_s: f64,
+}
+
+impl Ticker {
+    fn new(start_s: f64, period_s: f64) -> Self {
+        Ticker {
+            next_s: start_s,
+            period_s,
+        }
+    }
+
+    /// Whether it is due at `now_s`; if so the next time is scheduled.
+    fn due(&mut self, now_s: f64) -> bool {
+        if now_s < self.next_s {
+            return false;
+        }
+        self.next_s += self.period_s;
+        if self.next_s < now_s {
+            self.next_s = now_s + self.period_s;
+        }
+        true
+    }
+}
+
+/// The newest admitted setpoint and when it was received.
+#[derive(Debug, Clone, Copy)]
+struct Latest {
+    sp: Setpoint,
+    received_ns: u64,
+}
+
+/// A session command waiting for the safety step, with the caller's id.
+#[derive(Debug, Clone, Copy)]
+struct PendingRequest {
+    id: u64,
+    kind: CommandKind,
+    request: SessionRequest,
+}
+
 /// The link process state owned by the main loop.
 struct Link {
     config: LinkConfig,
@@ -325,12 +384,18 @@ struct Link {
     safety: Safety,
     commands: Commands,
     writer: SetpointWriter,
+    admission: Admission,
+    captures: Captures,
     out: VehicleStateMsg,
-    latest: Option<Setpoint>,
+    latest: Option<Latest>,
+    /// The session the admission state (`first_of_session`, captures) belongs to.
+    admitted_session: Option<u64>,
+    first_of_session: bool,
+    new_setpoint: bool,
+    received_ns: u64,
     hold_position: Vector3<f64>,
     hold_yaw: f64,
     start_s: f64,
-    tx_errors: u64,
     tx_log: LogLimit,
     sp_log: LogLimit,
     wrong_system: u64,
@@ -338,6 +403,12 @@ struct Link {
     streams_received: bool,
     origin_requested_s: f64,
     origin_changed: bool,
+    send_failed: bool,
+    request: Option<PendingRequest>,
+    /// A DO_SET_ROI was sent and not cleared yet.
+    roi_sent: bool,
+    heartbeat: Ticker,
+    state_ticker: Ticker,
 }
 
 impl Link {
@@ -345,16 +416,20 @@ impl Link {
         ((now - self.start_s) * 1e3) as u32
     }
 
+    /// Sends one message; a failure is counted, logged (rate-limited) and returned.
     fn send(&mut self, now: f64, msg: &MavMessage) -> bool {
         let conn = match self.slot.read() {
             Ok(g) => g.clone(),
             Err(_) => None,
         };
-        let Some(conn) = conn else { return false };
+        let Some(conn) = conn else {
+            self.out.tx_errors += 1;
+            return false;
+        };
         match conn.send(&self.header, msg) {
             Ok(_) => true,
             Err(e) => {
-                self.tx_errors += 1;
+                self.out.tx_errors += 1;
                 if let Some(n) = self.tx_log.allow(now) {
                     tracing::warn!(error = %e, suppressed = n, "MAVLink send failed");
                 }
@@ -403,15 +478,56 @@ impl Link {
         self.streams_requested_s = now;
     }
 
+    /// Publishes the outcome of the daemon's command `id` (0: the link's own, not
+    /// published).
+    fn publish_outcome(
+        &mut self,
+        id: u64,
+        kind: Option<CommandKind>,
+        outcome: CommandOutcome,
+        mav_result: u32,
+        refusal: RefusalReason,
+    ) {
+        self.out.record_command(CommandReport {
+            id,
+            kind: kind.map_or(0, |k| k as u32),
+            outcome: outcome as u32,
+            mav_result,
+            refusal: refusal as u32,
+        });
+    }
+
     fn report(&mut self, f: Finished) {
-        if f.id != 0 {
-            self.out.last_command_id = f.id;
-            self.out.last_command_outcome = f.outcome as u32;
-        }
+        let kind = match f.request {
+            CommandRequest::SetMode(_) => None,
+            CommandRequest::Arm => Some(CommandKind::Arm),
+            CommandRequest::Disarm => Some(CommandKind::Disarm),
+            CommandRequest::Takeoff { .. } => Some(CommandKind::Takeoff),
+        };
+        // A mode command answers a SetMode, a release to LOITER or a BrakeNow: keep the
+        // kind the daemon sent.
+        let kind = kind.or_else(|| {
+            self.out
+                .command(f.id)
+                .and_then(|r| CommandKind::from_u32(r.kind))
+        });
+        self.publish_outcome(
+            f.id,
+            kind,
+            f.outcome,
+            f.result.map_or(NO_MAV_RESULT, |r| r as u32),
+            RefusalReason::None,
+        );
         tracing::info!(id = f.id, request = ?f.request, outcome = ?f.outcome, result = ?f.result, "command finished");
     }
 
-    fn start_command(&mut self, now: f64, id: u64, req: CommandRequest) {
+    /// Refuses the daemon's command `id` with `why`.
+    fn refuse(&mut self, id: u64, kind: Option<CommandKind>, why: RefusalReason) {
+        tracing::warn!(id, ?kind, reason = ?why, "link command refused");
+        self.publish_outcome(id, kind, CommandOutcome::Refused, NO_MAV_RESULT, why);
+    }
+
+    fn start_command(&mut self, now: f64, id: u64, kind: Option<CommandKind>, req: CommandRequest) {
         let on_ground = self.state.on_ground();
         let mut superseded = [None; commands::MAX_IN_FLIGHT];
         let mut n = 0;
@@ -426,17 +542,18 @@ impl Link {
         }
         match r {
             Ok(packet) => {
-                if id != 0 {
-                    self.out.last_command_id = id;
-                    self.out.last_command_outcome = CommandOutcome::Pending as u32;
-                }
+                self.publish_outcome(
+                    id,
+                    kind,
+                    CommandOutcome::Pending,
+                    NO_MAV_RESULT,
+                    RefusalReason::None,
+                );
                 self.send_command(now, &packet);
             }
             Err(refusal) => {
                 tracing::warn!(id, request = ?req, %refusal, "command refused");
-                if id != 0 {
-                    self.refuse(id);
-                }
+                self.refuse(id, kind, refusal.reason());
             }
         }
     }
@@ -447,12 +564,28 @@ impl Link {
             return;
         }
         if let MavMessage::COMMAND_ACK(ack) = msg {
+            if ack.command == self.writer.camera_command()
+                && self.captures.on_ack(
+                    ack.result == mavlink::dialects::ardupilotmega::MavResult::MAV_RESULT_ACCEPTED,
+                )
+            {
+                return;
+            }
             if let Some(f) = self.commands.on_ack(now, ack) {
                 self.report(f);
             }
             return;
         }
+        let before = (self.state.custom_mode, self.state.armed);
         let applied = self.state.apply(now, msg);
+        if applied == Applied::Heartbeat && before != (self.state.custom_mode, self.state.armed) {
+            tracing::info!(
+                custom_mode = self.state.custom_mode,
+                armed = self.state.armed,
+                compid = header.component_id,
+                "autopilot mode"
+            );
+        }
         if applied == Applied::OriginChanged {
             self.origin_changed = true;
             let o = self.state.ekf_origin;
@@ -463,52 +596,298 @@ impl Link {
                 "EKF origin changed: holding"
             );
         }
-        if applied == Applied::Heartbeat && header.component_id != self.target_component {
-            self.target_component = header.component_id;
+        if applied == Applied::Heartbeat {
+            let mut done = [None; commands::MAX_IN_FLIGHT];
+            let mut n = 0;
             self.commands
-                .set_target(self.config.target_system, header.component_id);
-            self.writer
-                .set_target(self.config.target_system, header.component_id);
+                .on_heartbeat(self.state.custom_mode, &mut |f| {
+                    done[n] = Some(f);
+                    n += 1;
+                });
+            for f in done.into_iter().flatten() {
+                self.report(f);
+            }
+            if header.component_id != self.target_component {
+                self.target_component = header.component_id;
+                self.commands
+                    .set_target(self.config.target_system, header.component_id);
+                self.writer
+                    .set_target(self.config.target_system, header.component_id);
+            }
         }
         if matches!(msg, MavMessage::LOCAL_POSITION_NED(_)) {
             self.streams_received = true;
         }
     }
 
-    /// Publishes that the daemon's command `id` was refused.
-    fn refuse(&mut self, id: u64) {
-        self.out.last_command_id = id;
-        self.out.last_command_outcome = CommandOutcome::Refused as u32;
-    }
-
-    /// A command from the daemon. Once `stopping`, every one is refused: a mode command
-    /// would replace our BRAKE or LOITER (the same MAV_CMD).
+    /// A command from the daemon. Session commands wait for the safety step; the others
+    /// go out now. Once `stopping`, every one is refused: a mode command would replace our
+    /// BRAKE or LOITER (the same MAV_CMD).
     fn on_link_command(&mut self, now: f64, c: &LinkCommand, stopping: bool) {
+        let kind = CommandKind::from_u32(c.kind);
         if c.version != LINK_COMMAND_VERSION {
             tracing::warn!(
                 version = c.version,
-                "link command of another version ignored"
+                id = c.id,
+                "link command of another version"
             );
-            return;
+            return self.refuse(c.id, None, RefusalReason::Version);
         }
         if stopping {
-            tracing::warn!(id = c.id, kind = c.kind, "link command refused: stopping");
-            self.refuse(c.id);
-            return;
+            return self.refuse(c.id, kind, RefusalReason::Stopping);
         }
-        let req = match CommandKind::from_u32(c.kind) {
-            Some(CommandKind::SetMode) => match CopterMode::from_custom_mode(c.custom_mode) {
-                Some(m) => CommandRequest::SetMode(m),
-                None => return self.refuse(c.id),
-            },
-            Some(CommandKind::Arm) => CommandRequest::Arm,
-            Some(CommandKind::Disarm) => CommandRequest::Disarm,
-            Some(CommandKind::Takeoff) => CommandRequest::Takeoff {
-                altitude_m: c.altitude_m,
-            },
-            None => return self.refuse(c.id),
+        let Some(kind) = kind else {
+            return self.refuse(c.id, None, RefusalReason::UnknownKind);
         };
-        self.start_command(now, c.id, req);
+        let request = match kind {
+            CommandKind::SetMode => {
+                let allowed = [
+                    CopterMode::Guided,
+                    CopterMode::Loiter,
+                    CopterMode::Brake,
+                    CopterMode::Rtl,
+                    CopterMode::SmartRtl,
+                    CopterMode::Land,
+                ];
+                let Some(m) =
+                    CopterMode::from_custom_mode(c.custom_mode).filter(|m| allowed.contains(m))
+                else {
+                    return self.refuse(c.id, Some(kind), RefusalReason::ModeNotAllowed);
+                };
+                if self.safety.braking_or_overridden() {
+                    return self.refuse(c.id, Some(kind), RefusalReason::BrakeOrOverride);
+                }
+                return self.start_command(now, c.id, Some(kind), CommandRequest::SetMode(m));
+            }
+            CommandKind::Arm => {
+                return self.start_command(now, c.id, Some(kind), CommandRequest::Arm);
+            }
+            CommandKind::Disarm => {
+                return self.start_command(now, c.id, Some(kind), CommandRequest::Disarm);
+            }
+            CommandKind::Takeoff => {
+                let req = CommandRequest::Takeoff {
+                    altitude_m: c.altitude_m,
+                };
+                return self.start_command(now, c.id, Some(kind), req);
+            }
+            CommandKind::Engage => SessionRequest::Engage {
+                session: c.session_id,
+            },
+            CommandKind::Release => match ReleaseEnd::from_u32(c.release_end) {
+                Some(end) => SessionRequest::Release {
+                    session: c.session_id,
+                    end,
+                },
+                None => return self.refuse(c.id, Some(kind), RefusalReason::UnknownKind),
+            },
+            CommandKind::BrakeNow => SessionRequest::BrakeNow,
+        };
+        self.request = Some(PendingRequest {
+            id: c.id,
+            kind,
+            request,
+        });
+    }
+
+    /// Step: telemetry and acknowledgements from the receive thread.
+    fn receive_telemetry(&mut self, now: f64, rx: &Receiver<Frame>) {
+        while let Ok((h, m)) = rx.try_recv() {
+            self.on_frame(now, h, &m);
+        }
+    }
+
+    /// Step: keep the newest admitted setpoint; count and publish the rejected ones.
+    fn poll_setpoints(&mut self, now: f64, sub: &SetpointSubscriber) {
+        self.new_setpoint = false;
+        if self.admitted_session != self.safety.session() {
+            self.admitted_session = self.safety.session();
+            self.first_of_session = true;
+            self.latest = None;
+            self.captures.start_session();
+        }
+        loop {
+            match sub.receive() {
+                Ok(Some(sample)) => {
+                    let received_ns = monotonic_now_ns();
+                    let sp = *sample.payload();
+                    self.out.last_setpoint_seq = sp.seq;
+                    self.admit(now, sp, received_ns);
+                }
+                Ok(None) => break,
+                Err(e) => {
+                    if let Some(n) = self.sp_log.allow(now) {
+                        tracing::warn!(error = ?e, suppressed = n, "setpoint receive failed");
+                    }
+                    break;
+                }
+            }
+        }
+    }
+
+    fn admit(&mut self, now: f64, sp: Setpoint, received_ns: u64) {
+        let frames = self.frames();
+        let cx = AdmissionContext {
+            received_ns,
+            session: self.safety.session(),
+            first_of_session: self.first_of_session,
+            last_trigger_count: self.captures.seen(),
+            ekf_origin: frames.ekf_origin,
+            home: frames.home,
+            vehicle_enu_m: self
+                .state
+                .position_fresh(now)
+                .then_some(self.state.position_enu_m),
+        };
+        match self.admission.check(&sp, &cx) {
+            Ok(()) => {
+                if self
+                    .latest
+                    .is_none_or(|l| sp.seq > l.sp.seq || sp.stamp_ns > l.sp.stamp_ns)
+                {
+                    self.latest = Some(Latest { sp, received_ns });
+                    self.new_setpoint = true;
+                    self.received_ns = received_ns;
+                    self.first_of_session = false;
+                    self.captures.on_setpoint(sp.trigger_count);
+                }
+            }
+            Err(reason) => {
+                self.out.setpoints_rejected += 1;
+                self.out.last_reject_reason = reason as u32;
+                if reason == RejectReason::FutureStamp {
+                    self.out.future_stamps += 1;
+                }
+                if let Some(n) = self.sp_log.allow(now) {
+                    let a = self.admission.config();
+                    tracing::warn!(
+                        seq = sp.seq,
+                        session = sp.session_id,
+                        ?reason,
+                        total = self.out.setpoints_rejected,
+                        suppressed = n,
+                        max_speed_mps = a.max_speed_mps,
+                        max_acceleration_mps2 = a.max_acceleration_mps2,
+                        min_altitude_m = a.min_altitude_m,
+                        engage_max_distance_m = a.engage_max_distance_m,
+                        future_tolerance_s = a.future_tolerance_s,
+                        "setpoint rejected"
+                    );
+                }
+            }
+        }
+    }
+
+    /// Step: link commands from the daemon (at most one session command per step; the
+    /// rest wait in the subscriber's queue).
+    fn poll_commands(&mut self, now: f64, sub: &CommandSubscriber, stopping: bool) {
+        while self.request.is_none() {
+            match sub.receive() {
+                Ok(Some(sample)) => {
+                    let c = *sample.payload();
+                    self.on_link_command(now, &c, stopping);
+                }
+                _ => break,
+            }
+        }
+    }
+
+    /// Step: the safety state machine.
+    fn step_safety(&mut self, now: f64, stop_requested: bool) -> SafetyOutputs {
+        let now_ns = monotonic_now_ns();
+        let inputs = SafetyInputs {
+            now_s: now,
+            setpoint_age_s: self
+                .latest
+                .map(|l| now_ns.saturating_sub(l.sp.stamp_ns.max(l.received_ns)) as f64 * 1e-9),
+            new_setpoint: self.new_setpoint,
+            setpoint_hold: self.latest.is_some_and(|l| l.sp.has(setpoint_flags::HOLD)),
+            custom_mode: self.state.heartbeat_s.map(|_| self.state.custom_mode),
+            heartbeat_age_s: self.state.heartbeat_age_s(now),
+            speed_mps: self.state.velocity_enu_mps.norm(),
+            position_fresh: self.state.position_fresh(now),
+            airborne: self.state.airborne(now),
+            stop_requested,
+            frame_ready: self.writer.ready(&self.frames()).is_ok(),
+            frame_changed: std::mem::take(&mut self.origin_changed),
+            send_failed: std::mem::take(&mut self.send_failed),
+            request: self.request.map(|r| r.request),
+        };
+        self.safety.step(&inputs)
+    }
+
+    /// Step: what the safety step decided goes out.
+    fn apply(&mut self, now: f64, o: &SafetyOutputs) {
+        match o.setpoint {
+            SetpointAction::None => {}
+            SetpointAction::Forward => {
+                if let Some(l) = self.latest {
+                    self.forward(now, &l.sp, false);
+                    if let Some(probe) = &self.config.latency {
+                        probe.record(monotonic_now_ns().saturating_sub(self.received_ns));
+                    }
+                }
+            }
+            SetpointAction::HoldAtSetpoint => {
+                if let Some(l) = self.latest {
+                    self.forward(now, &l.sp, true);
+                }
+            }
+            SetpointAction::HoldHere => {
+                self.hold_position = self.state.position_enu_m;
+                self.hold_yaw = self.state.attitude_rpy_rad[2];
+                self.hold(now);
+            }
+            SetpointAction::HoldResend => self.hold(now),
+        }
+        // Captures owed go out while the session flies, a few per step.
+        if matches!(o.state, crate::msg::SafetyState::Streaming) {
+            while self.captures.take_due(now) {
+                let m = self.writer.camera_trigger();
+                if !self.send(now, &m) {
+                    self.captures.send_failed();
+                }
+            }
+        }
+        self.captures.poll(now);
+        let counts = self.captures.counts();
+        self.out.captures_requested = counts.requested;
+        self.out.captures_taken = counts.taken;
+        self.out.captures_failed = counts.failed;
+
+        let request = self.request.take();
+        if o.events.pilot_override {
+            let mut done = [None; commands::MAX_IN_FLIGHT];
+            let mut n = 0;
+            self.commands.cancel_mode_commands(&mut |f| {
+                done[n] = Some(f);
+                n += 1;
+            });
+            for f in done.into_iter().flatten() {
+                self.report(f);
+            }
+        }
+        if (o.events.released || o.events.pilot_override || o.events.brake) && self.roi_sent {
+            self.clear_roi(now);
+        }
+        let (id, kind) = match (&request, o.request) {
+            (Some(r), Some(RequestResult::ModeCommand)) => (r.id, Some(r.kind)),
+            _ => (0, None),
+        };
+        if let Some(mode) = o.command_mode {
+            self.start_command(now, id, kind, CommandRequest::SetMode(mode));
+        }
+        match (request, o.request) {
+            (Some(r), Some(RequestResult::Done)) => self.publish_outcome(
+                r.id,
+                Some(r.kind),
+                CommandOutcome::Accepted,
+                NO_MAV_RESULT,
+                RefusalReason::None,
+            ),
+            (Some(r), Some(RequestResult::Refused(why))) => self.refuse(r.id, Some(r.kind), why),
+            _ => {}
+        }
     }
 
     fn forward(&mut self, now: f64, sp: &Setpoint, hold: bool) {
@@ -520,9 +899,12 @@ impl Link {
             Ok(m) => {
                 if self.send(now, &m) {
                     self.out.setpoints_sent += 1;
+                } else {
+                    self.send_failed = true;
                 }
             }
             Err(e) => {
+                self.send_failed = true;
                 if let Some(n) = self.sp_log.allow(now) {
                     tracing::warn!(error = %e, suppressed = n, seq = sp.seq, "setpoint not sent");
                 }
@@ -532,13 +914,16 @@ impl Link {
         if sp.has(setpoint_flags::LOOK_AT_VALID) {
             let vehicle = self.state.position_enu_m;
             if let Ok(Some(m)) = self.writer.gimbal(now, sp, &frames, &vehicle) {
+                self.roi_sent = true;
                 self.send(now, &m);
             }
         }
-        if sp.has(setpoint_flags::CAMERA_TRIGGER) && !hold {
-            let m = self.writer.camera_trigger();
-            self.send(now, &m);
-        }
+    }
+
+    fn clear_roi(&mut self, now: f64) {
+        let m = self.writer.roi_none();
+        self.send(now, &m);
+        self.roi_sent = false;
     }
 
     fn hold(&mut self, now: f64) {
@@ -550,9 +935,12 @@ impl Link {
             self.time_boot_ms(now),
         ) {
             Ok(m) => {
-                self.send(now, &m);
+                if !self.send(now, &m) {
+                    self.send_failed = true;
+                }
             }
             Err(e) => {
+                self.send_failed = true;
                 if let Some(n) = self.sp_log.allow(now) {
                     tracing::warn!(error = %e, suppressed = n, "hold target not sent");
                 }
@@ -560,21 +948,166 @@ impl Link {
         }
     }
 
-    fn fill_out(&mut self, now: f64) {
+    /// Step: log what happened and count it.
+    fn log_events(&mut self, now: f64, o: &SafetyOutputs) {
+        let ev = o.events;
+        let c = *self.safety.config();
+        if ev.stop_requested {
+            tracing::info!(safety = ?o.state, "stop requested");
+        }
+        if ev.engaged {
+            tracing::info!(session = ?self.safety.session(), "session engaged");
+        }
+        if ev.released {
+            tracing::info!("session released");
+        }
+        if ev.stale_hold || ev.frame_hold || ev.send_failure || ev.not_airborne {
+            if o.setpoint == SetpointAction::HoldHere {
+                self.out.stale_holds += 1;
+            }
+            let p = self.hold_position;
+            let why = if ev.stale_hold {
+                "setpoints stale"
+            } else if ev.frame_hold {
+                "EKF origin changed"
+            } else if ev.send_failure {
+                "send failed"
+            } else {
+                "not airborne"
+            };
+            tracing::warn!(
+                why,
+                stale_after_s = c.stale_after_s,
+                x = p.x,
+                y = p.y,
+                z = p.z,
+                "holding at the current position"
+            );
+        }
+        if ev.pilot_override {
+            self.out.pilot_overrides += 1;
+            tracing::warn!(
+                custom_mode = self.state.custom_mode,
+                "pilot override: setpoints stopped; engage again to resume"
+            );
+        }
+        if ev.brake {
+            self.out.brakes += 1;
+            if ev.stop_brake {
+                tracing::warn!("stop requested while flying: holding here, BRAKE");
+            } else if ev.brake_no_position {
+                tracing::warn!("no fresh position to hold at: BRAKE");
+            } else {
+                tracing::warn!(brake_after_s = c.brake_after_s, "no setpoint: BRAKE");
+            }
+        }
+        if ev.loiter {
+            tracing::warn!("braked: LOITER");
+        }
+        if ev.link_lost {
+            self.out.link_losses += 1;
+            tracing::error!(
+                link_lost_after_s = c.link_lost_after_s,
+                "autopilot heartbeat lost: link lost, retrying"
+            );
+        }
+        if ev.link_recovered {
+            tracing::info!("autopilot heartbeat back: link recovered");
+            self.request_streams(now);
+        }
+    }
+
+    /// Step: command retries and timeouts.
+    fn poll_retries(&mut self, now: f64) {
+        let mut resend = [const { None }; commands::MAX_IN_FLIGHT];
+        let mut done = [None; commands::MAX_IN_FLIGHT];
+        let (mut nr, mut nd) = (0, 0);
+        self.commands.poll(
+            now,
+            &mut |p| {
+                resend[nr] = Some(p.clone());
+                nr += 1;
+            },
+            &mut |f| {
+                done[nd] = Some(f);
+                nd += 1;
+            },
+        );
+        for p in resend.into_iter().flatten() {
+            self.send_command(now, &p);
+        }
+        for f in done.into_iter().flatten() {
+            self.report(f);
+        }
+    }
+
+    /// Step: heartbeat at 1 Hz, stream requests until telemetry flows, the origin request.
+    fn periodic(&mut self, now: f64) {
+        if self.heartbeat.due(now) {
+            let hb = MavMessage::HEARTBEAT(our_heartbeat());
+            self.send(now, &hb);
+        }
+        let streams_due = if self.streams_received { 30.0 } else { 2.0 };
+        if self.state.heartbeat_s.is_some() && now - self.streams_requested_s >= streams_due {
+            self.request_streams(now);
+        }
+        self.request_origin(now);
+    }
+
+    /// Step: the vehicle state at its rate.
+    fn publish_state(&mut self, now: f64, publisher: &StatePublisher) {
+        if !self.state_ticker.due(now) {
+            return;
+        }
         self.state.fill(now, &mut self.out);
         self.out.stamp_ns = monotonic_now_ns();
         self.out.seq += 1;
         self.out.link_status = self.safety.link() as u32;
         self.out.safety_state = self.safety.state() as u32;
+        self.out.session_id = self.safety.session().unwrap_or(0);
         self.out.rx_frames = self.counters.frames.load(Ordering::Relaxed);
         self.out.rx_errors = self.counters.errors.load(Ordering::Relaxed) + self.wrong_system;
-        if let Some(sp) = &self.latest {
-            self.out.last_setpoint_seq = sp.seq;
-            self.out.setpoint_age_s =
-                (monotonic_now_ns().saturating_sub(sp.stamp_ns)) as f64 * 1e-9;
+        self.out.rx_dropped = self.counters.dropped.load(Ordering::Relaxed);
+        self.out.setpoint_age_s = match self.latest {
+            Some(l) => {
+                monotonic_now_ns().saturating_sub(l.sp.stamp_ns.max(l.received_ns)) as f64 * 1e-9
+            }
+            None => crate::msg::NEVER_S,
+        };
+        if let Err(e) = publisher.send_copy(self.out)
+            && let Some(n) = self.tx_log.allow(now)
+        {
+            tracing::warn!(error = ?e, suppressed = n, "vehicle-state publish failed");
+        }
+    }
+
+    /// Whether the loop may end now.
+    fn should_exit(&self, o: &SafetyOutputs) -> bool {
+        match o.stop {
+            StopStatus::Running | StopStatus::Stopping => false,
+            StopStatus::Safe if self.commands.in_flight() > 0 => false,
+            StopStatus::Safe => {
+                tracing::info!(safety = ?self.safety.state(), "stopped");
+                true
+            }
+            StopStatus::GaveUp => {
+                tracing::error!(
+                    safety = ?self.safety.state(),
+                    commands_in_flight = self.commands.in_flight(),
+                    "stopped without BRAKE/LOITER confirmed; the last hold target stands"
+                );
+                true
+            }
         }
     }
 }
+
+type SetpointSubscriber =
+    iceoryx2::port::subscriber::Subscriber<iceoryx2::prelude::ipc::Service, Setpoint, ()>;
+type CommandSubscriber =
+    iceoryx2::port::subscriber::Subscriber<iceoryx2::prelude::ipc::Service, LinkCommand, ()>;
+type StatePublisher =
+    iceoryx2::port::publisher::Publisher<iceoryx2::prelude::ipc::Service, VehicleStateMsg, ()>;
 
 /// Runs the link until `stop` is set (by SIGTERM or SIGINT in `flightd link`). A vehicle
 /// the link is flying is first brought to rest: a position hold where it is, BRAKE, then
@@ -587,6 +1120,7 @@ pub fn run(config: LinkConfig, stop: Arc<AtomicBool>) -> Result<(), LinkError> {
             config.state_rate_hz
         )));
     }
+    config.admission.validate().map_err(LinkError::Config)?;
     let node = bus::node()?;
     let sp_service = bus::setpoint_service(&node, &config.instance)?;
     let vs_service = bus::vehicle_state_service(&node, &config.instance)?;
@@ -641,12 +1175,17 @@ pub fn run(config: LinkConfig, stop: Arc<AtomicBool>) -> Result<(), LinkError> {
             target_system: config.target_system,
             ..config.writer
         }),
+        admission: Admission::new(config.admission),
+        captures: Captures::new(config.commands.ack_timeout_s),
         out: VehicleStateMsg::unknown(),
         latest: None,
+        admitted_session: None,
+        first_of_session: true,
+        new_setpoint: false,
+        received_ns: 0,
         hold_position: Vector3::zeros(),
         hold_yaw: 0.0,
         start_s: start,
-        tx_errors: 0,
         tx_log: LogLimit::new(5.0),
         sp_log: LogLimit::new(5.0),
         wrong_system: 0,
@@ -654,222 +1193,31 @@ pub fn run(config: LinkConfig, stop: Arc<AtomicBool>) -> Result<(), LinkError> {
         streams_received: false,
         origin_requested_s: f64::NEG_INFINITY,
         origin_changed: false,
+        send_failed: false,
+        request: None,
+        roi_sent: false,
+        heartbeat: Ticker::new(start, 1.0),
+        state_ticker: Ticker::new(start, 1.0 / config.state_rate_hz),
         slot,
         counters,
         config,
     };
 
-    let state_period = 1.0 / link.config.state_rate_hz;
-    let mut next_heartbeat = start;
-    let mut next_state = start;
-    let mut invalid_setpoints = 0u64;
-
     loop {
         let now = now_s();
         let stop_requested = stop.load(Ordering::Relaxed);
-
-        // 1. Telemetry and acknowledgements.
-        while let Ok((h, m)) = rx.try_recv() {
-            link.on_frame(now, h, &m);
+        link.receive_telemetry(now, &rx);
+        link.poll_setpoints(now, &sp_sub);
+        link.poll_commands(now, &cmd_sub, stop_requested);
+        let o = link.step_safety(now, stop_requested);
+        link.apply(now, &o);
+        link.log_events(now, &o);
+        link.poll_retries(now);
+        link.periodic(now);
+        link.publish_state(now, &vs_pub);
+        if link.should_exit(&o) {
+            break;
         }
-
-        // 2. Setpoints: keep the newest valid one.
-        let mut new_setpoint = false;
-        let mut received_ns = 0;
-        loop {
-            match sp_sub.receive() {
-                Ok(Some(sample)) => {
-                    received_ns = monotonic_now_ns();
-                    let sp = *sample.payload();
-                    match sp.validate() {
-                        Ok(()) => {
-                            if link
-                                .latest
-                                .is_none_or(|l| sp.seq > l.seq || sp.stamp_ns > l.stamp_ns)
-                            {
-                                link.latest = Some(sp);
-                                new_setpoint = true;
-                            }
-                        }
-                        Err(e) => {
-                            invalid_setpoints += 1;
-                            if let Some(n) = link.sp_log.allow(now) {
-                                tracing::warn!(error = %e, total = invalid_setpoints, suppressed = n, "setpoint rejected");
-                            }
-                        }
-                    }
-                }
-                Ok(None) => break,
-                Err(e) => {
-                    if let Some(n) = link.sp_log.allow(now) {
-                        tracing::warn!(error = ?e, suppressed = n, "setpoint receive failed");
-                    }
-                    break;
-                }
-            }
-        }
-
-        // 3. Commands from the daemon.
-        while let Ok(Some(sample)) = cmd_sub.receive() {
-            let c = *sample.payload();
-            link.on_link_command(now, &c, stop_requested);
-        }
-
-        // 4. Safety.
-        let now_ns = monotonic_now_ns();
-        let inputs = SafetyInputs {
-            now_s: now,
-            setpoint_age_s: link
-                .latest
-                .map(|sp| now_ns.saturating_sub(sp.stamp_ns) as f64 * 1e-9),
-            new_setpoint,
-            setpoint_hold: link.latest.is_some_and(|sp| sp.has(setpoint_flags::HOLD)),
-            mode: link.state.mode(),
-            heartbeat_age_s: link.state.heartbeat_age_s(now),
-            speed_mps: link.state.velocity_enu_mps.norm(),
-            stop_requested,
-            frame_ready: link.writer.ready(&link.frames()).is_ok(),
-            frame_changed: std::mem::take(&mut link.origin_changed),
-        };
-        let o = link.safety.step(&inputs);
-        match o.setpoint {
-            SetpointAction::None => {}
-            SetpointAction::Forward => {
-                if let Some(sp) = link.latest {
-                    link.forward(now, &sp, false);
-                    if let Some(probe) = &link.config.latency {
-                        probe.record(monotonic_now_ns().saturating_sub(received_ns));
-                    }
-                }
-            }
-            SetpointAction::HoldAtSetpoint => {
-                if let Some(sp) = link.latest {
-                    link.forward(now, &sp, true);
-                }
-            }
-            SetpointAction::HoldHere => {
-                link.hold_position = link.state.position_enu_m;
-                link.hold_yaw = link.state.attitude_rpy_rad[2];
-                link.hold(now);
-            }
-            SetpointAction::HoldResend => link.hold(now),
-        }
-        if let Some(mode) = o.command_mode {
-            link.start_command(now, 0, CommandRequest::SetMode(mode));
-        }
-        let ev = o.events;
-        if ev.stop_requested {
-            tracing::info!(safety = ?o.state, "stop requested");
-        }
-        if ev.stale_hold {
-            link.out.stale_holds += 1;
-            let p = link.hold_position;
-            tracing::warn!(
-                x = p.x,
-                y = p.y,
-                z = p.z,
-                "setpoints stale: holding at the current position"
-            );
-        }
-        if ev.frame_hold {
-            link.out.stale_holds += 1;
-            tracing::warn!("EKF origin changed while flying: holding at the current position");
-        }
-        if ev.pilot_override {
-            link.out.pilot_overrides += 1;
-            tracing::warn!(mode = ?link.state.mode(), "pilot override: setpoints stopped");
-        }
-        if ev.brake {
-            link.out.brakes += 1;
-            if ev.stop_brake {
-                tracing::warn!("stop requested while flying: holding here, BRAKE");
-            } else {
-                tracing::warn!("no setpoint for 1 s: BRAKE");
-            }
-        }
-        if ev.loiter {
-            tracing::warn!("braked: LOITER");
-        }
-        if ev.link_lost {
-            link.out.link_losses += 1;
-            tracing::error!("autopilot heartbeat lost for 2 s: link lost, retrying");
-        }
-        if ev.link_recovered {
-            tracing::info!("autopilot heartbeat back: link recovered");
-            link.request_streams(now);
-        }
-
-        // 5. Retries.
-        {
-            let mut resend = [const { None }; commands::MAX_IN_FLIGHT];
-            let mut done = [None; commands::MAX_IN_FLIGHT];
-            let (mut nr, mut nd) = (0, 0);
-            link.commands.poll(
-                now,
-                &mut |p| {
-                    resend[nr] = Some(p.clone());
-                    nr += 1;
-                },
-                &mut |f| {
-                    done[nd] = Some(f);
-                    nd += 1;
-                },
-            );
-            for p in resend.into_iter().flatten() {
-                link.send_command(now, &p);
-            }
-            for f in done.into_iter().flatten() {
-                link.report(f);
-            }
-        }
-
-        // 6. Heartbeat at 1 Hz; stream requests until telemetry flows.
-        if now >= next_heartbeat {
-            next_heartbeat += 1.0;
-            if next_heartbeat < now {
-                next_heartbeat = now + 1.0;
-            }
-            let hb = MavMessage::HEARTBEAT(our_heartbeat());
-            link.send(now, &hb);
-        }
-        let streams_due = if link.streams_received { 30.0 } else { 2.0 };
-        if link.state.heartbeat_s.is_some() && now - link.streams_requested_s >= streams_due {
-            link.request_streams(now);
-        }
-        link.request_origin(now);
-
-        // 7. Vehicle state at ≥ 20 Hz.
-        if now >= next_state {
-            next_state += state_period;
-            if next_state < now {
-                next_state = now + state_period;
-            }
-            link.fill_out(now);
-            if let Err(e) = vs_pub.send_copy(link.out)
-                && let Some(n) = link.tx_log.allow(now)
-            {
-                tracing::warn!(error = ?e, suppressed = n, "vehicle-state publish failed");
-            }
-        }
-
-        // 8. Exit once stopped and safe (with the last mode command answered).
-        match o.stop {
-            StopStatus::Running | StopStatus::Stopping => {}
-            StopStatus::Safe if link.commands.in_flight() > 0 => {}
-            StopStatus::Safe => {
-                tracing::info!(safety = ?link.safety.state(), "stopped");
-                break;
-            }
-            StopStatus::GaveUp => {
-                tracing::error!(
-                    safety = ?link.safety.state(),
-                    commands_in_flight = link.commands.in_flight(),
-                    "stopped without BRAKE/LOITER confirmed; the last hold target stands"
-                );
-                break;
-            }
-        }
-
         // The safety state machine also runs on a clock: wake at least every 0.5 ms.
         std::thread::sleep(Duration::from_micros(500));
     }

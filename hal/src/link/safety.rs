@@ -2,21 +2,29 @@
 //! no I/O, so it is tested with a fake clock.
 //!
 //! Rules (decided here, not upstream):
-//! - A setpoint older than [`SafetyConfig::stale_after_s`] (250 ms) is never repeated: the
-//!   link sends a position-only hold target at the vehicle's current position (position
-//!   targets do not time out in GUIDED) and reports [`SafetyState::HoldStale`].
-//! - No setpoint for [`SafetyConfig::brake_after_s`] (1 s): command BRAKE, and once the
-//!   vehicle has slowed down (or after [`SafetyConfig::brake_max_s`]) command LOITER.
-//! - Mode away from GUIDED that the link did not command: stop sending setpoints at once
-//!   and report [`SafetyState::PilotOverride`].
+//! - **Sessions.** Nothing is forwarded outside a session: the daemon engages one
+//!   ([`SessionRequest::Engage`]) while the autopilot is in GUIDED (fresh heartbeat),
+//!   airborne with its take-off complete and the frames known; it ends with a release or a
+//!   brake. After a pilot override, a brake or a stop the daemon must engage again.
+//! - **Modes.** Only a fresh GUIDED heartbeat (no older than
+//!   [`SafetyConfig::link_lost_after_s`]) is "ours": any other mode number in a fresh
+//!   heartbeat, known to this build or not (AVOID_ADSB, GUIDED_NOGPS, FOLLOW …), is the
+//!   pilot's or the autopilot's own, and the link stops sending at once
+//!   ([`SafetyState::PilotOverride`]). BRAKE is commanded only from a fresh GUIDED
+//!   heartbeat, LOITER only from a fresh BRAKE heartbeat.
+//! - **Stale setpoints.** A setpoint older than [`SafetyConfig::stale_after_s`] (250 ms)
+//!   is never repeated: the link sends a position-only hold at the vehicle's current
+//!   position (position targets do not time out in GUIDED) — if that position is fresh;
+//!   without a fresh position it commands BRAKE at once. The same happens when a send or
+//!   an encoding fails, when the EKF origin changes, or when the vehicle is no longer
+//!   airborne. A hold that cannot be sent brakes.
+//! - No setpoint for [`SafetyConfig::brake_after_s`] (1 s): BRAKE, and once the vehicle has
+//!   slowed down (or after [`SafetyConfig::brake_max_s`]) LOITER.
+//! - While the heartbeat is missing (link lost) fresh setpoints of a streaming session
+//!   keep being forwarded (ArduPilot ignores them outside GUIDED), but no session starts
+//!   and no mode is commanded.
 //! - No autopilot heartbeat for [`SafetyConfig::link_lost_after_s`] (2 s): report
 //!   [`LinkStatus::LinkLost`]; the connection keeps retrying.
-//! - Nothing is streamed before the autopilot's frames are known (the EKF origin for
-//!   local-ned, also home for global-int): ArduCopter reads LOCAL_NED targets about its
-//!   EKF origin, and a target converted about anything else is off by the difference. A
-//!   change of the EKF origin while the link flies the vehicle holds it where it is
-//!   ([`SafetyState::HoldStale`], as stale setpoints do); fresh setpoints, converted about
-//!   the new origin, resume.
 //! - A stop request (SIGTERM, SIGINT) while the link flies the vehicle: a position hold
 //!   where the vehicle is, BRAKE, then LOITER as above; no new streaming. The process may
 //!   exit once the link no longer flies the vehicle ([`StopStatus::Safe`]), or after
@@ -25,7 +33,7 @@
 //! - There is no output that terminates the flight.
 
 use crate::frames::CopterMode;
-use crate::msg::{LinkStatus, SafetyState};
+use crate::msg::{LinkStatus, RefusalReason, ReleaseEnd, SafetyState};
 
 /// Thresholds of the safety rules. Defaults are the figures.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -41,7 +49,8 @@ pub struct SafetyConfig {
     /// The hold target is re-sent at this period while holding (UDP may drop one), s.
     /// Default 0.5.
     pub hold_resend_period_s: f64,
-    /// No autopilot heartbeat for this long is a lost link, s. Default 2.0.
+    /// No autopilot heartbeat for this long is a lost link, and mode decisions never rest
+    /// on a heartbeat older than this, s. Default 2.0.
     pub link_lost_after_s: f64,
     /// After a stop request, the link exits at the latest this long after it, even if
     /// BRAKE and LOITER were not confirmed, s. Default 10.0: BRAKE for at most
@@ -63,23 +72,59 @@ impl Default for SafetyConfig {
     }
 }
 
+/// A session command of the daemon, decided by the state machine.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SessionRequest {
+    /// Start forwarding setpoints of `session`.
+    Engage {
+        /// The session id (≠ 0).
+        session: u64,
+    },
+    /// Stop forwarding setpoints of `session`, leaving the vehicle as `end` says.
+    Release {
+        /// The session id.
+        session: u64,
+        /// Hold in GUIDED or hand over to LOITER.
+        end: ReleaseEnd,
+    },
+    /// BRAKE now.
+    BrakeNow,
+}
+
+/// How a [`SessionRequest`] ended at this step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RequestResult {
+    /// Done by the link itself.
+    Done,
+    /// Refused, with the reason.
+    Refused(RefusalReason),
+    /// Answered by [`SafetyOutputs::command_mode`]: its ACK is the request's outcome.
+    ModeCommand,
+}
+
 /// What the state machine sees at one step.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SafetyInputs {
     /// Monotonic time of this step, s.
     pub now_s: f64,
-    /// Age of the newest valid setpoint (now − its publish stamp), s; `None` if none ever.
+    /// Age of the newest admitted setpoint (now − the later of its stamp and its receive
+    /// time), s; `None` if none in this session.
     pub setpoint_age_s: Option<f64>,
-    /// A setpoint arrived since the previous step.
+    /// An admitted setpoint arrived since the previous step.
     pub new_setpoint: bool,
     /// The newest setpoint carries the HOLD flag.
     pub setpoint_hold: bool,
-    /// Flight mode of the last autopilot heartbeat; `None` before the first one.
-    pub mode: Option<CopterMode>,
+    /// Custom mode number of the last autopilot heartbeat; `None` before the first one.
+    pub custom_mode: Option<u32>,
     /// Age of the last autopilot heartbeat, s; `None` before the first one.
     pub heartbeat_age_s: Option<f64>,
     /// Horizontal + vertical speed of the vehicle, m/s.
     pub speed_mps: f64,
+    /// The vehicle's position (LOCAL_POSITION_NED) is fresh enough to hold at.
+    pub position_fresh: bool,
+    /// Armed and airborne with the take-off complete (a fresh EXTENDED_SYS_STATE says
+    /// MAV_LANDED_STATE_IN_AIR).
+    pub airborne: bool,
     /// The process was asked to stop (SIGTERM, SIGINT); stays `true` once set.
     pub stop_requested: bool,
     /// The reference points setpoints are converted about are known (EKF origin; home too
@@ -87,6 +132,10 @@ pub struct SafetyInputs {
     pub frame_ready: bool,
     /// The EKF origin changed since the previous step.
     pub frame_changed: bool,
+    /// A target sent at the previous step could not be encoded or sent.
+    pub send_failed: bool,
+    /// A session command of the daemon to decide now.
+    pub request: Option<SessionRequest>,
 }
 
 /// What to send about setpoints at this step.
@@ -94,7 +143,7 @@ pub struct SafetyInputs {
 pub enum SetpointAction {
     /// Send nothing.
     None,
-    /// Forward the newest setpoint (position + velocity + acceleration + yaw).
+    /// Forward the newest setpoint (position + velocity + acceleration + yaw + yaw rate).
     Forward,
     /// Capture the vehicle's current position now and send a position-only hold there.
     HoldHere,
@@ -111,8 +160,10 @@ pub struct SafetyEvents {
     pub stale_hold: bool,
     /// The pilot took over.
     pub pilot_override: bool,
-    /// BRAKE was commanded.
+    /// BRAKE was commanded (or, with no fresh GUIDED heartbeat, is due once one comes).
     pub brake: bool,
+    /// The hold had no fresh position to hold at: BRAKE instead (`brake` is set too).
+    pub brake_no_position: bool,
     /// LOITER was commanded after BRAKE.
     pub loiter: bool,
     /// The heartbeat was lost.
@@ -124,8 +175,18 @@ pub struct SafetyEvents {
     /// A stop request reached the link while it flew the vehicle: a hold here was sent
     /// and BRAKE commanded (`brake` is set too).
     pub stop_brake: bool,
-    /// The EKF origin changed while the link flew the vehicle: a hold here was sent.
+    /// The EKF origin changed (or the frames are not known) while the link flew the
+    /// vehicle: a hold here was sent.
     pub frame_hold: bool,
+    /// A send or an encoding failed while the link flew the vehicle: a hold was sent (or
+    /// BRAKE when already holding).
+    pub send_failure: bool,
+    /// The vehicle is no longer airborne while streaming: a hold was sent.
+    pub not_airborne: bool,
+    /// A session was engaged.
+    pub engaged: bool,
+    /// The session was released.
+    pub released: bool,
 }
 
 /// Whether the process may exit.
@@ -154,6 +215,8 @@ pub struct SafetyOutputs {
     pub setpoint: SetpointAction,
     /// A mode to command now (sent once, with retries, by the command layer).
     pub command_mode: Option<CopterMode>,
+    /// How this step's [`SafetyInputs::request`] ended.
+    pub request: Option<RequestResult>,
     /// What happened at this step.
     pub events: SafetyEvents,
     /// Whether the process may exit.
@@ -170,6 +233,38 @@ pub struct Safety {
     last_hold_sent_s: f64,
     /// When the stop request was first seen, s.
     stop_requested_s: Option<f64>,
+    /// The engaged session.
+    session: Option<u64>,
+    /// In [`SafetyState::Brake`]: BRAKE was commanded (not only due).
+    brake_commanded: bool,
+}
+
+/// What one step decides, gathered as it goes.
+struct Step {
+    ev: SafetyEvents,
+    action: SetpointAction,
+    command_mode: Option<CopterMode>,
+    request: Option<RequestResult>,
+}
+
+/// The heartbeat as the rules read it.
+#[derive(Debug, Clone, Copy)]
+struct Heartbeat {
+    /// The mode of a fresh heartbeat; `None` when there is none.
+    mode: Option<u32>,
+}
+
+impl Heartbeat {
+    fn guided(self) -> bool {
+        self.mode == Some(CopterMode::Guided.custom_mode())
+    }
+    fn brake(self) -> bool {
+        self.mode == Some(CopterMode::Brake.custom_mode())
+    }
+    /// A fresh heartbeat in any mode but GUIDED, known to this build or not.
+    fn not_ours(self) -> bool {
+        self.mode.is_some() && !self.guided()
+    }
 }
 
 impl Safety {
@@ -182,6 +277,8 @@ impl Safety {
             entered_s: 0.0,
             last_hold_sent_s: f64::NEG_INFINITY,
             stop_requested_s: None,
+            session: None,
+            brake_commanded: false,
         }
     }
 
@@ -200,6 +297,11 @@ impl Safety {
         &self.config
     }
 
+    /// The engaged session, if any.
+    pub fn session(&self) -> Option<u64> {
+        self.session
+    }
+
     /// Whether the link is flying the vehicle: streaming setpoints to it, holding it in
     /// GUIDED, or braking it.
     pub fn flying(&self) -> bool {
@@ -212,17 +314,115 @@ impl Safety {
         )
     }
 
+    /// Whether the link is braking or the pilot has the vehicle: the daemon may command
+    /// no mode then.
+    pub fn braking_or_overridden(&self) -> bool {
+        matches!(self.state, SafetyState::Brake | SafetyState::PilotOverride)
+    }
+
     fn enter(&mut self, state: SafetyState, now_s: f64) {
         self.state = state;
         self.entered_s = now_s;
     }
 
+    /// BRAKE: commanded at once from a fresh GUIDED heartbeat, else due as soon as one
+    /// comes. The session ends.
+    fn brake(&mut self, i: &SafetyInputs, hb: Heartbeat, s: &mut Step) {
+        self.enter(SafetyState::Brake, i.now_s);
+        self.session = None;
+        s.ev.brake = true;
+        self.brake_commanded = hb.guided();
+        if self.brake_commanded {
+            s.command_mode = Some(CopterMode::Brake);
+        }
+    }
+
+    /// A position hold where the vehicle is, when its position is fresh; BRAKE otherwise.
+    fn hold_or_brake(&mut self, i: &SafetyInputs, hb: Heartbeat, s: &mut Step) {
+        if i.position_fresh {
+            self.enter(SafetyState::HoldStale, i.now_s);
+            s.action = SetpointAction::HoldHere;
+            self.last_hold_sent_s = i.now_s;
+        } else {
+            s.ev.brake_no_position = true;
+            self.brake(i, hb, s);
+        }
+    }
+
+    fn override_by_pilot(&mut self, i: &SafetyInputs, s: &mut Step) {
+        self.enter(SafetyState::PilotOverride, i.now_s);
+        self.session = None;
+        s.ev.pilot_override = true;
+    }
+
+    fn decide_request(&mut self, i: &SafetyInputs, hb: Heartbeat, stopping: bool, s: &mut Step) {
+        let Some(req) = i.request else { return };
+        use RefusalReason as R;
+        let result = match req {
+            SessionRequest::Engage { .. } if stopping => RequestResult::Refused(R::Stopping),
+            SessionRequest::Engage { session: 0 } => RequestResult::Refused(R::Session),
+            SessionRequest::Engage { .. } if self.state == SafetyState::Brake => {
+                RequestResult::Refused(R::BrakeOrOverride)
+            }
+            SessionRequest::Engage { .. } if !hb.guided() => RequestResult::Refused(R::NotGuided),
+            SessionRequest::Engage { .. } if !i.airborne => RequestResult::Refused(R::NotAirborne),
+            SessionRequest::Engage { .. } if !i.frame_ready => RequestResult::Refused(R::NoFrame),
+            SessionRequest::Engage { session } => {
+                if self.flying() && i.position_fresh {
+                    // Switching sessions mid-flight: hold here until the new one streams.
+                    s.action = SetpointAction::HoldHere;
+                    self.last_hold_sent_s = i.now_s;
+                }
+                self.session = Some(session);
+                self.enter(SafetyState::Engaged, i.now_s);
+                s.ev.engaged = true;
+                RequestResult::Done
+            }
+            SessionRequest::Release { session, .. } if self.session != Some(session) => {
+                RequestResult::Refused(R::Session)
+            }
+            SessionRequest::Release { end, .. } => {
+                self.session = None;
+                s.ev.released = true;
+                match end {
+                    ReleaseEnd::HoldInGuided => {
+                        if self.flying() && i.position_fresh {
+                            s.action = SetpointAction::HoldHere;
+                            self.last_hold_sent_s = i.now_s;
+                        }
+                        self.enter(SafetyState::Idle, i.now_s);
+                        RequestResult::Done
+                    }
+                    ReleaseEnd::Loiter if hb.guided() => {
+                        self.enter(SafetyState::Loiter, i.now_s);
+                        s.command_mode = Some(CopterMode::Loiter);
+                        RequestResult::ModeCommand
+                    }
+                    ReleaseEnd::Loiter => {
+                        self.enter(SafetyState::Idle, i.now_s);
+                        RequestResult::Refused(R::NotGuided)
+                    }
+                }
+            }
+            SessionRequest::BrakeNow if stopping => RequestResult::Refused(R::Stopping),
+            SessionRequest::BrakeNow if !hb.guided() => RequestResult::Refused(R::NotGuided),
+            SessionRequest::BrakeNow => {
+                self.brake(i, hb, s);
+                RequestResult::ModeCommand
+            }
+        };
+        s.request = Some(result);
+    }
+
     /// Advances the machine by one step.
     pub fn step(&mut self, i: &SafetyInputs) -> SafetyOutputs {
         let c = self.config;
-        let mut ev = SafetyEvents::default();
-        let mut action = SetpointAction::None;
-        let mut command_mode = None;
+        let mut s = Step {
+            ev: SafetyEvents::default(),
+            action: SetpointAction::None,
+            command_mode: None,
+            request: None,
+        };
 
         // Link health.
         let link = match i.heartbeat_age_s {
@@ -231,94 +431,27 @@ impl Safety {
             Some(_) => LinkStatus::Connected,
         };
         if link == LinkStatus::LinkLost && self.link != LinkStatus::LinkLost {
-            ev.link_lost = true;
+            s.ev.link_lost = true;
         }
         if link == LinkStatus::Connected && self.link == LinkStatus::LinkLost {
-            ev.link_recovered = true;
+            s.ev.link_recovered = true;
         }
         self.link = link;
+        let hb = Heartbeat {
+            mode: i.custom_mode.filter(|_| link == LinkStatus::Connected),
+        };
 
         let age = i.setpoint_age_s.unwrap_or(f64::INFINITY);
         let fresh = age <= c.stale_after_s;
-        let guided = i.mode == Some(CopterMode::Guided);
-        // A known mode that is not GUIDED while the link is flying the vehicle.
-        let left_guided = matches!(i.mode, Some(m) if m != CopterMode::Guided);
         if i.stop_requested && self.stop_requested_s.is_none() {
             self.stop_requested_s = Some(i.now_s);
-            ev.stop_requested = true;
+            s.ev.stop_requested = true;
         }
         let stopping = self.stop_requested_s.is_some();
 
-        match self.state {
-            SafetyState::Idle | SafetyState::Loiter | SafetyState::PilotOverride => {
-                if guided && fresh && i.new_setpoint && !stopping && i.frame_ready {
-                    self.enter(SafetyState::Streaming, i.now_s);
-                    action = self.streaming_action(i);
-                }
-            }
-            SafetyState::Streaming | SafetyState::HoldRequested | SafetyState::HoldStale
-                if stopping && !left_guided =>
-            {
-                self.enter(SafetyState::Brake, i.now_s);
-                ev.stop_brake = true;
-                ev.brake = true;
-                action = SetpointAction::HoldHere;
-                self.last_hold_sent_s = i.now_s;
-                command_mode = Some(CopterMode::Brake);
-            }
-            SafetyState::Streaming | SafetyState::HoldRequested => {
-                if left_guided {
-                    self.enter(SafetyState::PilotOverride, i.now_s);
-                    ev.pilot_override = true;
-                } else if i.frame_changed || !i.frame_ready {
-                    self.enter(SafetyState::HoldStale, i.now_s);
-                    ev.frame_hold = true;
-                    action = SetpointAction::HoldHere;
-                    self.last_hold_sent_s = i.now_s;
-                } else if !fresh {
-                    self.enter(SafetyState::HoldStale, i.now_s);
-                    ev.stale_hold = true;
-                    action = SetpointAction::HoldHere;
-                    self.last_hold_sent_s = i.now_s;
-                } else {
-                    action = self.streaming_action(i);
-                }
-            }
-            SafetyState::HoldStale => {
-                if left_guided {
-                    self.enter(SafetyState::PilotOverride, i.now_s);
-                    ev.pilot_override = true;
-                } else if fresh && i.new_setpoint && i.frame_ready && !i.frame_changed {
-                    self.enter(SafetyState::Streaming, i.now_s);
-                    action = self.streaming_action(i);
-                } else if i.frame_changed {
-                    action = SetpointAction::HoldHere;
-                    ev.frame_hold = true;
-                    self.last_hold_sent_s = i.now_s;
-                } else if age > c.brake_after_s {
-                    self.enter(SafetyState::Brake, i.now_s);
-                    ev.brake = true;
-                    command_mode = Some(CopterMode::Brake);
-                } else if i.now_s - self.last_hold_sent_s >= c.hold_resend_period_s {
-                    action = SetpointAction::HoldResend;
-                    self.last_hold_sent_s = i.now_s;
-                }
-            }
-            SafetyState::Brake => {
-                let in_brake = i.mode == Some(CopterMode::Brake);
-                let elapsed = i.now_s - self.entered_s;
-                if left_guided && !in_brake {
-                    // Someone else chose a mode (RTL, LAND, LOITER from the sticks …).
-                    self.enter(SafetyState::PilotOverride, i.now_s);
-                    ev.pilot_override = true;
-                } else if (in_brake && i.speed_mps < c.brake_settled_speed_mps)
-                    || elapsed >= c.brake_max_s
-                {
-                    self.enter(SafetyState::Loiter, i.now_s);
-                    ev.loiter = true;
-                    command_mode = Some(CopterMode::Loiter);
-                }
-            }
+        self.decide_request(i, hb, stopping, &mut s);
+        if s.request.is_none() {
+            self.apply_rules(i, hb, fresh, age, stopping, &mut s);
         }
 
         let stop = match self.stop_requested_s {
@@ -330,10 +463,103 @@ impl Safety {
         SafetyOutputs {
             state: self.state,
             link: self.link,
-            setpoint: action,
-            command_mode,
-            events: ev,
+            setpoint: s.action,
+            command_mode: s.command_mode,
+            request: s.request,
+            events: s.ev,
             stop,
+        }
+    }
+
+    fn apply_rules(
+        &mut self,
+        i: &SafetyInputs,
+        hb: Heartbeat,
+        fresh: bool,
+        age: f64,
+        stopping: bool,
+        s: &mut Step,
+    ) {
+        let c = self.config;
+        match self.state {
+            SafetyState::Idle | SafetyState::Loiter | SafetyState::PilotOverride => {}
+            SafetyState::Engaged => {
+                if hb.not_ours() {
+                    self.override_by_pilot(i, s);
+                } else if stopping {
+                    self.session = None;
+                    self.enter(SafetyState::Idle, i.now_s);
+                } else if hb.guided() && fresh && i.new_setpoint && i.frame_ready && i.airborne {
+                    s.action = self.streaming_action(i);
+                }
+            }
+            SafetyState::Streaming | SafetyState::HoldRequested | SafetyState::HoldStale
+                if stopping && !hb.not_ours() =>
+            {
+                s.ev.stop_brake = true;
+                if i.position_fresh {
+                    s.action = SetpointAction::HoldHere;
+                    self.last_hold_sent_s = i.now_s;
+                }
+                self.brake(i, hb, s);
+            }
+            SafetyState::Streaming | SafetyState::HoldRequested => {
+                if hb.not_ours() {
+                    self.override_by_pilot(i, s);
+                } else if i.send_failed {
+                    s.ev.send_failure = true;
+                    self.hold_or_brake(i, hb, s);
+                } else if i.frame_changed || !i.frame_ready {
+                    s.ev.frame_hold = true;
+                    self.hold_or_brake(i, hb, s);
+                } else if !i.airborne {
+                    s.ev.not_airborne = true;
+                    self.hold_or_brake(i, hb, s);
+                } else if !fresh {
+                    s.ev.stale_hold = true;
+                    self.hold_or_brake(i, hb, s);
+                } else {
+                    s.action = self.streaming_action(i);
+                }
+            }
+            SafetyState::HoldStale => {
+                if hb.not_ours() {
+                    self.override_by_pilot(i, s);
+                } else if i.send_failed {
+                    // The hold itself could not be sent.
+                    s.ev.send_failure = true;
+                    self.brake(i, hb, s);
+                } else if i.frame_changed {
+                    s.ev.frame_hold = true;
+                    self.hold_or_brake(i, hb, s);
+                } else if fresh && i.new_setpoint && i.frame_ready && i.airborne {
+                    self.enter(SafetyState::Streaming, i.now_s);
+                    s.action = self.streaming_action(i);
+                } else if age > c.brake_after_s {
+                    self.brake(i, hb, s);
+                } else if i.now_s - self.last_hold_sent_s >= c.hold_resend_period_s {
+                    s.action = SetpointAction::HoldResend;
+                    self.last_hold_sent_s = i.now_s;
+                }
+            }
+            SafetyState::Brake => {
+                let elapsed = i.now_s - self.entered_s;
+                if hb.not_ours() && !hb.brake() {
+                    // Someone else chose a mode (RTL, LAND, LOITER from the sticks …).
+                    self.override_by_pilot(i, s);
+                } else if !self.brake_commanded && hb.guided() {
+                    // BRAKE was due while no fresh GUIDED heartbeat could justify it.
+                    self.brake_commanded = true;
+                    self.entered_s = i.now_s;
+                    s.command_mode = Some(CopterMode::Brake);
+                } else if hb.brake()
+                    && (i.speed_mps < c.brake_settled_speed_mps || elapsed >= c.brake_max_s)
+                {
+                    self.enter(SafetyState::Loiter, i.now_s);
+                    s.ev.loiter = true;
+                    s.command_mode = Some(CopterMode::Loiter);
+                }
+            }
         }
     }
 
@@ -358,6 +584,10 @@ impl Safety {
 mod tests {
     use super::*;
 
+    const GUIDED: u32 = 4;
+    const BRAKE: u32 = 17;
+    const LOITER: u32 = 5;
+
     /// A fake world: a clock, a publisher that stamps setpoints, an autopilot mode.
     struct World {
         safety: Safety,
@@ -365,29 +595,49 @@ mod tests {
         last_stamp: Option<f64>,
         pending: bool,
         hold: bool,
-        mode: Option<CopterMode>,
+        mode: Option<u32>,
         last_heartbeat: Option<f64>,
         speed: f64,
         stop: bool,
         frame_ready: bool,
         frame_changed: bool,
+        position_fresh: bool,
+        airborne: bool,
+        send_failed: bool,
+        request: Option<SessionRequest>,
     }
 
     impl World {
+        /// Airborne in GUIDED with session 1 engaged.
         fn new() -> Self {
+            let mut w = World::idle();
+            let o = w.request(SessionRequest::Engage { session: 1 });
+            assert_eq!(o.request, Some(RequestResult::Done));
+            w
+        }
+        /// Airborne in GUIDED, nothing engaged.
+        fn idle() -> Self {
             World {
                 safety: Safety::new(SafetyConfig::default()),
                 now: 0.0,
                 last_stamp: None,
                 pending: false,
                 hold: false,
-                mode: Some(CopterMode::Guided),
+                mode: Some(GUIDED),
                 last_heartbeat: Some(0.0),
                 speed: 2.0,
                 stop: false,
                 frame_ready: true,
                 frame_changed: false,
+                position_fresh: true,
+                airborne: true,
+                send_failed: false,
+                request: None,
             }
+        }
+        fn request(&mut self, r: SessionRequest) -> SafetyOutputs {
+            self.request = Some(r);
+            self.step(0.001)
         }
         fn publish(&mut self) {
             self.last_stamp = Some(self.now);
@@ -400,16 +650,19 @@ mod tests {
                 setpoint_age_s: self.last_stamp.map(|s| self.now - s),
                 new_setpoint: std::mem::take(&mut self.pending),
                 setpoint_hold: self.hold,
-                mode: self.mode,
+                custom_mode: self.mode,
                 heartbeat_age_s: self.last_heartbeat.map(|h| self.now - h),
                 speed_mps: self.speed,
+                position_fresh: self.position_fresh,
+                airborne: self.airborne,
                 stop_requested: self.stop,
                 frame_ready: self.frame_ready,
                 frame_changed: std::mem::take(&mut self.frame_changed),
+                send_failed: std::mem::take(&mut self.send_failed),
+                request: self.request.take(),
             };
             self.safety.step(&inputs)
         }
-        /// Heartbeats every 1 s up to now.
         fn heartbeat(&mut self) {
             self.last_heartbeat = Some(self.now);
         }
@@ -438,17 +691,51 @@ mod tests {
     }
 
     #[test]
-    fn nothing_is_sent_before_guided_and_a_setpoint() {
-        let mut w = World::new();
-        w.mode = Some(CopterMode::Stabilize);
+    fn nothing_is_forwarded_before_engage() {
+        let mut w = World::idle();
         let outs = w.stream(0.5);
         assert!(outs.iter().all(|o| o.setpoint == SetpointAction::None));
         assert_eq!(w.safety.state(), SafetyState::Idle);
-        w.mode = Some(CopterMode::Guided);
-        let o = w.step(0.01);
-        assert_eq!(o.setpoint, SetpointAction::None, "no new setpoint yet");
-        w.publish();
-        assert_eq!(w.step(0.01).setpoint, SetpointAction::Forward);
+        let o = w.request(SessionRequest::Engage { session: 9 });
+        assert_eq!(o.request, Some(RequestResult::Done));
+        assert!(o.events.engaged);
+        assert_eq!(w.safety.session(), Some(9));
+        assert_eq!(w.safety.state(), SafetyState::Engaged);
+        assert_eq!(w.stream(0.02)[0].setpoint, SetpointAction::Forward);
+    }
+
+    #[test]
+    fn engage_is_refused_unless_guided_airborne_and_framed() {
+        let refused = |setup: &dyn Fn(&mut World), why: RefusalReason| {
+            let mut w = World::idle();
+            setup(&mut w);
+            let o = w.request(SessionRequest::Engage { session: 1 });
+            assert_eq!(o.request, Some(RequestResult::Refused(why)));
+            assert_eq!(w.safety.session(), None);
+            // …and nothing is forwarded afterwards.
+            assert!(
+                w.stream(0.2)
+                    .iter()
+                    .all(|o| o.setpoint == SetpointAction::None)
+            );
+        };
+        refused(&|w| w.mode = Some(LOITER), RefusalReason::NotGuided);
+        // A GUIDED heartbeat older than the link-loss limit is not "in GUIDED".
+        refused(
+            &|w| {
+                w.last_heartbeat = Some(-2.5);
+            },
+            RefusalReason::NotGuided,
+        );
+        // On the ground or still climbing in NAV_TAKEOFF (EXTENDED_SYS_STATE TAKEOFF).
+        refused(&|w| w.airborne = false, RefusalReason::NotAirborne);
+        refused(&|w| w.frame_ready = false, RefusalReason::NoFrame);
+        refused(&|w| w.stop = true, RefusalReason::Stopping);
+        let mut w = World::idle();
+        assert_eq!(
+            w.request(SessionRequest::Engage { session: 0 }).request,
+            Some(RequestResult::Refused(RefusalReason::Session))
+        );
     }
 
     #[test]
@@ -473,11 +760,11 @@ mod tests {
             if o.command_mode == Some(CopterMode::Brake) {
                 assert!(o.events.brake);
                 brake_at = Some(w.now - stop);
-                w.mode = Some(CopterMode::Brake);
+                w.mode = Some(BRAKE);
             }
             if o.command_mode == Some(CopterMode::Loiter) {
                 loiter_at = Some(w.now - stop);
-                w.mode = Some(CopterMode::Loiter);
+                w.mode = Some(LOITER);
             }
             if brake_at.is_some() && w.now - stop > 1.5 {
                 w.speed = 0.1;
@@ -492,6 +779,47 @@ mod tests {
         let loiter_at = loiter_at.expect("loiter commanded");
         assert!(loiter_at > 1.5 && loiter_at < 1.6, "{loiter_at}");
         assert_eq!(w.safety.state(), SafetyState::Loiter);
+        assert_eq!(w.safety.session(), None, "the brake ended the session");
+    }
+
+    #[test]
+    fn a_stale_hold_without_a_fresh_position_brakes_at_once() {
+        let mut w = World::new();
+        w.stream(0.5);
+        w.position_fresh = false;
+        let mut first = None;
+        for _ in 0..100 {
+            let o = w.step(0.005);
+            w.heartbeat();
+            if o.events.brake {
+                first = Some(o);
+                break;
+            }
+            assert_eq!(
+                o.setpoint,
+                SetpointAction::None,
+                "no hold at an old position"
+            );
+        }
+        let o = first.expect("BRAKE");
+        assert!(o.events.brake_no_position);
+        assert_eq!(o.command_mode, Some(CopterMode::Brake));
+        assert_eq!(o.setpoint, SetpointAction::None);
+        assert_eq!(w.safety.state(), SafetyState::Brake);
+    }
+
+    #[test]
+    fn a_failed_send_holds_and_a_failed_hold_brakes() {
+        let mut w = World::new();
+        w.stream(0.2);
+        w.send_failed = true;
+        let o = w.stream(0.02).pop().unwrap();
+        assert!(o.events.send_failure);
+        assert_eq!(o.setpoint, SetpointAction::HoldHere);
+        w.send_failed = true;
+        let o = w.step(0.005);
+        assert!(o.events.send_failure && o.events.brake);
+        assert_eq!(o.command_mode, Some(CopterMode::Brake));
     }
 
     #[test]
@@ -503,7 +831,7 @@ mod tests {
             let o = w.step(0.01);
             if let Some(m) = o.command_mode {
                 commanded.push((m, w.now));
-                w.mode = Some(m);
+                w.mode = Some(m.custom_mode());
             }
             w.heartbeat();
         }
@@ -512,6 +840,53 @@ mod tests {
         assert_eq!(commanded[1].0, CopterMode::Loiter);
         let dt = commanded[1].1 - commanded[0].1;
         assert!((dt - 3.0).abs() < 0.011, "{dt}");
+    }
+
+    #[test]
+    fn loiter_only_from_a_fresh_brake_heartbeat() {
+        // The BRAKE command is lost: the autopilot stays in GUIDED (holding the last
+        // target). The link never jumps to LOITER over it.
+        let mut w = World::new();
+        w.stream(0.2);
+        for _ in 0..1000 {
+            let o = w.step(0.01);
+            assert_ne!(o.command_mode, Some(CopterMode::Loiter));
+            w.heartbeat();
+        }
+        assert_eq!(w.safety.state(), SafetyState::Brake);
+        // BRAKE shows up, but the heartbeat then goes silent: still no LOITER.
+        w.mode = Some(BRAKE);
+        w.heartbeat();
+        w.speed = 0.1;
+        w.last_heartbeat = Some(w.now - 2.5);
+        assert_eq!(w.step(0.01).command_mode, None);
+        w.heartbeat();
+        assert_eq!(w.step(0.01).command_mode, Some(CopterMode::Loiter));
+    }
+
+    #[test]
+    fn brake_waits_for_a_fresh_guided_heartbeat() {
+        let mut w = World::new();
+        w.stream(0.5);
+        // The heartbeat (and everything) stops: setpoints go stale, no position.
+        w.position_fresh = false;
+        let lost = w.now;
+        let mut o = w.step(0.3);
+        assert!(o.events.brake);
+        assert_eq!(
+            o.command_mode,
+            Some(CopterMode::Brake),
+            "heartbeat still fresh"
+        );
+        let mut w = World::new();
+        w.stream(0.5);
+        w.last_heartbeat = Some(lost - 2.5);
+        w.position_fresh = false;
+        o = w.step(0.3);
+        assert!(o.events.brake);
+        assert_eq!(o.command_mode, None, "no BRAKE on a stale heartbeat");
+        w.heartbeat();
+        assert_eq!(w.step(0.01).command_mode, Some(CopterMode::Brake));
     }
 
     #[test]
@@ -540,15 +915,16 @@ mod tests {
     }
 
     #[test]
-    fn pilot_mode_change_stops_setpoints_at_once() {
+    fn pilot_mode_change_stops_setpoints_and_ends_the_session() {
         let mut w = World::new();
         w.stream(0.5);
-        w.mode = Some(CopterMode::Loiter);
+        w.mode = Some(LOITER);
         w.publish();
         let o = w.step(0.02);
         assert!(o.events.pilot_override);
         assert_eq!(o.setpoint, SetpointAction::None);
         assert_eq!(o.state, SafetyState::PilotOverride);
+        assert_eq!(w.safety.session(), None);
         // Still streaming upstream: nothing is sent while the pilot has it, not even
         // BRAKE when setpoints later stop.
         for _ in 0..200 {
@@ -560,10 +936,34 @@ mod tests {
             let o = w.step(0.01);
             assert_eq!(o.command_mode, None);
         }
-        // Back in GUIDED (pilot's choice) with fresh setpoints: streaming resumes.
-        w.mode = Some(CopterMode::Guided);
-        let o = w.stream(0.02).pop().unwrap();
-        assert_eq!(o.setpoint, SetpointAction::Forward);
+        // Back in GUIDED (pilot's choice) with fresh setpoints: nothing until the daemon
+        // engages again.
+        w.mode = Some(GUIDED);
+        assert!(
+            w.stream(0.5)
+                .iter()
+                .all(|o| o.setpoint == SetpointAction::None)
+        );
+        w.request(SessionRequest::Engage { session: 2 });
+        assert_eq!(w.stream(0.02)[0].setpoint, SetpointAction::Forward);
+    }
+
+    #[test]
+    fn an_unknown_mode_number_is_not_guided() {
+        // 19 AVOID_ADSB, 20 GUIDED_NOGPS, 22 FLOWHOLD, 23 FOLLOW, 26 AUTO_RTL, 13 SPORT …
+        for mode in [19, 20, 22, 23, 24, 26, 13, 99] {
+            let mut w = World::new();
+            w.stream(0.3);
+            w.mode = Some(mode);
+            let o = w.stream(0.02).pop().unwrap();
+            assert!(o.events.pilot_override, "mode {mode}");
+            assert_eq!(o.setpoint, SetpointAction::None);
+            // The autopilot's own mode is never met with BRAKE or LOITER.
+            for _ in 0..400 {
+                assert_eq!(w.step(0.01).command_mode, None, "mode {mode}");
+                w.heartbeat();
+            }
+        }
     }
 
     #[test]
@@ -574,7 +974,7 @@ mod tests {
             w.step(0.005);
         }
         assert_eq!(w.safety.state(), SafetyState::HoldStale);
-        w.mode = Some(CopterMode::Rtl);
+        w.mode = Some(CopterMode::Rtl.custom_mode());
         assert!(w.step(0.005).events.pilot_override);
 
         let mut w = World::new();
@@ -584,10 +984,10 @@ mod tests {
             w.heartbeat();
         }
         // Our own BRAKE is not an override…
-        w.mode = Some(CopterMode::Brake);
+        w.mode = Some(BRAKE);
         assert!(!w.step(0.01).events.pilot_override);
         // …the pilot's LAND is.
-        w.mode = Some(CopterMode::Land);
+        w.mode = Some(CopterMode::Land.custom_mode());
         assert!(w.step(0.01).events.pilot_override);
     }
 
@@ -616,12 +1016,27 @@ mod tests {
     }
 
     #[test]
+    fn connecting_until_the_first_heartbeat() {
+        let mut w = World::idle();
+        w.last_heartbeat = None;
+        w.mode = None;
+        assert_eq!(
+            w.request(SessionRequest::Engage { session: 1 }).request,
+            Some(RequestResult::Refused(RefusalReason::NotGuided))
+        );
+        w.publish();
+        let o = w.step(0.01);
+        assert_eq!(o.link, LinkStatus::Connecting);
+        assert_eq!(o.setpoint, SetpointAction::None);
+    }
+
+    #[test]
     fn nothing_is_streamed_before_the_ekf_origin_and_a_change_holds() {
         let mut w = World::new();
         w.frame_ready = false;
         let outs = w.stream(0.5);
         assert!(outs.iter().all(|o| o.setpoint == SetpointAction::None));
-        assert_eq!(w.safety.state(), SafetyState::Idle);
+        assert_eq!(w.safety.state(), SafetyState::Engaged);
         w.frame_ready = true;
         assert_eq!(w.stream(0.02)[0].setpoint, SetpointAction::Forward);
         // The origin moves under a streaming link: hold where the vehicle is, even though
@@ -636,14 +1051,82 @@ mod tests {
     }
 
     #[test]
-    fn connecting_until_the_first_heartbeat() {
+    fn nothing_is_forwarded_while_not_airborne() {
         let mut w = World::new();
-        w.last_heartbeat = None;
-        w.mode = None;
-        w.publish();
-        let o = w.step(0.01);
-        assert_eq!(o.link, LinkStatus::Connecting);
-        assert_eq!(o.setpoint, SetpointAction::None);
+        w.stream(0.2);
+        w.airborne = false;
+        let o = w.stream(0.02).pop().unwrap();
+        assert!(o.events.not_airborne);
+        assert_eq!(o.setpoint, SetpointAction::HoldHere);
+        assert!(
+            w.stream(0.2)
+                .iter()
+                .all(|o| o.setpoint != SetpointAction::Forward)
+        );
+    }
+
+    #[test]
+    fn release_holds_or_hands_over_to_loiter() {
+        let mut w = World::new();
+        w.stream(0.2);
+        assert_eq!(
+            w.request(SessionRequest::Release {
+                session: 5,
+                end: ReleaseEnd::HoldInGuided
+            })
+            .request,
+            Some(RequestResult::Refused(RefusalReason::Session))
+        );
+        let o = w.request(SessionRequest::Release {
+            session: 1,
+            end: ReleaseEnd::HoldInGuided,
+        });
+        assert_eq!(o.request, Some(RequestResult::Done));
+        assert_eq!(o.setpoint, SetpointAction::HoldHere);
+        assert_eq!(o.command_mode, None);
+        assert!(
+            w.stream(0.5)
+                .iter()
+                .all(|o| o.setpoint == SetpointAction::None && o.command_mode.is_none())
+        );
+        assert_eq!(w.safety.state(), SafetyState::Idle);
+
+        let mut w = World::new();
+        w.stream(0.2);
+        let o = w.request(SessionRequest::Release {
+            session: 1,
+            end: ReleaseEnd::Loiter,
+        });
+        assert_eq!(o.request, Some(RequestResult::ModeCommand));
+        assert_eq!(o.command_mode, Some(CopterMode::Loiter));
+        assert!(
+            w.stream(0.5)
+                .iter()
+                .all(|o| o.setpoint == SetpointAction::None)
+        );
+    }
+
+    #[test]
+    fn brake_now_brakes_and_ends_the_session() {
+        let mut w = World::new();
+        w.stream(0.2);
+        let o = w.request(SessionRequest::BrakeNow);
+        assert_eq!(o.request, Some(RequestResult::ModeCommand));
+        assert_eq!(o.command_mode, Some(CopterMode::Brake));
+        assert!(o.events.brake);
+        assert_eq!(w.safety.session(), None);
+        assert!(
+            w.stream(0.2)
+                .iter()
+                .all(|o| o.setpoint == SetpointAction::None)
+        );
+        // Not over the pilot.
+        let mut w = World::new();
+        w.mode = Some(LOITER);
+        assert_eq!(
+            w.request(SessionRequest::BrakeNow).request,
+            Some(RequestResult::Refused(RefusalReason::NotGuided))
+        );
     }
 
     #[test]
@@ -672,7 +1155,7 @@ mod tests {
         assert_eq!(o.command_mode, Some(CopterMode::Brake));
         assert!(o.events.stop_requested && o.events.stop_brake && o.events.brake);
         assert_eq!(o.stop, StopStatus::Stopping);
-        w.mode = Some(CopterMode::Brake);
+        w.mode = Some(BRAKE);
         // The daemon keeps publishing: nothing more is forwarded.
         let mut loiter = false;
         for k in 0..100 {
@@ -683,7 +1166,7 @@ mod tests {
             assert_ne!(o.setpoint, SetpointAction::Forward);
             if o.command_mode == Some(CopterMode::Loiter) {
                 loiter = true;
-                w.mode = Some(CopterMode::Loiter);
+                w.mode = Some(LOITER);
             }
             assert_eq!(
                 o.stop,
@@ -713,7 +1196,7 @@ mod tests {
     fn stop_during_a_pilot_override_leaves_the_pilot_alone() {
         let mut w = World::new();
         w.stream(0.5);
-        w.mode = Some(CopterMode::Loiter);
+        w.mode = Some(LOITER);
         w.stop = true;
         let o = w.step(0.01);
         assert!(o.events.pilot_override);
@@ -728,9 +1211,8 @@ mod tests {
         w.stop = true;
         let start = w.now;
         let mut gave_up_at = None;
-        // An autopilot that never leaves GUIDED nor slows down: BRAKE, LOITER after 3 s,
-        // safe from then on. The deadline is what ends the run loop's wait for mode
-        // commands still unanswered (a lost link).
+        // An autopilot that never leaves GUIDED (BRAKE lost): the link brakes, never
+        // LOITERs over GUIDED, and the deadline ends the wait.
         for _ in 0..1200 {
             let o = w.step(0.01);
             if o.stop == StopStatus::GaveUp && gave_up_at.is_none() {
@@ -746,39 +1228,58 @@ mod tests {
     #[test]
     fn never_commands_anything_but_brake_and_loiter() {
         // Drive the machine through random inputs; the only modes it ever commands are
-        // BRAKE and LOITER (never a termination, never a disarm).
+        // BRAKE and LOITER (never a termination, never a disarm), BRAKE only from a fresh
+        // GUIDED heartbeat, LOITER only from a fresh BRAKE one or a release; it forwards
+        // only inside a session.
         use proptest::prelude::*;
-        proptest!(|(steps in proptest::collection::vec((0.0..0.5f64, any::<bool>(), 0usize..6, any::<bool>(), 0u8..40), 1..300))| {
+        proptest!(|(steps in proptest::collection::vec((0.0..0.5f64, any::<bool>(), 0usize..8, any::<bool>(), 0u8..40, 0u8..12, any::<bool>()), 1..300))| {
             let mut s = Safety::new(SafetyConfig::default());
             let mut stop = false;
-            let modes = [CopterMode::Guided, CopterMode::Loiter, CopterMode::Brake, CopterMode::Rtl, CopterMode::Land, CopterMode::Stabilize];
+            let modes = [4, 5, 17, 6, 9, 0, 19, 26];
             let mut now = 0.0;
             let mut stamp: Option<f64> = None;
-            for (dt, publish, mode, hb, stop_draw) in steps {
+            for (dt, publish, mode, hb, stop_draw, req, fresh_pos) in steps {
                 now += dt;
                 if publish { stamp = Some(now); }
                 // A stop request arrives at a random step and stays.
                 stop |= stop_draw == 0;
+                let request = match req {
+                    0 => Some(SessionRequest::Engage { session: 1 }),
+                    1 => Some(SessionRequest::Release { session: 1, end: ReleaseEnd::Loiter }),
+                    2 => Some(SessionRequest::BrakeNow),
+                    _ => None,
+                };
                 let o = s.step(&SafetyInputs {
                     now_s: now,
                     setpoint_age_s: stamp.map(|t| now - t),
                     new_setpoint: publish,
                     setpoint_hold: false,
-                    mode: Some(modes[mode]),
+                    custom_mode: Some(modes[mode]),
                     heartbeat_age_s: Some(if hb { 0.0 } else { 3.0 }),
                     speed_mps: 1.0,
+                    position_fresh: fresh_pos,
+                    airborne: true,
                     stop_requested: stop,
                     frame_ready: true,
                     frame_changed: false,
+                    send_failed: false,
+                    request,
                 });
-                if let Some(m) = o.command_mode {
-                    prop_assert!(m == CopterMode::Brake || m == CopterMode::Loiter);
+                match o.command_mode {
+                    Some(CopterMode::Brake) => prop_assert!(hb && modes[mode] == 4),
+                    Some(CopterMode::Loiter) => prop_assert!(hb && (modes[mode] == 17 || (req == 1 && modes[mode] == 4))),
+                    Some(m) => prop_assert!(false, "commanded {m}"),
+                    None => {}
                 }
                 if o.setpoint == SetpointAction::Forward {
-                    prop_assert_eq!(modes[mode], CopterMode::Guided);
+                    prop_assert_eq!(modes[mode], 4);
                     prop_assert!(stamp.map(|t| now - t).unwrap() <= 0.25);
+                    prop_assert!(s.session().is_some());
                     // After a stop request nothing is streamed.
                     prop_assert!(!stop);
+                }
+                if o.setpoint == SetpointAction::HoldHere {
+                    prop_assert!(fresh_pos, "a hold needs a fresh position");
                 }
                 prop_assert_eq!(o.stop == StopStatus::Running, !stop);
                 if o.stop == StopStatus::Safe {

@@ -392,6 +392,26 @@ impl SetpointWriter {
         }
     }
 
+    /// The MAV_CMD a capture is sent as (its COMMAND_ACKs are the captures' outcomes).
+    pub fn camera_command(&self) -> MavCmd {
+        match self.config.camera {
+            CameraProtocol::Digicam => MavCmd::MAV_CMD_DO_DIGICAM_CONTROL,
+            CameraProtocol::ImageCapture => MavCmd::MAV_CMD_IMAGE_START_CAPTURE,
+        }
+    }
+
+    /// MAV_CMD_DO_SET_ROI_NONE: the gimbal (and, after an ROI, the vehicle's yaw) back to
+    /// the autopilot's default. Sent when a session ends.
+    pub fn roi_none(&mut self) -> MavMessage {
+        self.last_roi = None;
+        MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            command: MavCmd::MAV_CMD_DO_SET_ROI_NONE,
+            target_system: self.config.target_system,
+            target_component: self.config.target_component,
+            ..COMMAND_LONG_DATA::DEFAULT
+        })
+    }
+
     /// The camera command for one photo.
     pub fn camera_trigger(&mut self) -> MavMessage {
         self.image_seq = self.image_seq.wrapping_add(1);
@@ -404,7 +424,7 @@ impl SetpointWriter {
             CameraProtocol::Digicam => {
                 c.command = MavCmd::MAV_CMD_DO_DIGICAM_CONTROL;
                 c.param5 = 1.0; // shoot
-                c.param7 = self.image_seq as f32; // command identity
+                // param7 is the test-shot flag (1: not counted), not an identity: 0.
             }
             CameraProtocol::ImageCapture => {
                 c.command = MavCmd::MAV_CMD_IMAGE_START_CAPTURE;
@@ -451,7 +471,7 @@ mod tests {
     }
 
     fn sp() -> Setpoint {
-        let mut s = Setpoint::at_rest(1, home(), [10.0, 20.0, 5.0], 0.0);
+        let mut s = Setpoint::at_rest(1, 1, home(), [10.0, 20.0, 5.0], 0.0);
         s.velocity_enu_mps = [1.0, 2.0, 0.5];
         s.acceleration_enu_mps2 = [0.1, -0.2, 0.3];
         s.yaw_rad = FRAC_PI_2; // facing north

@@ -27,6 +27,8 @@ pub mod ids {
     pub const LOCAL_POSITION_NED: u32 = 32;
     /// GLOBAL_POSITION_INT.
     pub const GLOBAL_POSITION_INT: u32 = 33;
+    /// POSITION_TARGET_LOCAL_NED (what GUIDED tracks).
+    pub const POSITION_TARGET_LOCAL_NED: u32 = 85;
     /// VFR_HUD.
     pub const VFR_HUD: u32 = 74;
     /// BATTERY_STATUS.
@@ -46,7 +48,7 @@ pub mod ids {
 /// HOME_POSITION and GPS_GLOBAL_ORIGIN are in no SRx_ stream group: ArduPilot sends them
 /// when home is set (AP_AHRS::set_home → MSG_HOME, MSG_ORIGIN), when asked
 /// (MAV_CMD_REQUEST_MESSAGE) or at an interval a GCS set.
-const DEFAULTS: [(u32, f64); 13] = [
+const DEFAULTS: [(u32, f64); 14] = [
     (ids::HEARTBEAT, 1.0),
     (ids::SYS_STATUS, 0.5),
     (ids::GPS_RAW_INT, 0.5),
@@ -59,6 +61,7 @@ const DEFAULTS: [(u32, f64); 13] = [
     (ids::EKF_STATUS_REPORT, 1.0),
     (ids::HOME_POSITION, 0.0),
     (ids::GPS_GLOBAL_ORIGIN, 0.0),
+    (ids::POSITION_TARGET_LOCAL_NED, 0.0),
     (ids::EXTENDED_SYS_STATE, 1.0),
 ];
 
@@ -76,7 +79,7 @@ pub enum IntervalOutcome {
 /// Per-message interval scheduler.
 #[derive(Clone, Debug)]
 pub struct Streams {
-    entries: [(u32, f64, f64); 13],
+    entries: [(u32, f64, f64); 14],
 }
 
 impl Default for Streams {
@@ -157,6 +160,7 @@ pub fn build(id: u32, world: &World) -> Option<MavMessage> {
         ids::EKF_STATUS_REPORT => ekf_status(world),
         ids::HOME_POSITION => home_position(world)?,
         ids::GPS_GLOBAL_ORIGIN => gps_global_origin(world)?,
+        ids::POSITION_TARGET_LOCAL_NED => position_target_local_ned(world)?,
         ids::EXTENDED_SYS_STATE => extended_sys_state(world),
         _ => return None,
     })
@@ -393,6 +397,34 @@ pub fn home_position(world: &World) -> Option<MavMessage> {
     }))
 }
 
+/// POSITION_TARGET_LOCAL_NED in GUIDED only, as GCS_MAVLINK_Copter sends it: the
+/// position GUIDED holds or flies to (velocity, acceleration and yaw ignored), about the
+/// EKF origin.
+pub fn position_target_local_ned(world: &World) -> Option<MavMessage> {
+    let ap = &world.autopilot;
+    if ap.mode() != CopterMode::Guided {
+        return None;
+    }
+    let p = enu_to_ned(&ap.guided_position_target()?);
+    use crate::frames::type_mask as tm;
+    Some(MavMessage::POSITION_TARGET_LOCAL_NED(
+        apm::POSITION_TARGET_LOCAL_NED_DATA {
+            time_boot_ms: time_boot_ms(world),
+            x: p.x as f32,
+            y: p.y as f32,
+            z: p.z as f32,
+            type_mask: apm::PositionTargetTypemask::from_bits_truncate(
+                tm::VELOCITY_IGNORE
+                    | tm::ACCELERATION_IGNORE
+                    | tm::YAW_IGNORE
+                    | tm::YAW_RATE_IGNORE,
+            ),
+            coordinate_frame: apm::MavFrame::MAV_FRAME_LOCAL_NED,
+            ..Default::default()
+        },
+    ))
+}
+
 /// GPS_GLOBAL_ORIGIN once the EKF origin is set (GCS_MAVLINK::send_gps_global_origin):
 /// latitude, longitude × 10⁷, altitude AMSL mm.
 pub fn gps_global_origin(world: &World) -> Option<MavMessage> {
@@ -568,5 +600,11 @@ mod tests {
         for id in [0, 1, 24, 30, 32, 33, 49, 74, 147, 158, 193, 242, 245] {
             assert!(build(id, &world()).is_some(), "id {id}");
         }
+        // Only in GUIDED.
+        assert!(build(85, &world()).is_none());
+        let mut w = world();
+        let v = w.view();
+        w.autopilot.set_mode(CopterMode::Guided, &v).unwrap();
+        assert!(build(85, &w).is_some());
     }
 }
