@@ -1238,8 +1238,13 @@ mod tests {
             let modes = [4, 5, 17, 6, 9, 0, 19, 26];
             let mut now = 0.0;
             let mut stamp: Option<f64> = None;
+            // The mode of the last fresh heartbeat: streaming goes on through a link loss.
+            let mut last_fresh_mode = None;
             for (dt, publish, mode, hb, stop_draw, req, fresh_pos) in steps {
                 now += dt;
+                if hb {
+                    last_fresh_mode = Some(modes[mode]);
+                }
                 if publish { stamp = Some(now); }
                 // A stop request arrives at a random step and stays.
                 stop |= stop_draw == 0;
@@ -1272,7 +1277,7 @@ mod tests {
                     None => {}
                 }
                 if o.setpoint == SetpointAction::Forward {
-                    prop_assert_eq!(modes[mode], 4);
+                    prop_assert_eq!(last_fresh_mode, Some(4));
                     prop_assert!(stamp.map(|t| now - t).unwrap() <= 0.25);
                     prop_assert!(s.session().is_some());
                     // After a stop request nothing is streamed.
