@@ -1,6 +1,7 @@
 //! Independent peer: pymavlink plays the autopilot and decodes what `flightd link` sends
-//! (heartbeat identity, SET_MESSAGE_INTERVAL, SET_POSITION_TARGET_LOCAL_NED values and
-//! type_mask), unsigned and MAVLink 2 signed. Needs python3 with pymavlink==2.4.50 (CI
+//! (heartbeat identity, SET_MESSAGE_INTERVAL, the GPS_GLOBAL_ORIGIN request,
+//! SET_POSITION_TARGET_LOCAL_NED values about the EKF origin and type_mask), unsigned and
+//! MAVLink 2 signed. Needs python3 with pymavlink==2.4.50 (CI
 //! installs it); fails with a clear message when it is missing.
 
 mod link_support;
@@ -65,6 +66,10 @@ fn run_peer(name: &str, key: Option<&str>) -> serde_json::Value {
     let extra_refs: Vec<&str> = extra.iter().map(|s| s.as_str()).collect();
     let _link = spawn_link(&format!("udpout:127.0.0.1:{port}"), &inst, &extra_refs);
     let _publisher = Publisher::start(&inst, setpoint_at([3.0, 4.0, 10.0], 0.0));
+    // The link forwards nothing before a session is engaged (and engage waits for the
+    // peer's GUIDED heartbeat, its EKF origin and its EXTENDED_SYS_STATE).
+    let mut watcher = Watcher::new(&inst);
+    watcher.engage(SESSION);
     let out = peer.wait_with_output().expect("peer finished");
     let text = String::from_utf8_lossy(&out.stdout);
     let report: serde_json::Value = serde_json::from_str(text.trim())
@@ -84,6 +89,9 @@ fn pymavlink_decodes_heartbeat_streams_and_setpoints() {
     assert_eq!(r["heartbeat"]["compid"], 191);
     assert_eq!(r["target"]["type_mask"], 2048);
     assert_eq!(r["target"]["frame"], 1);
+    // The peer's EKF origin is ~35 m from home: the target is about the origin.
+    assert!(r["origin_requests"].as_u64().unwrap() >= 1);
+    assert_eq!(r["targets_before_origin"], 0);
 }
 
 #[test]
