@@ -1,9 +1,10 @@
 //! Watches the link process's `<instance>/vehicle-state` service for `/status`.
 //!
-//! The link publishes the vehicle state at ≥ 20 Hz; the age of the newest message the
-//! daemon received is how it knows the link is alive (a link that stopped publishing is
-//! dead or hung, whatever its last message said). A thread of its own polls the iceoryx2
-//! subscriber every 50 ms and keeps the newest message; the API only copies it.
+//! The link publishes the vehicle state at ≥ 20 Hz; the age of the newest message — its
+//! `stamp_ns` against this process's CLOCK_MONOTONIC, as `docs/link.md` ("Is the link
+//! alive") prescribes — is how the daemon knows the link is alive: older than 0.2 s means
+//! the link is dead or hung, whatever its last message said. A thread of its own polls the
+//! iceoryx2 subscriber every 50 ms and keeps the newest message; the API only copies it.
 
 use hal::link::bus;
 use hal::msg::{LinkStatus, SafetyState, VehicleStateMsg};
@@ -17,9 +18,10 @@ use std::time::{Duration, Instant};
 pub struct LinkView {
     /// iceoryx2 instance watched.
     pub instance: String,
-    /// Whether a vehicle state arrived within the last second.
+    /// Whether the newest vehicle state is younger than 0.2 s.
     pub alive: bool,
-    /// Time since the newest vehicle state arrived, s (`null`: none yet).
+    /// Age of the newest vehicle state (its stamp to now, CLOCK_MONOTONIC), s (`null`:
+    /// none yet).
     pub vehicle_state_age_s: Option<f64>,
     /// Why the daemon cannot watch the link, if it cannot.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -106,8 +108,8 @@ pub struct LinkMonitor {
     thread: Option<std::thread::JoinHandle<()>>,
 }
 
-/// A vehicle state older than this means the link is not alive.
-const ALIVE_WITHIN: Duration = Duration::from_secs(1);
+/// A vehicle state older than this means the link is not alive (`docs/link.md`).
+const ALIVE_WITHIN_S: f64 = 0.2;
 
 impl LinkMonitor {
     /// Starts watching `<instance>/vehicle-state`.
@@ -137,11 +139,17 @@ impl LinkMonitor {
     /// How the link stands now.
     pub fn view(&self) -> LinkView {
         let latest = lock(&self.latest);
-        let age = latest.msg.as_ref().map(|(t, _)| t.elapsed());
+        let now = hal::msg::monotonic_now_ns();
+        // A message is at least as old as the time since it arrived, so a stamp from the
+        // future cannot make a dead link look alive.
+        let age = latest.msg.as_ref().map(|(received, m)| {
+            let by_stamp = now.saturating_sub(m.stamp_ns) as f64 * 1e-9;
+            by_stamp.max(received.elapsed().as_secs_f64())
+        });
         LinkView {
             instance: self.instance.clone(),
-            alive: age.is_some_and(|a| a < ALIVE_WITHIN),
-            vehicle_state_age_s: age.map(|a| a.as_secs_f64()),
+            alive: age.is_some_and(|a| a < ALIVE_WITHIN_S),
+            vehicle_state_age_s: age,
             monitor_error: latest.error.clone(),
             state: latest.msg.as_ref().map(|(_, m)| LinkState::of(m)),
         }
