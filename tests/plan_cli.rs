@@ -136,15 +136,74 @@ fn example_shot_plans_with_the_documented_report() {
     }
 }
 
+/// The verdict of a shot summary's first line, `shot "NAME" on PRESET: VERDICT, 12.34 s`.
+fn shot_verdict(text: &str) -> &str {
+    let first = text.lines().next().unwrap_or_default();
+    let (_, rest) = first
+        .split_once(": ")
+        .unwrap_or_else(|| panic!("no verdict in {first:?}"));
+    rest.split(',').next().unwrap()
+}
+
+/// The exit status a verdict must come with.
+fn exit_of(verdict: &str) -> i32 {
+    match verdict {
+        "FEASIBLE" => 0,
+        "INFEASIBLE" => 3,
+        v => panic!("unknown verdict {v:?}"),
+    }
+}
+
 #[test]
 fn human_summary_says_the_verdict() {
-    let ex = repo().join("examples/shots/tower-flyover.json");
-    let out = plan(&[ex.to_str().unwrap()]);
+    // Retimed, the orbit is feasible: the verdict and the exit status say so together.
+    let orbit = repo().join("examples/shots/tower-orbit.json");
+    let out = plan(&[orbit.to_str().unwrap()]);
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(text.contains("FEASIBLE"), "{text}");
+    assert!(
+        text.starts_with("shot \"tower-orbit\" on iris-plus: "),
+        "{text}"
+    );
+    assert_eq!(shot_verdict(&text), "FEASIBLE", "{text}");
+    assert_eq!(out.status.code(), Some(0), "{text}");
     assert!(
         text.contains("thrust_max[0]") && text.contains("speed_horizontal"),
         "{text}"
+    );
+    // As designed (no retime) it breaks a limit: INFEASIBLE, exit status 3.
+    let out = plan(&[orbit.to_str().unwrap(), "--retime", "off"]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(shot_verdict(&text), "INFEASIBLE", "{text}");
+    assert_eq!(out.status.code(), Some(exit_of("INFEASIBLE")), "{text}");
+    assert!(text.contains("<< over the limit"), "{text}");
+    // The flyover's gimbal pitch leaves its range, which no timing fixes.
+    let flyover = repo().join("examples/shots/tower-flyover.json");
+    let out = plan(&[flyover.to_str().unwrap()]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(shot_verdict(&text), "INFEASIBLE", "{text}");
+    assert_eq!(out.status.code(), Some(3), "{text}");
+}
+
+/// On every Horus shot, as designed, the summary's verdict and the exit status agree.
+#[test]
+fn summary_verdicts_match_the_exit_status() {
+    let mut seen = [0usize; 2];
+    for name in [
+        "NJ_TowerTilt.json",
+        "rd_ap.json",
+        "JH_hvac.json",
+        "testCornercase.json",
+    ] {
+        let path = horus_dir().join(name);
+        let out = plan(&[path.to_str().unwrap(), "--retime", "off", "--dt", "0.05"]);
+        let text = String::from_utf8_lossy(&out.stdout);
+        let verdict = shot_verdict(&text);
+        assert_eq!(out.status.code(), Some(exit_of(verdict)), "{name}: {text}");
+        seen[usize::from(verdict == "INFEASIBLE")] += 1;
+    }
+    assert!(
+        seen[0] > 0 && seen[1] > 0,
+        "both verdicts among the shots: {seen:?}"
     );
 }
 
@@ -357,4 +416,264 @@ fn scan_human_summary_names_coverage_and_stages() {
             && text.contains("stages:"),
         "{text}"
     );
+}
+
+/// Runs `flightd plan ARGS` and kills it if it is still running after `guard`: a guard
+/// against a hang turning into a stuck suite, far above the time a refusal takes (it
+/// asserts nothing about speed).
+fn plan_guarded(args: &[&str], guard: std::time::Duration) -> Output {
+    let mut child = flightd()
+        .arg("plan")
+        .args(args)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("flightd runs");
+    let start = std::time::Instant::now();
+    while child.try_wait().expect("wait").is_none() {
+        if start.elapsed() > guard {
+            child.kill().expect("kill");
+            let _ = child.wait();
+            panic!("flightd plan {args:?} still ran after {guard:?}");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.wait_with_output().expect("output")
+}
+
+const HANG_GUARD: std::time::Duration = std::time::Duration::from_secs(120);
+
+/// A shot document with `keyframes` (JSON array text) and `name`.
+fn shot_doc(name: &str, keyframes: &str) -> String {
+    format!(
+        r#"{{"format":"flightd/mission@1","kind":"shot","name":{},"keyframes":{keyframes}}}"#,
+        serde_json::to_string(name).unwrap()
+    )
+}
+
+/// Asserts exit status 2, nothing on stdout, and every `needle` in the one-line message.
+#[track_caller]
+fn refused(out: &Output, needles: &[&str]) {
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(out.stdout.is_empty(), "nothing on stdout: {err}");
+    assert_eq!(err.lines().count(), 1, "{err}");
+    for n in needles {
+        assert!(err.contains(n), "{n:?} not in {err}");
+    }
+}
+
+#[test]
+fn a_shot_whose_keyframes_lie_1e7_s_apart_is_refused_by_validation() {
+    let path = write_tmp(
+        "far-apart.json",
+        &shot_doc(
+            "far-apart",
+            r#"[{"t":0,"look_from":[0,0,10],"look_at":[5,30,0]},{"t":1e7,"look_from":[50,0,10],"look_at":[55,30,0]}]"#,
+        ),
+    );
+    let out = plan_guarded(&[path.to_str().unwrap()], HANG_GUARD);
+    refused(
+        &out,
+        &["far-apart.json: keyframes[1].t: ", "10000000 s", "1800 s"],
+    );
+}
+
+#[test]
+fn a_100000_character_name_is_refused() {
+    let name = "n".repeat(100_000);
+    let path = write_tmp(
+        "long-name.json",
+        &shot_doc(
+            &name,
+            r#"[{"t":0,"look_from":[0,0,10],"look_at":[5,30,0]},{"t":10,"look_from":[20,0,10],"look_at":[25,30,0]}]"#,
+        ),
+    );
+    let out = plan(&[path.to_str().unwrap()]);
+    refused(
+        &out,
+        &["long-name.json: name: is 100000 characters long", "256"],
+    );
+}
+
+#[test]
+fn a_10000_keyframe_shot_is_refused() {
+    let keyframes: Vec<String> = (0..10_000)
+        .map(|i| {
+            format!(
+                r#"{{"t":{},"look_from":[{},0,10],"look_at":[{},30,0]}}"#,
+                i as f64 * 0.1,
+                i as f64 * 0.1,
+                i as f64 * 0.1
+            )
+        })
+        .collect();
+    let path = write_tmp(
+        "many-keyframes.json",
+        &shot_doc("many", &format!("[{}]", keyframes.join(","))),
+    );
+    let out = plan_guarded(&[path.to_str().unwrap()], HANG_GUARD);
+    refused(
+        &out,
+        &[
+            "many-keyframes.json: keyframes: ",
+            "at most 1000 keyframes",
+            "10000",
+        ],
+    );
+}
+
+#[test]
+fn the_sample_limit_names_dt() {
+    // 25 s every 0.1 ms: 250 001 samples, more than the 180 001 accepted.
+    let ex = repo().join("examples/shots/tower-flyover.json");
+    let out = plan_guarded(&[ex.to_str().unwrap(), "--dt", "0.0001"], HANG_GUARD);
+    refused(&out, &["250001 samples", "180001", "use a larger --dt"]);
+    assert!(!String::from_utf8_lossy(&out.stderr).contains("step_s"));
+    let out = plan(&[ex.to_str().unwrap(), "--retime-samples", "1000000"]);
+    refused(&out, &["--retime-samples", "[4, 1000]"]);
+}
+
+/// Parses every stderr line as a progress object; returns (stage, fraction) in order.
+fn progress_lines(out: &Output) -> Vec<(String, f64)> {
+    String::from_utf8_lossy(&out.stderr)
+        .lines()
+        .map(|l| {
+            let v: Value = serde_json::from_str(l)
+                .unwrap_or_else(|e| panic!("stderr line {l:?} is not JSON: {e}"));
+            let obj = v.as_object().unwrap();
+            assert_eq!(obj.len(), 2, "{l}");
+            (
+                v["stage"].as_str().unwrap().to_string(),
+                v["fraction"].as_f64().unwrap(),
+            )
+        })
+        .collect()
+}
+
+/// Stages appear in `order`, each starting at 0 and ending at 1 with fractions rising.
+#[track_caller]
+fn check_progress(lines: &[(String, f64)], order: &[&str]) {
+    let mut stages: Vec<&str> = Vec::new();
+    for (stage, f) in lines {
+        assert!((0.0..=1.0).contains(f), "{stage} {f}");
+        if stages.last() != Some(&stage.as_str()) {
+            assert_eq!(*f, 0.0, "{stage} starts at 0: {lines:?}");
+            stages.push(stage);
+        }
+    }
+    assert_eq!(stages, order, "{lines:?}");
+    for w in lines.windows(2) {
+        if w[0].0 == w[1].0 {
+            assert!(w[1].1 >= w[0].1, "{lines:?}");
+        } else {
+            assert_eq!(w[0].1, 1.0, "{} ends at 1: {lines:?}", w[0].0);
+        }
+    }
+    assert_eq!(lines.last().unwrap().1, 1.0);
+}
+
+/// The report without its wall-clock measurements (`solve_ms`, `stage_ms`).
+fn without_timings(mut v: Value) -> Value {
+    fn strip(v: &mut Value) {
+        match v {
+            Value::Object(m) => {
+                m.remove("solve_ms");
+                m.remove("stage_ms");
+                m.values_mut().for_each(strip);
+            }
+            Value::Array(a) => a.iter_mut().for_each(strip),
+            _ => {}
+        }
+    }
+    strip(&mut v);
+    v
+}
+
+#[test]
+fn shot_progress_goes_to_stderr_as_json_lines() {
+    let ex = repo().join("examples/shots/tower-orbit.json");
+    let with = plan(&[ex.to_str().unwrap(), "--json", "--progress-json"]);
+    assert_eq!(
+        with.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&with.stderr)
+    );
+    let lines = progress_lines(&with);
+    assert_eq!(
+        lines,
+        ["design", "retime", "check"]
+            .iter()
+            .flat_map(|s| [(s.to_string(), 0.0), (s.to_string(), 1.0)])
+            .collect::<Vec<_>>()
+    );
+    // The same report as without progress (but for the retime's measured time).
+    let without = plan(&[ex.to_str().unwrap(), "--json"]);
+    assert!(without.stderr.is_empty());
+    assert_eq!(
+        without_timings(json_of(&with)),
+        without_timings(json_of(&without))
+    );
+    // Bad input: the error is a JSON line too.
+    let out = plan(&[ex.to_str().unwrap(), "--dt", "0", "--progress-json"]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    let v: Value = serde_json::from_str(err.trim_end()).unwrap();
+    assert!(
+        v["error"].as_str().unwrap().starts_with("--dt must be"),
+        "{err}"
+    );
+}
+
+#[test]
+fn scan_progress_names_every_stage() {
+    let mission = write_tmp("box-scan-progress.json", SCAN);
+    let scene = write_tmp("box-progress.obj", &box_obj());
+    let out = plan(&[
+        mission.to_str().unwrap(),
+        "--scene",
+        scene.to_str().unwrap(),
+        "--compare",
+        "--json",
+        "--progress-json",
+    ]);
+    assert_eq!(out.status.code(), Some(0));
+    let lines = progress_lines(&out);
+    check_progress(
+        &lines,
+        &[
+            "occupancy",
+            "ground_set",
+            "samples",
+            "visibility_coverage",
+            "greedy",
+            "local_search",
+            "orienteering_milp",
+            "tour_search",
+            "images",
+            "trajectory",
+            "baselines",
+        ],
+    );
+    // Loops report inside their stage.
+    for stage in ["local_search", "tour_search", "images", "baselines"] {
+        assert!(
+            lines
+                .iter()
+                .any(|(s, f)| s == stage && *f > 0.0 && *f < 1.0),
+            "{stage}: {lines:?}"
+        );
+    }
+    // Every stage timed in the report was reported.
+    let r = json_of(&out);
+    for stage in r["report"]["plan"]["stage_ms"].as_object().unwrap().keys() {
+        let reported = if stage == "retime" {
+            "trajectory"
+        } else {
+            stage
+        };
+        assert!(lines.iter().any(|(s, _)| s == reported), "{stage}");
+    }
+    assert_eq!(r["feasible"], true);
 }

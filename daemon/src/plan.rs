@@ -1,25 +1,21 @@
 //! `flightd plan`: plan a mission file and report whether the vehicle can fly it.
 //!
-//! Exit status: 0 feasible, 3 infeasible, 2 bad input (unreadable file, invalid mission,
-//! bad arguments). The report is documented in `docs/plan-report.md`.
+//! This is argument parsing, file reading, [`planning::plan`] and formatting. Exit status:
+//! 0 feasible, 3 infeasible, 2 bad input (unreadable file, invalid mission, bad arguments).
+//! The report is documented in `docs/plan-report.md`; `--progress-json` writes the planner's
+//! progress to stderr, one JSON object a line.
 
-use crate::config::Config;
+use crate::config::{Config, ConfigError};
 use clap::{Args, ValueEnum};
-use planner_core::dynamics::Dynamics;
-use planner_core::feasibility::{self, FeasibilitySettings};
-use planner_core::mission::{
-    Mission, MissionSource, RetimeMode, ScanMission, ShotMission, parse_mission,
-};
+use planner_core::mission::{Mission, MissionError, RetimeMode, parse_mission};
 use planner_core::plan_report::PlanReport;
-use planner_core::retime::{self, RetimeSettings};
-use planner_core::scan::{
-    PlanReport as ScanPlanReport, ScanProblem, ScanSettings, ScanStatus, Scene, SceneLimits,
-    compare_scan, plan_scan as plan_scan_core,
+use planner_core::planning::{
+    self, MissionPlan, PlanError, PlanOptions, PlanRequest, Progress, ScanPlanReport,
 };
-use planner_core::shot::ShotTrajectory;
-use planner_core::trajectory::Trajectory;
+use planner_core::scan::{Scene, SceneError, SceneLimits};
 use std::fmt::Write as _;
-use std::path::PathBuf;
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 /// Exit status of a feasible plan.
@@ -81,196 +77,208 @@ pub struct PlanArgs {
     /// budget and report their coverage.
     #[arg(long)]
     pub compare: bool,
+    /// Write the planner's progress to stderr, one JSON object a line
+    /// (`{"stage":"coverage","fraction":0.42}`); an error is then the line `{"error": …}`.
+    #[arg(long)]
+    pub progress_json: bool,
 }
 
-/// A failure that is the input's fault: message and exit status 2.
-struct BadInput(String);
+/// Why `flightd plan` could not plan: the input's fault, exit status 2.
+#[derive(Debug, thiserror::Error)]
+enum CliError {
+    /// An option is out of range (before any file is read).
+    #[error(transparent)]
+    BadOption(PlanError),
+    /// The configuration file.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// The mission file cannot be read.
+    #[error("cannot read {}: {source}", path.display())]
+    ReadMission {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    /// The mission is not a valid mission document.
+    #[error("{}: {source}", path.display())]
+    Mission { path: PathBuf, source: MissionError },
+    /// The scene file cannot be read.
+    #[error("cannot read scene {}: {source}", path.display())]
+    ReadScene {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    /// The scene is not a usable mesh.
+    #[error("scene {}: {source}", path.display())]
+    Scene { path: PathBuf, source: SceneError },
+    /// The planner refused the mission.
+    #[error("{}: {source}", path.display())]
+    Plan { path: PathBuf, source: PlanError },
+}
 
 pub fn run(args: PlanArgs) -> ExitCode {
-    match plan(&args) {
-        Ok((text, feasible)) => {
+    let progress_json = args.progress_json;
+    let mut report_progress = |p: Progress| {
+        if progress_json {
+            let line = serde_json::to_string(&p).expect("progress serialises");
+            // A closed stderr must not stop the plan.
+            let _ = writeln!(std::io::stderr().lock(), "{line}");
+        }
+    };
+    match plan(&args, &mut report_progress) {
+        Ok(plan) => {
+            let text = if args.json {
+                plan.to_json()
+            } else {
+                summary(&plan)
+            };
             print!("{text}");
-            ExitCode::from(if feasible {
+            ExitCode::from(if plan.feasible() {
                 EXIT_FEASIBLE
             } else {
                 EXIT_INFEASIBLE
             })
         }
-        Err(BadInput(msg)) => {
-            eprintln!("flightd plan: {msg}");
+        Err(e) => {
+            if progress_json {
+                let line = serde_json::json!({ "error": e.to_string() });
+                let _ = writeln!(std::io::stderr().lock(), "{line}");
+            } else {
+                eprintln!("flightd plan: {e}");
+            }
             ExitCode::from(EXIT_BAD_INPUT)
         }
     }
 }
 
-fn plan(args: &PlanArgs) -> Result<(String, bool), BadInput> {
-    if !args.dt.is_finite() || args.dt <= 0.0 || args.dt > 1.0 {
-        return Err(BadInput(format!(
-            "--dt must be a time step in (0, 1] s, got {}",
-            args.dt
-        )));
-    }
-    let presets = match &args.config {
-        Some(path) => Config::load(path)
-            .map_err(|e| BadInput(e.to_string()))?
-            .presets(),
-        None => planner_core::mission::VehiclePresets::builtin(),
-    };
-    let text = std::fs::read_to_string(&args.mission)
-        .map_err(|e| BadInput(format!("cannot read {}: {e}", args.mission.display())))?;
-    let mission = parse_mission(&text, &presets)
-        .map_err(|e| BadInput(format!("{}: {e}", args.mission.display())))?;
-    match mission {
-        Mission::Shot(shot) => plan_shot(args, &shot),
-        Mission::Scan(scan) => plan_scan(args, &scan),
+/// The options of `args`.
+fn options(args: &PlanArgs) -> PlanOptions {
+    PlanOptions {
+        dt_s: args.dt,
+        retime: args.retime.map(Into::into),
+        retime_samples: args.retime_samples,
+        samples: args.samples,
+        compare: args.compare,
     }
 }
 
-fn plan_scan(args: &PlanArgs, m: &ScanMission) -> Result<(String, bool), BadInput> {
-    let Some(scene_path) = &args.scene else {
-        return Err(BadInput(format!(
-            "{}: scan mission {:?} names scene {:?}; give its mesh with --scene FILE (PLY or OBJ)",
-            args.mission.display(),
-            m.name,
-            m.scene
-        )));
+fn plan(args: &PlanArgs, progress: &mut dyn FnMut(Progress)) -> Result<MissionPlan, CliError> {
+    let options = options(args);
+    options.validate().map_err(CliError::BadOption)?;
+    let presets = match &args.config {
+        Some(path) => Config::load(path)?.presets(),
+        None => planner_core::mission::VehiclePresets::builtin(),
     };
-    let bytes = std::fs::read(scene_path)
-        .map_err(|e| BadInput(format!("cannot read scene {}: {e}", scene_path.display())))?;
-    let scene = Scene::from_bytes(&bytes, &SceneLimits::default())
-        .map_err(|e| BadInput(format!("scene {}: {e}", scene_path.display())))?;
-    let problem = ScanProblem::from_mission(m);
-    let settings = ScanSettings::default();
-    let scan_error =
-        |e: planner_core::scan::ScanError| BadInput(format!("{}: {e}", args.mission.display()));
-    let (plan, report) = if args.compare {
-        let (plan, report) = compare_scan(&problem, &scene, &settings).map_err(scan_error)?;
-        (
-            plan,
-            serde_json::to_value(&report).expect("the report serialises"),
-        )
-    } else {
-        let plan = plan_scan_core(&problem, &scene, &settings).map_err(scan_error)?;
-        let r = ScanPlanReport::from_outcome(&plan, problem.budget_m);
-        (plan, serde_json::json!({ "plan": r }))
+    let path = &args.mission;
+    let text = std::fs::read_to_string(path).map_err(|source| CliError::ReadMission {
+        path: path.clone(),
+        source,
+    })?;
+    let mission = parse_mission(&text, &presets).map_err(|source| CliError::Mission {
+        path: path.clone(),
+        source,
+    })?;
+    let scene = match (&mission, &args.scene) {
+        (Mission::Scan(_), Some(scene_path)) => Some(read_scene(scene_path)?),
+        _ => None,
     };
-    let ok = plan.status != ScanStatus::NothingVisible;
-    let mut text = if args.json {
-        serde_json::to_string_pretty(
-            &serde_json::json!({ "name": m.name, "kind": "scan", "report": report }),
-        )
-        .expect("the report serialises")
-    } else {
-        scan_summary(&m.name, &report)
+    let request = PlanRequest {
+        mission,
+        scene,
+        options,
     };
-    text.push('\n');
-    Ok((text, ok))
+    planning::plan(&request, progress).map_err(|source| CliError::Plan {
+        path: path.clone(),
+        source,
+    })
+}
+
+fn read_scene(path: &Path) -> Result<Scene, CliError> {
+    let bytes = std::fs::read(path).map_err(|source| CliError::ReadScene {
+        path: path.into(),
+        source,
+    })?;
+    Scene::from_bytes(&bytes, &SceneLimits::default()).map_err(|source| CliError::Scene {
+        path: path.into(),
+        source,
+    })
+}
+
+/// The human summary of a plan.
+fn summary(plan: &MissionPlan) -> String {
+    match plan {
+        MissionPlan::Shot(r) => shot_summary(r),
+        MissionPlan::Scan(r) => scan_summary(r),
+    }
 }
 
 /// The human summary of a scan report (`plan` and, with `--compare`, `baselines`).
-fn scan_summary(name: &str, r: &serde_json::Value) -> String {
+fn scan_summary(r: &ScanPlanReport) -> String {
     let mut s = String::new();
-    let p = &r["plan"];
-    let f = |v: &serde_json::Value| v.as_f64().unwrap_or(f64::NAN);
+    let p = &r.report.plan;
+    let verdict = if r.feasible { "FEASIBLE" } else { "INFEASIBLE" };
     let _ = writeln!(
         s,
-        "scan {name:?}: {}, path {:.0} m of {:.0} m budget, closed: {}",
-        p["status"].as_str().unwrap_or("?"),
-        f(&p["length_m"]),
-        f(&p["budget_m"]),
-        p["closed"]
+        "scan {:?}: {verdict}, {}, path {:.0} m of {:.0} m budget, closed: {}",
+        r.name,
+        serde_name(&p.status),
+        p.length_m,
+        p.budget_m,
+        p.closed
     );
-    let max = f(&p["coverage_max"]);
     let _ = writeln!(
         s,
         "coverage at the chosen poses {:.3} sr, with images along the path {:.3} sr ({:.1} % of {:.3} sr)",
-        f(&p["coverage"]),
-        f(&p["coverage_along_path"]),
-        100.0 * f(&p["coverage_along_path"]) / max,
-        max
+        p.coverage,
+        p.coverage_along_path,
+        100.0 * p.coverage_along_path / p.coverage_max,
+        p.coverage_max
     );
-    let fl = &p["flight"];
+    let fl = &p.flight;
+    let secs = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.0} s"));
     let _ = writeln!(
         s,
-        "trajectory: {}, designed {:.0} s, flown {:.0} s, {} stops at sharp turns, {} triggers{}",
-        fl["status"].as_str().unwrap_or("?"),
-        f(&fl["designed_duration_s"]),
-        f(&fl["duration_s"]),
-        fl["stops"],
-        fl["triggers"],
-        fl["message"]
-            .as_str()
+        "trajectory: {}, designed {}, flown {}, {} stops at sharp turns, {} triggers{}",
+        serde_name(&fl.status),
+        secs(fl.designed_duration_s),
+        secs(fl.duration_s),
+        fl.stops,
+        fl.triggers,
+        fl.message
+            .as_deref()
             .map_or(String::new(), |m| format!(" ({m})"))
     );
-    if let Some(b) = r.get("baselines") {
-        for key in ["overhead", "random", "next_best_view"] {
+    if let Some(b) = &r.report.baselines {
+        for (key, b) in [
+            ("overhead", &b.overhead),
+            ("random", &b.random),
+            ("next_best_view", &b.next_best_view),
+        ] {
             let _ = writeln!(
                 s,
                 "  {key:<15} coverage along path {:.3} sr, length {:.0} m",
-                f(&b[key]["coverage_along_path"]),
-                f(&b[key]["length_m"])
+                b.coverage_along_path, b.length_m
             );
         }
     }
-    if let Some(stages) = p["stage_ms"].as_object() {
-        let parts: Vec<String> = stages
-            .iter()
-            .map(|(k, v)| format!("{k} {:.0} ms", f(v)))
-            .collect();
-        let _ = writeln!(s, "stages: {}", parts.join(", "));
-    }
+    let parts: Vec<String> = p
+        .stage_ms
+        .iter()
+        .map(|(k, v)| format!("{k} {v:.0} ms"))
+        .collect();
+    let _ = writeln!(s, "stages: {}", parts.join(", "));
     s
 }
 
-fn plan_shot(args: &PlanArgs, shot: &ShotMission) -> Result<(String, bool), BadInput> {
-    let designed = ShotTrajectory::from_mission(shot)
-        .map_err(|e| BadInput(format!("{}: {e}", args.mission.display())))?;
-    let mut warnings: Vec<String> = match &shot.source {
-        MissionSource::Horus { warnings } => warnings.clone(),
-        MissionSource::Flightd => vec![],
-    };
-    warnings.extend(designed.repairs().iter().map(ToString::to_string));
-
-    let mode: RetimeMode = args.retime.map_or(shot.retime, Into::into);
-    let mut settings = RetimeSettings::default();
-    if let Some(n) = args.retime_samples {
-        settings.samples = n;
+/// The JSON name of a unit enum variant (`"within_gap"`, `"leaves_free_space"`).
+fn serde_name<T: serde::Serialize>(v: &T) -> String {
+    match serde_json::to_value(v) {
+        Ok(serde_json::Value::String(s)) => s,
+        _ => "?".to_string(),
     }
-    let outcome = retime::retime(&designed, &shot.vehicle, mode, &settings)
-        .map_err(|e| BadInput(e.to_string()))?;
-    let flown: &dyn Trajectory = match &outcome.trajectory {
-        Some(t) => t,
-        None => &designed,
-    };
-    let dynamics = Dynamics::new(&shot.vehicle).map_err(|e| BadInput(e.to_string()))?;
-    let check = feasibility::check(
-        &dynamics,
-        flown,
-        &FeasibilitySettings {
-            step_s: args.dt,
-            ..Default::default()
-        },
-    )
-    .map_err(|e| BadInput(e.to_string()))?;
-    let mut report = PlanReport::new(&shot.name, &shot.vehicle, flown.duration(), args.dt, &check);
-    report.warnings = warnings;
-    report.retime = Some(outcome.info);
-    if args.samples {
-        report = report.with_samples(&check);
-    }
-    let feasible = report.feasible;
-    let text = if args.json {
-        let mut s = serde_json::to_string_pretty(&report).expect("the report serialises");
-        s.push('\n');
-        s
-    } else {
-        summary(&report)
-    };
-    Ok((text, feasible))
 }
 
-/// The human summary of a report.
-fn summary(r: &PlanReport) -> String {
+/// The human summary of a shot report.
+fn shot_summary(r: &PlanReport) -> String {
     let mut s = String::new();
     let verdict = if r.feasible { "FEASIBLE" } else { "INFEASIBLE" };
     let _ = writeln!(

@@ -11,6 +11,7 @@ pub mod feasibility;
 pub mod geo;
 pub mod mission;
 pub mod plan_report;
+pub mod planning;
 pub mod retime;
 pub mod scan;
 pub mod shot;

@@ -15,6 +15,9 @@ use super::{
     MissionSource, ScanMission, ShotMission, VehiclePresets,
 };
 use crate::geo::{GeoError, Geodetic, LocalFrame};
+use crate::planning::limits::{
+    MAX_EASING_POINTS, MAX_KEYFRAMES, MAX_NAME_CHARS, MAX_SHOT_DURATION_S,
+};
 use crate::vehicle::Vehicle;
 
 /// Two times closer than this (s) count as the same instant.
@@ -125,9 +128,18 @@ pub(crate) fn geo_error_path(base: &str, e: &GeoError, alt_field: &str) -> Strin
     }
 }
 
-fn check_name(name: &str, errs: &mut Errors) {
+/// A name or id: not blank, at most [`MAX_NAME_CHARS`] characters.
+fn check_name(name: &str, path: &str, errs: &mut Errors) {
     if name.trim().is_empty() {
-        errs.push("name", "must not be empty");
+        errs.push(path, "must not be empty");
+        return;
+    }
+    let chars = name.chars().count();
+    if chars > MAX_NAME_CHARS {
+        errs.push(
+            path,
+            format!("is {chars} characters long; at most {MAX_NAME_CHARS} are accepted"),
+        );
     }
 }
 
@@ -220,15 +232,36 @@ pub(crate) fn check_range(v: &Vector3<f64>, path: &str, home: bool, errs: &mut E
     false
 }
 
-/// Keyframe times: finite, the first 0, strictly increasing.
+/// Keyframe times: at most [`MAX_KEYFRAMES`] of them, finite, the first 0, strictly
+/// increasing, none past [`MAX_SHOT_DURATION_S`].
 pub(crate) fn check_times(
     times: &[f64],
     path: impl Fn(usize) -> String,
     errs: &mut Errors,
 ) -> bool {
+    if times.len() > MAX_KEYFRAMES {
+        errs.push(
+            path(MAX_KEYFRAMES),
+            format!(
+                "a shot has at most {MAX_KEYFRAMES} keyframes, this one has {}",
+                times.len()
+            ),
+        );
+        return false;
+    }
     let mut ok = true;
     let mut prev: Option<f64> = None;
     for (i, &t) in times.iter().enumerate() {
+        if t.is_finite() && t > MAX_SHOT_DURATION_S {
+            errs.push(
+                path(i),
+                format!(
+                    "{t} s is past the longest shot the planner accepts, {MAX_SHOT_DURATION_S} s; split the shot"
+                ),
+            );
+            // The later times are past it too.
+            return false;
+        }
         if !t.is_finite() {
             errs.push(
                 path(i),
@@ -281,6 +314,16 @@ pub(crate) fn check_easing(
     path: impl Fn(usize) -> String,
     errs: &mut Errors,
 ) {
+    if points.len() > MAX_EASING_POINTS {
+        errs.push(
+            path(MAX_EASING_POINTS),
+            format!(
+                "a progress curve has at most {MAX_EASING_POINTS} easing points, this one has {}",
+                points.len()
+            ),
+        );
+        return;
+    }
     let duration = key_times.last().copied().unwrap_or(0.0);
     let mut prev: Option<EasingPoint> = None;
     for (i, e) in points.iter().enumerate() {
@@ -439,7 +482,18 @@ fn apply_overrides(v: &mut Vehicle, o: &VehicleOverrides, errs: &mut Errors) -> 
 
 fn shot(f: &ShotFile, presets: &VehiclePresets) -> Result<ShotMission, Errors> {
     let mut errs = Errors::default();
-    check_name(&f.name, &mut errs);
+    check_name(&f.name, "name", &mut errs);
+    if f.keyframes.len() > MAX_KEYFRAMES {
+        // Refused before any keyframe is resolved.
+        errs.push(
+            "keyframes",
+            format!(
+                "a shot has at most {MAX_KEYFRAMES} keyframes, this one has {}",
+                f.keyframes.len()
+            ),
+        );
+        return Err(errs);
+    }
     let origin = origin(f.origin.as_ref(), &mut errs);
     if f.keyframes.len() < 2 {
         errs.push(
@@ -542,7 +596,7 @@ fn region(w: &AabbWire, path: &str, home: bool, errs: &mut Errors) -> Option<Aab
 
 fn scan(f: &ScanFile, presets: &VehiclePresets) -> Result<ScanMission, Errors> {
     let mut errs = Errors::default();
-    check_name(&f.name, &mut errs);
+    check_name(&f.name, "name", &mut errs);
     let origin = origin(f.origin.as_ref(), &mut errs);
     let home = matches!(origin, Origin::Home);
     if f.scene.trim().is_empty() {
@@ -550,6 +604,8 @@ fn scan(f: &ScanFile, presets: &VehiclePresets) -> Result<ScanMission, Errors> {
             "scene",
             "must name the scene data uploaded before (a non-empty id)",
         );
+    } else {
+        check_name(&f.scene, "scene", &mut errs);
     }
     let scan_region = region(&f.scan_region, "scan_region", home, &mut errs);
     let flight_region = region(&f.flight_region, "flight_region", home, &mut errs);
@@ -807,6 +863,94 @@ mod tests {
         let mut v = shot_doc();
         v["name"] = json!(" ");
         fails_at(&v, "name", &["empty"]);
+    }
+
+    #[test]
+    fn names_and_scene_ids_are_bounded_in_length() {
+        let mut v = shot_doc();
+        v["name"] = json!("é".repeat(MAX_NAME_CHARS));
+        assert_eq!(shot(&v).name.chars().count(), MAX_NAME_CHARS);
+        v["name"] = json!("é".repeat(MAX_NAME_CHARS + 1));
+        fails_at(&v, "name", &["257 characters", "256"]);
+        v["name"] = json!("x".repeat(100_000));
+        fails_at(&v, "name", &["100000 characters"]);
+        let mut v = scan_doc();
+        v["name"] = json!("x".repeat(100_000));
+        fails_at(&v, "name", &["100000 characters"]);
+        let mut v = scan_doc();
+        v["scene"] = json!("s".repeat(MAX_NAME_CHARS + 1));
+        fails_at(&v, "scene", &["257 characters"]);
+    }
+
+    /// A straight shot of `n` keyframes 1 s apart.
+    fn shot_of(n: usize) -> Value {
+        let keyframes: Vec<Value> = (0..n)
+            .map(|i| json!({"t": i as f64, "look_from": [i as f64, 0, 20], "look_at": [i as f64, 30, 0]}))
+            .collect();
+        json!({"format": "flightd/mission@1", "kind": "shot", "name": "many", "keyframes": keyframes})
+    }
+
+    #[test]
+    fn keyframe_counts_are_bounded() {
+        assert_eq!(shot(&shot_of(MAX_KEYFRAMES)).keyframes.len(), MAX_KEYFRAMES);
+        fails_at(
+            &shot_of(MAX_KEYFRAMES + 1),
+            "keyframes",
+            &["at most 1000", "1001"],
+        );
+        // Refused before the keyframes are read: one error, not one per keyframe.
+        let errs = parse_mission_all_errors(&shot_of(10_000).to_string(), &presets()).unwrap_err();
+        assert_eq!(errs.len(), 1, "{errs:?}");
+        // The shared time rule bounds the count too (the Horus import's path).
+        let times: Vec<f64> = (0..=MAX_KEYFRAMES).map(|i| i as f64).collect();
+        let mut errs = Errors::default();
+        assert!(!check_times(
+            &times,
+            |i| format!("keyframeTimes[{i}]"),
+            &mut errs
+        ));
+        assert_eq!(errs.0[0].path, "keyframeTimes[1000]");
+        let mut errs = Errors::default();
+        assert!(check_times(
+            &times[..MAX_KEYFRAMES],
+            |i| format!("keyframeTimes[{i}]"),
+            &mut errs
+        ));
+    }
+
+    #[test]
+    fn shot_durations_are_bounded() {
+        let mut v = shot_doc();
+        v["keyframes"][2]["t"] = json!(MAX_SHOT_DURATION_S);
+        assert_eq!(shot(&v).duration_s(), MAX_SHOT_DURATION_S);
+        v["keyframes"][2]["t"] = json!(MAX_SHOT_DURATION_S + 0.001);
+        fails_at(&v, "keyframes[2].t", &["1800 s", "split"]);
+        let mut v = shot_doc();
+        v["keyframes"][1]["t"] = json!(1e7);
+        v["keyframes"][2]["t"] = json!(2e7);
+        fails_at(&v, "keyframes[1].t", &["10000000 s", "1800 s"]);
+    }
+
+    #[test]
+    fn easing_point_counts_are_bounded() {
+        let points = |n: usize| -> Vec<Value> {
+            (0..n)
+                .map(|i| {
+                    let f = (i + 1) as f64 / (n + 2) as f64;
+                    json!({"t": 25.0 * f + 1e-4, "progress": f})
+                })
+                .collect()
+        };
+        let mut v = shot_doc();
+        v["easing"]["look_from"] = json!([]);
+        v["easing"]["look_at"] = json!(points(MAX_EASING_POINTS));
+        assert_eq!(shot(&v).easing_look_at.len(), MAX_EASING_POINTS);
+        v["easing"]["look_at"] = json!(points(MAX_EASING_POINTS + 1));
+        fails_at(
+            &v,
+            "easing.look_at[1000]",
+            &["at most 1000 easing points", "1001"],
+        );
     }
 
     #[test]

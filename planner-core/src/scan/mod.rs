@@ -130,6 +130,11 @@ pub enum ScanStatus {
 /// Wall-clock time of each stage, ms.
 pub type StageTimes = BTreeMap<String, f64>;
 
+/// A progress report: `(stage, fraction)`, with the stage named as in [`StageTimes`]
+/// (`trajectory` includes its `retime`; `baselines` for [`compare_scan_with_progress`]),
+/// fraction 0 when the stage starts, 1 when it ends, values between where its loop allows.
+pub type ProgressFn<'a> = &'a mut dyn FnMut(&'static str, f64);
+
 /// Everything derived from the scene once and shared by the planner and the baselines.
 pub struct ScanContext {
     /// The problem.
@@ -273,6 +278,16 @@ impl ScanContext {
         scene: &Scene,
         settings: &ScanSettings,
     ) -> Result<ScanContext, ScanError> {
+        Self::prepare_with_progress(problem, scene, settings, &mut |_, _| {})
+    }
+
+    /// [`Self::prepare`], reporting each stage to `progress`.
+    pub fn prepare_with_progress(
+        problem: &ScanProblem,
+        scene: &Scene,
+        settings: &ScanSettings,
+        progress: ProgressFn<'_>,
+    ) -> Result<ScanContext, ScanError> {
         problem.validate()?;
         settings.validate()?;
         if settings.surface_samples > u16::MAX as usize {
@@ -284,6 +299,7 @@ impl ScanContext {
         }
         let threads = settings.worker_threads();
         let mut stage_ms = StageTimes::new();
+        progress("occupancy", 0.0);
         let t = Instant::now();
         let occupancy = Occupancy::build(
             scene,
@@ -292,6 +308,7 @@ impl ScanContext {
             problem.safety_margin_m,
         );
         stage_ms.insert("occupancy".into(), ms(t));
+        progress("occupancy", 1.0);
         if !occupancy.is_free(&problem.root) {
             let r = problem.root;
             return Err(ScanError::RootNotFree {
@@ -300,6 +317,7 @@ impl ScanContext {
                 z: r.z,
             });
         }
+        progress("ground_set", 0.0);
         let t = Instant::now();
         let ground = GroundSet::build(
             &problem.flight_region,
@@ -319,6 +337,8 @@ impl ScanContext {
         let walk_budget_m =
             problem.budget_m - 2.0 * (ground.nodes[root_node] - problem.root).norm();
         stage_ms.insert("ground_set".into(), ms(t));
+        progress("ground_set", 1.0);
+        progress("samples", 0.0);
         let t = Instant::now();
         let samples = sample_surface(
             scene,
@@ -336,15 +356,20 @@ impl ScanContext {
             .fold(f64::NEG_INFINITY, f64::max);
         let caster = RayCaster::new(scene);
         stage_ms.insert("samples".into(), ms(t));
+        progress("samples", 1.0);
+        progress("visibility_coverage", 0.0);
         let t = Instant::now();
         let model = {
             let vis = Visibility::new(&samples, &caster, settings);
             CoverageModel::build(&ground, &vis, threads)
         };
         stage_ms.insert("visibility_coverage".into(), ms(t));
+        progress("visibility_coverage", 1.0);
+        progress("greedy", 0.0);
         let t = Instant::now();
         let greedy = lazy_greedy(&model);
         stage_ms.insert("greedy".into(), ms(t));
+        progress("greedy", 1.0);
         Ok(ScanContext {
             problem: problem.clone(),
             settings: settings.clone(),
@@ -516,8 +541,14 @@ impl ScanContext {
     /// the winner aimed in full by [`Self::aim_images`]); finally its flyable trajectory
     /// ([`flyable`]).
     pub fn plan(&self) -> ScanOutcome {
+        self.plan_with_progress(&mut |_, _| {})
+    }
+
+    /// [`Self::plan`], reporting each stage to `progress`.
+    pub fn plan_with_progress(&self, progress: ProgressFn<'_>) -> ScanOutcome {
         let mut stage_ms = self.stage_ms.clone();
         let nodes = self.model.nodes();
+        progress("local_search", 0.0);
         let t = Instant::now();
         let paths = TerminalPaths::build(
             &self.graph,
@@ -553,7 +584,9 @@ impl ScanContext {
                 .filter_map(|v| (term_of[v] != usize::MAX).then_some(term_of[v]))
                 .collect()
         };
-        for round in 1..=self.settings.refine_rounds {
+        let rounds = self.settings.refine_rounds;
+        for round in 1..=rounds {
+            progress("local_search", round as f64 / (rounds + 1) as f64);
             rewards = g_best.node_rewards(&self.model);
             // Start from the best walk with every node on it as a visit, so the start's
             // additive reward equals its coverage (the bound is tight there).
@@ -569,12 +602,14 @@ impl ScanContext {
         let mut walk = best_walk;
         let rewards = g_best.node_rewards(&self.model);
         stage_ms.insert("local_search".into(), ms(t));
+        progress("local_search", 1.0);
         let walk_reward = |w: &[usize]| {
             Self::distinct(w, nodes)
                 .iter()
                 .map(|&v| rewards[v])
                 .sum::<f64>()
         };
+        progress("orienteering_milp", 0.0);
         let t = Instant::now();
         let milp = if self.settings.milp_time_limit_s > 0.0 && !self.greedy.order.is_empty() {
             orienteering::solve(
@@ -589,6 +624,7 @@ impl ScanContext {
             MilpOutcome::skipped()
         };
         stage_ms.insert("orienteering_milp".into(), ms(t));
+        progress("orienteering_milp", 1.0);
         if let Some(w) = &milp.walk
             && walk_reward(w) > walk_reward(&walk) + 1e-12
         {
@@ -596,6 +632,7 @@ impl ScanContext {
             let (g, k, f) = seeded(&walk);
             (g_best, k_best, f_best) = (g, k, f);
         }
+        progress("tour_search", 0.0);
         let t = Instant::now();
         // Local search on the true coverage of the walk, from the additive-reward tour.
         let start = tour_of(&walk);
@@ -614,7 +651,10 @@ impl ScanContext {
                 .filter(|&t| t != usize::MAX),
         );
         let mut candidates = Vec::new();
-        for st in [&start, &greedy_start] {
+        for (i, st) in [&start, &greedy_start].into_iter().enumerate() {
+            if i > 0 {
+                progress("tour_search", 0.5);
+            }
             let ts = tour_search::tour_search(
                 &self.model,
                 spacing,
@@ -627,6 +667,8 @@ impl ScanContext {
             candidates.push(ts);
         }
         stage_ms.insert("tour_search".into(), ms(t));
+        progress("tour_search", 1.0);
+        progress("images", 0.0);
         let t = Instant::now();
         // The additive-reward walk, and each search's walk: keep the one whose aimed images
         // along the path cover the most.
@@ -669,7 +711,11 @@ impl ScanContext {
         });
         // Candidates are compared with a lighter aiming (half the directions, one pass);
         // the winner is aimed in full.
-        for (w, looks, poses, cov) in std::iter::once(additive).chain(searched) {
+        // Three candidates, then the winner's full aiming: four steps of the stage.
+        for (i, (w, looks, poses, cov)) in std::iter::once(additive).chain(searched).enumerate() {
+            if i > 0 {
+                progress("images", i as f64 / 4.0);
+            }
             let path = self.walk_path(&w, &looks);
             let (_, _, along) =
                 self.aim_images_with(&path, self.settings.image_orientations / 2, 1);
@@ -678,9 +724,12 @@ impl ScanContext {
             }
         }
         let (_, walk, poses, coverage, path) = best.expect("at least one candidate walk");
+        progress("images", 0.75);
         let (path, _, coverage_along_path) = self.aim_images(&path);
         let reward = walk_reward(&walk);
         stage_ms.insert("images".into(), ms(t));
+        progress("images", 1.0);
+        progress("trajectory", 0.0);
         let t = Instant::now();
         let retime_settings = crate::retime::RetimeSettings::default().with_report_fastest(false);
         let built = flyable::flyable(
@@ -695,6 +744,7 @@ impl ScanContext {
         let retime_ms = flight.retime.as_ref().map_or(0.0, |r| r.solve_ms);
         stage_ms.insert("trajectory".into(), (ms(t) - retime_ms).max(0.0));
         stage_ms.insert("retime".into(), retime_ms);
+        progress("trajectory", 1.0);
         let mip_gap = milp.bound.map(|b| {
             if reward > 0.0 {
                 ((b - reward) / reward).max(0.0)
@@ -792,7 +842,20 @@ pub fn plan_scan(
     scene: &Scene,
     settings: &ScanSettings,
 ) -> Result<ScanOutcome, ScanError> {
-    Ok(ScanContext::prepare(problem, scene, settings)?.plan())
+    plan_scan_with_progress(problem, scene, settings, &mut |_, _| {})
+}
+
+/// [`plan_scan`], reporting each stage to `progress`.
+pub fn plan_scan_with_progress(
+    problem: &ScanProblem,
+    scene: &Scene,
+    settings: &ScanSettings,
+    progress: ProgressFn<'_>,
+) -> Result<ScanOutcome, ScanError> {
+    Ok(
+        ScanContext::prepare_with_progress(problem, scene, settings, progress)?
+            .plan_with_progress(progress),
+    )
 }
 
 /// Plans a scan and the three baselines on the same samples and budget.
@@ -801,8 +864,19 @@ pub fn compare_scan(
     scene: &Scene,
     settings: &ScanSettings,
 ) -> Result<(ScanOutcome, ScanReport), ScanError> {
-    let ctx = ScanContext::prepare(problem, scene, settings)?;
-    let plan = ctx.plan();
+    compare_scan_with_progress(problem, scene, settings, &mut |_, _| {})
+}
+
+/// [`compare_scan`], reporting each stage to `progress` (the baselines as `baselines`).
+pub fn compare_scan_with_progress(
+    problem: &ScanProblem,
+    scene: &Scene,
+    settings: &ScanSettings,
+    progress: ProgressFn<'_>,
+) -> Result<(ScanOutcome, ScanReport), ScanError> {
+    let ctx = ScanContext::prepare_with_progress(problem, scene, settings, progress)?;
+    let plan = ctx.plan_with_progress(progress);
+    progress("baselines", 0.0);
     let eval = |p: Option<CameraPath>| match p {
         Some(p) => BaselineReport {
             coverage_along_path: ctx.coverage_along(&p),
@@ -813,10 +887,16 @@ pub fn compare_scan(
             length_m: 0.0,
         },
     };
+    let overhead = eval(ctx.overhead());
+    progress("baselines", 1.0 / 3.0);
+    let random = eval(Some(ctx.random()));
+    progress("baselines", 2.0 / 3.0);
+    let next_best_view = eval(Some(ctx.next_best_view()));
+    progress("baselines", 1.0);
     let baselines = BaselineReports {
-        overhead: eval(ctx.overhead()),
-        random: eval(Some(ctx.random())),
-        next_best_view: eval(Some(ctx.next_best_view())),
+        overhead,
+        random,
+        next_best_view,
     };
     let report = ScanReport {
         plan: PlanReport::from_outcome(&plan, problem.budget_m),

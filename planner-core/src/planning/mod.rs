@@ -1,0 +1,523 @@
+//! The one planning entry point for shots and scans: [`plan`] turns a validated mission
+//! (and, for a scan, its scene) into a typed [`MissionPlan`], reporting [`Progress`] as it
+//! goes.
+//!
+//! A shot is designed ([`ShotTrajectory`]), retimed when its design is infeasible
+//! ([`crate::retime`]) and checked on a uniform grid ([`crate::feasibility`]); a scan is
+//! planned by [`crate::scan`] (with the baselines when [`PlanOptions::compare`] is set).
+//! `flightd plan` and the daemon's plan jobs both call [`plan`] and print
+//! [`MissionPlan::to_json`], so the CLI's `--json` and the API's report are one document.
+//! The input bounds are in [`limits`].
+
+pub mod limits;
+mod report;
+
+use crate::dynamics::{Dynamics, DynamicsError};
+use crate::feasibility::{self, FeasibilityError, FeasibilitySettings};
+use crate::mission::{Mission, MissionError, MissionSource, RetimeMode, ScanMission, ShotMission};
+use crate::plan_report::PlanReport;
+use crate::retime::{self, RetimeError, RetimeSettings};
+use crate::scan::{self, ScanError, ScanProblem, ScanSettings, Scene};
+use crate::shot::{ShotError, ShotTrajectory};
+use crate::trajectory::Trajectory;
+
+pub use report::{MissionPlan, ScanPlanReport, ScanReportBody};
+
+/// The stages of a shot, in the order [`plan`] reports them.
+pub const SHOT_STAGES: [&str; 3] = ["design", "retime", "check"];
+
+/// The stages of a scan, in the order [`plan`] reports them (the names of the scan report's
+/// `stage_ms`; `trajectory` includes the trajectory's `retime`, `baselines` comes with
+/// [`PlanOptions::compare`] only).
+pub const SCAN_STAGES: [&str; 11] = [
+    "occupancy",
+    "ground_set",
+    "samples",
+    "visibility_coverage",
+    "greedy",
+    "local_search",
+    "orienteering_milp",
+    "tour_search",
+    "images",
+    "trajectory",
+    "baselines",
+];
+
+/// How far planning has got: `fraction` (0 to 1) of `stage` is done. Every stage reports
+/// 0 when it starts and 1 when it ends, and fractions in between where its loop allows;
+/// stages come in the order of [`SHOT_STAGES`] or [`SCAN_STAGES`].
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct Progress {
+    /// One of [`SHOT_STAGES`] or [`SCAN_STAGES`].
+    pub stage: &'static str,
+    /// Fraction of the stage done, in [0, 1].
+    pub fraction: f64,
+}
+
+/// The options of a plan (those of `flightd plan`; errors name them by their flag).
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlanOptions {
+    /// Shot: time step of the feasibility check, s, in (0, [`limits::MAX_DT_S`]]
+    /// (`--dt`, default 0.02).
+    pub dt_s: f64,
+    /// Shot: retime mode overriding the mission's `retime` (`--retime`).
+    pub retime: Option<RetimeMode>,
+    /// Shot: samples of the retime's optimisation grid (`--retime-samples`; default the
+    /// retime settings' 100), in [[`limits::MIN_RETIME_SAMPLES`],
+    /// [`limits::MAX_RETIME_SAMPLES`]].
+    pub retime_samples: Option<usize>,
+    /// Shot: put every sample of the check grid in the report (`--samples`).
+    pub samples: bool,
+    /// Scan: also plan the OVERHEAD, RANDOM and NEXT-BEST-VIEW baselines (`--compare`).
+    pub compare: bool,
+}
+
+impl Default for PlanOptions {
+    fn default() -> Self {
+        PlanOptions {
+            dt_s: 0.02,
+            retime: None,
+            retime_samples: None,
+            samples: false,
+            compare: false,
+        }
+    }
+}
+
+impl PlanOptions {
+    /// Checks the options against [`limits`].
+    pub fn validate(&self) -> Result<(), PlanError> {
+        let dt = self.dt_s;
+        if !(dt.is_finite() && dt > 0.0 && dt <= limits::MAX_DT_S) {
+            return Err(PlanError::BadOption {
+                option: "--dt",
+                reason: format!(
+                    "must be a time step in (0, {}] s, got {dt}",
+                    limits::MAX_DT_S
+                ),
+            });
+        }
+        if let Some(n) = self.retime_samples
+            && !(limits::MIN_RETIME_SAMPLES..=limits::MAX_RETIME_SAMPLES).contains(&n)
+        {
+            return Err(PlanError::BadOption {
+                option: "--retime-samples",
+                reason: format!(
+                    "must be a number of samples in [{}, {}] (default 100), got {n}",
+                    limits::MIN_RETIME_SAMPLES,
+                    limits::MAX_RETIME_SAMPLES
+                ),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// What to plan.
+#[derive(Clone, Debug)]
+pub struct PlanRequest {
+    /// The validated mission.
+    pub mission: Mission,
+    /// The scene of a scan mission (ignored for a shot).
+    pub scene: Option<Scene>,
+    /// The options.
+    pub options: PlanOptions,
+}
+
+/// Why a mission could not be planned: bad input, never an infeasible plan (that is a
+/// report with `feasible: false`).
+#[derive(Debug, thiserror::Error)]
+pub enum PlanError {
+    /// An option is out of range.
+    #[error("{option} {reason}")]
+    BadOption {
+        /// The option's flag, e.g. `--dt`.
+        option: &'static str,
+        /// What is wrong and what is accepted.
+        reason: String,
+    },
+    /// The mission breaks one of the planner's [`limits`] (the JSON path names where).
+    #[error(transparent)]
+    Mission(#[from] MissionError),
+    /// A scan mission without its scene.
+    #[error(
+        "scan mission {name:?} names scene {scene:?}, but no scene mesh was given (PLY or OBJ; flightd plan: --scene FILE)"
+    )]
+    NoScene {
+        /// Mission name.
+        name: String,
+        /// The scene id the mission names.
+        scene: String,
+    },
+    /// The shot's keyframe or progress curves could not be designed.
+    #[error("design: {0}")]
+    Design(#[from] ShotError),
+    /// The retime's inputs are unusable.
+    #[error("retime: {0}")]
+    Retime(#[from] RetimeError),
+    /// The vehicle model is unusable.
+    #[error("vehicle: {0}")]
+    Vehicle(#[from] DynamicsError),
+    /// The check of the plan flown would need more samples than [`limits::MAX_CHECK_SAMPLES`].
+    #[error(
+        "the plan lasts {duration_s} s: checking it every {dt_s} s (--dt) needs {samples} samples, more than the limit of {}; use a larger --dt",
+        limits::MAX_CHECK_SAMPLES
+    )]
+    CheckSamples {
+        /// Samples the check would need.
+        samples: f64,
+        /// Duration of the plan flown, s.
+        duration_s: f64,
+        /// The step asked for, s.
+        dt_s: f64,
+    },
+    /// The feasibility check's inputs are unusable.
+    #[error("check: {0}")]
+    Check(FeasibilityError),
+    /// The scan planner refused the problem.
+    #[error(transparent)]
+    Scan(#[from] ScanError),
+}
+
+/// Plans `request`'s mission, calling `progress` at every stage boundary and inside long
+/// stages (from this thread only; keep it cheap). Pass `&mut |_| {}` for no reports.
+pub fn plan(
+    request: &PlanRequest,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<MissionPlan, PlanError> {
+    request.options.validate()?;
+    match &request.mission {
+        Mission::Shot(shot) => plan_shot(shot, &request.options, progress).map(MissionPlan::Shot),
+        Mission::Scan(m) => {
+            let Some(scene) = &request.scene else {
+                return Err(PlanError::NoScene {
+                    name: m.name.clone(),
+                    scene: m.scene.clone(),
+                });
+            };
+            plan_scan(m, scene, &request.options, progress).map(MissionPlan::Scan)
+        }
+    }
+}
+
+/// Checks a shot against the mission [`limits`] (the same rules as validation, with the
+/// JSON paths of the shot's format).
+pub fn check_shot_limits(shot: &ShotMission) -> Result<(), MissionError> {
+    let horus = matches!(shot.source, MissionSource::Horus { .. });
+    let name_path = if horus { "shotName" } else { "name" };
+    let chars = shot.name.chars().count();
+    if chars > limits::MAX_NAME_CHARS {
+        return Err(MissionError::new(
+            name_path,
+            format!(
+                "is {chars} characters long; a name has at most {} characters",
+                limits::MAX_NAME_CHARS
+            ),
+        ));
+    }
+    let n = shot.keyframes.len();
+    if n > limits::MAX_KEYFRAMES {
+        let path = if horus { "keyFrameList" } else { "keyframes" };
+        return Err(MissionError::new(
+            path,
+            format!(
+                "has {n} keyframes; a shot has at most {}",
+                limits::MAX_KEYFRAMES
+            ),
+        ));
+    }
+    let duration = shot.duration_s();
+    if duration.is_nan() || duration > limits::MAX_SHOT_DURATION_S {
+        let path = if horus {
+            format!("keyframeTimes[{}]", n.saturating_sub(1))
+        } else {
+            format!("keyframes[{}].t", n.saturating_sub(1))
+        };
+        return Err(MissionError::new(
+            path,
+            format!(
+                "the shot lasts {duration} s; a shot lasts at most {} s",
+                limits::MAX_SHOT_DURATION_S
+            ),
+        ));
+    }
+    for (curve, points) in [
+        ("look_from", &shot.easing_look_from),
+        ("look_at", &shot.easing_look_at),
+    ] {
+        if points.len() > limits::MAX_EASING_POINTS {
+            let path = if horus {
+                format!(
+                    "{}Curve.easingKnots",
+                    if curve == "look_from" {
+                        "lookFrom"
+                    } else {
+                        "lookAt"
+                    }
+                )
+            } else {
+                format!("easing.{curve}")
+            };
+            return Err(MissionError::new(
+                path,
+                format!(
+                    "has {} easing points; a progress curve has at most {}",
+                    points.len(),
+                    limits::MAX_EASING_POINTS
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+fn plan_shot(
+    shot: &ShotMission,
+    options: &PlanOptions,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<PlanReport, PlanError> {
+    check_shot_limits(shot)?;
+    let mut stage = |s, f| {
+        progress(Progress {
+            stage: s,
+            fraction: f,
+        })
+    };
+    stage("design", 0.0);
+    let designed = ShotTrajectory::from_mission(shot)?;
+    stage("design", 1.0);
+    let mut warnings: Vec<String> = match &shot.source {
+        MissionSource::Horus { warnings } => warnings.clone(),
+        MissionSource::Flightd => vec![],
+    };
+    warnings.extend(designed.repairs().iter().map(ToString::to_string));
+
+    // The design's check grid is refused before the retime runs (the plan flown is
+    // checked again below: a retime may lengthen it).
+    let dt_s = options.dt_s;
+    too_many_samples(feasibility::grid(designed.duration(), dt_s))?;
+
+    stage("retime", 0.0);
+    let mode = options.retime.unwrap_or(shot.retime);
+    let mut settings = RetimeSettings::default();
+    if let Some(n) = options.retime_samples {
+        settings.samples = n;
+    }
+    let outcome = retime::retime(&designed, &shot.vehicle, mode, &settings)?;
+    stage("retime", 1.0);
+    let flown: &dyn Trajectory = match &outcome.trajectory {
+        Some(t) => t,
+        None => &designed,
+    };
+
+    let dynamics = Dynamics::new(&shot.vehicle)?;
+    let duration_s = flown.duration();
+    let check_settings = FeasibilitySettings {
+        step_s: dt_s,
+        ..Default::default()
+    };
+    stage("check", 0.0);
+    let check = too_many_samples(feasibility::check(&dynamics, flown, &check_settings))?;
+    stage("check", 1.0);
+    let mut report = PlanReport::new(&shot.name, &shot.vehicle, duration_s, dt_s, &check);
+    report.warnings = warnings;
+    report.retime = Some(outcome.info);
+    if options.samples {
+        report = report.with_samples(&check);
+    }
+    Ok(report)
+}
+
+/// The check's errors, [`FeasibilityError::TooManySamples`] worded for `--dt`.
+fn too_many_samples<T>(r: Result<T, FeasibilityError>) -> Result<T, PlanError> {
+    r.map_err(|e| match e {
+        FeasibilityError::TooManySamples {
+            samples,
+            duration_s,
+            step_s,
+        } => PlanError::CheckSamples {
+            samples,
+            duration_s,
+            dt_s: step_s,
+        },
+        e => PlanError::Check(e),
+    })
+}
+
+fn plan_scan(
+    m: &ScanMission,
+    scene: &Scene,
+    options: &PlanOptions,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<ScanPlanReport, PlanError> {
+    let problem = ScanProblem::from_mission(m);
+    let settings = ScanSettings::default();
+    let mut stage = |s, f| {
+        progress(Progress {
+            stage: s,
+            fraction: f,
+        })
+    };
+    let (plan, baselines) = if options.compare {
+        let (plan, report) =
+            scan::compare_scan_with_progress(&problem, scene, &settings, &mut stage)?;
+        (plan, Some(report.baselines))
+    } else {
+        let plan = scan::plan_scan_with_progress(&problem, scene, &settings, &mut stage)?;
+        (plan, None)
+    };
+    let report = scan::PlanReport::from_outcome(&plan, problem.budget_m);
+    Ok(ScanPlanReport::new(&m.name, report, baselines))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mission::{VehiclePresets, parse_mission};
+
+    /// A two-keyframe shot: 20 m east in 10 s, looking at a point 30 m north.
+    fn shot() -> Mission {
+        let text = r#"{"format": "flightd/mission@1", "kind": "shot", "name": "line",
+            "keyframes": [
+                {"t": 0, "look_from": [0, 0, 20], "look_at": [0, 30, 0]},
+                {"t": 10, "look_from": [20, 0, 20], "look_at": [20, 30, 0]}]}"#;
+        parse_mission(text, &VehiclePresets::builtin()).unwrap()
+    }
+
+    fn request(mission: Mission, options: PlanOptions) -> PlanRequest {
+        PlanRequest {
+            mission,
+            scene: None,
+            options,
+        }
+    }
+
+    #[test]
+    fn a_shot_reports_its_three_stages_in_order() {
+        let mut seen = Vec::new();
+        let plan = plan(&request(shot(), PlanOptions::default()), &mut |p| {
+            seen.push((p.stage, p.fraction))
+        })
+        .unwrap();
+        let want: Vec<(&str, f64)> = SHOT_STAGES
+            .iter()
+            .flat_map(|&s| [(s, 0.0), (s, 1.0)])
+            .collect();
+        assert_eq!(seen, want);
+        let MissionPlan::Shot(r) = &plan else {
+            panic!("a shot's plan is a shot report")
+        };
+        // A slow straight line is feasible as designed.
+        assert!(plan.feasible() && r.feasible, "{r:?}");
+        assert_eq!(plan.name(), "line");
+        assert_eq!(r.duration_s, 10.0);
+        assert_eq!(r.dt_s, 0.02);
+        let json: serde_json::Value = serde_json::from_str(&plan.to_json()).unwrap();
+        assert_eq!(json["kind"], "shot");
+        assert_eq!(json["feasible"], true);
+    }
+
+    #[test]
+    fn options_out_of_range_are_refused_by_their_flag() {
+        for dt in [0.0, -0.02, 1.5, f64::NAN, f64::INFINITY] {
+            let o = PlanOptions {
+                dt_s: dt,
+                ..Default::default()
+            };
+            let e = o.validate().unwrap_err();
+            assert!(e.to_string().starts_with("--dt must be"), "{e}");
+            let e = plan(&request(shot(), o), &mut |_| {}).unwrap_err();
+            assert!(
+                matches!(e, PlanError::BadOption { option: "--dt", .. }),
+                "{e}"
+            );
+        }
+        for n in [0, 3, limits::MAX_RETIME_SAMPLES + 1, usize::MAX] {
+            let o = PlanOptions {
+                retime_samples: Some(n),
+                ..Default::default()
+            };
+            let e = o.validate().unwrap_err();
+            assert!(e.to_string().starts_with("--retime-samples must be"), "{e}");
+        }
+        for n in [limits::MIN_RETIME_SAMPLES, limits::MAX_RETIME_SAMPLES] {
+            let o = PlanOptions {
+                retime_samples: Some(n),
+                dt_s: limits::MAX_DT_S,
+                ..Default::default()
+            };
+            assert!(o.validate().is_ok());
+        }
+    }
+
+    #[test]
+    fn a_check_grid_over_the_limit_names_dt() {
+        // 10 s every 0.05 ms: 200 001 samples.
+        let o = PlanOptions {
+            dt_s: 5e-5,
+            ..Default::default()
+        };
+        let mut stages = Vec::new();
+        let e = plan(&request(shot(), o), &mut |p| stages.push(p.stage)).unwrap_err();
+        let PlanError::CheckSamples { samples, .. } = e else {
+            panic!("{e}")
+        };
+        assert_eq!(samples, 200_001.0);
+        let text = e.to_string();
+        assert!(
+            text.contains("use a larger --dt") && !text.contains("step_s"),
+            "{text}"
+        );
+        // Refused before the retime runs.
+        assert_eq!(stages, ["design", "design"]);
+    }
+
+    #[test]
+    fn shots_built_in_code_are_held_to_the_mission_limits() {
+        let Mission::Shot(mut s) = shot() else {
+            unreachable!()
+        };
+        assert_eq!(check_shot_limits(&s), Ok(()));
+        let mut long = s.clone();
+        long.keyframes[1].t = 1e7;
+        let e = plan(
+            &request(Mission::Shot(long), PlanOptions::default()),
+            &mut |_| {},
+        )
+        .unwrap_err();
+        let e = match e {
+            PlanError::Mission(e) => e,
+            e => panic!("{e}"),
+        };
+        assert_eq!(e.path, "keyframes[1].t");
+        let mut named = s.clone();
+        named.name = "x".repeat(limits::MAX_NAME_CHARS + 1);
+        assert_eq!(check_shot_limits(&named).unwrap_err().path, "name");
+        named.source = MissionSource::Horus { warnings: vec![] };
+        assert_eq!(check_shot_limits(&named).unwrap_err().path, "shotName");
+        let k = s.keyframes[1];
+        s.keyframes = (0..=limits::MAX_KEYFRAMES)
+            .map(|i| crate::mission::Keyframe {
+                t: i as f64 * 0.1,
+                ..k
+            })
+            .collect();
+        assert_eq!(check_shot_limits(&s).unwrap_err().path, "keyframes");
+    }
+
+    #[test]
+    fn a_scan_without_its_scene_is_refused() {
+        let text = r#"{"format": "flightd/mission@1", "kind": "scan", "name": "box",
+            "scene": "box-coarse",
+            "scan_region": {"min": [-4, -4, 0], "max": [4, 4, 8]},
+            "flight_region": {"min": [-12, -12, 0], "max": [12, 12, 16]},
+            "grid_spacing_m": 4.0, "budget": {"distance_m": 120}, "speed_mps": 2.0,
+            "image_interval_m": 3.5, "root": [-12, -12, 16], "safety_margin_m": 2.0}"#;
+        let m = parse_mission(text, &VehiclePresets::builtin()).unwrap();
+        let e = plan(&request(m, PlanOptions::default()), &mut |_| {}).unwrap_err();
+        assert!(
+            matches!(&e, PlanError::NoScene { name, scene } if name == "box" && scene == "box-coarse"),
+            "{e}"
+        );
+    }
+}
