@@ -7,7 +7,9 @@ use planner_core::dynamics::Dynamics;
 use planner_core::feasibility::{FeasibilitySettings, check};
 use planner_core::mission::RetimeMode;
 use planner_core::retime::check::check_trajectory;
-use planner_core::retime::{RetimeProblem, RetimeSettings, RetimeStatus, retime};
+use planner_core::retime::{
+    FIFTH_RECONSTRUCTION, RetimeProblem, RetimeSettings, RetimeStatus, retime,
+};
 use planner_core::trajectory::Trajectory;
 use planner_core::vehicle::Vehicle;
 use proptest::prelude::*;
@@ -106,8 +108,8 @@ proptest! {
         // The QP bounds the Euler-discrete 5th derivative; the C5 reconstruction's own 5th
         // derivative was measured at 2–6.5× that bound over 100 generated shots (the spline
         // through the rates overshoots where the discrete 5th derivative switches sign):
-        // asserted with a factor of 10, not the QP bound itself.
-        prop_assert!(fifth.is_finite() && fifth <= 10.0 * settings.fifth_bound_scaled(), "5th derivative {fifth}");
+        // asserted with that factor (10), which the retime also requires of every step.
+        prop_assert!(fifth.is_finite() && fifth <= FIFTH_RECONSTRUCTION * settings.fifth_bound_scaled(), "5th derivative {fifth}");
         // Never slower than the feasible uniform stretch.
         let stretch = info.stretch_duration_s.unwrap();
         prop_assert!(info.duration_s <= stretch * (1.0 + 1e-9), "{} > {}", info.duration_s, stretch);

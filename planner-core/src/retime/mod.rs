@@ -5,14 +5,25 @@
 //! progress curve s(t). [`retime`] is the single entry point:
 //!
 //! 1. the designed shot is checked on the fine grid ([`check`]); gimbal-pitch violations
-//!    depend only on geometry and are reported as [`RetimeStatus::NotFixableByTiming`];
-//! 2. the fastest feasible uniform stretch is found by bisection ([`stretch`]);
+//!    depend only on geometry and are reported as [`RetimeStatus::NotFixableByTiming`]; a
+//!    feasible design is answered by this check alone (no QP);
+//! 2. the fastest feasible uniform stretch is found by bisection ([`stretch`]) and confirmed
+//!    on the fine grid: the start, feasible by construction;
 //! 3. from it, the progress-curve problem (eq. 3.14) is solved as a sequence of Clarabel QPs
-//!    ([`sqp`]) with exact Jacobians ([`jacobian`]) of the limits ([`limits`]);
-//! 4. the result is rebuilt as a C4 (in fact C5) progress curve ([`progress`]) and checked
-//!    again on a grid `fine_factor` times finer; a failure tightens the limits and
-//!    re-solves, and after `max_tightenings` the uniform stretch is used instead and the
-//!    status says so. A plan is never reported feasible unless the fine grid says it is.
+//!    ([`sqp`]) with exact Jacobians ([`jacobian`]) of the limits ([`limits`]), **feasible
+//!    throughout**: a step is taken only when the curve rebuilt from it ([`progress`], C4, in
+//!    fact C5) passes the check on a grid `fine_factor` times finer; a refused step raises
+//!    the margins where the fine grid failed and shrinks the trust region. Every iterate is
+//!    a flyable plan, so the answer is never worse than the stretch, and stopping early (the
+//!    iteration budget) only leaves it further from the optimum. On a grid of more than
+//!    [`COARSE_SAMPLES`] samples the sequence first runs on that coarse grid, and starts here
+//!    from its curve when that passes this grid's check;
+//! 4. the fastest duration (`report_fastest`) is the min-time sequence from the plan, with as
+//!    many QPs as the plan took (also feasible throughout).
+//!
+//! The uniform stretch is flown only when no step improved on it
+//! ([`StretchReason::NoImprovement`]) or the tracking optimum came out slower than it.
+//! A plan is never reported feasible unless the fine grid says it is.
 
 pub mod check;
 pub mod jacobian;
@@ -36,7 +47,7 @@ use crate::trajectory::Trajectory;
 use crate::vehicle::Vehicle;
 use problem::Scaled;
 use serde::Serialize;
-use sqp::{Sqp, SqpResult};
+use sqp::Sqp;
 use std::time::Instant;
 use stretch::{StretchStatus, fastest_uniform};
 
@@ -60,17 +71,9 @@ pub enum RetimeError {
 pub enum StretchReason {
     /// The mission asked for `retime: stretch`.
     Requested,
-    /// The QP sequence ended without a feasible iterate.
-    NotConverged {
-        /// How it ended.
-        #[serde(skip)]
-        status: SqpStatus,
-    },
-    /// The retimed curve kept failing the fine-grid check after every tightening.
-    FineGridViolation {
-        /// The last violation seen.
-        violation: Violation,
-    },
+    /// No step of the QP sequence from the stretch improved on it while passing the fine-grid
+    /// check.
+    NoImprovement,
     /// The retimed timing would take longer than the stretch.
     RetimedSlower {
         /// Duration of the retimed timing, s.
@@ -147,10 +150,54 @@ pub struct RetimeOutcome<'a> {
     pub info: RetimeInfo,
 }
 
-/// A feasible timing found by a QP sequence and confirmed on the fine grid.
+/// A timing confirmed on the fine grid: the scaled samples the QP sequence works on and the
+/// progress curve that was checked.
+#[derive(Clone)]
 struct Confirmed {
     x: Vec<Scaled>,
     progress: ProgressCurve,
+}
+
+impl Confirmed {
+    /// The uniform stretch by `factor` (feasible when [`fastest_uniform`] found it).
+    fn uniform(problem: &RetimeProblem, factor: f64) -> Self {
+        Confirmed {
+            x: vec![[1.0 / factor, 0.0, 0.0, 0.0, 0.0]; problem.len()],
+            progress: ProgressCurve::uniform(factor * problem.duration_s())
+                .expect("positive duration"),
+        }
+    }
+
+    /// `progress` (a curve found on another grid) slowed uniformly by `slow` (≥ 1: its
+    /// k-th derivative divided by slowᵏ), sampled at the samples of `problem` and rebuilt from
+    /// them (the curve returned is the rebuilt one, to be checked).
+    fn lifted(
+        problem: &RetimeProblem,
+        progress: &ProgressCurve,
+        slow: f64,
+    ) -> Result<Self, progress::ProgressError> {
+        let (big_t, dt) = (problem.duration_s(), problem.dt_ref());
+        let x: Vec<Scaled> = problem
+            .samples()
+            .iter()
+            .map(|p| {
+                let d = progress.at_time(progress.time_at(p.s));
+                let mut xi = [0.0; 5];
+                let mut scale = big_t / slow;
+                for k in 0..5 {
+                    xi[k] = d[k + 1] * scale;
+                    scale *= dt / slow;
+                }
+                xi
+            })
+            .collect();
+        let progress = progress_of(problem, &x)?;
+        Ok(Confirmed { x, progress })
+    }
+
+    fn duration(&self) -> f64 {
+        self.progress.duration()
+    }
 }
 
 /// Rebuilds the progress curve of a scaled solution.
@@ -167,70 +214,122 @@ pub fn progress_of(
     ProgressCurve::from_rates(&rates, slope(&x[0]), slope(&x[x.len() - 1]))
 }
 
-/// Runs the QP sequence with `objective` from `x0` and confirms it on the fine grid. Where
-/// the fine grid finds a limit exceeded between two optimisation samples, the margin of
-/// those two samples grows by max(1.5 × the excess, `tighten_step`) (every margin by half a
-/// step, none above `max_margin`) and the sequence
-/// re-solves from its last iterate (at most `max_tightenings` times). Counts QPs in
-/// `iterations`.
-fn solve_confirmed(
+/// Improves the confirmed timing `start` with the QP sequence minimising `objective`, for at
+/// most `budget` QPs, taking only steps whose rebuilt progress curve passes the fine-grid
+/// check and keeps its 5th derivative within [`FIFTH_RECONSTRUCTION`] × the bound
+/// ([`Sqp::solve_accepting`]): the result is `start` or a better timing, always
+/// confirmed. Where the fine grid refuses a step because a limit is exceeded between two
+/// optimisation samples, the margin of those two samples grows by max(1.5 × the excess,
+/// `tighten_step`) (none above `max_margin`), so the next QPs keep away from it. Counts QPs in `iterations`.
+fn improve(
     problem: &RetimeProblem,
     sqp: &mut Sqp,
-    x0: &[Scaled],
+    start: Confirmed,
     objective: Objective,
+    budget: usize,
     iterations: &mut usize,
-) -> Result<Confirmed, StretchReason> {
+) -> Confirmed {
     let settings = problem.settings();
     let n = problem.len();
     let mut margins = vec![0.0; n];
     let mut excess = vec![0.0; n - 1];
-    let mut start = x0.to_vec();
-    let mut last = None;
-    for _ in 0..=settings.max_tightenings {
-        let SqpResult {
-            x,
-            status,
-            iterations: its,
-            ..
-        } = sqp.solve(&start, &margins, objective);
-        *iterations += its;
-        if !status.usable() {
-            return Err(StretchReason::NotConverged { status });
+    let mut accepted: Option<ProgressCurve> = None;
+    let mut accept = |x: &[Scaled], margins: &mut [f64]| {
+        // Rates that do not rebuild into a positive curve: refused, the trust region shrinks.
+        let Ok(progress) = progress_of(problem, x) else {
+            return false;
+        };
+        let traj = RetimedTrajectory::new(problem.designed(), progress);
+        let check = check::check_by_interval(problem, &traj, Some(traj.progress()), &mut excess);
+        let fifth = check.max_fifth_scaled.unwrap_or(0.0);
+        if check.feasible() && fifth <= FIFTH_RECONSTRUCTION * settings.fifth_bound_scaled() {
+            accepted = Some(traj.progress().clone());
+            return true;
         }
-        match progress_of(problem, &x) {
-            Ok(progress) => {
-                let traj = RetimedTrajectory::new(problem.designed(), progress.clone());
-                let check = check::check_by_interval(problem, &traj, Some(&progress), &mut excess);
-                match check.violation {
-                    None => return Ok(Confirmed { x, progress }),
-                    Some(v) => last = Some(v),
-                }
-                let global = 0.5 * settings.tighten_step;
-                margins.iter_mut().for_each(|m| *m += global);
-                for (i, &e) in excess.iter().enumerate() {
-                    if e > 0.0 {
-                        let raise = (1.5 * e).max(settings.tighten_step) - global;
-                        margins[i] += raise;
-                        margins[i + 1] += raise;
-                    }
-                }
-                margins
-                    .iter_mut()
-                    .for_each(|m| *m = m.min(settings.max_margin));
+        // Only where it failed: a margin raised everywhere on each refusal would pile up over
+        // a sequence and leave the optimum well inside every limit (measured: the line
+        // shot's tracking optimum 6.14 s, slower than its 6.00 s stretch).
+        for (i, &e) in excess.iter().enumerate() {
+            if e > 0.0 {
+                let raise = (1.5 * e).max(settings.tighten_step);
+                margins[i] = (margins[i] + raise).min(settings.max_margin);
+                margins[i + 1] = (margins[i + 1] + raise).min(settings.max_margin);
             }
-            // The rates do not rebuild into a positive progress curve: tighten everywhere.
-            Err(_) => margins
-                .iter_mut()
-                .for_each(|m| *m = (*m + settings.tighten_step).min(settings.max_margin)),
         }
-        start = x;
+        false
+    };
+    let r = sqp.solve_accepting(&start.x, &mut margins, objective, budget, &mut accept);
+    *iterations += r.iterations;
+    match accepted {
+        // The last accepted step is the final iterate.
+        Some(progress) => Confirmed { x: r.x, progress },
+        None => start,
     }
-    Err(match last {
-        Some(violation) => StretchReason::FineGridViolation { violation },
-        None => StretchReason::NotConverged {
-            status: SqpStatus::IterationLimit,
-        },
-    })
+}
+
+/// A step is accepted only when the rebuilt curve's 5th derivative stays within this factor
+/// of the QP's bound on the Euler-discrete one (the C5 reconstruction overshoots where the
+/// discrete 5th derivative switches sign: 2–6.5× over 100 generated shots at convergence;
+/// an iterate short of convergence can be rougher).
+pub const FIFTH_RECONSTRUCTION: f64 = 10.0;
+
+/// The grid on which a retime at more than this many samples first solves, to start the fine
+/// grid's QP sequence near its optimum.
+pub const COARSE_SAMPLES: usize = 100;
+
+/// The best confirmed tracking timing from the stretch `stretch` (factor), and the QPs spent at
+/// the grid of `problem`. Above [`COARSE_SAMPLES`] samples, the problem is first solved on
+/// that coarser grid; its curve, when it passes this grid's fine check, is the start here
+/// (better than the stretch, and a few QPs from this grid's optimum).
+fn track(
+    problem: &RetimeProblem,
+    vehicle: &Vehicle,
+    sqp: &mut Sqp,
+    factor: f64,
+    iterations: &mut usize,
+) -> (Confirmed, usize) {
+    let settings = problem.settings();
+    let stretch = Confirmed::uniform(problem, factor);
+    let mut start = stretch.clone();
+    if problem.len() > COARSE_SAMPLES {
+        let coarse_settings = settings.clone().with_samples(COARSE_SAMPLES);
+        let coarse = RetimeProblem::new(problem.designed(), vehicle, &coarse_settings)
+            .expect("the settings and vehicle were validated");
+        let mut coarse_sqp = Sqp::new(&coarse);
+        let found = improve(
+            &coarse,
+            &mut coarse_sqp,
+            Confirmed::uniform(&coarse, factor),
+            Objective::Track,
+            settings.max_iterations,
+            iterations,
+        );
+        // The coarse curve passed the coarse grid's fine check; this grid's is finer. Slowed
+        // by up to 2 % if it must be (each try is one fine check, no QP).
+        for slow in [1.0, 1.002, 1.005, 1.01, 1.02] {
+            let Ok(lifted) = Confirmed::lifted(problem, &found.progress, slow) else {
+                break;
+            };
+            if lifted.duration() >= stretch.duration() {
+                break;
+            }
+            let traj = RetimedTrajectory::new(problem.designed(), lifted.progress.clone());
+            if check::check_trajectory(problem, &traj, Some(traj.progress())).feasible() {
+                start = lifted;
+                break;
+            }
+        }
+    }
+    let before = *iterations;
+    let found = improve(
+        problem,
+        sqp,
+        start,
+        Objective::Track,
+        settings.max_iterations,
+        iterations,
+    );
+    (found, *iterations - before)
 }
 
 fn deviation(x: &[Scaled], big_t: f64) -> (f64, f64) {
@@ -252,7 +351,6 @@ pub fn retime<'a>(
     let started = Instant::now();
     let problem = RetimeProblem::new(designed, vehicle, settings)?;
     let big_t = problem.duration_s();
-    let n = problem.len();
     let mut info = RetimeInfo {
         method: "none",
         original_duration_s: big_t,
@@ -292,46 +390,17 @@ pub fn retime<'a>(
             None,
         );
     }
-    let stretch = fastest_uniform(&problem);
-    if let StretchStatus::Found = stretch.status {
-        info.stretch_duration_s = Some(stretch.duration_s);
-    }
-    let mut sqp = Sqp::new(&problem);
-    let stretch_x = vec![[1.0 / stretch.factor, 0.0, 0.0, 0.0, 0.0]; n];
-
-    // The fastest duration found: the min-time sequence from `from`, or any feasible timing
-    // already known (the stretch, and `known`, the retimed plan) when that is shorter.
-    let fastest = |sqp: &mut Sqp, info: &mut RetimeInfo, from: &[Scaled], known: Option<f64>| {
-        let shortest_known = match (known, info.stretch_duration_s) {
-            (Some(a), Some(b)) => Some(a.min(b)),
-            (a, b) => a.or(b),
-        };
-        if !settings.report_fastest {
-            info.fastest_duration_s = shortest_known;
-            return;
-        }
-        let found = solve_confirmed(
-            &problem,
-            sqp,
-            from,
-            Objective::MinTime,
-            &mut info.iterations,
-        )
-        .ok()
-        .map(|c| c.progress.duration());
-        info.fastest_duration_s = match (found, shortest_known) {
-            (Some(a), Some(b)) => Some(a.min(b)),
-            (a, b) => a.or(b),
-        };
-    };
-
     if design.feasible() {
+        // Answered by the check alone; the fastest duration, when asked for, is the fastest
+        // uniform stretch (a bisection: no QP).
         info.feasible = true;
-        info.method = "none";
-        if stretch.status == StretchStatus::Found {
-            fastest(&mut sqp, &mut info, &stretch_x, Some(big_t));
-        } else {
-            info.fastest_duration_s = Some(big_t);
+        info.fastest_duration_s = Some(big_t);
+        if settings.report_fastest {
+            let stretch = fastest_uniform(&problem);
+            if stretch.status == StretchStatus::Found {
+                info.stretch_duration_s = Some(stretch.duration_s);
+                info.fastest_duration_s = Some(stretch.duration_s.min(big_t));
+            }
         }
         return finish(info, RetimeStatus::FeasibleAsDesigned, None);
     }
@@ -351,6 +420,7 @@ pub fn retime<'a>(
             None,
         );
     }
+    let stretch = fastest_uniform(&problem);
     if let StretchStatus::Infeasible { violation } = stretch.status {
         info.reason = Some(format!(
             "{} still exceeded by {:.1} % at designed t = {:.2} s when the shot is slowed {}×: \
@@ -369,52 +439,60 @@ pub fn retime<'a>(
             None,
         );
     }
-    let stretch_progress = ProgressCurve::uniform(stretch.duration_s).expect("positive duration");
-    let stretched = |mut info: RetimeInfo, why: StretchReason| {
-        info.method = "stretch";
-        info.duration_s = stretch.duration_s;
+    info.stretch_duration_s = Some(stretch.duration_s);
+    let stretched = Confirmed::uniform(&problem, stretch.factor);
+    let flown = |mut info: RetimeInfo, plan: Confirmed, status, method| {
+        let (objective, max_dev) = deviation(&plan.x, big_t);
+        info.method = method;
+        info.duration_s = plan.duration();
         info.feasible = true;
-        let (objective, max_dev) = deviation(&stretch_x, big_t);
         info.objective = objective;
         info.max_sdot_deviation = max_dev;
-        let traj = RetimedTrajectory::new(designed, stretch_progress.clone());
-        finish(info, RetimeStatus::Stretched { why }, Some(traj))
+        info.fastest_duration_s = Some(
+            info.fastest_duration_s
+                .unwrap_or(f64::INFINITY)
+                .min(plan.duration())
+                .min(stretch.duration_s),
+        );
+        let traj = RetimedTrajectory::new(designed, plan.progress);
+        finish(info, status, Some(traj))
     };
     if mode == RetimeMode::Stretch {
-        fastest(&mut sqp, &mut info, &stretch_x, None);
-        return stretched(info, StretchReason::Requested);
+        // The stretch is the shortest feasible duration found (no QP sequence is run).
+        let why = StretchReason::Requested;
+        return flown(info, stretched, RetimeStatus::Stretched { why }, "stretch");
     }
-    let solved = solve_confirmed(
+    let mut sqp = Sqp::new(&problem);
+    let (plan, qps) = track(
         &problem,
+        vehicle,
         &mut sqp,
-        &stretch_x,
-        Objective::Track,
+        stretch.factor,
         &mut info.iterations,
     );
-    match solved {
-        Ok(c) if c.progress.duration() <= stretch.duration_s * (1.0 + 1e-9) => {
-            fastest(&mut sqp, &mut info, &c.x, Some(c.progress.duration()));
-            let (objective, max_dev) = deviation(&c.x, big_t);
-            info.method = "progress-curve";
-            info.duration_s = c.progress.duration();
-            info.feasible = true;
-            info.objective = objective;
-            info.max_sdot_deviation = max_dev;
-            let traj = RetimedTrajectory::new(designed, c.progress);
-            finish(info, RetimeStatus::Retimed, Some(traj))
-        }
-        Ok(c) => {
-            fastest(&mut sqp, &mut info, &c.x, Some(c.progress.duration()));
-            stretched(
-                info,
-                StretchReason::RetimedSlower {
-                    retimed_duration_s: c.progress.duration(),
-                },
-            )
-        }
-        Err(why) => {
-            fastest(&mut sqp, &mut info, &stretch_x, None);
-            stretched(info, why)
-        }
+    if settings.report_fastest {
+        // The min-time sequence from the plan, stopped after as many QPs as the plan took on
+        // this grid: each accepted iterate is confirmed, so stopping early is still a
+        // feasible duration, at no more than the retime's cost.
+        let fastest = improve(
+            &problem,
+            &mut sqp,
+            plan.clone(),
+            Objective::MinTime,
+            qps.max(1),
+            &mut info.iterations,
+        );
+        info.fastest_duration_s = Some(fastest.duration());
+    }
+    if plan.duration() <= stretch.duration_s * (1.0 + 1e-9) && plan.x != stretched.x {
+        flown(info, plan, RetimeStatus::Retimed, "progress-curve")
+    } else if plan.x == stretched.x {
+        let why = StretchReason::NoImprovement;
+        flown(info, stretched, RetimeStatus::Stretched { why }, "stretch")
+    } else {
+        let why = StretchReason::RetimedSlower {
+            retimed_duration_s: plan.duration(),
+        };
+        flown(info, stretched, RetimeStatus::Stretched { why }, "stretch")
     }
 }

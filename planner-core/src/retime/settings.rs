@@ -45,7 +45,7 @@ pub struct RetimeSettings {
     /// Fastest local progress rate allowed, as a multiple of ṡ_ref (bounds the fastest-time
     /// solve where the path is at rest). Default 50.
     pub max_rate_multiple: f64,
-    /// Largest number of QPs in one solve. Default 40.
+    /// Largest number of QPs in one solve (one QP sequence on one grid). Default 40.
     pub max_iterations: usize,
     /// Stop when an accepted step changes no ṡᵢ by more than this fraction. Default 1e-3:
     /// over the Horus shots the flown durations agree with 1e-4 to 0.01 s, with 1–11 fewer
@@ -60,17 +60,14 @@ pub struct RetimeSettings {
     /// constraints' multipliers, which are O(1) in the normalised units). Default 10.
     pub penalty: f64,
     /// Smallest raise of the normalised safety margin of the two samples around a fine-grid
-    /// violation (the raise is max(1.5 × the excess, this)) before the re-solve.
+    /// violation of a refused step (the raise is max(1.5 × the excess, this)).
     /// Default 0.02 (2 % of each limit's range).
     pub tighten_step: f64,
     /// Largest normalised margin of a sample. Default 0.2: a hovering iris-plus is 0.35–0.65
     /// of the thrust range from its thrust limits (2.59 N and 3.70 N in 0–7.5 N), so a margin
-    /// near that would leave no timing at all (the QP sequence then stalls instead of
-    /// failing over to the stretch).
+    /// near that would leave no timing at all (the QP sequence would stall at its
+    /// start).
     pub max_margin: f64,
-    /// Re-solves after a failed fine-grid check before falling back to the stretch.
-    /// Default 4.
-    pub max_tightenings: usize,
     /// Relative tolerance of the stretch-factor bisection. Default 1e-3.
     pub stretch_tolerance: f64,
     /// Largest stretch factor tried; beyond it timing is considered unable to fix the shot.
@@ -113,7 +110,6 @@ impl Default for RetimeSettings {
             penalty: 10.0,
             tighten_step: 0.02,
             max_margin: 0.2,
-            max_tightenings: 4,
             stretch_tolerance: 1e-3,
             max_stretch: 100.0,
             report_fastest: true,

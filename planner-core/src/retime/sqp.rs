@@ -455,8 +455,28 @@ impl<'p, 'a> Sqp<'p, 'a> {
 
     /// Runs the QP sequence from `x0` (which should satisfy the continuity equalities, e.g. a
     /// uniform stretch), keeping every limit at sample i `margins[i]` (normalised) inside its
-    /// bound.
+    /// bound on the optimisation grid, for at most `max_iterations` QPs.
     pub fn solve(&mut self, x0: &[Scaled], margins: &[f64], objective: Objective) -> SqpResult {
+        let mut margins = margins.to_vec();
+        let budget = self.problem.settings().max_iterations;
+        self.solve_accepting(x0, &mut margins, objective, budget, &mut |_, _| true)
+    }
+
+    /// [`Sqp::solve`] in which a step the merit function would accept is taken only if
+    /// `accept(candidate, margins)` also says yes (for the retime: the rebuilt curve passes
+    /// the fine-grid check). A refusal may raise `margins` (where the fine grid failed); the
+    /// step is then rejected, the trust region shrinks and the QP is solved again from the
+    /// same iterate. So when `x0` is acceptable every iterate is, and the result (the last
+    /// accepted iterate, whatever the status) is too: stopping early, by `budget` QPs or
+    /// otherwise, only leaves the timing further from the optimum.
+    pub fn solve_accepting(
+        &mut self,
+        x0: &[Scaled],
+        margins: &mut [f64],
+        objective: Objective,
+        budget: usize,
+        accept: &mut dyn FnMut(&[Scaled], &mut [f64]) -> bool,
+    ) -> SqpResult {
         assert_eq!(margins.len(), self.n, "one margin per sample");
         let s = self.problem.settings().clone();
         self.mu = s.penalty / self.n as f64;
@@ -466,17 +486,17 @@ impl<'p, 'a> Sqp<'p, 'a> {
         let (mut phi, mut vmax) = self.merit(&x, margins, objective);
         let mut iterations = 0;
         let mut recompute = true;
-        while iterations < s.max_iterations {
+        while iterations < budget {
             if recompute {
                 for i in 0..self.n {
                     let (g, j) = self.problem.jacobian(i, &x[i]);
                     self.g[i] = g;
                     self.jac[i] = j;
                 }
-                let g = std::mem::take(&mut self.g);
-                self.screen(&g, margins);
-                self.g = g;
             }
+            let g = std::mem::take(&mut self.g);
+            self.screen(&g, margins);
+            self.g = g;
             self.fill(&x, margins, w, objective);
             let status = self.solve_qp();
             iterations += 1;
@@ -528,7 +548,8 @@ impl<'p, 'a> Sqp<'p, 'a> {
                 };
             }
             let ratio = ared / pred;
-            if ratio >= 0.1 {
+            let margin_sum: f64 = margins.iter().sum();
+            if ratio >= 0.1 && accept(&candidate, margins) {
                 let old = std::mem::replace(&mut x, candidate);
                 self.candidate = old;
                 phi = phi_new;
@@ -546,6 +567,16 @@ impl<'p, 'a> Sqp<'p, 'a> {
                         iterations,
                         max_violation: vmax,
                     };
+                }
+            } else if ratio >= 0.1 {
+                // The merit function took the step but `accept` did not: the same iterate,
+                // with the raised margins (the next QP keeps away from where it failed) or,
+                // when none was raised, a smaller step.
+                self.candidate = candidate;
+                recompute = false;
+                (phi, vmax) = self.merit(&x, margins, objective);
+                if margins.iter().sum::<f64>() == margin_sum {
+                    w *= 4.0;
                 }
             } else {
                 self.candidate = candidate;

@@ -161,3 +161,27 @@ pub fn aggressive() -> Vec<Analytic> {
         dive(30.0, 25.0, 5.0),
     ]
 }
+
+/// The shots of issue 14 in `tests/retime_shots/` (the thesis vehicle), infeasible as
+/// designed, with their designed durations, s.
+pub const THESIS_INFEASIBLE: [(&str, f64); 4] = [
+    ("line", 5.0),
+    ("orbit", 10.0),
+    ("flypast-climb", 12.0),
+    ("vertical-reveal", 8.0),
+];
+
+/// The shot fixture `name` of `tests/retime_shots/`, parsed and validated.
+pub fn thesis_shot(name: &str) -> planner_core::mission::ShotMission {
+    use planner_core::mission::{Mission, VehiclePresets, parse_mission};
+    let path = format!(
+        "{}/tests/retime_shots/{name}.json",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
+    match parse_mission(&text, &VehiclePresets::builtin()) {
+        Ok(Mission::Shot(s)) => s,
+        Ok(Mission::Scan(_)) => panic!("{path} is a scan"),
+        Err(e) => panic!("{path}: {e}"),
+    }
+}
