@@ -23,6 +23,9 @@
 //! on poor steps and shrinks on good ones; μ grows tenfold (at most three times) when the
 //! sequence stalls at a point that still breaks a limit. The sequence stops when an accepted step changes
 //! no x₁ by more than `step_tolerance` (relative) and the iterate is feasible.
+//! [`Sqp::solve_accepting`] also asks the caller about every step before taking it (the
+//! retime: the fine-grid check of the rebuilt curve), so from an acceptable start every
+//! iterate is acceptable.
 //!
 //! Only the limits within `screen_distance` of their bound at an iterate or a trial step are
 //! rows of the QP (the merit function always evaluates all of them). The matrices and the
