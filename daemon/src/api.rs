@@ -123,7 +123,11 @@ pub fn router(state: AppStateArc, max_concurrent: usize) -> Router {
             "/missions",
             get(list_missions)
                 .post(upload_mission)
-                .layer(DefaultBodyLimit::max(mission_limit)),
+                .layer(DefaultBodyLimit::max(mission_limit))
+                .layer(middleware::from_fn_with_state(
+                    mission_limit,
+                    refuse_announced_oversize,
+                )),
         )
         .route("/missions/{id}", get(get_mission).delete(delete_mission))
         .route(
@@ -134,7 +138,11 @@ pub fn router(state: AppStateArc, max_concurrent: usize) -> Router {
             "/scenes",
             get(list_scenes)
                 .post(upload_scene)
-                .layer(DefaultBodyLimit::max(scene_limit)),
+                .layer(DefaultBodyLimit::max(scene_limit))
+                .layer(middleware::from_fn_with_state(
+                    scene_limit,
+                    refuse_announced_oversize,
+                )),
         )
         .route("/scenes/{id}", get(get_scene).delete(delete_scene))
         .route("/jobs", get(list_jobs))
@@ -156,6 +164,29 @@ pub fn router(state: AppStateArc, max_concurrent: usize) -> Router {
         })
         .layer(tower::limit::ConcurrencyLimitLayer::new(max_concurrent))
         .with_state(state)
+}
+
+/// Answers 413 at once to a body whose announced length is over `limit` bytes, before any
+/// of it is read (bodies without a length are cut at the limit by [`DefaultBodyLimit`]).
+async fn refuse_announced_oversize(
+    State(limit): State<usize>,
+    headers: HeaderMap,
+    request: Request,
+    next: Next,
+) -> Response {
+    let announced = headers
+        .get(header::CONTENT_LENGTH)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.parse::<u64>().ok());
+    match announced {
+        Some(n) if n > limit as u64 => ApiError::new(
+            StatusCode::PAYLOAD_TOO_LARGE,
+            "too-large",
+            format!("the body is {n} bytes, more than the limit of {limit} bytes for this route"),
+        )
+        .into_response(),
+        _ => next.run(request).await,
+    }
 }
 
 /// The SHA-256 of a token, the form in which it is compared.

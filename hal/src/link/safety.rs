@@ -337,7 +337,12 @@ impl Safety {
         }
     }
 
-    /// A position hold where the vehicle is, when its position is fresh; BRAKE otherwise.
+    /// A position hold where the vehicle is, when its position is fresh; otherwise a
+    /// position-only target at the newest setpoint and BRAKE. The position-only target is
+    /// sent even when BRAKE must wait for a fresh GUIDED heartbeat: ArduCopter's
+    /// pos+vel+acc target keeps moving along its velocity until GUID_TIMEOUT
+    /// (`ModeGuided::posvelaccel_control_run`), a position target does not
+    /// (`ModeGuided::pos_control_run`).
     fn hold_or_brake(&mut self, i: &SafetyInputs, hb: Heartbeat, s: &mut Step) {
         if i.position_fresh {
             self.enter(SafetyState::HoldStale, i.now_s);
@@ -345,7 +350,22 @@ impl Safety {
             self.last_hold_sent_s = i.now_s;
         } else {
             s.ev.brake_no_position = true;
+            s.action = SetpointAction::HoldAtSetpoint;
             self.brake(i, hb, s);
+        }
+    }
+
+    /// The hold when a session ends or changes while flying: where the vehicle is when its
+    /// position is fresh, else at the newest setpoint (never no target at all).
+    fn hold_on_handover(&mut self, i: &SafetyInputs, s: &mut Step) {
+        if !self.flying() {
+            return;
+        }
+        if i.position_fresh {
+            s.action = SetpointAction::HoldHere;
+            self.last_hold_sent_s = i.now_s;
+        } else {
+            s.action = SetpointAction::HoldAtSetpoint;
         }
     }
 
@@ -368,11 +388,8 @@ impl Safety {
             SessionRequest::Engage { .. } if !i.airborne => RequestResult::Refused(R::NotAirborne),
             SessionRequest::Engage { .. } if !i.frame_ready => RequestResult::Refused(R::NoFrame),
             SessionRequest::Engage { session } => {
-                if self.flying() && i.position_fresh {
-                    // Switching sessions mid-flight: hold here until the new one streams.
-                    s.action = SetpointAction::HoldHere;
-                    self.last_hold_sent_s = i.now_s;
-                }
+                // Switching sessions mid-flight: hold until the new one streams.
+                self.hold_on_handover(i, s);
                 self.session = Some(session);
                 self.enter(SafetyState::Engaged, i.now_s);
                 s.ev.engaged = true;
@@ -386,10 +403,7 @@ impl Safety {
                 s.ev.released = true;
                 match end {
                     ReleaseEnd::HoldInGuided => {
-                        if self.flying() && i.position_fresh {
-                            s.action = SetpointAction::HoldHere;
-                            self.last_hold_sent_s = i.now_s;
-                        }
+                        self.hold_on_handover(i, s);
                         self.enter(SafetyState::Idle, i.now_s);
                         RequestResult::Done
                     }
@@ -804,7 +818,43 @@ mod tests {
         let o = first.expect("BRAKE");
         assert!(o.events.brake_no_position);
         assert_eq!(o.command_mode, Some(CopterMode::Brake));
-        assert_eq!(o.setpoint, SetpointAction::None);
+        assert_eq!(
+            o.setpoint,
+            SetpointAction::HoldAtSetpoint,
+            "a position-only target at the newest setpoint stops the pos+vel+acc drift"
+        );
+        assert_eq!(w.safety.state(), SafetyState::Brake);
+    }
+
+    #[test]
+    fn a_downlink_loss_still_sends_a_position_target_before_brake_can_go() {
+        // Telemetry stops (no position, no heartbeat) while the follower stops publishing:
+        // BRAKE needs a fresh GUIDED heartbeat, so it waits; the position-only target at the
+        // newest setpoint must go out anyway, or ArduCopter keeps flying the last pos+vel+acc
+        // target along its velocity until GUID_TIMEOUT.
+        let mut w = World::new();
+        w.stream(0.5);
+        w.position_fresh = false;
+        // The follower goes on for 2.2 s after the last heartbeat, then stops too.
+        for _ in 0..110 {
+            w.publish();
+            w.step(0.02);
+        }
+        let mut hold = None;
+        for _ in 0..200 {
+            let o = w.step(0.02);
+            if o.setpoint != SetpointAction::None {
+                hold = Some(o);
+                break;
+            }
+        }
+        let o = hold.expect("a target once the setpoints went stale");
+        assert_eq!(o.setpoint, SetpointAction::HoldAtSetpoint);
+        assert!(o.events.brake && o.events.brake_no_position);
+        assert_eq!(
+            o.command_mode, None,
+            "no BRAKE on a heartbeat older than the link-loss limit"
+        );
         assert_eq!(w.safety.state(), SafetyState::Brake);
     }
 
