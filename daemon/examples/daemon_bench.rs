@@ -155,47 +155,58 @@ fn main() {
     assert_eq!(s, 202);
     let job_id = job["id"].as_u64().unwrap();
     std::thread::sleep(Duration::from_millis(500));
-    let clients: Vec<_> = (0..200)
-        .map(|_| {
-            let (url, token) = (d.url.clone(), d.token.clone());
-            std::thread::spawn(move || {
-                let a = agent();
-                let mut lat = Vec::with_capacity(50);
-                for _ in 0..50 {
-                    let t = Instant::now();
-                    let mut r = a
-                        .get(&format!("{url}/status"))
-                        .header("Authorization", &format!("Bearer {token}"))
-                        .call()
-                        .unwrap();
-                    let _ = r.body_mut().read_to_vec().unwrap();
-                    assert_eq!(r.status(), 200);
-                    lat.push(t.elapsed().as_secs_f64() * 1e3);
-                }
-                lat
+    // Closed loop (each client asks again as soon as it is answered: the daemon's
+    // throughput), then paced (each client asks every 100 ms: 2 000 requests/s).
+    for (label, pace) in [("back to back", None), ("every 100 ms each", Some(Duration::from_millis(100)))] {
+        let clients: Vec<_> = (0..200)
+            .map(|_| {
+                let (url, token) = (d.url.clone(), d.token.clone());
+                std::thread::spawn(move || {
+                    let a = agent();
+                    let mut lat = Vec::with_capacity(50);
+                    let start = Instant::now();
+                    for k in 0..50u32 {
+                        if let Some(p) = pace {
+                            let due = start + p * k;
+                            if let Some(wait) = due.checked_duration_since(Instant::now()) {
+                                std::thread::sleep(wait);
+                            }
+                        }
+                        let t = Instant::now();
+                        let mut r = a
+                            .get(&format!("{url}/status"))
+                            .header("Authorization", &format!("Bearer {token}"))
+                            .call()
+                            .unwrap();
+                        let _ = r.body_mut().read_to_vec().unwrap();
+                        assert_eq!(r.status(), 200);
+                        lat.push(t.elapsed().as_secs_f64() * 1e3);
+                    }
+                    lat
+                })
             })
-        })
-        .collect();
-    let mut lat: Vec<f64> = clients
-        .into_iter()
-        .flat_map(|c| c.join().unwrap())
-        .collect();
-    lat.sort_by(f64::total_cmp);
-    let mut r = a
-        .get(&format!("{}/jobs/{job_id}", d.url))
-        .header("Authorization", &format!("Bearer {}", d.token))
-        .call()
-        .unwrap();
-    let j: serde_json::Value =
-        serde_json::from_slice(&r.body_mut().read_to_vec().unwrap()).unwrap();
-    println!(
-        "GET /status, 200 clients x 50 requests, scan plan job {} while measuring: p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms ({} requests)",
-        j["state"],
-        percentile(&lat, 0.5),
-        percentile(&lat, 0.99),
-        lat[lat.len() - 1],
-        lat.len()
-    );
+            .collect();
+        let t0 = Instant::now();
+        let mut lat: Vec<f64> = clients.into_iter().flat_map(|c| c.join().unwrap()).collect();
+        let wall = t0.elapsed().as_secs_f64();
+        lat.sort_by(f64::total_cmp);
+        let mut r = a
+            .get(&format!("{}/jobs/{job_id}", d.url))
+            .header("Authorization", &format!("Bearer {}", d.token))
+            .call()
+            .unwrap();
+        let j: serde_json::Value =
+            serde_json::from_slice(&r.body_mut().read_to_vec().unwrap()).unwrap();
+        println!(
+            "GET /status, 200 clients x 50 requests {label}, scan plan job {} after: p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms ({} requests, {:.0} requests/s)",
+            j["state"],
+            percentile(&lat, 0.5),
+            percentile(&lat, 0.99),
+            lat[lat.len() - 1],
+            lat.len(),
+            lat.len() as f64 / wall
+        );
+    }
     drop(d);
     let _ = std::fs::remove_dir_all(&dir);
 }
