@@ -70,38 +70,29 @@ fn health_needs_no_token_and_everything_else_does() {
     assert!(!status.text().contains(&d.token));
 }
 
+fn check_config(path: &std::path::Path) -> (Option<i32>, String) {
+    let out = flightd()
+        .args(["daemon", "--check-config", "--config"])
+        .arg(path)
+        .output()
+        .unwrap();
+    (
+        out.status.code(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
 #[test]
 fn check_config_names_the_bad_field() {
     let dir = test_dir("config");
-    let path = write_config(&dir, "[planner]\ntime_limit_s = -3\n");
-    let out = flightd()
-        .args(["daemon", "--check-config", "--config"])
-        .arg(&path)
-        .output()
-        .unwrap();
-    assert_eq!(out.status.code(), Some(2));
-    let err = String::from_utf8_lossy(&out.stderr);
+    let (code, err) = check_config(&write_config(&dir, "[planner]\ntime_limit_s = -3\n"));
+    assert_eq!(code, Some(2));
     assert!(err.contains("planner.time_limit_s"), "{err}");
-    let path = write_config(&dir, "[planner]\ntime_limt_s = 3\n");
-    let out = flightd()
-        .args(["daemon", "--check-config", "--config"])
-        .arg(&path)
-        .output()
-        .unwrap();
-    assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("time_limt_s"));
-    let shipped = repo().join("config/flightd.toml");
-    let out = flightd()
-        .args(["daemon", "--check-config", "--config"])
-        .arg(&shipped)
-        .output()
-        .unwrap();
-    assert_eq!(
-        out.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let (code, err) = check_config(&write_config(&dir, "[planner]\ntime_limt_s = 3\n"));
+    assert_eq!(code, Some(2));
+    assert!(err.contains("time_limt_s"), "{err}");
+    let (code, err) = check_config(&repo().join("config/flightd.toml"));
+    assert_eq!(code, Some(0), "{err}");
 }
 
 #[test]
