@@ -157,7 +157,10 @@ fn main() {
     std::thread::sleep(Duration::from_millis(500));
     // Closed loop (each client asks again as soon as it is answered: the daemon's
     // throughput), then paced (each client asks every 100 ms: 2 000 requests/s).
-    for (label, pace) in [("back to back", None), ("every 100 ms each", Some(Duration::from_millis(100)))] {
+    for (label, pace) in [
+        ("back to back", None),
+        ("every 100 ms each", Some(Duration::from_millis(100))),
+    ] {
         let clients: Vec<_> = (0..200)
             .map(|_| {
                 let (url, token) = (d.url.clone(), d.token.clone());
@@ -187,7 +190,10 @@ fn main() {
             })
             .collect();
         let t0 = Instant::now();
-        let mut lat: Vec<f64> = clients.into_iter().flat_map(|c| c.join().unwrap()).collect();
+        let mut lat: Vec<f64> = clients
+            .into_iter()
+            .flat_map(|c| c.join().unwrap())
+            .collect();
         let wall = t0.elapsed().as_secs_f64();
         lat.sort_by(f64::total_cmp);
         let mut r = a
