@@ -8,6 +8,15 @@
 /// How many capture commands may wait for their ACK at once.
 pub const MAX_CAPTURES_IN_FLIGHT: usize = 8;
 
+/// Captures owed at most: a trigger count that jumps further (a follower bug, or a count
+/// carried over from another session) is counted as requested, and the photos past this
+/// as failed, instead of a burst of thousands of photos.
+pub const MAX_CAPTURES_OWED: u64 = 64;
+
+/// Capture commands sent in one step of the link's loop at most, so a backlog never
+/// holds up the setpoint path.
+pub const MAX_CAPTURES_PER_STEP: usize = 2;
+
 /// What [`Captures`] reports at one call.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct CaptureCounts {
@@ -57,8 +66,10 @@ impl Captures {
     pub fn on_setpoint(&mut self, trigger_count: u64) {
         if trigger_count > self.seen {
             let new = trigger_count - self.seen;
-            self.owed += new;
-            self.counts.requested += new;
+            let owed = self.owed.saturating_add(new).min(MAX_CAPTURES_OWED);
+            self.counts.requested = self.counts.requested.saturating_add(new);
+            self.counts.failed = self.counts.failed.saturating_add(new - (owed - self.owed));
+            self.owed = owed;
             self.seen = trigger_count;
         }
     }
@@ -150,6 +161,28 @@ mod tests {
         }
         assert_eq!(c.counts().taken, 3);
         assert!(!c.on_ack(true), "no capture left to match");
+    }
+
+    #[test]
+    fn a_huge_jump_of_the_trigger_count_owes_a_bounded_number_of_captures() {
+        let mut c = Captures::new(1.0);
+        c.start_session();
+        c.on_setpoint(u64::MAX / 2);
+        let counts = c.counts();
+        assert_eq!(counts.requested, u64::MAX / 2);
+        assert_eq!(counts.failed, u64::MAX / 2 - MAX_CAPTURES_OWED);
+        // Even if every send fails, the owed captures run out.
+        let mut attempts = 0;
+        while c.take_due(0.0) {
+            c.send_failed();
+            attempts += 1;
+            assert!(
+                attempts <= MAX_CAPTURES_OWED,
+                "the owed captures never run out"
+            );
+        }
+        assert_eq!(attempts, MAX_CAPTURES_OWED);
+        assert_eq!(c.counts().failed, u64::MAX / 2);
     }
 
     #[test]

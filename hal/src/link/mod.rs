@@ -840,12 +840,17 @@ impl Link {
             }
             SetpointAction::HoldResend => self.hold(now),
         }
-        // Captures owed go out while the session flies, a few per step.
+        // Captures owed go out while the session flies, a few per step; a failed send
+        // ends this step's captures (the next step tries again).
         if matches!(o.state, crate::msg::SafetyState::Streaming) {
-            while self.captures.take_due(now) {
+            for _ in 0..captures::MAX_CAPTURES_PER_STEP {
+                if !self.captures.take_due(now) {
+                    break;
+                }
                 let m = self.writer.camera_trigger();
                 if !self.send(now, &m) {
                     self.captures.send_failed();
+                    break;
                 }
             }
         }
