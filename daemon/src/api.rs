@@ -217,7 +217,7 @@ async fn require_token(
         if given.is_none() {
             "this route needs the header 'Authorization: Bearer TOKEN' (the token is in the file named by api.token_file)"
         } else {
-            "wrong token"
+            "wrong token: send the token held in the file named by api.token_file"
         },
     )
     .into_response();

@@ -379,11 +379,7 @@ impl Store {
         let max = self.quotas.max_count[kind as usize];
         if count + 1 > max {
             return Err(StoreError::Quota {
-                what: match kind {
-                    Kind::Mission => "missions",
-                    Kind::Scene => "scenes",
-                    Kind::Plan => "plans",
-                },
+                what: kind.dir(),
                 limit: max as u64,
                 kind: kind.name(),
             });
