@@ -2,6 +2,7 @@
 //! job runner, map the error to a status code. Every route but `GET /health` needs the
 //! bearer token. Routes, bodies and curl examples: `docs/api.md`.
 
+use crate::flight::{FlightCommand, FlightError, FlightRequest, Flights};
 use crate::jobs::{JobError, JobSpec, Jobs, PlanOptions};
 use crate::link_monitor::LinkMonitor;
 use crate::store::{Kind, Meta, Store, StoreError, canonical_json, content_id, is_id};
@@ -150,6 +151,16 @@ pub fn router(state: AppStateArc, max_concurrent: usize) -> Router {
         .route("/plans", get(list_plans))
         .route("/plans/{id}", get(get_plan).delete(delete_plan))
         .route("/plans/{id}/samples", get(get_plan_samples))
+        .route(
+            "/flights",
+            post(start_flight).layer(DefaultBodyLimit::max(64 << 10)),
+        )
+        .route("/flight", get(get_flight))
+        .route("/flight/pause", post(pause_flight))
+        .route("/flight/resume", post(resume_flight))
+        .route("/flight/stop", post(stop_flight))
+        .route("/flight/abort", post(abort_flight))
+        .route("/plans/{id}/path", get(get_plan_path))
         .route("/events", get(events))
         .route_layer(middleware::from_fn_with_state(state.clone(), require_token));
     Router::new()
@@ -242,6 +253,7 @@ async fn status(State(s): State<AppStateArc>) -> Json<Value> {
         },
         "planner": { "last_jobs": s.jobs.last_durations() },
         "link": s.link.view(),
+        "flight": s.flights.status(),
     }))
 }
 
@@ -383,6 +395,9 @@ async fn delete_mission(
         for p in s.store.list(Kind::Plan) {
             if p.details.get("mission_id").and_then(Value::as_str) == Some(id.as_str()) {
                 s.store.delete(Kind::Plan, &p.id)?;
+                if s.store.get(Kind::Path, &p.id).is_some() {
+                    s.store.delete(Kind::Path, &p.id)?;
+                }
                 plans.push(p.id);
             }
         }
@@ -605,9 +620,11 @@ async fn delete_plan(
 ) -> Result<Json<Value>, ApiError> {
     let id = checked_id(&id, Kind::Plan)?.to_string();
     blocking(move || {
-        Ok(Json(
-            json!({ "deleted": meta_json(&s.store.delete(Kind::Plan, &id)?) }),
-        ))
+        let meta = s.store.delete(Kind::Plan, &id)?;
+        if s.store.get(Kind::Path, &id).is_some() {
+            s.store.delete(Kind::Path, &id)?;
+        }
+        Ok(Json(json!({ "deleted": meta_json(&meta) })))
     })
     .await
 }
@@ -641,10 +658,18 @@ async fn events(
     State(s): State<AppStateArc>,
 ) -> Sse<impl Stream<Item = Result<Event, std::convert::Infallible>>> {
     let rx = s.jobs.subscribe();
+    let flights = s.flights.subscribe();
     let stream = futures_util::stream::unfold(
-        (rx, s, tokio::time::interval(Duration::from_secs(1))),
-        |(mut rx, s, mut tick)| async move {
+        (rx, flights, s, tokio::time::interval(Duration::from_secs(1))),
+        |(mut rx, mut flights, s, mut tick)| async move {
             let event = tokio::select! {
+                f = flights.recv() => match f {
+                    Ok(f) => Event::default().event("flight").json_data(&f).expect("flight serialises"),
+                    Err(tokio::sync::broadcast::error::RecvError::Lagged(n)) => {
+                        Event::default().event("lagged").data(n.to_string())
+                    }
+                    Err(tokio::sync::broadcast::error::RecvError::Closed) => return None,
+                },
                 r = rx.recv() => match r {
                     Ok(e) => Event::default().event("job").json_data(&e.job).expect("job serialises"),
                     Err(tokio::sync::broadcast::error::RecvError::Lagged(n)) => {
@@ -658,8 +683,139 @@ async fn events(
                     "link": s.link.view(),
                 })).expect("status serialises"),
             };
-            Some((Ok(event), (rx, s, tick)))
+            Some((Ok(event), (rx, flights, s, tick)))
         },
     );
     Sse::new(stream).keep_alive(KeepAlive::default())
+}
+
+impl From<FlightError> for ApiError {
+    fn from(e: FlightError) -> Self {
+        match e {
+            FlightError::Refused(_) => ApiError::new(StatusCode::CONFLICT, "preflight", e.to_string()),
+            FlightError::NoFlight => ApiError::new(StatusCode::CONFLICT, "no-flight", e.to_string()),
+            FlightError::Internal(_) => {
+                tracing::error!(error = %e, "flight failure");
+                ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, "internal", e.to_string())
+            }
+        }
+    }
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct StartFlight {
+    plan_id: String,
+}
+
+/// `POST /flights {"plan_id": ID}`: preflight, then fly the plan. 201 with the flight's
+/// status; 409 `preflight` with every refusal (nothing moved).
+async fn start_flight(
+    State(s): State<AppStateArc>,
+    body: Bytes,
+) -> Result<(StatusCode, Json<Value>), ApiError> {
+    let req: StartFlight =
+        serde_json::from_slice(&body).map_err(|e| ApiError::bad(format!("flight: {e}")))?;
+    let plan_id = checked_id(&req.plan_id, Kind::Plan)?.to_string();
+    blocking(move || {
+        let plan = s.store.find(Kind::Plan, &plan_id)?;
+        let (_, path_bytes) = s.store.read(Kind::Path, &plan_id).map_err(|e| match e {
+            StoreError::NotFound { .. } => ApiError::new(
+                StatusCode::CONFLICT,
+                "no-path",
+                "this plan has no flight path (a scan without a flyable trajectory, or planned by an older flightd): plan the mission again",
+            ),
+            e => e.into(),
+        })?;
+        let path = std::str::from_utf8(&path_bytes)
+            .map_err(|e| e.to_string())
+            .and_then(|t| {
+                planner_core::flight_path::FlightPath::from_json(t).map_err(|e| e.to_string())
+            })
+            .map_err(|e| {
+                ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, "store", format!("stored flight path: {e}"))
+            })?;
+        let mission_id = plan
+            .details
+            .get("mission_id")
+            .and_then(Value::as_str)
+            .unwrap_or_default()
+            .to_string();
+        let (_, mission_bytes) = s.store.read(Kind::Mission, &mission_id)?;
+        let text = String::from_utf8_lossy(&mission_bytes);
+        let mission = parse_mission(&text, &s.presets).map_err(|e| {
+            ApiError::new(StatusCode::CONFLICT, "mission", format!("the plan's mission no longer validates: {e}"))
+        })?;
+        let (kind, vehicle) = match &mission {
+            Mission::Shot(m) => ("shot", m.vehicle.clone()),
+            Mission::Scan(m) => ("scan", m.vehicle.clone()),
+        };
+        let request = FlightRequest {
+            plan_id: plan_id.clone(),
+            mission: plan.name.clone(),
+            kind,
+            feasible: plan.details.get("feasible").and_then(Value::as_bool) == Some(true),
+            path,
+            vehicle,
+        };
+        match s.flights.start(request) {
+            Ok(status) => {
+                tracing::info!(flight = status.id, plan = %plan_id, "flight started");
+                Ok((StatusCode::CREATED, Json(serde_json::to_value(&status).expect("status serialises"))))
+            }
+            Err(FlightError::Refused(refusals)) => {
+                let e = FlightError::Refused(refusals.clone());
+                tracing::warn!(plan = %plan_id, error = %e, "flight refused");
+                Ok((
+                    StatusCode::CONFLICT,
+                    Json(json!({ "error": "preflight", "message": e.to_string(), "refusals": refusals })),
+                ))
+            }
+            Err(e) => Err(e.into()),
+        }
+    })
+    .await
+}
+
+/// `GET /flight`: the current or last flight.
+async fn get_flight(State(s): State<AppStateArc>) -> Result<Json<Value>, ApiError> {
+    match s.flights.status() {
+        Some(f) => Ok(Json(serde_json::to_value(&f).expect("status serialises"))),
+        None => Err(ApiError::new(StatusCode::NOT_FOUND, "no-flight", "no flight since the daemon started")),
+    }
+}
+
+async fn flight_command(s: AppStateArc, c: FlightCommand) -> Result<Json<Value>, ApiError> {
+    blocking(move || {
+        let st = s.flights.command(c)?;
+        tracing::info!(flight = st.id, command = ?c, "flight command");
+        Ok(Json(serde_json::to_value(&st).expect("status serialises")))
+    })
+    .await
+}
+
+async fn pause_flight(State(s): State<AppStateArc>) -> Result<Json<Value>, ApiError> {
+    flight_command(s, FlightCommand::Pause).await
+}
+
+async fn resume_flight(State(s): State<AppStateArc>) -> Result<Json<Value>, ApiError> {
+    flight_command(s, FlightCommand::Resume).await
+}
+
+async fn stop_flight(State(s): State<AppStateArc>) -> Result<Json<Value>, ApiError> {
+    flight_command(s, FlightCommand::Stop).await
+}
+
+async fn abort_flight(State(s): State<AppStateArc>) -> Result<Json<Value>, ApiError> {
+    flight_command(s, FlightCommand::Abort).await
+}
+
+/// `GET /plans/{id}/path`: the plan's flight path (`docs/plan-report.md`).
+async fn get_plan_path(
+    State(s): State<AppStateArc>,
+    Path(id): Path<String>,
+) -> Result<Response, ApiError> {
+    let id = checked_id(&id, Kind::Plan)?.to_string();
+    let (_, bytes) = blocking(move || Ok(s.store.read(Kind::Path, &id)?)).await?;
+    Ok(([(header::CONTENT_TYPE, "application/json")], bytes).into_response())
 }

@@ -31,6 +31,12 @@ pub struct Config {
     /// The vehicle this daemon flies.
     #[serde(default)]
     pub vehicle: VehicleConfig,
+    /// The follower thread.
+    #[serde(default)]
+    pub follower: FollowerConfig,
+    /// Flights: take-off, transits, preflight limits, the end of a flight and the failsafes.
+    #[serde(default)]
+    pub flight: FlightConfig,
     /// Vehicle presets by name, added to (or replacing) the built-in ones. Fields are the
     /// [`Vehicle`] fields, SI units (angles in radians).
     #[serde(default)]
@@ -171,6 +177,102 @@ impl Default for VehicleConfig {
     }
 }
 
+/// `[follower]`: the thread that streams setpoints while a plan is flown.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FollowerConfig {
+    /// Setpoint rate, Hz (10 to 200). Default 50.
+    pub rate_hz: f64,
+    /// SCHED_FIFO priority asked for (1 to 99; 0: run at normal priority). Refused without
+    /// CAP_SYS_NICE or an RLIMIT_RTPRIO; the daemon then logs it and runs at normal
+    /// priority. Default 50.
+    pub rt_priority: i32,
+}
+
+impl Default for FollowerConfig {
+    fn default() -> Self {
+        FollowerConfig {
+            rate_hz: 50.0,
+            rt_priority: 50,
+        }
+    }
+}
+
+/// How a flight ends once its plan is flown.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum FlightEnd {
+    /// Hover at the plan's last pose (the link holds position in GUIDED).
+    Hover,
+    /// Return to launch (ArduCopter RTL).
+    Rtl,
+    /// Land where it is (ArduCopter LAND).
+    Land,
+}
+
+/// What a failsafe does.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum FailsafeAction {
+    /// Carry on (the autopilot's own failsafes still act).
+    Continue,
+    /// Stop along the path and hover there.
+    Stop,
+    /// Stop along the path, then return to launch.
+    Rtl,
+    /// Stop along the path, then land.
+    Land,
+}
+
+/// `[flight]`: flying a plan.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FlightConfig {
+    /// Take-off height above home, m (the transit starts there). Default 5 m.
+    pub takeoff_height_m: f64,
+    /// Lowest cruise height of a transit above home, m. Default 20 m.
+    pub transit_height_m: f64,
+    /// Peak horizontal speed of a transit, m/s. Default 5.
+    pub transit_speed_mps: f64,
+    /// Peak vertical speed of a transit, m/s. Default 1.5.
+    pub transit_vertical_speed_mps: f64,
+    /// Peak acceleration of a transit, m/s². Default 1.5.
+    pub transit_acceleration_mps2: f64,
+    /// Farthest the plan's first pose may be from the vehicle (horizontally), m; farther
+    /// is refused at preflight. Default 300 m.
+    pub max_first_pose_distance_m: f64,
+    /// Battery that must be left at the end of the flight, % of full. Default 25 %.
+    pub battery_reserve_pct: f64,
+    /// Battery used per minute of flight, % (a conservative figure for the vehicle). The
+    /// preflight asks for reserve + duration × this. Default 4 %/min.
+    pub battery_use_pct_per_min: f64,
+    /// What ends a flight whose plan was flown. Default `hover`.
+    pub end: FlightEnd,
+    /// What the link reporting the autopilot lost (no heartbeat for 2 s) does to a flight.
+    /// Default `stop`.
+    pub on_link_loss: FailsafeAction,
+    /// What a battery below `battery_reserve_pct` during a flight does. Default `rtl`.
+    pub on_low_battery: FailsafeAction,
+}
+
+impl Default for FlightConfig {
+    fn default() -> Self {
+        FlightConfig {
+            takeoff_height_m: 5.0,
+            transit_height_m: 20.0,
+            transit_speed_mps: 5.0,
+            transit_vertical_speed_mps: 1.5,
+            transit_acceleration_mps2: 1.5,
+            max_first_pose_distance_m: 300.0,
+            battery_reserve_pct: 25.0,
+            battery_use_pct_per_min: 4.0,
+            end: FlightEnd::Hover,
+            on_link_loss: FailsafeAction::Stop,
+            on_low_battery: FailsafeAction::Rtl,
+        }
+    }
+}
+
 /// A configuration file that cannot be used.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
@@ -271,6 +373,34 @@ impl Config {
                 "planner.time_limit_s",
                 format!("must be a number of seconds in [1, 3600], got {t}"),
             ));
+        }
+        let f = &self.follower;
+        if !(f.rate_hz.is_finite() && (10.0..=200.0).contains(&f.rate_hz)) {
+            return Err((
+                "follower.rate_hz",
+                format!("must be a rate in [10, 200] Hz, got {}", f.rate_hz),
+            ));
+        }
+        if !(0..=99).contains(&f.rt_priority) {
+            return Err((
+                "follower.rt_priority",
+                format!("must be 0 (none) or a SCHED_FIFO priority 1 to 99, got {}", f.rt_priority),
+            ));
+        }
+        let fl = &self.flight;
+        for (field, v, lo, hi) in [
+            ("flight.takeoff_height_m", fl.takeoff_height_m, 1.0, 100.0),
+            ("flight.transit_height_m", fl.transit_height_m, 2.0, 120.0),
+            ("flight.transit_speed_mps", fl.transit_speed_mps, 0.5, 15.0),
+            ("flight.transit_vertical_speed_mps", fl.transit_vertical_speed_mps, 0.2, 5.0),
+            ("flight.transit_acceleration_mps2", fl.transit_acceleration_mps2, 0.2, 5.0),
+            ("flight.max_first_pose_distance_m", fl.max_first_pose_distance_m, 1.0, 5000.0),
+            ("flight.battery_reserve_pct", fl.battery_reserve_pct, 0.0, 90.0),
+            ("flight.battery_use_pct_per_min", fl.battery_use_pct_per_min, 0.0, 50.0),
+        ] {
+            if !(v.is_finite() && (lo..=hi).contains(&v)) {
+                return Err((field, format!("must be in [{lo}, {hi}], got {v}")));
+            }
         }
         if self.store.dir.as_os_str().is_empty() {
             return Err(("store.dir", "must name a directory".into()));
@@ -375,6 +505,8 @@ mod tests {
         assert_eq!(shipped.planner.max_queued_jobs, d.planner.max_queued_jobs);
         assert_eq!(shipped.planner.time_limit_s, d.planner.time_limit_s);
         assert_eq!(shipped.planner.max_memory_mib, d.planner.max_memory_mib);
+        assert_eq!(shipped.follower, d.follower);
+        assert_eq!(shipped.flight, d.flight);
         assert_eq!(shipped.link.instance, d.link.instance);
         assert_eq!(shipped.vehicle.preset, d.vehicle.preset);
     }
@@ -391,6 +523,10 @@ mod tests {
         for (text, field) in [
             ("[planner]\ntime_limit_s = 0.5\n", "planner.time_limit_s"),
             ("[store]\nmax_missions = 0\n", "store.max_missions"),
+            ("[follower]\nrate_hz = 5.0\n", "follower.rate_hz"),
+            ("[follower]\nrt_priority = 100\n", "follower.rt_priority"),
+            ("[flight]\ntakeoff_height_m = 0.5\n", "flight.takeoff_height_m"),
+            ("[flight]\nbattery_reserve_pct = 95.0\n", "flight.battery_reserve_pct"),
             ("[link]\ninstance = \"a/b\"\n", "link.instance"),
             ("[vehicle]\npreset = \"x500\"\n", "vehicle.preset"),
             ("[api]\nbind = \"nowhere\"\n", "bind"),

@@ -7,6 +7,8 @@
 
 use crate::api::{self, AppState};
 use crate::config::Config;
+use crate::flight::{FlightSettings, Flights};
+use crate::follower_thread::FollowerSettings;
 use crate::jobs::{JobSettings, Jobs};
 use crate::link_monitor::LinkMonitor;
 use crate::store::{Quotas, Store};
@@ -119,6 +121,7 @@ async fn serve(config: Config, config_path: &Path, started: Instant) -> Result<(
             config.store.max_missions,
             config.store.max_scenes,
             config.store.max_plans,
+            config.store.max_plans,
         ],
     };
     let (store, recovery) = Store::open(&config.store.dir, quotas)
@@ -152,9 +155,18 @@ async fn serve(config: Config, config_path: &Path, started: Instant) -> Result<(
         },
         store.clone(),
     );
+    let flights = Arc::new(Flights::new(FlightSettings {
+        flight: config.flight.clone(),
+        follower: FollowerSettings {
+            rate_hz: config.follower.rate_hz,
+            rt_priority: config.follower.rt_priority,
+            instance: config.link.instance.clone(),
+        },
+    }));
     let state = Arc::new(AppState {
         store,
         jobs,
+        flights,
         link: LinkMonitor::start(&config.link.instance),
         presets: config.presets(),
         token_digest: api::token_digest(&token),

@@ -28,6 +28,20 @@ pub struct DemoArgs {
     /// temporary directory, removed at exit.
     #[arg(long, value_name = "DIR")]
     pub dir: Option<PathBuf>,
+    /// Fly this mission (a flightd mission or a Horus shot) through the API, print the
+    /// measurements and stop: the sim's vehicle starts on the ground below the plan's first
+    /// pose (at the mission's origin when it has one).
+    #[arg(long, value_name = "MISSION")]
+    pub fly: Option<PathBuf>,
+    /// The scene of a scan flown with --fly (PLY or OBJ).
+    #[arg(long, value_name = "FILE", requires = "fly")]
+    pub scene: Option<PathBuf>,
+    /// With --fly: print the measurements as one line of JSON.
+    #[arg(long, requires = "fly")]
+    pub json: bool,
+    /// Wind in the sim, E,N,U m/s.
+    #[arg(long, value_name = "E,N,U", allow_hyphen_values = true)]
+    pub wind: Option<String>,
 }
 
 /// The example missions loaded into the demo's store (file name, contents).
@@ -136,7 +150,7 @@ fn wait_for_line(
 fn load_examples(store_dir: &Path) -> Result<Vec<(String, String)>, String> {
     let quotas = Quotas {
         max_bytes: 1 << 30,
-        max_count: [10_000, 200, 10_000],
+        max_count: [10_000, 200, 10_000, 10_000],
     };
     let (store, _) = Store::open(store_dir, quotas).map_err(|e| e.to_string())?;
     let presets = VehiclePresets::builtin();
@@ -216,13 +230,34 @@ fn run_in(args: &DemoArgs, dir: &Path) -> Result<bool, String> {
     )
     .map_err(|e| format!("cannot write {}: {e}", config.display()))?;
 
-    let port = free_udp_port()?;
+    let fly = match &args.fly {
+        Some(m) => Some(crate::demo_fly::read_mission(m)?),
+        None => None,
+    };
+    let home = fly
+        .as_ref()
+        .map_or(crate::demo_fly::SIM_DEFAULT_HOME, |f| f.home);
+    let truth = dir.join("truth.jsonl");
+    let mut sim_args = vec![
+        "sim".to_string(),
+        "--mavlink".into(),
+        format!("udpin:127.0.0.1:{}", free_udp_port()?),
+        "--home".into(),
+        format!("{},{},{}", home.lat_deg, home.lon_deg, home.alt_m),
+    ];
+    if fly.is_some() {
+        sim_args.extend(["--truth-log".into(), truth.display().to_string()]);
+    }
+    if let Some(w) = &args.wind {
+        sim_args.extend(["--wind".into(), w.clone()]);
+    }
+    let port = sim_args[2].rsplit(':').next().unwrap_or_default().to_string();
     let mut procs: Vec<Proc> = Vec::new();
     let started = (|| {
         let mut sim = Proc::spawn(
             "sim",
             Command::new(&exe)
-                .args(["sim", "--mavlink", &format!("udpin:127.0.0.1:{port}")])
+                .args(&sim_args)
                 .stdin(Stdio::piped())
                 .stdout(Stdio::piped()),
         )?;
@@ -273,6 +308,27 @@ fn run_in(args: &DemoArgs, dir: &Path) -> Result<bool, String> {
     let token = std::fs::read_to_string(dir.join("token"))
         .map_err(|e| format!("cannot read the token: {e}"))?;
     let token = token.trim();
+    if let (Some(file), Some(mission)) = (&fly, &args.fly) {
+        let req = crate::demo_fly::FlyRequest {
+            mission: mission.clone(),
+            scene: args.scene.clone(),
+        };
+        let result = crate::demo_fly::fly(&url, token, file, &req, &truth, home);
+        let mut clean = true;
+        for (p, grace) in procs.iter_mut().rev().zip([5, 15, 5]) {
+            clean &= p.stop(Duration::from_secs(grace));
+        }
+        let report = result?;
+        if args.json {
+            println!("{report}");
+        } else {
+            println!(
+                "{}",
+                serde_json::to_string_pretty(&report).expect("a report serialises")
+            );
+        }
+        return Ok(clean && report["completed"] == true);
+    }
     let pids: Vec<String> = procs
         .iter()
         .map(|p| format!("{} {}", p.name, p.child.id()))

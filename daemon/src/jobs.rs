@@ -423,8 +423,12 @@ impl Jobs {
         let outcome = self.plan_in_child(id, &spec, &cancel).await;
         drop(permit);
         match outcome {
-            Ok(ChildEnd::Report { bytes, feasible }) => {
-                match self.store_report(&spec, &bytes, feasible) {
+            Ok(ChildEnd::Report {
+                bytes,
+                feasible,
+                path,
+            }) => {
+                match self.store_report(&spec, &bytes, feasible, path.as_deref()) {
                     Ok(()) => self.end(id, JobState::Done, None, Some(feasible)),
                     Err(e) => self.end(id, JobState::Failed, Some(e.to_string()), None),
                 }
@@ -466,6 +470,7 @@ impl Jobs {
         spec: &JobSpec,
         bytes: &[u8],
         feasible: bool,
+        path: Option<&[u8]>,
     ) -> Result<(), crate::store::StoreError> {
         let mut details = BTreeMap::new();
         details.insert("mission_id".into(), spec.mission.id.clone().into());
@@ -483,8 +488,31 @@ impl Jobs {
         if let Some(k) = spec.mission.details.get("kind") {
             details.insert("kind".into(), k.clone());
         }
+        details.insert("has_path".into(), path.is_some().into());
+        let id = spec.plan_id();
+        // The path first: a plan report in the store always finds its path (a kill in
+        // between leaves a path without a report, which a re-plan replaces).
+        match path {
+            Some(p) => {
+                let meta = Meta {
+                    id: id.clone(),
+                    kind: Kind::Path,
+                    name: spec.mission.name.clone(),
+                    format: "flight-path".into(),
+                    bytes: 0,
+                    created_unix_ms: 0,
+                    details: BTreeMap::from([("plan_id".to_string(), id.clone().into())]),
+                };
+                self.store.replace(meta, p)?;
+            }
+            None => {
+                if self.store.get(Kind::Path, &id).is_some() {
+                    self.store.delete(Kind::Path, &id)?;
+                }
+            }
+        }
         let meta = Meta {
-            id: spec.plan_id(),
+            id,
             kind: Kind::Plan,
             name: spec.mission.name.clone(),
             format: "plan-report".into(),
@@ -502,9 +530,15 @@ impl Jobs {
         cancel: &Notify,
     ) -> Result<ChildEnd, String> {
         let mut cmd = tokio::process::Command::new(&self.settings.exe);
+        let path_file = std::env::temp_dir().join(format!(
+            "flightd-job-{}-{id}.path.json",
+            std::process::id()
+        ));
+        let _ = std::fs::remove_file(&path_file);
         cmd.arg("plan")
             .arg(&spec.mission_path)
-            .args(["--json", "--progress-json"]);
+            .args(["--json", "--progress-json", "--path-out"])
+            .arg(&path_file);
         if let Some((_, path)) = &spec.scene {
             cmd.arg("--scene").arg(path);
         }
@@ -560,8 +594,14 @@ impl Jobs {
         };
         let (report, other, status) = tokio::select! {
             r = work => r,
-            () = cancel.notified() => return Ok(ChildEnd::Cancelled),
-            () = tokio::time::sleep(self.settings.time_limit) => return Ok(ChildEnd::TimedOut),
+            () = cancel.notified() => {
+                let _ = std::fs::remove_file(&path_file);
+                return Ok(ChildEnd::Cancelled);
+            }
+            () = tokio::time::sleep(self.settings.time_limit) => {
+                let _ = std::fs::remove_file(&path_file);
+                return Ok(ChildEnd::TimedOut);
+            }
         };
         // Dropping `child` on the early returns above kills it (kill_on_drop).
         let status = status.map_err(|e| format!("planner wait failed: {e}"))?;
@@ -574,6 +614,7 @@ impl Jobs {
             Some(code @ (0 | 3)) => Ok(ChildEnd::Report {
                 bytes: report,
                 feasible: code == 0,
+                path: read_path_file(&path_file)?,
             }),
             Some(2) => Ok(ChildEnd::Refused(
                 message
@@ -593,8 +634,36 @@ impl Jobs {
     }
 }
 
+/// Largest flight path a plan may have, bytes (a 30-minute shot is about 11 MB).
+const MAX_PATH_BYTES: u64 = 64 << 20;
+
+/// The flight path the child wrote (none for a scan without a flyable trajectory); the file
+/// is removed.
+fn read_path_file(file: &std::path::Path) -> Result<Option<Vec<u8>>, String> {
+    let meta = match std::fs::metadata(file) {
+        Ok(m) => m,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => return Err(format!("the planner's flight path {}: {e}", file.display())),
+    };
+    let result = if meta.len() > MAX_PATH_BYTES {
+        Err(format!(
+            "the flight path is larger than {MAX_PATH_BYTES} bytes; the plan is too long to fly"
+        ))
+    } else {
+        std::fs::read(file)
+            .map(Some)
+            .map_err(|e| format!("the planner's flight path {}: {e}", file.display()))
+    };
+    let _ = std::fs::remove_file(file);
+    result
+}
+
 enum ChildEnd {
-    Report { bytes: Vec<u8>, feasible: bool },
+    Report {
+        bytes: Vec<u8>,
+        feasible: bool,
+        path: Option<Vec<u8>>,
+    },
     Refused(String),
     Cancelled,
     TimedOut,

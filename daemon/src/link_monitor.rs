@@ -48,6 +48,12 @@ pub struct LinkState {
     pub battery_remaining_pct: f64,
     /// GPS fix type (GPS_FIX_TYPE).
     pub gps_fix_type: u32,
+    /// Whether the autopilot reported home.
+    pub home_known: bool,
+    /// Whether the autopilot reported its EKF origin.
+    pub ekf_origin_known: bool,
+    /// MAV_LANDED_STATE (1 on the ground, 2 in the air, 3 taking off, 4 landing).
+    pub landed_state: u32,
     /// Setpoints forwarded.
     pub setpoints_sent: u64,
     /// Stale holds.
@@ -83,6 +89,9 @@ impl LinkState {
             heartbeat_age_s: finite(m.heartbeat_age_s),
             battery_remaining_pct: m.battery_remaining_pct,
             gps_fix_type: m.gps_fix_type,
+            home_known: m.home_age_s.is_finite(),
+            ekf_origin_known: m.ekf_origin_age_s.is_finite(),
+            landed_state: m.landed_state,
             setpoints_sent: m.setpoints_sent,
             stale_holds: m.stale_holds,
             pilot_overrides: m.pilot_overrides,

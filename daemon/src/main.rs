@@ -5,13 +5,20 @@
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
+#[cfg(test)]
+mod alloc_count;
 mod api;
 mod config;
 mod daemon;
 mod demo;
+mod demo_fly;
+mod flight;
+mod follower;
+mod follower_thread;
 mod jobs;
 mod link_cmd;
 mod link_monitor;
+mod link_port;
 mod plan;
 mod sim_cmd;
 mod store;

@@ -81,6 +81,11 @@ pub struct PlanArgs {
     /// (`{"stage":"coverage","fraction":0.42}`); an error is then the line `{"error": …}`.
     #[arg(long)]
     pub progress_json: bool,
+    /// Also write the flight path of the plan flown (`docs/plan-report.md`, "The flight
+    /// path": the trajectory sampled for the follower, its checked stop and resume ramps and
+    /// the image times) to FILE; a scan without a flyable trajectory writes none.
+    #[arg(long, value_name = "FILE")]
+    pub path_out: Option<PathBuf>,
 }
 
 /// Why `flightd plan` could not plan: the input's fault, exit status 2.
@@ -113,6 +118,11 @@ enum CliError {
     /// The planner refused the mission.
     #[error("{}: {source}", path.display())]
     Plan { path: PathBuf, source: PlanError },
+    #[error("cannot write the flight path {}: {source}", path.display())]
+    WritePath {
+        path: PathBuf,
+        source: std::io::Error,
+    },
 }
 
 pub fn run(args: PlanArgs) -> ExitCode {
@@ -186,10 +196,20 @@ fn plan(args: &PlanArgs, progress: &mut dyn FnMut(Progress)) -> Result<MissionPl
         scene,
         options,
     };
-    planning::plan(&request, progress).map_err(|source| CliError::Plan {
-        path: path.clone(),
-        source,
-    })
+    let planned =
+        planning::plan_to_fly(&request, args.path_out.is_some(), progress).map_err(|source| {
+            CliError::Plan {
+                path: path.clone(),
+                source,
+            }
+        })?;
+    if let (Some(out), Some(flight_path)) = (&args.path_out, &planned.path) {
+        std::fs::write(out, flight_path.to_json()).map_err(|source| CliError::WritePath {
+            path: out.clone(),
+            source,
+        })?;
+    }
+    Ok(planned.report)
 }
 
 fn read_scene(path: &Path) -> Result<Scene, CliError> {

@@ -31,17 +31,20 @@ pub enum Kind {
     Scene,
     /// A plan report (the JSON `flightd plan --json` prints).
     Plan,
+    /// The flight path of a plan (`flightd plan --path-out`), under the plan's id.
+    Path,
 }
 
 impl Kind {
     /// Every kind.
-    pub const ALL: [Kind; 3] = [Kind::Mission, Kind::Scene, Kind::Plan];
+    pub const ALL: [Kind; 4] = [Kind::Mission, Kind::Scene, Kind::Plan, Kind::Path];
 
     fn dir(self) -> &'static str {
         match self {
             Kind::Mission => "missions",
             Kind::Scene => "scenes",
             Kind::Plan => "plans",
+            Kind::Path => "paths",
         }
     }
 
@@ -51,6 +54,7 @@ impl Kind {
             Kind::Mission => "mission",
             Kind::Scene => "scene",
             Kind::Plan => "plan",
+            Kind::Path => "flight path",
         }
     }
 }
@@ -83,7 +87,7 @@ pub struct Quotas {
     /// Total bytes of every object's bytes.
     pub max_bytes: u64,
     /// Objects per kind, in [`Kind::ALL`] order.
-    pub max_count: [usize; 3],
+    pub max_count: [usize; 4],
 }
 
 /// What [`Store::open`] found and cleaned.
@@ -112,6 +116,8 @@ pub struct Usage {
     pub scenes: usize,
     /// Plans stored.
     pub plans: usize,
+    /// Flight paths stored.
+    pub paths: usize,
 }
 
 /// Why the store refused or failed.
@@ -455,6 +461,7 @@ impl Store {
             missions: count(Kind::Mission),
             scenes: count(Kind::Scene),
             plans: count(Kind::Plan),
+            paths: count(Kind::Path),
         }
     }
 }
@@ -466,7 +473,7 @@ mod tests {
     fn quotas() -> Quotas {
         Quotas {
             max_bytes: 1 << 20,
-            max_count: [3, 2, 10],
+            max_count: [3, 2, 10, 10],
         }
     }
 

@@ -303,6 +303,9 @@ pub fn run(config: SimConfig) -> Result<(), SimError> {
 
     let dt = 1.0 / SIM_RATE_HZ;
     let start = Instant::now();
+    if let Some(t) = truth.as_mut() {
+        t.set_clock(crate::msg::monotonic_now_ns());
+    }
     let mut steps: u64 = 0;
     loop {
         // Catch up with the wall clock in fixed steps; the step itself never changes.

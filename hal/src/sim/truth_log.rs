@@ -1,10 +1,14 @@
 //! The truth log: one JSON line per 20 ms of sim time with the true state, so tests and the
 //! demo can measure tracking error against what the vehicle really did.
 //!
-//! `{"t":12.34,"pos_enu":[e,n,u],"vel_enu":[e,n,u],"att_q_wxyz":[w,x,y,z],"mode":"GUIDED","armed":true}`
-//! — t in s of sim time, positions in m ENU about the EKF origin (home unless
-//! `--power-up-offset`), velocity in m/s, attitude the
-//! rotation body FLU → ENU.
+//! `{"t":12.34,"mono_ns":…,"pos_enu":[e,n,u],"vel_enu":[e,n,u],"att_q_wxyz":[w,x,y,z],"mode":"GUIDED","armed":true}`
+//! — t in s of sim time, `mono_ns` the CLOCK_MONOTONIC instant of that sim time (the sim
+//! runs in step with the wall clock, so other processes' monotonic stamps compare with it),
+//! positions in m ENU about the EKF origin (home unless `--power-up-offset`), velocity in
+//! m/s, attitude the rotation body FLU → ENU.
+//!
+//! Each camera trigger adds a line `{"capture":n,"t":…,"mono_ns":…,"pos_enu":[…],"att_q_wxyz":[…],"gimbal_pitch_rad":p}`
+//! with the camera's pose when the trigger was handled (within one sim step).
 
 use super::world::World;
 use std::fs::File;
@@ -19,6 +23,9 @@ pub const TRUTH_LOG_PERIOD_S: f64 = 0.02;
 pub struct TruthLog {
     out: BufWriter<File>,
     next_s: f64,
+    /// CLOCK_MONOTONIC ns at sim time 0.
+    mono_at_zero_ns: u64,
+    captures: u32,
 }
 
 impl TruthLog {
@@ -27,12 +34,48 @@ impl TruthLog {
         Ok(TruthLog {
             out: BufWriter::new(File::create(path)?),
             next_s: TRUTH_LOG_PERIOD_S,
+            mono_at_zero_ns: crate::msg::monotonic_now_ns(),
+            captures: 0,
         })
+    }
+
+    /// Sets the CLOCK_MONOTONIC instant of sim time 0, ns (the real-time loop's start).
+    pub fn set_clock(&mut self, mono_at_zero_ns: u64) {
+        self.mono_at_zero_ns = mono_at_zero_ns;
+    }
+
+    fn mono_ns(&self, t_s: f64) -> u64 {
+        self.mono_at_zero_ns + (t_s * 1e9) as u64
     }
 
     /// Writes a line if the world's time has reached the next 20 ms mark.
     pub fn record(&mut self, world: &World) -> io::Result<()> {
+        let triggers = world.autopilot.triggers();
+        let captured = self.captures < triggers;
+        while self.captures < triggers {
+            self.captures += 1;
+            let s = world.body.state();
+            let (p, q) = (s.position_enu_m, s.attitude.into_inner());
+            writeln!(
+                self.out,
+                "{{\"capture\":{},\"t\":{:.4},\"mono_ns\":{},\"pos_enu\":[{:.5},{:.5},{:.5}],\"att_q_wxyz\":[{:.6},{:.6},{:.6},{:.6}],\"gimbal_pitch_rad\":{:.6}}}",
+                self.captures,
+                world.time_s,
+                self.mono_ns(world.time_s),
+                p.x,
+                p.y,
+                p.z,
+                q.w,
+                q.i,
+                q.j,
+                q.k,
+                world.autopilot.gimbal().pitch_rad()
+            )?;
+        }
         if world.time_s + 1e-9 < self.next_s {
+            if captured {
+                self.out.flush()?;
+            }
             return Ok(());
         }
         self.next_s += TRUTH_LOG_PERIOD_S;
@@ -44,8 +87,9 @@ impl TruthLog {
         );
         writeln!(
             self.out,
-            "{{\"t\":{:.4},\"pos_enu\":[{:.5},{:.5},{:.5}],\"vel_enu\":[{:.5},{:.5},{:.5}],\"att_q_wxyz\":[{:.6},{:.6},{:.6},{:.6}],\"mode\":\"{}\",\"armed\":{}}}",
+            "{{\"t\":{:.4},\"mono_ns\":{},\"pos_enu\":[{:.5},{:.5},{:.5}],\"vel_enu\":[{:.5},{:.5},{:.5}],\"att_q_wxyz\":[{:.6},{:.6},{:.6},{:.6}],\"mode\":\"{}\",\"armed\":{}}}",
             world.time_s,
+            self.mono_ns(world.time_s),
             p.x,
             p.y,
             p.z,

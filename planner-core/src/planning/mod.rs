@@ -14,22 +14,24 @@ mod report;
 
 use crate::dynamics::{Dynamics, DynamicsError};
 use crate::feasibility::{self, FeasibilityError, FeasibilitySettings};
+use crate::flight_path::{FlightPath, FlightPathError};
 use crate::mission::{Mission, MissionError, MissionSource, RetimeMode, ScanMission, ShotMission};
 use crate::plan_report::PlanReport;
-use crate::retime::{self, RetimeError, RetimeSettings};
+use crate::retime::{self, RetimeError, RetimeSettings, RetimedTrajectory};
 use crate::scan::{self, ScanError, ScanProblem, ScanSettings, Scene};
 use crate::shot::{ShotError, ShotTrajectory};
 use crate::trajectory::Trajectory;
 
 pub use report::{MissionPlan, ScanPlanReport, ScanReportBody};
 
-/// The stages of a shot, in the order [`plan`] reports them.
-pub const SHOT_STAGES: [&str; 3] = ["design", "retime", "check"];
+/// The stages of a shot, in the order [`plan`] reports them (`path` only from
+/// [`plan_to_fly`] with the path asked for).
+pub const SHOT_STAGES: [&str; 4] = ["design", "retime", "check", "path"];
 
 /// The stages of a scan, in the order [`plan`] reports them (the names of the scan report's
 /// `stage_ms`; `trajectory` includes the trajectory's `retime`, `baselines` comes with
-/// [`PlanOptions::compare`] only).
-pub const SCAN_STAGES: [&str; 11] = [
+/// [`PlanOptions::compare`] only, `path` from [`plan_to_fly`] with the path asked for).
+pub const SCAN_STAGES: [&str; 12] = [
     "occupancy",
     "ground_set",
     "samples",
@@ -41,6 +43,7 @@ pub const SCAN_STAGES: [&str; 11] = [
     "images",
     "trajectory",
     "baselines",
+    "path",
 ];
 
 /// How far planning has got: `fraction` (0 to 1) of `stage` is done. Every stage reports
@@ -177,6 +180,20 @@ pub enum PlanError {
     /// The scan planner refused the problem.
     #[error(transparent)]
     Scan(#[from] ScanError),
+    /// The plan could not be sampled into a flight path.
+    #[error("flight path: {0}")]
+    Path(#[from] FlightPathError),
+}
+
+/// A plan and, when asked for and the plan has a trajectory, the path to fly it.
+#[derive(Clone, Debug)]
+pub struct Planned {
+    /// The report.
+    pub report: MissionPlan,
+    /// The sampled trajectory with its ramp table and image times
+    /// ([`crate::flight_path`]); `None` when not asked for or when a scan has no flyable
+    /// trajectory.
+    pub path: Option<FlightPath>,
 }
 
 /// Plans `request`'s mission, calling `progress` at every stage boundary and inside long
@@ -185,9 +202,25 @@ pub fn plan(
     request: &PlanRequest,
     progress: &mut dyn FnMut(Progress),
 ) -> Result<MissionPlan, PlanError> {
+    plan_to_fly(request, false, progress).map(|p| p.report)
+}
+
+/// [`plan`], and with `with_path` the [`FlightPath`] of the plan flown (the `path` stage:
+/// the trajectory sampled, its stop and resume ramps checked).
+pub fn plan_to_fly(
+    request: &PlanRequest,
+    with_path: bool,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<Planned, PlanError> {
     request.options.validate()?;
     match &request.mission {
-        Mission::Shot(shot) => plan_shot(shot, &request.options, progress).map(MissionPlan::Shot),
+        Mission::Shot(shot) => {
+            let (report, path) = plan_shot(shot, &request.options, with_path, progress)?;
+            Ok(Planned {
+                report: MissionPlan::Shot(report),
+                path,
+            })
+        }
         Mission::Scan(m) => {
             let Some(scene) = &request.scene else {
                 return Err(PlanError::NoScene {
@@ -195,7 +228,11 @@ pub fn plan(
                     scene: m.scene.clone(),
                 });
             };
-            plan_scan(m, scene, &request.options, progress).map(MissionPlan::Scan)
+            let (report, path) = plan_scan(m, scene, &request.options, with_path, progress)?;
+            Ok(Planned {
+                report: MissionPlan::Scan(report),
+                path,
+            })
         }
     }
 }
@@ -274,8 +311,9 @@ pub fn check_shot_limits(shot: &ShotMission) -> Result<(), MissionError> {
 fn plan_shot(
     shot: &ShotMission,
     options: &PlanOptions,
+    with_path: bool,
     progress: &mut dyn FnMut(Progress),
-) -> Result<PlanReport, PlanError> {
+) -> Result<(PlanReport, Option<FlightPath>), PlanError> {
     check_shot_limits(shot)?;
     let mut stage = |s, f| {
         progress(Progress {
@@ -325,7 +363,15 @@ fn plan_shot(
     if options.samples {
         report = report.with_samples(&check);
     }
-    Ok(report)
+    let path = if with_path {
+        stage("path", 0.0);
+        let path = FlightPath::plan(&dynamics, flown, shot.origin, &[])?;
+        stage("path", 1.0);
+        Some(path)
+    } else {
+        None
+    };
+    Ok((report, path))
 }
 
 /// The check's errors, [`FeasibilityError::TooManySamples`] worded for `--dt`.
@@ -348,8 +394,9 @@ fn plan_scan(
     m: &ScanMission,
     scene: &Scene,
     options: &PlanOptions,
+    with_path: bool,
     progress: &mut dyn FnMut(Progress),
-) -> Result<ScanPlanReport, PlanError> {
+) -> Result<(ScanPlanReport, Option<FlightPath>), PlanError> {
     let problem = ScanProblem::from_mission(m);
     let settings = ScanSettings::default();
     let mut stage = |s, f| {
@@ -367,7 +414,23 @@ fn plan_scan(
         (plan, None)
     };
     let report = scan::PlanReport::from_outcome(&plan, problem.budget_m);
-    Ok(ScanPlanReport::new(&m.name, report, baselines))
+    let path = match (&plan.flyable, with_path) {
+        (Some(f), true) => {
+            stage("path", 0.0);
+            let dynamics = Dynamics::new(&m.vehicle)?;
+            let path = match &f.progress {
+                Some(p) => {
+                    let retimed = RetimedTrajectory::new(&f.trajectory, p.clone());
+                    FlightPath::plan(&dynamics, &retimed, m.origin, &f.flown_triggers_s)?
+                }
+                None => FlightPath::plan(&dynamics, &f.trajectory, m.origin, &f.flown_triggers_s)?,
+            };
+            stage("path", 1.0);
+            Some(path)
+        }
+        _ => None,
+    };
+    Ok((ScanPlanReport::new(&m.name, report, baselines), path))
 }
 
 #[cfg(test)]
@@ -399,7 +462,7 @@ mod tests {
             seen.push((p.stage, p.fraction))
         })
         .unwrap();
-        let want: Vec<(&str, f64)> = SHOT_STAGES
+        let want: Vec<(&str, f64)> = SHOT_STAGES[..3]
             .iter()
             .flat_map(|&s| [(s, 0.0), (s, 1.0)])
             .collect();

@@ -1,0 +1,1035 @@
+//! Flights: the preflight checks, take-off, the transit, the plan, the end, and what ends a
+//! flight early (a pilot taking over, the operator, a failsafe).
+//!
+//! One flight at a time. [`Flights::start`] runs the preflight on a thread of the flight
+//! and returns its refusals (nothing moves then) or the flight's first status. The flight
+//! thread then sequences the link (`docs/link.md`, "A flight, step by step"): GUIDED, arm
+//! and take off when on the ground; the transit, planned from where the vehicle hovers to
+//! the plan's first pose and checked like any plan; engage a link session and start the
+//! follower on the legs [transit, plan]; watch the link at 20 Hz; at the end release the
+//! session and do the configured end. Its status, phase by phase, is in `/status` and on
+//! the SSE stream (`docs/flight.md`).
+
+use crate::config::{FailsafeAction, FlightConfig, FlightEnd};
+use crate::follower::{FollowerState, Leg, Target};
+use crate::follower_thread::{FollowerSettings, FollowerShared, FollowerSnapshot, FollowerThread};
+use crate::link_port::{CommandEnd, LinkPort, command};
+use hal::msg::{
+    CommandKind, GeoOrigin, LinkStatus, ReleaseEnd, SafetyState, VehicleStateMsg, failsafe_flags,
+};
+use nalgebra::Vector3;
+use planner_core::dynamics::Dynamics;
+use planner_core::feasibility::{self, FeasibilitySettings};
+use planner_core::flight_path::FlightPath;
+use planner_core::geo::{Geodetic, LocalFrame};
+use planner_core::trajectory::Trajectory;
+use planner_core::transit::{Transit, TransitSettings};
+use planner_core::vehicle::Vehicle;
+use serde::Serialize;
+use std::sync::mpsc;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+use tokio::sync::broadcast;
+
+/// ArduCopter's GUIDED, RTL and LAND mode numbers.
+const GUIDED: u32 = 4;
+const RTL: u32 = 6;
+const LAND: u32 = 9;
+/// Lowest height above home a sample of a flight may have, m (the mission format's
+/// default flight floor).
+pub const DEFAULT_FLOOR_M: f64 = 2.0;
+/// A vehicle state older than this during a flight means the link process is gone; the
+/// flight ends (the link, if alive, holds the vehicle by its own rules), s.
+const LINK_SILENT_S: f64 = 1.0;
+
+/// What to fly.
+#[derive(Clone, Debug)]
+pub struct FlightRequest {
+    /// Plan id.
+    pub plan_id: String,
+    /// Mission name.
+    pub mission: String,
+    /// `shot` or `scan`.
+    pub kind: &'static str,
+    /// Whether the plan report says it is feasible.
+    pub feasible: bool,
+    /// The path of the plan.
+    pub path: FlightPath,
+    /// The vehicle the plan was made for.
+    pub vehicle: Vehicle,
+}
+
+/// Where the flight is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Phase {
+    /// Checking.
+    Preflight,
+    /// GUIDED, arm, take off.
+    Takeoff,
+    /// Flying to the plan's first pose.
+    Transit,
+    /// Flying a shot.
+    Shot,
+    /// Flying a scan.
+    Scan,
+    /// Releasing the session and doing the configured end.
+    End,
+    /// Ended: the plan was flown.
+    Completed,
+    /// Ended: stopped along the path (operator stop or a failsafe) and released.
+    Stopped,
+    /// Ended early: the pilot took over, the operator aborted, or something failed.
+    Aborted,
+    /// The preflight refused it; nothing moved.
+    Refused,
+}
+
+impl Phase {
+    fn ended(self) -> bool {
+        matches!(
+            self,
+            Phase::Completed | Phase::Stopped | Phase::Aborted | Phase::Refused
+        )
+    }
+}
+
+/// One preflight check that failed.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Refusal {
+    /// Which check: `plan`, `link`, `gps`, `ekf-origin`, `home`, `battery`, `first-pose`,
+    /// `floor`, `mode`, `ramps`, `flight`.
+    pub check: &'static str,
+    /// Why, with the numbers.
+    pub reason: String,
+}
+
+/// A phase flown.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct PhaseRecord {
+    /// Its name.
+    pub name: Phase,
+    /// When it started, s after the flight started.
+    pub start_s: f64,
+    /// How long it lasted, s (so far, while it runs).
+    pub duration_s: f64,
+}
+
+/// Images of a flight.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct Images {
+    /// Planned.
+    pub planned: usize,
+    /// Capture commands the link sent.
+    pub requested: u64,
+    /// Acknowledged by the autopilot.
+    pub acknowledged: u64,
+    /// Refused or unanswered.
+    pub failed: u64,
+}
+
+/// A flight as `/status`, `GET /flight` and the SSE stream show it.
+#[derive(Clone, Debug, Serialize)]
+pub struct FlightStatus {
+    /// Flight id (counts up from 1 in each daemon run).
+    pub id: u64,
+    /// The plan flown.
+    pub plan_id: String,
+    /// Mission name.
+    pub mission: String,
+    /// `shot` or `scan`.
+    pub kind: &'static str,
+    /// Where it is.
+    pub phase: Phase,
+    /// Why it ended as it did (refused, aborted, stopped), or what it is waiting for.
+    pub reason: Option<String>,
+    /// Preflight refusals.
+    pub refusals: Vec<Refusal>,
+    /// The phases so far.
+    pub phases: Vec<PhaseRecord>,
+    /// Link session id (0 before engaging).
+    pub session_id: u64,
+    /// The plan's duration, s.
+    pub plan_duration_s: f64,
+    /// The transit's duration (s) and length (m), once planned.
+    pub transit_duration_s: Option<f64>,
+    /// m.
+    pub transit_length_m: Option<f64>,
+    /// Fraction of the plan flown (0 to 1).
+    pub progress: f64,
+    /// The follower, while it runs and after.
+    pub follower: Option<FollowerSnapshot>,
+    /// Images.
+    pub images: Images,
+    /// Origin of the plan's positions (the mission's, or home when it has none).
+    pub origin: Option<Geodetic>,
+}
+
+impl FlightStatus {
+    fn new(id: u64, req: &FlightRequest) -> FlightStatus {
+        FlightStatus {
+            id,
+            plan_id: req.plan_id.clone(),
+            mission: req.mission.clone(),
+            kind: req.kind,
+            phase: Phase::Preflight,
+            reason: None,
+            refusals: Vec::new(),
+            phases: vec![PhaseRecord {
+                name: Phase::Preflight,
+                start_s: 0.0,
+                duration_s: 0.0,
+            }],
+            session_id: 0,
+            plan_duration_s: req.path.duration_s(),
+            transit_duration_s: None,
+            transit_length_m: None,
+            progress: 0.0,
+            follower: None,
+            images: Images {
+                planned: req.path.triggers_s.len(),
+                ..Images::default()
+            },
+            origin: req.path.origin,
+        }
+    }
+}
+
+/// An operator's command to a running flight.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FlightCommand {
+    /// Come to rest on the path and hold.
+    Pause,
+    /// Resume after a pause.
+    Resume,
+    /// Come to rest on the path, then release: the flight ends.
+    Stop,
+    /// End at once: release the session (the link holds where the vehicle is).
+    Abort,
+}
+
+/// What the API and the flight thread share.
+struct Shared {
+    status: Mutex<FlightStatus>,
+    commands: Mutex<mpsc::Sender<FlightCommand>>,
+    started: Instant,
+}
+
+/// Settings of flights.
+#[derive(Clone, Debug)]
+pub struct FlightSettings {
+    /// `[flight]`.
+    pub flight: FlightConfig,
+    /// The follower's.
+    pub follower: FollowerSettings,
+}
+
+/// The daemon's flights: at most one runs.
+pub struct Flights {
+    settings: FlightSettings,
+    current: Mutex<Option<Arc<Shared>>>,
+    next_id: std::sync::atomic::AtomicU64,
+    events: broadcast::Sender<FlightStatus>,
+}
+
+/// Why a flight command was not taken.
+#[derive(Debug, thiserror::Error)]
+pub enum FlightError {
+    /// The preflight refused; nothing moved.
+    #[error("preflight refused the flight: {}", .0.iter().map(|r| format!("{}: {}", r.check, r.reason)).collect::<Vec<_>>().join("; "))]
+    Refused(Vec<Refusal>),
+    /// No flight is running.
+    #[error("no flight is running")]
+    NoFlight,
+    /// The flight thread could not be started.
+    #[error("{0}")]
+    Internal(String),
+}
+
+impl Flights {
+    /// The flights of a daemon.
+    pub fn new(settings: FlightSettings) -> Flights {
+        Flights {
+            settings,
+            current: Mutex::new(None),
+            next_id: std::sync::atomic::AtomicU64::new(1),
+            events: broadcast::channel(64).0,
+        }
+    }
+
+    /// Flight status changes (phase changes and every second while flying).
+    pub fn subscribe(&self) -> broadcast::Receiver<FlightStatus> {
+        self.events.subscribe()
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, Option<Arc<Shared>>> {
+        self.current.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// The current (or last) flight.
+    pub fn status(&self) -> Option<FlightStatus> {
+        self.lock().as_ref().map(|s| {
+            let mut st = lock(&s.status).clone();
+            if let Some(last) = st.phases.last_mut()
+                && !st.phase.ended()
+            {
+                last.duration_s = s.started.elapsed().as_secs_f64() - last.start_s;
+            }
+            st
+        })
+    }
+
+    /// Starts flying `req` (blocking: the preflight waits up to 2 s for a fresh vehicle
+    /// state; call it off the async workers). Refusals come back as
+    /// [`FlightError::Refused`].
+    pub fn start(&self, req: FlightRequest) -> Result<FlightStatus, FlightError> {
+        let mut current = self.lock();
+        if let Some(c) = current.as_ref() {
+            let phase = lock(&c.status).phase;
+            if !phase.ended() {
+                return Err(FlightError::Refused(vec![Refusal {
+                    check: "flight",
+                    reason: format!("flight {} is in phase {phase:?}", lock(&c.status).id),
+                }]));
+            }
+        }
+        let id = self
+            .next_id
+            .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let (tx, rx) = mpsc::channel();
+        let shared = Arc::new(Shared {
+            status: Mutex::new(FlightStatus::new(id, &req)),
+            commands: Mutex::new(tx),
+            started: Instant::now(),
+        });
+        let (ready_tx, ready_rx) = mpsc::sync_channel(1);
+        {
+            let shared = shared.clone();
+            let settings = self.settings.clone();
+            let events = self.events.clone();
+            std::thread::Builder::new()
+                .name(format!("flight-{id}"))
+                .spawn(move || {
+                    let mut f = FlightRun {
+                        req,
+                        settings,
+                        shared,
+                        events,
+                        commands: rx,
+                        paused: false,
+                    };
+                    f.run(ready_tx);
+                })
+                .map_err(|e| FlightError::Internal(format!("cannot start the flight thread: {e}")))?;
+        }
+        *current = Some(shared.clone());
+        drop(current);
+        match ready_rx.recv() {
+            Ok(Ok(())) => Ok(lock(&shared.status).clone()),
+            Ok(Err(refusals)) => Err(FlightError::Refused(refusals)),
+            Err(_) => Err(FlightError::Internal(
+                "the flight thread ended during the preflight".into(),
+            )),
+        }
+    }
+
+    /// Sends an operator command to the running flight.
+    pub fn command(&self, c: FlightCommand) -> Result<FlightStatus, FlightError> {
+        let current = self.lock();
+        let Some(s) = current.as_ref() else {
+            return Err(FlightError::NoFlight);
+        };
+        if lock(&s.status).phase.ended() {
+            return Err(FlightError::NoFlight);
+        }
+        lock(&s.commands)
+            .send(c)
+            .map_err(|_| FlightError::NoFlight)?;
+        Ok(lock(&s.status).clone())
+    }
+}
+
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// How the flying part ended.
+enum Ending {
+    /// Every leg flown.
+    Finished,
+    /// Stopped along the path (why), then do `then`.
+    Stopped(String, FailsafeAction),
+    /// Ended at once (why); `release`: ask the link to hold (false when the pilot or the
+    /// link already ended the session).
+    Aborted(String, bool),
+}
+
+struct FlightRun {
+    req: FlightRequest,
+    settings: FlightSettings,
+    shared: Arc<Shared>,
+    events: broadcast::Sender<FlightStatus>,
+    commands: mpsc::Receiver<FlightCommand>,
+    paused: bool,
+}
+
+impl FlightRun {
+    fn update(&self, f: impl FnOnce(&mut FlightStatus)) {
+        let snapshot = {
+            let mut st = lock(&self.shared.status);
+            f(&mut st);
+            st.clone()
+        };
+        let _ = self.events.send(snapshot);
+    }
+
+    fn elapsed_s(&self) -> f64 {
+        self.shared.started.elapsed().as_secs_f64()
+    }
+
+    fn enter(&self, phase: Phase, reason: Option<String>) {
+        let now = self.elapsed_s();
+        if phase.ended() {
+            match &reason {
+                Some(r) => tracing::warn!(flight = self.shared_id(), ?phase, reason = %r, "flight ended"),
+                None => tracing::info!(flight = self.shared_id(), ?phase, "flight ended"),
+            }
+        } else {
+            tracing::info!(flight = self.shared_id(), ?phase, "flight phase");
+        }
+        self.update(|st| {
+            if let Some(last) = st.phases.last_mut() {
+                last.duration_s = now - last.start_s;
+            }
+            if !phase.ended() {
+                st.phases.push(PhaseRecord {
+                    name: phase,
+                    start_s: now,
+                    duration_s: 0.0,
+                });
+            }
+            st.phase = phase;
+            if reason.is_some() {
+                st.reason = reason;
+            }
+        });
+    }
+
+    fn shared_id(&self) -> u64 {
+        lock(&self.shared.status).id
+    }
+
+    fn run(&mut self, ready: mpsc::SyncSender<Result<(), Vec<Refusal>>>) {
+        let mut link = match LinkPort::open(&self.settings.follower.instance) {
+            Ok(l) => l,
+            Err(e) => {
+                let r = vec![Refusal {
+                    check: "link",
+                    reason: format!("cannot open the link's services: {e}"),
+                }];
+                self.refuse(&r);
+                let _ = ready.send(Err(r));
+                return;
+            }
+        };
+        let state = link.wait_connected(Duration::from_secs(2));
+        let origin = match self.preflight(state.as_ref()) {
+            Ok(origin) => origin,
+            Err(r) => {
+                self.refuse(&r);
+                let _ = ready.send(Err(r));
+                return;
+            }
+        };
+        let _ = ready.send(Ok(()));
+        let state = state.expect("the preflight needs a vehicle state");
+        let captures_before = (
+            state.captures_requested,
+            state.captures_taken,
+            state.captures_failed,
+        );
+        let (phase, reason) = match self.fly(&mut link, origin) {
+            Ok(p) => p,
+            Err(e) => (Phase::Aborted, Some(e)),
+        };
+        if let Some(s) = link.poll() {
+            self.update(|st| {
+                st.images.requested = s.captures_requested - captures_before.0;
+                st.images.acknowledged = s.captures_taken - captures_before.1;
+                st.images.failed = s.captures_failed - captures_before.2;
+            });
+        }
+        self.enter(phase, reason);
+    }
+
+    fn refuse(&self, refusals: &[Refusal]) {
+        self.update(|st| st.refusals = refusals.to_vec());
+        self.enter(
+            Phase::Refused,
+            Some(
+                refusals
+                    .iter()
+                    .map(|r| format!("{}: {}", r.check, r.reason))
+                    .collect::<Vec<_>>()
+                    .join("; "),
+            ),
+        );
+    }
+
+    /// The preflight checks; the origin of the flight when every one passes.
+    fn preflight(&self, state: Option<&VehicleStateMsg>) -> Result<GeoOrigin, Vec<Refusal>> {
+        let mut r = Vec::new();
+        let mut refuse = |check, reason: String| r.push(Refusal { check, reason });
+        let cfg = &self.settings.flight;
+        let path = &self.req.path;
+        if !self.req.feasible {
+            refuse(
+                "plan",
+                "the plan is infeasible (see its report's violations); re-plan it".into(),
+            );
+        }
+        if let Some(bad) = path.ramps.iter().find(|x| !x.feasible) {
+            refuse(
+                "ramps",
+                format!(
+                    "no stop or resume ramp up to 24 s keeps the vehicle's limits from plan time {:.1} s: the plan could not be paused there",
+                    bad.t_s
+                ),
+            );
+        }
+        let Some(s) = state else {
+            refuse(
+                "link",
+                "no vehicle state from the link within 2 s (is `flightd link` running?)".into(),
+            );
+            return Err(r);
+        };
+        if s.link() != Some(LinkStatus::Connected) {
+            refuse(
+                "link",
+                format!(
+                    "the link has no autopilot (last heartbeat {:.1} s ago)",
+                    s.heartbeat_age_s
+                ),
+            );
+        }
+        if s.gps_fix_type < 3 || !(s.gps_age_s < 2.0) {
+            refuse(
+                "gps",
+                format!(
+                    "GPS fix type {} ({} satellites, {:.1} s old); a 3-D fix is needed",
+                    s.gps_fix_type, s.gps_satellites, s.gps_age_s
+                ),
+            );
+        }
+        if s.failsafe_flags & failsafe_flags::EKF_NO_POSITION != 0 {
+            refuse("gps", "the EKF has no absolute position".into());
+        }
+        if !s.ekf_origin_age_s.is_finite() {
+            refuse("ekf-origin", "the autopilot has not reported its EKF origin".into());
+        }
+        if !s.home_age_s.is_finite() {
+            refuse("home", "the autopilot has not reported home".into());
+        }
+        let minutes = path.duration_s() / 60.0 + 1.0;
+        let need = cfg.battery_reserve_pct + cfg.battery_use_pct_per_min * minutes;
+        if s.battery_remaining_pct < 0.0 {
+            refuse("battery", "the battery level is unknown".into());
+        } else if s.battery_remaining_pct < need {
+            refuse(
+                "battery",
+                format!(
+                    "{:.0} % left; the flight needs {need:.0} % (reserve {:.0} % + {:.1} min × {:.1} %/min, flight.battery_*)",
+                    s.battery_remaining_pct,
+                    cfg.battery_reserve_pct,
+                    minutes,
+                    cfg.battery_use_pct_per_min
+                ),
+            );
+        }
+        let airborne = s.armed != 0 && s.takeoff_complete != 0;
+        if s.armed != 0 && s.custom_mode != GUIDED {
+            refuse(
+                "mode",
+                format!(
+                    "the vehicle is armed in mode {} (the pilot's); switch to GUIDED to fly a plan",
+                    s.custom_mode
+                ),
+            );
+        } else if s.armed != 0 && !airborne {
+            refuse(
+                "mode",
+                "the vehicle is armed but not in the air (taking off or landing)".into(),
+            );
+        }
+        if s.session_id != 0 || SafetyState::from_u32(s.safety_state) != Some(SafetyState::Idle) {
+            let name = SafetyState::from_u32(s.safety_state).map_or("unknown", |x| x.name());
+            refuse(
+                "mode",
+                format!("the link is busy (session {}, state {name})", s.session_id),
+            );
+        }
+        if !r.is_empty() {
+            return Err(r);
+        }
+        // Home and the flight's origin are known from here on.
+        let home = Geodetic::new(s.home.lat_deg, s.home.lon_deg, s.home.alt_amsl_m);
+        let origin = path.origin.unwrap_or(home);
+        let frame = LocalFrame::new(origin).map_err(|e| {
+            vec![Refusal {
+                check: "home",
+                reason: format!("the flight's origin is unusable: {e}"),
+            }]
+        })?;
+        let home_z = frame.to_enu(&home).z;
+        let vehicle = frame.to_enu(&Geodetic::new(
+            s.position_global.lat_deg,
+            s.position_global.lon_deg,
+            s.position_global.alt_amsl_m,
+        ));
+        let first = Vector3::from(path.start().position_m);
+        let d = (first - vehicle).xy().norm();
+        if !(d <= cfg.max_first_pose_distance_m) {
+            refuse(
+                "first-pose",
+                format!(
+                    "the plan's first pose is {d:.0} m from the vehicle; at most {:.0} m (flight.max_first_pose_distance_m)",
+                    cfg.max_first_pose_distance_m
+                ),
+            );
+        }
+        if let Some((t, h)) = lowest_below(path, home_z, DEFAULT_FLOOR_M) {
+            refuse(
+                "floor",
+                format!(
+                    "the plan is {h:.1} m above home at t = {t:.2} s, below the flight floor of {DEFAULT_FLOOR_M} m"
+                ),
+            );
+        }
+        if !r.is_empty() {
+            return Err(r);
+        }
+        Ok(GeoOrigin {
+            lat_deg: origin.lat_deg,
+            lon_deg: origin.lon_deg,
+            alt_amsl_m: origin.alt_m,
+        })
+    }
+
+    /// Takes off if needed, plans and checks the transit, engages, flies, ends. Returns the
+    /// final phase and its reason.
+    fn fly(
+        &mut self,
+        link: &mut LinkPort,
+        origin: GeoOrigin,
+    ) -> Result<(Phase, Option<String>), String> {
+        let cfg = self.settings.flight.clone();
+        let frame = LocalFrame::new(Geodetic::new(
+            origin.lat_deg,
+            origin.lon_deg,
+            origin.alt_amsl_m,
+        ))
+        .map_err(|e| e.to_string())?;
+        self.update(|st| {
+            st.origin = Some(frame.origin());
+        });
+        let state = link.poll().ok_or("the link went silent")?;
+        if !(state.armed != 0 && state.takeoff_complete != 0) {
+            self.enter(Phase::Takeoff, None);
+            if let Some(end) = self.take_off(link, cfg.takeoff_height_m)? {
+                return Ok(end);
+            }
+        }
+        let state = link.poll().ok_or("the link went silent after take-off")?;
+        let home = Geodetic::new(state.home.lat_deg, state.home.lon_deg, state.home.alt_amsl_m);
+        let home_z = frame.to_enu(&home).z;
+        let vehicle = frame.to_enu(&Geodetic::new(
+            state.position_global.lat_deg,
+            state.position_global.lon_deg,
+            state.position_global.alt_amsl_m,
+        ));
+        let yaw = state.attitude_rpy_rad[2];
+        let start = self.req.path.start();
+        let goal = Vector3::from(start.position_m);
+        let horizontal = (goal - vehicle).xy().norm();
+        // A transit that only climbs or descends needs no cruise height.
+        let cruise_z = if horizontal < 1.0 {
+            vehicle.z.max(goal.z)
+        } else {
+            home_z + cfg.transit_height_m
+        };
+        let transit = Transit::plan(
+            vehicle,
+            vehicle + 20.0 * Vector3::new(yaw.cos(), yaw.sin(), 0.0),
+            goal,
+            Vector3::from(start.look_at_m),
+            cruise_z,
+            &TransitSettings {
+                horizontal_speed_mps: cfg.transit_speed_mps,
+                vertical_speed_mps: cfg.transit_vertical_speed_mps,
+                acceleration_mps2: cfg.transit_acceleration_mps2,
+                min_leg_s: 1.0,
+            },
+        );
+        let dynamics = Dynamics::new(&self.req.vehicle).map_err(|e| e.to_string())?;
+        let check = feasibility::check(&dynamics, &transit, &FeasibilitySettings::default())
+            .map_err(|e| format!("transit check: {e}"))?;
+        if !check.feasible {
+            let v = &check.violations[0];
+            return Ok((
+                Phase::Aborted,
+                Some(format!(
+                    "the transit breaks {} between {:.1} s and {:.1} s; nothing was engaged",
+                    v.quantity, v.t_start, v.t_end
+                )),
+            ));
+        }
+        let transit_path = FlightPath::plan(&dynamics, &transit, Some(frame.origin()), &[])
+            .map_err(|e| format!("transit path: {e}"))?;
+        if let Some((t, h)) = lowest_below(&transit_path, home_z, DEFAULT_FLOOR_M.min(cfg.takeoff_height_m)) {
+            return Ok((
+                Phase::Aborted,
+                Some(format!(
+                    "the transit would be {h:.1} m above home at {t:.1} s, below the flight floor; nothing was engaged"
+                )),
+            ));
+        }
+        self.update(|st| {
+            st.transit_duration_s = Some(transit.duration());
+            st.transit_length_m = Some(transit.length_m());
+        });
+
+        // Engage a session, then start the follower on [transit, plan].
+        let session_id = (hal::msg::monotonic_now_ns() / 1000) | 1;
+        let mut engage = command(CommandKind::Engage);
+        engage.session_id = session_id;
+        match link.command(engage, Duration::from_secs(2), &mut |_| None)? {
+            CommandEnd::Accepted => {}
+            other => {
+                return Ok((
+                    Phase::Aborted,
+                    Some(format!("the link did not engage: {}", describe(&other))),
+                ));
+            }
+        }
+        self.update(|st| st.session_id = session_id);
+        let legs = vec![
+            Leg {
+                phase: "transit",
+                path: transit_path,
+                triggers: false,
+            },
+            Leg {
+                phase: self.req.kind,
+                path: self.req.path.clone(),
+                triggers: true,
+            },
+        ];
+        let follower = match FollowerThread::start(legs, origin, session_id, &self.settings.follower) {
+            Ok(f) => f,
+            Err(e) => {
+                self.release(link, session_id);
+                return Ok((Phase::Aborted, Some(format!("the follower did not start: {e}"))));
+            }
+        };
+        self.enter(Phase::Transit, None);
+        let ending = self.watch(link, follower.shared(), session_id);
+        self.update(|st| st.follower = Some(follower.shared().snapshot()));
+        self.enter(Phase::End, None);
+        let outcome = match ending {
+            Ending::Finished => {
+                self.release(link, session_id);
+                drop(follower);
+                self.end_with(link, cfg.end);
+                (Phase::Completed, None)
+            }
+            Ending::Stopped(why, then) => {
+                self.release(link, session_id);
+                drop(follower);
+                match then {
+                    FailsafeAction::Rtl => self.end_with(link, FlightEnd::Rtl),
+                    FailsafeAction::Land => self.end_with(link, FlightEnd::Land),
+                    FailsafeAction::Stop | FailsafeAction::Continue => {}
+                }
+                (Phase::Stopped, Some(why))
+            }
+            Ending::Aborted(why, release) => {
+                if release {
+                    self.release(link, session_id);
+                }
+                drop(follower);
+                (Phase::Aborted, Some(why))
+            }
+        };
+        Ok(outcome)
+    }
+
+    /// GUIDED, arm, take off to `height_m` above home and wait until airborne. `Some` when
+    /// the flight ended during it.
+    fn take_off(
+        &mut self,
+        link: &mut LinkPort,
+        height_m: f64,
+    ) -> Result<Option<(Phase, Option<String>)>, String> {
+        let mut set_mode = command(CommandKind::SetMode);
+        set_mode.custom_mode = GUIDED;
+        let mut takeoff = command(CommandKind::Takeoff);
+        takeoff.altitude_m = height_m;
+        for (what, cmd, limit) in [
+            ("GUIDED", set_mode, 6),
+            ("arm", command(CommandKind::Arm), 6),
+            ("take-off", takeoff, 6),
+        ] {
+            let end = link.command(cmd, Duration::from_secs(limit), &mut |_| {
+                self.operator_abort()
+            })?;
+            match end {
+                CommandEnd::Accepted => {}
+                CommandEnd::Interrupted(why) => return Ok(Some((Phase::Aborted, Some(why.into())))),
+                other => {
+                    return Ok(Some((
+                        Phase::Aborted,
+                        Some(format!("{what}: {}", describe(&other))),
+                    )));
+                }
+            }
+        }
+        let deadline = Instant::now() + Duration::from_secs(60);
+        loop {
+            if let Some(why) = self.operator_abort() {
+                return Ok(Some((Phase::Aborted, Some(why.into()))));
+            }
+            if let Some(s) = link.poll() {
+                if s.armed != 0 && s.takeoff_complete != 0 {
+                    return Ok(None);
+                }
+                if s.custom_mode != GUIDED {
+                    return Ok(Some((
+                        Phase::Aborted,
+                        Some(format!("mode changed to {} during take-off", s.custom_mode)),
+                    )));
+                }
+            }
+            if Instant::now() >= deadline {
+                return Ok(Some((
+                    Phase::Aborted,
+                    Some("not airborne 60 s after the take-off command".into()),
+                )));
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
+    /// An operator abort or stop during take-off.
+    fn operator_abort(&self) -> Option<&'static str> {
+        match self.commands.try_recv() {
+            Ok(FlightCommand::Abort) | Ok(FlightCommand::Stop) => Some("the operator ended the flight"),
+            _ => None,
+        }
+    }
+
+    /// Watches the link and the operator while the follower flies.
+    fn watch(&mut self, link: &mut LinkPort, follower: &Arc<FollowerShared>, session: u64) -> Ending {
+        let cfg = self.settings.flight.clone();
+        let mut stopping: Option<(String, FailsafeAction)> = None;
+        let mut low_battery_seen = false;
+        let mut link_loss_seen = false;
+        let mut last_event = Instant::now();
+        let mut phase = Phase::Transit;
+        loop {
+            std::thread::sleep(Duration::from_millis(50));
+            // The operator.
+            while let Ok(c) = self.commands.try_recv() {
+                match c {
+                    FlightCommand::Pause if stopping.is_none() => {
+                        self.paused = true;
+                        follower.set_target(Target::Pause);
+                    }
+                    FlightCommand::Resume if stopping.is_none() => {
+                        self.paused = false;
+                        follower.set_target(Target::Fly);
+                    }
+                    FlightCommand::Stop => {
+                        stopping.get_or_insert(("the operator stopped the flight".into(), FailsafeAction::Stop));
+                        follower.set_target(Target::Stop);
+                    }
+                    FlightCommand::Abort => {
+                        return Ending::Aborted("the operator aborted the flight".into(), true);
+                    }
+                    _ => {}
+                }
+            }
+            // The link.
+            let state = link.poll();
+            match &state {
+                None if link.age_s() > LINK_SILENT_S => {
+                    return Ending::Aborted(
+                        format!(
+                            "no vehicle state from the link for {:.1} s: the link process is gone or hung (it holds or brakes the vehicle by itself)",
+                            link.age_s()
+                        ),
+                        false,
+                    );
+                }
+                None => {}
+                Some(s) => {
+                    let safety = SafetyState::from_u32(s.safety_state);
+                    let pilot = safety == Some(SafetyState::PilotOverride);
+                    if pilot || (s.session_id == session && s.custom_mode != GUIDED && s.heartbeat_age_s < 2.0) {
+                        return Ending::Aborted(
+                            format!("the pilot took over (mode {})", s.custom_mode),
+                            false,
+                        );
+                    }
+                    if s.session_id != session {
+                        let name = safety.map_or("unknown", |x| x.name());
+                        return Ending::Aborted(
+                            format!(
+                                "the link ended the session (state {name}; stale holds {}, brakes {})",
+                                s.stale_holds, s.brakes
+                            ),
+                            false,
+                        );
+                    }
+                    if s.link() == Some(LinkStatus::LinkLost) && !link_loss_seen {
+                        link_loss_seen = true;
+                        self.failsafe(&mut stopping, follower, cfg.on_link_loss, "the link lost the autopilot");
+                    }
+                    if s.battery_remaining_pct >= 0.0
+                        && s.battery_remaining_pct < cfg.battery_reserve_pct
+                        && !low_battery_seen
+                    {
+                        low_battery_seen = true;
+                        let why = format!(
+                            "battery {:.0} % is below the reserve of {:.0} %",
+                            s.battery_remaining_pct, cfg.battery_reserve_pct
+                        );
+                        self.failsafe(&mut stopping, follower, cfg.on_low_battery, &why);
+                    }
+                }
+            }
+            // The follower.
+            let snap = follower.snapshot();
+            if follower.ended() {
+                return Ending::Aborted("the follower thread ended".into(), true);
+            }
+            let now_phase = if snap.leg == 0 {
+                Phase::Transit
+            } else if self.req.kind == "scan" {
+                Phase::Scan
+            } else {
+                Phase::Shot
+            };
+            if now_phase != phase {
+                phase = now_phase;
+                self.enter(phase, None);
+            }
+            let plan_duration = self.req.path.duration_s();
+            let paused = self.paused;
+            let images = snap.trigger_count;
+            let status_now = {
+                let mut st = lock(&self.shared.status);
+                st.progress = if snap.leg >= 1 && plan_duration > 0.0 {
+                    (snap.plan_time_s / plan_duration).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
+                st.follower = Some(snap.clone());
+                const PAUSED: &str = "paused by the operator";
+                if paused {
+                    st.reason = Some(PAUSED.into());
+                } else if st.reason.as_deref() == Some(PAUSED) {
+                    st.reason = None;
+                }
+                if let Some((why, _)) = &stopping {
+                    st.reason = Some(why.clone());
+                }
+                if let Some(s) = &state {
+                    st.images.requested = images.min(s.captures_requested);
+                }
+                st.clone()
+            };
+            if last_event.elapsed() >= Duration::from_secs(1) {
+                last_event = Instant::now();
+                let _ = self.events.send(status_now);
+            }
+            match snap.state {
+                FollowerState::Finished => return Ending::Finished,
+                FollowerState::Stopped => {
+                    let (why, then) = stopping.take().unwrap_or(("stopped".into(), FailsafeAction::Stop));
+                    return Ending::Stopped(why, then);
+                }
+                _ => {}
+            }
+        }
+    }
+
+    fn failsafe(
+        &self,
+        stopping: &mut Option<(String, FailsafeAction)>,
+        follower: &FollowerShared,
+        action: FailsafeAction,
+        why: &str,
+    ) {
+        tracing::warn!(?action, why, "flight failsafe");
+        if action == FailsafeAction::Continue {
+            return;
+        }
+        stopping.get_or_insert((why.to_string(), action));
+        follower.set_target(Target::Stop);
+    }
+
+    /// Releases the session (the link holds position in GUIDED).
+    fn release(&self, link: &mut LinkPort, session: u64) {
+        let mut c = command(CommandKind::Release);
+        c.session_id = session;
+        c.release_end = ReleaseEnd::HoldInGuided as u32;
+        match link.command(c, Duration::from_secs(2), &mut |_| None) {
+            Ok(CommandEnd::Accepted) => {}
+            Ok(other) => tracing::warn!(outcome = describe(&other), "release"),
+            Err(e) => tracing::warn!(error = %e, "release"),
+        }
+    }
+
+    /// The end of a flight: hover (nothing to do), RTL or LAND.
+    fn end_with(&self, link: &mut LinkPort, end: FlightEnd) {
+        let mode = match end {
+            FlightEnd::Hover => return,
+            FlightEnd::Rtl => RTL,
+            FlightEnd::Land => LAND,
+        };
+        let mut c = command(CommandKind::SetMode);
+        c.custom_mode = mode;
+        match link.command(c, Duration::from_secs(6), &mut |_| None) {
+            Ok(CommandEnd::Accepted) => {}
+            Ok(other) => {
+                let why = format!("the end ({end:?}) was not accepted: {}", describe(&other));
+                tracing::warn!("{why}");
+                self.update(|st| st.reason = Some(why));
+            }
+            Err(e) => tracing::warn!(error = %e, "end of flight"),
+        }
+    }
+}
+
+/// The lowest sample of `path` below `floor_m` above home (home at ENU z `home_z`):
+/// (t, height above home).
+fn lowest_below(path: &FlightPath, home_z: f64, floor_m: f64) -> Option<(f64, f64)> {
+    path.samples
+        .iter()
+        .map(|s| (s.t_s, s.position_m[2] - home_z))
+        .filter(|(_, h)| *h < floor_m - 1e-6)
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+}
+
+fn describe(end: &CommandEnd) -> String {
+    match end {
+        CommandEnd::Accepted => "accepted".into(),
+        CommandEnd::NoAnswer => "no answer from the link".into(),
+        CommandEnd::Interrupted(why) => (*why).into(),
+        CommandEnd::Failed(r) => format!(
+            "outcome {} (mav_result {}, refusal {})",
+            r.outcome, r.mav_result, r.refusal
+        ),
+    }
+}

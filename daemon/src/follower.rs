@@ -1,0 +1,577 @@
+//! The follower's logic: which setpoint to publish at a given instant of a flight.
+//!
+//! A flight is a sequence of legs (a transit, then the shot or scan), each a
+//! [`FlightPath`] that starts and ends at rest, flown back to back. The follower keeps
+//! the plan time `τ` of the current leg and the time scale `λ = dτ/dt`: 1 when flying, 0
+//! when paused. Pause and stop ramp λ to 0 along the checked ramp of the path
+//! ([`planner_core::time_scale`]); resume ramps it back. The setpoint at plan time `τ` is
+//! the path's position there, its velocity times λ and its acceleration times λ² plus the
+//! velocity times λ̇, so the vehicle always flies the planned path, only slower.
+//!
+//! This is pure logic on a clock the caller passes in (ns, CLOCK_MONOTONIC in the daemon,
+//! a fake one in tests); [`Follower::step`] allocates nothing. The thread that runs it is
+//! [`crate::follower_thread`].
+
+use hal::msg::{GeoOrigin, SETPOINT_VERSION, Setpoint, setpoint_flags};
+use planner_core::flight_path::FlightPath;
+use planner_core::time_scale::{self, RampKind};
+
+/// One leg of a flight.
+#[derive(Clone, Debug)]
+pub struct Leg {
+    /// Phase name while it is flown (`transit`, `shot`, `scan`).
+    pub phase: &'static str,
+    /// The path, positions ENU about the flight's origin.
+    pub path: FlightPath,
+    /// Whether the path's image times trigger the camera.
+    pub triggers: bool,
+}
+
+/// What the operator (or a safety rule) wants the follower to do; level-triggered: the
+/// follower moves towards it at every step.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u32)]
+pub enum Target {
+    /// Fly the legs.
+    Fly = 0,
+    /// Come to rest along the path and hold; [`Target::Fly`] resumes.
+    Pause = 1,
+    /// Come to rest along the path and hold for good.
+    Stop = 2,
+}
+
+impl Target {
+    /// From its number.
+    pub fn from_u32(v: u32) -> Target {
+        match v {
+            0 => Target::Fly,
+            1 => Target::Pause,
+            _ => Target::Stop,
+        }
+    }
+}
+
+/// How the follower moves now.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Motion {
+    /// τ = `tau_ref` + (now − `t_ref`).
+    Flying { t_ref_ns: u64, tau_ref: f64 },
+    /// A ramp of `kind` and `length_s` that started at `t_ref` and plan time `tau_ref`.
+    Ramping {
+        kind: RampKind,
+        t_ref_ns: u64,
+        tau_ref: f64,
+        length_s: f64,
+    },
+    /// At rest at plan time `tau`.
+    Resting { tau: f64 },
+}
+
+/// What the follower is doing, as `/status` shows it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u32)]
+pub enum FollowerState {
+    /// Flying at full speed.
+    Flying = 0,
+    /// Ramping down to a pause or stop.
+    Stopping = 1,
+    /// At rest on the path after a pause.
+    Paused = 2,
+    /// Ramping up after a pause.
+    Resuming = 3,
+    /// At rest on the path after a stop, for good.
+    Stopped = 4,
+    /// Every leg flown: holding at the end of the last.
+    Finished = 5,
+}
+
+impl FollowerState {
+    /// From its number.
+    pub fn from_u32(v: u32) -> Option<FollowerState> {
+        [
+            FollowerState::Flying,
+            FollowerState::Stopping,
+            FollowerState::Paused,
+            FollowerState::Resuming,
+            FollowerState::Stopped,
+            FollowerState::Finished,
+        ]
+        .into_iter()
+        .find(|s| *s as u32 == v)
+    }
+
+    /// Its name in `/status`.
+    pub fn name(self) -> &'static str {
+        match self {
+            FollowerState::Flying => "flying",
+            FollowerState::Stopping => "stopping",
+            FollowerState::Paused => "paused",
+            FollowerState::Resuming => "resuming",
+            FollowerState::Stopped => "stopped",
+            FollowerState::Finished => "finished",
+        }
+    }
+}
+
+/// The follower of one flight.
+#[derive(Debug)]
+pub struct Follower {
+    legs: Vec<Leg>,
+    origin: GeoOrigin,
+    session_id: u64,
+    seq: u64,
+    leg: usize,
+    motion: Motion,
+    stopped: bool,
+    /// Images of the legs already flown.
+    triggers_before: u64,
+    /// When each leg started (ns; 0 not yet).
+    leg_started_ns: [u64; MAX_LEGS],
+}
+
+/// Most legs a flight has.
+pub const MAX_LEGS: usize = 4;
+
+/// The quantities of one step, besides the setpoint.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StepInfo {
+    /// Leg flown.
+    pub leg: usize,
+    /// Plan time in the leg, s.
+    pub plan_time_s: f64,
+    /// Time scale λ.
+    pub time_scale: f64,
+    /// State.
+    pub state: FollowerState,
+}
+
+impl Follower {
+    /// A follower that flies `legs` (1 to [`MAX_LEGS`], each starting where the previous
+    /// ends) about `origin` in link session `session_id`, starting at `now_ns`.
+    pub fn new(legs: Vec<Leg>, origin: GeoOrigin, session_id: u64, now_ns: u64) -> Follower {
+        assert!(
+            (1..=MAX_LEGS).contains(&legs.len()),
+            "a flight has 1 to {MAX_LEGS} legs"
+        );
+        let mut leg_started_ns = [0; MAX_LEGS];
+        leg_started_ns[0] = now_ns;
+        Follower {
+            legs,
+            origin,
+            session_id,
+            seq: 0,
+            leg: 0,
+            motion: Motion::Flying {
+                t_ref_ns: now_ns,
+                tau_ref: 0.0,
+            },
+            stopped: false,
+            triggers_before: 0,
+            leg_started_ns,
+        }
+    }
+
+    /// The legs.
+    pub fn legs(&self) -> &[Leg] {
+        &self.legs
+    }
+
+    /// When leg `i` started, CLOCK_MONOTONIC ns (`None`: not yet).
+    pub fn leg_started_ns(&self, i: usize) -> Option<u64> {
+        self.leg_started_ns.get(i).copied().filter(|&t| t != 0)
+    }
+
+    /// The setpoint to publish at `now_ns`, moving towards `target` first. No allocation.
+    pub fn step(&mut self, now_ns: u64, target: Target) -> (Setpoint, StepInfo) {
+        self.advance(now_ns, target);
+        let (tau, lambda, lambda_dot) = self.scale(now_ns);
+        let leg = &self.legs[self.leg];
+        let p = leg.path.at(tau);
+        let mut sp = Setpoint {
+            version: SETPOINT_VERSION,
+            flags: setpoint_flags::LOOK_AT_VALID | setpoint_flags::GIMBAL_PITCH_VALID,
+            seq: self.seq,
+            stamp_ns: now_ns,
+            session_id: self.session_id,
+            trigger_count: self.triggers_before
+                + if leg.triggers {
+                    leg.path.triggers_until(tau) as u64
+                } else {
+                    0
+                },
+            plan_time_s: tau,
+            origin: self.origin,
+            position_enu_m: p.position_m,
+            velocity_enu_mps: [0.0; 3],
+            acceleration_enu_mps2: [0.0; 3],
+            yaw_rad: p.yaw_rad,
+            yaw_rate_radps: p.yaw_rate_radps * lambda,
+            look_at_enu_m: p.look_at_m,
+            gimbal_pitch_rad: p.gimbal_pitch_rad,
+        };
+        for i in 0..3 {
+            sp.velocity_enu_mps[i] = p.velocity_mps[i] * lambda;
+            sp.acceleration_enu_mps2[i] =
+                p.acceleration_mps2[i] * lambda * lambda + p.velocity_mps[i] * lambda_dot;
+        }
+        self.seq += 1;
+        let info = StepInfo {
+            leg: self.leg,
+            plan_time_s: tau,
+            time_scale: lambda,
+            state: self.state(),
+        };
+        (sp, info)
+    }
+
+    /// The state after the last [`Follower::step`].
+    pub fn state(&self) -> FollowerState {
+        match self.motion {
+            Motion::Flying { .. } => FollowerState::Flying,
+            Motion::Ramping {
+                kind: RampKind::Stop,
+                ..
+            } => FollowerState::Stopping,
+            Motion::Ramping { .. } => FollowerState::Resuming,
+            Motion::Resting { tau } => {
+                if self.stopped {
+                    FollowerState::Stopped
+                } else if self.leg + 1 == self.legs.len()
+                    && tau >= self.legs[self.leg].path.duration_s()
+                {
+                    FollowerState::Finished
+                } else {
+                    FollowerState::Paused
+                }
+            }
+        }
+    }
+
+    /// (τ, λ, λ̇) at `now_ns`.
+    fn scale(&self, now_ns: u64) -> (f64, f64, f64) {
+        let duration = self.legs[self.leg].path.duration_s();
+        match self.motion {
+            Motion::Flying { t_ref_ns, tau_ref } => {
+                ((tau_ref + secs(now_ns, t_ref_ns)).min(duration), 1.0, 0.0)
+            }
+            Motion::Ramping {
+                kind,
+                t_ref_ns,
+                tau_ref,
+                length_s,
+            } => {
+                let [tau, l, ld, _, _] =
+                    time_scale::ramp_plan_time(kind, tau_ref, length_s, secs(now_ns, t_ref_ns));
+                if tau >= duration {
+                    // The path ends at rest: past its end there is nothing to scale.
+                    (duration, 0.0, 0.0)
+                } else {
+                    (tau, l, ld)
+                }
+            }
+            Motion::Resting { tau } => (tau.min(duration), 0.0, 0.0),
+        }
+    }
+
+    /// Moves the state machine to `now_ns`: ramps that ended, legs that ended, `target`.
+    fn advance(&mut self, now_ns: u64, target: Target) {
+        if target == Target::Stop {
+            self.stopped = true;
+        }
+        let target = if self.stopped { Target::Stop } else { target };
+        // A ramp that has run its length ends.
+        if let Motion::Ramping {
+            kind,
+            t_ref_ns,
+            tau_ref,
+            length_s,
+        } = self.motion
+            && secs(now_ns, t_ref_ns) >= length_s
+        {
+            let end_ns = t_ref_ns + (length_s * 1e9) as u64;
+            self.motion = match kind {
+                RampKind::Stop => Motion::Resting {
+                    tau: tau_ref + 0.5 * length_s,
+                },
+                RampKind::Resume => Motion::Flying {
+                    t_ref_ns: end_ns,
+                    tau_ref: tau_ref + 0.5 * length_s,
+                },
+            };
+        }
+        // A leg flown to its end hands over to the next one, carrying the time past its
+        // end; the last one rests at its end.
+        loop {
+            let duration = self.legs[self.leg].path.duration_s();
+            let tau = self.scale_unclamped(now_ns);
+            let at_end = tau >= duration;
+            if !at_end {
+                break;
+            }
+            let over = tau - duration;
+            let has_next = self.leg + 1 < self.legs.len();
+            let next_motion = match self.motion {
+                // Flying through the end of a leg (both ends are at rest) goes straight on.
+                Motion::Flying { .. } if has_next => Some(Motion::Flying {
+                    t_ref_ns: now_ns,
+                    tau_ref: over,
+                }),
+                // A ramp or a rest at the end of a leg waits there unless asked to fly,
+                // and then starts the next leg from rest.
+                Motion::Ramping { .. } | Motion::Resting { .. }
+                    if has_next && target == Target::Fly =>
+                {
+                    Some(Motion::Resting { tau: 0.0 })
+                }
+                _ => None,
+            };
+            match next_motion {
+                Some(m) => {
+                    if self.legs[self.leg].triggers {
+                        self.triggers_before += self.legs[self.leg].path.triggers_s.len() as u64;
+                    }
+                    self.leg += 1;
+                    self.leg_started_ns[self.leg] = now_ns.saturating_sub((over * 1e9) as u64);
+                    self.motion = m;
+                }
+                None => {
+                    self.motion = Motion::Resting { tau: duration };
+                    break;
+                }
+            }
+        }
+        // Move towards the target.
+        match (self.motion, target) {
+            (Motion::Flying { t_ref_ns, tau_ref }, Target::Pause | Target::Stop) => {
+                let tau = tau_ref + secs(now_ns, t_ref_ns);
+                let length_s = self.legs[self.leg].path.ramp_length_s(RampKind::Stop, tau);
+                self.motion = Motion::Ramping {
+                    kind: RampKind::Stop,
+                    t_ref_ns: now_ns,
+                    tau_ref: tau,
+                    length_s,
+                };
+            }
+            (Motion::Resting { tau }, Target::Fly) => {
+                let duration = self.legs[self.leg].path.duration_s();
+                if tau < duration {
+                    let length_s = self.legs[self.leg]
+                        .path
+                        .ramp_length_s(RampKind::Resume, tau);
+                    self.motion = Motion::Ramping {
+                        kind: RampKind::Resume,
+                        t_ref_ns: now_ns,
+                        tau_ref: tau,
+                        length_s,
+                    };
+                }
+            }
+            // Ramps run to their end before the target is looked at again: a pause during
+            // a resume ramp (or the reverse) starts when the ramp ends, so λ never jumps.
+            _ => {}
+        }
+    }
+
+    /// τ at `now_ns` before clamping to the leg.
+    fn scale_unclamped(&self, now_ns: u64) -> f64 {
+        match self.motion {
+            Motion::Flying { t_ref_ns, tau_ref } => tau_ref + secs(now_ns, t_ref_ns),
+            Motion::Ramping {
+                kind,
+                t_ref_ns,
+                tau_ref,
+                length_s,
+            } => time_scale::ramp_plan_time(kind, tau_ref, length_s, secs(now_ns, t_ref_ns))[0],
+            Motion::Resting { tau } => tau,
+        }
+    }
+}
+
+/// `now − since` in s (0 when `now` is earlier).
+fn secs(now_ns: u64, since_ns: u64) -> f64 {
+    now_ns.saturating_sub(since_ns) as f64 * 1e-9
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector3;
+    use planner_core::dynamics::Dynamics;
+    use planner_core::transit::{Transit, TransitSettings};
+    use planner_core::vehicle::Vehicle;
+
+    const ORIGIN: GeoOrigin = GeoOrigin {
+        lat_deg: 47.0,
+        lon_deg: 8.0,
+        alt_amsl_m: 400.0,
+    };
+    const MS: u64 = 1_000_000;
+    const S: u64 = 1_000_000_000;
+
+    /// A straight 40 m transit east at 10 m, then back: two legs, rest to rest.
+    fn legs() -> Vec<Leg> {
+        let d = Dynamics::new(&Vehicle::preset("iris-plus").unwrap()).unwrap();
+        let settings = TransitSettings::default();
+        let a = Vector3::new(0.0, 0.0, 10.0);
+        let b = Vector3::new(40.0, 0.0, 10.0);
+        let look = Vector3::new(20.0, 50.0, 0.0);
+        let out = Transit::plan(a, look, b, look, 10.0, &settings);
+        let back = Transit::plan(b, look, a, look, 10.0, &settings);
+        let path = |t: &Transit, triggers: &[f64]| FlightPath::plan(&d, t, None, triggers).unwrap();
+        vec![
+            Leg {
+                phase: "transit",
+                path: path(&out, &[]),
+                triggers: false,
+            },
+            Leg {
+                phase: "shot",
+                path: path(&back, &[1.0, 2.0, 3.0]),
+                triggers: true,
+            },
+        ]
+    }
+
+    fn run(f: &mut Follower, from_ns: u64, to_ns: u64, target: Target) -> Vec<(Setpoint, StepInfo)> {
+        (from_ns..=to_ns)
+            .step_by(20 * MS as usize)
+            .map(|t| f.step(t, target))
+            .collect()
+    }
+
+    #[test]
+    fn flies_the_legs_back_to_back_and_holds_at_the_end() {
+        let legs = legs();
+        let (d0, d1) = (legs[0].path.duration_s(), legs[1].path.duration_s());
+        let mut f = Follower::new(legs, ORIGIN, 7, 1000 * S);
+        let steps = run(&mut f, 1000 * S, 1000 * S + ((d0 + d1 + 2.0) * 1e9) as u64, Target::Fly);
+        let (first, _) = steps[0];
+        assert_eq!(first.position_enu_m, [0.0, 0.0, 10.0]);
+        assert_eq!(first.session_id, 7);
+        assert_eq!(first.seq, 0);
+        assert_eq!(steps[1].0.seq, 1);
+        let (last, info) = *steps.last().unwrap();
+        assert_eq!(info.state, FollowerState::Finished);
+        assert_eq!(info.leg, 1);
+        for (a, b) in last.position_enu_m.iter().zip([0.0, 0.0, 10.0]) {
+            assert!((a - b).abs() < 1e-9);
+        }
+        assert_eq!(last.velocity_enu_mps, [0.0; 3]);
+        assert_eq!(last.trigger_count, 3);
+        // The second leg started when the first ended.
+        let started = f.leg_started_ns(1).unwrap();
+        assert!((started as f64 - (1000.0 + d0) * 1e9).abs() < 20e6 + 1.0);
+        // Positions move continuously: no step larger than 20 ms at 10 m/s.
+        for w in steps.windows(2) {
+            let d: f64 = (0..3)
+                .map(|i| (w[1].0.position_enu_m[i] - w[0].0.position_enu_m[i]).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            assert!(d < 0.2, "{d}");
+        }
+    }
+
+    #[test]
+    fn a_pause_ramps_down_on_the_path_holds_and_resumes() {
+        let legs = legs();
+        let path = legs[0].path.clone();
+        let mut f = Follower::new(legs, ORIGIN, 1, 0);
+        run(&mut f, 0, 3 * S, Target::Fly);
+        let tau_pause = f.step(3 * S, Target::Pause).1.plan_time_s;
+        let ramp = path.ramp_length_s(RampKind::Stop, tau_pause);
+        let steps = run(&mut f, 3 * S, 3 * S + ((ramp + 2.0) * 1e9) as u64, Target::Pause);
+        let mut prev_lambda = 1.0;
+        for (sp, info) in &steps {
+            // On the path at its own plan time.
+            let p = path.at(info.plan_time_s);
+            assert_eq!(sp.position_enu_m, p.position_m);
+            assert!(info.time_scale <= prev_lambda + 1e-12, "λ never rises");
+            prev_lambda = info.time_scale;
+            for i in 0..3 {
+                assert!((sp.velocity_enu_mps[i] - p.velocity_mps[i] * info.time_scale).abs() < 1e-12);
+            }
+        }
+        let (held, info) = *steps.last().unwrap();
+        assert_eq!(info.state, FollowerState::Paused);
+        assert!((info.plan_time_s - (tau_pause + ramp / 2.0)).abs() < 1e-9);
+        assert_eq!(held.velocity_enu_mps, [0.0; 3]);
+        assert_eq!(held.acceleration_enu_mps2, [0.0; 3]);
+        // Resume: back to full speed after the resume ramp, then the legs finish.
+        let t = 3 * S + ((ramp + 2.0) * 1e9) as u64;
+        let resume = path.ramp_length_s(RampKind::Resume, info.plan_time_s);
+        let steps = run(&mut f, t, t + ((resume + 0.1) * 1e9) as u64, Target::Fly);
+        assert_eq!(steps[0].1.state, FollowerState::Resuming);
+        let after = steps.last().unwrap().1;
+        assert_eq!(after.state, FollowerState::Flying);
+        assert_eq!(after.time_scale, 1.0);
+        assert!((after.plan_time_s - (info.plan_time_s + resume / 2.0 + 0.1)).abs() < 0.021);
+    }
+
+    #[test]
+    fn a_step_allocates_nothing_through_flying_pausing_resuming_and_stopping() {
+        let mut f = Follower::new(legs(), ORIGIN, 1, 0);
+        f.step(0, Target::Fly);
+        let mut t = 0;
+        let n = crate::alloc_count::allocations_in(|| {
+            for (target, ticks) in [
+                (Target::Fly, 200),
+                (Target::Pause, 400),
+                (Target::Fly, 400),
+                (Target::Fly, 1500),
+                (Target::Stop, 400),
+            ] {
+                for _ in 0..ticks {
+                    t += 20 * MS;
+                    std::hint::black_box(f.step(t, target));
+                }
+            }
+        });
+        assert_eq!(n, 0, "allocations in 2 900 steps");
+        // Both legs were flown to the end (the stop came after).
+        let (_, info) = f.step(t + 20 * MS, Target::Stop);
+        assert_eq!(info.leg, 1);
+        assert_eq!(info.plan_time_s, f.legs()[1].path.duration_s());
+    }
+
+    #[test]
+    fn a_stop_is_for_good() {
+        let mut f = Follower::new(legs(), ORIGIN, 1, 0);
+        run(&mut f, 0, 2 * S, Target::Fly);
+        f.step(2 * S, Target::Stop);
+        let steps = run(&mut f, 2 * S, 40 * S, Target::Fly);
+        let (sp, info) = *steps.last().unwrap();
+        assert_eq!(info.state, FollowerState::Stopped);
+        assert_eq!(info.leg, 0);
+        assert_eq!(sp.velocity_enu_mps, [0.0; 3]);
+    }
+
+    #[test]
+    fn images_count_up_at_their_plan_times_in_the_leg_that_has_them() {
+        let legs = legs();
+        let d0 = legs[0].path.duration_s();
+        let mut f = Follower::new(legs, ORIGIN, 1, 0);
+        let at = |f: &mut Follower, t: f64| f.step((t * 1e9) as u64, Target::Fly).0.trigger_count;
+        assert_eq!(at(&mut f, 0.5), 0);
+        assert_eq!(at(&mut f, d0 - 0.01), 0, "the transit takes none");
+        assert_eq!(at(&mut f, d0 + 0.99), 0);
+        assert_eq!(at(&mut f, d0 + 1.01), 1);
+        assert_eq!(at(&mut f, d0 + 3.5), 3);
+    }
+
+    #[test]
+    fn a_pause_at_a_leg_end_waits_there_and_resume_starts_the_next_leg() {
+        let legs = legs();
+        let d0 = legs[0].path.duration_s();
+        let mut f = Follower::new(legs, ORIGIN, 1, 0);
+        // Pause 0.1 s before the transit ends: the ramp runs past its end.
+        let t = ((d0 - 0.1) * 1e9) as u64;
+        run(&mut f, 0, t, Target::Fly);
+        let steps = run(&mut f, t, t + 30 * S, Target::Pause);
+        let (_, info) = *steps.last().unwrap();
+        assert_eq!((info.leg, info.state), (0, FollowerState::Paused));
+        assert_eq!(info.plan_time_s, d0);
+        let steps = run(&mut f, t + 30 * S, t + 60 * S, Target::Fly);
+        assert_eq!(steps[0].1.leg, 1);
+        assert_eq!(steps.last().unwrap().1.state, FollowerState::Finished);
+    }
+}

@@ -1,0 +1,583 @@
+//! The path a flight flies: a planned trajectory sampled for the follower.
+//!
+//! The follower runs in the daemon, the planner in a child process, so the trajectory
+//! crosses as samples: every [`PATH_STEP_S`] (or a little less, so both ends are samples)
+//! the camera position, velocity and acceleration (ENU about the mission origin, m, m/s,
+//! m/s²), the look-at point, the yaw and yaw rate of the heading rule, and the gimbal pitch.
+//! [`FlightPath::at`] interpolates them with quintic Hermite polynomials (position,
+//! velocity and acceleration continuous; exact for polynomials up to degree 5), in O(1) and
+//! without allocating, so the follower can call it every tick.
+//!
+//! It also carries the shortest checked stop and resume ramps ([`crate::time_scale`]) on a
+//! grid of start times every [`RAMP_GRID_S`], and the planned image times. The file form is
+//! [`FlightPath::to_json`] (`docs/plan-report.md`, "The flight path").
+
+use crate::dynamics::Dynamics;
+use crate::feasibility;
+use crate::geo::Geodetic;
+use crate::time_scale::{self, RampError, RampKind};
+use crate::trajectory::Trajectory;
+use serde::{Deserialize, Serialize};
+use std::f64::consts::{PI, TAU};
+
+/// `format` of the file form.
+pub const FLIGHT_PATH_FORMAT: &str = "flightd/flight-path@1";
+/// Largest step between samples, s.
+pub const PATH_STEP_S: f64 = 0.05;
+/// Step of the ramp table's start times, s.
+pub const RAMP_GRID_S: f64 = 0.5;
+/// Step of the ramps' feasibility check, s.
+pub const RAMP_CHECK_STEP_S: f64 = 0.02;
+/// Most samples a path may have (1 800 s at 0.05 s, and some).
+pub const MAX_PATH_SAMPLES: usize = 40_000;
+/// Most images a path may trigger.
+pub const MAX_TRIGGERS: usize = 20_000;
+
+/// The camera at one instant of the path.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PathPoint {
+    /// Plan time, s.
+    pub t_s: f64,
+    /// Camera position, m, ENU about the origin.
+    pub position_m: [f64; 3],
+    /// Velocity, m/s.
+    pub velocity_mps: [f64; 3],
+    /// Acceleration, m/s².
+    pub acceleration_mps2: [f64; 3],
+    /// Look-at point, m, ENU about the origin.
+    pub look_at_m: [f64; 3],
+    /// Yaw, rad, counter-clockwise from east, in (−π, π].
+    pub yaw_rad: f64,
+    /// Yaw rate, rad/s, counter-clockwise seen from above.
+    pub yaw_rate_radps: f64,
+    /// Gimbal pitch, rad: 0 level, negative down.
+    pub gimbal_pitch_rad: f64,
+}
+
+/// The shortest checked ramps from one start time.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RampEntry {
+    /// Plan time the ramp starts at, s.
+    pub t_s: f64,
+    /// Length of the stop ramp, s.
+    pub stop_s: f64,
+    /// Length of the resume ramp, s.
+    pub resume_s: f64,
+    /// Whether both keep every limit of the vehicle (checked every [`RAMP_CHECK_STEP_S`]).
+    pub feasible: bool,
+}
+
+/// A sampled path, ready to fly.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FlightPath {
+    /// The origin of every position (the mission's); `None`: the vehicle's home.
+    pub origin: Option<Geodetic>,
+    /// Samples on a uniform grid from 0 to the duration, both ends included.
+    pub samples: Vec<PathPoint>,
+    /// Plan times of the planned images, s, increasing.
+    pub triggers_s: Vec<f64>,
+    /// Ramp table, start times every [`RAMP_GRID_S`] from 0 (and the end).
+    pub ramps: Vec<RampEntry>,
+}
+
+/// Why a path could not be made or read.
+#[derive(Debug, thiserror::Error)]
+pub enum FlightPathError {
+    /// The ramp check failed.
+    #[error(transparent)]
+    Ramp(#[from] RampError),
+    /// The trajectory is too long to sample.
+    #[error("the path lasts {duration_s} s: more than {MAX_PATH_SAMPLES} samples")]
+    TooLong {
+        /// Duration, s.
+        duration_s: f64,
+    },
+    /// The file is not a flight path.
+    #[error("flight path: {0}")]
+    Invalid(String),
+}
+
+fn invalid(reason: impl Into<String>) -> FlightPathError {
+    FlightPathError::Invalid(reason.into())
+}
+
+impl FlightPath {
+    /// Samples `trajectory` (s, m; flown by `dynamics`' vehicle) and checks its ramps.
+    /// `triggers_s` are the image times (s), `origin` the origin of its positions.
+    pub fn plan(
+        dynamics: &Dynamics,
+        trajectory: &dyn Trajectory,
+        origin: Option<Geodetic>,
+        triggers_s: &[f64],
+    ) -> Result<FlightPath, FlightPathError> {
+        let duration = trajectory.duration();
+        let (n, h) = feasibility::grid(duration, PATH_STEP_S).map_err(|_| {
+            FlightPathError::TooLong {
+                duration_s: duration,
+            }
+        })?;
+        if n > MAX_PATH_SAMPLES {
+            return Err(FlightPathError::TooLong {
+                duration_s: duration,
+            });
+        }
+        let samples = (0..n)
+            .map(|i| {
+                let t = if i + 1 == n { duration } else { i as f64 * h };
+                let s = dynamics.sample_at(trajectory, t);
+                PathPoint {
+                    t_s: t,
+                    position_m: s.position.into(),
+                    velocity_mps: s.velocity.into(),
+                    acceleration_mps2: s.acceleration.into(),
+                    look_at_m: s.look_at.into(),
+                    yaw_rad: s.yaw_rad,
+                    yaw_rate_radps: s.yaw_rate_radps,
+                    gimbal_pitch_rad: s.gimbal_pitch_rad,
+                }
+            })
+            .collect();
+        let mut starts: Vec<f64> = (0..)
+            .map(|k| k as f64 * RAMP_GRID_S)
+            .take_while(|&t| t < duration)
+            .collect();
+        starts.push(duration);
+        let mut ramps = Vec::with_capacity(starts.len());
+        for t_s in starts {
+            let stop =
+                time_scale::shortest_ramp(dynamics, trajectory, RampKind::Stop, t_s, RAMP_CHECK_STEP_S)?;
+            let resume = time_scale::shortest_ramp(
+                dynamics,
+                trajectory,
+                RampKind::Resume,
+                t_s,
+                RAMP_CHECK_STEP_S,
+            )?;
+            ramps.push(RampEntry {
+                t_s,
+                stop_s: stop.length_s,
+                resume_s: resume.length_s,
+                feasible: stop.feasible && resume.feasible,
+            });
+        }
+        let mut triggers: Vec<f64> = triggers_s
+            .iter()
+            .map(|t| t.clamp(0.0, duration))
+            .collect();
+        triggers.sort_by(f64::total_cmp);
+        Ok(FlightPath {
+            origin,
+            samples,
+            triggers_s: triggers,
+            ramps,
+        })
+    }
+
+    /// Duration, s.
+    pub fn duration_s(&self) -> f64 {
+        self.samples.last().map_or(0.0, |s| s.t_s)
+    }
+
+    /// The first sample (the path starts at rest there).
+    pub fn start(&self) -> &PathPoint {
+        &self.samples[0]
+    }
+
+    /// The last sample.
+    pub fn end(&self) -> &PathPoint {
+        &self.samples[self.samples.len() - 1]
+    }
+
+    /// Whether every ramp of the table keeps every limit.
+    pub fn ramps_feasible(&self) -> bool {
+        self.ramps.iter().all(|r| r.feasible)
+    }
+
+    /// The camera at plan time `t` (s, clamped to the path). No allocation.
+    pub fn at(&self, t: f64) -> PathPoint {
+        let n = self.samples.len();
+        let end = self.duration_s();
+        if n < 2 || t <= 0.0 {
+            return self.samples[0];
+        }
+        if t >= end {
+            return self.samples[n - 1];
+        }
+        let h = self.samples[1].t_s - self.samples[0].t_s;
+        let k = ((t / h) as usize).min(n - 2);
+        let (a, b) = (&self.samples[k], &self.samples[k + 1]);
+        let h = b.t_s - a.t_s;
+        let u = ((t - a.t_s) / h).clamp(0.0, 1.0);
+        let q = Quintic::at(u);
+        let mut out = PathPoint {
+            t_s: t,
+            ..*a
+        };
+        for i in 0..3 {
+            let (p0, v0, a0) = (a.position_m[i], a.velocity_mps[i], a.acceleration_mps2[i]);
+            let (p1, v1, a1) = (b.position_m[i], b.velocity_mps[i], b.acceleration_mps2[i]);
+            let c = [p0, h * v0, h * h * a0, h * h * a1, h * v1, p1];
+            out.position_m[i] = dot(&q.h, &c);
+            out.velocity_mps[i] = dot(&q.dh, &c) / h;
+            out.acceleration_mps2[i] = dot(&q.ddh, &c) / (h * h);
+            out.look_at_m[i] = a.look_at_m[i] + u * (b.look_at_m[i] - a.look_at_m[i]);
+        }
+        // Yaw: cubic Hermite on the unwrapped difference, with the rates.
+        let dyaw = wrap(b.yaw_rad - a.yaw_rad);
+        let (m0, m1) = (h * a.yaw_rate_radps, h * b.yaw_rate_radps);
+        let (u2, u3) = (u * u, u * u * u);
+        let yaw = (u3 - 2.0 * u2 + u) * m0
+            + (-2.0 * u3 + 3.0 * u2) * dyaw
+            + (u3 - u2) * m1;
+        let dyaw_du = (3.0 * u2 - 4.0 * u + 1.0) * m0
+            + (-6.0 * u2 + 6.0 * u) * dyaw
+            + (3.0 * u2 - 2.0 * u) * m1;
+        out.yaw_rad = wrap(a.yaw_rad + yaw);
+        out.yaw_rate_radps = dyaw_du / h;
+        out.gimbal_pitch_rad = a.gimbal_pitch_rad + u * (b.gimbal_pitch_rad - a.gimbal_pitch_rad);
+        out
+    }
+
+    /// The ramp length (s) to use for a ramp of `kind` starting at plan time `t` (s): the
+    /// longest of the two table entries around `t`, so a start between grid points gets
+    /// the longer of its neighbours' checked ramps.
+    pub fn ramp_length_s(&self, kind: RampKind, t: f64) -> f64 {
+        let pick = |r: &RampEntry| match kind {
+            RampKind::Stop => r.stop_s,
+            RampKind::Resume => r.resume_s,
+        };
+        let n = self.ramps.len();
+        if n == 0 {
+            return time_scale::RAMP_LENGTHS_S[time_scale::RAMP_LENGTHS_S.len() - 1];
+        }
+        let k = ((t.max(0.0) / RAMP_GRID_S) as usize).min(n - 1);
+        let next = (k + 1).min(n - 1);
+        pick(&self.ramps[k]).max(pick(&self.ramps[next]))
+    }
+
+    /// Number of planned images at or before plan time `t`, s.
+    pub fn triggers_until(&self, t: f64) -> usize {
+        self.triggers_s.partition_point(|&x| x <= t)
+    }
+
+    /// The file form (compact JSON, one row of numbers per sample).
+    pub fn to_json(&self) -> String {
+        let file = FlightPathFile {
+            format: FLIGHT_PATH_FORMAT.to_string(),
+            origin: self.origin,
+            columns: COLUMNS.iter().map(|c| c.to_string()).collect(),
+            samples: self.samples.iter().map(row_of).collect(),
+            triggers_s: self.triggers_s.clone(),
+            ramps: self.ramps.clone(),
+        };
+        serde_json::to_string(&file).expect("a flight path serialises")
+    }
+
+    /// Reads and checks the file form.
+    pub fn from_json(text: &str) -> Result<FlightPath, FlightPathError> {
+        let file: FlightPathFile =
+            serde_json::from_str(text).map_err(|e| invalid(format!("not a flight path: {e}")))?;
+        if file.format != FLIGHT_PATH_FORMAT {
+            return Err(invalid(format!(
+                "format is {:?}, expected {FLIGHT_PATH_FORMAT:?}",
+                file.format
+            )));
+        }
+        if file.columns != COLUMNS {
+            return Err(invalid(format!("columns are {:?}, expected {COLUMNS:?}", file.columns)));
+        }
+        let path = FlightPath {
+            origin: file.origin,
+            samples: file.samples.iter().map(point_of).collect(),
+            triggers_s: file.triggers_s,
+            ramps: file.ramps,
+        };
+        path.validate()?;
+        Ok(path)
+    }
+
+    /// Checks the invariants [`FlightPath::at`] relies on: at least two samples, at most
+    /// [`MAX_PATH_SAMPLES`], a uniform grid from 0, finite numbers, image times in the path,
+    /// increasing, and a ramp table on its grid with positive lengths.
+    pub fn validate(&self) -> Result<(), FlightPathError> {
+        let n = self.samples.len();
+        if !(2..=MAX_PATH_SAMPLES).contains(&n) {
+            return Err(invalid(format!(
+                "has {n} samples; a path has 2 to {MAX_PATH_SAMPLES}"
+            )));
+        }
+        if let Some(o) = &self.origin {
+            o.validate().map_err(|e| invalid(format!("origin: {e}")))?;
+        }
+        let h = self.samples[1].t_s;
+        if !(h > 0.0 && h <= PATH_STEP_S * (1.0 + 1e-9)) {
+            return Err(invalid(format!(
+                "sample step {h} s is not in (0, {PATH_STEP_S}]"
+            )));
+        }
+        for (i, s) in self.samples.iter().enumerate() {
+            let numbers = row_of(s);
+            if numbers.iter().any(|v| !v.is_finite()) {
+                return Err(invalid(format!("samples[{i}] has a number that is not finite")));
+            }
+            let want = i as f64 * h;
+            if (s.t_s - want).abs() > 1e-6 * (1.0 + want) {
+                return Err(invalid(format!(
+                    "samples[{i}].t is {} s, the uniform grid needs {want} s",
+                    s.t_s
+                )));
+            }
+        }
+        let end = self.duration_s();
+        if self.triggers_s.len() > MAX_TRIGGERS {
+            return Err(invalid(format!(
+                "has {} images; a path has at most {MAX_TRIGGERS}",
+                self.triggers_s.len()
+            )));
+        }
+        let mut last = 0.0;
+        for (i, &t) in self.triggers_s.iter().enumerate() {
+            if !(t.is_finite() && t >= last && t <= end) {
+                return Err(invalid(format!(
+                    "triggers_s[{i}] = {t} is not in [{last}, {end}] s"
+                )));
+            }
+            last = t;
+        }
+        for (i, r) in self.ramps.iter().enumerate() {
+            let want = (i as f64 * RAMP_GRID_S).min(end);
+            let ok_len = |l: f64| l.is_finite() && l > 0.0 && l <= 60.0;
+            if (r.t_s - want).abs() > 1e-6 * (1.0 + want) || !ok_len(r.stop_s) || !ok_len(r.resume_s)
+            {
+                return Err(invalid(format!(
+                    "ramps[{i}] must start at {want} s with lengths in (0, 60] s"
+                )));
+            }
+        }
+        if self.ramps.is_empty() {
+            return Err(invalid("has no ramp table"));
+        }
+        Ok(())
+    }
+}
+
+/// The columns of a sample row in the file form.
+pub const COLUMNS: [&str; 16] = [
+    "t", "px", "py", "pz", "vx", "vy", "vz", "ax", "ay", "az", "look_at_x", "look_at_y",
+    "look_at_z", "yaw_rad", "yaw_rate_radps", "gimbal_pitch_rad",
+];
+
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FlightPathFile {
+    format: String,
+    origin: Option<Geodetic>,
+    columns: Vec<String>,
+    samples: Vec<[f64; 16]>,
+    triggers_s: Vec<f64>,
+    ramps: Vec<RampEntry>,
+}
+
+fn row_of(s: &PathPoint) -> [f64; 16] {
+    let [px, py, pz] = s.position_m;
+    let [vx, vy, vz] = s.velocity_mps;
+    let [ax, ay, az] = s.acceleration_mps2;
+    let [lx, ly, lz] = s.look_at_m;
+    [
+        s.t_s,
+        px,
+        py,
+        pz,
+        vx,
+        vy,
+        vz,
+        ax,
+        ay,
+        az,
+        lx,
+        ly,
+        lz,
+        s.yaw_rad,
+        s.yaw_rate_radps,
+        s.gimbal_pitch_rad,
+    ]
+}
+
+fn point_of(r: &[f64; 16]) -> PathPoint {
+    PathPoint {
+        t_s: r[0],
+        position_m: [r[1], r[2], r[3]],
+        velocity_mps: [r[4], r[5], r[6]],
+        acceleration_mps2: [r[7], r[8], r[9]],
+        look_at_m: [r[10], r[11], r[12]],
+        yaw_rad: r[13],
+        yaw_rate_radps: r[14],
+        gimbal_pitch_rad: r[15],
+    }
+}
+
+fn dot(a: &[f64; 6], b: &[f64; 6]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// An angle wrapped to (−π, π].
+pub fn wrap(a: f64) -> f64 {
+    let w = a.rem_euclid(TAU);
+    if w > PI { w - TAU } else { w }
+}
+
+/// The quintic Hermite basis at `u` and its first two derivatives in `u`, for the
+/// coefficients `[p0, h·v0, h²·a0, h²·a1, h·v1, p1]`.
+struct Quintic {
+    h: [f64; 6],
+    dh: [f64; 6],
+    ddh: [f64; 6],
+}
+
+impl Quintic {
+    fn at(u: f64) -> Quintic {
+        let (u2, u3, u4, u5) = (u * u, u.powi(3), u.powi(4), u.powi(5));
+        Quintic {
+            h: [
+                1.0 - 10.0 * u3 + 15.0 * u4 - 6.0 * u5,
+                u - 6.0 * u3 + 8.0 * u4 - 3.0 * u5,
+                0.5 * u2 - 1.5 * u3 + 1.5 * u4 - 0.5 * u5,
+                0.5 * u3 - u4 + 0.5 * u5,
+                -4.0 * u3 + 7.0 * u4 - 3.0 * u5,
+                10.0 * u3 - 15.0 * u4 + 6.0 * u5,
+            ],
+            dh: [
+                -30.0 * u2 + 60.0 * u3 - 30.0 * u4,
+                1.0 - 18.0 * u2 + 32.0 * u3 - 15.0 * u4,
+                u - 4.5 * u2 + 6.0 * u3 - 2.5 * u4,
+                1.5 * u2 - 4.0 * u3 + 2.5 * u4,
+                -12.0 * u2 + 28.0 * u3 - 15.0 * u4,
+                30.0 * u2 - 60.0 * u3 + 30.0 * u4,
+            ],
+            ddh: [
+                -60.0 * u + 180.0 * u2 - 120.0 * u3,
+                -36.0 * u + 96.0 * u2 - 60.0 * u3,
+                1.0 - 9.0 * u + 18.0 * u2 - 10.0 * u3,
+                3.0 * u - 12.0 * u2 + 10.0 * u3,
+                -24.0 * u + 84.0 * u2 - 60.0 * u3,
+                60.0 * u - 180.0 * u2 + 120.0 * u3,
+            ],
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::trajectory::CameraState;
+    use crate::vehicle::Vehicle;
+    use nalgebra::Vector3;
+
+    /// A quintic polynomial in each axis, looking at a fixed point 40 m north.
+    struct Poly {
+        duration: f64,
+    }
+
+    fn poly(t: f64) -> [Vector3<f64>; 5] {
+        // x = t + 0.3 t² − 0.02 t³ + 0.001 t⁴ − 0.00003 t⁵ (and scaled copies in y, z).
+        let c = [0.0, 1.0, 0.3, -0.02, 0.001, -0.00003];
+        let mut d = [0.0; 5];
+        for (k, dk) in d.iter_mut().enumerate() {
+            for (j, &cj) in c.iter().enumerate().skip(k) {
+                let f: f64 = (j - k + 1..=j).map(|x| x as f64).product();
+                *dk += cj * f * t.powi((j - k) as i32);
+            }
+        }
+        let v = |x: f64| Vector3::new(x, 0.5 * x, 0.1 * x);
+        [v(d[0]) + Vector3::new(0.0, 0.0, 20.0), v(d[1]), v(d[2]), v(d[3]), v(d[4])]
+    }
+
+    impl Trajectory for Poly {
+        fn duration(&self) -> f64 {
+            self.duration
+        }
+        fn state(&self, t: f64) -> CameraState {
+            let t = t.clamp(0.0, self.duration);
+            let z = Vector3::zeros();
+            CameraState {
+                t,
+                from: poly(t),
+                at: [Vector3::new(0.0, 40.0, 0.0), z, z, z, z],
+            }
+        }
+    }
+
+    fn dynamics() -> Dynamics {
+        Dynamics::new(&Vehicle::preset("iris-plus").unwrap()).unwrap()
+    }
+
+    #[test]
+    fn interpolation_is_exact_for_a_quintic() {
+        let traj = Poly { duration: 4.0 };
+        let path = FlightPath::plan(&dynamics(), &traj, None, &[1.0, 3.0]).unwrap();
+        assert_eq!(path.samples.len(), 81);
+        assert_eq!(path.duration_s(), 4.0);
+        for k in 0..=397 {
+            let t = k as f64 * 0.01007;
+            let p = path.at(t);
+            let want = poly(t);
+            for i in 0..3 {
+                assert!((p.position_m[i] - want[0][i]).abs() < 1e-9, "p t {t}");
+                assert!((p.velocity_mps[i] - want[1][i]).abs() < 1e-8, "v t {t}");
+                assert!((p.acceleration_mps2[i] - want[2][i]).abs() < 1e-6, "a t {t}");
+            }
+        }
+        assert_eq!(path.triggers_until(0.5), 0);
+        assert_eq!(path.triggers_until(1.0), 1);
+        assert_eq!(path.triggers_until(9.0), 2);
+    }
+
+    #[test]
+    fn yaw_interpolation_crosses_the_wrap_without_a_jump() {
+        let mut path = FlightPath::plan(&dynamics(), &Poly { duration: 1.0 }, None, &[]).unwrap();
+        for s in path.samples.iter_mut() {
+            // Turning at 1 rad/s through ±π.
+            s.yaw_rad = wrap(3.0 + s.t_s);
+            s.yaw_rate_radps = 1.0;
+        }
+        let mut prev = path.at(0.0).yaw_rad;
+        for k in 1..=100 {
+            let p = path.at(k as f64 * 0.01);
+            assert!(wrap(p.yaw_rad - prev).abs() < 0.011, "t {}", p.t_s);
+            assert!((p.yaw_rate_radps - 1.0).abs() < 1e-9);
+            prev = p.yaw_rad;
+        }
+    }
+
+    #[test]
+    fn the_file_form_round_trips_and_bad_files_are_named() {
+        let traj = Poly { duration: 2.0 };
+        let origin = Some(Geodetic::new(47.0, 8.0, 400.0));
+        let path = FlightPath::plan(&dynamics(), &traj, origin, &[0.5]).unwrap();
+        assert!(path.ramps_feasible(), "{:?}", path.ramps);
+        assert_eq!(path.ramps.len(), 5, "0, 0.5, 1, 1.5 and the end");
+        let back = FlightPath::from_json(&path.to_json()).unwrap();
+        assert_eq!(back, path);
+        let mut bad = path.clone();
+        bad.samples[3].t_s += 0.01;
+        let e = FlightPath::from_json(&bad.to_json()).unwrap_err().to_string();
+        assert!(e.contains("samples[3].t"), "{e}");
+        let mut bad = path.clone();
+        bad.triggers_s = vec![5.0];
+        let e = FlightPath::from_json(&bad.to_json()).unwrap_err().to_string();
+        assert!(e.contains("triggers_s[0]"), "{e}");
+        let e = FlightPath::from_json("{\"format\": \"x\"}").unwrap_err().to_string();
+        assert!(e.contains("not a flight path"), "{e}");
+    }
+
+    #[test]
+    fn a_ramp_between_grid_points_takes_the_longer_neighbour() {
+        let traj = Poly { duration: 2.0 };
+        let mut path = FlightPath::plan(&dynamics(), &traj, None, &[]).unwrap();
+        path.ramps[1].stop_s = 3.0;
+        path.ramps[2].stop_s = 1.0;
+        assert_eq!(path.ramp_length_s(RampKind::Stop, 0.7), 3.0);
+        assert_eq!(path.ramp_length_s(RampKind::Stop, 0.2), 3.0);
+        assert_eq!(path.ramp_length_s(RampKind::Stop, 1.2), path.ramps[3].stop_s.max(1.0));
+    }
+}

@@ -1,0 +1,261 @@
+//! Flights end to end: the real `flightd sim`, `flightd link` and `flightd daemon` processes
+//! on localhost, MAVLink over UDP, the operator API over HTTP. Each test flies in real time
+//! (the sim steps with the wall clock), so the assertions are about where the vehicle went,
+//! never about how long anything took.
+
+mod flight_support;
+
+use flight_support::*;
+use std::time::Duration;
+
+fn example(name: &str) -> std::path::PathBuf {
+    repo().join("examples/shots").join(name)
+}
+
+fn phase_names(report: &serde_json::Value) -> Vec<String> {
+    report["phases"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["name"].as_str().unwrap().to_string())
+        .collect()
+}
+
+#[test]
+fn the_example_orbit_is_flown_through_the_api_and_tracked_in_calm_air() {
+    let r = demo_fly(&example("tower-orbit.json"), &[]);
+    assert_eq!(r["completed"], true, "{r}");
+    assert_eq!(
+        phase_names(&r),
+        ["preflight", "takeoff", "transit", "shot", "end"],
+        "{r}"
+    );
+    let mean = r["tracking_error_mean_m"].as_f64().unwrap();
+    let max = r["tracking_error_max_m"].as_f64().unwrap();
+    assert!(r["tracking_samples"].as_u64().unwrap() > 500, "{r}");
+    assert!(mean < 0.3 && max < 1.0, "mean {mean} m, max {max} m: {r}");
+}
+
+#[test]
+fn a_horus_shot_is_flown_in_a_5_mps_wind_within_the_wind_limits() {
+    let r = demo_fly(&horus("NJ_TowerTilt.json"), &["--wind", "5,0,0"]);
+    assert_eq!(r["completed"], true, "{r}");
+    let mean = r["tracking_error_mean_m"].as_f64().unwrap();
+    let max = r["tracking_error_max_m"].as_f64().unwrap();
+    assert!(mean < 0.5 && max < 1.5, "mean {mean} m, max {max} m: {r}");
+}
+
+#[test]
+fn a_pause_rests_on_the_path_holds_and_resume_finishes_the_shot() {
+    let s = Stack::start("pause", HOME, &[], "");
+    s.wait_link_ready();
+    let (plan, path) = s.plan(&example("tower-orbit.json"));
+    let r = s.start_flight(&plan);
+    assert_eq!(r.status, 201, "{}", r.text());
+    s.wait_flight("the shot to be 6 s in", Duration::from_secs(120), |f| {
+        f["phase"] == "shot" && f["follower"]["plan_time_s"].as_f64().unwrap_or(0.0) > 6.0
+    });
+    let paused = s.daemon.req("POST", "/flight/pause", None);
+    assert_eq!(paused.status, 200, "{}", paused.text());
+    let f = s.wait_flight("the follower to rest", Duration::from_secs(60), |f| {
+        f["follower"]["state"] == "paused"
+    });
+    assert_eq!(f["reason"], "paused by the operator");
+    let tau = f["follower"]["plan_time_s"].as_f64().unwrap();
+    // Let the vehicle settle for 3 s, then every position of the next 2 s is on the path
+    // and near the paused point.
+    std::thread::sleep(Duration::from_secs(3));
+    let origin: planner_core::geo::Geodetic = serde_json::from_value(f["origin"].clone()).unwrap();
+    let from = planner_core::geo::Geodetic::new(HOME.lat_deg, HOME.lon_deg, HOME.alt_m);
+    let since = hal::msg::monotonic_now_ns();
+    std::thread::sleep(Duration::from_secs(2));
+    let held: Vec<[f64; 3]> = s
+        .truth()
+        .into_iter()
+        .filter(|(t, _)| *t >= since)
+        .map(|(_, p)| reframe(p, from, origin))
+        .collect();
+    assert!(held.len() > 50, "{} truth lines while paused", held.len());
+    let at = path.at(tau).position_m;
+    for p in &held {
+        let d = distance_to_path(&path, *p);
+        assert!(d < 0.3, "{d} m off the path while paused at {p:?}");
+        let to_pause: f64 = (0..3).map(|i| (p[i] - at[i]).powi(2)).sum::<f64>().sqrt();
+        assert!(to_pause < 0.5, "{to_pause} m from the paused point");
+    }
+    let resumed = s.daemon.req("POST", "/flight/resume", None);
+    assert_eq!(resumed.status, 200, "{}", resumed.text());
+    let end = s.wait_flight("the flight to end", Duration::from_secs(120), |f| {
+        matches!(f["phase"].as_str(), Some("completed" | "aborted" | "stopped"))
+    });
+    assert_eq!(end["phase"], "completed", "{end}");
+    assert_eq!(end["progress"], 1.0);
+}
+
+#[test]
+fn a_pilot_mode_change_mid_flight_aborts_the_flight() {
+    let mut s = Stack::start("pilot", HOME, &[], "");
+    s.wait_link_ready();
+    let (plan, _) = s.plan(&example("tower-orbit.json"));
+    assert_eq!(s.start_flight(&plan).status, 201);
+    s.wait_flight("the shot", Duration::from_secs(120), |f| f["phase"] == "shot");
+    s.sim.command("mode LOITER");
+    let f = s.wait_flight("the abort", Duration::from_secs(10), |f| {
+        f["phase"] == "aborted"
+    });
+    let reason = f["reason"].as_str().unwrap();
+    assert!(reason.contains("pilot took over"), "{f}");
+    // The daemon sent nothing after: the sim stays in LOITER.
+    std::thread::sleep(Duration::from_secs(1));
+    assert_eq!(s.sim.status()["mode"], "LOITER");
+}
+
+#[test]
+fn a_low_battery_stops_along_the_path_and_returns_to_launch() {
+    let mut s = Stack::start("battery", HOME, &[], "");
+    s.wait_link_ready();
+    let (plan, _) = s.plan(&example("tower-orbit.json"));
+    assert_eq!(s.start_flight(&plan).status, 201);
+    s.wait_flight("the shot", Duration::from_secs(120), |f| f["phase"] == "shot");
+    s.sim.command("battery 20");
+    let f = s.wait_flight("the stop", Duration::from_secs(60), |f| {
+        matches!(f["phase"].as_str(), Some("stopped" | "aborted" | "completed"))
+    });
+    assert_eq!(f["phase"], "stopped", "{f}");
+    assert!(f["reason"].as_str().unwrap().contains("battery"), "{f}");
+    assert_eq!(f["follower"]["state"], "stopped");
+    // flight.on_low_battery = "rtl" (the default).
+    let deadline = std::time::Instant::now() + Duration::from_secs(10);
+    while s.sim.status()["mode"] != "RTL" {
+        assert!(std::time::Instant::now() < deadline, "{}", s.sim.status());
+        std::thread::sleep(Duration::from_millis(200));
+    }
+}
+
+#[test]
+fn preflight_refusals_are_named_and_nothing_moves() {
+    // No GPS fix.
+    let mut s = Stack::start("nofix", HOME, &["--gps-loss"], "");
+    let (plan, _) = s.plan(&example("tower-orbit.json"));
+    std::thread::sleep(Duration::from_secs(3));
+    let r = s.start_flight(&plan);
+    assert_eq!(r.status, 409, "{}", r.text());
+    let body = r.json();
+    assert_eq!(body["error"], "preflight");
+    let checks: Vec<&str> = body["refusals"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x["check"].as_str().unwrap())
+        .collect();
+    assert!(checks.contains(&"gps"), "{body}");
+    let st = s.sim.status();
+    assert_eq!(st["armed"], false, "{st}");
+    assert_eq!(s.flight()["phase"], "refused");
+
+    // A first pose far from the vehicle: home 2 km from the mission's origin.
+    let far = planner_core::geo::Geodetic::new(HOME.lat_deg + 0.018, HOME.lon_deg, HOME.alt_m);
+    let mut s = Stack::start("far", far, &[], "");
+    s.wait_link_ready();
+    let (plan, _) = s.plan(&example("tower-orbit.json"));
+    let r = s.start_flight(&plan);
+    assert_eq!(r.status, 409, "{}", r.text());
+    let body = r.json();
+    let first = &body["refusals"][0];
+    assert_eq!(first["check"], "first-pose", "{body}");
+    assert!(first["reason"].as_str().unwrap().contains("m from the vehicle"));
+    assert_eq!(s.sim.status()["armed"], false);
+}
+
+#[test]
+fn a_killed_daemon_leaves_the_link_holding_and_a_restart_moves_nothing() {
+    let mut s = Stack::start("kill", HOME, &[], "");
+    s.wait_link_ready();
+    let (plan, _) = s.plan(&example("tower-orbit.json"));
+    assert_eq!(s.start_flight(&plan).status, 201);
+    s.wait_flight("the shot", Duration::from_secs(120), |f| {
+        f["phase"] == "shot" && f["follower"]["plan_time_s"].as_f64().unwrap_or(0.0) > 3.0
+    });
+    let killed_at = hal::msg::monotonic_now_ns();
+    s.daemon.kill();
+    // The link's rules: a position hold 250 ms after the last setpoint, BRAKE after 1 s.
+    let mut watcher = Watcher::new(&s.instance);
+    let held = watcher.wait_for("the link's hold", Duration::from_secs(5), |m| {
+        m.stale_holds > 0 || m.brakes > 0
+    });
+    let age = held.stamp_ns.saturating_sub(killed_at) as f64 * 1e-9;
+    assert!(
+        held.stale_holds > 0 && age < 0.5 + 0.1,
+        "hold after {age} s: {held:?}"
+    );
+    // The vehicle comes to rest.
+    std::thread::sleep(Duration::from_secs(6));
+    let before = s.truth().last().unwrap().1;
+    s.restart_daemon();
+    let plans = s.daemon.req("GET", "/plans", None).json();
+    assert_eq!(plans["plans"].as_array().unwrap().len(), 1, "{plans}");
+    assert_eq!(s.daemon.req("GET", "/flight", None).status, 404);
+    std::thread::sleep(Duration::from_secs(3));
+    let after = s.truth().last().unwrap().1;
+    let moved: f64 = (0..3).map(|i| (after[i] - before[i]).powi(2)).sum::<f64>().sqrt();
+    assert!(moved < 0.5, "moved {moved} m after the restart");
+    watcher.drain();
+    assert_eq!(watcher.last.unwrap().session_id, 0, "no session after a restart");
+}
+
+/// A vehicle-state watcher on the link's iceoryx2 service.
+struct Watcher {
+    _node: iceoryx2::prelude::Node<iceoryx2::prelude::ipc::Service>,
+    sub: iceoryx2::port::subscriber::Subscriber<
+        iceoryx2::prelude::ipc::Service,
+        hal::msg::VehicleStateMsg,
+        (),
+    >,
+    last: Option<hal::msg::VehicleStateMsg>,
+}
+
+impl Watcher {
+    fn new(instance: &str) -> Watcher {
+        let node = hal::link::bus::node().unwrap();
+        let sub = hal::link::bus::vehicle_state_service(&node, instance)
+            .unwrap()
+            .subscriber_builder()
+            .create()
+            .unwrap();
+        Watcher {
+            _node: node,
+            sub,
+            last: None,
+        }
+    }
+
+    fn drain(&mut self) {
+        while let Ok(Some(s)) = self.sub.receive() {
+            self.last = Some(*s.payload());
+        }
+    }
+
+    fn wait_for(
+        &mut self,
+        what: &str,
+        limit: Duration,
+        pred: impl Fn(&hal::msg::VehicleStateMsg) -> bool,
+    ) -> hal::msg::VehicleStateMsg {
+        let deadline = std::time::Instant::now() + limit;
+        loop {
+            while let Ok(Some(s)) = self.sub.receive() {
+                let m = *s.payload();
+                self.last = Some(m);
+                if pred(&m) {
+                    return m;
+                }
+            }
+            assert!(
+                std::time::Instant::now() < deadline,
+                "timed out waiting for {what}: {:?}",
+                self.last
+            );
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+}
