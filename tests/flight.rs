@@ -86,7 +86,10 @@ fn a_pause_rests_on_the_path_holds_and_resume_finishes_the_shot() {
     let resumed = s.daemon.req("POST", "/flight/resume", None);
     assert_eq!(resumed.status, 200, "{}", resumed.text());
     let end = s.wait_flight("the flight to end", Duration::from_secs(120), |f| {
-        matches!(f["phase"].as_str(), Some("completed" | "aborted" | "stopped"))
+        matches!(
+            f["phase"].as_str(),
+            Some("completed" | "aborted" | "stopped")
+        )
     });
     assert_eq!(end["phase"], "completed", "{end}");
     assert_eq!(end["progress"], 1.0);
@@ -98,7 +101,9 @@ fn a_pilot_mode_change_mid_flight_aborts_the_flight() {
     s.wait_link_ready();
     let (plan, _) = s.plan(&example("tower-orbit.json"));
     assert_eq!(s.start_flight(&plan).status, 201);
-    s.wait_flight("the shot", Duration::from_secs(120), |f| f["phase"] == "shot");
+    s.wait_flight("the shot", Duration::from_secs(120), |f| {
+        f["phase"] == "shot"
+    });
     s.sim.command("mode LOITER");
     let f = s.wait_flight("the abort", Duration::from_secs(10), |f| {
         f["phase"] == "aborted"
@@ -116,10 +121,15 @@ fn a_low_battery_stops_along_the_path_and_returns_to_launch() {
     s.wait_link_ready();
     let (plan, _) = s.plan(&example("tower-orbit.json"));
     assert_eq!(s.start_flight(&plan).status, 201);
-    s.wait_flight("the shot", Duration::from_secs(120), |f| f["phase"] == "shot");
+    s.wait_flight("the shot", Duration::from_secs(120), |f| {
+        f["phase"] == "shot"
+    });
     s.sim.command("battery 20");
     let f = s.wait_flight("the stop", Duration::from_secs(60), |f| {
-        matches!(f["phase"].as_str(), Some("stopped" | "aborted" | "completed"))
+        matches!(
+            f["phase"].as_str(),
+            Some("stopped" | "aborted" | "completed")
+        )
     });
     assert_eq!(f["phase"], "stopped", "{f}");
     assert!(f["reason"].as_str().unwrap().contains("battery"), "{f}");
@@ -163,7 +173,12 @@ fn preflight_refusals_are_named_and_nothing_moves() {
     let body = r.json();
     let first = &body["refusals"][0];
     assert_eq!(first["check"], "first-pose", "{body}");
-    assert!(first["reason"].as_str().unwrap().contains("m from the vehicle"));
+    assert!(
+        first["reason"]
+            .as_str()
+            .unwrap()
+            .contains("m from the vehicle")
+    );
     assert_eq!(s.sim.status()["armed"], false);
 }
 
@@ -197,10 +212,17 @@ fn a_killed_daemon_leaves_the_link_holding_and_a_restart_moves_nothing() {
     assert_eq!(s.daemon.req("GET", "/flight", None).status, 404);
     std::thread::sleep(Duration::from_secs(3));
     let after = s.truth().last().unwrap().1;
-    let moved: f64 = (0..3).map(|i| (after[i] - before[i]).powi(2)).sum::<f64>().sqrt();
+    let moved: f64 = (0..3)
+        .map(|i| (after[i] - before[i]).powi(2))
+        .sum::<f64>()
+        .sqrt();
     assert!(moved < 0.5, "moved {moved} m after the restart");
     watcher.drain();
-    assert_eq!(watcher.last.unwrap().session_id, 0, "no session after a restart");
+    assert_eq!(
+        watcher.last.unwrap().session_id,
+        0,
+        "no session after a restart"
+    );
 }
 
 /// A vehicle-state watcher on the link's iceoryx2 service.

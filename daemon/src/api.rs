@@ -32,6 +32,7 @@ pub struct AppState {
     pub store: Arc<Store>,
     /// The planner jobs.
     pub jobs: Arc<Jobs>,
+    pub flights: Arc<Flights>,
     /// The link watcher.
     pub link: LinkMonitor,
     /// Vehicle presets missions may name.
@@ -660,7 +661,12 @@ async fn events(
     let rx = s.jobs.subscribe();
     let flights = s.flights.subscribe();
     let stream = futures_util::stream::unfold(
-        (rx, flights, s, tokio::time::interval(Duration::from_secs(1))),
+        (
+            rx,
+            flights,
+            s,
+            tokio::time::interval(Duration::from_secs(1)),
+        ),
         |(mut rx, mut flights, s, mut tick)| async move {
             let event = tokio::select! {
                 f = flights.recv() => match f {
@@ -692,8 +698,12 @@ async fn events(
 impl From<FlightError> for ApiError {
     fn from(e: FlightError) -> Self {
         match e {
-            FlightError::Refused(_) => ApiError::new(StatusCode::CONFLICT, "preflight", e.to_string()),
-            FlightError::NoFlight => ApiError::new(StatusCode::CONFLICT, "no-flight", e.to_string()),
+            FlightError::Refused(_) => {
+                ApiError::new(StatusCode::CONFLICT, "preflight", e.to_string())
+            }
+            FlightError::NoFlight => {
+                ApiError::new(StatusCode::CONFLICT, "no-flight", e.to_string())
+            }
             FlightError::Internal(_) => {
                 tracing::error!(error = %e, "flight failure");
                 ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, "internal", e.to_string())
@@ -781,7 +791,11 @@ async fn start_flight(
 async fn get_flight(State(s): State<AppStateArc>) -> Result<Json<Value>, ApiError> {
     match s.flights.status() {
         Some(f) => Ok(Json(serde_json::to_value(&f).expect("status serialises"))),
-        None => Err(ApiError::new(StatusCode::NOT_FOUND, "no-flight", "no flight since the daemon started")),
+        None => Err(ApiError::new(
+            StatusCode::NOT_FOUND,
+            "no-flight",
+            "no flight since the daemon started",
+        )),
     }
 }
 

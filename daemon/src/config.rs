@@ -384,7 +384,10 @@ impl Config {
         if !(0..=99).contains(&f.rt_priority) {
             return Err((
                 "follower.rt_priority",
-                format!("must be 0 (none) or a SCHED_FIFO priority 1 to 99, got {}", f.rt_priority),
+                format!(
+                    "must be 0 (none) or a SCHED_FIFO priority 1 to 99, got {}",
+                    f.rt_priority
+                ),
             ));
         }
         let fl = &self.flight;
@@ -392,11 +395,36 @@ impl Config {
             ("flight.takeoff_height_m", fl.takeoff_height_m, 1.0, 100.0),
             ("flight.transit_height_m", fl.transit_height_m, 2.0, 120.0),
             ("flight.transit_speed_mps", fl.transit_speed_mps, 0.5, 15.0),
-            ("flight.transit_vertical_speed_mps", fl.transit_vertical_speed_mps, 0.2, 5.0),
-            ("flight.transit_acceleration_mps2", fl.transit_acceleration_mps2, 0.2, 5.0),
-            ("flight.max_first_pose_distance_m", fl.max_first_pose_distance_m, 1.0, 5000.0),
-            ("flight.battery_reserve_pct", fl.battery_reserve_pct, 0.0, 90.0),
-            ("flight.battery_use_pct_per_min", fl.battery_use_pct_per_min, 0.0, 50.0),
+            (
+                "flight.transit_vertical_speed_mps",
+                fl.transit_vertical_speed_mps,
+                0.2,
+                5.0,
+            ),
+            (
+                "flight.transit_acceleration_mps2",
+                fl.transit_acceleration_mps2,
+                0.2,
+                5.0,
+            ),
+            (
+                "flight.max_first_pose_distance_m",
+                fl.max_first_pose_distance_m,
+                1.0,
+                5000.0,
+            ),
+            (
+                "flight.battery_reserve_pct",
+                fl.battery_reserve_pct,
+                0.0,
+                90.0,
+            ),
+            (
+                "flight.battery_use_pct_per_min",
+                fl.battery_use_pct_per_min,
+                0.0,
+                50.0,
+            ),
         ] {
             if !(v.is_finite() && (lo..=hi).contains(&v)) {
                 return Err((field, format!("must be in [{lo}, {hi}], got {v}")));
@@ -525,8 +553,14 @@ mod tests {
             ("[store]\nmax_missions = 0\n", "store.max_missions"),
             ("[follower]\nrate_hz = 5.0\n", "follower.rate_hz"),
             ("[follower]\nrt_priority = 100\n", "follower.rt_priority"),
-            ("[flight]\ntakeoff_height_m = 0.5\n", "flight.takeoff_height_m"),
-            ("[flight]\nbattery_reserve_pct = 95.0\n", "flight.battery_reserve_pct"),
+            (
+                "[flight]\ntakeoff_height_m = 0.5\n",
+                "flight.takeoff_height_m",
+            ),
+            (
+                "[flight]\nbattery_reserve_pct = 95.0\n",
+                "flight.battery_reserve_pct",
+            ),
             ("[link]\ninstance = \"a/b\"\n", "link.instance"),
             ("[vehicle]\npreset = \"x500\"\n", "vehicle.preset"),
             ("[api]\nbind = \"nowhere\"\n", "bind"),

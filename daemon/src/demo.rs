@@ -251,7 +251,11 @@ fn run_in(args: &DemoArgs, dir: &Path) -> Result<bool, String> {
     if let Some(w) = &args.wind {
         sim_args.extend(["--wind".into(), w.clone()]);
     }
-    let port = sim_args[2].rsplit(':').next().unwrap_or_default().to_string();
+    let port = sim_args[2]
+        .rsplit(':')
+        .next()
+        .unwrap_or_default()
+        .to_string();
     let mut procs: Vec<Proc> = Vec::new();
     let started = (|| {
         let mut sim = Proc::spawn(
@@ -308,12 +312,8 @@ fn run_in(args: &DemoArgs, dir: &Path) -> Result<bool, String> {
     let token = std::fs::read_to_string(dir.join("token"))
         .map_err(|e| format!("cannot read the token: {e}"))?;
     let token = token.trim();
-    if let (Some(file), Some(mission)) = (&fly, &args.fly) {
-        let req = crate::demo_fly::FlyRequest {
-            mission: mission.clone(),
-            scene: args.scene.clone(),
-        };
-        let result = crate::demo_fly::fly(&url, token, file, &req, &truth, home);
+    if let Some(file) = &fly {
+        let result = crate::demo_fly::fly(&url, token, file, args.scene.as_deref(), &truth, home);
         let mut clean = true;
         for (p, grace) in procs.iter_mut().rev().zip([5, 15, 5]) {
             clean &= p.stop(Duration::from_secs(grace));

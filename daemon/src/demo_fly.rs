@@ -12,7 +12,7 @@ use planner_core::flight_path::FlightPath;
 use planner_core::geo::{Geodetic, LocalFrame};
 use planner_core::mission::{Mission, VehiclePresets, parse_mission};
 use serde_json::{Value, json};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::{Duration, Instant};
 
 /// Default home of the simulator (ArduPilot SITL's CMAC).
@@ -21,15 +21,6 @@ pub const SIM_DEFAULT_HOME: Geodetic = Geodetic {
     lon_deg: 149.165230,
     alt_m: 584.0,
 };
-
-/// What to fly.
-#[derive(Clone, Debug)]
-pub struct FlyRequest {
-    /// The mission file.
-    pub mission: PathBuf,
-    /// The scan's scene file.
-    pub scene: Option<PathBuf>,
-}
 
 /// The mission, read before anything starts: where the sim's vehicle is put.
 pub struct FlyPlanFile {
@@ -90,7 +81,10 @@ impl Api {
     fn call(&self, method: &str, path: &str, body: Option<&[u8]>) -> Result<(u16, Value), String> {
         let url = format!("{}{path}", self.url);
         let result = if method == "GET" {
-            self.agent.get(&url).header("Authorization", &self.auth).call()
+            self.agent
+                .get(&url)
+                .header("Authorization", &self.auth)
+                .call()
         } else {
             self.agent
                 .post(&url)
@@ -125,12 +119,12 @@ pub fn fly(
     url: &str,
     token: &str,
     file: &FlyPlanFile,
-    req: &FlyRequest,
+    scene: Option<&Path>,
     truth: &Path,
     sim_ekf_origin: Geodetic,
 ) -> Result<Value, String> {
     let api = Api::new(url, token);
-    if let (Mission::Scan(m), Some(scene)) = (&file.mission, &req.scene) {
+    if let (Mission::Scan(m), Some(scene)) = (&file.mission, scene) {
         let bytes =
             std::fs::read(scene).map_err(|e| format!("cannot read {}: {e}", scene.display()))?;
         api.ok("POST", &format!("/scenes?name={}", m.scene), Some(&bytes))?;
@@ -171,7 +165,10 @@ pub fn fly(
             break;
         }
         if Instant::now() > ready_by {
-            return Err(format!("the link was not ready within 60 s: {}", st["link"]));
+            return Err(format!(
+                "the link was not ready within 60 s: {}",
+                st["link"]
+            ));
         }
         std::thread::sleep(Duration::from_millis(200));
     }

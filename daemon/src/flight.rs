@@ -320,7 +320,9 @@ impl Flights {
                     };
                     f.run(ready_tx);
                 })
-                .map_err(|e| FlightError::Internal(format!("cannot start the flight thread: {e}")))?;
+                .map_err(|e| {
+                    FlightError::Internal(format!("cannot start the flight thread: {e}"))
+                })?;
         }
         *current = Some(shared.clone());
         drop(current);
@@ -391,7 +393,9 @@ impl FlightRun {
         let now = self.elapsed_s();
         if phase.ended() {
             match &reason {
-                Some(r) => tracing::warn!(flight = self.shared_id(), ?phase, reason = %r, "flight ended"),
+                Some(r) => {
+                    tracing::warn!(flight = self.shared_id(), ?phase, reason = %r, "flight ended")
+                }
                 None => tracing::info!(flight = self.shared_id(), ?phase, "flight ended"),
             }
         } else {
@@ -479,17 +483,18 @@ impl FlightRun {
     /// The preflight checks; the origin of the flight when every one passes.
     fn preflight(&self, state: Option<&VehicleStateMsg>) -> Result<GeoOrigin, Vec<Refusal>> {
         let mut r = Vec::new();
-        let mut refuse = |check, reason: String| r.push(Refusal { check, reason });
         let cfg = &self.settings.flight;
         let path = &self.req.path;
         if !self.req.feasible {
             refuse(
+                &mut r,
                 "plan",
                 "the plan is infeasible (see its report's violations); re-plan it".into(),
             );
         }
         if let Some(bad) = path.ramps.iter().find(|x| !x.feasible) {
             refuse(
+                &mut r,
                 "ramps",
                 format!(
                     "no stop or resume ramp up to 24 s keeps the vehicle's limits from plan time {:.1} s: the plan could not be paused there",
@@ -499,6 +504,7 @@ impl FlightRun {
         }
         let Some(s) = state else {
             refuse(
+                &mut r,
                 "link",
                 "no vehicle state from the link within 2 s (is `flightd link` running?)".into(),
             );
@@ -506,6 +512,7 @@ impl FlightRun {
         };
         if s.link() != Some(LinkStatus::Connected) {
             refuse(
+                &mut r,
                 "link",
                 format!(
                     "the link has no autopilot (last heartbeat {:.1} s ago)",
@@ -515,6 +522,7 @@ impl FlightRun {
         }
         if s.gps_fix_type < 3 || !(s.gps_age_s < 2.0) {
             refuse(
+                &mut r,
                 "gps",
                 format!(
                     "GPS fix type {} ({} satellites, {:.1} s old); a 3-D fix is needed",
@@ -523,20 +531,25 @@ impl FlightRun {
             );
         }
         if s.failsafe_flags & failsafe_flags::EKF_NO_POSITION != 0 {
-            refuse("gps", "the EKF has no absolute position".into());
+            refuse(&mut r, "gps", "the EKF has no absolute position".into());
         }
         if !s.ekf_origin_age_s.is_finite() {
-            refuse("ekf-origin", "the autopilot has not reported its EKF origin".into());
+            refuse(
+                &mut r,
+                "ekf-origin",
+                "the autopilot has not reported its EKF origin".into(),
+            );
         }
         if !s.home_age_s.is_finite() {
-            refuse("home", "the autopilot has not reported home".into());
+            refuse(&mut r, "home", "the autopilot has not reported home".into());
         }
         let minutes = path.duration_s() / 60.0 + 1.0;
         let need = cfg.battery_reserve_pct + cfg.battery_use_pct_per_min * minutes;
         if s.battery_remaining_pct < 0.0 {
-            refuse("battery", "the battery level is unknown".into());
+            refuse(&mut r, "battery", "the battery level is unknown".into());
         } else if s.battery_remaining_pct < need {
             refuse(
+                &mut r,
                 "battery",
                 format!(
                     "{:.0} % left; the flight needs {need:.0} % (reserve {:.0} % + {:.1} min × {:.1} %/min, flight.battery_*)",
@@ -550,6 +563,7 @@ impl FlightRun {
         let airborne = s.armed != 0 && s.takeoff_complete != 0;
         if s.armed != 0 && s.custom_mode != GUIDED {
             refuse(
+                &mut r,
                 "mode",
                 format!(
                     "the vehicle is armed in mode {} (the pilot's); switch to GUIDED to fly a plan",
@@ -558,6 +572,7 @@ impl FlightRun {
             );
         } else if s.armed != 0 && !airborne {
             refuse(
+                &mut r,
                 "mode",
                 "the vehicle is armed but not in the air (taking off or landing)".into(),
             );
@@ -565,6 +580,7 @@ impl FlightRun {
         if s.session_id != 0 || SafetyState::from_u32(s.safety_state) != Some(SafetyState::Idle) {
             let name = SafetyState::from_u32(s.safety_state).map_or("unknown", |x| x.name());
             refuse(
+                &mut r,
                 "mode",
                 format!("the link is busy (session {}, state {name})", s.session_id),
             );
@@ -591,6 +607,7 @@ impl FlightRun {
         let d = (first - vehicle).xy().norm();
         if !(d <= cfg.max_first_pose_distance_m) {
             refuse(
+                &mut r,
                 "first-pose",
                 format!(
                     "the plan's first pose is {d:.0} m from the vehicle; at most {:.0} m (flight.max_first_pose_distance_m)",
@@ -600,6 +617,7 @@ impl FlightRun {
         }
         if let Some((t, h)) = lowest_below(path, home_z, DEFAULT_FLOOR_M) {
             refuse(
+                &mut r,
                 "floor",
                 format!(
                     "the plan is {h:.1} m above home at t = {t:.2} s, below the flight floor of {DEFAULT_FLOOR_M} m"
@@ -641,7 +659,11 @@ impl FlightRun {
             }
         }
         let state = link.poll().ok_or("the link went silent after take-off")?;
-        let home = Geodetic::new(state.home.lat_deg, state.home.lon_deg, state.home.alt_amsl_m);
+        let home = Geodetic::new(
+            state.home.lat_deg,
+            state.home.lon_deg,
+            state.home.alt_amsl_m,
+        );
         let home_z = frame.to_enu(&home).z;
         let vehicle = frame.to_enu(&Geodetic::new(
             state.position_global.lat_deg,
@@ -686,7 +708,11 @@ impl FlightRun {
         }
         let transit_path = FlightPath::plan(&dynamics, &transit, Some(frame.origin()), &[])
             .map_err(|e| format!("transit path: {e}"))?;
-        if let Some((t, h)) = lowest_below(&transit_path, home_z, DEFAULT_FLOOR_M.min(cfg.takeoff_height_m)) {
+        if let Some((t, h)) = lowest_below(
+            &transit_path,
+            home_z,
+            DEFAULT_FLOOR_M.min(cfg.takeoff_height_m),
+        ) {
             return Ok((
                 Phase::Aborted,
                 Some(format!(
@@ -715,23 +741,25 @@ impl FlightRun {
         self.update(|st| st.session_id = session_id);
         let legs = vec![
             Leg {
-                phase: "transit",
                 path: transit_path,
                 triggers: false,
             },
             Leg {
-                phase: self.req.kind,
                 path: self.req.path.clone(),
                 triggers: true,
             },
         ];
-        let follower = match FollowerThread::start(legs, origin, session_id, &self.settings.follower) {
-            Ok(f) => f,
-            Err(e) => {
-                self.release(link, session_id);
-                return Ok((Phase::Aborted, Some(format!("the follower did not start: {e}"))));
-            }
-        };
+        let follower =
+            match FollowerThread::start(legs, origin, session_id, &self.settings.follower) {
+                Ok(f) => f,
+                Err(e) => {
+                    self.release(link, session_id);
+                    return Ok((
+                        Phase::Aborted,
+                        Some(format!("the follower did not start: {e}")),
+                    ));
+                }
+            };
         self.enter(Phase::Transit, None);
         let ending = self.watch(link, follower.shared(), session_id);
         self.update(|st| st.follower = Some(follower.shared().snapshot()));
@@ -784,8 +812,26 @@ impl FlightRun {
                 self.operator_abort()
             })?;
             match end {
+                // The heartbeat (1 Hz) shows the mode after the ACK: wait for it, so a later
+                // mode other than GUIDED is someone else's.
+                CommandEnd::Accepted if what == "GUIDED" => {
+                    let deadline = Instant::now() + Duration::from_secs(3);
+                    while link.poll().is_none_or(|s| s.custom_mode != GUIDED) {
+                        if Instant::now() >= deadline {
+                            return Ok(Some((
+                                Phase::Aborted,
+                                Some(
+                                    "GUIDED was accepted but the heartbeat never showed it".into(),
+                                ),
+                            )));
+                        }
+                        std::thread::sleep(Duration::from_millis(20));
+                    }
+                }
                 CommandEnd::Accepted => {}
-                CommandEnd::Interrupted(why) => return Ok(Some((Phase::Aborted, Some(why.into())))),
+                CommandEnd::Interrupted(why) => {
+                    return Ok(Some((Phase::Aborted, Some(why.into()))));
+                }
                 other => {
                     return Ok(Some((
                         Phase::Aborted,
@@ -823,13 +869,20 @@ impl FlightRun {
     /// An operator abort or stop during take-off.
     fn operator_abort(&self) -> Option<&'static str> {
         match self.commands.try_recv() {
-            Ok(FlightCommand::Abort) | Ok(FlightCommand::Stop) => Some("the operator ended the flight"),
+            Ok(FlightCommand::Abort) | Ok(FlightCommand::Stop) => {
+                Some("the operator ended the flight")
+            }
             _ => None,
         }
     }
 
     /// Watches the link and the operator while the follower flies.
-    fn watch(&mut self, link: &mut LinkPort, follower: &Arc<FollowerShared>, session: u64) -> Ending {
+    fn watch(
+        &mut self,
+        link: &mut LinkPort,
+        follower: &Arc<FollowerShared>,
+        session: u64,
+    ) -> Ending {
         let cfg = self.settings.flight.clone();
         let mut stopping: Option<(String, FailsafeAction)> = None;
         let mut low_battery_seen = false;
@@ -850,7 +903,10 @@ impl FlightRun {
                         follower.set_target(Target::Fly);
                     }
                     FlightCommand::Stop => {
-                        stopping.get_or_insert(("the operator stopped the flight".into(), FailsafeAction::Stop));
+                        stopping.get_or_insert((
+                            "the operator stopped the flight".into(),
+                            FailsafeAction::Stop,
+                        ));
                         follower.set_target(Target::Stop);
                     }
                     FlightCommand::Abort => {
@@ -875,7 +931,11 @@ impl FlightRun {
                 Some(s) => {
                     let safety = SafetyState::from_u32(s.safety_state);
                     let pilot = safety == Some(SafetyState::PilotOverride);
-                    if pilot || (s.session_id == session && s.custom_mode != GUIDED && s.heartbeat_age_s < 2.0) {
+                    if pilot
+                        || (s.session_id == session
+                            && s.custom_mode != GUIDED
+                            && s.heartbeat_age_s < 2.0)
+                    {
                         return Ending::Aborted(
                             format!("the pilot took over (mode {})", s.custom_mode),
                             false,
@@ -893,7 +953,12 @@ impl FlightRun {
                     }
                     if s.link() == Some(LinkStatus::LinkLost) && !link_loss_seen {
                         link_loss_seen = true;
-                        self.failsafe(&mut stopping, follower, cfg.on_link_loss, "the link lost the autopilot");
+                        self.failsafe(
+                            &mut stopping,
+                            follower,
+                            cfg.on_link_loss,
+                            "the link lost the autopilot",
+                        );
                     }
                     if s.battery_remaining_pct >= 0.0
                         && s.battery_remaining_pct < cfg.battery_reserve_pct
@@ -956,7 +1021,9 @@ impl FlightRun {
             match snap.state {
                 FollowerState::Finished => return Ending::Finished,
                 FollowerState::Stopped => {
-                    let (why, then) = stopping.take().unwrap_or(("stopped".into(), FailsafeAction::Stop));
+                    let (why, then) = stopping
+                        .take()
+                        .unwrap_or(("stopped".into(), FailsafeAction::Stop));
                     return Ending::Stopped(why, then);
                 }
                 _ => {}
@@ -1020,6 +1087,10 @@ fn lowest_below(path: &FlightPath, home_z: f64, floor_m: f64) -> Option<(f64, f6
         .map(|s| (s.t_s, s.position_m[2] - home_z))
         .filter(|(_, h)| *h < floor_m - 1e-6)
         .min_by(|a, b| a.1.total_cmp(&b.1))
+}
+
+fn refuse(r: &mut Vec<Refusal>, check: &'static str, reason: String) {
+    r.push(Refusal { check, reason });
 }
 
 fn describe(end: &CommandEnd) -> String {

@@ -19,8 +19,6 @@ use planner_core::time_scale::{self, RampKind};
 /// One leg of a flight.
 #[derive(Clone, Debug)]
 pub struct Leg {
-    /// Phase name while it is flown (`transit`, `shot`, `scan`).
-    pub phase: &'static str,
     /// The path, positions ENU about the flight's origin.
     pub path: FlightPath,
     /// Whether the path's image times trigger the camera.
@@ -172,6 +170,7 @@ impl Follower {
     }
 
     /// The legs.
+    #[cfg(test)]
     pub fn legs(&self) -> &[Leg] {
         &self.legs
     }
@@ -420,19 +419,22 @@ mod tests {
         let path = |t: &Transit, triggers: &[f64]| FlightPath::plan(&d, t, None, triggers).unwrap();
         vec![
             Leg {
-                phase: "transit",
                 path: path(&out, &[]),
                 triggers: false,
             },
             Leg {
-                phase: "shot",
                 path: path(&back, &[1.0, 2.0, 3.0]),
                 triggers: true,
             },
         ]
     }
 
-    fn run(f: &mut Follower, from_ns: u64, to_ns: u64, target: Target) -> Vec<(Setpoint, StepInfo)> {
+    fn run(
+        f: &mut Follower,
+        from_ns: u64,
+        to_ns: u64,
+        target: Target,
+    ) -> Vec<(Setpoint, StepInfo)> {
         (from_ns..=to_ns)
             .step_by(20 * MS as usize)
             .map(|t| f.step(t, target))
@@ -444,7 +446,12 @@ mod tests {
         let legs = legs();
         let (d0, d1) = (legs[0].path.duration_s(), legs[1].path.duration_s());
         let mut f = Follower::new(legs, ORIGIN, 7, 1000 * S);
-        let steps = run(&mut f, 1000 * S, 1000 * S + ((d0 + d1 + 2.0) * 1e9) as u64, Target::Fly);
+        let steps = run(
+            &mut f,
+            1000 * S,
+            1000 * S + ((d0 + d1 + 2.0) * 1e9) as u64,
+            Target::Fly,
+        );
         let (first, _) = steps[0];
         assert_eq!(first.position_enu_m, [0.0, 0.0, 10.0]);
         assert_eq!(first.session_id, 7);
@@ -479,7 +486,12 @@ mod tests {
         run(&mut f, 0, 3 * S, Target::Fly);
         let tau_pause = f.step(3 * S, Target::Pause).1.plan_time_s;
         let ramp = path.ramp_length_s(RampKind::Stop, tau_pause);
-        let steps = run(&mut f, 3 * S, 3 * S + ((ramp + 2.0) * 1e9) as u64, Target::Pause);
+        let steps = run(
+            &mut f,
+            3 * S,
+            3 * S + ((ramp + 2.0) * 1e9) as u64,
+            Target::Pause,
+        );
         let mut prev_lambda = 1.0;
         for (sp, info) in &steps {
             // On the path at its own plan time.
@@ -488,7 +500,9 @@ mod tests {
             assert!(info.time_scale <= prev_lambda + 1e-12, "λ never rises");
             prev_lambda = info.time_scale;
             for i in 0..3 {
-                assert!((sp.velocity_enu_mps[i] - p.velocity_mps[i] * info.time_scale).abs() < 1e-12);
+                assert!(
+                    (sp.velocity_enu_mps[i] - p.velocity_mps[i] * info.time_scale).abs() < 1e-12
+                );
             }
         }
         let (held, info) = *steps.last().unwrap();

@@ -9,8 +9,8 @@
 //! its loop allocates (the iceoryx2 publish aside, see `docs/flight.md`), blocks on I/O or
 //! takes a lock another thread holds.
 
-use crate::follower::{FollowerState, Leg, MAX_LEGS, Target};
 use crate::follower::Follower;
+use crate::follower::{FollowerState, Leg, MAX_LEGS, Target};
 use hal::link::bus;
 use hal::msg::{GeoOrigin, monotonic_now_ns};
 use std::sync::Arc;
@@ -95,7 +95,11 @@ impl FollowerShared {
 
     /// A snapshot for `/status`.
     pub fn snapshot(&self) -> FollowerSnapshot {
-        let counts: Vec<u64> = self.jitter.iter().map(|c| c.load(Ordering::Relaxed)).collect();
+        let counts: Vec<u64> = self
+            .jitter
+            .iter()
+            .map(|c| c.load(Ordering::Relaxed))
+            .collect();
         let total: u64 = counts.iter().sum();
         let quantile = |q: f64| -> Option<f64> {
             if total == 0 {
@@ -196,7 +200,10 @@ impl FollowerThread {
         settings: &FollowerSettings,
     ) -> Result<FollowerThread, String> {
         if !(settings.rate_hz.is_finite() && (1.0..=1000.0).contains(&settings.rate_hz)) {
-            return Err(format!("follower.rate_hz {} is not in 1..=1000", settings.rate_hz));
+            return Err(format!(
+                "follower.rate_hz {} is not in 1..=1000",
+                settings.rate_hz
+            ));
         }
         let shared = Arc::new(FollowerShared::new());
         let (ready_tx, ready_rx) = std::sync::mpsc::sync_channel(1);
@@ -309,7 +316,10 @@ fn run(
     if settings.rt_priority > 0 {
         if ask_realtime(settings.rt_priority) {
             shared.realtime.store(1, Ordering::Relaxed);
-            tracing::info!(priority = settings.rt_priority, "follower runs with SCHED_FIFO");
+            tracing::info!(
+                priority = settings.rt_priority,
+                "follower runs with SCHED_FIFO"
+            );
         } else {
             shared.realtime.store(2, Ordering::Relaxed);
             tracing::warn!(
@@ -347,7 +357,9 @@ fn run(
         shared
             .time_scale_bits
             .store(info.time_scale.to_bits(), Ordering::Relaxed);
-        shared.trigger_count.store(sp.trigger_count, Ordering::Relaxed);
+        shared
+            .trigger_count
+            .store(sp.trigger_count, Ordering::Relaxed);
         for i in 0..MAX_LEGS {
             if let Some(t) = follower.leg_started_ns(i) {
                 shared.leg_started_ns[i].store(t, Ordering::Relaxed);
@@ -387,10 +399,14 @@ mod tests {
         record_period(&s, 20_000_000 + 3_000_000, 20_000_000);
         let snap = s.snapshot();
         assert_eq!(snap.jitter_p50_us, Some(50.0));
-        assert_eq!(snap.jitter_p99_us, Some(150.0), "the 99th of 100 is the 120 µs one");
+        assert_eq!(
+            snap.jitter_p99_us,
+            Some(150.0),
+            "the 99th of 100 is the 120 µs one"
+        );
         assert_eq!(snap.jitter_max_us, Some(3000.0));
         let mean = snap.period_mean_ms.unwrap();
-        assert!((mean - 20.0398).abs() < 1e-3, "{mean}");
+        assert!((mean - 20.0386).abs() < 1e-6, "{mean}");
     }
 
     #[test]

@@ -427,12 +427,10 @@ impl Jobs {
                 bytes,
                 feasible,
                 path,
-            }) => {
-                match self.store_report(&spec, &bytes, feasible, path.as_deref()) {
-                    Ok(()) => self.end(id, JobState::Done, None, Some(feasible)),
-                    Err(e) => self.end(id, JobState::Failed, Some(e.to_string()), None),
-                }
-            }
+            }) => match self.store_report(&spec, &bytes, feasible, path.as_deref()) {
+                Ok(()) => self.end(id, JobState::Done, None, Some(feasible)),
+                Err(e) => self.end(id, JobState::Failed, Some(e.to_string()), None),
+            },
             Ok(ChildEnd::Refused(msg)) => self.end(id, JobState::Failed, Some(msg), None),
             Ok(ChildEnd::Cancelled) => self.end(
                 id,
@@ -530,10 +528,8 @@ impl Jobs {
         cancel: &Notify,
     ) -> Result<ChildEnd, String> {
         let mut cmd = tokio::process::Command::new(&self.settings.exe);
-        let path_file = std::env::temp_dir().join(format!(
-            "flightd-job-{}-{id}.path.json",
-            std::process::id()
-        ));
+        let path_file =
+            std::env::temp_dir().join(format!("flightd-job-{}-{id}.path.json", std::process::id()));
         let _ = std::fs::remove_file(&path_file);
         cmd.arg("plan")
             .arg(&spec.mission_path)

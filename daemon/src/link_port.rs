@@ -7,8 +7,8 @@
 
 use hal::link::bus;
 use hal::msg::{
-    CommandKind, CommandOutcome, CommandReport, LinkCommand, LinkStatus, VehicleStateMsg,
-    VEHICLE_STATE_VERSION, monotonic_now_ns,
+    CommandKind, CommandOutcome, CommandReport, LinkCommand, LinkStatus, VEHICLE_STATE_VERSION,
+    VehicleStateMsg, monotonic_now_ns,
 };
 use iceoryx2::prelude::*;
 use std::time::{Duration, Instant};
@@ -79,8 +79,7 @@ impl LinkPort {
     /// when it arrived.
     pub fn fresh(&self) -> Option<VehicleStateMsg> {
         let (at, m) = self.newest?;
-        (self.age_s() < ALIVE_WITHIN_S && at.elapsed().as_secs_f64() < ALIVE_WITHIN_S)
-            .then_some(m)
+        (self.age_s() < ALIVE_WITHIN_S && at.elapsed().as_secs_f64() < ALIVE_WITHIN_S).then_some(m)
     }
 
     /// Age of the newest vehicle state, s (∞ none).

@@ -111,11 +111,10 @@ impl FlightPath {
         triggers_s: &[f64],
     ) -> Result<FlightPath, FlightPathError> {
         let duration = trajectory.duration();
-        let (n, h) = feasibility::grid(duration, PATH_STEP_S).map_err(|_| {
-            FlightPathError::TooLong {
+        let (n, h) =
+            feasibility::grid(duration, PATH_STEP_S).map_err(|_| FlightPathError::TooLong {
                 duration_s: duration,
-            }
-        })?;
+            })?;
         if n > MAX_PATH_SAMPLES {
             return Err(FlightPathError::TooLong {
                 duration_s: duration,
@@ -144,8 +143,13 @@ impl FlightPath {
         starts.push(duration);
         let mut ramps = Vec::with_capacity(starts.len());
         for t_s in starts {
-            let stop =
-                time_scale::shortest_ramp(dynamics, trajectory, RampKind::Stop, t_s, RAMP_CHECK_STEP_S)?;
+            let stop = time_scale::shortest_ramp(
+                dynamics,
+                trajectory,
+                RampKind::Stop,
+                t_s,
+                RAMP_CHECK_STEP_S,
+            )?;
             let resume = time_scale::shortest_ramp(
                 dynamics,
                 trajectory,
@@ -160,10 +164,7 @@ impl FlightPath {
                 feasible: stop.feasible && resume.feasible,
             });
         }
-        let mut triggers: Vec<f64> = triggers_s
-            .iter()
-            .map(|t| t.clamp(0.0, duration))
-            .collect();
+        let mut triggers: Vec<f64> = triggers_s.iter().map(|t| t.clamp(0.0, duration)).collect();
         triggers.sort_by(f64::total_cmp);
         Ok(FlightPath {
             origin,
@@ -209,10 +210,7 @@ impl FlightPath {
         let h = b.t_s - a.t_s;
         let u = ((t - a.t_s) / h).clamp(0.0, 1.0);
         let q = Quintic::at(u);
-        let mut out = PathPoint {
-            t_s: t,
-            ..*a
-        };
+        let mut out = PathPoint { t_s: t, ..*a };
         for i in 0..3 {
             let (p0, v0, a0) = (a.position_m[i], a.velocity_mps[i], a.acceleration_mps2[i]);
             let (p1, v1, a1) = (b.position_m[i], b.velocity_mps[i], b.acceleration_mps2[i]);
@@ -226,9 +224,7 @@ impl FlightPath {
         let dyaw = wrap(b.yaw_rad - a.yaw_rad);
         let (m0, m1) = (h * a.yaw_rate_radps, h * b.yaw_rate_radps);
         let (u2, u3) = (u * u, u * u * u);
-        let yaw = (u3 - 2.0 * u2 + u) * m0
-            + (-2.0 * u3 + 3.0 * u2) * dyaw
-            + (u3 - u2) * m1;
+        let yaw = (u3 - 2.0 * u2 + u) * m0 + (-2.0 * u3 + 3.0 * u2) * dyaw + (u3 - u2) * m1;
         let dyaw_du = (3.0 * u2 - 4.0 * u + 1.0) * m0
             + (-6.0 * u2 + 6.0 * u) * dyaw
             + (3.0 * u2 - 2.0 * u) * m1;
@@ -284,7 +280,10 @@ impl FlightPath {
             )));
         }
         if file.columns != COLUMNS {
-            return Err(invalid(format!("columns are {:?}, expected {COLUMNS:?}", file.columns)));
+            return Err(invalid(format!(
+                "columns are {:?}, expected {COLUMNS:?}",
+                file.columns
+            )));
         }
         let path = FlightPath {
             origin: file.origin,
@@ -318,7 +317,9 @@ impl FlightPath {
         for (i, s) in self.samples.iter().enumerate() {
             let numbers = row_of(s);
             if numbers.iter().any(|v| !v.is_finite()) {
-                return Err(invalid(format!("samples[{i}] has a number that is not finite")));
+                return Err(invalid(format!(
+                    "samples[{i}] has a number that is not finite"
+                )));
             }
             let want = i as f64 * h;
             if (s.t_s - want).abs() > 1e-6 * (1.0 + want) {
@@ -347,7 +348,9 @@ impl FlightPath {
         for (i, r) in self.ramps.iter().enumerate() {
             let want = (i as f64 * RAMP_GRID_S).min(end);
             let ok_len = |l: f64| l.is_finite() && l > 0.0 && l <= 60.0;
-            if (r.t_s - want).abs() > 1e-6 * (1.0 + want) || !ok_len(r.stop_s) || !ok_len(r.resume_s)
+            if (r.t_s - want).abs() > 1e-6 * (1.0 + want)
+                || !ok_len(r.stop_s)
+                || !ok_len(r.resume_s)
             {
                 return Err(invalid(format!(
                     "ramps[{i}] must start at {want} s with lengths in (0, 60] s"
@@ -363,8 +366,22 @@ impl FlightPath {
 
 /// The columns of a sample row in the file form.
 pub const COLUMNS: [&str; 16] = [
-    "t", "px", "py", "pz", "vx", "vy", "vz", "ax", "ay", "az", "look_at_x", "look_at_y",
-    "look_at_z", "yaw_rad", "yaw_rate_radps", "gimbal_pitch_rad",
+    "t",
+    "px",
+    "py",
+    "pz",
+    "vx",
+    "vy",
+    "vz",
+    "ax",
+    "ay",
+    "az",
+    "look_at_x",
+    "look_at_y",
+    "look_at_z",
+    "yaw_rad",
+    "yaw_rate_radps",
+    "gimbal_pitch_rad",
 ];
 
 #[derive(Serialize, Deserialize)]
@@ -489,7 +506,13 @@ mod tests {
             }
         }
         let v = |x: f64| Vector3::new(x, 0.5 * x, 0.1 * x);
-        [v(d[0]) + Vector3::new(0.0, 0.0, 20.0), v(d[1]), v(d[2]), v(d[3]), v(d[4])]
+        [
+            v(d[0]) + Vector3::new(0.0, 0.0, 20.0),
+            v(d[1]),
+            v(d[2]),
+            v(d[3]),
+            v(d[4]),
+        ]
     }
 
     impl Trajectory for Poly {
@@ -524,7 +547,10 @@ mod tests {
             for i in 0..3 {
                 assert!((p.position_m[i] - want[0][i]).abs() < 1e-9, "p t {t}");
                 assert!((p.velocity_mps[i] - want[1][i]).abs() < 1e-8, "v t {t}");
-                assert!((p.acceleration_mps2[i] - want[2][i]).abs() < 1e-6, "a t {t}");
+                assert!(
+                    (p.acceleration_mps2[i] - want[2][i]).abs() < 1e-6,
+                    "a t {t}"
+                );
             }
         }
         assert_eq!(path.triggers_until(0.5), 0);
@@ -560,13 +586,19 @@ mod tests {
         assert_eq!(back, path);
         let mut bad = path.clone();
         bad.samples[3].t_s += 0.01;
-        let e = FlightPath::from_json(&bad.to_json()).unwrap_err().to_string();
+        let e = FlightPath::from_json(&bad.to_json())
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("samples[3].t"), "{e}");
         let mut bad = path.clone();
         bad.triggers_s = vec![5.0];
-        let e = FlightPath::from_json(&bad.to_json()).unwrap_err().to_string();
+        let e = FlightPath::from_json(&bad.to_json())
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("triggers_s[0]"), "{e}");
-        let e = FlightPath::from_json("{\"format\": \"x\"}").unwrap_err().to_string();
+        let e = FlightPath::from_json("{\"format\": \"x\"}")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("not a flight path"), "{e}");
     }
 
@@ -578,6 +610,9 @@ mod tests {
         path.ramps[2].stop_s = 1.0;
         assert_eq!(path.ramp_length_s(RampKind::Stop, 0.7), 3.0);
         assert_eq!(path.ramp_length_s(RampKind::Stop, 0.2), 3.0);
-        assert_eq!(path.ramp_length_s(RampKind::Stop, 1.2), path.ramps[3].stop_s.max(1.0));
+        assert_eq!(
+            path.ramp_length_s(RampKind::Stop, 1.2),
+            path.ramps[3].stop_s.max(1.0)
+        );
     }
 }

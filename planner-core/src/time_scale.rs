@@ -72,7 +72,13 @@ pub fn ramp_plan_time(kind: RampKind, start_s: f64, length_s: f64, t: f64) -> [f
     match kind {
         RampKind::Stop => {
             let covered = l * (u.clamp(0.0, 1.0) - i) + t.min(0.0);
-            [start_s + covered, 1.0 - s, -s1 / l, -s2 / (l * l), -s3 / (l * l * l)]
+            [
+                start_s + covered,
+                1.0 - s,
+                -s1 / l,
+                -s2 / (l * l),
+                -s3 / (l * l * l),
+            ]
         }
         RampKind::Resume => {
             let covered = l * i + extra;
@@ -191,7 +197,10 @@ mod tests {
             let d = |k: usize| (smoothstep(u + h)[k] - smoothstep(u - h)[k]) / (2.0 * h);
             for k in 0..4 {
                 let want = smoothstep(u)[k + 1];
-                assert!((d(k) - want).abs() < 1e-6 * (1.0 + want.abs()), "k {k} u {u}");
+                assert!(
+                    (d(k) - want).abs() < 1e-6 * (1.0 + want.abs()),
+                    "k {k} u {u}"
+                );
             }
             let di = (smoothstep_integral(u + h) - smoothstep_integral(u - h)) / (2.0 * h);
             assert!((di - smoothstep(u)[0]).abs() < 1e-8);
@@ -222,7 +231,11 @@ mod tests {
     }
 
     fn circle(r: f64, v: f64, duration: f64) -> Circle {
-        Circle { r, w: v / r, duration }
+        Circle {
+            r,
+            w: v / r,
+            duration,
+        }
     }
 
     impl Trajectory for Circle {
@@ -241,7 +254,11 @@ mod tests {
                 Vector3::new(r * w.powi(4) * c, r * w.powi(4) * s, 0.0),
             ];
             let z = Vector3::zeros();
-            CameraState { t, from, at: [z, z, z, z, z] }
+            CameraState {
+                t,
+                from,
+                at: [z, z, z, z, z],
+            }
         }
     }
 
@@ -254,7 +271,10 @@ mod tests {
             let tau = ramp_plan_time(RampKind::Stop, 5.0, 3.0, t);
             let s = ramped.state(t);
             let p = c.state(tau[0]);
-            assert!((s.from[0] - p.from[0]).norm() < 1e-12, "on the path at t {t}");
+            assert!(
+                (s.from[0] - p.from[0]).norm() < 1e-12,
+                "on the path at t {t}"
+            );
             assert!((s.from[1] - p.from[1] * tau[1]).norm() < 1e-9, "v = p'·λ");
             // Speed along the circle: 8 m/s · λ.
             assert!((s.from[1].norm() - 8.0 * tau[1]).abs() < 1e-9);
@@ -276,7 +296,10 @@ mod tests {
             for k in 0..4 {
                 let fd = (b.from[k] - a.from[k]) / (2.0 * h);
                 let err = (fd - m.from[k + 1]).norm();
-                assert!(err < 1e-5 * (1.0 + m.from[k + 1].norm()), "k {k} t {t}: {err}");
+                assert!(
+                    err < 1e-5 * (1.0 + m.from[k + 1].norm()),
+                    "k {k} t {t}: {err}"
+                );
             }
         }
     }
@@ -290,14 +313,29 @@ mod tests {
         let a = shortest_ramp(&dynamics, &slow, RampKind::Stop, 10.0, 0.02).unwrap();
         let b = shortest_ramp(&dynamics, &fast, RampKind::Stop, 10.0, 0.02).unwrap();
         assert!(a.feasible && b.feasible, "{a:?} {b:?}");
-        assert_eq!(a.length_s, RAMP_LENGTHS_S[0]);
         assert!(b.length_s > a.length_s, "{a:?} {b:?}");
-        // The chosen ramp really keeps every limit, and the next shorter one does not.
+        // Braking from v along the path peaks at v·max S'/L = 2.1875 v/L: from 2 m/s a
+        // 0.5 s ramp needs 8.75 m/s² (41° of tilt, over the iris' 30°), 1 s needs 4.4 m/s².
+        assert_eq!(a.length_s, 1.0, "{a:?}");
+        // The chosen ramps really keep every limit, and the next shorter ones do not.
         let settings = FeasibilitySettings::default();
-        let ok = Ramped::new(&fast, RampKind::Stop, 10.0, b.length_s);
-        assert!(feasibility::check(&dynamics, &ok, &settings).unwrap().feasible);
-        let i = RAMP_LENGTHS_S.iter().position(|&l| l == b.length_s).unwrap();
-        let short = Ramped::new(&fast, RampKind::Stop, 10.0, RAMP_LENGTHS_S[i - 1]);
-        assert!(!feasibility::check(&dynamics, &short, &settings).unwrap().feasible);
+        for (traj, choice) in [(&slow, a), (&fast, b)] {
+            let ok = Ramped::new(traj, RampKind::Stop, 10.0, choice.length_s);
+            assert!(
+                feasibility::check(&dynamics, &ok, &settings)
+                    .unwrap()
+                    .feasible
+            );
+            let i = RAMP_LENGTHS_S
+                .iter()
+                .position(|&l| l == choice.length_s)
+                .unwrap();
+            let short = Ramped::new(traj, RampKind::Stop, 10.0, RAMP_LENGTHS_S[i - 1]);
+            assert!(
+                !feasibility::check(&dynamics, &short, &settings)
+                    .unwrap()
+                    .feasible
+            );
+        }
     }
 }

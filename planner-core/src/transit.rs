@@ -142,7 +142,12 @@ impl Trajectory for Transit {
             .find(|l| t <= l.t0 + l.duration)
             .unwrap_or(&self.legs[self.legs.len() - 1]);
         let from = along(leg.from, leg.to, (t - leg.t0) / leg.duration, leg.duration);
-        let at = along(self.look_from, self.look_to, t / self.duration, self.duration);
+        let at = along(
+            self.look_from,
+            self.look_to,
+            t / self.duration,
+            self.duration,
+        );
         CameraState { t, from, at }
     }
 }
@@ -215,7 +220,10 @@ mod tests {
             vz = vz.max(st.from[1].z.abs());
             a = a.max(st.from[2].norm());
         }
-        assert!(vh <= s.horizontal_speed_mps + 1e-9 && vh > 0.9 * s.horizontal_speed_mps, "{vh}");
+        assert!(
+            vh <= s.horizontal_speed_mps + 1e-9 && vh > 0.9 * s.horizontal_speed_mps,
+            "{vh}"
+        );
         assert!(vz <= s.vertical_speed_mps + 1e-9, "{vz}");
         assert!(a <= s.acceleration_mps2 + 1e-9, "{a}");
     }
@@ -245,7 +253,14 @@ mod tests {
     #[test]
     fn no_distance_is_a_short_hold() {
         let p = Vector3::new(1.0, 2.0, 10.0);
-        let t = Transit::plan(p, p + Vector3::x(), p, p + Vector3::y(), 0.0, &TransitSettings::default());
+        let t = Transit::plan(
+            p,
+            p + Vector3::x(),
+            p,
+            p + Vector3::y(),
+            0.0,
+            &TransitSettings::default(),
+        );
         assert_eq!(t.duration(), 1.0);
         assert_eq!(t.state(0.5).from[0], p);
     }

@@ -7,7 +7,7 @@ mod daemon_support;
 #[path = "../sim_console/mod.rs"]
 mod sim_console;
 
-pub use daemon_support::{Daemon, Resp, flightd, horus, repo, request, test_dir};
+pub use daemon_support::{Daemon, Resp, flightd, horus, repo, test_dir};
 pub use sim_console::{Guard, SimConsole};
 
 use planner_core::flight_path::FlightPath;
@@ -156,7 +156,10 @@ impl Stack {
             if pred(&f) {
                 return f;
             }
-            assert!(Instant::now() < deadline, "timed out waiting for {what}: {f}");
+            assert!(
+                Instant::now() < deadline,
+                "timed out waiting for {what}: {f}"
+            );
             std::thread::sleep(Duration::from_millis(100));
         }
     }
