@@ -21,10 +21,11 @@ fn phase_names(report: &serde_json::Value) -> Vec<String> {
         .collect()
 }
 
-#[test]
-fn the_example_orbit_is_flown_through_the_api_and_tracked_in_calm_air() {
-    let r = demo_fly(&example("tower-orbit.json"), &[]);
-    assert_eq!(r["completed"], true, "{r}");
+/// Flies `mission` with `flightd demo --fly` and checks it completed with a tracking error
+/// (mean, max) under the limits, m.
+fn flies_within(mission: &std::path::Path, extra: &[&str], mean_limit: f64, max_limit: f64) {
+    let r = demo_fly(mission, extra);
+    assert_eq!(r["completed"], true, "{}: {r}", mission.display());
     assert_eq!(
         phase_names(&r),
         ["preflight", "takeoff", "transit", "shot", "end"],
@@ -32,17 +33,51 @@ fn the_example_orbit_is_flown_through_the_api_and_tracked_in_calm_air() {
     );
     let mean = r["tracking_error_mean_m"].as_f64().unwrap();
     let max = r["tracking_error_max_m"].as_f64().unwrap();
-    assert!(r["tracking_samples"].as_u64().unwrap() > 500, "{r}");
-    assert!(mean < 0.3 && max < 1.0, "mean {mean} m, max {max} m: {r}");
+    // One truth line every 20 ms of the shot.
+    let samples = r["tracking_samples"].as_f64().unwrap();
+    let shot_s = r["phases"][3]["duration_s"].as_f64().unwrap();
+    assert!(samples > 0.8 * shot_s / 0.02, "{samples} samples over {shot_s} s: {r}");
+    assert!(
+        mean < mean_limit && max < max_limit,
+        "{}: mean {mean} m, max {max} m: {r}",
+        mission.display()
+    );
+    eprintln!(
+        "{}: tracking mean {mean:.3} m, max {max:.3} m over {shot_s:.1} s",
+        mission.display()
+    );
 }
 
 #[test]
-fn a_horus_shot_is_flown_in_a_5_mps_wind_within_the_wind_limits() {
-    let r = demo_fly(&horus("NJ_TowerTilt.json"), &["--wind", "5,0,0"]);
-    assert_eq!(r["completed"], true, "{r}");
-    let mean = r["tracking_error_mean_m"].as_f64().unwrap();
-    let max = r["tracking_error_max_m"].as_f64().unwrap();
-    assert!(mean < 0.5 && max < 1.5, "mean {mean} m, max {max} m: {r}");
+fn the_example_orbit_is_tracked_in_calm_air_and_in_wind() {
+    flies_within(&example("tower-orbit.json"), &[], 0.3, 1.0);
+    flies_within(&example("tower-orbit.json"), &["--wind", "5,0,0"], 0.5, 1.5);
+}
+
+#[test]
+fn horus_shots_are_tracked_in_calm_air_part_1() {
+    for shot in ["MISSIONPLANNER_Shot1.json", "ANH_NightTe1.json", "trent.json"] {
+        flies_within(&horus(shot), &[], 0.3, 1.0);
+    }
+}
+
+#[test]
+fn horus_shots_are_tracked_in_calm_air_part_2_and_a_retimed_one_in_wind() {
+    for shot in ["MISSIONPLANNER_Shot2.json", "trent_shot2.json"] {
+        flies_within(&horus(shot), &[], 0.3, 1.0);
+    }
+    flies_within(&horus("MISSIONPLANNER_Shot2.json"), &["--wind", "0,5,0"], 0.5, 1.5);
+}
+
+#[test]
+fn an_infeasible_example_is_refused_at_preflight() {
+    let r = demo_fly(&example("tower-flyover.json"), &[]);
+    assert_eq!(r["completed"], false, "{r}");
+    let refusals = r["refused"]["refusals"].as_array().unwrap();
+    assert!(
+        refusals.iter().any(|x| x["check"] == "plan"),
+        "{r}"
+    );
 }
 
 #[test]

@@ -29,7 +29,8 @@ pub struct FlyPlanFile {
     /// The mission.
     pub mission: Mission,
     /// Home of the sim: on the ground below the plan's first pose when the mission has an
-    /// origin (at the origin's altitude), else the sim's default home.
+    /// origin (the ground at the origin's altitude, or at the lowest look-at point when that
+    /// is lower), else the sim's default home.
     pub home: Geodetic,
 }
 
@@ -39,15 +40,22 @@ pub fn read_mission(path: &Path) -> Result<FlyPlanFile, String> {
     let text = String::from_utf8_lossy(&bytes);
     let mission = parse_mission(&text, &VehiclePresets::builtin())
         .map_err(|e| format!("{}: {e}", path.display()))?;
-    let (origin, first) = match &mission {
-        Mission::Shot(m) => (m.origin, m.keyframes[0].look_from),
-        Mission::Scan(m) => (m.origin, m.root),
+    // The ground: the origin's height, or lower when the shot looks at points below it
+    // (Horus shots put their origin at the first camera, their look-at points on the
+    // ground and the buildings).
+    let (origin, first, ground_z) = match &mission {
+        Mission::Shot(m) => (
+            m.origin,
+            m.keyframes[0].look_from,
+            m.keyframes.iter().map(|k| k.look_at.z).fold(0.0, f64::min),
+        ),
+        Mission::Scan(m) => (m.origin, m.root, 0.0),
     };
     let home = match origin {
         Some(o) => {
             let frame = LocalFrame::new(o).map_err(|e| format!("origin: {e}"))?;
-            let g = frame.to_geodetic(&nalgebra::Vector3::new(first.x, first.y, 0.0));
-            Geodetic::new(g.lat_deg, g.lon_deg, o.alt_m)
+            let g = frame.to_geodetic(&nalgebra::Vector3::new(first.x, first.y, ground_z));
+            Geodetic::new(g.lat_deg, g.lon_deg, o.alt_m + ground_z)
         }
         None => SIM_DEFAULT_HOME,
     };

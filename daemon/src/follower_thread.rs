@@ -47,6 +47,7 @@ pub struct FollowerShared {
     publish_errors: AtomicU64,
     overruns: AtomicU64,
     max_jitter_ns: AtomicU64,
+    max_work_ns: AtomicU64,
     period_sum_ns: AtomicU64,
     periods: AtomicU64,
     jitter: [AtomicU64; JITTER_BUCKETS],
@@ -70,6 +71,7 @@ impl FollowerShared {
             publish_errors: AtomicU64::new(0),
             overruns: AtomicU64::new(0),
             max_jitter_ns: AtomicU64::new(0),
+            max_work_ns: AtomicU64::new(0),
             period_sum_ns: AtomicU64::new(0),
             periods: AtomicU64::new(0),
             jitter: std::array::from_fn(|_| AtomicU64::new(0)),
@@ -133,6 +135,8 @@ impl FollowerShared {
             jitter_p99_us: quantile(0.99),
             jitter_max_us: (total > 0)
                 .then(|| self.max_jitter_ns.load(Ordering::Relaxed) as f64 * 1e-3),
+            work_max_us: (total > 0)
+                .then(|| self.max_work_ns.load(Ordering::Relaxed) as f64 * 1e-3),
             realtime: match self.realtime.load(Ordering::Relaxed) {
                 1 => Some(true),
                 2 => Some(false),
@@ -174,6 +178,9 @@ pub struct FollowerSnapshot {
     pub jitter_p99_us: Option<f64>,
     /// Largest |period − nominal|, µs.
     pub jitter_max_us: Option<f64>,
+    /// Longest step (wake-up to the end of the publish), µs: a long period with a short
+    /// step is a late wake-up (the scheduler, or a virtual machine's host), not our work.
+    pub work_max_us: Option<f64>,
     /// Whether SCHED_FIFO was granted (`null`: not asked for).
     pub realtime: Option<bool>,
     /// When each leg started, CLOCK_MONOTONIC ns.
@@ -367,6 +374,7 @@ fn run(
         }
         deadline += period_ns;
         let after = monotonic_now_ns();
+        shared.max_work_ns.fetch_max(after - now, Ordering::Relaxed);
         if after >= deadline + period_ns {
             // More than a whole period late: skip the missed deadlines.
             shared.overruns.fetch_add(1, Ordering::Relaxed);
