@@ -36,7 +36,10 @@ fn flies_within(mission: &std::path::Path, extra: &[&str], mean_limit: f64, max_
     // One truth line every 20 ms of the shot.
     let samples = r["tracking_samples"].as_f64().unwrap();
     let shot_s = r["phases"][3]["duration_s"].as_f64().unwrap();
-    assert!(samples > 0.8 * shot_s / 0.02, "{samples} samples over {shot_s} s: {r}");
+    assert!(
+        samples > 0.8 * shot_s / 0.02,
+        "{samples} samples over {shot_s} s: {r}"
+    );
     assert!(
         mean < mean_limit && max < max_limit,
         "{}: mean {mean} m, max {max} m: {r}",
@@ -56,7 +59,11 @@ fn the_example_orbit_is_tracked_in_calm_air_and_in_wind() {
 
 #[test]
 fn horus_shots_are_tracked_in_calm_air_part_1() {
-    for shot in ["MISSIONPLANNER_Shot1.json", "ANH_NightTe1.json", "trent.json"] {
+    for shot in [
+        "MISSIONPLANNER_Shot1.json",
+        "ANH_NightTe1.json",
+        "trent.json",
+    ] {
         flies_within(&horus(shot), &[], 0.3, 1.0);
     }
 }
@@ -66,7 +73,12 @@ fn horus_shots_are_tracked_in_calm_air_part_2_and_a_retimed_one_in_wind() {
     for shot in ["MISSIONPLANNER_Shot2.json", "trent_shot2.json"] {
         flies_within(&horus(shot), &[], 0.3, 1.0);
     }
-    flies_within(&horus("MISSIONPLANNER_Shot2.json"), &["--wind", "0,5,0"], 0.5, 1.5);
+    flies_within(
+        &horus("MISSIONPLANNER_Shot2.json"),
+        &["--wind", "0,5,0"],
+        0.5,
+        1.5,
+    );
 }
 
 #[test]
@@ -74,10 +86,7 @@ fn an_infeasible_example_is_refused_at_preflight() {
     let r = demo_fly(&example("tower-flyover.json"), &[]);
     assert_eq!(r["completed"], false, "{r}");
     let refusals = r["refused"]["refusals"].as_array().unwrap();
-    assert!(
-        refusals.iter().any(|x| x["check"] == "plan"),
-        "{r}"
-    );
+    assert!(refusals.iter().any(|x| x["check"] == "plan"), "{r}");
 }
 
 #[test]
@@ -315,4 +324,32 @@ impl Watcher {
             std::thread::sleep(Duration::from_millis(5));
         }
     }
+}
+
+#[test]
+fn the_example_scan_is_flown_with_every_image_captured_and_its_coverage_kept() {
+    let scene = repo().join("examples/scenes/shed-coarse.obj");
+    let r = demo_fly(
+        &repo().join("examples/scans/shed-scan.json"),
+        &["--scene", scene.to_str().unwrap()],
+    );
+    assert_eq!(r["completed"], true, "{r}");
+    assert_eq!(
+        phase_names(&r),
+        ["preflight", "takeoff", "transit", "scan", "end"],
+        "{r}"
+    );
+    let planned = r["images_planned"].as_u64().unwrap();
+    assert!(planned > 10, "{r}");
+    assert_eq!(r["images_captured"].as_u64(), Some(planned), "{r}");
+    assert_eq!(r["images_failed"].as_u64(), Some(0), "{r}");
+    assert_eq!(r["captures_logged"].as_u64(), Some(planned), "{r}");
+    let (cp, cf) = (
+        r["coverage_planned"].as_f64().unwrap(),
+        r["coverage_flown"].as_f64().unwrap(),
+    );
+    assert!(
+        cp > 0.0 && cf >= 0.97 * cp,
+        "planned {cp} sr, flown {cf} sr: {r}"
+    );
 }

@@ -232,12 +232,90 @@ pub fn fly(
         "plan_id": plan_id,
         "follower": flight["follower"],
     });
-    if let Mission::Scan(_) = file.mission {
+    if let Mission::Scan(m) = &file.mission {
         out["images_planned"] = flight["images"]["planned"].clone();
         out["images_captured"] = flight["images"]["acknowledged"].clone();
         out["images_failed"] = flight["images"]["failed"].clone();
+        if let Some(scene) = scene {
+            let (planned, flown, logged) = scan_coverage(
+                m,
+                scene,
+                &path,
+                truth,
+                sim_ekf_origin,
+                flight_origin(&flight)?,
+            )?;
+            out["coverage_planned"] = planned.into();
+            out["coverage_flown"] = flown.into();
+            out["captures_logged"] = logged.into();
+        }
     }
     Ok(out)
+}
+
+/// The coverage (sr, the plan's own coverage model) of the planned images — the path's
+/// pose at each image time, looking at its look-at point — and of the images the sim took:
+/// the camera's pose at each capture in the truth log (position; look from the vehicle's
+/// yaw and the gimbal's pitch). Also the number of captures logged.
+fn scan_coverage(
+    m: &planner_core::mission::ScanMission,
+    scene: &Path,
+    path: &FlightPath,
+    truth: &Path,
+    sim_ekf_origin: Geodetic,
+    flight_origin: Geodetic,
+) -> Result<(f64, f64, usize), String> {
+    use planner_core::scan::coverage::CameraPose;
+    use planner_core::scan::{ScanContext, ScanProblem, ScanSettings, Scene, SceneLimits};
+    let bytes =
+        std::fs::read(scene).map_err(|e| format!("cannot read {}: {e}", scene.display()))?;
+    let scene = Scene::from_bytes(&bytes, &SceneLimits::default()).map_err(|e| e.to_string())?;
+    let settings = ScanSettings::default();
+    let ctx = ScanContext::prepare(&ScanProblem::from_mission(m), &scene, &settings)
+        .map_err(|e| format!("coverage model: {e}"))?;
+    let vis = ctx.visibility();
+    let planned: Vec<CameraPose> = path
+        .triggers_s
+        .iter()
+        .map(|&t| {
+            let p = path.at(t);
+            let from = nalgebra::Vector3::from(p.position_m);
+            let look = (nalgebra::Vector3::from(p.look_at_m) - from).normalize();
+            CameraPose {
+                position: from,
+                look,
+            }
+        })
+        .collect();
+    let sim = LocalFrame::new(sim_ekf_origin).map_err(|e| e.to_string())?;
+    let plan = LocalFrame::new(flight_origin).map_err(|e| e.to_string())?;
+    let text = std::fs::read_to_string(truth)
+        .map_err(|e| format!("cannot read the truth log {}: {e}", truth.display()))?;
+    let flown: Vec<CameraPose> = text
+        .lines()
+        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+        .filter(|v| v.get("capture").is_some())
+        .filter_map(|v| {
+            let p: [f64; 3] = serde_json::from_value(v["pos_enu"].clone()).ok()?;
+            let [w, x, y, z]: [f64; 4] = serde_json::from_value(v["att_q_wxyz"].clone()).ok()?;
+            let pitch = v["gimbal_pitch_rad"].as_f64()?;
+            // Body FLU → ENU: the heading of body x.
+            let yaw = (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z));
+            let position = plan.to_enu(&sim.to_geodetic(&nalgebra::Vector3::from(p)));
+            let look = nalgebra::Vector3::new(
+                pitch.cos() * yaw.cos(),
+                pitch.cos() * yaw.sin(),
+                pitch.sin(),
+            );
+            Some(CameraPose { position, look })
+        })
+        .collect();
+    let threads = settings.worker_threads();
+    Ok((
+        planner_core::scan::camera_path::coverage_of_poses(&vis, &planned, threads),
+        planner_core::scan::camera_path::coverage_of_poses(&vis, &flown, threads),
+        flown.len(),
+    ))
 }
 
 fn flight_origin(flight: &Value) -> Result<Geodetic, String> {

@@ -690,12 +690,23 @@ impl FlightRun {
                 horizontal_speed_mps: cfg.transit_speed_mps,
                 vertical_speed_mps: cfg.transit_vertical_speed_mps,
                 acceleration_mps2: cfg.transit_acceleration_mps2,
-                min_leg_s: 1.0,
+                ..TransitSettings::default()
             },
         );
         let dynamics = Dynamics::new(&self.req.vehicle).map_err(|e| e.to_string())?;
-        let check = feasibility::check(&dynamics, &transit, &FeasibilitySettings::default())
+        // A transit the vehicle cannot fly (a heavy vehicle, tight limits) is slowed down
+        // and checked again, up to 3.4 times its length.
+        let mut transit = transit;
+        let mut check = feasibility::check(&dynamics, &transit, &FeasibilitySettings::default())
             .map_err(|e| format!("transit check: {e}"))?;
+        for _ in 0..3 {
+            if check.feasible {
+                break;
+            }
+            transit = transit.slowed(1.5);
+            check = feasibility::check(&dynamics, &transit, &FeasibilitySettings::default())
+                .map_err(|e| format!("transit check: {e}"))?;
+        }
         if !check.feasible {
             let v = &check.violations[0];
             return Ok((

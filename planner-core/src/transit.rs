@@ -3,11 +3,16 @@
 //! Climb straight up to the cruise height, cruise in a straight line, descend straight down
 //! to the pose; each leg starts and ends at rest along the septic smoothstep
 //! ([`crate::time_scale::smoothstep`]), so velocity, acceleration and jerk are zero at every
-//! corner and the transit joins a plan that starts in a hover without a step. The look-at
-//! point moves from ahead of the vehicle to the plan's first look-at point over the whole
-//! transit, so the heading turns smoothly. It is a [`Trajectory`] like any plan: the daemon
-//! checks it with the planner's feasibility check before it flies it.
+//! corner and the transit joins a plan that starts in a hover without a step. The look
+//! turns from ahead of the vehicle to the plan's first look-at point over the whole transit:
+//! its heading, its horizontal distance and its height relative to the camera each move
+//! along the smoothstep, so the heading never passes through the vertical (a look-at point
+//! moved in a straight line could pass over the vehicle and flip the yaw), and the transit
+//! lasts long enough for the turn at [`TransitSettings::yaw_rate_radps`]. It is a
+//! [`Trajectory`] like any plan: the daemon checks it with the planner's feasibility check
+//! before it flies it.
 
+use crate::chain;
 use crate::time_scale::smoothstep;
 use crate::trajectory::{CameraState, Trajectory};
 use nalgebra::Vector3;
@@ -30,6 +35,8 @@ pub struct TransitSettings {
     pub acceleration_mps2: f64,
     /// Shortest leg, s (default 1).
     pub min_leg_s: f64,
+    /// Peak heading rate of the turn, rad/s (default 0.5, about 29°/s).
+    pub yaw_rate_radps: f64,
 }
 
 impl Default for TransitSettings {
@@ -39,6 +46,7 @@ impl Default for TransitSettings {
             vertical_speed_mps: 2.0,
             acceleration_mps2: 1.5,
             min_leg_s: 1.0,
+            yaw_rate_radps: 0.5,
         }
     }
 }
@@ -55,9 +63,19 @@ struct Leg {
 #[derive(Clone, Debug, PartialEq)]
 pub struct Transit {
     legs: Vec<Leg>,
-    look_from: Vector3<f64>,
-    look_to: Vector3<f64>,
+    /// The look relative to the camera at the start and the end: heading (rad, CCW from
+    /// east), horizontal distance (m), height (m).
+    look_start: [f64; 3],
+    look_end: [f64; 3],
     duration: f64,
+}
+
+/// (heading, horizontal distance, height) of the look vector `v`; a vertical look keeps
+/// `heading` (rad).
+fn polar(v: &Vector3<f64>, heading: f64) -> [f64; 3] {
+    let r = v.xy().norm();
+    let h = if r > 1e-6 { v.y.atan2(v.x) } else { heading };
+    [h, r, v.z]
 }
 
 impl Transit {
@@ -115,10 +133,45 @@ impl Transit {
             });
             t0 = legs[0].duration;
         }
+        let look_start = polar(&(start_look - start), 0.0);
+        let mut look_end = polar(&(goal_look - goal), look_start[0]);
+        // Turn the short way round.
+        look_end[0] = look_start[0] + crate::flight_path::wrap(look_end[0] - look_start[0]);
+        let turn = (look_end[0] - look_start[0]).abs();
+        let turn_s = PEAK_RATE * turn / settings.yaw_rate_radps;
+        let transit = Transit {
+            legs,
+            look_start,
+            look_end,
+            duration: t0,
+        };
+        if turn_s > t0 {
+            transit.slowed(turn_s / t0)
+        } else {
+            transit
+        }
+    }
+
+    /// The same transit with every leg `factor` (> 1) times longer.
+    pub fn slowed(&self, factor: f64) -> Transit {
+        let mut t0 = 0.0;
+        let legs = self
+            .legs
+            .iter()
+            .map(|l| {
+                let leg = Leg {
+                    t0,
+                    duration: l.duration * factor,
+                    ..*l
+                };
+                t0 += leg.duration;
+                leg
+            })
+            .collect();
         Transit {
             legs,
-            look_from: start_look,
-            look_to: goal_look,
+            look_start: self.look_start,
+            look_end: self.look_end,
             duration: t0,
         }
     }
@@ -142,14 +195,41 @@ impl Trajectory for Transit {
             .find(|l| t <= l.t0 + l.duration)
             .unwrap_or(&self.legs[self.legs.len() - 1]);
         let from = along(leg.from, leg.to, (t - leg.t0) / leg.duration, leg.duration);
-        let at = along(
-            self.look_from,
-            self.look_to,
-            t / self.duration,
-            self.duration,
-        );
+        let u = t / self.duration;
+        let [heading, r, z] =
+            [0, 1, 2].map(|i| scalar_along(self.look_start[i], self.look_end[i], u, self.duration));
+        let h = heading[0];
+        let cos = chain::compose(&[h.cos(), -h.sin(), -h.cos(), h.sin(), h.cos()], &heading);
+        let sin = chain::compose(&[h.sin(), h.cos(), -h.sin(), -h.cos(), h.sin()], &heading);
+        let (x, y) = (product(&r, &cos), product(&r, &sin));
+        let at = std::array::from_fn(|k| from[k] + Vector3::new(x[k], y[k], z[k]));
         CameraState { t, from, at }
     }
+}
+
+/// `a + (b − a)·S(u)` and its time derivatives 1..=4 for a span of `duration` s (scalar).
+fn scalar_along(a: f64, b: f64, u: f64, duration: f64) -> [f64; 5] {
+    let s = smoothstep(u);
+    let d = b - a;
+    [
+        a + d * s[0],
+        d * s[1] / duration,
+        d * s[2] / duration.powi(2),
+        d * s[3] / duration.powi(3),
+        d * s[4] / duration.powi(4),
+    ]
+}
+
+/// Derivatives 0..=4 of the product f·g (Leibniz).
+fn product(f: &[f64; 5], g: &[f64; 5]) -> [f64; 5] {
+    const BINOMIAL: [[f64; 5]; 5] = [
+        [1.0, 0.0, 0.0, 0.0, 0.0],
+        [1.0, 1.0, 0.0, 0.0, 0.0],
+        [1.0, 2.0, 1.0, 0.0, 0.0],
+        [1.0, 3.0, 3.0, 1.0, 0.0],
+        [1.0, 4.0, 6.0, 4.0, 1.0],
+    ];
+    std::array::from_fn(|n| (0..=n).map(|k| BINOMIAL[n][k] * f[k] * g[n - k]).sum())
 }
 
 /// `a + (b − a)·S(u)` and its time derivatives for a span of `duration` s.
@@ -199,7 +279,7 @@ mod tests {
         }
         let end = t.state(t.duration());
         assert_eq!(end.from[0], Vector3::new(60.0, 80.0, 12.0));
-        assert!((end.at[0] - Vector3::new(60.0, 120.0, 0.0)).norm() < 1e-12);
+        assert!((end.at[0] - Vector3::new(60.0, 120.0, 0.0)).norm() < 1e-9);
         // The cruise leg is straight and level at 30 m.
         let cruise = t.legs[1];
         for k in 1..10 {
@@ -251,8 +331,49 @@ mod tests {
     }
 
     #[test]
+    fn a_half_turn_on_the_spot_is_slowed_to_the_yaw_rate_and_stays_feasible() {
+        let d = Dynamics::new(&Vehicle::preset("iris-plus").unwrap()).unwrap();
+        let s = TransitSettings::default();
+        // 2 m up, looking east at the start and west (and down) at the end.
+        let start = Vector3::new(0.0, 0.0, 5.0);
+        let goal = Vector3::new(0.0, 0.0, 7.0);
+        let t = Transit::plan(
+            start,
+            start + Vector3::new(20.0, 0.0, 0.0),
+            goal,
+            goal + Vector3::new(-30.0, 0.0, -7.0),
+            0.0,
+            &s,
+        );
+        // A turn of π at a peak of 0.5 rad/s: 2.1875 π / 0.5 s.
+        let want = 2.1875 * std::f64::consts::PI / 0.5;
+        assert!((t.duration() - want).abs() < 1e-9, "{} vs {want}", t.duration());
+        let r = feasibility::check(&d, &t, &FeasibilitySettings::default()).unwrap();
+        assert!(r.feasible, "{:?}", r.violations);
+        let mut peak: f64 = 0.0;
+        for k in 0..=1000 {
+            let smp = d.sample_at(&t, t.duration() * k as f64 / 1000.0);
+            peak = peak.max(smp.yaw_rate_radps.abs());
+        }
+        assert!(peak <= 0.5 + 1e-6 && peak > 0.45, "peak yaw rate {peak}");
+        let end = t.state(t.duration());
+        assert!((end.at[0] - (goal + Vector3::new(-30.0, 0.0, -7.0))).norm() < 1e-9);
+    }
+
+    #[test]
     fn no_distance_is_a_short_hold() {
         let p = Vector3::new(1.0, 2.0, 10.0);
+        let t = Transit::plan(
+            p,
+            p + Vector3::x(),
+            p,
+            p + Vector3::x(),
+            0.0,
+            &TransitSettings::default(),
+        );
+        assert_eq!(t.duration(), 1.0);
+        assert_eq!(t.state(0.5).from[0], p);
+        // Turning a quarter on the spot takes 2.1875 (π/2) / 0.5 s.
         let t = Transit::plan(
             p,
             p + Vector3::x(),
@@ -261,7 +382,6 @@ mod tests {
             0.0,
             &TransitSettings::default(),
         );
-        assert_eq!(t.duration(), 1.0);
-        assert_eq!(t.state(0.5).from[0], p);
+        assert!((t.duration() - 2.1875 * std::f64::consts::FRAC_PI_2 / 0.5).abs() < 1e-9);
     }
 }
