@@ -150,8 +150,26 @@ pub struct RampChoice {
     pub feasible: bool,
 }
 
+/// The jerk ArduPilot Copter's position controller shapes its targets to, m/s³ (PSC_JERK_XY
+/// and PSC_JERK_Z default 5, `POSCONTROL_JERK_NE` / `POSCONTROL_JERK_U` in
+/// AC_PosControl.cpp): a ramp that asks for more is smoothed by the autopilot and leaves the
+/// path.
+pub const AUTOPILOT_JERK_MPS3: f64 = 5.0;
+
+/// Largest horizontal and vertical jerk of `trajectory` on `[t0, t1]` sampled every `step_s`,
+/// m/s³.
+fn peak_jerk(trajectory: &dyn Trajectory, t0: f64, t1: f64, step_s: f64) -> (f64, f64) {
+    let n = ((t1 - t0) / step_s).ceil().max(1.0) as usize;
+    (0..=n).fold((0.0f64, 0.0f64), |(h, v), k| {
+        let j = trajectory.state(t0 + (t1 - t0) * k as f64 / n as f64).from[3];
+        (h.max(j.xy().norm()), v.max(j.z.abs()))
+    })
+}
+
 /// The shortest ramp of [`RAMP_LENGTHS_S`] from plan time `start_s` whose scaled trajectory
-/// keeps every limit of `dynamics`' vehicle, checked every `step_s` seconds.
+/// keeps every limit of `dynamics`' vehicle, checked every `step_s` seconds, and whose jerk
+/// stays within [`AUTOPILOT_JERK_MPS3`] horizontally and vertically (or within the plan's
+/// own jerk over the span the ramp covers, where that is higher).
 pub fn shortest_ramp(
     dynamics: &Dynamics,
     trajectory: &dyn Trajectory,
@@ -165,7 +183,16 @@ pub fn shortest_ramp(
     };
     for &length_s in &RAMP_LENGTHS_S {
         let ramped = Ramped::new(trajectory, kind, start_s, length_s);
-        if feasibility::check(dynamics, &ramped, &settings)?.feasible {
+        let (own_h, own_v) = peak_jerk(
+            trajectory,
+            start_s,
+            (start_s + 0.5 * length_s).min(trajectory.duration()),
+            step_s,
+        );
+        let (h, v) = peak_jerk(&ramped, 0.0, length_s, step_s);
+        let smooth = h <= AUTOPILOT_JERK_MPS3.max(own_h) + 1e-9
+            && v <= AUTOPILOT_JERK_MPS3.max(own_v) + 1e-9;
+        if smooth && feasibility::check(dynamics, &ramped, &settings)?.feasible {
             return Ok(RampChoice {
                 length_s,
                 feasible: true,
@@ -314,28 +341,22 @@ mod tests {
         let b = shortest_ramp(&dynamics, &fast, RampKind::Stop, 10.0, 0.02).unwrap();
         assert!(a.feasible && b.feasible, "{a:?} {b:?}");
         assert!(b.length_s > a.length_s, "{a:?} {b:?}");
-        // Braking from v along the path peaks at v·max S'/L = 2.1875 v/L: from 2 m/s a
-        // 0.5 s ramp needs 8.75 m/s² (41° of tilt, over the iris' 30°), 1 s needs 4.4 m/s².
-        assert_eq!(a.length_s, 1.0, "{a:?}");
+        // Braking from v along the path peaks at a jerk of v·max|S''|/L² = 7.51 v/L²: from
+        // 2 m/s a 1 s ramp asks 15 m/s³, 1.5 s 6.7 m/s³, 2 s 3.8 m/s³ (within ArduPilot's
+        // 5 m/s³; the tilt alone would allow 1 s).
+        assert_eq!(a.length_s, 2.0, "{a:?}");
         // The chosen ramps really keep every limit, and the next shorter ones do not.
         let settings = FeasibilitySettings::default();
         for (traj, choice) in [(&slow, a), (&fast, b)] {
             let ok = Ramped::new(traj, RampKind::Stop, 10.0, choice.length_s);
-            assert!(
-                feasibility::check(&dynamics, &ok, &settings)
-                    .unwrap()
-                    .feasible
-            );
-            let i = RAMP_LENGTHS_S
-                .iter()
-                .position(|&l| l == choice.length_s)
-                .unwrap();
+            assert!(feasibility::check(&dynamics, &ok, &settings).unwrap().feasible);
+            let (h, _) = peak_jerk(&ok, 0.0, choice.length_s, 0.02);
+            assert!(h <= AUTOPILOT_JERK_MPS3, "{h}");
+            let i = RAMP_LENGTHS_S.iter().position(|&l| l == choice.length_s).unwrap();
             let short = Ramped::new(traj, RampKind::Stop, 10.0, RAMP_LENGTHS_S[i - 1]);
-            assert!(
-                !feasibility::check(&dynamics, &short, &settings)
-                    .unwrap()
-                    .feasible
-            );
+            let (h, _) = peak_jerk(&short, 0.0, RAMP_LENGTHS_S[i - 1], 0.02);
+            let infeasible = !feasibility::check(&dynamics, &short, &settings).unwrap().feasible;
+            assert!(h > AUTOPILOT_JERK_MPS3 || infeasible, "{h}");
         }
     }
 }

@@ -21,6 +21,8 @@ use nalgebra::Vector3;
 const PEAK_RATE: f64 = 2.1875;
 /// Peak of `|S''|`: a leg peaks at 7.5132 L / T² of acceleration.
 const PEAK_ACCELERATION: f64 = 7.513_188_5;
+/// Peak of `|S‴|` (at `u = ½`): a leg peaks at 52.5 L / T³ of jerk.
+const PEAK_JERK: f64 = 52.5;
 /// Legs shorter than this are left out, m.
 const MIN_LEG_M: f64 = 0.01;
 
@@ -33,6 +35,9 @@ pub struct TransitSettings {
     pub vertical_speed_mps: f64,
     /// Peak acceleration along a leg, m/s² (default 1.5).
     pub acceleration_mps2: f64,
+    /// Peak jerk along a leg, m/s³ (default ArduPilot's 5,
+    /// [`crate::time_scale::AUTOPILOT_JERK_MPS3`]).
+    pub jerk_mps3: f64,
     /// Shortest leg, s (default 1).
     pub min_leg_s: f64,
     /// Peak heading rate of the turn, rad/s (default 0.5, about 29°/s).
@@ -45,6 +50,7 @@ impl Default for TransitSettings {
             horizontal_speed_mps: 5.0,
             vertical_speed_mps: 2.0,
             acceleration_mps2: 1.5,
+            jerk_mps3: crate::time_scale::AUTOPILOT_JERK_MPS3,
             min_leg_s: 1.0,
             yaw_rate_radps: 0.5,
         }
@@ -114,6 +120,7 @@ impl Transit {
             };
             let duration = (PEAK_RATE * length / speed)
                 .max((PEAK_ACCELERATION * length / settings.acceleration_mps2).sqrt())
+                .max((PEAK_JERK * length / settings.jerk_mps3).cbrt())
                 .max(settings.min_leg_s);
             legs.push(Leg {
                 t0,
@@ -293,13 +300,15 @@ mod tests {
     fn speed_and_acceleration_stay_within_the_settings() {
         let t = transit();
         let s = TransitSettings::default();
-        let (mut vh, mut vz, mut a) = (0.0f64, 0.0f64, 0.0f64);
+        let (mut vh, mut vz, mut a, mut j) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
         for k in 0..=10_000 {
             let st = t.state(t.duration() * k as f64 / 10_000.0);
             vh = vh.max(st.from[1].xy().norm());
             vz = vz.max(st.from[1].z.abs());
             a = a.max(st.from[2].norm());
+            j = j.max(st.from[3].norm());
         }
+        assert!(j <= s.jerk_mps3 + 1e-9, "{j}");
         assert!(
             vh <= s.horizontal_speed_mps + 1e-9 && vh > 0.9 * s.horizontal_speed_mps,
             "{vh}"
