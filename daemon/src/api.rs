@@ -47,6 +47,8 @@ pub struct AppState {
     pub started: Instant,
     /// What opening the store cleaned.
     pub recovery: crate::store::Recovery,
+    /// The safety listener (`None`: `[safety] key_file` not set).
+    pub safety: Option<Arc<crate::safety_listener::SafetyListener>>,
 }
 
 type AppStateArc = Arc<AppState>;
@@ -255,6 +257,7 @@ async fn status(State(s): State<AppStateArc>) -> Json<Value> {
         "planner": { "last_jobs": s.jobs.last_durations() },
         "link": s.link.view(),
         "flight": s.flights.status(),
+        "safety": s.safety.as_ref().map(|l| l.counters()),
     }))
 }
 

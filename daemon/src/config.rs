@@ -37,6 +37,9 @@ pub struct Config {
     /// Flights: take-off, transits, preflight limits, the end of a flight and the failsafes.
     #[serde(default)]
     pub flight: FlightConfig,
+    /// The full-stop safety channel (signed UDP datagrams, `docs/safety-channel.md`).
+    #[serde(default)]
+    pub safety: SafetyConfig,
     /// Vehicle presets by name, added to (or replacing) the built-in ones. Fields are the
     /// [`Vehicle`] fields, SI units (angles in radians).
     #[serde(default)]
@@ -273,6 +276,38 @@ impl Default for FlightConfig {
     }
 }
 
+/// `[safety]`: the full-stop safety channel, a UDP listener on its own thread
+/// (`docs/safety-channel.md`).
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SafetyConfig {
+    /// UDP address of the listener. Default `0.0.0.0:14600`: the stop must arrive over
+    /// whichever interface reaches the operator, and a datagram that is not signed with the
+    /// key is never answered. Port 0 picks a free port (printed at start).
+    pub bind: SocketAddr,
+    /// The pre-shared key (64 hex digits): created (mode 0600, 32 random bytes) when absent;
+    /// refused when readable by group or others. Unset (the default): no safety listener
+    /// (logged as a warning at start).
+    pub key_file: Option<PathBuf>,
+    /// The replay high-water mark (JSON, written durably on every accepted datagram).
+    /// Default `/var/lib/flightd/safety.state`.
+    pub state_file: PathBuf,
+    /// Dead-man: a full stop when no PING arrived for this many seconds during a flight;
+    /// 0 = off (the default), else 1 to 60 s.
+    pub dead_man_s: f64,
+}
+
+impl Default for SafetyConfig {
+    fn default() -> Self {
+        SafetyConfig {
+            bind: SocketAddr::from(([0, 0, 0, 0], 14600)),
+            key_file: None,
+            state_file: PathBuf::from("/var/lib/flightd/safety.state"),
+            dead_man_s: 0.0,
+        }
+    }
+}
+
 /// A configuration file that cannot be used.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
@@ -311,7 +346,14 @@ impl Config {
         })?;
         let mut config = Self::parse(&text, path)?;
         let base = path.parent().unwrap_or(Path::new("."));
-        for p in [&mut config.store.dir, &mut config.api.token_file] {
+        for p in [
+            &mut config.store.dir,
+            &mut config.api.token_file,
+            &mut config.safety.state_file,
+        ]
+        .into_iter()
+        .chain(config.safety.key_file.as_mut())
+        {
             if p.is_relative() {
                 *p = base.join(&*p);
             }
@@ -436,6 +478,27 @@ impl Config {
         if self.api.token_file.as_os_str().is_empty() {
             return Err(("api.token_file", "must name a file".into()));
         }
+        let d = self.safety.dead_man_s;
+        if !(d == 0.0 || (d.is_finite() && (1.0..=60.0).contains(&d))) {
+            return Err((
+                "safety.dead_man_s",
+                format!("must be 0 (off) or a number of seconds in [1, 60], got {d}"),
+            ));
+        }
+        if self.safety.state_file.as_os_str().is_empty() {
+            return Err(("safety.state_file", "must name a file".into()));
+        }
+        if let Some(k) = &self.safety.key_file {
+            if k.as_os_str().is_empty() {
+                return Err((
+                    "safety.key_file",
+                    "must name a file (leave it out to run without the safety channel)".into(),
+                ));
+            }
+            if *k == self.safety.state_file {
+                return Err(("safety.state_file", "must not be the key file".into()));
+            }
+        }
         if self.link.instance.is_empty()
             || !self
                 .link
@@ -535,6 +598,7 @@ mod tests {
         assert_eq!(shipped.planner.max_memory_mib, d.planner.max_memory_mib);
         assert_eq!(shipped.follower, d.follower);
         assert_eq!(shipped.flight, d.flight);
+        assert_eq!(shipped.safety, d.safety);
         assert_eq!(shipped.link.instance, d.link.instance);
         assert_eq!(shipped.vehicle.preset, d.vehicle.preset);
     }
@@ -544,10 +608,21 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("flightd-config-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("f.toml");
-        std::fs::write(&path, "[store]\ndir = \"s\"\n[api]\ntoken_file = \"t\"\n").unwrap();
+        std::fs::write(
+            &path,
+            "[store]\ndir = \"s\"\n[api]\ntoken_file = \"t\"\n[safety]\nkey_file = \"k\"\nstate_file = \"st\"\n",
+        )
+        .unwrap();
         let c = Config::load(&path).unwrap();
         assert_eq!(c.store.dir, dir.join("s"));
         assert_eq!(c.api.token_file, dir.join("t"));
+        assert_eq!(c.safety.key_file, Some(dir.join("k")));
+        assert_eq!(c.safety.state_file, dir.join("st"));
+        assert_eq!(
+            Config::default().safety.key_file,
+            None,
+            "off unless configured"
+        );
         for (text, field) in [
             ("[planner]\ntime_limit_s = 0.5\n", "planner.time_limit_s"),
             ("[store]\nmax_missions = 0\n", "store.max_missions"),
@@ -564,6 +639,17 @@ mod tests {
             ("[link]\ninstance = \"a/b\"\n", "link.instance"),
             ("[vehicle]\npreset = \"x500\"\n", "vehicle.preset"),
             ("[api]\nbind = \"nowhere\"\n", "bind"),
+            ("[safety]\ndead_man_s = 0.5\n", "safety.dead_man_s"),
+            ("[safety]\ndead_man_s = 61.0\n", "safety.dead_man_s"),
+            ("[safety]\ndead_man_s = -1.0\n", "safety.dead_man_s"),
+            ("[safety]\nkey_file = \"\"\n", "safety.key_file"),
+            ("[safety]\nstate_file = \"\"\n", "safety.state_file"),
+            (
+                "[safety]\nkey_file = \"k\"\nstate_file = \"k\"\n",
+                "safety.state_file",
+            ),
+            ("[safety]\nbind = \"nowhere\"\n", "bind"),
+            ("[safety]\nkey = \"k\"\n", "key"),
         ] {
             let e = Config::parse(text, Path::new("x.toml"))
                 .unwrap_err()

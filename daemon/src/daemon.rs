@@ -1,8 +1,10 @@
 //! `flightd daemon`: the operator API, the store and the planning jobs, wired together.
 //!
 //! Start-up: read and check the config (exit 2 naming the field when it is wrong), open the
-//! store (cleaning what a kill left), read or create the token, bind the API, print
-//! `flightd daemon: listening on http://ADDR` on stdout, serve until SIGTERM or SIGINT.
+//! store (cleaning what a kill left), read or create the token, start the safety listener
+//! when `[safety] key_file` is set (printing `flightd daemon: safety channel on udp://ADDR`),
+//! bind the API, print `flightd daemon: listening on http://ADDR` on stdout, serve until
+//! SIGTERM or SIGINT.
 //! Nothing flies at start: the daemon only plans until a flight is started through the API.
 
 use crate::api::{self, AppState};
@@ -11,6 +13,8 @@ use crate::flight::{FlightSettings, Flights};
 use crate::follower_thread::FollowerSettings;
 use crate::jobs::{JobSettings, Jobs};
 use crate::link_monitor::LinkMonitor;
+use crate::safety_datagram::SafetyKey;
+use crate::safety_listener::{ListenerSettings, SafetyEvent, SafetyHandler, SafetyListener};
 use crate::store::{Quotas, Store};
 use clap::Args;
 use std::io::Write as _;
@@ -114,6 +118,55 @@ pub fn load_or_create_token(path: &Path) -> Result<String, String> {
     }
 }
 
+/// Starts the safety listener when `[safety] key_file` is set (creating the key when
+/// absent), with `handler` for its events; `None` (and a warning) when it is not set.
+pub fn start_safety(
+    config: &crate::config::SafetyConfig,
+    handler: SafetyHandler,
+) -> Result<Option<Arc<SafetyListener>>, String> {
+    let Some(key_file) = &config.key_file else {
+        tracing::warn!(
+            "safety channel off ([safety] key_file is not set): no signed full stop over UDP"
+        );
+        return Ok(None);
+    };
+    let (key, created) = SafetyKey::load_or_create(key_file).map_err(|e| e.to_string())?;
+    if created {
+        tracing::info!(
+            file = %key_file.display(),
+            "created a new safety key (mode 0600): copy it to the operator's machine for `flightd stop`"
+        );
+    }
+    let listener = SafetyListener::start(
+        ListenerSettings {
+            bind: config.bind,
+            key,
+            state_file: config.state_file.clone(),
+            dead_man: (config.dead_man_s > 0.0).then(|| Duration::from_secs_f64(config.dead_man_s)),
+        },
+        handler,
+    )
+    .map_err(|e| e.to_string())?;
+    println!(
+        "flightd daemon: safety channel on udp://{}",
+        listener.local_addr()
+    );
+    let _ = std::io::stdout().flush();
+    Ok(Some(Arc::new(listener)))
+}
+
+/// The handler until flights are wired to the safety channel: the latch is kept by the
+/// listener (`SafetyListener::full_stop`, shown in `/status`), the event is only logged.
+fn log_safety_event(event: SafetyEvent) {
+    match event {
+        SafetyEvent::Ping { .. } => tracing::debug!(?event, "safety event"),
+        _ => tracing::warn!(
+            ?event,
+            "safety event: flights are not wired to the safety channel yet"
+        ),
+    }
+}
+
 async fn serve(config: Config, config_path: &Path, started: Instant) -> Result<(), String> {
     let quotas = Quotas {
         max_bytes: config.store.max_bytes,
@@ -138,6 +191,7 @@ async fn serve(config: Config, config_path: &Path, started: Instant) -> Result<(
         "store opened"
     );
     let token = load_or_create_token(&config.api.token_file)?;
+    let safety = start_safety(&config.safety, Arc::new(log_safety_event))?;
     let store = Arc::new(store);
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let jobs = Jobs::new(
@@ -174,6 +228,7 @@ async fn serve(config: Config, config_path: &Path, started: Instant) -> Result<(
         max_scene_bytes: config.api.max_scene_bytes,
         started,
         recovery,
+        safety,
     });
     drop(token);
     let listener = tokio::net::TcpListener::bind(config.api.bind)

@@ -20,7 +20,10 @@ mod link_cmd;
 mod link_monitor;
 mod link_port;
 mod plan;
+mod safety_datagram;
+mod safety_listener;
 mod sim_cmd;
+mod stop_cmd;
 mod store;
 
 /// Logs to stderr at `info`, or as `RUST_LOG` says, in colour only on a terminal (journald
@@ -60,6 +63,12 @@ enum Command {
     Daemon(daemon::DaemonArgs),
     /// Run the sim, the link and the daemon on localhost with the example missions.
     Demo(demo::DemoArgs),
+    /// Send a signed FULL_STOP to a vehicle's safety listener and wait for its acknowledgement.
+    Stop(stop_cmd::SendArgs),
+    /// Send a signed RESUME (releases a latched full stop) and wait for its acknowledgement.
+    Resume(stop_cmd::SendArgs),
+    /// Send a signed PING (liveness; feeds the dead-man) and wait for its acknowledgement.
+    Ping(stop_cmd::SendArgs),
 }
 
 fn main() -> ExitCode {
@@ -70,5 +79,8 @@ fn main() -> ExitCode {
         Command::Sim(args) => sim_cmd::run_sim(args),
         Command::Daemon(args) => daemon::run(args),
         Command::Demo(args) => demo::run(args),
+        Command::Stop(args) => stop_cmd::run(safety_datagram::Command::FullStop, args),
+        Command::Resume(args) => stop_cmd::run(safety_datagram::Command::Resume, args),
+        Command::Ping(args) => stop_cmd::run(safety_datagram::Command::Ping, args),
     }
 }
