@@ -10,13 +10,19 @@
 //!   consecutive keyframes at the same point, e.g. a pan from a fixed look-from): there the
 //!   progress is held constant. Each moving piece is a minimum-snap spline of degree 9
 //!   ([`crate::spline`]) in time through its knots. At the start and the end of the shot
-//!   its first derivative is zero (the shot begins and ends in a hover, as the mission
-//!   format and Horus specify; acceleration may start non-zero). Where a piece meets a
+//!   its derivatives 1 to 3 ([`HOVER_ORDER`]) are zero: the camera's velocity,
+//!   acceleration and jerk vanish there, so the shot begins and ends in a hover and a
+//!   vehicle hovering at the first pose starts it without a step in attitude (mission
+//!   format, "Timing conventions"; the 4th derivative stays free). Where a piece meets a
 //!   hold, derivatives 1 to 4 are zero, so it joins the hold C4. Degree 9 rather than 7
 //!   because a single segment between two holds has ten end conditions.
-//!   (Zeroing derivatives 1–4 at the shot's ends too was tried and rejected: with the
-//!   keyframes' times fixed it makes the rate swing from twice the average to backwards
-//!   between evenly spaced knots.)
+//!   The price of resting ends with the keyframes' times fixed: the curve must catch up
+//!   with the average rate inside the first interval and give it back in the last, and
+//!   the minimum-snap spline spreads that swing over the shot. On evenly spaced knots the
+//!   rate peaks at about 2.1× the average (1.36× with the rate alone zero at the ends)
+//!   and falls to zero at the middle knot of four intervals (the unconstrained curve dips
+//!   1.4 % backwards there and is refitted, below). Zeroing the 4th derivative too, tried
+//!   before, swings further still.
 //! - The curve must increase inside each moving piece. Easing points that cannot lie on an
 //!   increasing curve (progress not strictly between the neighbouring knots, or inside a
 //!   hold) are **dropped** ([`EasingRepair::Dropped`]). When the minimum-snap spline through
@@ -32,6 +38,17 @@ use crate::spline::{EndConditions, Spline, SplineError};
 
 /// Degree of the progress splines.
 pub const PROGRESS_DEGREE: usize = 9;
+
+/// Highest derivative of a progress curve that is zero at the start and the end of a shot:
+/// rate, acceleration and jerk, so the camera starts and ends in a hover (mission format,
+/// "Timing conventions").
+pub const HOVER_ORDER: usize = 3;
+
+/// The end conditions of a moving piece at the start or the end of the shot: derivatives
+/// 1..=[`HOVER_ORDER`] zero.
+pub fn hover_end() -> Vec<(usize, f64)> {
+    (1..=HOVER_ORDER).map(|k| (k, 0.0)).collect()
+}
 
 /// Progress differences at or below this count as "no movement" (a hold).
 pub const HOLD_EPSILON: f64 = 1e-9;
@@ -247,7 +264,7 @@ impl ProgressCurve {
                 per_interval[i..j].iter().flatten().map(|e| e.1).collect();
             let end_condition = |shot_end: bool| {
                 if shot_end {
-                    vec![(1, 0.0)]
+                    hover_end()
                 } else {
                     EndConditions::rest().start
                 }
@@ -383,7 +400,7 @@ mod tests {
     }
 
     #[test]
-    fn passes_through_knots_starts_and_ends_with_zero_rate() {
+    fn passes_through_knots_starts_and_ends_at_rest() {
         let keys = [k(0.0, 0.0), k(4.0, 0.3), k(10.0, 1.0)];
         let (c, rep) = ProgressCurve::new(&keys, &[k(2.0, 0.1)]).unwrap();
         assert!(
@@ -395,20 +412,61 @@ mod tests {
             assert!((c.eval(kn.t)[0] - kn.progress).abs() < 1e-9);
         }
         for t in [0.0, 10.0] {
-            assert!(c.eval(t)[1].abs() < 1e-9);
+            for d in 1..=HOVER_ORDER {
+                assert!(c.eval(t)[d].abs() < 1e-9, "derivative {d} at t = {t}");
+            }
         }
         assert!(c.min_rate().unwrap() > -NONDECREASING_TOLERANCE * 0.1);
     }
 
+    /// With the keyframe times fixed, a curve at rest at both ends must catch up with the
+    /// average rate inside the first interval and slow down in the last: on evenly spaced
+    /// knots the minimum-snap rate swings between about 2.1× the average and (refitted
+    /// non-decreasing) zero at the middle knot. Pinned so that a change to the swing shows.
     #[test]
-    fn evenly_spaced_knots_give_a_near_constant_rate() {
+    fn evenly_spaced_knots_swing_about_the_average_rate() {
         let keys: Vec<ProgressKnot> = (0..=4).map(|i| k(i as f64 * 5.0, i as f64 / 4.0)).collect();
         let (c, rep) = ProgressCurve::new(&keys, &[]).unwrap();
-        assert!(rep.is_empty(), "{rep:?}");
-        for i in 1..8 {
-            // Within ±40 % of the average rate away from the ends.
-            let r = c.eval(2.5 * i as f64)[1];
-            assert!((r - 0.05).abs() < 0.02, "rate {r} at {}", 2.5 * i as f64);
+        // The unconstrained curve dips to −1.4 % of the average rate at t = 10 s.
+        assert!(
+            matches!(rep[..], [EasingRepair::Constrained { t_backwards, .. }] if t_backwards == 10.0),
+            "{rep:?}"
+        );
+        let avg = 0.05;
+        let rates: Vec<f64> = (0..=2000).map(|i| c.eval(i as f64 * 0.01)[1]).collect();
+        let peak = rates.iter().copied().fold(0.0, f64::max);
+        assert!(peak > 2.0 * avg && peak < 2.2 * avg, "peak rate {peak}");
+        assert!(rates.iter().all(|&r| r >= -NONDECREASING_TOLERANCE * avg));
+        for kn in &keys {
+            assert!((c.eval(kn.t)[0] - kn.progress).abs() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn the_shot_starts_and_ends_at_rest_to_the_third_derivative() {
+        for (keys, easing) in [
+            (vec![k(0.0, 0.0), k(10.0, 1.0)], vec![]),
+            (
+                vec![k(0.0, 0.0), k(4.0, 0.3), k(10.0, 1.0)],
+                vec![k(2.0, 0.1)],
+            ),
+            // Starting and ending with a hold: the moving piece is at rest where it joins it.
+            (
+                vec![k(0.0, 0.0), k(2.0, 0.0), k(6.0, 1.0), k(8.0, 1.0)],
+                vec![],
+            ),
+        ] {
+            let (c, _) = ProgressCurve::new(&keys, &easing).unwrap();
+            for t in [0.0, c.duration()] {
+                let e = c.eval(t);
+                for (d, v) in e.iter().enumerate().skip(1).take(HOVER_ORDER) {
+                    assert!(v.abs() < 1e-9, "{keys:?}: derivative {d} at t = {t} is {v}");
+                }
+            }
+            // The 4th derivative is free at a shot's end (zero only next to a hold).
+            if keys[1].progress > 0.0 {
+                assert!(c.eval(0.0)[4].abs() > 1e-6, "{keys:?}");
+            }
         }
     }
 
@@ -470,8 +528,8 @@ mod tests {
         // spline overshoots and comes back; the refit never goes backwards.
         let keys = [k(0.0, 0.0), k(0.5, 0.999), k(30.0, 1.0)];
         let ends = EndConditions {
-            start: vec![(1, 0.0)],
-            end: vec![(1, 0.0)],
+            start: hover_end(),
+            end: hover_end(),
         };
         let free = Spline::fit(
             &[0.0, 0.5, 30.0],
