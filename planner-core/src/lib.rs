@@ -3,6 +3,7 @@
 //! No I/O, no async, no threads it does not own. SI units everywhere (m, s, rad); planning
 //! happens in a local ENU frame (x east, y north, z up) about the mission's origin.
 
+pub mod airspace;
 pub mod arclength;
 pub mod chain;
 pub mod dynamics;

@@ -3,8 +3,9 @@
 //! Field by field documentation, with an example, is in `docs/plan-report.md`. Values are
 //! SI except angles, which are in degrees and say so in their unit (`"deg"`).
 
+use crate::airspace::{AirspaceExtreme, AirspaceReport, AirspaceViolation};
 use crate::dynamics::FlatSample;
-use crate::feasibility::{Extreme, FeasibilityReport, Quantity, Violation};
+use crate::feasibility::{Bound, Extreme, FeasibilityReport, Quantity, Violation};
 use crate::retime::RetimeInfo;
 use crate::vehicle::Vehicle;
 use serde::Serialize;
@@ -21,10 +22,13 @@ pub struct PlanReport {
     pub vehicle: String,
     /// Duration of the plan that would be flown, s.
     pub duration_s: f64,
-    /// Whether the plan that would be flown respects every limit.
+    /// Whether the plan that would be flown respects every limit: the vehicle's and the
+    /// airspace's.
     pub feasible: bool,
     /// Per quantity, its extreme over the plan: the maximum for an upper limit, the minimum
-    /// for a lower one (`thrust_min[i]`, `gimbal_pitch_min`).
+    /// for a lower one (`thrust_min[i]`, `gimbal_pitch_min`, `height_min`). The airspace's
+    /// quantities (`height_min`, and with a fence `height_max` and `fence_outside`) are
+    /// here with the vehicle's.
     pub max: BTreeMap<String, ExtremeOut>,
     /// Per quantity, its limit.
     pub limits: BTreeMap<String, LimitOut>,
@@ -48,7 +52,7 @@ pub struct PlanReport {
 pub struct ExtremeOut {
     /// Value at the extreme, in `unit`.
     pub value: f64,
-    /// `"N"`, `"m/s"` or `"deg"`.
+    /// `"N"`, `"m/s"`, `"deg"` or `"m"`.
     pub unit: &'static str,
     /// Time of the extreme, s.
     pub t: f64,
@@ -63,7 +67,7 @@ pub struct ExtremeOut {
 pub struct LimitOut {
     /// The limit, in `unit`.
     pub value: f64,
-    /// `"N"`, `"m/s"` or `"deg"`.
+    /// `"N"`, `"m/s"`, `"deg"` or `"m"`.
     pub unit: &'static str,
     /// `"max"` (value must stay at or below) or `"min"` (at or above).
     pub kind: &'static str,
@@ -72,7 +76,7 @@ pub struct LimitOut {
 /// An interval where one limit is broken.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct ViolationOut {
-    /// Quantity name, e.g. `thrust_max[2]`, `speed_horizontal`, `tilt`.
+    /// Quantity name, e.g. `thrust_max[2]`, `speed_horizontal`, `tilt`, `height_min`.
     pub quantity: String,
     /// Start of the interval, s.
     pub t_start: f64,
@@ -84,8 +88,59 @@ pub struct ViolationOut {
     pub t_worst: f64,
     /// The limit, in `unit`.
     pub limit: f64,
-    /// `"N"`, `"m/s"` or `"deg"`.
+    /// `"N"`, `"m/s"`, `"deg"` or `"m"`.
     pub unit: &'static str,
+}
+
+/// The airspace check of a plan in report form: the quantities of the airspace, with the
+/// shapes of a shot report's `max`, `limits` and `violations`.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct AirspaceOut {
+    /// No airspace limit is broken.
+    pub feasible: bool,
+    /// Per quantity, its extreme (the lowest height for `height_min`).
+    pub max: BTreeMap<String, ExtremeOut>,
+    /// Per quantity, its limit.
+    pub limits: BTreeMap<String, LimitOut>,
+    /// Every interval where an airspace limit is broken, in time order.
+    pub violations: Vec<ViolationOut>,
+}
+
+impl AirspaceOut {
+    /// The report form of an airspace check.
+    pub fn of(check: &AirspaceReport) -> Self {
+        let kind = |b: Bound| match b {
+            Bound::Upper => "max",
+            Bound::Lower => "min",
+        };
+        AirspaceOut {
+            feasible: check.feasible,
+            max: check
+                .extremes
+                .iter()
+                .map(|e| (e.quantity.to_string(), ExtremeOut::from_airspace(e)))
+                .collect(),
+            limits: check
+                .extremes
+                .iter()
+                .map(|e| {
+                    (
+                        e.quantity.to_string(),
+                        LimitOut {
+                            value: e.limit,
+                            unit: e.quantity.unit(),
+                            kind: kind(e.quantity.bound()),
+                        },
+                    )
+                })
+                .collect(),
+            violations: check
+                .violations
+                .iter()
+                .map(ViolationOut::from_airspace)
+                .collect(),
+        }
+    }
 }
 
 /// One sample of the plan.
@@ -126,6 +181,16 @@ impl ExtremeOut {
             within: e.margin >= 0.0,
         }
     }
+
+    fn from_airspace(e: &AirspaceExtreme) -> Self {
+        ExtremeOut {
+            value: e.value,
+            unit: e.quantity.unit(),
+            t: e.t,
+            limit: e.limit,
+            within: e.margin >= 0.0,
+        }
+    }
 }
 
 impl ViolationOut {
@@ -140,6 +205,19 @@ impl ViolationOut {
             t_worst: v.t_worst,
             limit: display(q, v.limit),
             unit: q.display(0.0).1,
+        }
+    }
+
+    /// The report form of an airspace violation.
+    pub fn from_airspace(v: &AirspaceViolation) -> Self {
+        ViolationOut {
+            quantity: v.quantity.to_string(),
+            t_start: v.t_start,
+            t_end: v.t_end,
+            worst: v.worst,
+            t_worst: v.t_worst,
+            limit: v.limit,
+            unit: v.quantity.unit(),
         }
     }
 }
@@ -212,6 +290,20 @@ impl PlanReport {
             retime: None,
             samples: None,
         }
+    }
+
+    /// Adds the airspace check of the plan flown: its quantities join `max` and `limits`, its
+    /// violations join `violations` (in time order) and make the plan infeasible.
+    pub fn with_airspace(mut self, check: &AirspaceReport) -> Self {
+        let out = AirspaceOut::of(check);
+        self.max.extend(out.max);
+        self.limits.extend(out.limits);
+        self.violations.extend(out.violations);
+        // Stable: at equal start times the vehicle's limits stay first.
+        self.violations
+            .sort_by(|a, b| a.t_start.total_cmp(&b.t_start));
+        self.feasible &= out.feasible;
+        self
     }
 
     /// Adds every sample of `check` (the same check the report was made from).

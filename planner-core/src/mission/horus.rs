@@ -209,6 +209,7 @@ pub fn import(v: &Value, presets: &VehiclePresets) -> Result<ShotMission, Missio
         retime: RetimeMode::Auto,
         vehicle,
         camera_hfov_rad,
+        airspace: crate::airspace::Airspace::default(),
         source: MissionSource::Horus { warnings },
     })
 }

@@ -33,6 +33,14 @@
 //! - **Vehicle overrides** keep the preset's `name`; degrees (`tilt_max_deg`,
 //!   `gimbal_pitch_deg`) become radians.
 //! - `name` is required and must not be empty.
+//! - **Airspace** (`airspace`): `floor_m` is a finite height above home within ±10 km
+//!   (default 2 m); `fence` has exactly one of `radius_m` (> 0) and `polygon`, and a
+//!   `ceiling_m` above the floor. Polygon vertices are `[lat, lon]` degrees, need an
+//!   `origin`, are converted to ENU about it and must lie within [`MAX_RANGE_M`]; 3 to
+//!   [`crate::airspace::MAX_POLYGON_VERTICES`] of them, the first may be repeated at the
+//!   end (GeoJSON style: the repeat is dropped), and they must make a simple polygon
+//!   ([`crate::airspace::validate_polygon`]). Heights are above home: a plan made before
+//!   home is known uses the origin as home.
 
 mod aabb;
 mod error;
@@ -48,6 +56,7 @@ pub use aabb::Aabb;
 pub use error::MissionError;
 pub use presets::VehiclePresets;
 
+use crate::airspace::Airspace;
 use crate::geo::Geodetic;
 #[cfg(doc)]
 use crate::geo::LocalFrame;
@@ -92,6 +101,10 @@ pub struct ShotMission {
     /// Horizontal field of view of the camera, rad (from Horus `lensProps`); `None` for
     /// flightd missions.
     pub camera_hfov_rad: Option<f64>,
+    /// Where the vehicle may fly (`airspace`; the default floor of 2 m above home and no
+    /// fence when absent, and always for Horus files). Heights are above home; a plan made
+    /// before home is known uses the origin as home.
+    pub airspace: Airspace,
     /// Where the mission came from.
     pub source: MissionSource,
 }
@@ -177,6 +190,10 @@ pub struct ScanMission {
     pub safety_margin_m: f64,
     /// The vehicle: preset with overrides applied, validated.
     pub vehicle: Vehicle,
+    /// Where the vehicle may fly (`airspace`, default floor 2 m above home, no fence); the
+    /// flown trajectory is checked against it. Heights are above home; a plan made before
+    /// home is known uses the origin as home. (`scan_region` may reach below the floor.)
+    pub airspace: Airspace,
 }
 
 /// The budget of a scan path.

@@ -27,6 +27,8 @@ pub(crate) struct ShotFile {
     pub retime: Option<RetimeMode>,
     #[serde(default)]
     pub vehicle: Option<VehicleWire>,
+    #[serde(default)]
+    pub airspace: Option<AirspaceWire>,
 }
 
 /// A scan mission as written.
@@ -51,6 +53,30 @@ pub(crate) struct ScanFile {
     pub safety_margin_m: f64,
     #[serde(default)]
     pub vehicle: Option<VehicleWire>,
+    #[serde(default)]
+    pub airspace: Option<AirspaceWire>,
+}
+
+/// `airspace`: the floor (m above home) and an optional fence.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct AirspaceWire {
+    #[serde(default)]
+    pub floor_m: Option<f64>,
+    #[serde(default)]
+    pub fence: Option<FenceWire>,
+}
+
+/// `airspace.fence`: `radius_m` (a cylinder about home) or `polygon` (`[lat, lon]` degrees),
+/// and `ceiling_m` (m above home).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct FenceWire {
+    #[serde(default)]
+    pub radius_m: Option<f64>,
+    #[serde(default)]
+    pub polygon: Option<Vec<[f64; 2]>>,
+    pub ceiling_m: f64,
 }
 
 /// `origin`: WGS84 degrees and metres above mean sea level.

@@ -8,11 +8,16 @@ use serde_json::Value;
 
 use super::error::{Errors, MissionError, ROOT};
 use super::types::{
-    AabbWire, OriginWire, PositionWire, ScanFile, ShotFile, VehicleOverrides, VehicleWire,
+    AabbWire, AirspaceWire, FenceWire, OriginWire, PositionWire, ScanFile, ShotFile,
+    VehicleOverrides, VehicleWire,
 };
 use super::{
     Aabb, Budget, EasingPoint, FORMAT, Keyframe, MAX_RANGE_M, MIN_LOOK_DISTANCE_M, Mission,
     MissionSource, ScanMission, ShotMission, VehiclePresets,
+};
+use crate::airspace::{
+    Airspace, DEFAULT_FLOOR_M, Fence, MAX_POLYGON_VERTICES, MIN_EDGE_M, PolygonError,
+    validate_polygon,
 };
 use crate::geo::{GeoError, Geodetic, LocalFrame};
 use crate::planning::limits::{
@@ -550,8 +555,9 @@ fn shot(f: &ShotFile, presets: &VehiclePresets) -> Result<ShotMission, Errors> {
         );
     }
     let vehicle = vehicle(f.vehicle.as_ref(), presets, &mut errs);
-    match vehicle {
-        Some(vehicle) if errs.is_empty() => Ok(ShotMission {
+    let airspace = airspace(f.airspace.as_ref(), &origin, &mut errs);
+    match (vehicle, airspace) {
+        (Some(vehicle), Some(airspace)) if errs.is_empty() => Ok(ShotMission {
             name: f.name.clone(),
             origin: origin.geodetic(),
             keyframes,
@@ -560,6 +566,7 @@ fn shot(f: &ShotFile, presets: &VehiclePresets) -> Result<ShotMission, Errors> {
             retime: f.retime.unwrap_or_default(),
             vehicle,
             camera_hfov_rad: None,
+            airspace,
             source: MissionSource::Flightd,
         }),
         _ => Err(errs),
@@ -592,6 +599,145 @@ fn region(w: &AabbWire, path: &str, home: bool, errs: &mut Errors) -> Option<Aab
     check_range(&b.min, &format!("{path}.min"), home, errs);
     check_range(&b.max, &format!("{path}.max"), home, errs);
     (errs.0.len() == n).then_some(b)
+}
+
+/// `airspace`: the floor (default [`DEFAULT_FLOOR_M`]) and the fence; `None` when invalid
+/// (reported).
+fn airspace(w: Option<&AirspaceWire>, origin: &Origin, errs: &mut Errors) -> Option<Airspace> {
+    let Some(w) = w else {
+        return Some(Airspace::default());
+    };
+    let n = errs.0.len();
+    let floor_m = w.floor_m.unwrap_or(DEFAULT_FLOOR_M);
+    let floor_ok = floor_m.is_finite() && floor_m.abs() <= MAX_RANGE_M;
+    if !floor_ok {
+        errs.push(
+            "airspace.floor_m",
+            format!(
+                "must be a finite height above home within ±{MAX_RANGE_M} m (default {DEFAULT_FLOOR_M}), got {floor_m}"
+            ),
+        );
+    }
+    let fence = match &w.fence {
+        None => None,
+        Some(f) => fence(f, floor_ok.then_some(floor_m), origin, errs),
+    };
+    (errs.0.len() == n).then_some(Airspace { floor_m, fence })
+}
+
+/// `airspace.fence`; `None` when invalid (reported). `floor_m` is `None` when the floor
+/// itself was refused.
+fn fence(f: &FenceWire, floor_m: Option<f64>, origin: &Origin, errs: &mut Errors) -> Option<Fence> {
+    let n = errs.0.len();
+    let ceiling_m = f.ceiling_m;
+    // The shape first, then the ceiling: the order of the spec's examples.
+    let fence = match (f.radius_m, &f.polygon) {
+        (Some(radius_m), None) => positive(radius_m, "airspace.fence.radius_m", "m", errs)
+            .then_some(Fence::Cylinder {
+                radius_m,
+                ceiling_m,
+            }),
+        (None, Some(polygon)) => {
+            polygon_fence(polygon, origin, errs).map(|vertices_enu| Fence::Polygon {
+                vertices_enu,
+                ceiling_m,
+            })
+        }
+        (Some(_), Some(_)) | (None, None) => {
+            errs.push(
+                "airspace.fence",
+                "give exactly one of radius_m (a cylinder about home) or polygon ([[lat, lon], …] degrees)",
+            );
+            None
+        }
+    };
+    if !ceiling_m.is_finite() {
+        errs.push(
+            "airspace.fence.ceiling_m",
+            format!("must be a finite height above home in m, got {ceiling_m}"),
+        );
+    } else if let Some(floor) = floor_m
+        && ceiling_m <= floor
+    {
+        errs.push(
+            "airspace.fence.ceiling_m",
+            format!(
+                "must be above the floor (airspace.floor_m = {floor} m above home), got {ceiling_m}"
+            ),
+        );
+    }
+    if errs.0.len() == n { fence } else { None }
+}
+
+/// `airspace.fence.polygon`: `[lat, lon]` vertices converted to ENU `[x, y]` about the
+/// origin; `None` when invalid (reported).
+fn polygon_fence(
+    polygon: &[[f64; 2]],
+    origin: &Origin,
+    errs: &mut Errors,
+) -> Option<Vec<[f64; 2]>> {
+    const PATH: &str = "airspace.fence.polygon";
+    if polygon.len() > MAX_POLYGON_VERTICES + 1 {
+        // Refused before any vertex is converted (one more for a repeated first vertex).
+        errs.push(
+            PATH,
+            PolygonError::TooManyVertices(polygon.len()).to_string(),
+        );
+        return None;
+    }
+    let frame = match origin {
+        Origin::Frame(f) => f,
+        Origin::Invalid => return None,
+        Origin::Home => {
+            errs.push(
+                PATH,
+                "[lat, lon] vertices need the mission's \"origin\"; add one or use a cylinder (radius_m) about home",
+            );
+            return None;
+        }
+    };
+    let n = errs.0.len();
+    let alt = frame.origin().alt_m;
+    let mut vertices = Vec::with_capacity(polygon.len());
+    for (i, &[lat, lon]) in polygon.iter().enumerate() {
+        let g = Geodetic::new(lat, lon, alt);
+        if let Err(e) = g.validate() {
+            let coordinate = match e {
+                GeoError::LongitudeOutOfRange { .. } => 1,
+                _ => 0,
+            };
+            errs.push(format!("{PATH}[{i}][{coordinate}]"), e.to_string());
+            continue;
+        }
+        let enu = frame.to_enu(&g);
+        let flat = Vector3::new(enu.x, enu.y, 0.0);
+        if check_range(&flat, &format!("{PATH}[{i}]"), false, errs) {
+            vertices.push([enu.x, enu.y]);
+        }
+    }
+    if errs.0.len() != n {
+        return None;
+    }
+    // A repeated first vertex closes the ring (GeoJSON style): dropped.
+    if vertices.len() > 3 {
+        let (first, last) = (vertices[0], vertices[vertices.len() - 1]);
+        if (first[0] - last[0]).hypot(first[1] - last[1]) < MIN_EDGE_M {
+            vertices.pop();
+        }
+    }
+    match validate_polygon(&vertices) {
+        Ok(()) => Some(vertices),
+        Err(e) => {
+            let path = match e {
+                PolygonError::RepeatedVertex { index, .. } | PolygonError::NotFinite { index } => {
+                    format!("{PATH}[{index}]")
+                }
+                _ => PATH.to_string(),
+            };
+            errs.push(path, e.to_string());
+            None
+        }
+    }
 }
 
 fn scan(f: &ScanFile, presets: &VehiclePresets) -> Result<ScanMission, Errors> {
@@ -676,25 +822,30 @@ fn scan(f: &ScanFile, presets: &VehiclePresets) -> Result<ScanMission, Errors> {
             ),
         );
     }
-    match (scan_region, flight_region, budget, root, vehicle) {
-        (Some(scan_region), Some(flight_region), Some(budget), Some(root), Some(vehicle))
-            if errs.is_empty() =>
-        {
-            Ok(ScanMission {
-                name: f.name.clone(),
-                origin: origin.geodetic(),
-                scene: f.scene.clone(),
-                scan_region,
-                flight_region,
-                grid_spacing_m: f.grid_spacing_m,
-                budget,
-                speed_mps: f.speed_mps,
-                image_interval_m: f.image_interval_m,
-                root,
-                safety_margin_m: f.safety_margin_m,
-                vehicle,
-            })
-        }
+    let airspace = airspace(f.airspace.as_ref(), &origin, &mut errs);
+    match (scan_region, flight_region, budget, root, vehicle, airspace) {
+        (
+            Some(scan_region),
+            Some(flight_region),
+            Some(budget),
+            Some(root),
+            Some(vehicle),
+            Some(airspace),
+        ) if errs.is_empty() => Ok(ScanMission {
+            name: f.name.clone(),
+            origin: origin.geodetic(),
+            scene: f.scene.clone(),
+            scan_region,
+            flight_region,
+            grid_spacing_m: f.grid_spacing_m,
+            budget,
+            speed_mps: f.speed_mps,
+            image_interval_m: f.image_interval_m,
+            root,
+            safety_margin_m: f.safety_margin_m,
+            vehicle,
+            airspace,
+        }),
         _ => Err(errs),
     }
 }
@@ -1280,6 +1431,233 @@ mod tests {
             "{errs:?}"
         );
         assert_eq!(parse(&v).unwrap_err().path, "origin.lat");
+    }
+
+    /// `[lat, lon]` of the ENU point (x, y) about the spec shot's origin.
+    fn lat_lon(x: f64, y: f64) -> [f64; 2] {
+        let f = LocalFrame::new(Geodetic::new(37.427475, -122.170251, 32.0)).unwrap();
+        let g = f.to_geodetic(&Vector3::new(x, y, 0.0));
+        [g.lat_deg, g.lon_deg]
+    }
+
+    #[test]
+    fn airspace_defaults_to_a_two_metre_floor_without_a_fence() {
+        let s = shot(&shot_doc());
+        assert_eq!(
+            s.airspace,
+            Airspace {
+                floor_m: 2.0,
+                fence: None
+            }
+        );
+        let mut v = shot_doc();
+        v["airspace"] = json!({});
+        assert_eq!(shot(&v).airspace, Airspace::default());
+    }
+
+    #[test]
+    fn airspace_cylinders_and_polygons_resolve() {
+        let mut v = shot_doc();
+        v["airspace"] = json!({"floor_m": 5.0, "fence": {"radius_m": 300, "ceiling_m": 120}});
+        assert_eq!(
+            shot(&v).airspace,
+            Airspace {
+                floor_m: 5.0,
+                fence: Some(Fence::Cylinder {
+                    radius_m: 300.0,
+                    ceiling_m: 120.0
+                })
+            }
+        );
+        // A 200 m square about the origin, given in degrees: back in ENU to a millimetre.
+        let square = [
+            (-100.0, -100.0),
+            (100.0, -100.0),
+            (100.0, 100.0),
+            (-100.0, 100.0),
+        ];
+        let ring: Vec<[f64; 2]> = square.iter().map(|&(x, y)| lat_lon(x, y)).collect();
+        for closed in [false, true] {
+            let mut ring = ring.clone();
+            if closed {
+                // GeoJSON style: the first vertex repeated at the end is dropped.
+                ring.push(ring[0]);
+            }
+            v["airspace"] = json!({"fence": {"polygon": ring, "ceiling_m": 60}});
+            let a = shot(&v).airspace;
+            assert_eq!(a.floor_m, 2.0);
+            let Some(Fence::Polygon {
+                vertices_enu,
+                ceiling_m,
+            }) = a.fence
+            else {
+                panic!("{a:?}")
+            };
+            assert_eq!(ceiling_m, 60.0);
+            assert_eq!(vertices_enu.len(), 4, "closed: {closed}");
+            for (p, &(x, y)) in vertices_enu.iter().zip(&square) {
+                assert!((p[0] - x).abs() < 1e-3 && (p[1] - y).abs() < 1e-3, "{p:?}");
+            }
+        }
+        // Scans take an airspace too.
+        let mut v = scan_doc();
+        v["airspace"] = json!({"floor_m": 0.5});
+        let Mission::Scan(m) = parse(&v).unwrap() else {
+            panic!("a scan")
+        };
+        assert_eq!(m.airspace.floor_m, 0.5);
+        let Mission::Scan(m) = parse(&scan_doc()).unwrap() else {
+            panic!("a scan")
+        };
+        assert_eq!(m.airspace, Airspace::default());
+    }
+
+    #[test]
+    fn airspace_errors_name_their_path() {
+        let square: Vec<[f64; 2]> = [
+            (-100.0, -100.0),
+            (100.0, -100.0),
+            (100.0, 100.0),
+            (-100.0, 100.0),
+        ]
+        .iter()
+        .map(|&(x, y)| lat_lon(x, y))
+        .collect();
+        let with = |ring: Vec<[f64; 2]>| json!({"fence": {"polygon": ring, "ceiling_m": 60}});
+        let mut far = square.clone();
+        far[2] = lat_lon(12_000.0, 100.0);
+        let mut bad_lat = square.clone();
+        bad_lat[1][0] = 95.0;
+        let mut bad_lon = square.clone();
+        bad_lon[3][1] = -181.0;
+        let mut bow_tie = square.clone();
+        bow_tie.swap(1, 2);
+        let mut repeated = square.clone();
+        repeated.insert(2, square[1]);
+        let tiny: Vec<[f64; 2]> = [(0.0, 0.0), (0.5, 0.0), (0.0, 0.5)]
+            .iter()
+            .map(|&(x, y)| lat_lon(x, y))
+            .collect();
+        let many: Vec<[f64; 2]> = (0..1002)
+            .map(|i| {
+                let a = i as f64 / 1002.0 * std::f64::consts::TAU;
+                lat_lon(200.0 * a.cos(), 200.0 * a.sin())
+            })
+            .collect();
+        let cases: Vec<(Value, &str, Vec<&str>)> = vec![
+            (
+                json!({"floor": 2}),
+                "airspace",
+                vec!["unknown field `floor`"],
+            ),
+            (
+                json!({"floor_m": 2e4}),
+                "airspace.floor_m",
+                vec!["finite height", "10000"],
+            ),
+            (
+                json!({"fence": {"ceiling_m": 120}}),
+                "airspace.fence",
+                vec!["exactly one of radius_m", "polygon"],
+            ),
+            (
+                json!({"fence": {"radius_m": 300, "polygon": square, "ceiling_m": 120}}),
+                "airspace.fence",
+                vec!["exactly one"],
+            ),
+            (
+                json!({"fence": {"radius_m": 0, "ceiling_m": 120}}),
+                "airspace.fence.radius_m",
+                vec!["> 0 m"],
+            ),
+            (
+                json!({"fence": {"radius_m": 300}}),
+                "airspace.fence",
+                vec!["missing field `ceiling_m`"],
+            ),
+            (
+                json!({"fence": {"radius_m": 300, "ceiling_m": 120, "floor_m": 3}}),
+                "airspace.fence.floor_m",
+                vec!["unknown field `floor_m`"],
+            ),
+            (
+                json!({"floor_m": 10, "fence": {"radius_m": 300, "ceiling_m": 10}}),
+                "airspace.fence.ceiling_m",
+                vec!["above the floor", "10 m"],
+            ),
+            (
+                with(square[..2].to_vec()),
+                "airspace.fence.polygon",
+                vec!["at least 3 vertices, got 2"],
+            ),
+            (
+                with(many),
+                "airspace.fence.polygon",
+                vec!["at most 1000 vertices, got 1002"],
+            ),
+            (
+                with(bad_lat),
+                "airspace.fence.polygon[1][0]",
+                vec!["latitude"],
+            ),
+            (
+                with(bad_lon),
+                "airspace.fence.polygon[3][1]",
+                vec!["longitude"],
+            ),
+            (
+                with(far),
+                "airspace.fence.polygon[2]",
+                vec!["km from the origin"],
+            ),
+            (
+                with(bow_tie),
+                "airspace.fence.polygon",
+                vec!["must be simple", "edges 0–1 and 2–3"],
+            ),
+            (
+                with(repeated),
+                "airspace.fence.polygon[2]",
+                vec!["consecutive vertices must differ"],
+            ),
+            (with(tiny), "airspace.fence.polygon", vec!["encloses"]),
+            (
+                json!({"fence": {"polygon": [[37.4, -122.1, 3.0], [37.5, -122.1], [37.5, -122.2]], "ceiling_m": 60}}),
+                "airspace.fence.polygon[0]",
+                vec!["invalid length 3"],
+            ),
+        ];
+        for (airspace, path, words) in cases {
+            let mut v = shot_doc();
+            v["airspace"] = airspace.clone();
+            let e = parse(&v).expect_err("the airspace should be refused");
+            assert!(
+                e.path == path || (path == "airspace" && e.path.starts_with(path)),
+                "{airspace}: {e}"
+            );
+            for w in words {
+                assert!(e.reason.contains(w), "{airspace}: {e} should mention {w:?}");
+            }
+        }
+        // A polygon needs the origin its vertices are converted about.
+        let mut v = shot_doc();
+        v.as_object_mut().unwrap().remove("origin");
+        v["airspace"] = with(square);
+        fails_at(&v, "airspace.fence.polygon", &["origin", "radius_m"]);
+        // Every airspace error is collected with the rest.
+        let mut v = shot_doc();
+        v["name"] = json!("");
+        v["airspace"] = json!({"floor_m": 50, "fence": {"radius_m": -1, "ceiling_m": 20}});
+        let errs = parse_mission_all_errors(&v.to_string(), &presets()).unwrap_err();
+        let paths: Vec<&str> = errs.iter().map(|e| e.path.as_str()).collect();
+        assert_eq!(
+            paths,
+            [
+                "name",
+                "airspace.fence.radius_m",
+                "airspace.fence.ceiling_m"
+            ]
+        );
     }
 
     #[test]

@@ -8,18 +8,26 @@
 //! `flightd plan` and the daemon's plan jobs both call [`plan`] and print
 //! [`MissionPlan::to_json`], so the CLI's `--json` and the API's report are one document.
 //! The input bounds are in [`limits`].
+//!
+//! Every plan is also checked against the mission's airspace ([`crate::airspace`]) on the
+//! same grid, with the mission's origin standing in for home ([`planning_home`]): a plan
+//! is made before home is known, and the daemon checks again against home before it flies.
+//! A shot whose design leaves the airspace is not retimed (timing cannot move the path; its
+//! `retime.reason` says so, as for a gimbal pitch out of range).
 
 pub mod limits;
 mod report;
 
+use crate::airspace::{self, AirspaceViolation};
 use crate::dynamics::{Dynamics, DynamicsError};
 use crate::feasibility::{self, FeasibilityError, FeasibilitySettings};
 use crate::mission::{Mission, MissionError, MissionSource, RetimeMode, ScanMission, ShotMission};
 use crate::plan_report::PlanReport;
-use crate::retime::{self, RetimeError, RetimeSettings};
+use crate::retime::{self, RetimeError, RetimeInfo, RetimeSettings, RetimedTrajectory};
 use crate::scan::{self, ScanError, ScanProblem, ScanSettings, Scene};
 use crate::shot::{ShotError, ShotTrajectory};
 use crate::trajectory::Trajectory;
+use nalgebra::Vector3;
 
 pub use report::{MissionPlan, ScanPlanReport, ScanReportBody};
 
@@ -57,8 +65,8 @@ pub struct Progress {
 /// The options of a plan (those of `flightd plan`; errors name them by their flag).
 #[derive(Clone, Debug, PartialEq)]
 pub struct PlanOptions {
-    /// Shot: time step of the feasibility check, s, in (0, [`limits::MAX_DT_S`]]
-    /// (`--dt`, default 0.02).
+    /// Time step of the feasibility check of a shot and of the airspace check of a shot or
+    /// a scan's flown trajectory, s, in (0, [`limits::MAX_DT_S`]] (`--dt`, default 0.02).
     pub dt_s: f64,
     /// Shot: retime mode overriding the mission's `retime` (`--retime`).
     pub retime: Option<RetimeMode>,
@@ -297,15 +305,34 @@ fn plan_shot(
     let dt_s = options.dt_s;
     too_many_samples(feasibility::grid(designed.duration(), dt_s))?;
 
+    // Where the path goes does not depend on its timing: a design that leaves the airspace
+    // is not retimed.
+    let home = planning_home();
+    let design_airspace = too_many_samples(airspace::check_trajectory(
+        &shot.airspace,
+        &designed,
+        &home,
+        dt_s,
+    ))?;
+
     stage("retime", 0.0);
-    let mode = options.retime.unwrap_or(shot.retime);
-    let mut settings = RetimeSettings::default();
-    if let Some(n) = options.retime_samples {
-        settings.samples = n;
-    }
-    let outcome = retime::retime(&designed, &shot.vehicle, mode, &settings)?;
+    let (retimed, retime_info) = match design_airspace.worst_violation() {
+        Some(v) => (
+            None,
+            RetimeInfo::not_attempted(designed.duration(), airspace_reason(v)),
+        ),
+        None => {
+            let mode = options.retime.unwrap_or(shot.retime);
+            let mut settings = RetimeSettings::default();
+            if let Some(n) = options.retime_samples {
+                settings.samples = n;
+            }
+            let outcome = retime::retime(&designed, &shot.vehicle, mode, &settings)?;
+            (outcome.trajectory, outcome.info)
+        }
+    };
     stage("retime", 1.0);
-    let flown: &dyn Trajectory = match &outcome.trajectory {
+    let flown: &dyn Trajectory = match &retimed {
         Some(t) => t,
         None => &designed,
     };
@@ -318,14 +345,41 @@ fn plan_shot(
     };
     stage("check", 0.0);
     let check = too_many_samples(feasibility::check(&dynamics, flown, &check_settings))?;
+    let airspace_check = too_many_samples(airspace::check_positions(
+        &shot.airspace,
+        check.samples.iter().map(|s| (s.t, s.position)),
+        &home,
+    ))?;
     stage("check", 1.0);
-    let mut report = PlanReport::new(&shot.name, &shot.vehicle, duration_s, dt_s, &check);
+    let mut report = PlanReport::new(&shot.name, &shot.vehicle, duration_s, dt_s, &check)
+        .with_airspace(&airspace_check);
     report.warnings = warnings;
-    report.retime = Some(outcome.info);
+    report.retime = Some(retime_info);
     if options.samples {
         report = report.with_samples(&check);
     }
     Ok(report)
+}
+
+/// Home in the planning frame (ENU m): a plan is made before home is known, so the
+/// mission's origin stands in for it (for a mission without an origin the frame is about
+/// home already). The daemon checks the airspace again against home before it flies.
+pub fn planning_home() -> Vector3<f64> {
+    Vector3::zeros()
+}
+
+/// Why a design that leaves the airspace is not retimed (its `retime.reason`).
+fn airspace_reason(v: &AirspaceViolation) -> String {
+    format!(
+        "the path goes {} ({} {:.2} m against the limit of {} m) between designed t = {:.2} s and {:.2} s: \
+         the path's geometry, not its timing, decides where the vehicle is; move the keyframes or change the airspace",
+        v.quantity.breach(),
+        v.quantity,
+        v.worst,
+        v.limit,
+        v.t_start,
+        v.t_end
+    )
 }
 
 /// The check's errors, [`FeasibilityError::TooManySamples`] worded for `--dt`.
@@ -367,7 +421,23 @@ fn plan_scan(
         (plan, None)
     };
     let report = scan::PlanReport::from_outcome(&plan, problem.budget_m);
-    Ok(ScanPlanReport::new(&m.name, report, baselines))
+    let mut out = ScanPlanReport::new(&m.name, report, baselines);
+    if let Some(f) = &plan.flyable {
+        // The timing flown (the retimed one when there is one): the same positions either
+        // way, at the times they are flown.
+        let home = planning_home();
+        let check = match &f.progress {
+            Some(p) => airspace::check_trajectory(
+                &m.airspace,
+                &RetimedTrajectory::new(&f.trajectory, p.clone()),
+                &home,
+                options.dt_s,
+            ),
+            None => airspace::check_trajectory(&m.airspace, &f.trajectory, &home, options.dt_s),
+        };
+        out = out.with_airspace(&too_many_samples(check)?);
+    }
+    Ok(out)
 }
 
 #[cfg(test)]
@@ -503,6 +573,136 @@ mod tests {
             })
             .collect();
         assert_eq!(check_shot_limits(&s).unwrap_err().path, "keyframes");
+    }
+
+    /// A dash east at 10 m, dipping to a keyframe 1 m above the origin half way: 60 m in
+    /// 6 s, with `airspace` as given.
+    fn dash(airspace: &str) -> Mission {
+        let text = format!(
+            r#"{{"format": "flightd/mission@1", "kind": "shot", "name": "dash",
+            "keyframes": [
+                {{"t": 0, "look_from": [0, 0, 10], "look_at": [0, 40, 0]}},
+                {{"t": 3, "look_from": [30, 0, 1], "look_at": [30, 40, 0]}},
+                {{"t": 6, "look_from": [60, 0, 10], "look_at": [60, 40, 0]}}]{airspace}}}"#
+        );
+        parse_mission(&text, &VehiclePresets::builtin()).unwrap()
+    }
+
+    fn shot_report(m: Mission) -> PlanReport {
+        match plan(&request(m, PlanOptions::default()), &mut |_| {}).unwrap() {
+            MissionPlan::Shot(r) => r,
+            MissionPlan::Scan(_) => panic!("a shot"),
+        }
+    }
+
+    #[test]
+    fn a_dash_below_the_floor_is_infeasible_with_the_interval() {
+        let r = shot_report(dash(""));
+        assert!(!r.feasible);
+        let below: Vec<_> = r
+            .violations
+            .iter()
+            .filter(|v| v.quantity == "height_min")
+            .collect();
+        assert_eq!(below.len(), 1, "{:?}", r.violations);
+        let v = below[0];
+        // Through the 1 m keyframe at t = 3 s, below the default 2 m floor.
+        assert!(
+            v.t_start < 3.0 && v.t_end > 3.0 && v.t_worst > v.t_start,
+            "{v:?}"
+        );
+        assert!(
+            v.worst <= 1.0 + 1e-9 && v.limit == 2.0 && v.unit == "m",
+            "{v:?}"
+        );
+        // On the grid: the samples either side of the interval are at or above the floor,
+        // those inside below it.
+        let designed = ShotTrajectory::from_mission(match &dash("") {
+            Mission::Shot(s) => s,
+            _ => unreachable!(),
+        })
+        .unwrap();
+        for (t, inside) in [
+            (v.t_start, false),
+            (v.t_start + 0.02, true),
+            (v.t_end - 0.02, true),
+            (v.t_end, false),
+        ] {
+            let z = designed.state(t).from[0].z;
+            assert_eq!(z < 2.0, inside, "t = {t}: z = {z}");
+        }
+        let e = &r.max["height_min"];
+        assert!(!e.within && e.value == v.worst && e.limit == 2.0);
+        assert_eq!(r.limits["height_min"].kind, "min");
+        assert!(!r.limits.contains_key("fence_outside"), "no fence");
+        // The retime was not asked: timing cannot lift the path.
+        let rt = r.retime.as_ref().unwrap();
+        assert_eq!((rt.method, rt.feasible, rt.iterations), ("none", false, 0));
+        assert_eq!(r.duration_s, 6.0);
+        let reason = rt.reason.as_deref().unwrap();
+        assert!(
+            reason.contains("below the floor") && reason.contains("move the keyframes"),
+            "{reason}"
+        );
+        let json: serde_json::Value =
+            serde_json::from_str(&MissionPlan::Shot(r).to_json()).unwrap();
+        assert_eq!(json["max"]["height_min"]["unit"], "m");
+        assert!(
+            json["violations"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .any(|v| v["quantity"] == "height_min")
+        );
+    }
+
+    #[test]
+    fn a_lower_floor_lets_the_dash_be_retimed() {
+        let r = shot_report(dash(r#", "airspace": {"floor_m": 0.5}"#));
+        assert!(r.violations.iter().all(|v| v.quantity != "height_min"));
+        assert!(r.max["height_min"].within && r.limits["height_min"].value == 0.5);
+        // 60 m in 6 s is too fast for the IRIS+: the retime ran and made it feasible.
+        let rt = r.retime.as_ref().unwrap();
+        assert!(rt.method != "none" && rt.reason.is_none(), "{rt:?}");
+        assert!(r.feasible && r.duration_s > 6.0, "{:?}", r.violations);
+    }
+
+    #[test]
+    fn a_fence_is_checked_like_any_other_limit() {
+        // A cylinder of 45 m about the origin: the dash leaves it near x = 45 m.
+        let r = shot_report(dash(
+            r#", "airspace": {"floor_m": 0.5, "fence": {"radius_m": 45, "ceiling_m": 9}}"#,
+        ));
+        assert!(!r.feasible);
+        let quantities: Vec<&str> = r.violations.iter().map(|v| v.quantity.as_str()).collect();
+        assert!(
+            quantities.contains(&"fence_outside") && quantities.contains(&"height_max"),
+            "{quantities:?}"
+        );
+        let out = r
+            .violations
+            .iter()
+            .find(|v| v.quantity == "fence_outside")
+            .unwrap();
+        assert!(
+            (out.worst - 15.0).abs() < 1e-6 && out.t_end == 6.0,
+            "{out:?}"
+        );
+        assert_eq!(r.limits["fence_outside"].kind, "max");
+        assert_eq!(r.limits["height_max"].value, 9.0);
+        assert!(
+            r.violations
+                .windows(2)
+                .all(|w| w[0].t_start <= w[1].t_start),
+            "in time order"
+        );
+        assert!(
+            r.retime
+                .unwrap()
+                .reason
+                .unwrap()
+                .contains("outside the fence")
+        );
     }
 
     #[test]

@@ -3,7 +3,8 @@
 
 use serde::Serialize;
 
-use crate::plan_report::PlanReport;
+use crate::airspace::AirspaceReport;
+use crate::plan_report::{AirspaceOut, PlanReport};
 use crate::scan::{self, BaselineReports, FlightStatus, ScanStatus};
 
 /// The report of one planned mission: what `flightd plan --json` prints and the API
@@ -50,10 +51,12 @@ pub struct ScanPlanReport {
     pub name: String,
     /// `"scan"`.
     pub kind: &'static str,
-    /// A path was found (`report.plan.status` is not `nothing_visible`) and its trajectory
+    /// A path was found (`report.plan.status` is not `nothing_visible`), its trajectory
     /// is in free space and feasible for the vehicle (`report.plan.flight.status` is
-    /// `feasible`).
+    /// `feasible`) and inside the airspace (`airspace.feasible`).
     pub feasible: bool,
+    /// The airspace check of the trajectory flown (`None` when no trajectory was built).
+    pub airspace: Option<AirspaceOut>,
     /// The plan and, with `--compare`, the baselines.
     pub report: ScanReportBody,
 }
@@ -77,7 +80,16 @@ impl ScanPlanReport {
             name: name.to_string(),
             kind: "scan",
             feasible,
+            airspace: None,
             report: ScanReportBody { plan, baselines },
         }
+    }
+
+    /// Adds the airspace check of the trajectory flown; a broken airspace limit makes the
+    /// plan infeasible.
+    pub fn with_airspace(mut self, check: &AirspaceReport) -> Self {
+        self.feasible &= check.feasible;
+        self.airspace = Some(AirspaceOut::of(check));
+        self
     }
 }

@@ -139,6 +139,28 @@ pub struct RetimeInfo {
     pub reason: Option<String>,
 }
 
+impl RetimeInfo {
+    /// The report of a retime not attempted because no timing can fix the plan for a reason
+    /// outside the retime's limits (a path that leaves the airspace: timing cannot move it):
+    /// method `none`, the designed duration `original_duration_s` (s), `feasible` false and
+    /// `reason`.
+    pub fn not_attempted(original_duration_s: f64, reason: String) -> Self {
+        RetimeInfo {
+            method: "none",
+            original_duration_s,
+            duration_s: original_duration_s,
+            stretch_duration_s: None,
+            fastest_duration_s: None,
+            objective: 0.0,
+            max_sdot_deviation: 0.0,
+            iterations: 0,
+            solve_ms: 0.0,
+            feasible: false,
+            reason: Some(reason),
+        }
+    }
+}
+
 /// The result of [`retime`].
 #[derive(Clone, Debug)]
 pub struct RetimeOutcome<'a> {
