@@ -27,12 +27,15 @@ fn shots() -> Vec<(String, ShotMission)> {
         .collect()
 }
 
-/// The shots feasible as designed for their vehicle (the IRIS+ preset), measured
-/// 2026-12-17; every other shot breaks at least one limit. Pinned, so that a check that
-/// flags everything, or nothing, or one limit less, fails here.
-const FEASIBLE: [&str; 18] = [
+/// The shots feasible as designed for their vehicle (the IRIS+ preset); every other shot
+/// breaks at least one limit. Pinned, so that a check that flags everything, or nothing, or
+/// one limit less, fails here. Measured again when shots began to start and end in a hover
+/// (progress derivatives 1–3 zero at both ends): 18 → 12, as the rate now swings further
+/// from its average between keyframes (`easing`); `ANH_NightTe1` (thrust_min[2]),
+/// `Kats_Test` (tilt), `NJ_BioXEpic` (climb, descent, tilt), `sab_simpleDown` (climb,
+/// speed), `test2` (descent, speed) and `trent_shot3` (speed) left the list.
+const FEASIBLE: [&str; 12] = [
     "ANH3",
-    "ANH_NightTe1",
     "DEBUG_EasingMINSNAP",
     "DEBUG_IdenticalLookAts",
     "DEBUG_NeedsNEDNonUniformSpace",
@@ -40,15 +43,10 @@ const FEASIBLE: [&str; 18] = [
     "HYPER_2",
     "INFEASIBLY_FLY_Idea1",
     "JH_hvac",
-    "Kats_Test",
     "MISSIONPLANNER_Shot1",
-    "NJ_BioXEpic",
     "NJ_Hoover_Awesome",
     "rd_ap",
-    "sab_simpleDown",
-    "test2",
     "trent",
-    "trent_shot3",
 ];
 
 /// Every shot whose author put "infeasib" in its name, with the limits it breaks as
@@ -57,10 +55,8 @@ const FEASIBLE: [&str; 18] = [
 /// the report's extreme); it is listed so that a change to that verdict is seen.
 const NAMED_INFEASIBLE: [(&str, &[&str]); 5] = [
     ("INFEASIBLY_FLY_Idea1", &[]),
-    (
-        "SIGASIA_ShotInfeasible_Template1",
-        &["speed_horizontal", "tilt"],
-    ),
+    // Tilt was broken too before the shots started and ended in a hover.
+    ("SIGASIA_ShotInfeasible_Template1", &["speed_horizontal"]),
     (
         "SIGASIA_ShotInfeasible_Template2",
         &[
@@ -89,7 +85,8 @@ const NAMED_INFEASIBLE: [(&str, &[&str]); 5] = [
             "tilt",
         ],
     ),
-    ("VIS_SimpleInfeasible", &["speed_horizontal"]),
+    // Tilt since the hover ends (a faster peak rate between keyframes).
+    ("VIS_SimpleInfeasible", &["speed_horizontal", "tilt"]),
 ];
 
 #[test]

@@ -12,6 +12,8 @@
 //! Every plan is also checked against the mission's airspace ([`crate::airspace`]) on the
 //! same grid, with the mission's origin standing in for home ([`planning_home`]): a plan
 //! is made before home is known, and the daemon checks again against home before it flies.
+//! A Horus file is the exception: its origin is its first camera pose in the air, so its
+//! airspace is not checked at planning (a warning says so; [`shot_home`]).
 //! A shot whose design leaves the airspace is not retimed (timing cannot move the path; its
 //! `retime.reason` says so, as for a gimbal pitch out of range).
 
@@ -307,16 +309,22 @@ fn plan_shot(
 
     // Where the path goes does not depend on its timing: a design that leaves the airspace
     // is not retimed.
-    let home = planning_home();
-    let design_airspace = too_many_samples(airspace::check_trajectory(
-        &shot.airspace,
-        &designed,
-        &home,
-        dt_s,
-    ))?;
+    let home = shot_home(shot);
+    if home.is_none() {
+        warnings.push(HORUS_AIRSPACE_WARNING.to_string());
+    }
+    let design_airspace = match &home {
+        Some(home) => Some(too_many_samples(airspace::check_trajectory(
+            &shot.airspace,
+            &designed,
+            home,
+            dt_s,
+        ))?),
+        None => None,
+    };
 
     stage("retime", 0.0);
-    let (retimed, retime_info) = match design_airspace.worst_violation() {
+    let (retimed, retime_info) = match design_airspace.as_ref().and_then(|a| a.worst_violation()) {
         Some(v) => (
             None,
             RetimeInfo::not_attempted(designed.duration(), airspace_reason(v)),
@@ -345,14 +353,19 @@ fn plan_shot(
     };
     stage("check", 0.0);
     let check = too_many_samples(feasibility::check(&dynamics, flown, &check_settings))?;
-    let airspace_check = too_many_samples(airspace::check_positions(
-        &shot.airspace,
-        check.samples.iter().map(|s| (s.t, s.position)),
-        &home,
-    ))?;
+    let airspace_check = match &home {
+        Some(home) => Some(too_many_samples(airspace::check_positions(
+            &shot.airspace,
+            check.samples.iter().map(|s| (s.t, s.position)),
+            home,
+        ))?),
+        None => None,
+    };
     stage("check", 1.0);
-    let mut report = PlanReport::new(&shot.name, &shot.vehicle, duration_s, dt_s, &check)
-        .with_airspace(&airspace_check);
+    let mut report = PlanReport::new(&shot.name, &shot.vehicle, duration_s, dt_s, &check);
+    if let Some(a) = &airspace_check {
+        report = report.with_airspace(a);
+    }
     report.warnings = warnings;
     report.retime = Some(retime_info);
     if options.samples {
@@ -367,6 +380,22 @@ fn plan_shot(
 pub fn planning_home() -> Vector3<f64> {
     Vector3::zeros()
 }
+
+/// Home in a shot's planning frame (ENU m): [`planning_home`] for a `flightd/mission@1`
+/// shot; `None` for a Horus file, whose origin (`refLLH`) is the first camera pose in the
+/// air rather than a place on the ground (the Horus shots' look-at points lie tens of
+/// metres below it), so its height above home is not known before home is: its airspace is
+/// not checked at planning ([`HORUS_AIRSPACE_WARNING`]).
+pub fn shot_home(shot: &ShotMission) -> Option<Vector3<f64>> {
+    match shot.source {
+        MissionSource::Flightd => Some(planning_home()),
+        MissionSource::Horus { .. } => None,
+    }
+}
+
+/// The warning of a Horus shot's plan: its airspace is not checked.
+pub const HORUS_AIRSPACE_WARNING: &str = "airspace: not checked: a Horus file's origin (refLLH) is its first camera pose, not the ground, \
+     so heights above home are unknown until home is; the daemon checks the 2 m floor against home before it flies";
 
 /// Why a design that leaves the airspace is not retimed (its `retime.reason`).
 fn airspace_reason(v: &AirspaceViolation) -> String {
@@ -703,6 +732,38 @@ mod tests {
                 .unwrap()
                 .contains("outside the fence")
         );
+    }
+
+    #[test]
+    fn a_horus_shot_is_not_checked_against_an_airspace_it_cannot_know() {
+        // Horus's refLLH is the first camera pose: the shot descends 10 m below its origin,
+        // which would be 10 m under a floor about that origin.
+        let text = r#"{"shotName": "down", "totalTimeMs": 20000, "lensProps": "MEDIUM",
+            "keyFrameList": [
+                {"cameraPose": {"lat": 37.427, "lng": -122.167, "altitude": 100.0, "altitudeMode": 2},
+                 "lookAt": {"lat": 37.4275, "lng": -122.167, "altitude": 60.0}},
+                {"cameraPose": {"lat": 37.4272, "lng": -122.167, "altitude": 90.0},
+                 "lookAt": {"lat": 37.4275, "lng": -122.167, "altitude": 60.0}}],
+            "keyframeTimes": [0, 20],
+            "refLLH": {"lat": 37.427, "lng": -122.167, "altitude": 100.0}}"#;
+        let m = parse_mission(text, &VehiclePresets::builtin()).unwrap();
+        let Mission::Shot(s) = &m else {
+            panic!("a shot")
+        };
+        assert_eq!(shot_home(s), None);
+        let r = shot_report(m);
+        assert!(r.feasible, "{:?}", r.violations);
+        assert!(!r.max.contains_key("height_min") && !r.limits.contains_key("height_min"));
+        assert!(
+            r.warnings.iter().any(|w| w == HORUS_AIRSPACE_WARNING),
+            "{:?}",
+            r.warnings
+        );
+        // The same path as a flightd mission about the same origin is below the floor.
+        let Mission::Shot(s) = dash("") else {
+            unreachable!()
+        };
+        assert_eq!(shot_home(&s), Some(Vector3::zeros()));
     }
 
     #[test]
