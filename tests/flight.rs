@@ -140,6 +140,99 @@ fn a_pause_rests_on_the_path_holds_and_resume_finishes_the_shot() {
 }
 
 #[test]
+fn a_signed_full_stop_rests_on_the_path_holds_through_api_resume_and_resume_finishes() {
+    let s = Stack::start(
+        "fullstop",
+        HOME,
+        &[],
+        "[safety]\nbind = \"127.0.0.1:0\"\nkey_file = \"safety.key\"\nstate_file = \"safety.state\"\n",
+    );
+    let udp = s.daemon.safety.expect("the safety channel is on");
+    let key = s.dir.join("safety.key");
+    s.wait_link_ready();
+    let (plan, path) = s.plan(&example("tower-orbit.json"));
+    let r = s.start_flight(&plan);
+    assert_eq!(r.status, 201, "{}", r.text());
+    s.wait_flight("the shot to be 6 s in", Duration::from_secs(120), |f| {
+        f["phase"] == "shot" && f["follower"]["plan_time_s"].as_f64().unwrap_or(0.0) > 6.0
+    });
+    let stop = flightd()
+        .args(["stop", "--to", &udp.to_string(), "--key"])
+        .arg(&key)
+        .output()
+        .unwrap();
+    assert!(
+        stop.status.success(),
+        "{}",
+        String::from_utf8_lossy(&stop.stderr)
+    );
+    let f = s.wait_flight("the follower to rest", Duration::from_secs(60), |f| {
+        f["follower"]["state"] == "paused"
+    });
+    assert!(
+        f["reason"]
+            .as_str()
+            .unwrap()
+            .starts_with("full stop latched"),
+        "{f}"
+    );
+    // Woken at once: the stop ramp's first setpoint left off the follower's schedule.
+    assert!(f["follower"]["early_wakes"].as_u64().unwrap() >= 1, "{f}");
+    let tau = f["follower"]["plan_time_s"].as_f64().unwrap();
+    // The operator API cannot lift the latch.
+    let resumed = s.daemon.req("POST", "/flight/resume", None);
+    assert_eq!(resumed.status, 409, "{}", resumed.text());
+    assert_eq!(
+        resumed.json()["error"],
+        "full-stop-latched",
+        "{}",
+        resumed.text()
+    );
+    std::thread::sleep(Duration::from_secs(3));
+    let origin: planner_core::geo::Geodetic = serde_json::from_value(f["origin"].clone()).unwrap();
+    let from = planner_core::geo::Geodetic::new(HOME.lat_deg, HOME.lon_deg, HOME.alt_m);
+    let since = hal::msg::monotonic_now_ns();
+    std::thread::sleep(Duration::from_secs(2));
+    let held: Vec<[f64; 3]> = s
+        .truth()
+        .into_iter()
+        .filter(|(t, _)| *t >= since)
+        .map(|(_, p)| reframe(p, from, origin))
+        .collect();
+    assert!(held.len() > 50, "{} truth lines while stopped", held.len());
+    let at = path.at(tau).position_m;
+    for p in &held {
+        let d = distance_to_path(&path, *p);
+        assert!(d < 0.3, "{d} m off the path while stopped at {p:?}");
+        let to_stop: f64 = (0..3).map(|i| (p[i] - at[i]).powi(2)).sum::<f64>().sqrt();
+        assert!(to_stop < 0.5, "{to_stop} m from where it stopped");
+    }
+    assert_eq!(
+        s.flight()["follower"]["plan_time_s"].as_f64().unwrap(),
+        tau,
+        "held"
+    );
+    let resume = flightd()
+        .args(["resume", "--to", &udp.to_string(), "--key"])
+        .arg(&key)
+        .output()
+        .unwrap();
+    assert!(
+        resume.status.success(),
+        "{}",
+        String::from_utf8_lossy(&resume.stderr)
+    );
+    let end = s.wait_flight("the flight to end", Duration::from_secs(120), |f| {
+        matches!(
+            f["phase"].as_str(),
+            Some("completed" | "aborted" | "stopped")
+        )
+    });
+    assert_eq!(end["phase"], "completed", "{end}");
+    assert_eq!(end["progress"], 1.0);
+}
+
+#[test]
 fn a_pilot_mode_change_mid_flight_aborts_the_flight() {
     let mut s = Stack::start("pilot", HOME, &[], "");
     s.wait_link_ready();
@@ -222,6 +315,37 @@ fn preflight_refusals_are_named_and_nothing_moves() {
             .as_str()
             .unwrap()
             .contains("m from the vehicle")
+    );
+    assert_eq!(s.sim.status()["armed"], false);
+
+    // Outside the fence: a 100 m cylinder about home, which is 150 m north of the
+    // mission's origin. Planned about the origin the orbit (30 m about it) is inside;
+    // about the real home it is 120 m out or more.
+    let north = planner_core::geo::Geodetic::new(
+        HOME.lat_deg + 150.0 / 111_320.0,
+        HOME.lon_deg,
+        HOME.alt_m,
+    );
+    let mut s = Stack::start("fence", north, &[], "");
+    s.wait_link_ready();
+    let mut m: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(example("tower-orbit.json")).unwrap()).unwrap();
+    m["name"] = "tower-orbit-fenced".into();
+    m["airspace"] = serde_json::json!({"fence": {"radius_m": 100.0, "ceiling_m": 60.0}});
+    let fenced = s.dir.join("fenced.json");
+    std::fs::write(&fenced, serde_json::to_vec(&m).unwrap()).unwrap();
+    let (plan, _) = s.plan(&fenced);
+    let r = s.start_flight(&plan);
+    assert_eq!(r.status, 409, "{}", r.text());
+    let body = r.json();
+    let refusals = body["refusals"].as_array().unwrap();
+    let fence = refusals
+        .iter()
+        .find(|x| x["check"] == "airspace")
+        .unwrap_or_else(|| panic!("{body}"));
+    assert!(
+        fence["reason"].as_str().unwrap().contains("fence_outside"),
+        "{body}"
     );
     assert_eq!(s.sim.status()["armed"], false);
 }

@@ -707,6 +707,9 @@ impl From<FlightError> for ApiError {
             FlightError::NoFlight => {
                 ApiError::new(StatusCode::CONFLICT, "no-flight", e.to_string())
             }
+            FlightError::Latched => {
+                ApiError::new(StatusCode::CONFLICT, "full-stop-latched", e.to_string())
+            }
             FlightError::Internal(_) => {
                 tracing::error!(error = %e, "flight failure");
                 ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, "internal", e.to_string())
@@ -759,9 +762,9 @@ async fn start_flight(
         let mission = parse_mission(&text, &s.presets).map_err(|e| {
             ApiError::new(StatusCode::CONFLICT, "mission", format!("the plan's mission no longer validates: {e}"))
         })?;
-        let (kind, vehicle) = match &mission {
-            Mission::Shot(m) => ("shot", m.vehicle.clone()),
-            Mission::Scan(m) => ("scan", m.vehicle.clone()),
+        let (kind, vehicle, airspace) = match &mission {
+            Mission::Shot(m) => ("shot", m.vehicle.clone(), m.airspace.clone()),
+            Mission::Scan(m) => ("scan", m.vehicle.clone(), m.airspace.clone()),
         };
         let request = FlightRequest {
             plan_id: plan_id.clone(),
@@ -770,6 +773,7 @@ async fn start_flight(
             feasible: plan.details.get("feasible").and_then(Value::as_bool) == Some(true),
             path,
             vehicle,
+            airspace,
         };
         match s.flights.start(request) {
             Ok(status) => {

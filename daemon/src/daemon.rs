@@ -15,6 +15,7 @@ use crate::jobs::{JobSettings, Jobs};
 use crate::link_monitor::LinkMonitor;
 use crate::safety_datagram::SafetyKey;
 use crate::safety_listener::{ListenerSettings, SafetyEvent, SafetyHandler, SafetyListener};
+use crate::stop_line::StopLine;
 use crate::store::{Quotas, Store};
 use clap::Args;
 use std::io::Write as _;
@@ -122,6 +123,7 @@ pub fn load_or_create_token(path: &Path) -> Result<String, String> {
 /// absent), with `handler` for its events; `None` (and a warning) when it is not set.
 pub fn start_safety(
     config: &crate::config::SafetyConfig,
+    line: Arc<StopLine>,
     handler: SafetyHandler,
 ) -> Result<Option<Arc<SafetyListener>>, String> {
     let Some(key_file) = &config.key_file else {
@@ -143,6 +145,7 @@ pub fn start_safety(
             key,
             state_file: config.state_file.clone(),
             dead_man: (config.dead_man_s > 0.0).then(|| Duration::from_secs_f64(config.dead_man_s)),
+            line,
         },
         handler,
     )
@@ -155,15 +158,12 @@ pub fn start_safety(
     Ok(Some(Arc::new(listener)))
 }
 
-/// The handler until flights are wired to the safety channel: the latch is kept by the
-/// listener (`SafetyListener::full_stop`, shown in `/status`), the event is only logged.
+/// The handler of safety events: the listener has already raised or cleared the
+/// [`StopLine`] (which the follower flies by, woken at once), so this only logs.
 fn log_safety_event(event: SafetyEvent) {
     match event {
         SafetyEvent::Ping { .. } => tracing::debug!(?event, "safety event"),
-        _ => tracing::warn!(
-            ?event,
-            "safety event: flights are not wired to the safety channel yet"
-        ),
+        _ => tracing::warn!(?event, "safety event"),
     }
 }
 
@@ -191,7 +191,8 @@ async fn serve(config: Config, config_path: &Path, started: Instant) -> Result<(
         "store opened"
     );
     let token = load_or_create_token(&config.api.token_file)?;
-    let safety = start_safety(&config.safety, Arc::new(log_safety_event))?;
+    let line = Arc::new(StopLine::new());
+    let safety = start_safety(&config.safety, line.clone(), Arc::new(log_safety_event))?;
     let store = Arc::new(store);
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let jobs = Jobs::new(
@@ -216,6 +217,8 @@ async fn serve(config: Config, config_path: &Path, started: Instant) -> Result<(
             rt_priority: config.follower.rt_priority,
             instance: config.link.instance.clone(),
         },
+        line,
+        safety: safety.clone(),
     }));
     let state = Arc::new(AppState {
         store,

@@ -14,10 +14,13 @@ use crate::config::{FailsafeAction, FlightConfig, FlightEnd};
 use crate::follower::{FollowerState, Leg, Target};
 use crate::follower_thread::{FollowerSettings, FollowerShared, FollowerSnapshot, FollowerThread};
 use crate::link_port::{CommandEnd, LinkPort, command};
+use crate::safety_listener::SafetyListener;
+use crate::stop_line::StopLine;
 use hal::msg::{
     CommandKind, GeoOrigin, LinkStatus, ReleaseEnd, SafetyState, VehicleStateMsg, failsafe_flags,
 };
 use nalgebra::Vector3;
+use planner_core::airspace::{self, Airspace, AirspaceReport};
 use planner_core::dynamics::Dynamics;
 use planner_core::feasibility::{self, FeasibilitySettings};
 use planner_core::flight_path::FlightPath;
@@ -35,12 +38,13 @@ use tokio::sync::broadcast;
 const GUIDED: u32 = 4;
 const RTL: u32 = 6;
 const LAND: u32 = 9;
-/// Lowest height above home a sample of a flight may have, m (the mission format's
-/// default flight floor).
-pub const DEFAULT_FLOOR_M: f64 = 2.0;
 /// A vehicle state older than this during a flight means the link process is gone; the
 /// flight ends (the link, if alive, holds the vehicle by its own rules), s.
 const LINK_SILENT_S: f64 = 1.0;
+/// The link must be streaming the follower's setpoints this long after it starts, s.
+const STREAMING_WITHIN_S: f64 = 1.0;
+/// Why the flight holds while the full stop is latched.
+const LATCHED: &str = "full stop latched (safety channel): holding on the path until RESUME (`flightd resume`) or an abort";
 
 /// What to fly.
 #[derive(Clone, Debug)]
@@ -57,6 +61,8 @@ pub struct FlightRequest {
     pub path: FlightPath,
     /// The vehicle the plan was made for.
     pub vehicle: Vehicle,
+    /// Where the mission may fly (checked again against the real home before flying).
+    pub airspace: Airspace,
 }
 
 /// Where the flight is.
@@ -204,7 +210,7 @@ pub enum FlightCommand {
     Resume,
     /// Come to rest on the path, then release: the flight ends.
     Stop,
-    /// End at once: release the session (the link holds where the vehicle is).
+    /// End at once: the link brakes (BRAKE, then LOITER once stopped).
     Abort,
 }
 
@@ -222,6 +228,10 @@ pub struct FlightSettings {
     pub flight: FlightConfig,
     /// The follower's.
     pub follower: FollowerSettings,
+    /// The daemon's full-stop latch (the safety channel raises it).
+    pub line: Arc<StopLine>,
+    /// The safety listener, told when a flight is on (for its dead-man).
+    pub safety: Option<Arc<SafetyListener>>,
 }
 
 /// The daemon's flights: at most one runs.
@@ -241,6 +251,9 @@ pub enum FlightError {
     /// No flight is running.
     #[error("no flight is running")]
     NoFlight,
+    /// A resume while the full stop is latched: only the safety channel's RESUME lifts it.
+    #[error("{LATCHED}")]
+    Latched,
     /// The flight thread could not be started.
     #[error("{0}")]
     Internal(String),
@@ -293,6 +306,11 @@ impl Flights {
                 }]));
             }
         }
+        if self.settings.line.is_raised() {
+            // The spec: a new start from the operator API lifts the latch.
+            tracing::warn!("a new flight lifts the latched full stop");
+            self.settings.line.clear();
+        }
         let id = self
             .next_id
             .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
@@ -344,6 +362,9 @@ impl Flights {
         if lock(&s.status).phase.ended() {
             return Err(FlightError::NoFlight);
         }
+        if c == FlightCommand::Resume && self.settings.line.is_raised() {
+            return Err(FlightError::Latched);
+        }
         lock(&s.commands)
             .send(c)
             .map_err(|_| FlightError::NoFlight)?;
@@ -361,7 +382,7 @@ enum Ending {
     Finished,
     /// Stopped along the path (why), then do `then`.
     Stopped(String, FailsafeAction),
-    /// Ended at once (why); `release`: ask the link to hold (false when the pilot or the
+    /// Ended at once (why); `brake`: ask the link to brake (false when the pilot or the
     /// link already ended the session).
     Aborted(String, bool),
 }
@@ -446,6 +467,9 @@ impl FlightRun {
             }
         };
         let _ = ready.send(Ok(()));
+        if let Some(l) = &self.settings.safety {
+            l.set_armed(true);
+        }
         let state = state.expect("the preflight needs a vehicle state");
         let captures_before = (
             state.captures_requested,
@@ -456,6 +480,9 @@ impl FlightRun {
             Ok(p) => p,
             Err(e) => (Phase::Aborted, Some(e)),
         };
+        if let Some(l) = &self.settings.safety {
+            l.set_armed(false);
+        }
         if let Some(s) = link.poll() {
             self.update(|st| {
                 st.images.requested = s.captures_requested - captures_before.0;
@@ -543,22 +570,8 @@ impl FlightRun {
         if !s.home_age_s.is_finite() {
             refuse(&mut r, "home", "the autopilot has not reported home".into());
         }
-        let minutes = path.duration_s() / 60.0 + 1.0;
-        let need = cfg.battery_reserve_pct + cfg.battery_use_pct_per_min * minutes;
         if s.battery_remaining_pct < 0.0 {
             refuse(&mut r, "battery", "the battery level is unknown".into());
-        } else if s.battery_remaining_pct < need {
-            refuse(
-                &mut r,
-                "battery",
-                format!(
-                    "{:.0} % left; the flight needs {need:.0} % (reserve {:.0} % + {:.1} min × {:.1} %/min, flight.battery_*)",
-                    s.battery_remaining_pct,
-                    cfg.battery_reserve_pct,
-                    minutes,
-                    cfg.battery_use_pct_per_min
-                ),
-            );
         }
         let airborne = s.armed != 0 && s.takeoff_complete != 0;
         if s.armed != 0 && s.custom_mode != GUIDED {
@@ -615,14 +628,30 @@ impl FlightRun {
                 ),
             );
         }
-        if let Some((t, h)) = lowest_below(path, home_z, DEFAULT_FLOOR_M) {
+        // The battery: take-off, transit out, the plan, the way home and a minute spare,
+        // at the configured use per minute, above the reserve.
+        let minutes = (flight_overhead_s(cfg, vehicle, first, home_z, s.armed != 0)
+            + path.duration_s())
+            / 60.0
+            + 1.0;
+        let need = cfg.battery_reserve_pct + cfg.battery_use_pct_per_min * minutes;
+        if s.battery_remaining_pct >= 0.0 && s.battery_remaining_pct < need {
             refuse(
                 &mut r,
-                "floor",
+                "battery",
                 format!(
-                    "the plan is {h:.1} m above home at t = {t:.2} s, below the flight floor of {DEFAULT_FLOOR_M} m"
+                    "{:.0} % left; the flight needs {need:.0} % (reserve {:.0} % + {:.1} min × {:.1} %/min with take-off, transit and return, flight.battery_*)",
+                    s.battery_remaining_pct,
+                    cfg.battery_reserve_pct,
+                    minutes,
+                    cfg.battery_use_pct_per_min
                 ),
             );
+        }
+        // The airspace about the real home (a plan is made before home is known).
+        let home_enu = frame.to_enu(&home);
+        if let Some(why) = airspace_breach(&self.req.airspace, path, &home_enu) {
+            refuse(&mut r, "airspace", format!("the plan {why}"));
         }
         if !r.is_empty() {
             return Err(r);
@@ -719,16 +748,22 @@ impl FlightRun {
         }
         let transit_path = FlightPath::plan(&dynamics, &transit, Some(frame.origin()), &[])
             .map_err(|e| format!("transit path: {e}"))?;
-        if let Some((t, h)) = lowest_below(
-            &transit_path,
-            home_z,
-            DEFAULT_FLOOR_M.min(cfg.takeoff_height_m),
-        ) {
+        // The transit leaves from where the vehicle hovers, which may be below the floor
+        // just after take-off: its floor is the lower of the two.
+        let transit_airspace = Airspace {
+            floor_m: self
+                .req
+                .airspace
+                .floor_m
+                .min(vehicle.z - home_z - 0.5)
+                .min(cfg.takeoff_height_m - 0.5),
+            fence: self.req.airspace.fence.clone(),
+        };
+        let home_enu = frame.to_enu(&home);
+        if let Some(why) = airspace_breach(&transit_airspace, &transit_path, &home_enu) {
             return Ok((
                 Phase::Aborted,
-                Some(format!(
-                    "the transit would be {h:.1} m above home at {t:.1} s, below the flight floor; nothing was engaged"
-                )),
+                Some(format!("the transit {why}; nothing was engaged")),
             ));
         }
         self.update(|st| {
@@ -760,17 +795,22 @@ impl FlightRun {
                 triggers: true,
             },
         ];
-        let follower =
-            match FollowerThread::start(legs, origin, session_id, &self.settings.follower) {
-                Ok(f) => f,
-                Err(e) => {
-                    self.release(link, session_id);
-                    return Ok((
-                        Phase::Aborted,
-                        Some(format!("the follower did not start: {e}")),
-                    ));
-                }
-            };
+        let follower = match FollowerThread::start(
+            legs,
+            origin,
+            session_id,
+            &self.settings.follower,
+            self.settings.line.clone(),
+        ) {
+            Ok(f) => f,
+            Err(e) => {
+                self.release(link, session_id);
+                return Ok((
+                    Phase::Aborted,
+                    Some(format!("the follower did not start: {e}")),
+                ));
+            }
+        };
         self.enter(Phase::Transit, None);
         let ending = self.watch(link, follower.shared(), session_id);
         self.update(|st| st.follower = Some(follower.shared().snapshot()));
@@ -792,9 +832,12 @@ impl FlightRun {
                 }
                 (Phase::Stopped, Some(why))
             }
-            Ending::Aborted(why, release) => {
-                if release {
-                    self.release(link, session_id);
+            Ending::Aborted(why, brake) => {
+                // At speed a hold at the vehicle's position would overshoot and come back;
+                // BRAKE stops it as fast as ArduCopter can, then the link hands over to
+                // LOITER.
+                if brake {
+                    self.brake(link);
                 }
                 drop(follower);
                 (Phase::Aborted, Some(why))
@@ -814,11 +857,16 @@ impl FlightRun {
         set_mode.custom_mode = GUIDED;
         let mut takeoff = command(CommandKind::Takeoff);
         takeoff.altitude_m = height_m;
+        let mut armed = false;
         for (what, cmd, limit) in [
             ("GUIDED", set_mode, 6),
             ("arm", command(CommandKind::Arm), 6),
             ("take-off", takeoff, 6),
         ] {
+            if armed && let Some(why) = self.full_stop_during_takeoff() {
+                self.disarm_on_ground(link);
+                return Ok(Some((Phase::Aborted, Some(why.into()))));
+            }
             let end = link.command(cmd, Duration::from_secs(limit), &mut |_| {
                 self.operator_abort()
             })?;
@@ -839,11 +887,13 @@ impl FlightRun {
                         std::thread::sleep(Duration::from_millis(20));
                     }
                 }
-                CommandEnd::Accepted => {}
+                CommandEnd::Accepted => armed |= what == "arm",
                 CommandEnd::Interrupted(why) => {
+                    self.disarm_on_ground(link);
                     return Ok(Some((Phase::Aborted, Some(why.into()))));
                 }
                 other => {
+                    self.disarm_on_ground(link);
                     return Ok(Some((
                         Phase::Aborted,
                         Some(format!("{what}: {}", describe(&other))),
@@ -853,12 +903,24 @@ impl FlightRun {
         }
         let deadline = Instant::now() + Duration::from_secs(60);
         loop {
-            if let Some(why) = self.operator_abort() {
+            // In the air the take-off climbs on to its height and holds there (GUIDED):
+            // the abort only ends the sequence; on the ground the motors stop.
+            if let Some(why) = self
+                .operator_abort()
+                .or_else(|| self.full_stop_during_takeoff())
+            {
+                self.disarm_on_ground(link);
                 return Ok(Some((Phase::Aborted, Some(why.into()))));
             }
             if let Some(s) = link.poll() {
                 if s.armed != 0 && s.takeoff_complete != 0 {
                     return Ok(None);
+                }
+                if s.armed == 0 {
+                    return Ok(Some((
+                        Phase::Aborted,
+                        Some("the vehicle disarmed during take-off".into()),
+                    )));
                 }
                 if s.custom_mode != GUIDED {
                     return Ok(Some((
@@ -868,12 +930,46 @@ impl FlightRun {
                 }
             }
             if Instant::now() >= deadline {
+                self.disarm_on_ground(link);
                 return Ok(Some((
                     Phase::Aborted,
                     Some("not airborne 60 s after the take-off command".into()),
                 )));
             }
             std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
+    /// A latched full stop during take-off.
+    fn full_stop_during_takeoff(&self) -> Option<&'static str> {
+        self.settings
+            .line
+            .is_raised()
+            .then_some("full stop (safety channel) during take-off")
+    }
+
+    /// Disarms when the vehicle is still on the ground (the link refuses otherwise, and
+    /// ArduCopter refuses a disarm in the air): a take-off that failed leaves no motors
+    /// spinning.
+    fn disarm_on_ground(&self, link: &mut LinkPort) {
+        let on_ground = link
+            .poll()
+            .is_some_and(|s| s.armed != 0 && s.takeoff_complete == 0);
+        if !on_ground {
+            return;
+        }
+        match link.command(
+            command(CommandKind::Disarm),
+            Duration::from_secs(3),
+            &mut |_| None,
+        ) {
+            Ok(CommandEnd::Accepted) => {
+                tracing::info!("take-off abandoned: disarmed on the ground")
+            }
+            Ok(other) => {
+                tracing::warn!(outcome = describe(&other), "disarm after a failed take-off")
+            }
+            Err(e) => tracing::warn!(error = %e, "disarm after a failed take-off"),
         }
     }
 
@@ -900,6 +996,9 @@ impl FlightRun {
         let mut link_loss_seen = false;
         let mut last_event = Instant::now();
         let mut phase = Phase::Transit;
+        let started = Instant::now();
+        let mut streamed = false;
+        let mut rejected_before: Option<u64> = None;
         loop {
             std::thread::sleep(Duration::from_millis(50));
             // The operator.
@@ -921,7 +1020,10 @@ impl FlightRun {
                         follower.set_target(Target::Stop);
                     }
                     FlightCommand::Abort => {
-                        return Ending::Aborted("the operator aborted the flight".into(), true);
+                        return Ending::Aborted(
+                            "the operator aborted the flight (the link brakes)".into(),
+                            true,
+                        );
                     }
                     _ => {}
                 }
@@ -950,6 +1052,33 @@ impl FlightRun {
                         return Ending::Aborted(
                             format!("the pilot took over (mode {})", s.custom_mode),
                             false,
+                        );
+                    }
+                    // The link forwards what the follower sends: it streams within a second,
+                    // and no setpoint of the session is refused.
+                    streamed |= safety == Some(SafetyState::Streaming);
+                    let rejected = *rejected_before.get_or_insert(s.setpoints_rejected);
+                    if s.session_id == session && s.setpoints_rejected > rejected {
+                        return Ending::Aborted(
+                            format!(
+                                "the link refused {} setpoint(s) of the flight (last reason {}): the link brakes",
+                                s.setpoints_rejected - rejected,
+                                reject_name(s.last_reject_reason)
+                            ),
+                            true,
+                        );
+                    }
+                    if s.session_id == session
+                        && !streamed
+                        && started.elapsed().as_secs_f64() > STREAMING_WITHIN_S
+                    {
+                        let name = safety.map_or("unknown", |x| x.name());
+                        return Ending::Aborted(
+                            format!(
+                                "the link is not streaming the follower's setpoints {STREAMING_WITHIN_S} s after it started (state {name}, last refusal {}): the link brakes",
+                                reject_name(s.last_reject_reason)
+                            ),
+                            true,
                         );
                     }
                     if s.session_id != session {
@@ -1017,6 +1146,11 @@ impl FlightRun {
                 } else if st.reason.as_deref() == Some(PAUSED) {
                     st.reason = None;
                 }
+                if self.settings.line.is_raised() && stopping.is_none() {
+                    st.reason = Some(LATCHED.into());
+                } else if st.reason.as_deref() == Some(LATCHED) {
+                    st.reason = None;
+                }
                 if let Some((why, _)) = &stopping {
                     st.reason = Some(why.clone());
                 }
@@ -1069,13 +1203,45 @@ impl FlightRun {
         }
     }
 
-    /// The end of a flight: hover (nothing to do), RTL or LAND.
+    /// BRAKE now (the session ends; the link hands over to LOITER once stopped).
+    fn brake(&self, link: &mut LinkPort) {
+        match link.command(
+            command(CommandKind::BrakeNow),
+            Duration::from_secs(2),
+            &mut |_| None,
+        ) {
+            Ok(CommandEnd::Accepted) => {}
+            Ok(other) => tracing::warn!(outcome = describe(&other), "brake"),
+            Err(e) => tracing::warn!(error = %e, "brake"),
+        }
+    }
+
+    /// The end of a flight: hover (nothing to do), RTL or LAND — only while the vehicle is
+    /// still in GUIDED and the autopilot has no failsafe of its own running (a heartbeat
+    /// state CRITICAL or EMERGENCY): then the mode is the pilot's or the autopilot's.
     fn end_with(&self, link: &mut LinkPort, end: FlightEnd) {
         let mode = match end {
             FlightEnd::Hover => return,
             FlightEnd::Rtl => RTL,
             FlightEnd::Land => LAND,
         };
+        let critical = failsafe_flags::SYSTEM_CRITICAL | failsafe_flags::SYSTEM_EMERGENCY;
+        match link.poll() {
+            Some(s) if s.custom_mode == GUIDED && s.failsafe_flags & critical == 0 => {}
+            Some(s) => {
+                let why = format!(
+                    "the end ({end:?}) was not commanded: the vehicle is in mode {} (failsafe flags {:#x}), no longer the flight's",
+                    s.custom_mode, s.failsafe_flags
+                );
+                tracing::warn!("{why}");
+                self.update(|st| st.reason = Some(why));
+                return;
+            }
+            None => {
+                tracing::warn!("the end ({end:?}) was not commanded: no vehicle state");
+                return;
+            }
+        }
         let mut c = command(CommandKind::SetMode);
         c.custom_mode = mode;
         match link.command(c, Duration::from_secs(6), &mut |_| None) {
@@ -1090,14 +1256,63 @@ impl FlightRun {
     }
 }
 
-/// The lowest sample of `path` below `floor_m` above home (home at ENU z `home_z`):
-/// (t, height above home).
-fn lowest_below(path: &FlightPath, home_z: f64, floor_m: f64) -> Option<(f64, f64)> {
-    path.samples
+/// How `path` leaves `airspace` about `home_enu` (its worst violation), if it does.
+fn airspace_breach(
+    airspace: &Airspace,
+    path: &FlightPath,
+    home_enu: &Vector3<f64>,
+) -> Option<String> {
+    let samples = path
+        .samples
         .iter()
-        .map(|s| (s.t_s, s.position_m[2] - home_z))
-        .filter(|(_, h)| *h < floor_m - 1e-6)
-        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|s| (s.t_s, Vector3::from(s.position_m)));
+    let report: AirspaceReport = match airspace::check_positions(airspace, samples, home_enu) {
+        Ok(r) => r,
+        Err(e) => return Some(format!("cannot be checked against the airspace: {e}")),
+    };
+    report.worst_violation().map(|v| {
+        format!(
+            "goes {} ({}: worst {:.1} m, limit {:.1} m) between {:.1} s and {:.1} s, about the home the autopilot reports",
+            v.quantity.breach(),
+            v.quantity,
+            v.worst,
+            v.limit,
+            v.t_start,
+            v.t_end
+        )
+    })
+}
+
+/// The time a flight adds to its plan, s: the climb to the take-off height (on the
+/// ground), the transit out to `first` and the way back home at the transit speeds, both
+/// at the transit height.
+fn flight_overhead_s(
+    cfg: &FlightConfig,
+    vehicle: Vector3<f64>,
+    first: Vector3<f64>,
+    home_z: f64,
+    airborne: bool,
+) -> f64 {
+    let climb = if airborne {
+        0.0
+    } else {
+        cfg.takeoff_height_m / cfg.transit_vertical_speed_mps
+    };
+    let cruise = home_z + cfg.transit_height_m;
+    let leg = |a: Vector3<f64>, b: Vector3<f64>| {
+        (a - b).xy().norm() / cfg.transit_speed_mps
+            + ((cruise - a.z).abs() + (cruise - b.z).abs()) / cfg.transit_vertical_speed_mps
+    };
+    let home = Vector3::new(vehicle.x, vehicle.y, home_z);
+    climb + leg(vehicle, first) + leg(first, home)
+}
+
+/// A [`hal::msg::RejectReason`] number by name.
+fn reject_name(v: u32) -> String {
+    hal::msg::RejectReason::ALL
+        .into_iter()
+        .find(|r| *r as u32 == v)
+        .map_or_else(|| format!("#{v}"), |r| format!("{r:?}"))
 }
 
 fn refuse(r: &mut Vec<Refusal>, check: &'static str, reason: String) {

@@ -2,15 +2,20 @@
 //! `<instance>/setpoint`.
 //!
 //! A dedicated OS thread (not a tokio task) sleeps to absolute deadlines on CLOCK_MONOTONIC
-//! (`clock_nanosleep` with `TIMER_ABSTIME`, so a late wake-up does not shift the next one),
-//! asks for SCHED_FIFO when the daemon may (and logs one clear line when it may not), and
-//! talks to the rest of the daemon through atomics only: the target (fly, pause, stop) and
-//! a quit flag in, the state, plan time, counters and period statistics out. Nothing in
+//! (so a late wake-up does not shift the next one) on the [`StopLine`]'s futex word, so a
+//! full stop or a new target wakes it at once and the first setpoint of the stop ramp
+//! leaves within that wake-up (an extra step, off the schedule). It asks for SCHED_FIFO
+//! when the daemon may (and logs one clear line when it may not), and talks to the rest of
+//! the daemon through atomics only: the target (fly, pause, stop), the full-stop latch and
+//! a quit flag in, the state, plan time, counters and period statistics out. A latched
+//! full stop flies as a pause the operator cannot lift: the vehicle comes to rest along
+//! the path and holds until the latch is cleared. Nothing in
 //! its loop allocates (the iceoryx2 publish aside, see `docs/flight.md`), blocks on I/O or
 //! takes a lock another thread holds.
 
 use crate::follower::Follower;
 use crate::follower::{FollowerState, Leg, MAX_LEGS, Target};
+use crate::stop_line::StopLine;
 use hal::link::bus;
 use hal::msg::{GeoOrigin, monotonic_now_ns};
 use std::sync::Arc;
@@ -46,6 +51,7 @@ pub struct FollowerShared {
     published: AtomicU64,
     publish_errors: AtomicU64,
     overruns: AtomicU64,
+    early_wakes: AtomicU64,
     max_jitter_ns: AtomicU64,
     max_work_ns: AtomicU64,
     period_sum_ns: AtomicU64,
@@ -54,11 +60,13 @@ pub struct FollowerShared {
     leg_started_ns: [AtomicU64; MAX_LEGS],
     /// 0 not asked, 1 SCHED_FIFO granted, 2 refused.
     realtime: AtomicU32,
+    line: Arc<StopLine>,
 }
 
 impl FollowerShared {
-    fn new() -> FollowerShared {
+    fn new(line: Arc<StopLine>) -> FollowerShared {
         FollowerShared {
+            line,
             target: AtomicU32::new(Target::Fly as u32),
             quit: AtomicBool::new(false),
             ended: AtomicBool::new(false),
@@ -70,6 +78,7 @@ impl FollowerShared {
             published: AtomicU64::new(0),
             publish_errors: AtomicU64::new(0),
             overruns: AtomicU64::new(0),
+            early_wakes: AtomicU64::new(0),
             max_jitter_ns: AtomicU64::new(0),
             max_work_ns: AtomicU64::new(0),
             period_sum_ns: AtomicU64::new(0),
@@ -80,14 +89,25 @@ impl FollowerShared {
         }
     }
 
-    /// Sets the target (level-triggered; a stop stays a stop).
+    /// Sets the target (level-triggered; a stop stays a stop) and wakes the thread, so
+    /// it acts on it now rather than at its next tick.
     pub fn set_target(&self, t: Target) {
         self.target.store(t as u32, Ordering::Release);
+        self.line.wake();
     }
 
     /// The target last set.
     pub fn target(&self) -> Target {
         Target::from_u32(self.target.load(Ordering::Acquire))
+    }
+
+    /// What the thread flies to: the target, a pause at least while the full stop is
+    /// latched.
+    pub fn effective_target(&self) -> Target {
+        match self.target() {
+            Target::Fly if self.line.is_raised() => Target::Pause,
+            t => t,
+        }
     }
 
     /// Whether the thread has ended (quit, or failed to start).
@@ -129,6 +149,7 @@ impl FollowerShared {
             published: self.published.load(Ordering::Relaxed),
             publish_errors: self.publish_errors.load(Ordering::Relaxed),
             overruns: self.overruns.load(Ordering::Relaxed),
+            early_wakes: self.early_wakes.load(Ordering::Relaxed),
             period_mean_ms: (periods > 0)
                 .then(|| self.period_sum_ns.load(Ordering::Relaxed) as f64 / periods as f64 * 1e-6),
             jitter_p50_us: quantile(0.5),
@@ -170,6 +191,8 @@ pub struct FollowerSnapshot {
     pub publish_errors: u64,
     /// Wake-ups later than a whole period (the missed deadline is skipped).
     pub overruns: u64,
+    /// Steps off the schedule: woken by a full stop or a new target.
+    pub early_wakes: u64,
     /// Mean period, ms.
     pub period_mean_ms: Option<f64>,
     /// Median |period − nominal|, µs (upper edge of its 50 µs bucket).
@@ -198,13 +221,14 @@ pub struct FollowerThread {
 }
 
 impl FollowerThread {
-    /// Starts flying `legs` about `origin` in link session `session_id`. Returns once the
-    /// publisher exists (or with why it could not be made).
+    /// Starts flying `legs` about `origin` in link session `session_id`, held while `line`
+    /// is raised. Returns once the publisher exists (or with why it could not be made).
     pub fn start(
         legs: Vec<Leg>,
         origin: GeoOrigin,
         session_id: u64,
         settings: &FollowerSettings,
+        line: Arc<StopLine>,
     ) -> Result<FollowerThread, String> {
         if !(settings.rate_hz.is_finite() && (1.0..=1000.0).contains(&settings.rate_hz)) {
             return Err(format!(
@@ -212,7 +236,7 @@ impl FollowerThread {
                 settings.rate_hz
             ));
         }
-        let shared = Arc::new(FollowerShared::new());
+        let shared = Arc::new(FollowerShared::new(line));
         let (ready_tx, ready_rx) = std::sync::mpsc::sync_channel(1);
         let thread = {
             let shared = shared.clone();
@@ -250,6 +274,7 @@ impl FollowerThread {
 impl Drop for FollowerThread {
     fn drop(&mut self) {
         self.shared.quit.store(true, Ordering::Release);
+        self.shared.line.wake();
         if let Some(t) = self.thread.take() {
             let _ = t.join();
         }
@@ -263,28 +288,6 @@ fn ask_realtime(priority: i32) -> bool {
     };
     // SAFETY: sched_setscheduler on the calling thread (pid 0) with a valid parameter.
     unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) == 0 }
-}
-
-/// Sleeps until `deadline_ns` on CLOCK_MONOTONIC (absolute; retried on EINTR).
-fn sleep_until(deadline_ns: u64) {
-    let ts = libc::timespec {
-        tv_sec: (deadline_ns / 1_000_000_000) as libc::time_t,
-        tv_nsec: (deadline_ns % 1_000_000_000) as libc::c_long,
-    };
-    loop {
-        // SAFETY: a valid timespec; no remaining-time output with TIMER_ABSTIME.
-        let r = unsafe {
-            libc::clock_nanosleep(
-                libc::CLOCK_MONOTONIC,
-                libc::TIMER_ABSTIME,
-                &ts,
-                std::ptr::null_mut(),
-            )
-        };
-        if r != libc::EINTR {
-            return;
-        }
-    }
 }
 
 fn run(
@@ -341,16 +344,24 @@ fn run(
     let _ = ready.send(Ok(()));
     let mut deadline = start;
     let mut last_wake: Option<u64> = None;
+    let mut scheduled = true;
     loop {
         if shared.quit.load(Ordering::Acquire) {
             return;
         }
+        // Read before the target: a wake-up after this point ends the coming sleep.
+        let seen = shared.line.sequence();
         let now = monotonic_now_ns();
-        if let Some(prev) = last_wake {
-            record_period(shared, now - prev, period_ns);
+        // Periods are measured between scheduled wake-ups only.
+        if scheduled {
+            if let Some(prev) = last_wake {
+                record_period(shared, now - prev, period_ns);
+            }
+            last_wake = Some(now);
+        } else {
+            last_wake = None;
         }
-        last_wake = Some(now);
-        let (sp, info) = follower.step(now, shared.target());
+        let (sp, info) = follower.step(now, shared.effective_target());
         if publisher.send_copy(sp).is_ok() {
             shared.published.fetch_add(1, Ordering::Relaxed);
         } else {
@@ -372,15 +383,20 @@ fn run(
                 shared.leg_started_ns[i].store(t, Ordering::Relaxed);
             }
         }
-        deadline += period_ns;
         let after = monotonic_now_ns();
         shared.max_work_ns.fetch_max(after - now, Ordering::Relaxed);
-        if after >= deadline + period_ns {
-            // More than a whole period late: skip the missed deadlines.
-            shared.overruns.fetch_add(1, Ordering::Relaxed);
-            deadline = after + period_ns - (after - deadline) % period_ns;
+        if scheduled {
+            deadline += period_ns;
+            if after >= deadline + period_ns {
+                // More than a whole period late: skip the missed deadlines.
+                shared.overruns.fetch_add(1, Ordering::Relaxed);
+                deadline = after + period_ns - (after - deadline) % period_ns;
+            }
         }
-        sleep_until(deadline);
+        scheduled = !shared.line.sleep_until(seen, deadline);
+        if !scheduled {
+            shared.early_wakes.fetch_add(1, Ordering::Relaxed);
+        }
     }
 }
 
@@ -396,10 +412,68 @@ fn record_period(shared: &FollowerShared, period: u64, nominal: u64) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use planner_core::dynamics::Dynamics;
+    use planner_core::flight_path::FlightPath;
+    use planner_core::transit::{Transit, TransitSettings};
+    use planner_core::vehicle::Vehicle;
+    use std::time::{Duration, Instant};
+
+    /// Polls `f` every ms for up to 30 s (a bound on a hung test, not a timing claim).
+    fn wait_for(what: &str, mut f: impl FnMut() -> bool) {
+        let deadline = Instant::now() + Duration::from_secs(30);
+        while !f() {
+            assert!(Instant::now() < deadline, "never: {what}");
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+
+    #[test]
+    fn a_full_stop_wakes_the_thread_between_its_ticks_and_resume_lifts_it() {
+        let d = Dynamics::new(&Vehicle::preset("iris-plus").unwrap()).unwrap();
+        let a = nalgebra::Vector3::new(0.0, 0.0, 10.0);
+        let b = nalgebra::Vector3::new(200.0, 0.0, 10.0);
+        let look = nalgebra::Vector3::new(100.0, 50.0, 0.0);
+        let transit = Transit::plan(a, look, b, look, 10.0, &TransitSettings::default());
+        let legs = vec![Leg {
+            path: FlightPath::plan(&d, &transit, None, &[]).unwrap(),
+            triggers: false,
+        }];
+        let origin = GeoOrigin {
+            lat_deg: 47.0,
+            lon_deg: 8.0,
+            alt_amsl_m: 400.0,
+        };
+        // One step a second: only a wake-up can make a second step come early.
+        let settings = FollowerSettings {
+            rate_hz: 1.0,
+            rt_priority: 0,
+            instance: format!("flightd-test-wake-{}", std::process::id()),
+        };
+        let line = Arc::new(StopLine::new());
+        let t = FollowerThread::start(legs, origin, 9, &settings, line.clone()).unwrap();
+        let shared = t.shared().clone();
+        wait_for("the first step", || shared.snapshot().published >= 1);
+        line.raise();
+        wait_for("the stop ramp", || {
+            shared.snapshot().state == FollowerState::Stopping
+        });
+        let snap = shared.snapshot();
+        assert_eq!(snap.early_wakes, 1, "{snap:?}");
+        assert_eq!(shared.effective_target(), Target::Pause);
+        assert_eq!(
+            shared.target(),
+            Target::Fly,
+            "the operator's target is kept"
+        );
+        line.clear();
+        assert_eq!(shared.effective_target(), Target::Fly);
+        drop(t);
+        assert!(shared.ended());
+    }
 
     #[test]
     fn jitter_quantiles_are_bucket_upper_edges() {
-        let s = FollowerShared::new();
+        let s = FollowerShared::new(Arc::new(StopLine::new()));
         for _ in 0..98 {
             record_period(&s, 20_000_000 + 10_000, 20_000_000);
         }
@@ -419,7 +493,7 @@ mod tests {
 
     #[test]
     fn a_deviation_beyond_the_histogram_lands_in_the_last_bucket() {
-        let s = FollowerShared::new();
+        let s = FollowerShared::new(Arc::new(StopLine::new()));
         record_period(&s, 1_000_000_000, 20_000_000);
         assert_eq!(s.jitter[JITTER_BUCKETS - 1].load(Ordering::Relaxed), 1);
         assert_eq!(s.snapshot().jitter_max_us, Some(980_000.0));

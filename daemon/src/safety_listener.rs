@@ -10,7 +10,7 @@
 //!    time), then the counter against the high-water mark. A refusal is counted by reason,
 //!    logged at most once per 5 s with the counts ([`RefusalLog`]), and never answered.
 //! 3. Act, persisting the high-water mark (temp file, fsync, rename, fsync directory):
-//!    - FULL_STOP: latch `full_stop`, call the handler, acknowledge, **then** persist — on
+//!    - FULL_STOP: raise the [`StopLine`] (latch and wake the follower), call the handler, acknowledge, **then** persist — on
 //!      a second thread (`safety-state`), so neither this stop nor one arriving during the
 //!      write waits for the disk; a replayed stop only stops;
 //!    - RESUME: persist **first**, then clear the latch, call the handler, acknowledge — a
@@ -28,6 +28,7 @@
 use crate::safety_datagram::{
     Command, Datagram, Direction, Refusal, RefusalKind, SafetyKey, check_counter,
 };
+use crate::stop_line::StopLine;
 use std::io::Write as _;
 use std::net::{SocketAddr, UdpSocket};
 use std::os::unix::fs::OpenOptionsExt;
@@ -80,6 +81,9 @@ pub struct ListenerSettings {
     pub state_file: PathBuf,
     /// Dead-man timeout; `None` = off.
     pub dead_man: Option<Duration>,
+    /// The daemon's full-stop latch, raised by FULL_STOP and the dead-man, cleared by
+    /// RESUME.
+    pub line: Arc<StopLine>,
 }
 
 /// A listener that cannot start.
@@ -381,7 +385,7 @@ pub struct SafetyCounters {
 /// What the thread and the handle share; atomics only, so neither waits for the other.
 struct Shared {
     /// The latch.
-    full_stop: Arc<AtomicBool>,
+    line: Arc<StopLine>,
     /// 0 = disarmed, else 1 + ms since `epoch` at arming.
     armed_at: AtomicU64,
     epoch: Instant,
@@ -455,7 +459,7 @@ impl SafetyListener {
             source,
         })?;
         let shared = Arc::new(Shared {
-            full_stop: Arc::new(AtomicBool::new(false)),
+            line: settings.line.clone(),
             armed_at: AtomicU64::new(0),
             epoch: Instant::now(),
             stop: AtomicBool::new(false),
@@ -519,32 +523,10 @@ impl SafetyListener {
 
     /// Whether a full stop is latched.
     pub fn full_stop(&self) -> bool {
-        self.shared.full_stop.load(Ordering::Acquire)
-    }
-
-    /// The latch itself, for a thread that polls it without going through the listener.
-    #[cfg_attr(
-        not(test),
-        expect(dead_code, reason = "called once flights are wired (issue 18 item 2)")
-    )]
-    pub fn full_stop_flag(&self) -> Arc<AtomicBool> {
-        self.shared.full_stop.clone()
-    }
-
-    /// Clears the latch: for the operator starting a new flight.
-    #[cfg_attr(
-        not(test),
-        expect(dead_code, reason = "called once flights are wired (issue 18 item 2)")
-    )]
-    pub fn clear_full_stop(&self) {
-        self.shared.full_stop.store(false, Ordering::Release);
+        self.shared.line.is_raised()
     }
 
     /// Arms (a flight is on: the dead-man counts from now) or disarms the dead-man.
-    #[cfg_attr(
-        not(test),
-        expect(dead_code, reason = "called once flights are wired (issue 18 item 2)")
-    )]
     pub fn set_armed(&self, armed: bool) {
         let v = if armed {
             self.shared.epoch.elapsed().as_millis() as u64 + 1
@@ -642,7 +624,7 @@ impl Worker {
             if let Some(dm) = &mut self.dead_man
                 && let Some(silent_for) = dm.step(now, self.shared.armed_at())
             {
-                self.shared.full_stop.store(true, Ordering::Release);
+                self.shared.line.raise();
                 (self.handler)(SafetyEvent::FullStop(StopCause::DeadMan { silent_for }));
                 self.shared.dead_man_stops.fetch_add(1, Ordering::Relaxed);
                 tracing::warn!(
@@ -677,7 +659,7 @@ impl Worker {
         match d.command {
             Command::FullStop => {
                 self.gate.commit(counter);
-                self.shared.full_stop.store(true, Ordering::Release);
+                self.shared.line.raise();
                 (self.handler)(SafetyEvent::FullStop(StopCause::Datagram { counter, from }));
                 accepted.fetch_add(1, Ordering::Relaxed);
                 self.answer(&d, from);
@@ -704,7 +686,7 @@ impl Worker {
                 }
                 self.gate.commit(counter);
                 self.shared.high_water.store(counter, Ordering::Relaxed);
-                self.shared.full_stop.store(false, Ordering::Release);
+                self.shared.line.clear();
                 (self.handler)(SafetyEvent::Resume { counter, from });
                 accepted.fetch_add(1, Ordering::Relaxed);
                 self.answer(&d, from);
@@ -957,6 +939,7 @@ mod tests {
                 key: key(),
                 state_file: state.into(),
                 dead_man,
+                line: Arc::new(StopLine::new()),
             },
             Arc::new(move |ev| e.lock().unwrap().push(ev)),
         )
@@ -1001,7 +984,6 @@ mod tests {
             (Command::FullStop, Direction::Ack, 100)
         );
         assert!(l.full_stop());
-        assert!(l.full_stop_flag().load(Ordering::Acquire));
         // Persisted right after the answer.
         wait_for(|| StateFile::new(&state, key().id()).load().unwrap() == 100);
         // Replays, an older counter, a wrong key, junk: no answer.
@@ -1066,7 +1048,7 @@ mod tests {
             ack_of(send(&l, &req(Command::FullStop, 103), LONG)).counter,
             103
         );
-        l.clear_full_stop();
+        l.shared.line.clear();
         assert!(!l.full_stop());
         drop(l);
         std::fs::remove_dir_all(&dir).unwrap();

@@ -349,13 +349,22 @@ mod tests {
         let settings = FeasibilitySettings::default();
         for (traj, choice) in [(&slow, a), (&fast, b)] {
             let ok = Ramped::new(traj, RampKind::Stop, 10.0, choice.length_s);
-            assert!(feasibility::check(&dynamics, &ok, &settings).unwrap().feasible);
+            assert!(
+                feasibility::check(&dynamics, &ok, &settings)
+                    .unwrap()
+                    .feasible
+            );
             let (h, _) = peak_jerk(&ok, 0.0, choice.length_s, 0.02);
             assert!(h <= AUTOPILOT_JERK_MPS3, "{h}");
-            let i = RAMP_LENGTHS_S.iter().position(|&l| l == choice.length_s).unwrap();
+            let i = RAMP_LENGTHS_S
+                .iter()
+                .position(|&l| l == choice.length_s)
+                .unwrap();
             let short = Ramped::new(traj, RampKind::Stop, 10.0, RAMP_LENGTHS_S[i - 1]);
             let (h, _) = peak_jerk(&short, 0.0, RAMP_LENGTHS_S[i - 1], 0.02);
-            let infeasible = !feasibility::check(&dynamics, &short, &settings).unwrap().feasible;
+            let infeasible = !feasibility::check(&dynamics, &short, &settings)
+                .unwrap()
+                .feasible;
             assert!(h > AUTOPILOT_JERK_MPS3 || infeasible, "{h}");
         }
     }

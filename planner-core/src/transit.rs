@@ -356,7 +356,11 @@ mod tests {
         );
         // A turn of π at a peak of 0.5 rad/s: 2.1875 π / 0.5 s.
         let want = 2.1875 * std::f64::consts::PI / 0.5;
-        assert!((t.duration() - want).abs() < 1e-9, "{} vs {want}", t.duration());
+        assert!(
+            (t.duration() - want).abs() < 1e-9,
+            "{} vs {want}",
+            t.duration()
+        );
         let r = feasibility::check(&d, &t, &FeasibilitySettings::default()).unwrap();
         assert!(r.feasible, "{:?}", r.violations);
         let mut peak: f64 = 0.0;

@@ -68,6 +68,8 @@ pub struct Daemon {
     pub token: String,
     /// The test's directory.
     pub dir: PathBuf,
+    /// The safety channel's UDP address, when `[safety] key_file` is set.
+    pub safety: Option<std::net::SocketAddr>,
 }
 
 impl Daemon {
@@ -85,14 +87,18 @@ impl Daemon {
         let out = child.stdout.take().unwrap();
         let (tx, rx) = std::sync::mpsc::channel();
         std::thread::spawn(move || {
+            let mut safety = None;
             for line in BufReader::new(out).lines() {
                 let Ok(line) = line else { break };
+                if let Some(a) = line.strip_prefix("flightd daemon: safety channel on udp://") {
+                    safety = a.parse().ok();
+                }
                 if let Some(u) = line.strip_prefix("flightd daemon: listening on ") {
-                    let _ = tx.send(u.to_string());
+                    let _ = tx.send((u.to_string(), safety));
                 }
             }
         });
-        let url = match rx.recv_timeout(Duration::from_secs(60)) {
+        let (url, safety) = match rx.recv_timeout(Duration::from_secs(60)) {
             Ok(u) => u,
             Err(_) => {
                 let _ = child.kill();
@@ -109,6 +115,7 @@ impl Daemon {
             url,
             token,
             dir: dir.to_path_buf(),
+            safety,
         }
     }
 

@@ -516,7 +516,12 @@ fn plan_scan(
         out = out.with_airspace(&too_many_samples(check)?);
         if with_path {
             stage("path", 0.0);
-            path = Some(FlightPath::plan(&dynamics, flown, m.origin, &f.flown_triggers_s)?);
+            path = Some(FlightPath::plan(
+                &dynamics,
+                flown,
+                m.origin,
+                &f.flown_triggers_s,
+            )?);
             stage("path", 1.0);
         }
     }
