@@ -243,6 +243,8 @@ async fn serve(config: Config, config_path: &Path, started: Instant) -> Result<(
     tracing::info!(%addr, ready_ms = started.elapsed().as_millis() as u64, "API listening");
     println!("flightd daemon: listening on http://{addr}");
     let _ = std::io::stdout().flush();
+    start_watchdog(&state.flights);
+    crate::service::ready(&format!("API on http://{addr}"));
     let app = api::router(state, config.api.max_concurrent_requests);
     axum::serve(listener, app)
         .with_graceful_shutdown(shutdown_signal())
@@ -250,6 +252,38 @@ async fn serve(config: Config, config_path: &Path, started: Instant) -> Result<(
         .map_err(|e| format!("API server failed: {e}"))?;
     tracing::info!("stopped");
     Ok(())
+}
+
+/// systemd's watchdog (`systemd/flightd.service`): pinged while the API's runtime runs (a
+/// task beats every 250 ms) and, during a flight, while the follower keeps publishing.
+fn start_watchdog(flights: &Arc<Flights>) {
+    let beat = Arc::new(std::sync::atomic::AtomicU64::new(0));
+    {
+        let beat = beat.clone();
+        tokio::spawn(async move {
+            let mut every = tokio::time::interval(Duration::from_millis(250));
+            loop {
+                every.tick().await;
+                beat.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            }
+        });
+    }
+    let mut runtime = crate::service::advancing("the API runtime's beat", beat);
+    let flights = flights.clone();
+    let mut last_flight: Option<(u64, u64)> = None;
+    crate::service::start_watchdog(
+        "daemon",
+        Box::new(move || {
+            runtime()?;
+            let now = flights.flying_follower();
+            let stuck = now.is_some() && now == last_flight;
+            last_flight = now;
+            if stuck {
+                return Err("the follower published no setpoint since the last check".into());
+            }
+            Ok(())
+        }),
+    );
 }
 
 async fn shutdown_signal() {

@@ -353,6 +353,16 @@ impl Flights {
         }
     }
 
+    /// The running flight's id and its follower's published setpoints while it flies
+    /// (transit, shot or scan): for the watchdog, which wants the count to grow.
+    pub fn flying_follower(&self) -> Option<(u64, u64)> {
+        let current = self.lock();
+        let st = lock(&current.as_ref()?.status);
+        let flying = matches!(st.phase, Phase::Transit | Phase::Shot | Phase::Scan);
+        let published = st.follower.as_ref()?.published;
+        flying.then_some((st.id, published))
+    }
+
     /// Sends an operator command to the running flight.
     pub fn command(&self, c: FlightCommand) -> Result<FlightStatus, FlightError> {
         let current = self.lock();
@@ -902,6 +912,7 @@ impl FlightRun {
             }
         }
         let deadline = Instant::now() + Duration::from_secs(60);
+        let mut seen_armed = false;
         loop {
             // In the air the take-off climbs on to its height and holds there (GUIDED):
             // the abort only ends the sequence; on the ground the motors stop.
@@ -916,7 +927,10 @@ impl FlightRun {
                 if s.armed != 0 && s.takeoff_complete != 0 {
                     return Ok(None);
                 }
-                if s.armed == 0 {
+                // The heartbeat (1 Hz) shows the arming late: a disarm counts once the
+                // vehicle was seen armed.
+                seen_armed |= s.armed != 0;
+                if seen_armed && s.armed == 0 {
                     return Ok(Some((
                         Phase::Aborted,
                         Some("the vehicle disarmed during take-off".into()),

@@ -7,7 +7,7 @@ use hal::link::{LinkConfig, run};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::Arc;
-use std::sync::atomic::AtomicBool;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 /// Own the autopilot connection, forward setpoints, publish vehicle state, enforce the
 /// link's safety rules.
@@ -75,7 +75,29 @@ pub fn run_link(args: LinkArgs) -> ExitCode {
         eprintln!("flightd link: cannot install the signal handlers: {e}");
         return ExitCode::FAILURE;
     }
-    match build(&args).and_then(|c| run(c, stop).map_err(|e| e.to_string())) {
+    // systemd (`systemd/flightd-link.service`): READY once the main loop runs, WATCHDOG
+    // pings while it keeps running.
+    let steps = Arc::new(AtomicU64::new(0));
+    crate::service::start_watchdog(
+        "link",
+        crate::service::advancing("the link's main loop", steps.clone()),
+    );
+    {
+        let steps = steps.clone();
+        let _ = std::thread::Builder::new()
+            .name("link-ready".into())
+            .spawn(move || {
+                while steps.load(Ordering::Relaxed) == 0 {
+                    std::thread::sleep(std::time::Duration::from_millis(10));
+                }
+                crate::service::ready("linked");
+            });
+    }
+    let built = build(&args).map(|mut c| {
+        c.loop_count = Some(steps);
+        c
+    });
+    match built.and_then(|c| run(c, stop).map_err(|e| e.to_string())) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("flightd link: {e}");

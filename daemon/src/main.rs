@@ -22,6 +22,7 @@ mod link_port;
 mod plan;
 mod safety_datagram;
 mod safety_listener;
+mod service;
 mod sim_cmd;
 mod stop_cmd;
 mod stop_line;

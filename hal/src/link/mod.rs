@@ -77,6 +77,9 @@ pub struct LinkConfig {
     pub state_rate_hz: f64,
     /// Optional probe of the setpoint path (receive → datagram sent), for benchmarks.
     pub latency: Option<Arc<LatencyRecorder>>,
+    /// Optional count of main-loop steps (one atomic increment per step), for a watchdog
+    /// that checks the loop still runs (`flightd link` pings systemd's by it).
+    pub loop_count: Option<Arc<std::sync::atomic::AtomicU64>>,
 }
 
 /// Records setpoint-path latencies (iceoryx2 sample received → MAVLink datagram sent, ns)
@@ -133,6 +136,7 @@ impl LinkConfig {
             commands: CommandConfig::default(),
             state_rate_hz: 25.0,
             latency: None,
+            loop_count: None,
         }
     }
 }
@@ -1220,6 +1224,9 @@ pub fn run(config: LinkConfig, stop: Arc<AtomicBool>) -> Result<(), LinkError> {
         link.poll_retries(now);
         link.periodic(now);
         link.publish_state(now, &vs_pub);
+        if let Some(c) = &link.config.loop_count {
+            c.fetch_add(1, Ordering::Relaxed);
+        }
         if link.should_exit(&o) {
             break;
         }

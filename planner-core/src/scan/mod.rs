@@ -219,11 +219,20 @@ fn box_is_valid(b: &Aabb) -> bool {
 }
 
 impl ScanProblem {
-    /// The planner's view of a validated scan mission (budget converted at its speed).
+    /// The planner's view of a validated scan mission (budget converted at its speed). It
+    /// flies where the mission's `flight_region` and its `airspace` agree: the region's
+    /// bottom is raised to the airspace floor and its top lowered to the fence's ceiling
+    /// (heights above the origin, which stands in for home at planning), while the scan
+    /// region keeps what lies below or above them (the ground, a tall tower).
     pub fn from_mission(m: &ScanMission) -> Self {
+        let mut flight_region = m.flight_region;
+        flight_region.min.z = flight_region.min.z.max(m.airspace.floor_m);
+        if let Some(fence) = &m.airspace.fence {
+            flight_region.max.z = flight_region.max.z.min(fence.ceiling_m());
+        }
         ScanProblem {
             scan_region: m.scan_region,
-            flight_region: m.flight_region,
+            flight_region,
             grid_spacing_m: m.grid_spacing_m,
             budget_m: m.budget.distance_m(m.speed_mps),
             speed_mps: m.speed_mps,
@@ -245,7 +254,7 @@ impl ScanProblem {
         if !box_is_valid(&self.flight_region) {
             return Err(invalid(
                 "flight_region",
-                "corners must be finite with min <= max",
+                "corners must be finite with min <= max, once its bottom is raised to airspace.floor_m and its top lowered to the fence's ceiling_m",
             ));
         }
         for (f, v) in [
