@@ -6,6 +6,7 @@
 mod flight_support;
 
 use flight_support::*;
+use planner_core::flight_path::FlightPath;
 use std::time::Duration;
 
 fn example(name: &str) -> std::path::PathBuf {
@@ -89,6 +90,33 @@ fn an_infeasible_example_is_refused_at_preflight() {
     assert!(refusals.iter().any(|x| x["check"] == "plan"), "{r}");
 }
 
+/// With the follower at rest in `f` (a `GET /flight`), lets the vehicle settle for 3 s,
+/// then checks every true position of the next 2 s is on the path (< 0.3 m) and near where
+/// the follower rests (< 0.5 m). Returns that plan time, s.
+fn holds_on_the_path(s: &Stack, f: &serde_json::Value, path: &FlightPath) -> f64 {
+    let tau = f["follower"]["plan_time_s"].as_f64().unwrap();
+    std::thread::sleep(Duration::from_secs(3));
+    let origin: planner_core::geo::Geodetic = serde_json::from_value(f["origin"].clone()).unwrap();
+    let from = planner_core::geo::Geodetic::new(HOME.lat_deg, HOME.lon_deg, HOME.alt_m);
+    let since = hal::msg::monotonic_now_ns();
+    std::thread::sleep(Duration::from_secs(2));
+    let held: Vec<[f64; 3]> = s
+        .truth()
+        .into_iter()
+        .filter(|(t, _)| *t >= since)
+        .map(|(_, p)| reframe(p, from, origin))
+        .collect();
+    assert!(held.len() > 50, "{} truth lines while at rest", held.len());
+    let at = path.at(tau).position_m;
+    for p in &held {
+        let d = distance_to_path(path, *p);
+        assert!(d < 0.3, "{d} m off the path while at rest at {p:?}");
+        let to_rest: f64 = (0..3).map(|i| (p[i] - at[i]).powi(2)).sum::<f64>().sqrt();
+        assert!(to_rest < 0.5, "{to_rest} m from where the follower rests");
+    }
+    tau
+}
+
 #[test]
 fn a_pause_rests_on_the_path_holds_and_resume_finishes_the_shot() {
     let s = Stack::start("pause", HOME, &[], "");
@@ -105,28 +133,7 @@ fn a_pause_rests_on_the_path_holds_and_resume_finishes_the_shot() {
         f["follower"]["state"] == "paused"
     });
     assert_eq!(f["reason"], "paused by the operator");
-    let tau = f["follower"]["plan_time_s"].as_f64().unwrap();
-    // Let the vehicle settle for 3 s, then every position of the next 2 s is on the path
-    // and near the paused point.
-    std::thread::sleep(Duration::from_secs(3));
-    let origin: planner_core::geo::Geodetic = serde_json::from_value(f["origin"].clone()).unwrap();
-    let from = planner_core::geo::Geodetic::new(HOME.lat_deg, HOME.lon_deg, HOME.alt_m);
-    let since = hal::msg::monotonic_now_ns();
-    std::thread::sleep(Duration::from_secs(2));
-    let held: Vec<[f64; 3]> = s
-        .truth()
-        .into_iter()
-        .filter(|(t, _)| *t >= since)
-        .map(|(_, p)| reframe(p, from, origin))
-        .collect();
-    assert!(held.len() > 50, "{} truth lines while paused", held.len());
-    let at = path.at(tau).position_m;
-    for p in &held {
-        let d = distance_to_path(&path, *p);
-        assert!(d < 0.3, "{d} m off the path while paused at {p:?}");
-        let to_pause: f64 = (0..3).map(|i| (p[i] - at[i]).powi(2)).sum::<f64>().sqrt();
-        assert!(to_pause < 0.5, "{to_pause} m from the paused point");
-    }
+    holds_on_the_path(&s, &f, &path);
     let resumed = s.daemon.req("POST", "/flight/resume", None);
     assert_eq!(resumed.status, 200, "{}", resumed.text());
     let end = s.wait_flight("the flight to end", Duration::from_secs(120), |f| {
@@ -178,7 +185,6 @@ fn a_signed_full_stop_rests_on_the_path_holds_through_api_resume_and_resume_fini
     );
     // Woken at once: the stop ramp's first setpoint left off the follower's schedule.
     assert!(f["follower"]["early_wakes"].as_u64().unwrap() >= 1, "{f}");
-    let tau = f["follower"]["plan_time_s"].as_f64().unwrap();
     // The operator API cannot lift the latch.
     let resumed = s.daemon.req("POST", "/flight/resume", None);
     assert_eq!(resumed.status, 409, "{}", resumed.text());
@@ -188,25 +194,7 @@ fn a_signed_full_stop_rests_on_the_path_holds_through_api_resume_and_resume_fini
         "{}",
         resumed.text()
     );
-    std::thread::sleep(Duration::from_secs(3));
-    let origin: planner_core::geo::Geodetic = serde_json::from_value(f["origin"].clone()).unwrap();
-    let from = planner_core::geo::Geodetic::new(HOME.lat_deg, HOME.lon_deg, HOME.alt_m);
-    let since = hal::msg::monotonic_now_ns();
-    std::thread::sleep(Duration::from_secs(2));
-    let held: Vec<[f64; 3]> = s
-        .truth()
-        .into_iter()
-        .filter(|(t, _)| *t >= since)
-        .map(|(_, p)| reframe(p, from, origin))
-        .collect();
-    assert!(held.len() > 50, "{} truth lines while stopped", held.len());
-    let at = path.at(tau).position_m;
-    for p in &held {
-        let d = distance_to_path(&path, *p);
-        assert!(d < 0.3, "{d} m off the path while stopped at {p:?}");
-        let to_stop: f64 = (0..3).map(|i| (p[i] - at[i]).powi(2)).sum::<f64>().sqrt();
-        assert!(to_stop < 0.5, "{to_stop} m from where it stopped");
-    }
+    let tau = holds_on_the_path(&s, &f, &path);
     assert_eq!(
         s.flight()["follower"]["plan_time_s"].as_f64().unwrap(),
         tau,
@@ -276,6 +264,48 @@ fn a_low_battery_stops_along_the_path_and_returns_to_launch() {
     while s.sim.status()["mode"] != "RTL" {
         assert!(std::time::Instant::now() < deadline, "{}", s.sim.status());
         std::thread::sleep(Duration::from_millis(200));
+    }
+}
+
+#[test]
+fn a_lost_autopilot_link_ends_the_flight_in_the_links_brake() {
+    let mut s = Stack::start("linkloss", HOME, &[], "");
+    s.wait_link_ready();
+    let (plan, _) = s.plan(&example("tower-orbit.json"));
+    let r = s.start_flight(&plan);
+    assert_eq!(r.status, 201, "{}", r.text());
+    s.wait_flight("the shot to be 4 s in", Duration::from_secs(120), |f| {
+        f["phase"] == "shot" && f["follower"]["plan_time_s"].as_f64().unwrap_or(0.0) > 4.0
+    });
+    // Nothing crosses the wire either way for 6 s. The link is the last line of safety:
+    // with no fresh position it cannot hold where the vehicle is, so it holds at the newest
+    // setpoint and commands BRAKE (sent once the autopilot answers again), ending the
+    // session before the daemon's own `on_link_loss` (at the link's 2 s LinkLost) acts.
+    s.sim.command("freeze 6");
+    let f = s.wait_flight("the end of the flight", Duration::from_secs(60), |f| {
+        matches!(
+            f["phase"].as_str(),
+            Some("stopped" | "aborted" | "completed")
+        )
+    });
+    assert_eq!(f["phase"], "aborted", "{f}");
+    assert!(
+        f["reason"]
+            .as_str()
+            .unwrap()
+            .starts_with("the link ended the session (state brake"),
+        "{f}"
+    );
+    assert!(f["progress"].as_f64().unwrap() < 1.0, "{f}");
+    // Once the wire is back the vehicle brakes, then loiters.
+    let deadline = std::time::Instant::now() + Duration::from_secs(30);
+    loop {
+        let mode = s.sim.status()["mode"].clone();
+        if mode == "BRAKE" || mode == "LOITER" {
+            break;
+        }
+        assert!(std::time::Instant::now() < deadline, "{}", s.sim.status());
+        std::thread::sleep(Duration::from_millis(100));
     }
 }
 

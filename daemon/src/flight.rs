@@ -697,91 +697,33 @@ impl FlightRun {
                 return Ok(end);
             }
         }
-        let state = link.poll().ok_or("the link went silent after take-off")?;
-        let home = Geodetic::new(
-            state.home.lat_deg,
-            state.home.lon_deg,
-            state.home.alt_amsl_m,
-        );
-        let home_z = frame.to_enu(&home).z;
-        let vehicle = frame.to_enu(&Geodetic::new(
-            state.position_global.lat_deg,
-            state.position_global.lon_deg,
-            state.position_global.alt_amsl_m,
-        ));
-        let yaw = state.attitude_rpy_rad[2];
-        let start = self.req.path.start();
-        let goal = Vector3::from(start.position_m);
-        let horizontal = (goal - vehicle).xy().norm();
-        // A transit that only climbs or descends needs no cruise height.
-        let cruise_z = if horizontal < 1.0 {
-            vehicle.z.max(goal.z)
-        } else {
-            home_z + cfg.transit_height_m
-        };
-        let transit = Transit::plan(
-            vehicle,
-            vehicle + 20.0 * Vector3::new(yaw.cos(), yaw.sin(), 0.0),
-            goal,
-            Vector3::from(start.look_at_m),
-            cruise_z,
-            &TransitSettings {
-                horizontal_speed_mps: cfg.transit_speed_mps,
-                vertical_speed_mps: cfg.transit_vertical_speed_mps,
-                acceleration_mps2: cfg.transit_acceleration_mps2,
-                ..TransitSettings::default()
-            },
-        );
-        let dynamics = Dynamics::new(&self.req.vehicle).map_err(|e| e.to_string())?;
-        // A transit the vehicle cannot fly (a heavy vehicle, tight limits) is slowed down
-        // and checked again, up to 3.4 times its length.
-        let mut transit = transit;
-        let mut check = feasibility::check(&dynamics, &transit, &FeasibilitySettings::default())
-            .map_err(|e| format!("transit check: {e}"))?;
-        for _ in 0..3 {
-            if check.feasible {
+        // The transit starts where the vehicle hovers: planned, then planned again if the
+        // vehicle drifted more than 1 m meanwhile (the link refuses a first setpoint 2 m
+        // away).
+        let mut planned = self.plan_transit(link, &frame)?;
+        for _ in 0..2 {
+            let Ok((_, _, from)) = &planned else { break };
+            let now = self.vehicle_position(link, &frame)?;
+            if (now - from).norm() <= 1.0 {
                 break;
             }
-            transit = transit.slowed(1.5);
-            check = feasibility::check(&dynamics, &transit, &FeasibilitySettings::default())
-                .map_err(|e| format!("transit check: {e}"))?;
+            planned = self.plan_transit(link, &frame)?;
         }
-        if !check.feasible {
-            let v = &check.violations[0];
-            return Ok((
-                Phase::Aborted,
-                Some(format!(
-                    "the transit breaks {} between {:.1} s and {:.1} s; nothing was engaged",
-                    v.quantity, v.t_start, v.t_end
-                )),
-            ));
-        }
-        let transit_path = FlightPath::plan(&dynamics, &transit, Some(frame.origin()), &[])
-            .map_err(|e| format!("transit path: {e}"))?;
-        // The transit leaves from where the vehicle hovers, which may be below the floor
-        // just after take-off: its floor is the lower of the two.
-        let transit_airspace = Airspace {
-            floor_m: self
-                .req
-                .airspace
-                .floor_m
-                .min(vehicle.z - home_z - 0.5)
-                .min(cfg.takeoff_height_m - 0.5),
-            fence: self.req.airspace.fence.clone(),
+        let (transit, transit_path) = match planned {
+            Ok((t, p, _)) => (t, p),
+            Err(why) => return Ok((Phase::Aborted, Some(why))),
         };
-        let home_enu = frame.to_enu(&home);
-        if let Some(why) = airspace_breach(&transit_airspace, &transit_path, &home_enu) {
-            return Ok((
-                Phase::Aborted,
-                Some(format!("the transit {why}; nothing was engaged")),
-            ));
-        }
         self.update(|st| {
             st.transit_duration_s = Some(transit.duration());
             st.transit_length_m = Some(transit.length_m());
         });
 
-        // Engage a session, then start the follower on [transit, plan].
+        // Engage a session, then start the follower on [transit, plan]. Setpoints the link
+        // refuses from here on abort the flight.
+        let rejected_before = link
+            .poll()
+            .ok_or("the link went silent")?
+            .setpoints_rejected;
         let session_id = (hal::msg::monotonic_now_ns() / 1000) | 1;
         let mut engage = command(CommandKind::Engage);
         engage.session_id = session_id;
@@ -822,7 +764,7 @@ impl FlightRun {
             }
         };
         self.enter(Phase::Transit, None);
-        let ending = self.watch(link, follower.shared(), session_id);
+        let ending = self.watch(link, follower.shared(), session_id, rejected_before);
         self.update(|st| st.follower = Some(follower.shared().snapshot()));
         self.enter(Phase::End, None);
         let outcome = match ending {
@@ -846,14 +788,127 @@ impl FlightRun {
                 // At speed a hold at the vehicle's position would overshoot and come back;
                 // BRAKE stops it as fast as ArduCopter can, then the link hands over to
                 // LOITER.
-                if brake {
-                    self.brake(link);
+                if brake && !self.brake(link) {
+                    self.stop_without_brake(link, follower.shared(), session_id);
                 }
                 drop(follower);
                 (Phase::Aborted, Some(why))
             }
         };
         Ok(outcome)
+    }
+
+    /// Plans the transit from where the vehicle hovers to the plan's first pose and checks
+    /// it (limits, ramps, airspace), slowing it up to 3.4 times. `Ok(Err(why))` when it
+    /// cannot be flown; the vehicle's position it starts from comes back with it.
+    #[allow(clippy::type_complexity)]
+    fn plan_transit(
+        &self,
+        link: &mut LinkPort,
+        frame: &LocalFrame,
+    ) -> Result<Result<(Transit, FlightPath, Vector3<f64>), String>, String> {
+        let cfg = self.settings.flight.clone();
+        let state = link.poll().ok_or("the link went silent after take-off")?;
+        let home = Geodetic::new(
+            state.home.lat_deg,
+            state.home.lon_deg,
+            state.home.alt_amsl_m,
+        );
+        let home_z = frame.to_enu(&home).z;
+        let vehicle = frame.to_enu(&Geodetic::new(
+            state.position_global.lat_deg,
+            state.position_global.lon_deg,
+            state.position_global.alt_amsl_m,
+        ));
+        let yaw = state.attitude_rpy_rad[2];
+        let start = self.req.path.start();
+        let goal = Vector3::from(start.position_m);
+        let horizontal = (goal - vehicle).xy().norm();
+        // A transit that only climbs or descends needs no cruise height.
+        let cruise_z = if horizontal < 1.0 {
+            vehicle.z.max(goal.z)
+        } else {
+            home_z + cfg.transit_height_m
+        };
+        let transit = Transit::plan(
+            vehicle,
+            vehicle + 20.0 * Vector3::new(yaw.cos(), yaw.sin(), 0.0),
+            goal,
+            Vector3::from(start.look_at_m),
+            cruise_z,
+            &TransitSettings {
+                horizontal_speed_mps: cfg.transit_speed_mps,
+                vertical_speed_mps: cfg.transit_vertical_speed_mps,
+                acceleration_mps2: cfg.transit_acceleration_mps2,
+                ..TransitSettings::default()
+            },
+        );
+        let dynamics = Dynamics::new(&self.req.vehicle).map_err(|e| e.to_string())?;
+        // A transit the vehicle cannot fly (a heavy vehicle, tight limits) is slowed down
+        // and checked again, up to 3.4 times its length.
+        let checked =
+            |t: &Transit| -> Result<(feasibility::FeasibilityReport, FlightPath), String> {
+                let check = feasibility::check(&dynamics, t, &FeasibilitySettings::default())
+                    .map_err(|e| format!("transit check: {e}"))?;
+                let path = FlightPath::plan(&dynamics, t, Some(frame.origin()), &[])
+                    .map_err(|e| format!("transit path: {e}"))?;
+                Ok((check, path))
+            };
+        let flyable = |c: &feasibility::FeasibilityReport, p: &FlightPath| {
+            c.feasible && p.ramps.iter().all(|r| r.feasible)
+        };
+        let mut transit = transit;
+        let (mut check, mut transit_path) = checked(&transit)?;
+        for _ in 0..3 {
+            if flyable(&check, &transit_path) {
+                break;
+            }
+            transit = transit.slowed(1.5);
+            (check, transit_path) = checked(&transit)?;
+        }
+        if !check.feasible {
+            let v = &check.violations[0];
+            return Ok(Err(format!(
+                "the transit breaks {} between {:.1} s and {:.1} s; nothing was engaged",
+                v.quantity, v.t_start, v.t_end
+            )));
+        }
+        if let Some(bad) = transit_path.ramps.iter().find(|x| !x.feasible) {
+            return Ok(Err(format!(
+                "no stop ramp up to 24 s keeps the vehicle's limits on the transit from {:.1} s: it could not be stopped there; nothing was engaged",
+                bad.t_s
+            )));
+        }
+        // The transit leaves from where the vehicle hovers, which may be below the floor
+        // just after take-off: its floor is the lower of the two.
+        let transit_airspace = Airspace {
+            floor_m: self
+                .req
+                .airspace
+                .floor_m
+                .min(vehicle.z - home_z - 0.5)
+                .min(cfg.takeoff_height_m - 0.5),
+            fence: self.req.airspace.fence.clone(),
+        };
+        let home_enu = frame.to_enu(&home);
+        if let Some(why) = airspace_breach(&transit_airspace, &transit_path, &home_enu) {
+            return Ok(Err(format!("the transit {why}; nothing was engaged")));
+        }
+        Ok(Ok((transit, transit_path, vehicle)))
+    }
+
+    /// The vehicle's position now, ENU about `frame`'s origin, m.
+    fn vehicle_position(
+        &self,
+        link: &mut LinkPort,
+        frame: &LocalFrame,
+    ) -> Result<Vector3<f64>, String> {
+        let s = link.poll().ok_or("the link went silent")?;
+        Ok(frame.to_enu(&Geodetic::new(
+            s.position_global.lat_deg,
+            s.position_global.lon_deg,
+            s.position_global.alt_amsl_m,
+        )))
     }
 
     /// GUIDED, arm, take off to `height_m` above home and wait until airborne. `Some` when
@@ -867,13 +922,12 @@ impl FlightRun {
         set_mode.custom_mode = GUIDED;
         let mut takeoff = command(CommandKind::Takeoff);
         takeoff.altitude_m = height_m;
-        let mut armed = false;
         for (what, cmd, limit) in [
             ("GUIDED", set_mode, 6),
             ("arm", command(CommandKind::Arm), 6),
             ("take-off", takeoff, 6),
         ] {
-            if armed && let Some(why) = self.full_stop_during_takeoff() {
+            if let Some(why) = self.full_stop_during_takeoff() {
                 self.disarm_on_ground(link);
                 return Ok(Some((Phase::Aborted, Some(why.into()))));
             }
@@ -897,7 +951,7 @@ impl FlightRun {
                         std::thread::sleep(Duration::from_millis(20));
                     }
                 }
-                CommandEnd::Accepted => armed |= what == "arm",
+                CommandEnd::Accepted => {}
                 CommandEnd::Interrupted(why) => {
                     self.disarm_on_ground(link);
                     return Ok(Some((Phase::Aborted, Some(why.into()))));
@@ -966,9 +1020,12 @@ impl FlightRun {
     /// ArduCopter refuses a disarm in the air): a take-off that failed leaves no motors
     /// spinning.
     fn disarm_on_ground(&self, link: &mut LinkPort) {
-        let on_ground = link
-            .poll()
-            .is_some_and(|s| s.armed != 0 && s.takeoff_complete == 0);
+        let on_ground = link.poll().is_some_and(|s| {
+            use hal::msg::landed_state::{ON_GROUND, UNDEFINED};
+            s.armed != 0
+                && (s.landed_state == ON_GROUND
+                    || (s.landed_state == UNDEFINED && s.takeoff_complete == 0))
+        });
         if !on_ground {
             return;
         }
@@ -1003,6 +1060,7 @@ impl FlightRun {
         link: &mut LinkPort,
         follower: &Arc<FollowerShared>,
         session: u64,
+        rejected_before: u64,
     ) -> Ending {
         let cfg = self.settings.flight.clone();
         let mut stopping: Option<(String, FailsafeAction)> = None;
@@ -1012,7 +1070,6 @@ impl FlightRun {
         let mut phase = Phase::Transit;
         let started = Instant::now();
         let mut streamed = false;
-        let mut rejected_before: Option<u64> = None;
         loop {
             std::thread::sleep(Duration::from_millis(50));
             // The operator.
@@ -1071,12 +1128,11 @@ impl FlightRun {
                     // The link forwards what the follower sends: it streams within a second,
                     // and no setpoint of the session is refused.
                     streamed |= safety == Some(SafetyState::Streaming);
-                    let rejected = *rejected_before.get_or_insert(s.setpoints_rejected);
-                    if s.session_id == session && s.setpoints_rejected > rejected {
+                    if s.session_id == session && s.setpoints_rejected > rejected_before {
                         return Ending::Aborted(
                             format!(
                                 "the link refused {} setpoint(s) of the flight (last reason {}): the link brakes",
-                                s.setpoints_rejected - rejected,
+                                s.setpoints_rejected - rejected_before,
                                 reject_name(s.last_reject_reason)
                             ),
                             true,
@@ -1178,7 +1234,11 @@ impl FlightRun {
                 let _ = self.events.send(status_now);
             }
             match snap.state {
-                FollowerState::Finished => return Ending::Finished,
+                // At the end with the full stop latched: hold there (no end, no RTL) until
+                // RESUME, or the operator's stop or abort.
+                FollowerState::Finished if !self.settings.line.is_raised() => {
+                    return Ending::Finished;
+                }
                 FollowerState::Stopped => {
                     let (why, then) = stopping
                         .take()
@@ -1217,35 +1277,61 @@ impl FlightRun {
         }
     }
 
-    /// BRAKE now (the session ends; the link hands over to LOITER once stopped).
-    fn brake(&self, link: &mut LinkPort) {
+    /// BRAKE now (the session ends; the link hands over to LOITER once stopped). Whether
+    /// ArduCopter took it (it refuses BRAKE without a position estimate, and a build may
+    /// leave the mode out).
+    fn brake(&self, link: &mut LinkPort) -> bool {
         match link.command(
             command(CommandKind::BrakeNow),
             Duration::from_secs(2),
             &mut |_| None,
         ) {
-            Ok(CommandEnd::Accepted) => {}
-            Ok(other) => tracing::warn!(outcome = describe(&other), "brake"),
-            Err(e) => tracing::warn!(error = %e, "brake"),
+            Ok(CommandEnd::Accepted) => true,
+            Ok(other) => {
+                tracing::warn!(outcome = describe(&other), "brake refused");
+                false
+            }
+            Err(e) => {
+                tracing::warn!(error = %e, "brake");
+                false
+            }
         }
     }
 
+    /// When BRAKE was refused: the follower stops along the path (its checked ramp, at
+    /// most 30 s), then the session is released with a hold in GUIDED. Dropping the
+    /// follower at once would leave ArduCopter flying its last target on along its
+    /// velocity until GUID_TIMEOUT.
+    fn stop_without_brake(&self, link: &mut LinkPort, follower: &FollowerShared, session: u64) {
+        follower.set_target(Target::Stop);
+        let deadline = Instant::now() + Duration::from_secs(30);
+        while follower.snapshot().state != FollowerState::Stopped
+            && !follower.ended()
+            && Instant::now() < deadline
+        {
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        self.release(link, session);
+    }
+
     /// The end of a flight: hover (nothing to do), RTL or LAND — only while the vehicle is
-    /// still in GUIDED and the autopilot has no failsafe of its own running (a heartbeat
-    /// state CRITICAL or EMERGENCY): then the mode is the pilot's or the autopilot's.
+    /// still in GUIDED: another mode is the pilot's or an ArduCopter failsafe's (one that
+    /// acts changes the mode), and stays theirs. The heartbeat's CRITICAL state is not a
+    /// reason to skip it: ArduCopter reports CRITICAL for any failsafe that has triggered,
+    /// a low battery with no action among them (`vehicle_system_status`), which is exactly
+    /// when flightd's own RTL is wanted.
     fn end_with(&self, link: &mut LinkPort, end: FlightEnd) {
         let mode = match end {
             FlightEnd::Hover => return,
             FlightEnd::Rtl => RTL,
             FlightEnd::Land => LAND,
         };
-        let critical = failsafe_flags::SYSTEM_CRITICAL | failsafe_flags::SYSTEM_EMERGENCY;
         match link.poll() {
-            Some(s) if s.custom_mode == GUIDED && s.failsafe_flags & critical == 0 => {}
+            Some(s) if s.custom_mode == GUIDED => {}
             Some(s) => {
                 let why = format!(
-                    "the end ({end:?}) was not commanded: the vehicle is in mode {} (failsafe flags {:#x}), no longer the flight's",
-                    s.custom_mode, s.failsafe_flags
+                    "the end ({end:?}) was not commanded: the vehicle is in mode {}, no longer the flight's",
+                    s.custom_mode
                 );
                 tracing::warn!("{why}");
                 self.update(|st| st.reason = Some(why));

@@ -156,34 +156,27 @@ pub struct RampChoice {
 /// path.
 pub const AUTOPILOT_JERK_MPS3: f64 = 5.0;
 
-/// Largest horizontal and vertical jerk a ramp adds to `trajectory`, m/s³, sampled every
-/// `step_s`: flown at plan time τ(t) the jerk is `p‴ λ³ + 3 p″ λ λ̇ + p′ λ̈`; the first
-/// term is the plan's own (scaled down), the other two are the ramp's.
-fn peak_added_jerk(
-    trajectory: &dyn Trajectory,
-    kind: RampKind,
-    start_s: f64,
-    length_s: f64,
-    step_s: f64,
-) -> (f64, f64) {
-    let n = (length_s / step_s).ceil().max(1.0) as usize;
+/// Largest horizontal and vertical jerk of `trajectory` on `[t0, t1]` sampled every `step_s`,
+/// m/s³.
+fn peak_jerk(trajectory: &dyn Trajectory, t0: f64, t1: f64, step_s: f64) -> (f64, f64) {
+    let n = ((t1 - t0) / step_s).ceil().max(1.0) as usize;
     (0..=n).fold((0.0f64, 0.0f64), |(h, v), k| {
-        let t = length_s * k as f64 / n as f64;
-        let [tau, l, l1, l2, _] = ramp_plan_time(kind, start_s, length_s, t);
-        if !(0.0..=trajectory.duration()).contains(&tau) {
-            return (h, v);
-        }
-        let from = trajectory.state(tau).from;
-        let added = 3.0 * from[2] * l * l1 + from[1] * l2;
-        (h.max(added.xy().norm()), v.max(added.z.abs()))
+        let j = trajectory.state(t0 + (t1 - t0) * k as f64 / n as f64).from[3];
+        (h.max(j.xy().norm()), v.max(j.z.abs()))
     })
 }
 
+/// How much above the plan's own peak jerk a ramp may reach where that peak is above
+/// [`AUTOPILOT_JERK_MPS3`] (a factor): such a plan is already shaped by the autopilot, and
+/// the ramp must not make it materially worse (the plan's `p‴ λ³` term alone reaches the
+/// peak at the ramp's start, where the ramp's own terms are still small but not zero).
+pub const OWN_JERK_MARGIN: f64 = 1.05;
+
 /// The shortest ramp of [`RAMP_LENGTHS_S`] from plan time `start_s` whose scaled trajectory
 /// keeps every limit of `dynamics`' vehicle, checked every `step_s` seconds, and whose
-/// added jerk ([`peak_added_jerk`]) stays within [`AUTOPILOT_JERK_MPS3`] horizontally and
-/// vertically: the plan's own jerk is the plan's, the ramp must not ask the autopilot for
-/// more than it shapes its own targets to.
+/// total jerk (`p‴ λ³ + 3 p″ λ λ̇ + p′ λ̈`, what ArduCopter's position controller limits)
+/// stays within [`AUTOPILOT_JERK_MPS3`] horizontally and vertically — or, where the plan's
+/// own peak over the span the ramp covers is higher, within [`OWN_JERK_MARGIN`] of it.
 pub fn shortest_ramp(
     dynamics: &Dynamics,
     trajectory: &dyn Trajectory,
@@ -197,8 +190,15 @@ pub fn shortest_ramp(
     };
     for &length_s in &RAMP_LENGTHS_S {
         let ramped = Ramped::new(trajectory, kind, start_s, length_s);
-        let (h, v) = peak_added_jerk(trajectory, kind, start_s, length_s, step_s);
-        let smooth = h <= AUTOPILOT_JERK_MPS3 + 1e-9 && v <= AUTOPILOT_JERK_MPS3 + 1e-9;
+        let (own_h, own_v) = peak_jerk(
+            trajectory,
+            start_s,
+            (start_s + 0.5 * length_s).min(trajectory.duration()),
+            step_s,
+        );
+        let (h, v) = peak_jerk(&ramped, 0.0, length_s, step_s);
+        let bound = |own: f64| AUTOPILOT_JERK_MPS3.max(OWN_JERK_MARGIN * own) + 1e-9;
+        let smooth = h <= bound(own_h) && v <= bound(own_v);
         if smooth && feasibility::check(dynamics, &ramped, &settings)?.feasible {
             return Ok(RampChoice {
                 length_s,
@@ -338,22 +338,6 @@ mod tests {
         }
     }
 
-    /// The jerk a stop ramp of `length_s` from plan time 10 s adds, the other way round:
-    /// the ramped trajectory's jerk (the chain rule, [`Ramped`]) minus the plan's own
-    /// scaled by λ³, every 0.02 s, horizontal, m/s³.
-    fn added_jerk_by_chain(traj: &dyn Trajectory, length_s: f64) -> f64 {
-        let ramped = Ramped::new(traj, RampKind::Stop, 10.0, length_s);
-        let n = (length_s / 0.02).ceil() as usize;
-        (0..=n)
-            .map(|k| {
-                let t = length_s * k as f64 / n as f64;
-                let [tau, l, ..] = ramp_plan_time(RampKind::Stop, 10.0, length_s, t);
-                let own = traj.state(tau).from[3] * l.powi(3);
-                (ramped.state(t).from[3] - own).xy().norm()
-            })
-            .fold(0.0, f64::max)
-    }
-
     #[test]
     fn a_fast_circle_needs_a_longer_ramp_than_a_slow_one() {
         let vehicle = Vehicle::preset("iris-plus").unwrap();
@@ -377,16 +361,16 @@ mod tests {
                     .unwrap()
                     .feasible
             );
-            let h = added_jerk_by_chain(traj, choice.length_s);
+            // The circles' own jerk (v³/r², under 1 m/s³) is below ArduPilot's: the whole
+            // ramped jerk stays within 5 m/s³.
+            let (h, _) = peak_jerk(&ok, 0.0, choice.length_s, 0.02);
             assert!(h <= AUTOPILOT_JERK_MPS3, "{h}");
-            let (p, _) = peak_added_jerk(traj, RampKind::Stop, 10.0, choice.length_s, 0.02);
-            assert!((p - h).abs() < 1e-6 * (1.0 + h), "{p} {h}");
             let i = RAMP_LENGTHS_S
                 .iter()
                 .position(|&l| l == choice.length_s)
                 .unwrap();
             let short = Ramped::new(traj, RampKind::Stop, 10.0, RAMP_LENGTHS_S[i - 1]);
-            let h = added_jerk_by_chain(traj, RAMP_LENGTHS_S[i - 1]);
+            let (h, _) = peak_jerk(&short, 0.0, RAMP_LENGTHS_S[i - 1], 0.02);
             let infeasible = !feasibility::check(&dynamics, &short, &settings)
                 .unwrap()
                 .feasible;
