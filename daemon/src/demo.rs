@@ -39,6 +39,10 @@ pub struct DemoArgs {
     /// With --fly: print the measurements as one line of JSON.
     #[arg(long, requires = "fly")]
     pub json: bool,
+    /// With --fly: send a signed FULL_STOP this many seconds into the shot or scan, wait
+    /// until the vehicle is at rest, measure the stop, RESUME and finish.
+    #[arg(long, value_name = "S", requires = "fly")]
+    pub stop_at: Option<f64>,
     /// Wind in the sim, E,N,U m/s.
     #[arg(long, value_name = "E,N,U", allow_hyphen_values = true)]
     pub wind: Option<String>,
@@ -221,10 +225,12 @@ fn run_in(args: &DemoArgs, dir: &Path) -> Result<bool, String> {
 
     let examples = load_examples(&dir.join("store"))?;
     let config = dir.join("flightd.toml");
+    // The safety channel on a free localhost port, its key created by the daemon.
+    let safety: std::net::SocketAddr = ([127, 0, 0, 1], free_udp_port()?).into();
     std::fs::write(
         &config,
         format!(
-            "# Written by flightd demo.\n[store]\ndir = \"store\"\n\n[api]\nbind = \"{}\"\ntoken_file = \"token\"\n\n[link]\ninstance = \"{instance}\"\n",
+            "# Written by flightd demo.\n[store]\ndir = \"store\"\n\n[api]\nbind = \"{}\"\ntoken_file = \"token\"\n\n[link]\ninstance = \"{instance}\"\n\n[safety]\nbind = \"{safety}\"\nkey_file = \"safety.key\"\nstate_file = \"safety.state\"\n",
             args.serve
         ),
     )
@@ -313,7 +319,20 @@ fn run_in(args: &DemoArgs, dir: &Path) -> Result<bool, String> {
         .map_err(|e| format!("cannot read the token: {e}"))?;
     let token = token.trim();
     if let Some(file) = &fly {
-        let result = crate::demo_fly::fly(&url, token, file, args.scene.as_deref(), &truth, home);
+        let stop = args.stop_at.map(|at_s| crate::demo_fly::StopAt {
+            at_s,
+            to: safety,
+            key: dir.join("safety.key"),
+        });
+        let result = crate::demo_fly::fly(
+            &url,
+            token,
+            file,
+            args.scene.as_deref(),
+            &truth,
+            home,
+            stop.as_ref(),
+        );
         let mut clean = true;
         for (p, grace) in procs.iter_mut().rev().zip([5, 15, 5]) {
             clean &= p.stop(Duration::from_secs(grace));
@@ -340,6 +359,10 @@ fn run_in(args: &DemoArgs, dir: &Path) -> Result<bool, String> {
     println!("flightd demo: serving {url}");
     println!("flightd demo: token {token}");
     println!("flightd demo: try  curl -H 'Authorization: Bearer {token}' {url}/missions");
+    println!(
+        "flightd demo: full stop  flightd stop --to {safety} --key {}",
+        dir.join("safety.key").display()
+    );
     println!("flightd demo: Ctrl-C stops all three");
     let _ = std::io::stdout().flush();
 

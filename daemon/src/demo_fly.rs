@@ -66,6 +66,125 @@ pub fn read_mission(path: &Path) -> Result<FlyPlanFile, String> {
     })
 }
 
+/// `--stop-at`: a signed FULL_STOP `at_s` seconds into the plan leg, to the safety
+/// channel at `to` with the key in `key`.
+pub struct StopAt {
+    /// Plan time of the stop, s.
+    pub at_s: f64,
+    /// The daemon's safety channel.
+    pub to: std::net::SocketAddr,
+    /// The key file (the daemon creates it at start).
+    pub key: std::path::PathBuf,
+}
+
+/// Sends `command` over the safety channel and waits for its acknowledgement (2 s);
+/// CLOCK_MONOTONIC ns just before the send.
+fn signed(stop: &StopAt, command: crate::safety_datagram::Command) -> Result<u64, String> {
+    use crate::stop_cmd;
+    let key = crate::safety_datagram::SafetyKey::load(&stop.key).map_err(|e| e.to_string())?;
+    let first =
+        stop_cmd::reserve_counters(&stop_cmd::counter_path(&stop.key), 10, stop_cmd::unix_ms())?;
+    let sent_ns = hal::msg::monotonic_now_ns();
+    match stop_cmd::send(command, stop.to, &key, first, 10, Duration::from_secs(2))
+        .map_err(|e| format!("safety channel: {e}"))?
+    {
+        stop_cmd::SendOutcome::Acknowledged { .. } => Ok(sent_ns),
+        stop_cmd::SendOutcome::NoAck { attempts } => Err(format!(
+            "safety channel: no acknowledgement of {command:?} after {attempts} attempts"
+        )),
+    }
+}
+
+/// One truth-log line of the vehicle: CLOCK_MONOTONIC ns, position and velocity ENU about
+/// the sim's EKF origin.
+struct TruthLine {
+    mono_ns: u64,
+    pos: nalgebra::Vector3<f64>,
+    vel: nalgebra::Vector3<f64>,
+}
+
+fn truth_lines(truth: &Path) -> Result<Vec<TruthLine>, String> {
+    let text = std::fs::read_to_string(truth)
+        .map_err(|e| format!("cannot read the truth log {}: {e}", truth.display()))?;
+    Ok(text
+        .lines()
+        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+        .filter(|v| v.get("capture").is_none())
+        .filter_map(|v| {
+            let p: [f64; 3] = serde_json::from_value(v["pos_enu"].clone()).ok()?;
+            let u: [f64; 3] = serde_json::from_value(v["vel_enu"].clone()).ok()?;
+            Some(TruthLine {
+                mono_ns: v["mono_ns"].as_u64()?,
+                pos: p.into(),
+                vel: u.into(),
+            })
+        })
+        .collect())
+}
+
+/// The shortest distance a vehicle moving at `v` (m/s) needs to stop with its
+/// acceleration at most `a` (m/s²) and its jerk at most `j` (m/s³): the jerk-limited
+/// time-optimal stop (jerk −j, hold −a, jerk +j; or a triangle when `a` is not reached,
+/// `v < a²/j`), m.
+pub fn shortest_stop_m(v: f64, a: f64, j: f64) -> f64 {
+    if v <= a * a / j {
+        v * (v / j).sqrt()
+    } else {
+        v * v / (2.0 * a) + v * a / (2.0 * j)
+    }
+}
+
+/// What a full stop did, from the truth log: the vehicle's speed when the datagram left,
+/// the time to below 0.2 m/s, the distance flown meanwhile, the rest position's distance
+/// to the path, and the bound of [`shortest_stop_m`].
+fn measure_stop(
+    truth: &Path,
+    path: &FlightPath,
+    sent_ns: u64,
+    resumed_ns: u64,
+    sim_ekf_origin: Geodetic,
+    flight_origin: Geodetic,
+    vehicle: &planner_core::vehicle::Vehicle,
+) -> Result<Value, String> {
+    let lines = truth_lines(truth)?;
+    let sim = LocalFrame::new(sim_ekf_origin).map_err(|e| e.to_string())?;
+    let plan = LocalFrame::new(flight_origin).map_err(|e| e.to_string())?;
+    let span: Vec<&TruthLine> = lines
+        .iter()
+        .filter(|l| l.mono_ns >= sent_ns && l.mono_ns <= resumed_ns)
+        .collect();
+    let first = span.first().ok_or("no truth line after the stop")?;
+    let v0 = first.vel.norm();
+    // At rest: the first line from which the speed stays below 0.2 m/s until the resume.
+    let rest = (0..span.len())
+        .rev()
+        .take_while(|&i| span[i].vel.norm() < 0.2)
+        .last()
+        .ok_or("the vehicle was not at rest before the resume")?;
+    let distance: f64 = span[..=rest]
+        .windows(2)
+        .map(|w| (w[1].pos - w[0].pos).norm())
+        .sum();
+    let at_rest = plan.to_enu(&sim.to_geodetic(&span[rest].pos));
+    let n = (path.duration_s() / 0.005).ceil() as usize;
+    let to_path = (0..=n)
+        .map(|k| {
+            let p = nalgebra::Vector3::from(path.at(k as f64 * 0.005).position_m);
+            (p - at_rest).norm()
+        })
+        .fold(f64::INFINITY, f64::min);
+    let a_max = planner_core::vehicle::GRAVITY_MPS2 * vehicle.tilt_max_rad.tan();
+    let bound = shortest_stop_m(v0, a_max, planner_core::time_scale::AUTOPILOT_JERK_MPS3);
+    Ok(json!({
+        "speed_at_stop_mps": v0,
+        "stop_time_s": (span[rest].mono_ns - sent_ns) as f64 * 1e-9,
+        "stop_distance_m": distance,
+        "stopped_distance_to_path_m": to_path,
+        "shortest_stop_distance_m": bound,
+        "stop_distance_ratio": if bound > 0.0 { distance / bound } else { f64::NAN },
+    }))
+}
+
 /// A client of the daemon's API.
 struct Api {
     url: String,
@@ -130,6 +249,7 @@ pub fn fly(
     scene: Option<&Path>,
     truth: &Path,
     sim_ekf_origin: Geodetic,
+    stop: Option<&StopAt>,
 ) -> Result<Value, String> {
     let api = Api::new(url, token);
     if let (Mission::Scan(m), Some(scene)) = (&file.mission, scene) {
@@ -189,9 +309,33 @@ pub fn fly(
         return Ok(json!({ "completed": false, "refused": started }));
     }
     let flight_deadline = Instant::now() + Duration::from_secs_f64(path.duration_s() + 600.0);
+    // --stop-at: (datagram sent, RESUME sent), CLOCK_MONOTONIC ns, and the flight then.
+    let mut stopped: Option<(u64, u64, Value)> = None;
     let flight = loop {
-        std::thread::sleep(Duration::from_millis(250));
+        std::thread::sleep(Duration::from_millis(if stop.is_some() { 20 } else { 250 }));
         let f = api.ok("GET", "/flight", None)?;
+        if let Some(at) = stop
+            && stopped.is_none()
+            && f["follower"]["leg"] == 1
+            && f["follower"]["plan_time_s"].as_f64().unwrap_or(0.0) >= at.at_s
+        {
+            let sent = signed(at, crate::safety_datagram::Command::FullStop)?;
+            // At rest on the path, then 2 s of holding.
+            let rest_by = Instant::now() + Duration::from_secs(60);
+            let held = loop {
+                let f = api.ok("GET", "/flight", None)?;
+                if f["follower"]["state"] == "paused" {
+                    break f;
+                }
+                if Instant::now() > rest_by {
+                    return Err(format!("the full stop did not come to rest: {f}"));
+                }
+                std::thread::sleep(Duration::from_millis(50));
+            };
+            std::thread::sleep(Duration::from_secs(4));
+            let resumed = signed(at, crate::safety_datagram::Command::Resume)?;
+            stopped = Some((sent, resumed, held));
+        }
         if matches!(
             f["phase"].as_str(),
             Some("completed" | "stopped" | "aborted" | "refused")
@@ -204,8 +348,16 @@ pub fn fly(
         }
     };
     let plan_leg_start = flight["follower"]["leg_started_ns"][1].as_u64();
+    // With a stop the plan's timing is no longer wall time: tracked up to the stop.
     let tracking = match plan_leg_start {
-        Some(t0) => tracking_error(truth, &path, t0, sim_ekf_origin, flight_origin(&flight)?)?,
+        Some(t0) => tracking_error(
+            truth,
+            &path,
+            t0,
+            stopped.as_ref().map(|s| s.0),
+            sim_ekf_origin,
+            flight_origin(&flight)?,
+        )?,
         None => None,
     };
     let phases: Vec<Value> = flight["phases"]
@@ -232,6 +384,27 @@ pub fn fly(
         "plan_id": plan_id,
         "follower": flight["follower"],
     });
+    if let Some((sent, resumed, held)) = &stopped {
+        let vehicle = match &file.mission {
+            Mission::Shot(m) => &m.vehicle,
+            Mission::Scan(m) => &m.vehicle,
+        };
+        let mut m = measure_stop(
+            truth,
+            &path,
+            *sent,
+            *resumed,
+            sim_ekf_origin,
+            flight_origin(&flight)?,
+            vehicle,
+        )?;
+        m["full_stop_latency_ms"] = held["follower"]["full_stop_latency_us"]
+            .as_f64()
+            .map(|us| us * 1e-3)
+            .into();
+        m["stopped_at_plan_time_s"] = held["follower"]["plan_time_s"].clone();
+        out["stop"] = m;
+    }
     if let Mission::Scan(m) = &file.mission {
         out["images_planned"] = flight["images"]["planned"].clone();
         out["images_captured"] = flight["images"]["acknowledged"].clone();
@@ -328,6 +501,7 @@ fn tracking_error(
     truth: &Path,
     path: &FlightPath,
     plan_start_ns: u64,
+    until_ns: Option<u64>,
     sim_ekf_origin: Geodetic,
     flight_origin: Geodetic,
 ) -> Result<Option<(f64, f64, usize)>, String> {
@@ -335,7 +509,8 @@ fn tracking_error(
         .map_err(|e| format!("cannot read the truth log {}: {e}", truth.display()))?;
     let sim = LocalFrame::new(sim_ekf_origin).map_err(|e| e.to_string())?;
     let plan = LocalFrame::new(flight_origin).map_err(|e| e.to_string())?;
-    let end_ns = plan_start_ns + (path.duration_s() * 1e9) as u64;
+    let end_ns =
+        (plan_start_ns + (path.duration_s() * 1e9) as u64).min(until_ns.unwrap_or(u64::MAX));
     let (mut sum, mut max, mut n) = (0.0, 0.0f64, 0usize);
     for line in text.lines() {
         let Ok(v) = serde_json::from_str::<Value>(line) else {
@@ -364,4 +539,42 @@ fn tracking_error(
         n += 1;
     }
     Ok((n > 0).then(|| (sum / n as f64, max, n)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_shortest_stop_is_the_jerk_limited_time_optimal_one() {
+        // Reaching the acceleration limit: v²/2a + v·a/2j.
+        let (v, a, j) = (9.0, 5.0, 5.0);
+        let d = shortest_stop_m(v, a, j);
+        assert!((d - (8.1 + 4.5)).abs() < 1e-12, "{d}");
+        // Integrated the other way: jerk −j for a/j s, −a held, jerk +j for a/j s.
+        let dt = 1e-5;
+        let (mut vel, mut acc, mut x, mut t) = (v, 0.0f64, 0.0, 0.0);
+        let hold = (v - a * a / j) / a;
+        let total = v / a + a / j;
+        while t < total {
+            let jerk = if t < a / j {
+                -j
+            } else if t < a / j + hold {
+                0.0
+            } else {
+                j
+            };
+            acc = (acc + jerk * dt).clamp(-a, 0.0);
+            x += vel * dt;
+            vel += acc * dt;
+            t += dt;
+        }
+        assert!(vel.abs() < 1e-3, "at rest at the end: {vel}");
+        assert!((x - d).abs() < 1e-3, "{x} {d}");
+        // Too slow to reach it: a triangle, v·sqrt(v/j).
+        assert!((shortest_stop_m(1.0, 5.0, 5.0) - 0.2f64.sqrt()).abs() < 1e-12);
+        // The two agree where they meet, v = a²/j.
+        let v = a * a / j;
+        assert!((shortest_stop_m(v, a, j) - (v * v / (2.0 * a) + v * a / (2.0 * j))).abs() < 1e-9);
+    }
 }

@@ -52,6 +52,7 @@ pub struct FollowerShared {
     publish_errors: AtomicU64,
     overruns: AtomicU64,
     early_wakes: AtomicU64,
+    full_stop_latency_ns: AtomicU64,
     max_jitter_ns: AtomicU64,
     max_work_ns: AtomicU64,
     period_sum_ns: AtomicU64,
@@ -79,6 +80,7 @@ impl FollowerShared {
             publish_errors: AtomicU64::new(0),
             overruns: AtomicU64::new(0),
             early_wakes: AtomicU64::new(0),
+            full_stop_latency_ns: AtomicU64::new(0),
             max_jitter_ns: AtomicU64::new(0),
             max_work_ns: AtomicU64::new(0),
             period_sum_ns: AtomicU64::new(0),
@@ -150,6 +152,10 @@ impl FollowerShared {
             publish_errors: self.publish_errors.load(Ordering::Relaxed),
             overruns: self.overruns.load(Ordering::Relaxed),
             early_wakes: self.early_wakes.load(Ordering::Relaxed),
+            full_stop_latency_us: match self.full_stop_latency_ns.load(Ordering::Relaxed) {
+                0 => None,
+                ns => Some(ns as f64 * 1e-3),
+            },
             period_mean_ms: (periods > 0)
                 .then(|| self.period_sum_ns.load(Ordering::Relaxed) as f64 / periods as f64 * 1e-6),
             jitter_p50_us: quantile(0.5),
@@ -193,6 +199,9 @@ pub struct FollowerSnapshot {
     pub overruns: u64,
     /// Steps off the schedule: woken by a full stop or a new target.
     pub early_wakes: u64,
+    /// The last full stop: from its cause's arrival (the datagram's receipt) to the first
+    /// setpoint of the stop published, µs (`null`: none during this flight).
+    pub full_stop_latency_us: Option<f64>,
     /// Mean period, ms.
     pub period_mean_ms: Option<f64>,
     /// Median |period − nominal|, µs (upper edge of its 50 µs bucket).
@@ -345,6 +354,8 @@ fn run(
     let mut deadline = start;
     let mut last_wake: Option<u64> = None;
     let mut scheduled = true;
+    // The raise last measured (its cause's CLOCK_MONOTONIC ns).
+    let mut measured_raise = shared.line.raised_at_ns();
     loop {
         if shared.quit.load(Ordering::Acquire) {
             return;
@@ -385,6 +396,18 @@ fn run(
         }
         let after = monotonic_now_ns();
         shared.max_work_ns.fetch_max(after - now, Ordering::Relaxed);
+        // The first setpoint that no longer flies on after a full stop: the stop ramp's
+        // first (or the rest's, when already at rest).
+        let raised = shared.line.raised_at_ns();
+        if raised != measured_raise
+            && shared.line.is_raised()
+            && !matches!(info.state, FollowerState::Flying | FollowerState::Resuming)
+        {
+            measured_raise = raised;
+            shared
+                .full_stop_latency_ns
+                .store(after.saturating_sub(raised).max(1), Ordering::Relaxed);
+        }
         if scheduled {
             deadline += period_ns;
             if after >= deadline + period_ns {
@@ -453,9 +476,10 @@ mod tests {
         let t = FollowerThread::start(legs, origin, 9, &settings, line.clone()).unwrap();
         let shared = t.shared().clone();
         wait_for("the first step", || shared.snapshot().published >= 1);
-        line.raise();
-        wait_for("the stop ramp", || {
-            shared.snapshot().state == FollowerState::Stopping
+        line.raise(monotonic_now_ns());
+        wait_for("the stop ramp and its latency", || {
+            let snap = shared.snapshot();
+            snap.state == FollowerState::Stopping && snap.full_stop_latency_us.is_some()
         });
         let snap = shared.snapshot();
         assert_eq!(snap.early_wakes, 1, "{snap:?}");

@@ -624,7 +624,7 @@ impl Worker {
             if let Some(dm) = &mut self.dead_man
                 && let Some(silent_for) = dm.step(now, self.shared.armed_at())
             {
-                self.shared.line.raise();
+                self.shared.line.raise(hal::msg::monotonic_now_ns());
                 (self.handler)(SafetyEvent::FullStop(StopCause::DeadMan { silent_for }));
                 self.shared.dead_man_stops.fetch_add(1, Ordering::Relaxed);
                 tracing::warn!(
@@ -643,6 +643,7 @@ impl Worker {
     }
 
     fn handle(&mut self, bytes: &[u8], from: SocketAddr) {
+        let received_ns = hal::msg::monotonic_now_ns();
         let d = match self.gate.judge(bytes) {
             Ok(d) => d,
             Err(r) => {
@@ -659,7 +660,7 @@ impl Worker {
         match d.command {
             Command::FullStop => {
                 self.gate.commit(counter);
-                self.shared.line.raise();
+                self.shared.line.raise(received_ns);
                 (self.handler)(SafetyEvent::FullStop(StopCause::Datagram { counter, from }));
                 accepted.fetch_add(1, Ordering::Relaxed);
                 self.answer(&d, from);

@@ -144,7 +144,7 @@ pub fn reserve_counters(path: &Path, n: u64, now_unix_ms: u64) -> Result<u64, St
     Ok(first)
 }
 
-fn unix_ms() -> u64 {
+pub fn unix_ms() -> u64 {
     SystemTime::now()
         .duration_since(UNIX_EPOCH)
         .map_or(0, |d| d.as_millis() as u64)

@@ -9,13 +9,15 @@
 //! operator's target) bumps the word and wakes it. Atomics and one system call: nothing
 //! here allocates, blocks on I/O or takes a lock.
 
-use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
 
 /// The full-stop latch and the follower's wake-up word.
 #[derive(Debug, Default)]
 pub struct StopLine {
     full_stop: AtomicBool,
     sequence: AtomicU32,
+    /// CLOCK_MONOTONIC ns of what raised the line last (a datagram's receipt), 0: never.
+    raised_at_ns: AtomicU64,
 }
 
 impl StopLine {
@@ -24,10 +26,18 @@ impl StopLine {
         StopLine::default()
     }
 
-    /// Latches the full stop and wakes the follower.
-    pub fn raise(&self) {
+    /// Latches the full stop and wakes the follower; `cause_ns` is when its cause arrived
+    /// (CLOCK_MONOTONIC ns, e.g. the datagram's receipt), from which the follower measures
+    /// its full-stop latency.
+    pub fn raise(&self, cause_ns: u64) {
+        self.raised_at_ns.store(cause_ns.max(1), Ordering::Release);
         self.full_stop.store(true, Ordering::Release);
         self.wake();
+    }
+
+    /// When the cause of the last raise arrived, CLOCK_MONOTONIC ns (0: never raised).
+    pub fn raised_at_ns(&self) -> u64 {
+        self.raised_at_ns.load(Ordering::Acquire)
     }
 
     /// Clears the latch (RESUME, or the operator starting a new flight) and wakes the
@@ -138,7 +148,7 @@ mod tests {
     fn a_wake_up_before_the_sleep_is_not_missed() {
         let line = StopLine::new();
         let seen = line.sequence();
-        line.raise();
+        line.raise(monotonic_now_ns());
         // An hour away: only the moved word can end this sleep.
         assert!(line.sleep_until(seen, monotonic_now_ns() + 3_600_000_000_000));
         assert!(line.is_raised());
@@ -154,7 +164,7 @@ mod tests {
                 line.sleep_until(seen, monotonic_now_ns() + 3_600_000_000_000)
             })
         };
-        line.raise();
+        line.raise(monotonic_now_ns());
         assert!(
             sleeper.join().unwrap(),
             "woken, not timed out after an hour"

@@ -20,7 +20,12 @@ use crate::dynamics::Dynamics;
 use crate::feasibility::{self, FeasibilityError, FeasibilitySettings};
 use crate::trajectory::{CameraState, Trajectory};
 
-/// The ramp lengths tried, s, shortest first.
+/// Times the gap between the longest ramp of [`RAMP_LENGTHS_S`] that fails and the first
+/// that keeps the limits is halved ([`shortest_ramp`]): the length found is within 1/8 of
+/// that gap of the shortest.
+pub const BISECTIONS: usize = 3;
+
+/// The ramp lengths tried, s, shortest first (refined by [`BISECTIONS`]).
 pub const RAMP_LENGTHS_S: [f64; 12] = [
     0.5, 0.75, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0, 24.0,
 ];
@@ -188,7 +193,7 @@ pub fn shortest_ramp(
         step_s,
         ..Default::default()
     };
-    for &length_s in &RAMP_LENGTHS_S {
+    let keeps_limits = |length_s: f64| -> Result<bool, RampError> {
         let ramped = Ramped::new(trajectory, kind, start_s, length_s);
         let (own_h, own_v) = peak_jerk(
             trajectory,
@@ -199,12 +204,30 @@ pub fn shortest_ramp(
         let (h, v) = peak_jerk(&ramped, 0.0, length_s, step_s);
         let bound = |own: f64| AUTOPILOT_JERK_MPS3.max(OWN_JERK_MARGIN * own) + 1e-9;
         let smooth = h <= bound(own_h) && v <= bound(own_v);
-        if smooth && feasibility::check(dynamics, &ramped, &settings)?.feasible {
-            return Ok(RampChoice {
-                length_s,
-                feasible: true,
-            });
+        Ok(smooth && feasibility::check(dynamics, &ramped, &settings)?.feasible)
+    };
+    for (i, &length_s) in RAMP_LENGTHS_S.iter().enumerate() {
+        if !keeps_limits(length_s)? {
+            continue;
         }
+        // Between the longest that failed and this one, halve the gap BISECTIONS times
+        // (a shorter ramp stops sooner: a stop covers L / 2 s of plan time).
+        let mut ok = length_s;
+        if i > 0 {
+            let mut failed = RAMP_LENGTHS_S[i - 1];
+            for _ in 0..BISECTIONS {
+                let mid = 0.5 * (failed + ok);
+                if keeps_limits(mid)? {
+                    ok = mid;
+                } else {
+                    failed = mid;
+                }
+            }
+        }
+        return Ok(RampChoice {
+            length_s: ok,
+            feasible: true,
+        });
     }
     Ok(RampChoice {
         length_s: RAMP_LENGTHS_S[RAMP_LENGTHS_S.len() - 1],
@@ -349,9 +372,10 @@ mod tests {
         assert!(a.feasible && b.feasible, "{a:?} {b:?}");
         assert!(b.length_s > a.length_s, "{a:?} {b:?}");
         // Braking from v along the path peaks at a jerk of v·max|S''|/L² = 7.51 v/L²: from
-        // 2 m/s a 1 s ramp asks 15 m/s³, 1.5 s 6.7 m/s³, 2 s 3.8 m/s³ (within ArduPilot's
-        // 5 m/s³; the tilt alone would allow 1 s).
-        assert_eq!(a.length_s, 2.0, "{a:?}");
+        // 2 m/s a ramp needs L ≥ sqrt(15.03 / 5) = 1.73 s for ArduPilot's 5 m/s³ (the tilt
+        // alone would allow 1 s). 1.5 s fails, 2 s passes; bisected: 1.75 passes, 1.625 and
+        // 1.6875 fail.
+        assert_eq!(a.length_s, 1.75, "{a:?}");
         // The chosen ramps really keep every limit, and the next shorter ones do not.
         let settings = FeasibilitySettings::default();
         for (traj, choice) in [(&slow, a), (&fast, b)] {
@@ -365,12 +389,16 @@ mod tests {
             // ramped jerk stays within 5 m/s³.
             let (h, _) = peak_jerk(&ok, 0.0, choice.length_s, 0.02);
             assert!(h <= AUTOPILOT_JERK_MPS3, "{h}");
+            // A ramp shorter by the last bisection step (1/8 of the gap of the lengths
+            // tried around it) breaks a limit or ArduPilot's jerk.
             let i = RAMP_LENGTHS_S
                 .iter()
-                .position(|&l| l == choice.length_s)
+                .position(|&l| l >= choice.length_s)
                 .unwrap();
-            let short = Ramped::new(traj, RampKind::Stop, 10.0, RAMP_LENGTHS_S[i - 1]);
-            let (h, _) = peak_jerk(&short, 0.0, RAMP_LENGTHS_S[i - 1], 0.02);
+            let step = (RAMP_LENGTHS_S[i] - RAMP_LENGTHS_S[i - 1]) / 8.0;
+            let shorter = choice.length_s - step;
+            let short = Ramped::new(traj, RampKind::Stop, 10.0, shorter);
+            let (h, _) = peak_jerk(&short, 0.0, shorter, 0.02);
             let infeasible = !feasibility::check(&dynamics, &short, &settings)
                 .unwrap()
                 .feasible;
