@@ -136,12 +136,7 @@ fn a_pause_rests_on_the_path_holds_and_resume_finishes_the_shot() {
     holds_on_the_path(&s, &f, &path);
     let resumed = s.daemon.req("POST", "/flight/resume", None);
     assert_eq!(resumed.status, 200, "{}", resumed.text());
-    let end = s.wait_flight("the flight to end", Duration::from_secs(120), |f| {
-        matches!(
-            f["phase"].as_str(),
-            Some("completed" | "aborted" | "stopped")
-        )
-    });
+    let end = s.wait_ended("the flight to end", Duration::from_secs(120));
     assert_eq!(end["phase"], "completed", "{end}");
     assert_eq!(end["progress"], 1.0);
 }
@@ -210,12 +205,7 @@ fn a_signed_full_stop_rests_on_the_path_holds_through_api_resume_and_resume_fini
         "{}",
         String::from_utf8_lossy(&resume.stderr)
     );
-    let end = s.wait_flight("the flight to end", Duration::from_secs(120), |f| {
-        matches!(
-            f["phase"].as_str(),
-            Some("completed" | "aborted" | "stopped")
-        )
-    });
+    let end = s.wait_ended("the flight to end", Duration::from_secs(120));
     assert_eq!(end["phase"], "completed", "{end}");
     assert_eq!(end["progress"], 1.0);
 }
@@ -250,12 +240,7 @@ fn a_low_battery_stops_along_the_path_and_returns_to_launch() {
         f["phase"] == "shot"
     });
     s.sim.command("battery 20");
-    let f = s.wait_flight("the stop", Duration::from_secs(60), |f| {
-        matches!(
-            f["phase"].as_str(),
-            Some("stopped" | "aborted" | "completed")
-        )
-    });
+    let f = s.wait_ended("the stop", Duration::from_secs(60));
     assert_eq!(f["phase"], "stopped", "{f}");
     assert!(f["reason"].as_str().unwrap().contains("battery"), "{f}");
     assert_eq!(f["follower"]["state"], "stopped");
@@ -282,12 +267,7 @@ fn a_lost_autopilot_link_ends_the_flight_in_the_links_brake() {
     // setpoint and commands BRAKE (sent once the autopilot answers again), ending the
     // session before the daemon's own `on_link_loss` (at the link's 2 s LinkLost) acts.
     s.sim.command("freeze 6");
-    let f = s.wait_flight("the end of the flight", Duration::from_secs(60), |f| {
-        matches!(
-            f["phase"].as_str(),
-            Some("stopped" | "aborted" | "completed")
-        )
-    });
+    let f = s.wait_ended("the end of the flight", Duration::from_secs(60));
     assert_eq!(f["phase"], "aborted", "{f}");
     assert!(
         f["reason"]

@@ -164,6 +164,16 @@ impl Stack {
         }
     }
 
+    /// Polls the flight until it has ended (completed, stopped or aborted).
+    pub fn wait_ended(&self, what: &str, limit: Duration) -> Value {
+        self.wait_flight(what, limit, |f| {
+            matches!(
+                f["phase"].as_str(),
+                Some("completed" | "stopped" | "aborted")
+            )
+        })
+    }
+
     /// The truth log's position lines: (CLOCK_MONOTONIC ns, position ENU about `home`, m).
     pub fn truth(&self) -> Vec<(u64, [f64; 3])> {
         std::fs::read_to_string(&self.truth)
