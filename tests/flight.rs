@@ -141,6 +141,20 @@ fn a_pause_rests_on_the_path_holds_and_resume_finishes_the_shot() {
     assert_eq!(end["progress"], 1.0);
 }
 
+/// Runs `flightd VERB --to ADDR --key KEY` (stop, resume) and asserts it was acknowledged.
+fn signed(verb: &str, to: std::net::SocketAddr, key: &std::path::Path) {
+    let out = flightd()
+        .args([verb, "--to", &to.to_string(), "--key"])
+        .arg(key)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "flightd {verb}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
 #[test]
 fn a_signed_full_stop_rests_on_the_path_holds_through_api_resume_and_resume_finishes() {
     let s = Stack::start(
@@ -158,16 +172,7 @@ fn a_signed_full_stop_rests_on_the_path_holds_through_api_resume_and_resume_fini
     s.wait_flight("the shot to be 6 s in", Duration::from_secs(120), |f| {
         f["phase"] == "shot" && f["follower"]["plan_time_s"].as_f64().unwrap_or(0.0) > 6.0
     });
-    let stop = flightd()
-        .args(["stop", "--to", &udp.to_string(), "--key"])
-        .arg(&key)
-        .output()
-        .unwrap();
-    assert!(
-        stop.status.success(),
-        "{}",
-        String::from_utf8_lossy(&stop.stderr)
-    );
+    signed("stop", udp, &key);
     let f = s.wait_flight("the follower to rest", Duration::from_secs(60), |f| {
         f["follower"]["state"] == "paused"
     });
@@ -195,16 +200,7 @@ fn a_signed_full_stop_rests_on_the_path_holds_through_api_resume_and_resume_fini
         tau,
         "held"
     );
-    let resume = flightd()
-        .args(["resume", "--to", &udp.to_string(), "--key"])
-        .arg(&key)
-        .output()
-        .unwrap();
-    assert!(
-        resume.status.success(),
-        "{}",
-        String::from_utf8_lossy(&resume.stderr)
-    );
+    signed("resume", udp, &key);
     let end = s.wait_ended("the flight to end", Duration::from_secs(120));
     assert_eq!(end["phase"], "completed", "{end}");
     assert_eq!(end["progress"], 1.0);

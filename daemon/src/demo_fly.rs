@@ -505,33 +505,17 @@ fn tracking_error(
     sim_ekf_origin: Geodetic,
     flight_origin: Geodetic,
 ) -> Result<Option<(f64, f64, usize)>, String> {
-    let text = std::fs::read_to_string(truth)
-        .map_err(|e| format!("cannot read the truth log {}: {e}", truth.display()))?;
     let sim = LocalFrame::new(sim_ekf_origin).map_err(|e| e.to_string())?;
     let plan = LocalFrame::new(flight_origin).map_err(|e| e.to_string())?;
     let end_ns =
         (plan_start_ns + (path.duration_s() * 1e9) as u64).min(until_ns.unwrap_or(u64::MAX));
     let (mut sum, mut max, mut n) = (0.0, 0.0f64, 0usize);
-    for line in text.lines() {
-        let Ok(v) = serde_json::from_str::<Value>(line) else {
-            continue;
-        };
-        if v.get("capture").is_some() {
+    for l in truth_lines(truth)? {
+        if l.mono_ns < plan_start_ns || l.mono_ns > end_ns {
             continue;
         }
-        let (Some(mono), Some(p)) = (v["mono_ns"].as_u64(), v["pos_enu"].as_array()) else {
-            continue;
-        };
-        if mono < plan_start_ns || mono > end_ns || p.len() != 3 {
-            continue;
-        }
-        let enu = nalgebra::Vector3::new(
-            p[0].as_f64().unwrap_or(f64::NAN),
-            p[1].as_f64().unwrap_or(f64::NAN),
-            p[2].as_f64().unwrap_or(f64::NAN),
-        );
-        let truth_in_plan = plan.to_enu(&sim.to_geodetic(&enu));
-        let tau = (mono - plan_start_ns) as f64 * 1e-9;
+        let truth_in_plan = plan.to_enu(&sim.to_geodetic(&l.pos));
+        let tau = (l.mono_ns - plan_start_ns) as f64 * 1e-9;
         let planned = nalgebra::Vector3::from(path.at(tau).position_m);
         let e = (truth_in_plan - planned).norm();
         sum += e;

@@ -386,6 +386,13 @@ fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
     m.lock().unwrap_or_else(|e| e.into_inner())
 }
 
+/// A transit planned and checked, and where the vehicle was when it was planned (ENU m).
+struct PlannedTransit {
+    transit: Transit,
+    path: FlightPath,
+    from: Vector3<f64>,
+}
+
 /// How the flying part ended.
 enum Ending {
     /// Every leg flown.
@@ -661,7 +668,11 @@ impl FlightRun {
         // The airspace about the real home (a plan is made before home is known).
         let home_enu = frame.to_enu(&home);
         if let Some(why) = airspace_breach(&self.req.airspace, path, &home_enu) {
-            refuse(&mut r, "airspace", format!("the plan {why}"));
+            refuse(
+                &mut r,
+                "airspace",
+                format!("the plan {why}; change the mission's airspace or its keyframes"),
+            );
         }
         if !r.is_empty() {
             return Err(r);
@@ -702,15 +713,19 @@ impl FlightRun {
         // away).
         let mut planned = self.plan_transit(link, &frame)?;
         for _ in 0..2 {
-            let Ok((_, _, from)) = &planned else { break };
+            let Ok(t) = &planned else { break };
             let now = self.vehicle_position(link, &frame)?;
-            if (now - from).norm() <= 1.0 {
+            if (now - t.from).norm() <= 1.0 {
                 break;
             }
             planned = self.plan_transit(link, &frame)?;
         }
-        let (transit, transit_path) = match planned {
-            Ok((t, p, _)) => (t, p),
+        let PlannedTransit {
+            transit,
+            path: transit_path,
+            ..
+        } = match planned {
+            Ok(t) => t,
             Err(why) => return Ok((Phase::Aborted, Some(why))),
         };
         self.update(|st| {
@@ -800,13 +815,12 @@ impl FlightRun {
 
     /// Plans the transit from where the vehicle hovers to the plan's first pose and checks
     /// it (limits, ramps, airspace), slowing it up to 3.4 times. `Ok(Err(why))` when it
-    /// cannot be flown; the vehicle's position it starts from comes back with it.
-    #[allow(clippy::type_complexity)]
+    /// cannot be flown.
     fn plan_transit(
         &self,
         link: &mut LinkPort,
         frame: &LocalFrame,
-    ) -> Result<Result<(Transit, FlightPath, Vector3<f64>), String>, String> {
+    ) -> Result<Result<PlannedTransit, String>, String> {
         let cfg = self.settings.flight.clone();
         let state = link.poll().ok_or("the link went silent after take-off")?;
         let home = Geodetic::new(
@@ -869,13 +883,13 @@ impl FlightRun {
         if !check.feasible {
             let v = &check.violations[0];
             return Ok(Err(format!(
-                "the transit breaks {} between {:.1} s and {:.1} s; nothing was engaged",
+                "the transit breaks {} between {:.1} s and {:.1} s even slowed 3.4 times; nothing was engaged (lower flight.transit_speed_mps, transit_vertical_speed_mps or transit_acceleration_mps2)",
                 v.quantity, v.t_start, v.t_end
             )));
         }
         if let Some(bad) = transit_path.ramps.iter().find(|x| !x.feasible) {
             return Ok(Err(format!(
-                "no stop ramp up to 24 s keeps the vehicle's limits on the transit from {:.1} s: it could not be stopped there; nothing was engaged",
+                "no stop ramp up to 24 s keeps the vehicle's limits on the transit from {:.1} s: it could not be stopped there; nothing was engaged (lower flight.transit_speed_mps or transit_acceleration_mps2)",
                 bad.t_s
             )));
         }
@@ -894,7 +908,11 @@ impl FlightRun {
         if let Some(why) = airspace_breach(&transit_airspace, &transit_path, &home_enu) {
             return Ok(Err(format!("the transit {why}; nothing was engaged")));
         }
-        Ok(Ok((transit, transit_path, vehicle)))
+        Ok(Ok(PlannedTransit {
+            transit,
+            path: transit_path,
+            from: vehicle,
+        }))
     }
 
     /// The vehicle's position now, ENU about `frame`'s origin, m.

@@ -156,7 +156,7 @@ pub struct RampChoice {
 }
 
 /// The jerk ArduPilot Copter's position controller shapes its targets to, m/s³ (PSC_JERK_XY
-/// and PSC_JERK_Z default 5, `POSCONTROL_JERK_NE` / `POSCONTROL_JERK_U` in
+/// and PSC_JERK_Z default 5, `POSCONTROL_JERK_XY` / `POSCONTROL_JERK_Z` in
 /// AC_PosControl.cpp): a ramp that asks for more is smoothed by the autopilot and leaves the
 /// path.
 pub const AUTOPILOT_JERK_MPS3: f64 = 5.0;
