@@ -499,3 +499,145 @@ fn kill_9_during_uploads_keeps_every_acknowledged_mission_and_no_partial_one() {
         assert!(!name.starts_with(".tmp"), "{name} left behind");
     }
 }
+
+/// One journal entry of the native protocol: `KEY=value` lines, or `KEY\n`, a 64-bit
+/// little-endian length and the bytes for a value with newlines (systemd's
+/// "Native Journal Protocol").
+fn journal_fields(mut d: &[u8]) -> std::collections::HashMap<String, String> {
+    let mut fields = std::collections::HashMap::new();
+    while let Some(nl) = d.iter().position(|&b| b == b'\n') {
+        let line = &d[..nl];
+        if let Some(eq) = line.iter().position(|&b| b == b'=') {
+            let key = String::from_utf8_lossy(&line[..eq]).into_owned();
+            fields.insert(key, String::from_utf8_lossy(&line[eq + 1..]).into_owned());
+            d = &d[nl + 1..];
+        } else {
+            let key = String::from_utf8_lossy(line).into_owned();
+            let len = u64::from_le_bytes(d[nl + 1..nl + 9].try_into().unwrap()) as usize;
+            let value = &d[nl + 9..nl + 9 + len];
+            fields.insert(key, String::from_utf8_lossy(value).into_owned());
+            d = &d[nl + 9 + len + 1..];
+        }
+    }
+    fields
+}
+
+/// Starts the daemon in `dir` with stderr to `dir/stderr` and `JOURNAL_STREAM` naming that
+/// file or not; returns the child and the address it listens on.
+fn daemon_logging_to(dir: &std::path::Path, journal_stream: bool) -> (std::process::Child, String) {
+    use std::os::unix::fs::MetadataExt;
+    let stderr = std::fs::File::create(dir.join("stderr")).unwrap();
+    let meta = stderr.metadata().unwrap();
+    let mut cmd = flightd();
+    cmd.arg("daemon")
+        .arg("--config")
+        .arg(dir.join("flightd.toml"))
+        .env("RUST_LOG", "info")
+        .env_remove("JOURNAL_STREAM")
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::piped())
+        .stderr(stderr);
+    if journal_stream {
+        cmd.env("JOURNAL_STREAM", format!("{}:{}", meta.dev(), meta.ino()));
+    }
+    let mut child = cmd.spawn().unwrap();
+    let out = BufReader::new(child.stdout.take().unwrap());
+    for line in out.lines() {
+        if let Some(u) = line.unwrap().strip_prefix("flightd daemon: listening on http://") {
+            return (child, u.to_string());
+        }
+    }
+    panic!("the daemon did not start listening");
+}
+
+#[test]
+fn under_systemd_the_log_goes_to_the_journal_with_its_fields_and_elsewhere_as_plain_text() {
+    use std::os::unix::net::UnixDatagram;
+    let dir = test_dir("journal");
+    write_config(&dir, "");
+    let socket = std::path::Path::new("/run/systemd/journal/socket");
+    // Without a journald on this machine (CI's container) the test plays journald on its
+    // socket; with one, it reads the entry back with journalctl.
+    let fake = if socket.exists() {
+        None
+    } else {
+        // The directories this test creates, removed afterwards (innermost first).
+        let made: Vec<&std::path::Path> = socket
+            .ancestors()
+            .skip(1)
+            .take(2)
+            .filter(|d| !d.exists())
+            .collect();
+        std::fs::create_dir_all(socket.parent().unwrap()).unwrap();
+        let s = UnixDatagram::bind(socket).expect("bind the journal's socket (run as root)");
+        s.set_read_timeout(Some(Duration::from_secs(20))).unwrap();
+        Some((s, made))
+    };
+    let (mut child, addr) = daemon_logging_to(&dir, true);
+    let listening = |f: &std::collections::HashMap<String, String>| {
+        f.get("MESSAGE").map(String::as_str) == Some("API listening")
+    };
+    let entry = match &fake {
+        Some((s, _)) => {
+            let mut buf = vec![0u8; 65536];
+            loop {
+                let n = s.recv(&mut buf).expect("a journal entry within 20 s");
+                let f = journal_fields(&buf[..n]);
+                if listening(&f) {
+                    break f;
+                }
+            }
+        }
+        None => {
+            let pid = child.id();
+            let mut found = None;
+            for _ in 0..50 {
+                let out = std::process::Command::new("journalctl")
+                    .args(["-o", "json", "--no-pager", &format!("_PID={pid}")])
+                    .output()
+                    .expect("journalctl runs");
+                found = String::from_utf8_lossy(&out.stdout)
+                    .lines()
+                    .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+                    .map(|v| {
+                        let o = v.as_object().cloned().unwrap_or_default();
+                        o.into_iter()
+                            .map(|(k, v)| (k, v.as_str().unwrap_or_default().to_string()))
+                            .collect::<std::collections::HashMap<_, _>>()
+                    })
+                    .find(listening);
+                if found.is_some() {
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(200));
+            }
+            found.expect("the daemon's entry in the journal")
+        }
+    };
+    let _ = child.kill();
+    let _ = child.wait();
+    if let Some((_, made)) = fake {
+        let _ = std::fs::remove_file(socket);
+        for d in made {
+            let _ = std::fs::remove_dir(d);
+        }
+    }
+    // Structured fields journalctl filters on: `journalctl -t flightd-daemon F_ADDR=…`.
+    assert_eq!(entry["SYSLOG_IDENTIFIER"], "flightd-daemon", "{entry:?}");
+    assert_eq!(entry["F_ADDR"], addr, "{entry:?}");
+    assert!(entry.contains_key("F_READY_MS"), "{entry:?}");
+    assert_eq!(entry["PRIORITY"], "5", "info is journald's notice: {entry:?}");
+    assert!(entry["TARGET"].starts_with("flightd"), "{entry:?}");
+    let text = std::fs::read_to_string(dir.join("stderr")).unwrap();
+    assert!(!text.contains("API listening"), "also written as text: {text}");
+
+    // stderr a file and no JOURNAL_STREAM (or one naming another stream): plain text,
+    // no colour codes, no iceoryx2 banner.
+    let (mut child, _) = daemon_logging_to(&dir, false);
+    let _ = child.kill();
+    let _ = child.wait();
+    let text = std::fs::read_to_string(dir.join("stderr")).unwrap();
+    assert!(text.contains("API listening"), "{text}");
+    assert!(!text.contains('\u{1b}'), "escape codes in a file: {text:?}");
+    assert!(!text.contains("No config file"), "{text}");
+}

@@ -22,64 +22,65 @@ fn phase_names(report: &serde_json::Value) -> Vec<String> {
         .collect()
 }
 
-/// Flies `mission` with `flightd demo --fly` and checks it completed with a tracking error
-/// (mean, max) under the limits, m.
-fn flies_within(mission: &std::path::Path, extra: &[&str], mean_limit: f64, max_limit: f64) {
-    let r = demo_fly(mission, extra);
-    assert_eq!(r["completed"], true, "{}: {r}", mission.display());
-    assert_eq!(
-        phase_names(&r),
-        ["preflight", "takeoff", "transit", "shot", "end"],
-        "{r}"
-    );
-    let mean = r["tracking_error_mean_m"].as_f64().unwrap();
-    let max = r["tracking_error_max_m"].as_f64().unwrap();
-    // One truth line every 20 ms of the shot.
-    let samples = r["tracking_samples"].as_f64().unwrap();
-    let shot_s = r["phases"][3]["duration_s"].as_f64().unwrap();
-    assert!(
-        samples > 0.8 * shot_s / 0.02,
-        "{samples} samples over {shot_s} s: {r}"
-    );
-    assert!(
-        mean < mean_limit && max < max_limit,
-        "{}: mean {mean} m, max {max} m: {r}",
-        mission.display()
-    );
-    eprintln!(
-        "{}: tracking mean {mean:.3} m, max {max:.3} m over {shot_s:.1} s",
-        mission.display()
-    );
+/// One flight of [`fly_all`]: the mission, extra `flightd demo --fly` arguments, and the
+/// tracking-error limits (mean, max), m.
+type Tracked<'a> = (std::path::PathBuf, &'a [&'a str], f64, f64);
+
+/// Flies every mission with its own `flightd demo --fly` (sim, link and daemon) at the same
+/// time, and checks each completed with a tracking error under its limits. A stack takes
+/// well under a tenth of a core, so concurrent flights cost CI the time of one, not the sum.
+fn fly_all(flights: &[Tracked]) {
+    let reports: Vec<serde_json::Value> = std::thread::scope(|scope| {
+        let running: Vec<_> = flights
+            .iter()
+            .map(|(mission, extra, _, _)| scope.spawn(move || demo_fly(mission, extra)))
+            .collect();
+        running.into_iter().map(|r| r.join().unwrap()).collect()
+    });
+    for ((mission, extra, mean_limit, max_limit), r) in flights.iter().zip(&reports) {
+        let name = format!("{} {extra:?}", mission.display());
+        assert_eq!(r["completed"], true, "{name}: {r}");
+        assert_eq!(
+            phase_names(r),
+            ["preflight", "takeoff", "transit", "shot", "end"],
+            "{name}: {r}"
+        );
+        let mean = r["tracking_error_mean_m"].as_f64().unwrap();
+        let max = r["tracking_error_max_m"].as_f64().unwrap();
+        // One truth line every 20 ms of the shot.
+        let samples = r["tracking_samples"].as_f64().unwrap();
+        let shot_s = r["phases"][3]["duration_s"].as_f64().unwrap();
+        assert!(
+            samples > 0.8 * shot_s / 0.02,
+            "{name}: {samples} samples over {shot_s} s: {r}"
+        );
+        assert!(
+            mean < *mean_limit && max < *max_limit,
+            "{name}: mean {mean} m, max {max} m: {r}"
+        );
+        eprintln!("{name}: tracking mean {mean:.3} m, max {max:.3} m over {shot_s:.1} s");
+    }
 }
 
 #[test]
-fn the_example_orbit_is_tracked_in_calm_air_and_in_wind() {
-    flies_within(&example("tower-orbit.json"), &[], 0.3, 1.0);
-    flies_within(&example("tower-orbit.json"), &["--wind", "5,0,0"], 0.5, 1.5);
-}
-
-#[test]
-fn horus_shots_are_tracked_in_calm_air_part_1() {
+fn the_example_orbit_and_horus_shots_are_tracked_in_calm_air_and_in_wind() {
+    let calm: &[&str] = &[];
+    let mut flights: Vec<Tracked> = vec![
+        (example("tower-orbit.json"), calm, 0.3, 1.0),
+        (example("tower-orbit.json"), &["--wind", "5,0,0"], 0.5, 1.5),
+        // Retimed, in a cross wind.
+        (horus("MISSIONPLANNER_Shot2.json"), &["--wind", "0,5,0"], 0.5, 1.5),
+    ];
     for shot in [
         "MISSIONPLANNER_Shot1.json",
+        "MISSIONPLANNER_Shot2.json",
         "ANH_NightTe1.json",
         "trent.json",
+        "trent_shot2.json",
     ] {
-        flies_within(&horus(shot), &[], 0.3, 1.0);
+        flights.push((horus(shot), calm, 0.3, 1.0));
     }
-}
-
-#[test]
-fn horus_shots_are_tracked_in_calm_air_part_2_and_a_retimed_one_in_wind() {
-    for shot in ["MISSIONPLANNER_Shot2.json", "trent_shot2.json"] {
-        flies_within(&horus(shot), &[], 0.3, 1.0);
-    }
-    flies_within(
-        &horus("MISSIONPLANNER_Shot2.json"),
-        &["--wind", "0,5,0"],
-        0.5,
-        1.5,
-    );
+    fly_all(&flights);
 }
 
 #[test]

@@ -155,64 +155,126 @@ fn main() {
     assert_eq!(s, 202);
     let job_id = job["id"].as_u64().unwrap();
     std::thread::sleep(Duration::from_millis(500));
-    // Closed loop (each client asks again as soon as it is answered: the daemon's
-    // throughput), then paced (each client asks every 100 ms: 2 000 requests/s).
-    for (label, pace) in [
-        ("back to back", None),
-        ("every 100 ms each", Some(Duration::from_millis(100))),
-    ] {
-        let clients: Vec<_> = (0..200)
-            .map(|_| {
-                let (url, token) = (d.url.clone(), d.token.clone());
-                std::thread::spawn(move || {
-                    let a = agent();
-                    let mut lat = Vec::with_capacity(50);
-                    let start = Instant::now();
-                    for k in 0..50u32 {
-                        if let Some(p) = pace {
-                            let due = start + p * k;
-                            if let Some(wait) = due.checked_duration_since(Instant::now()) {
-                                std::thread::sleep(wait);
+    // Closed loop: 200 client threads, each asking again as soon as it is answered (the
+    // daemon's throughput; the latency is the queue, by Little's law).
+    let clients: Vec<_> = (0..200)
+        .map(|_| {
+            let (url, token) = (d.url.clone(), d.token.clone());
+            std::thread::spawn(move || {
+                let a = agent();
+                let mut lat = Vec::with_capacity(50);
+                for _ in 0..50u32 {
+                    let t = Instant::now();
+                    let mut r = a
+                        .get(&format!("{url}/status"))
+                        .header("Authorization", &format!("Bearer {token}"))
+                        .call()
+                        .unwrap();
+                    let _ = r.body_mut().read_to_vec().unwrap();
+                    assert_eq!(r.status(), 200);
+                    lat.push(t.elapsed().as_secs_f64() * 1e3);
+                }
+                lat
+            })
+        })
+        .collect();
+    let t0 = Instant::now();
+    let lat: Vec<f64> = clients
+        .into_iter()
+        .flat_map(|c| c.join().unwrap())
+        .collect();
+    report(&a, &d, job_id, "200 client threads x 50 back to back", lat, t0.elapsed());
+    // Paced: 200 keep-alive connections on one event-loop thread (a light client, so the
+    // load generator does not take the cores it measures), each asking every 100 ms
+    // (2 000 requests/s); latency counted from when the request was due, so a stalled
+    // daemon is not hidden by requests that were never sent.
+    let t0 = Instant::now();
+    let lat = paced_status(&d.url, &d.token, 200, 50, Duration::from_millis(100));
+    report(&a, &d, job_id, "200 connections x 50 every 100 ms each", lat, t0.elapsed());
+    drop(d);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Prints the latency percentiles of `lat` (ms) over `wall` and the scan job's state.
+fn report(a: &ureq::Agent, d: &Daemon, job_id: u64, label: &str, mut lat: Vec<f64>, wall: Duration) {
+    lat.sort_by(f64::total_cmp);
+    let mut r = a
+        .get(&format!("{}/jobs/{job_id}", d.url))
+        .header("Authorization", &format!("Bearer {}", d.token))
+        .call()
+        .unwrap();
+    let j: serde_json::Value = serde_json::from_slice(&r.body_mut().read_to_vec().unwrap()).unwrap();
+    println!(
+        "GET /status, {label}, scan plan job {} after: p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms ({} requests, {:.0} requests/s)",
+        j["state"],
+        percentile(&lat, 0.5),
+        percentile(&lat, 0.99),
+        lat[lat.len() - 1],
+        lat.len(),
+        lat.len() as f64 / wall.as_secs_f64()
+    );
+}
+
+/// `clients` keep-alive HTTP/1.1 connections to `url` (`http://127.0.0.1:PORT`) on one
+/// thread, each sending `GET /status` every `every` for `requests` requests; returns every
+/// latency (response complete − request due), ms.
+fn paced_status(url: &str, token: &str, clients: usize, requests: u32, every: Duration) -> Vec<f64> {
+    use tokio::io::{AsyncBufReadExt, AsyncReadExt, AsyncWriteExt, BufReader};
+    let addr = url.trim_start_matches("http://").to_string();
+    let request = format!(
+        "GET /status HTTP/1.1\r\nHost: {addr}\r\nAuthorization: Bearer {token}\r\n\r\n"
+    );
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    rt.block_on(async move {
+        let start = tokio::time::Instant::now() + Duration::from_millis(200);
+        let tasks: Vec<_> = (0..clients)
+            .map(|c| {
+                let (addr, request) = (addr.clone(), request.clone());
+                // Spread the clients over the period so the load is even.
+                let offset = every * c as u32 / clients as u32;
+                tokio::spawn(async move {
+                    let stream = tokio::net::TcpStream::connect(&addr).await.unwrap();
+                    stream.set_nodelay(true).unwrap();
+                    let (r, mut w) = stream.into_split();
+                    let mut r = BufReader::new(r);
+                    let mut lat = Vec::with_capacity(requests as usize);
+                    let mut line = String::new();
+                    let mut body = Vec::new();
+                    for k in 0..requests {
+                        let due = start + offset + every * k;
+                        tokio::time::sleep_until(due).await;
+                        w.write_all(request.as_bytes()).await.unwrap();
+                        let mut length = 0usize;
+                        let mut status_ok = false;
+                        loop {
+                            line.clear();
+                            r.read_line(&mut line).await.unwrap();
+                            if line.starts_with("HTTP/1.1 ") {
+                                status_ok = line.starts_with("HTTP/1.1 200");
+                            }
+                            if let Some(v) = line.to_ascii_lowercase().strip_prefix("content-length:") {
+                                length = v.trim().parse().unwrap();
+                            }
+                            if line == "\r\n" {
+                                break;
                             }
                         }
-                        let t = Instant::now();
-                        let mut r = a
-                            .get(&format!("{url}/status"))
-                            .header("Authorization", &format!("Bearer {token}"))
-                            .call()
-                            .unwrap();
-                        let _ = r.body_mut().read_to_vec().unwrap();
-                        assert_eq!(r.status(), 200);
-                        lat.push(t.elapsed().as_secs_f64() * 1e3);
+                        body.resize(length, 0);
+                        r.read_exact(&mut body).await.unwrap();
+                        assert!(status_ok, "GET /status was not 200");
+                        lat.push((tokio::time::Instant::now() - due).as_secs_f64() * 1e3);
                     }
                     lat
                 })
             })
             .collect();
-        let t0 = Instant::now();
-        let mut lat: Vec<f64> = clients
-            .into_iter()
-            .flat_map(|c| c.join().unwrap())
-            .collect();
-        let wall = t0.elapsed().as_secs_f64();
-        lat.sort_by(f64::total_cmp);
-        let mut r = a
-            .get(&format!("{}/jobs/{job_id}", d.url))
-            .header("Authorization", &format!("Bearer {}", d.token))
-            .call()
-            .unwrap();
-        let j: serde_json::Value =
-            serde_json::from_slice(&r.body_mut().read_to_vec().unwrap()).unwrap();
-        println!(
-            "GET /status, 200 clients x 50 requests {label}, scan plan job {} after: p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms ({} requests, {:.0} requests/s)",
-            j["state"],
-            percentile(&lat, 0.5),
-            percentile(&lat, 0.99),
-            lat[lat.len() - 1],
-            lat.len(),
-            lat.len() as f64 / wall
-        );
-    }
-    drop(d);
-    let _ = std::fs::remove_dir_all(&dir);
+        let mut all = Vec::new();
+        for t in tasks {
+            all.extend(t.await.unwrap());
+        }
+        all
+    })
 }

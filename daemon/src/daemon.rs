@@ -53,7 +53,7 @@ pub fn run(args: DaemonArgs) -> ExitCode {
         println!("flightd daemon: config {} is valid", args.config.display());
         return ExitCode::SUCCESS;
     }
-    crate::init_logging();
+    crate::logging::init("flightd-daemon");
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .max_blocking_threads(8)

@@ -69,7 +69,7 @@ pub struct LinkArgs {
 /// is flying is brought to rest first (hold, BRAKE, LOITER; at most
 /// `SafetyConfig::stop_max_s`). A second one while stopping exits at once (status 1).
 pub fn run_link(args: LinkArgs) -> ExitCode {
-    crate::init_logging();
+    crate::logging::init("flightd-link");
     let stop = Arc::new(AtomicBool::new(false));
     if let Err(e) = stop_on_signals(&stop) {
         eprintln!("flightd link: cannot install the signal handlers: {e}");

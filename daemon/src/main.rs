@@ -19,6 +19,7 @@ mod jobs;
 mod link_cmd;
 mod link_monitor;
 mod link_port;
+mod logging;
 mod plan;
 mod safety_datagram;
 mod safety_listener;
@@ -27,24 +28,6 @@ mod sim_cmd;
 mod stop_cmd;
 mod stop_line;
 mod store;
-
-/// Logs to stderr at `info`, or as `RUST_LOG` says, in colour only on a terminal (journald
-/// stores escape codes verbatim); a second call is a no-op. iceoryx2's own log (its
-/// "No config file was loaded, a config with default values will be used" warning at
-/// every start: flightd uses the defaults on purpose) is cut to errors unless
-/// `IOX2_LOG_LEVEL` says otherwise.
-pub(crate) fn init_logging() {
-    use std::io::IsTerminal;
-    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
-    let _ = tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        .with_ansi(std::io::stderr().is_terminal())
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .try_init();
-}
 
 #[derive(Parser)]
 #[command(

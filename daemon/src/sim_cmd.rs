@@ -105,7 +105,7 @@ fn config(args: SimArgs) -> Result<SimConfig, String> {
 
 /// Runs `flightd sim`.
 pub fn run_sim(args: SimArgs) -> ExitCode {
-    crate::init_logging();
+    crate::logging::init("flightd-sim");
     let config = match config(args) {
         Ok(c) => c,
         Err(e) => {
