@@ -94,7 +94,15 @@ fn wait_near(sim: &mut Sim, target: [f64; 3], tolerance_m: f64, what: &str) -> [
 fn flies_to_the_planned_point_with_home_50_m_from_the_ekf_origin() {
     // Powered up 30 m east and 40 m south of the launch point, carried there and armed:
     // ArduCopter's EKF origin (the origin of LOCAL_NED) is 50 m from home.
-    let mut f = airborne_with("origin", &["--power-up-offset", "30,-40"]);
+    // The altitude floor is above home, and home moves to the vehicle below (12 m up): with
+    // the default 2 m floor the plan's setpoints would then be rejected and the link hold,
+    // brake and loiter. A floor of 0 keeps them flying, to see the target not jump.
+    let mut f = taken_off(
+        "origin",
+        &["--power-up-offset", "30,-40"],
+        &["--engage-max-distance-m", "50", "--min-altitude-m", "0"],
+    );
+    f.watcher.engage(SESSION);
     let s = f
         .watcher
         .wait_for("EKF origin known", |s| s.ekf_origin_age_s.is_finite());
@@ -126,10 +134,9 @@ fn flies_to_the_planned_point_with_home_50_m_from_the_ekf_origin() {
     assert_eq!(moved.ekf_origin, s.ekf_origin, "the EKF origin stays");
     std::thread::sleep(Duration::from_millis(1500));
     wait_near(&mut f.sim, target, 0.3, "planned point after sethome");
-    assert_eq!(
-        f.watcher.last.unwrap().safety(),
-        Some(SafetyState::Streaming)
-    );
+    f.watcher.drain();
+    let now = f.watcher.last.unwrap();
+    assert_eq!(now.safety(), Some(SafetyState::Streaming), "{now:?}");
 }
 
 #[test]
@@ -459,4 +466,39 @@ fn setpoints_stamped_in_the_future_are_rejected_and_go_stale() {
     f.watcher
         .wait_for("BRAKE", |s| s.brakes >= 1 && s.future_stamps > 50);
     assert_eq!(f.watcher.last.unwrap().setpoints_sent, sent);
+}
+
+#[test]
+fn the_watcher_sees_a_state_that_was_never_the_newest_when_it_polled() {
+    // A test thread starved for a second finds ~25 states queued; a BRAKE that showed in
+    // one 1 Hz heartbeat may be in none but the middle ones. Publish 40 states before the
+    // watcher looks, BRAKE in the 20th only.
+    let inst = instance("watcher");
+    let node = hal::link::bus::node().unwrap();
+    let publisher = hal::link::bus::vehicle_state_service(&node, &inst)
+        .unwrap()
+        .publisher_builder()
+        .create()
+        .unwrap();
+    let mut w = Watcher::new(&inst);
+    let brake = CopterMode::Brake.custom_mode();
+    for seq in 1..=40 {
+        let mut m = hal::msg::VehicleStateMsg::unknown();
+        m.seq = seq;
+        m.custom_mode = if seq == 20 {
+            brake
+        } else {
+            CopterMode::Guided.custom_mode()
+        };
+        publisher.send_copy(m).unwrap();
+    }
+    let s = w.wait_for_within("the one BRAKE state", Duration::from_secs(5), |s| {
+        s.custom_mode == brake
+    });
+    assert_eq!(s.seq, 20);
+    // The states after it stay queued for the next wait, none lost.
+    let next = w.wait_for_within("the state after it", Duration::from_secs(5), |s| s.seq > 20);
+    assert_eq!(next.seq, 21);
+    w.drain();
+    assert_eq!((w.last.unwrap().seq, w.received, w.lost), (40, 40, 0));
 }

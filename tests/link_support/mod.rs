@@ -164,6 +164,8 @@ pub struct Watcher {
     cmd: iceoryx2::port::publisher::Publisher<iceoryx2::prelude::ipc::Service, LinkCommand, ()>,
     pub last: Option<VehicleStateMsg>,
     pub received: u64,
+    /// States never received (gaps in `seq`: the buffer overflowed).
+    pub lost: u64,
     next_id: u64,
 }
 
@@ -186,34 +188,67 @@ impl Watcher {
             cmd,
             last: None,
             received: 0,
+            lost: 0,
             next_id: 0,
         }
     }
 
+    /// Takes every queued state; `last` is the newest.
     pub fn drain(&mut self) {
-        while let Ok(Some(s)) = self.sub.receive() {
-            self.last = Some(*s.payload());
-            self.received += 1;
-        }
+        while self.next_state().is_some() {}
     }
 
-    /// Polls until `pred` holds on the latest state, panicking with `what` after DEADLINE.
+    /// Takes the oldest queued state (`last` becomes it), if any. States the link
+    /// published while the subscriber's buffer (64, ≈ 2.5 s at 25 Hz) was full are lost:
+    /// they show as a gap in `seq`, counted in `lost`.
+    fn next_state(&mut self) -> Option<VehicleStateMsg> {
+        let s = *self.sub.receive().ok()??.payload();
+        if let Some(prev) = self.last
+            && s.seq > prev.seq + 1
+        {
+            self.lost += s.seq - prev.seq - 1;
+        }
+        self.last = Some(s);
+        self.received += 1;
+        Some(s)
+    }
+
+    /// Waits until `pred` holds on a state, panicking with `what` after DEADLINE.
+    /// `pred` sees the newest state already taken, then **every** queued state in the
+    /// order published, so a state that lasted one 1 Hz heartbeat is not missed when
+    /// this thread was starved for a while; the first state that satisfies it is returned
+    /// and becomes `last` (later ones stay queued for the next wait).
     pub fn wait_for(
         &mut self,
         what: &str,
+        pred: impl FnMut(&VehicleStateMsg) -> bool,
+    ) -> VehicleStateMsg {
+        self.wait_for_within(what, DEADLINE, pred)
+    }
+
+    /// [`Watcher::wait_for`] with its own deadline.
+    pub fn wait_for_within(
+        &mut self,
+        what: &str,
+        deadline: Duration,
         mut pred: impl FnMut(&VehicleStateMsg) -> bool,
     ) -> VehicleStateMsg {
         let start = Instant::now();
+        if let Some(s) = self.last
+            && pred(&s)
+        {
+            return s;
+        }
         loop {
-            self.drain();
-            if let Some(s) = self.last
-                && pred(&s)
-            {
-                return s;
+            while let Some(s) = self.next_state() {
+                if pred(&s) {
+                    return s;
+                }
             }
             assert!(
-                start.elapsed() < DEADLINE,
-                "timed out waiting for {what}; last state {:?}",
+                start.elapsed() < deadline,
+                "timed out waiting for {what} ({} states lost to a full buffer); last state {:?}",
+                self.lost,
                 self.last
             );
             std::thread::sleep(Duration::from_millis(5));
