@@ -90,6 +90,28 @@ fn wait_near(sim: &mut Sim, target: [f64; 3], tolerance_m: f64, what: &str) -> [
     }
 }
 
+/// A truth-log path for one test (the sim writes its true state and mode every 20 ms).
+fn truth_path(name: &str) -> std::path::PathBuf {
+    std::env::temp_dir().join(format!("{}-truth.jsonl", instance(name)))
+}
+
+/// The autopilot's modes in the order the sim's truth log recorded them, each run of
+/// equal lines once: the sim's own record, independent of the link's counters and of
+/// which 1 Hz heartbeats the test happened to see.
+fn truth_modes(path: &std::path::Path) -> Vec<String> {
+    let text = std::fs::read_to_string(path).expect("truth log");
+    let mut modes: Vec<String> = vec![];
+    for line in text.lines().filter(|l| l.ends_with('}')) {
+        let v: serde_json::Value = serde_json::from_str(line).expect("truth line");
+        if let Some(m) = v["mode"].as_str()
+            && modes.last().map(String::as_str) != Some(m)
+        {
+            modes.push(m.to_string());
+        }
+    }
+    modes
+}
+
 #[test]
 fn flies_to_the_planned_point_with_home_50_m_from_the_ekf_origin() {
     // Powered up 30 m east and 40 m south of the launch point, carried there and armed:
@@ -141,7 +163,8 @@ fn flies_to_the_planned_point_with_home_50_m_from_the_ekf_origin() {
 
 #[test]
 fn stale_setpoints_become_a_position_hold_then_brake_then_loiter() {
-    let mut f = airborne("stale");
+    let truth = truth_path("stale");
+    let mut f = airborne_with("stale", &["--truth-log", truth.to_str().unwrap()]);
     let mut publisher = Publisher::start(&f.inst, setpoint_at([2.0, 0.0, 10.0], 0.0));
     f.watcher.wait_for("streaming", |s| {
         s.safety() == Some(SafetyState::Streaming) && s.setpoints_sent > 10
@@ -169,15 +192,24 @@ fn stale_setpoints_become_a_position_hold_then_brake_then_loiter() {
         d < 2.0,
         "hold {held:?} is {d:.2} m from the vehicle at {now:?}"
     );
-    // No setpoint for 1 s: BRAKE, then LOITER, seen in the autopilot's own heartbeat.
+    // No setpoint for 1 s: BRAKE, then LOITER, seen in the autopilot's own heartbeat
+    // (the link sends LOITER only after a BRAKE heartbeat, so BRAKE must show in one;
+    // the watcher sees every state the link published).
     f.watcher.wait_for("BRAKE in the heartbeat", |s| {
         s.custom_mode == CopterMode::Brake.custom_mode()
-            || s.custom_mode == CopterMode::Loiter.custom_mode()
     });
-    f.watcher.wait_for("LOITER in the heartbeat", |s| {
+    let loiter = f.watcher.wait_for("LOITER in the heartbeat", |s| {
         s.custom_mode == CopterMode::Loiter.custom_mode()
     });
-    assert_eq!(f.watcher.last.unwrap().brakes, 1);
+    assert_eq!(loiter.brakes, 1);
+    // And in the sim's own record: GUIDED, then BRAKE, then LOITER, nothing between.
+    let modes = truth_modes(&truth);
+    assert!(
+        modes.ends_with(&["GUIDED".into(), "BRAKE".into(), "LOITER".into()]),
+        "modes the sim flew: {modes:?}"
+    );
+    drop(f);
+    let _ = std::fs::remove_file(&truth);
 }
 
 #[test]
@@ -302,7 +334,8 @@ fn norm(v: &serde_json::Value) -> f64 {
 
 #[test]
 fn sigterm_while_flying_holds_brakes_loiters_then_exits() {
-    let mut f = airborne("sigterm");
+    let truth = truth_path("sigterm");
+    let mut f = airborne_with("sigterm", &["--truth-log", truth.to_str().unwrap()]);
     // A target 40 m east with 4 m/s feed-forward: the vehicle is moving at the stop.
     let mut sp = setpoint_at([40.0, 0.0, 10.0], 0.0);
     sp.velocity_enu_mps = [4.0, 0.0, 0.0];
@@ -330,6 +363,15 @@ fn sigterm_while_flying_holds_brakes_loiters_then_exits() {
         "hold at {held:?}, vehicle at {:?} when the stop was sent",
         at_stop.position_enu_m
     );
+    // It braked: the sim's own record of its modes ends GUIDED, BRAKE, LOITER (a link
+    // that went straight to LOITER would leave the vehicle in LOITER too).
+    let modes = truth_modes(&truth);
+    assert!(
+        modes.ends_with(&["GUIDED".into(), "BRAKE".into(), "LOITER".into()]),
+        "modes the sim flew: {modes:?}"
+    );
+    drop(f);
+    let _ = std::fs::remove_file(&truth);
 }
 
 #[test]

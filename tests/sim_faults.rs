@@ -13,29 +13,37 @@ use std::time::{Duration, Instant};
 #[test]
 fn freeze_silences_the_link_for_its_duration_then_telemetry_resumes() {
     let mut sim = Sim::spawn(&[]);
-    let before = sim.wait_for("telemetry", time_boot_ms);
+    sim.wait_for("telemetry", time_boot_ms);
+    // Sim time moves only as the test advances it (0.1 s at a time, saying hello before
+    // each): the freeze's window is exact whatever the scheduler does.
+    sim.console("clock manual");
+    let before = sim
+        .advance(0.1)
+        .iter()
+        .filter_map(time_boot_ms)
+        .max()
+        .expect("telemetry before the freeze");
     sim.console("freeze 2");
-    // The next sample after the freeze is ≥ 2 s of sim time after the last one before it.
-    let mut last = before;
-    let after = sim.wait_for("telemetry after the freeze", |m| {
-        let t = time_boot_ms(m)?;
-        let gap = t.saturating_sub(last);
-        last = t;
-        (gap >= 1900).then_some((t, gap))
-    });
+    let mut after = vec![];
+    for _ in 0..30 {
+        after.push(sim.advance(0.1).iter().filter_map(time_boot_ms).collect::<Vec<_>>());
+    }
+    // Nothing for 2 s, then telemetry again at once (25 Hz streams: within 40 ms), and in
+    // every 0.1 s from then on.
+    let first = after.iter().flatten().min().expect("telemetry after the freeze");
+    let gap = first - before;
     assert!(
-        after.1 < 4000,
-        "telemetry resumed right after the 2 s freeze, gap {} ms",
-        after.1
+        (1999..=2060).contains(&gap),
+        "first telemetry {gap} ms after the last one before the 2 s freeze"
     );
+    assert!(after[..19].iter().all(Vec::is_empty), "telemetry during the freeze");
+    assert!(after[21..].iter().all(|a| !a.is_empty()), "telemetry resumed");
     let status = sim.status();
     assert_eq!(status["frozen"], false, "{status}");
     assert!(
         status["inbound"]["dropped_by_faults"].as_u64().unwrap() >= 1,
         "hellos during the freeze dropped: {status}"
     );
-    // And it keeps flowing.
-    sim.wait_for("more telemetry", time_boot_ms);
 }
 
 #[test]
@@ -54,8 +62,18 @@ fn pilot_mode_change_shows_in_the_heartbeat() {
     assert_eq!(sim.status()["mode"], "LOITER");
 }
 
+/// COMPONENT_ARM_DISARM (param1 1 arm, 0 disarm); the result its COMMAND_ACK carries.
+fn arm(sim: &mut Sim, on: bool) -> apm::MavResult {
+    sim.command(command_long(
+        apm::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+        [f32::from(u8::from(on)), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    ))
+}
+
 #[test]
-fn gps_loss_and_low_battery_are_published_and_block_arming() {
+fn gps_loss_blocks_arming_in_guided_not_stabilize_and_low_battery_blocks_arming() {
+    // AP_Arming_Copter::mandatory_position_checks: a mode that requires a position
+    // (GUIDED, LOITER …) needs a position estimate to arm; STABILIZE does not.
     let mut sim = Sim::spawn(&["--battery-pct", "80"]);
     sim.wait_for("a 3D fix", |m| match m {
         MavMessage::GPS_RAW_INT(g) => {
@@ -63,6 +81,8 @@ fn gps_loss_and_low_battery_are_published_and_block_arming() {
         }
         _ => None,
     });
+    sim.console("mode GUIDED");
+    assert_eq!(sim.status()["mode"], "GUIDED");
     sim.console("gps off");
     sim.wait_for("no fix", |m| match m {
         MavMessage::GPS_RAW_INT(g) => {
@@ -70,31 +90,33 @@ fn gps_loss_and_low_battery_are_published_and_block_arming() {
         }
         _ => None,
     });
-    // LOITER needs GPS: the pilot's switch is refused.
+    // LOITER needs GPS too: the pilot's switch is refused.
     sim.console("mode LOITER");
+    assert_eq!(sim.status()["mode"], "GUIDED");
+    assert_eq!(
+        arm(&mut sim, true),
+        apm::MavResult::MAV_RESULT_FAILED,
+        "armed in GUIDED without GPS"
+    );
+    assert_eq!(sim.status()["armed"], false);
+    // The refusal is the mode's need of a position: in STABILIZE the same vehicle,
+    // still without GPS, arms.
+    sim.console("mode STABILIZE");
     assert_eq!(sim.status()["mode"], "STABILIZE");
+    assert_eq!(arm(&mut sim, true), apm::MavResult::MAV_RESULT_ACCEPTED);
+    assert_eq!(sim.status()["armed"], true);
+    assert_eq!(arm(&mut sim, false), apm::MavResult::MAV_RESULT_ACCEPTED);
+    assert_eq!(sim.status()["armed"], false);
+
+    // A low battery refuses arming, in STABILIZE too (which armed above at 80 %).
     sim.console("gps on");
     sim.console("battery 10");
     sim.wait_for("10 % in SYS_STATUS", |m| match m {
         MavMessage::SYS_STATUS(s) => (s.battery_remaining == 10).then_some(()),
         _ => None,
     });
-    let arm = MavMessage::COMMAND_LONG(apm::COMMAND_LONG_DATA {
-        param1: 1.0,
-        command: apm::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
-        target_system: 1,
-        target_component: 1,
-        ..apm::COMMAND_LONG_DATA::DEFAULT
-    });
-    sim.send(&arm);
-    let ack = sim.wait_for("arming ACK", |m| match m {
-        MavMessage::COMMAND_ACK(a) if a.command == apm::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM => {
-            Some(a.result)
-        }
-        _ => None,
-    });
     assert_eq!(
-        ack,
+        arm(&mut sim, true),
         apm::MavResult::MAV_RESULT_FAILED,
         "low battery refuses arming"
     );
