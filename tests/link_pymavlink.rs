@@ -92,13 +92,21 @@ fn pymavlink_decodes_heartbeat_streams_and_setpoints() {
     // The peer's EKF origin is ~35 m from home: the target is about the origin.
     assert!(r["origin_requests"].as_u64().unwrap() >= 1);
     assert_eq!(r["targets_before_origin"], 0);
+    // Without a key every frame is unsigned and decodes.
+    assert!(r["unsigned_frames"].as_u64().unwrap() > 0, "{r}");
+    assert_eq!(r["signed_frames"], 0, "{r}");
+    assert_eq!(r["bad_data"], 0, "{r}");
 }
 
 #[test]
 fn pymavlink_validates_the_signature_of_a_signed_link() {
     let key = "0f1e2d3c4b5a69788796a5b4c3d2e1f000112233445566778899aabbccddeeff";
     let r = run_peer("pysigned", Some(key));
-    assert_eq!(r["unsigned_frames"], 0);
-    assert!(r["goodsig"].as_u64().unwrap() > 0);
-    assert_eq!(r["badsig"], 0);
+    // The peer accepts unsigned frames (allow_unsigned_callback) so that they are counted
+    // rather than dropped as BAD_DATA before the count.
+    assert_eq!(r["unsigned_frames"], 0, "{r}");
+    assert!(r["signed_frames"].as_u64().unwrap() > 0, "{r}");
+    assert_eq!(r["bad_data"], 0, "{r}");
+    assert!(r["goodsig"].as_u64().unwrap() > 0, "{r}");
+    assert_eq!(r["badsig"], 0, "{r}");
 }

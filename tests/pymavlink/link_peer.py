@@ -68,7 +68,11 @@ def main():
     conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{a.port}", source_system=1, source_component=1)
     if a.key:
         key = bytes.fromhex(a.key)
-        conn.setup_signing(key, sign_outgoing=True, allow_unsigned_callback=None)
+        # Accept unsigned frames so they reach the count below: without the callback
+        # pymavlink turns them into BAD_DATA ("Invalid signature"), which the loop skips,
+        # and a link leaking unsigned frames would pass. A frame with a bad signature is
+        # accepted too and counted both here and in mav.signing.badsig_count.
+        conn.setup_signing(key, sign_outgoing=True, allow_unsigned_callback=lambda _mav, _msgid: True)
     mav = conn.mav
 
     seen = {
@@ -78,6 +82,7 @@ def main():
         "targets": 0,
         "signed_frames": 0,
         "unsigned_frames": 0,
+        "bad_data": 0,
         "origin_requests": 0,
         "targets_before_origin": 0,
     }
@@ -114,6 +119,7 @@ def main():
             continue
         t = m.get_type()
         if t == "BAD_DATA":
+            seen["bad_data"] += 1
             continue
         if m.get_srcComponent() != 191:
             continue
