@@ -1,41 +1,45 @@
-//! The link's setpoint path allocates nothing once warm. A global allocator counts the
-//! allocations made on the test thread while it does, per setpoint, what the link's main
-//! loop does: receive the iceoryx2 sample, validate it, step the safety machine, encode
-//! SET_POSITION_TARGET_LOCAL_NED (and the gimbal ROI and camera trigger, and every tenth
-//! round a position-only hold) and send them over UDP with rust-mavlink; apply a telemetry
-//! frame and fill the vehicle state. The autopilot side (a plain socket) decodes what
-//! arrived.
+//! The link's setpoint path allocates nothing once warm. The link's real main loop
+//! ([`LinkLoop::step`], what `flightd link` runs every 0.5 ms) is stepped on the test
+//! thread while a global allocator counts that thread's allocations: receive the
+//! iceoryx2 sample, admit it, step the safety machine, encode and send
+//! SET_POSITION_TARGET_LOCAL_NED, the gimbal ROI and the camera trigger with rust-mavlink,
+//! apply the telemetry and ACKs the receive thread decoded, periodic sends, publish the
+//! vehicle state. A fake autopilot (a plain UDP socket on its own thread) hovers in
+//! GUIDED in the air, answers every command and decodes what arrives. One setpoint is
+//! published before each step, outside the count, with a moving look-at point and one
+//! photo each, so every counted step forwards a target.
 //!
 //! Publishing on iceoryx2 0.10 (`loan_uninit` → `send`, which `send_copy` uses) allocates
 //! one small block per sample: each loan wraps its chunk's state in an `Rc`
-//! (`ChunkMutSharedState::new`, `SingleThreaded::new`). The link publishes the vehicle state
-//! at 25 Hz, so that publish is counted apart and held to at most one per sample.
+//! (`ChunkMutSharedState::new`, `SingleThreaded::new`). The loop publishes the vehicle
+//! state at 25 Hz, so a step that published one may allocate once; every other step must
+//! not allocate at all.
 
-use hal::link::admission::{Admission, AdmissionConfig, AdmissionContext};
-use hal::link::bus;
-use hal::link::captures::Captures;
-use hal::link::connection::{self, Endpoint, Signing, SigningKey};
-use hal::link::safety::{Safety, SafetyConfig, SafetyInputs, SessionRequest, SetpointAction};
-use hal::link::setpoint_writer::{AutopilotFrames, SetpointWriter, WriterConfig};
-use hal::link::vehicle_state::VehicleState;
-use hal::msg::{GeoOrigin, Setpoint, VehicleStateMsg, monotonic_now_ns, setpoint_flags};
-use mavlink::dialects::ardupilotmega::{LOCAL_POSITION_NED_DATA, MavMessage};
-use mavlink::{MavHeader, MavlinkReader};
-use nalgebra::Vector3;
+use hal::link::connection::{Endpoint, Signing, SigningKey};
+use hal::link::{LinkConfig, LinkLoop, bus, now_s};
+use hal::msg::{
+    CommandKind, GeoOrigin, LinkCommand, SafetyState, Setpoint, VehicleStateMsg, setpoint_flags,
+};
+use mavlink::dialects::ardupilotmega::{
+    self as apm, COMMAND_ACK_DATA, EXTENDED_SYS_STATE_DATA, GPS_GLOBAL_ORIGIN_DATA, HEARTBEAT_DATA,
+    HOME_POSITION_DATA, LOCAL_POSITION_NED_DATA, MavMessage,
+};
+use mavlink::{MavHeader, MavlinkReader, SigningConfig, SigningData};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
-use std::net::UdpSocket;
-use std::time::Duration;
+use std::net::{SocketAddr, UdpSocket};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::{Duration, Instant};
 
 /// Counts the allocations a thread makes while its [`COUNTING`] is set, in its own
-/// [`ALLOCATIONS`] (tests run in parallel threads).
+/// [`ALLOCATIONS`] (tests run in parallel threads; the link's receive thread and the fake
+/// autopilot are not counted).
 struct CountingAllocator;
 
 thread_local! {
     static COUNTING: Cell<bool> = const { Cell::new(false) };
     static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
-    /// Allocations of the vehicle-state publish, kept apart from [`ALLOCATIONS`].
-    static PUBLISH_ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
 }
 
 fn count() {
@@ -72,185 +76,294 @@ const HOME: GeoOrigin = GeoOrigin {
     alt_amsl_m: 30.0,
 };
 
+const KEY: [u8; 32] = [7; 32];
+
 #[test]
-fn receive_encode_send_allocates_nothing_once_warm() {
-    setpoint_path(None, "unsigned");
+fn the_link_loop_forwards_setpoints_without_allocating() {
+    setpoint_path(false, "unsigned");
 }
 
 #[test]
 fn signed_frames_allocate_nothing_either() {
-    let signing = Signing {
-        key: SigningKey([7; 32]),
-        link_id: 0,
-        accept_unsigned: false,
-    };
-    setpoint_path(Some(signing), "signed");
+    setpoint_path(true, "signed");
 }
 
-/// Runs 20 warm-up and 500 counted setpoints through the path, with `signing`.
-fn setpoint_path(signing: Option<Signing>, name: &str) {
-    let autopilot = UdpSocket::bind("127.0.0.1:0").unwrap();
-    autopilot
-        .set_read_timeout(Some(Duration::from_secs(5)))
+/// What the fake autopilot decoded from the link.
+#[derive(Default)]
+struct Seen {
+    targets: AtomicU64,
+    rois: AtomicU64,
+    triggers: AtomicU64,
+    /// Frames whose MAVLink 2 signed flag was not what the test expects.
+    wrong_signing: AtomicU64,
+}
+
+/// A fake ArduCopter on `socket`: hovering 10 m above home (= the EKF origin) in GUIDED,
+/// armed, in the air; answers every COMMAND_LONG with ACCEPTED and a GPS_GLOBAL_ORIGIN
+/// request with the origin. Runs until `stop`.
+fn autopilot(socket: UdpSocket, signed: bool, seen: Arc<Seen>, stop: Arc<AtomicBool>) {
+    socket
+        .set_read_timeout(Some(Duration::from_millis(5)))
         .unwrap();
-    let address = autopilot.local_addr().unwrap();
-    let conn = connection::open(&Endpoint::UdpOut(address.to_string()), signing.as_ref()).unwrap();
+    let signing = signed.then(|| SigningData::from_config(SigningConfig::new(KEY, 0, true, false)));
+    let mut peer: Option<SocketAddr> = None;
+    let mut seq: u8 = 0;
+    let mut send = |peer: Option<SocketAddr>, msg: MavMessage| {
+        let Some(to) = peer else { return };
+        let mut buf = Vec::with_capacity(300);
+        let header = MavHeader {
+            system_id: 1,
+            component_id: 1,
+            sequence: seq,
+        };
+        seq = seq.wrapping_add(1);
+        mavlink::write_v2_msg_signed(&mut buf, header, &msg, signing.as_ref()).unwrap();
+        let _ = socket.send_to(&buf, to);
+    };
+    let (mut next_fast, mut next_slow) = (Instant::now(), Instant::now());
+    let mut buf = [0u8; 2048];
+    while !stop.load(Ordering::Relaxed) {
+        let now = Instant::now();
+        if now >= next_fast {
+            next_fast = now + Duration::from_millis(20);
+            send(
+                peer,
+                MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
+                    z: -10.0,
+                    ..Default::default()
+                }),
+            );
+        }
+        if now >= next_slow {
+            next_slow = now + Duration::from_millis(200);
+            send(
+                peer,
+                MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+                    custom_mode: 4, // GUIDED
+                    mavtype: apm::MavType::MAV_TYPE_QUADROTOR,
+                    autopilot: apm::MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
+                    base_mode: apm::MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+                        | apm::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED,
+                    system_status: apm::MavState::MAV_STATE_ACTIVE,
+                    mavlink_version: 3,
+                }),
+            );
+            send(
+                peer,
+                MavMessage::HOME_POSITION(HOME_POSITION_DATA {
+                    latitude: (HOME.lat_deg * 1e7).round() as i32,
+                    longitude: (HOME.lon_deg * 1e7).round() as i32,
+                    altitude: (HOME.alt_amsl_m * 1e3) as i32,
+                    q: [1.0, 0.0, 0.0, 0.0],
+                    ..Default::default()
+                }),
+            );
+            send(
+                peer,
+                MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA {
+                    landed_state: apm::MavLandedState::MAV_LANDED_STATE_IN_AIR,
+                    ..Default::default()
+                }),
+            );
+        }
+        let Ok((n, from)) = socket.recv_from(&mut buf) else {
+            continue;
+        };
+        peer = Some(from);
+        // MAVLink 2 incompat_flags bit 0: the frame is signed.
+        if buf[0] == 0xFD && (buf[2] & 1 == 1) != signed {
+            seen.wrong_signing.fetch_add(1, Ordering::Relaxed);
+        }
+        let mut reader = MavlinkReader::new(&buf[..n]);
+        let Ok((_, msg)) = reader.read_any_message::<MavMessage>() else {
+            continue;
+        };
+        match msg {
+            MavMessage::SET_POSITION_TARGET_LOCAL_NED(_) => {
+                seen.targets.fetch_add(1, Ordering::Relaxed);
+            }
+            MavMessage::COMMAND_LONG(c) => {
+                match c.command {
+                    apm::MavCmd::MAV_CMD_DO_SET_ROI_LOCATION => {
+                        seen.rois.fetch_add(1, Ordering::Relaxed);
+                    }
+                    apm::MavCmd::MAV_CMD_DO_DIGICAM_CONTROL => {
+                        seen.triggers.fetch_add(1, Ordering::Relaxed);
+                    }
+                    apm::MavCmd::MAV_CMD_REQUEST_MESSAGE if c.param1 == 49.0 => send(
+                        peer,
+                        MavMessage::GPS_GLOBAL_ORIGIN(GPS_GLOBAL_ORIGIN_DATA {
+                            latitude: (HOME.lat_deg * 1e7).round() as i32,
+                            longitude: (HOME.lon_deg * 1e7).round() as i32,
+                            altitude: (HOME.alt_amsl_m * 1e3) as i32,
+                            ..Default::default()
+                        }),
+                    ),
+                    _ => {}
+                }
+                send(
+                    peer,
+                    MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+                        command: c.command,
+                        result: apm::MavResult::MAV_RESULT_ACCEPTED,
+                        ..Default::default()
+                    }),
+                );
+            }
+            _ => {}
+        }
+    }
+}
+
+/// Steps the real link loop through a warm-up and 500 counted setpoints.
+fn setpoint_path(signed: bool, name: &str) {
+    let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
+    let address = socket.local_addr().unwrap();
+    let seen = Arc::new(Seen::default());
+    let stop = Arc::new(AtomicBool::new(false));
+    let peer = {
+        let (seen, stop) = (seen.clone(), stop.clone());
+        std::thread::spawn(move || autopilot(socket, signed, seen, stop))
+    };
 
     let instance = format!("alloc{}{name}", std::process::id());
-    let node = bus::node().unwrap();
-    let service = bus::setpoint_service(&node, &instance).unwrap();
-    let publisher = service.publisher_builder().create().unwrap();
-    let subscriber = service.subscriber_builder().create().unwrap();
-    let state_service = bus::vehicle_state_service(&node, &instance).unwrap();
-    let state_publisher = state_service.publisher_builder().create().unwrap();
-    let _state_subscriber = state_service.subscriber_builder().create().unwrap();
-    let mut state = VehicleState::default();
-    let mut state_msg = VehicleStateMsg::unknown();
-    let position = MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
-        x: 1.0,
-        y: 2.0,
-        z: -10.0,
-        vx: 5.0,
-        ..Default::default()
+    let mut config = LinkConfig::new(Endpoint::UdpOut(address.to_string()));
+    config.instance = instance.clone();
+    config.signing = signed.then(|| Signing {
+        key: SigningKey(KEY),
+        link_id: 0,
+        accept_unsigned: false,
     });
+    let mut link = LinkLoop::start(config).unwrap();
 
-    let mut writer = SetpointWriter::new(WriterConfig::default());
-    let mut safety = Safety::new(SafetyConfig::default());
-    let mut admission = Admission::new(AdmissionConfig::default());
-    let mut captures = Captures::new(1.0);
-    let inputs = |now_s: f64, request: Option<SessionRequest>| SafetyInputs {
-        now_s,
-        setpoint_age_s: Some(0.0),
-        new_setpoint: request.is_none(),
-        setpoint_hold: false,
-        custom_mode: Some(hal::frames::CopterMode::Guided.custom_mode()),
-        heartbeat_age_s: Some(0.0),
-        speed_mps: 5.0,
-        position_fresh: true,
-        airborne: true,
-        stop_requested: false,
-        frame_ready: true,
-        frame_changed: false,
-        send_failed: false,
-        request,
-    };
-    safety.step(&inputs(0.0, Some(SessionRequest::Engage { session: 1 })));
-    assert_eq!(safety.session(), Some(1));
-    let header = MavHeader {
-        system_id: 1,
-        component_id: 191,
-        sequence: 0,
-    };
-    let vehicle = Vector3::new(0.0, 0.0, 10.0);
-    let frames = AutopilotFrames {
-        ekf_origin: Some(HOME),
-        home: Some(HOME),
+    let node = bus::node().unwrap();
+    let publisher = bus::setpoint_service(&node, &instance)
+        .unwrap()
+        .publisher_builder()
+        .create()
+        .unwrap();
+    let commands = bus::link_command_service(&node, &instance)
+        .unwrap()
+        .publisher_builder()
+        .create()
+        .unwrap();
+    let states = bus::vehicle_state_service(&node, &instance)
+        .unwrap()
+        .subscriber_builder()
+        .create()
+        .unwrap();
+    let mut last: Option<VehicleStateMsg> = None;
+    // The vehicle states the loop published since the last call (outside the count).
+    let drain = |last: &mut Option<VehicleStateMsg>| {
+        let mut n = 0;
+        while let Some(s) = states.receive().unwrap() {
+            *last = Some(*s.payload());
+            n += 1;
+        }
+        n
     };
 
-    // One setpoint per round, as the link's main loop handles it; returns the frames sent.
-    let mut round = |k: u64, counted: bool| -> u64 {
-        let mut sp = Setpoint::at_rest(k, 1, HOME, [k as f64 * 0.1, 0.0, 10.0], 0.0);
-        sp.velocity_enu_mps = [5.0, 0.0, 0.0];
+    let mut k = 0u64;
+    let setpoint = |k: u64| {
+        let mut sp = Setpoint::at_rest(k, 1, HOME, [k as f64 * 0.01, 0.0, 10.0], 0.0);
+        sp.velocity_enu_mps = [0.5, 0.0, 0.0];
         sp.flags = setpoint_flags::LOOK_AT_VALID;
         sp.trigger_count = k; // one photo per setpoint
-        sp.look_at_enu_m = [k as f64, 20.0, 0.0];
-        sp.stamp_ns = monotonic_now_ns();
-        publisher.send_copy(sp).unwrap();
+        sp.look_at_enu_m = [k as f64 * 0.2, 20.0, 0.0];
+        sp
+    };
 
-        COUNTING.with(|c| c.set(counted));
-        let mut sent = 0;
-        while let Some(sample) = subscriber.receive().unwrap() {
-            let sp = *sample.payload();
-            let now_s = k as f64 * 0.02;
-            let cx = AdmissionContext {
-                received_ns: monotonic_now_ns(),
-                session: safety.session(),
-                first_of_session: k == 1,
-                last_trigger_count: captures.seen(),
-                ekf_origin: Some(HOME),
-                home: Some(HOME),
-                vehicle_enu_m: Some(Vector3::new(0.0, 0.0, 10.0)),
-            };
-            admission.check(&sp, &cx).unwrap();
-            captures.on_setpoint(sp.trigger_count);
-            let o = safety.step(&inputs(now_s, None));
-            assert_eq!(o.setpoint, SetpointAction::Forward);
-            let target = writer
-                .position_target(&sp, &frames, false, (now_s * 1e3) as u32)
-                .unwrap();
-            conn.send(&header, &target).unwrap();
-            sent += 1;
-            if let Some(roi) = writer.gimbal(now_s, &sp, &frames, &vehicle).unwrap() {
-                conn.send(&header, &roi).unwrap();
-                sent += 1;
-            }
-            while captures.take_due(now_s) {
-                let trigger = writer.camera_trigger();
-                conn.send(&header, &trigger).unwrap();
-                sent += 1;
-                captures.on_ack(true);
-            }
-            if k.is_multiple_of(10) {
-                let hold = writer
-                    .hold_at(&vehicle, 0.3, &frames, (now_s * 1e3) as u32)
-                    .unwrap();
-                conn.send(&header, &hold).unwrap();
-                sent += 1;
-            }
-            state.apply(now_s, &position);
-            state.fill(now_s, &mut state_msg);
-            let before = ALLOCATIONS.with(Cell::get);
-            state_publisher.send_copy(state_msg).unwrap();
-            let after = ALLOCATIONS.with(Cell::get);
-            ALLOCATIONS.with(|a| a.set(before));
-            PUBLISH_ALLOCATIONS.with(|a| a.set(a.get() + after - before));
+    // Until the link is ready to engage (GUIDED, armed, in the air, EKF origin known),
+    // then engaged and streaming: uncounted, first uses may allocate.
+    let start = Instant::now();
+    let mut engage_sent = false;
+    loop {
+        link.step(now_s(), false);
+        drain(&mut last);
+        let s = last.unwrap_or(VehicleStateMsg::unknown());
+        if s.safety() == Some(SafetyState::Streaming) && s.setpoints_sent > 50 {
+            break;
         }
+        if !engage_sent && s.takeoff_complete == 1 && s.ekf_origin_age_s.is_finite() {
+            let mut c = LinkCommand::new(1, CommandKind::Engage);
+            c.session_id = 1;
+            commands.send_copy(c).unwrap();
+            engage_sent = true;
+        }
+        if engage_sent && s.safety() == Some(SafetyState::Engaged) || k > 0 {
+            k += 1;
+            publisher.send_copy(setpoint(k)).unwrap();
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(30),
+            "the link never streamed: {s:?}"
+        );
+        std::thread::sleep(Duration::from_millis(2));
+    }
+
+    // The loop's counters as of now: step without a new setpoint until it publishes.
+    let settle = |link: &mut LinkLoop, last: &mut Option<VehicleStateMsg>| loop {
+        link.step(now_s(), false);
+        if drain(last) > 0 {
+            return last.unwrap();
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    };
+    let sent_before = settle(&mut link, &mut last).setpoints_sent;
+    let (mut quiet_steps, mut quiet_allocations) = (0u64, 0u64);
+    let (mut publishing_steps, mut publishing_allocations) = (0u64, 0u64);
+    for _ in 0..500 {
+        k += 1;
+        publisher.send_copy(setpoint(k)).unwrap();
+        ALLOCATIONS.with(|a| a.set(0));
+        COUNTING.with(|c| c.set(true));
+        link.step(now_s(), false);
         COUNTING.with(|c| c.set(false));
-        sent
-    };
-
-    // What arrived is MAVLink the autopilot understands: every frame decodes as a position
-    // target or a COMMAND_LONG (ROI, camera trigger). Read outside the counted part.
-    let (mut targets, mut commands) = (0, 0);
-    let mut buf = [0u8; 512];
-    let signed = signing.is_some();
-    let mut receive = |frames: u64| {
-        for _ in 0..frames {
-            let n = autopilot.recv(&mut buf).expect("a frame per send");
-            // MAVLink 2 incompat_flags bit 0: the frame is signed.
-            assert_eq!(buf[2] & 1 == 1, signed, "signature flag of {:?}", &buf[..n]);
-            let mut reader = MavlinkReader::new(&buf[..n]);
-            match reader.read_any_message::<MavMessage>() {
-                Ok((_, MavMessage::SET_POSITION_TARGET_LOCAL_NED(_))) => targets += 1,
-                Ok((_, MavMessage::COMMAND_LONG(_))) => commands += 1,
-                other => panic!("unexpected frame {other:?}"),
-            }
+        let allocations = ALLOCATIONS.with(Cell::get);
+        let published = drain(&mut last);
+        if published == 0 {
+            quiet_steps += 1;
+            quiet_allocations += allocations;
+        } else {
+            publishing_steps += 1;
+            publishing_allocations += allocations;
+            assert!(
+                allocations <= published,
+                "a step that published {published} vehicle states allocated {allocations} times"
+            );
         }
-    };
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let s = settle(&mut link, &mut last);
+    stop.store(true, Ordering::Relaxed);
+    peer.join().unwrap();
 
-    // Warm-up: first uses may allocate (the frame link about home, lazy buffers).
-    for k in 1..=20 {
-        receive(round(k, false));
-    }
-    ALLOCATIONS.with(|a| a.set(0));
-    PUBLISH_ALLOCATIONS.with(|a| a.set(0));
-    for k in 21..=520 {
-        let frames = round(k, true);
-        receive(frames);
-    }
-    let allocations = ALLOCATIONS.with(Cell::get);
     assert_eq!(
-        allocations, 0,
-        "the {name} setpoint path allocated {allocations} times in 500 setpoints"
+        quiet_allocations, 0,
+        "the {name} link loop allocated {quiet_allocations} times in {quiet_steps} steps that published no vehicle state"
     );
-    let publish = PUBLISH_ALLOCATIONS.with(Cell::get);
     assert!(
-        publish <= 500,
-        "the vehicle-state publish allocated {publish} times in 500 samples (iceoryx2 0.10: one each)"
+        quiet_steps >= 250,
+        "most steps publish no vehicle state (25 Hz): {quiet_steps} of 500"
     );
-    assert_eq!(targets, 520 + 52, "520 setpoints and 52 holds");
+    eprintln!(
+        "{name}: {quiet_steps} quiet steps, {publishing_steps} publishing steps with {publishing_allocations} allocations"
+    );
+    // Every counted step forwarded its setpoint, and the autopilot decoded them, the ROIs
+    // and the camera triggers, signed as configured.
+    assert_eq!(s.safety(), Some(SafetyState::Streaming));
+    assert_eq!(s.setpoints_sent - sent_before, 500, "{s:?}");
     assert!(
-        commands > 520,
-        "ROI and camera-trigger commands: {commands}"
+        seen.targets.load(Ordering::Relaxed) >= 500,
+        "targets decoded: {}",
+        seen.targets.load(Ordering::Relaxed)
     );
+    assert!(seen.rois.load(Ordering::Relaxed) > 10, "ROI commands");
+    assert!(
+        seen.triggers.load(Ordering::Relaxed) > 100,
+        "camera triggers: {}",
+        seen.triggers.load(Ordering::Relaxed)
+    );
+    assert!(s.captures_taken > 100, "captures acknowledged: {s:?}");
+    assert_eq!(seen.wrong_signing.load(Ordering::Relaxed), 0);
 }

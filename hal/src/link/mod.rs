@@ -9,7 +9,8 @@
 //!   outputs, log its events, retry commands, periodic sends, publish the vehicle state.
 //!   Its setpoint path (receive → admit → encode → send) does not allocate, does not take
 //!   a lock another thread holds for long, and does no blocking I/O other than the
-//!   datagram `send` itself.
+//!   datagram `send` itself. [`run`] steps a [`LinkLoop`] every 0.5 ms; the allocation
+//!   test and this module's tests step the same loop themselves.
 
 pub mod admission;
 pub mod bus;
@@ -257,10 +258,6 @@ impl LogLimit {
             None
         }
     }
-}
-
-fn now_s() -> f64 {
-    monotonic_now_ns() as f64 * 1e-9
 }
 
 type ConnSlot = Arc<RwLock<Option<Arc<SharedConnection>>>>;
@@ -1123,116 +1120,168 @@ type StatePublisher =
 /// LOITER, at most [`SafetyConfig::stop_max_s`] (see [`safety`]). Returns only on a
 /// start-up failure or after the stop.
 pub fn run(config: LinkConfig, stop: Arc<AtomicBool>) -> Result<(), LinkError> {
-    if !(config.state_rate_hz >= 20.0 && config.state_rate_hz <= 1000.0) {
-        return Err(LinkError::Config(format!(
-            "vehicle-state rate {} Hz must be in 20..=1000",
-            config.state_rate_hz
-        )));
-    }
-    config.admission.validate().map_err(LinkError::Config)?;
-    let node = bus::node()?;
-    let sp_service = bus::setpoint_service(&node, &config.instance)?;
-    let vs_service = bus::vehicle_state_service(&node, &config.instance)?;
-    let cmd_service = bus::link_command_service(&node, &config.instance)?;
-    let sp_sub = sp_service
-        .subscriber_builder()
-        .create()
-        .map_err(|e| LinkError::Config(format!("setpoint subscriber: {e:?}")))?;
-    let cmd_sub = cmd_service
-        .subscriber_builder()
-        .create()
-        .map_err(|e| LinkError::Config(format!("link-command subscriber: {e:?}")))?;
-    let vs_pub = vs_service
-        .publisher_builder()
-        .create()
-        .map_err(|e| LinkError::Config(format!("vehicle-state publisher: {e:?}")))?;
-
-    let conn = connection::open(&config.endpoint, config.signing.as_ref())?;
-    let slot: ConnSlot = Arc::new(RwLock::new(Some(Arc::from(conn))));
-    let counters = Arc::new(RxCounters::default());
-    let (tx, rx): (SyncSender<Frame>, Receiver<Frame>) = sync_channel(1024);
-    // The receive thread runs until the main loop ends, not until `stop`: acknowledgements
-    // and telemetry are still needed while the vehicle is brought to rest.
-    let rx_stop = Arc::new(AtomicBool::new(false));
-    {
-        let (endpoint, signing, slot, counters, stop) = (
-            config.endpoint.clone(),
-            config.signing.clone(),
-            slot.clone(),
-            counters.clone(),
-            rx_stop.clone(),
-        );
-        std::thread::Builder::new()
-            .name("link-rx".into())
-            .spawn(move || receive_thread(endpoint, signing, slot, tx, counters, stop))
-            .map_err(|e| LinkError::Config(format!("cannot start the receive thread: {e}")))?;
-    }
-    tracing::info!(address = %config.endpoint.address(), instance = %config.instance, sysid = config.sysid, compid = config.compid, "flightd link running");
-
-    let start = now_s();
-    let mut link = Link {
-        header: MavHeader {
-            system_id: u32::from(config.sysid),
-            component_id: config.compid,
-            sequence: 0,
-        },
-        target_component: 1,
-        state: VehicleState::default(),
-        safety: Safety::new(config.safety),
-        commands: Commands::new(config.commands, config.target_system, 1),
-        writer: SetpointWriter::new(WriterConfig {
-            target_system: config.target_system,
-            ..config.writer
-        }),
-        admission: Admission::new(config.admission),
-        captures: Captures::new(config.commands.ack_timeout_s),
-        out: VehicleStateMsg::unknown(),
-        latest: None,
-        admitted_session: None,
-        first_of_session: true,
-        new_setpoint: false,
-        received_ns: 0,
-        hold_position: Vector3::zeros(),
-        hold_yaw: 0.0,
-        start_s: start,
-        tx_log: LogLimit::new(5.0),
-        sp_log: LogLimit::new(5.0),
-        wrong_system: 0,
-        streams_requested_s: f64::NEG_INFINITY,
-        streams_received: false,
-        origin_requested_s: f64::NEG_INFINITY,
-        origin_changed: false,
-        send_failed: false,
-        request: None,
-        roi_sent: false,
-        heartbeat: Ticker::new(start, 1.0),
-        state_ticker: Ticker::new(start, 1.0 / config.state_rate_hz),
-        slot,
-        counters,
-        config,
-    };
-
+    let mut link = LinkLoop::start(config)?;
     loop {
-        let now = now_s();
-        let stop_requested = stop.load(Ordering::Relaxed);
-        link.receive_telemetry(now, &rx);
-        link.poll_setpoints(now, &sp_sub);
-        link.poll_commands(now, &cmd_sub, stop_requested);
+        if link.step(now_s(), stop.load(Ordering::Relaxed)) {
+            return Ok(());
+        }
+        // The safety state machine also runs on a clock: wake at least every 0.5 ms.
+        std::thread::sleep(Duration::from_micros(500));
+    }
+}
+
+/// The link's main loop with its ports, connection and receive thread. [`run`] steps it
+/// every 0.5 ms with the monotonic clock; tests step the same loop themselves (the
+/// allocation test on its own thread, unit tests with a clock of their own).
+pub struct LinkLoop {
+    link: Link,
+    rx: Receiver<Frame>,
+    sp_sub: SetpointSubscriber,
+    cmd_sub: CommandSubscriber,
+    vs_pub: StatePublisher,
+    rx_stop: Arc<AtomicBool>,
+    // Dropped after the ports above (fields drop in declaration order).
+    _node: iceoryx2::prelude::Node<iceoryx2::prelude::ipc::Service>,
+}
+
+impl LinkLoop {
+    /// Opens the services, the connection and the receive thread; the loop's clock starts
+    /// at [`now_s`].
+    pub fn start(config: LinkConfig) -> Result<Self, LinkError> {
+        Self::start_at(config, now_s())
+    }
+
+    /// [`LinkLoop::start`] with the loop's clock starting at `start` (s): the heartbeat,
+    /// time_boot_ms and the vehicle-state ticker count from it.
+    pub fn start_at(config: LinkConfig, start: f64) -> Result<Self, LinkError> {
+        if !(config.state_rate_hz >= 20.0 && config.state_rate_hz <= 1000.0) {
+            return Err(LinkError::Config(format!(
+                "vehicle-state rate {} Hz must be in 20..=1000",
+                config.state_rate_hz
+            )));
+        }
+        config.admission.validate().map_err(LinkError::Config)?;
+        let node = bus::node()?;
+        let sp_service = bus::setpoint_service(&node, &config.instance)?;
+        let vs_service = bus::vehicle_state_service(&node, &config.instance)?;
+        let cmd_service = bus::link_command_service(&node, &config.instance)?;
+        let sp_sub = sp_service
+            .subscriber_builder()
+            .create()
+            .map_err(|e| LinkError::Config(format!("setpoint subscriber: {e:?}")))?;
+        let cmd_sub = cmd_service
+            .subscriber_builder()
+            .create()
+            .map_err(|e| LinkError::Config(format!("link-command subscriber: {e:?}")))?;
+        let vs_pub = vs_service
+            .publisher_builder()
+            .create()
+            .map_err(|e| LinkError::Config(format!("vehicle-state publisher: {e:?}")))?;
+
+        let conn = connection::open(&config.endpoint, config.signing.as_ref())?;
+        let slot: ConnSlot = Arc::new(RwLock::new(Some(Arc::from(conn))));
+        let counters = Arc::new(RxCounters::default());
+        let (tx, rx): (SyncSender<Frame>, Receiver<Frame>) = sync_channel(1024);
+        // The receive thread runs until the main loop ends, not until `stop`:
+        // acknowledgements and telemetry are still needed while the vehicle is brought to
+        // rest.
+        let rx_stop = Arc::new(AtomicBool::new(false));
+        {
+            let (endpoint, signing, slot, counters, stop) = (
+                config.endpoint.clone(),
+                config.signing.clone(),
+                slot.clone(),
+                counters.clone(),
+                rx_stop.clone(),
+            );
+            std::thread::Builder::new()
+                .name("link-rx".into())
+                .spawn(move || receive_thread(endpoint, signing, slot, tx, counters, stop))
+                .map_err(|e| LinkError::Config(format!("cannot start the receive thread: {e}")))?;
+        }
+        tracing::info!(address = %config.endpoint.address(), instance = %config.instance, sysid = config.sysid, compid = config.compid, "flightd link running");
+
+        let link = Link {
+            header: MavHeader {
+                system_id: u32::from(config.sysid),
+                component_id: config.compid,
+                sequence: 0,
+            },
+            target_component: 1,
+            state: VehicleState::default(),
+            safety: Safety::new(config.safety),
+            commands: Commands::new(config.commands, config.target_system, 1),
+            writer: SetpointWriter::new(WriterConfig {
+                target_system: config.target_system,
+                ..config.writer
+            }),
+            admission: Admission::new(config.admission),
+            captures: Captures::new(config.commands.ack_timeout_s),
+            out: VehicleStateMsg::unknown(),
+            latest: None,
+            admitted_session: None,
+            first_of_session: true,
+            new_setpoint: false,
+            received_ns: 0,
+            hold_position: Vector3::zeros(),
+            hold_yaw: 0.0,
+            start_s: start,
+            tx_log: LogLimit::new(5.0),
+            sp_log: LogLimit::new(5.0),
+            wrong_system: 0,
+            streams_requested_s: f64::NEG_INFINITY,
+            streams_received: false,
+            origin_requested_s: f64::NEG_INFINITY,
+            origin_changed: false,
+            send_failed: false,
+            request: None,
+            roi_sent: false,
+            heartbeat: Ticker::new(start, 1.0),
+            state_ticker: Ticker::new(start, 1.0 / config.state_rate_hz),
+            slot,
+            counters,
+            config,
+        };
+        Ok(LinkLoop {
+            link,
+            rx,
+            sp_sub,
+            cmd_sub,
+            vs_pub,
+            rx_stop,
+            _node: node,
+        })
+    }
+
+    /// One pass of the main loop at `now` (s on the loop's clock; [`run`] passes
+    /// [`now_s`]), with `stop_requested` once SIGTERM or SIGINT came. Returns whether the
+    /// loop may end (the stop is complete).
+    pub fn step(&mut self, now: f64, stop_requested: bool) -> bool {
+        let link = &mut self.link;
+        link.receive_telemetry(now, &self.rx);
+        link.poll_setpoints(now, &self.sp_sub);
+        link.poll_commands(now, &self.cmd_sub, stop_requested);
         let o = link.step_safety(now, stop_requested);
         link.apply(now, &o);
         link.log_events(now, &o);
         link.poll_retries(now);
         link.periodic(now);
-        link.publish_state(now, &vs_pub);
+        link.publish_state(now, &self.vs_pub);
         if let Some(c) = &link.config.loop_count {
             c.fetch_add(1, Ordering::Relaxed);
         }
-        if link.should_exit(&o) {
-            break;
-        }
-        // The safety state machine also runs on a clock: wake at least every 0.5 ms.
-        std::thread::sleep(Duration::from_micros(500));
+        link.should_exit(&o)
     }
-    rx_stop.store(true, Ordering::Relaxed);
-    Ok(())
 }
+
+impl Drop for LinkLoop {
+    fn drop(&mut self) {
+        self.rx_stop.store(true, Ordering::Relaxed);
+    }
+}
+
+/// CLOCK_MONOTONIC now, s: the clock [`run`] steps the loop with.
+pub fn now_s() -> f64 {
+    monotonic_now_ns() as f64 * 1e-9
+}
+
