@@ -544,3 +544,101 @@ fn the_watcher_sees_a_state_that_was_never_the_newest_when_it_polled() {
     w.drain();
     assert_eq!((w.last.unwrap().seq, w.received, w.lost), (40, 40, 0));
 }
+
+#[test]
+fn with_a_key_an_unsigned_autopilot_is_heard_only_with_accept_unsigned() {
+    // The sim does not sign its frames.
+    let port = free_udp_port();
+    let mut sim = spawn_sim(port);
+    let key = std::env::temp_dir().join(format!("{}.key", instance("unsignedkey")));
+    std::fs::write(
+        &key,
+        "00112233445566778899aabbccddeeff00112233445566778899aabbccddeeff",
+    )
+    .unwrap();
+    let key_arg = key.to_str().unwrap();
+    let mavlink = format!("udpout:127.0.0.1:{port}");
+
+    // Without --accept-unsigned: the sim answers the link (it is the sim's peer) and its
+    // frames are dropped by the receive path for 3 s of the sim's own time.
+    let inst = instance("nounsigned");
+    let link = spawn_link(&mavlink, &inst, &["--signing-key", key_arg]);
+    let mut w = Watcher::new(&inst);
+    w.wait_for("a first state", |_| true);
+    let start = Instant::now();
+    let since = loop {
+        let s = sim.status();
+        if !s["peer"].is_null() {
+            break s["t"].as_f64().unwrap();
+        }
+        assert!(
+            start.elapsed() < DEADLINE,
+            "the sim never heard the link: {s}"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    while sim.status()["t"].as_f64().unwrap() < since + 3.0 {
+        assert!(start.elapsed() < DEADLINE, "the sim's clock stands still");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    w.drain();
+    let s = w.last.unwrap();
+    assert!(
+        s.heartbeat_age_s.is_infinite(),
+        "unsigned heartbeat taken: {s:?}"
+    );
+    assert_eq!(s.link(), Some(LinkStatus::Connecting));
+    assert_eq!(s.rx_frames, 0, "unsigned frames decoded");
+    drop(link);
+
+    // With it, the same sim is heard.
+    let inst = instance("acceptunsigned");
+    let _link = spawn_link(
+        &mavlink,
+        &inst,
+        &["--signing-key", key_arg, "--accept-unsigned"],
+    );
+    let mut w = Watcher::new(&inst);
+    w.wait_for("connected to the unsigned sim", |s| {
+        s.link() == Some(LinkStatus::Connected) && s.heartbeat_age_s.is_finite()
+    });
+    let _ = std::fs::remove_file(&key);
+}
+
+#[test]
+fn a_second_signal_while_stopping_exits_at_once_with_status_1() {
+    let mut f = airborne("twosignals");
+    // Moving east at 4 m/s: the stop (hold, BRAKE until slow, LOITER) takes a while.
+    let mut sp = setpoint_at([40.0, 0.0, 10.0], 0.0);
+    sp.velocity_enu_mps = [4.0, 0.0, 0.0];
+    let _publisher = Publisher::start(&f.inst, sp);
+    f.watcher.wait_for("moving east at > 1.5 m/s", |s| {
+        s.safety() == Some(SafetyState::Streaming) && s.velocity_enu_mps[0] > 1.5
+    });
+    let pid = f.link.0.id().to_string();
+    let kill = |pid: &str| {
+        let sent = std::process::Command::new("kill")
+            .args(["-TERM", pid])
+            .status()
+            .expect("run kill");
+        assert!(sent.success(), "kill -TERM {pid}");
+    };
+    kill(&pid);
+    // The first signal was handled: the link is stopping (it no longer streams).
+    f.watcher.wait_for("the stop under way", |s| {
+        s.safety() != Some(SafetyState::Streaming)
+    });
+    kill(&pid);
+    let start = Instant::now();
+    let status = loop {
+        if let Some(status) = f.link.0.try_wait().unwrap() {
+            break status;
+        }
+        assert!(
+            start.elapsed() < DEADLINE,
+            "flightd link still running after two signals"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    assert_eq!(status.code(), Some(1), "flightd link exit: {status}");
+}

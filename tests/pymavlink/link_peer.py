@@ -7,7 +7,8 @@ MAV_CMD_REQUEST_MESSAGE, as GCS_Common.cpp does), with an EKF origin ~35 m from 
 2 m lower, and checks what the link sends:
   - MAV_CMD_REQUEST_MESSAGE for GPS_GLOBAL_ORIGIN (49);
   - its HEARTBEAT: MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID, component 191;
-  - SET_MESSAGE_INTERVAL requests (COMMAND_LONG 511) for the telemetry it needs;
+  - SET_MESSAGE_INTERVAL requests (COMMAND_LONG 511): all twelve streams of
+    docs/link.md, each at its documented interval;
   - SET_POSITION_TARGET_LOCAL_NED: coordinate_frame, type_mask, NED values about the EKF
     origin, converted from the ENU setpoint the test published (--expect-ned N,E,D about
     home; this script adds home's offset from the origin itself) and --expect-yaw RAD;
@@ -34,7 +35,22 @@ except ImportError as e:  # CI installs pymavlink==2.4.50
     sys.exit(2)
 
 GUIDED = 4
-REQUIRED_STREAMS = {33, 32, 30, 24, 242}  # GLOBAL_POSITION_INT, LOCAL_POSITION_NED, ATTITUDE, GPS_RAW_INT, HOME_POSITION
+# docs/link.md, "What it sends": every stream the link asks for, with its interval in µs.
+STREAM_INTERVALS_US = {
+    0: 1e6,  # HEARTBEAT
+    33: 4e4,  # GLOBAL_POSITION_INT, 25 Hz
+    32: 4e4,  # LOCAL_POSITION_NED, 25 Hz
+    30: 4e4,  # ATTITUDE, 25 Hz
+    1: 5e5,  # SYS_STATUS
+    147: 1e6,  # BATTERY_STATUS
+    24: 2e5,  # GPS_RAW_INT
+    242: 1e6,  # HOME_POSITION
+    193: 5e5,  # EKF_STATUS_REPORT
+    245: 5e5,  # EXTENDED_SYS_STATE
+    85: 2e5,  # POSITION_TARGET_LOCAL_NED
+    158: 5e5,  # MOUNT_STATUS
+}
+REQUIRED_STREAMS = set(STREAM_INTERVALS_US)
 HOME = (37.4275, -122.1702, 30.0)
 # The EKF origin: where the autopilot was powered up, ~22 m south, ~27 m east, 2 m lower.
 ORIGIN = (37.4273, -122.1699, 28.0)
@@ -181,6 +197,12 @@ def main():
     missing = REQUIRED_STREAMS - {s[0] for s in seen["streams"]}
     if missing:
         errors.append(f"no SET_MESSAGE_INTERVAL for message ids {sorted(missing)}")
+    for msg_id, interval in seen["streams"]:
+        want = STREAM_INTERVALS_US.get(msg_id)
+        if want is None:
+            errors.append(f"SET_MESSAGE_INTERVAL for message id {msg_id}, which the link does not need")
+        elif abs(interval - want) > 1e-3 * want:
+            errors.append(f"message id {msg_id} asked every {interval} µs, expected {want}")
     tgt = seen["target"]
     if tgt is None:
         errors.append("no SET_POSITION_TARGET_LOCAL_NED")

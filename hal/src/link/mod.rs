@@ -1285,3 +1285,340 @@ pub fn now_s() -> f64 {
     monotonic_now_ns() as f64 * 1e-9
 }
 
+#[cfg(test)]
+mod tests {
+    //! The real loop ([`LinkLoop`]: the receive thread on a real UDP connection, the main
+    //! loop's steps) against a plain UDP socket playing the autopilot. Steps run on the
+    //! test's own clock where intervals are checked; waits for the receive thread poll
+    //! with a generous deadline and judge nothing by wall-clock speed.
+    use super::*;
+    use mavlink::dialects::ardupilotmega::LOCAL_POSITION_NED_DATA;
+    use mavlink::{MavlinkReader, SigningConfig, SigningData};
+    use std::net::{SocketAddr, UdpSocket};
+    use std::time::Instant;
+
+    const DEADLINE: Duration = Duration::from_secs(20);
+    const KEY: [u8; 32] = [0x5a; 32];
+
+    /// A fake autopilot: sends frames from system `sysid`, signed with `key` or not,
+    /// to the address the link's first datagram came from.
+    struct Peer {
+        socket: UdpSocket,
+        link: Option<SocketAddr>,
+        seq: u8,
+    }
+
+    impl Peer {
+        fn new() -> Peer {
+            let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
+            socket.set_nonblocking(true).unwrap();
+            Peer {
+                socket,
+                link: None,
+                seq: 0,
+            }
+        }
+
+        fn address(&self) -> String {
+            self.socket.local_addr().unwrap().to_string()
+        }
+
+        /// Every frame that arrived, decoded (learns the link's address).
+        fn receive(&mut self) -> Vec<MavMessage> {
+            let mut out = vec![];
+            let mut buf = [0u8; 2048];
+            while let Ok((n, from)) = self.socket.recv_from(&mut buf) {
+                self.link = Some(from);
+                let mut reader = MavlinkReader::new(&buf[..n]);
+                if let Ok((_, m)) = reader.read_any_message::<MavMessage>() {
+                    out.push(m);
+                }
+            }
+            out
+        }
+
+        fn send(&mut self, sysid: u8, key: Option<[u8; 32]>, msg: &MavMessage) {
+            let signing =
+                key.map(|k| SigningData::from_config(SigningConfig::new(k, 0, true, false)));
+            let header = MavHeader {
+                system_id: u32::from(sysid),
+                component_id: 1,
+                sequence: self.seq,
+            };
+            self.seq = self.seq.wrapping_add(1);
+            let mut buf = Vec::new();
+            mavlink::write_v2_msg_signed(&mut buf, header, msg, signing.as_ref()).unwrap();
+            let to = self.link.expect("the link has sent a datagram");
+            self.socket.send_to(&buf, to).unwrap();
+        }
+    }
+
+    fn guided_heartbeat() -> MavMessage {
+        MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            custom_mode: CopterMode::Guided.custom_mode(),
+            mavtype: MavType::MAV_TYPE_QUADROTOR,
+            autopilot: MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
+            base_mode: MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+            system_status: MavState::MAV_STATE_STANDBY,
+            mavlink_version: 3,
+        })
+    }
+
+    fn start(peer: &Peer, name: &str, signing: Option<Signing>) -> (LinkLoop, f64) {
+        let mut config = LinkConfig::new(Endpoint::UdpOut(peer.address()));
+        config.instance = format!("unit{}{name}", std::process::id());
+        config.signing = signing;
+        let t0 = now_s();
+        (LinkLoop::start_at(config, t0).unwrap(), t0)
+    }
+
+    /// Steps the loop at `now` until the peer has the link's address (the first step
+    /// sends a heartbeat).
+    fn meet(link: &mut LinkLoop, peer: &mut Peer, now: f64) {
+        let start = Instant::now();
+        while peer.link.is_none() {
+            link.step(now, false);
+            peer.receive();
+            assert!(start.elapsed() < DEADLINE, "no datagram from the link");
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    }
+
+    /// Steps the loop at `now` until `done` holds on it, or DEADLINE.
+    fn step_until(link: &mut LinkLoop, now: f64, what: &str, done: impl Fn(&Link) -> bool) {
+        let start = Instant::now();
+        loop {
+            link.step(now, false);
+            if done(&link.link) {
+                return;
+            }
+            assert!(start.elapsed() < DEADLINE, "timed out waiting for {what}");
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    }
+
+    /// Steps the loop at `now` for 300 ms of wall-clock time: what a frame the receive
+    /// path drops looks like is nothing happening (the positive controls that follow
+    /// show a taken frame arrives well within it).
+    fn step_a_while(link: &mut LinkLoop, now: f64) {
+        let start = Instant::now();
+        while start.elapsed() < Duration::from_millis(300) {
+            link.step(now, false);
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    }
+
+    fn signing(accept_unsigned: bool) -> Option<Signing> {
+        Some(Signing {
+            key: connection::SigningKey(KEY),
+            link_id: 0,
+            accept_unsigned,
+        })
+    }
+
+    #[test]
+    fn the_receive_path_takes_only_frames_signed_with_our_key() {
+        let mut peer = Peer::new();
+        let (mut link, t0) = start(&peer, "sigreq", signing(false));
+        meet(&mut link, &mut peer, t0);
+        // Unsigned, then signed with another key: dropped by the receive path's decoder.
+        peer.send(1, None, &guided_heartbeat());
+        peer.send(1, Some([0x33; 32]), &guided_heartbeat());
+        step_a_while(&mut link, t0);
+        assert_eq!(
+            link.link.state.heartbeat_s, None,
+            "a frame without our signature was taken"
+        );
+        assert_eq!(link.link.counters.frames.load(Ordering::Relaxed), 0);
+        // Positive control: the same heartbeat signed with the key is taken.
+        peer.send(1, Some(KEY), &guided_heartbeat());
+        step_until(&mut link, t0, "the signed heartbeat", |l| {
+            l.state.heartbeat_s.is_some()
+        });
+        assert_eq!(
+            link.link.state.custom_mode,
+            CopterMode::Guided.custom_mode()
+        );
+        assert_eq!(link.link.counters.frames.load(Ordering::Relaxed), 1);
+    }
+
+    #[test]
+    fn accept_unsigned_takes_unsigned_frames_beside_signed_ones() {
+        let mut peer = Peer::new();
+        let (mut link, t0) = start(&peer, "sigopt", signing(true));
+        meet(&mut link, &mut peer, t0);
+        peer.send(1, None, &guided_heartbeat());
+        step_until(&mut link, t0, "the unsigned heartbeat", |l| {
+            l.state.heartbeat_s.is_some()
+        });
+        peer.send(
+            1,
+            Some(KEY),
+            &MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
+                z: -10.0,
+                ..Default::default()
+            }),
+        );
+        step_until(&mut link, t0, "the signed position", |l| l.streams_received);
+        // Outgoing frames stay signed (incompat_flags bit 0) with the option.
+        link.step(t0 + 1.0, false);
+        std::thread::sleep(Duration::from_millis(20));
+        let mut buf = [0u8; 512];
+        let mut signed = 0;
+        while let Ok((n, _)) = peer.socket.recv_from(&mut buf) {
+            assert!(
+                n > 10 && buf[0] == 0xFD && buf[2] & 1 == 1,
+                "an unsigned frame went out"
+            );
+            signed += 1;
+        }
+        assert!(signed > 0);
+    }
+
+    #[test]
+    fn frames_from_another_system_are_dropped_and_counted() {
+        let mut peer = Peer::new();
+        let (mut link, t0) = start(&peer, "sysid", None);
+        meet(&mut link, &mut peer, t0);
+        peer.send(2, None, &guided_heartbeat());
+        step_until(&mut link, t0, "the frame of system 2", |l| {
+            l.wrong_system == 1
+        });
+        assert_eq!(
+            link.link.state.heartbeat_s, None,
+            "system 2's heartbeat was applied"
+        );
+        // Published in rx_errors.
+        link.step(t0 + 0.1, false);
+        assert!(link.link.out.rx_errors >= 1, "{:?}", link.link.out);
+        // Positive control: system 1's heartbeat is applied.
+        peer.send(1, None, &guided_heartbeat());
+        step_until(&mut link, t0 + 0.1, "system 1's heartbeat", |l| {
+            l.state.heartbeat_s.is_some()
+        });
+        assert_eq!(link.link.wrong_system, 1);
+    }
+
+    /// The SET_MESSAGE_INTERVAL requests in `msgs`: (message id, interval µs).
+    fn interval_requests(msgs: &[MavMessage]) -> Vec<(u32, f32)> {
+        msgs.iter()
+            .filter_map(|m| match m {
+                MavMessage::COMMAND_LONG(c)
+                    if c.command == MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL =>
+                {
+                    Some((c.param1 as u32, c.param2))
+                }
+                _ => None,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn streams_are_requested_every_2_s_until_position_flows_then_every_30_s() {
+        // docs/link.md, "What it sends": these twelve messages at these intervals, µs.
+        let mut expected: Vec<(u32, f32)> = vec![
+            (0, 1e6),
+            (33, 4e4),
+            (32, 4e4),
+            (30, 4e4),
+            (1, 5e5),
+            (147, 1e6),
+            (24, 2e5),
+            (242, 1e6),
+            (193, 5e5),
+            (245, 5e5),
+            (85, 2e5),
+            (158, 5e5),
+        ];
+        expected.sort_by_key(|e| e.0);
+        let mut peer = Peer::new();
+        let (mut link, t0) = start(&peer, "streams", None);
+        meet(&mut link, &mut peer, t0);
+        // Nothing is requested before the autopilot's first heartbeat.
+        for _ in 0..5 {
+            link.step(t0 + 0.5, false);
+        }
+        assert!(interval_requests(&peer.receive()).is_empty());
+        peer.send(1, None, &guided_heartbeat());
+        step_until(&mut link, t0 + 0.5, "the heartbeat", |l| {
+            l.state.heartbeat_s.is_some()
+        });
+        // The loop's clock from here on is the test's: 0.1 s per step.
+        let mut batches: Vec<f64> = vec![];
+        let mut record = |link: &mut LinkLoop, peer: &mut Peer, now: f64| {
+            link.step(now, false);
+            let mut got = interval_requests(&peer.receive());
+            if !got.is_empty() {
+                got.sort_by_key(|e| e.0);
+                assert_eq!(got, expected, "a batch of requests at {:.1} s", now - t0);
+                batches.push(now - t0);
+            }
+        };
+        let mut now = t0 + 0.5;
+        // The heartbeat's step above sent the first batch; drain it.
+        assert_eq!(interval_requests(&peer.receive()).len(), expected.len());
+        while now < t0 + 6.55 {
+            now += 0.1;
+            record(&mut link, &mut peer, now);
+        }
+        // LOCAL_POSITION_NED flows: the next batch only 30 s after the last one.
+        peer.send(
+            1,
+            None,
+            &MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA::default()),
+        );
+        step_until(&mut link, now, "the position", |l| l.streams_received);
+        while now < t0 + 40.0 {
+            now += 0.1;
+            record(&mut link, &mut peer, now);
+        }
+        // Steps are 0.1 s apart: a batch is due in the first step ≥ its time.
+        let first = 0.5;
+        let gaps: Vec<f64> = std::iter::once(first)
+            .chain(batches.iter().copied())
+            .collect::<Vec<_>>()
+            .windows(2)
+            .map(|w| w[1] - w[0])
+            .collect();
+        assert_eq!(gaps.len(), 4, "batches at {batches:?} s after the start");
+        for (gap, want) in gaps.iter().zip([2.0, 2.0, 2.0, 30.0]) {
+            assert!(
+                *gap >= want - 1e-6 && *gap < want + 0.1 + 1e-6,
+                "batches at {batches:?} s after the start (the first at {first} s)"
+            );
+        }
+    }
+
+    #[test]
+    fn link_commands_are_refused_once_the_stop_is_requested() {
+        let mut peer = Peer::new();
+        let (mut link, t0) = start(&peer, "stopcmd", None);
+        meet(&mut link, &mut peer, t0);
+        let node = bus::node().unwrap();
+        let commands = bus::link_command_service(&node, &link.link.config.instance)
+            .unwrap()
+            .publisher_builder()
+            .create()
+            .unwrap();
+        let mut arm = LinkCommand::new(7, CommandKind::Arm);
+        commands.send_copy(arm).unwrap();
+        link.step(t0 + 0.1, false);
+        let before = link.link.out.command(7).expect("an outcome for id 7");
+        assert_eq!(before.outcome, CommandOutcome::Pending as u32, "{before:?}");
+        // SIGTERM came: the same command is refused, Stopping, and nothing is sent.
+        peer.receive();
+        arm.id = 8;
+        commands.send_copy(arm).unwrap();
+        link.step(t0 + 0.2, true);
+        let after = link.link.out.command(8).expect("an outcome for id 8");
+        assert_eq!(after.outcome, CommandOutcome::Refused as u32, "{after:?}");
+        assert_eq!(after.refusal, RefusalReason::Stopping as u32, "{after:?}");
+        assert!(
+            !peer.receive().iter().any(|m| matches!(
+                m,
+                MavMessage::COMMAND_LONG(c) if c.command == MavCmd::MAV_CMD_COMPONENT_ARM_DISARM
+            )),
+            "an arm command went out after the stop"
+        );
+    }
+}
