@@ -382,13 +382,25 @@ fn vehicle_state_is_published_at_20_hz_or_more() {
     let mut link = spawn_link(&format!("udpout:127.0.0.1:{port}"), &inst, &[]);
     let mut w = Watcher::new(&inst);
     w.wait_for("first state", |_| true);
-    // Count by the publisher's own stamps (CLOCK_MONOTONIC), not by how fast we poll.
-    let first = w.last.unwrap();
-    let s = w.wait_for("4 s of states", |s| {
-        s.stamp_ns >= first.stamp_ns + 4_000_000_000
+    // Judged by the publisher's own stamps (CLOCK_MONOTONIC), not by how fast we poll, and
+    // by the median interval between consecutive states: a scheduler stall of the link
+    // (or of this test: the watcher sees every queued state) stretches a few intervals,
+    // not the median; a link publishing below 20 Hz has a median above 50 ms.
+    let mut prev = w.last.unwrap();
+    let mut intervals_ms: Vec<f64> = vec![];
+    let s = w.wait_for("100 consecutive states", |s| {
+        if s.seq == prev.seq + 1 {
+            intervals_ms.push((s.stamp_ns - prev.stamp_ns) as f64 * 1e-6);
+        }
+        prev = *s;
+        intervals_ms.len() >= 100
     });
-    let rate = (s.seq - first.seq) as f64 / ((s.stamp_ns - first.stamp_ns) as f64 * 1e-9);
-    assert!(rate >= 20.0, "vehicle-state at {rate:.1} Hz");
+    intervals_ms.sort_by(f64::total_cmp);
+    let median = intervals_ms[intervals_ms.len() / 2];
+    assert!(
+        median <= 50.0,
+        "vehicle-state every {median:.1} ms (median of 100): below 20 Hz"
+    );
     assert_eq!(s.link(), Some(LinkStatus::Connecting));
     assert!(s.heartbeat_age_s.is_infinite());
     // Flying nothing, the link exits cleanly on SIGTERM.

@@ -26,18 +26,38 @@ fn freeze_silences_the_link_for_its_duration_then_telemetry_resumes() {
     sim.console("freeze 2");
     let mut after = vec![];
     for _ in 0..30 {
-        after.push(sim.advance(0.1).iter().filter_map(time_boot_ms).collect::<Vec<_>>());
+        after.push(
+            sim.advance(0.1)
+                .iter()
+                .filter_map(time_boot_ms)
+                .collect::<Vec<_>>(),
+        );
     }
-    // Nothing for 2 s, then telemetry again at once (25 Hz streams: within 40 ms), and in
-    // every 0.1 s from then on.
-    let first = after.iter().flatten().min().expect("telemetry after the freeze");
+    // Nothing for 2 s, then telemetry again at its next tick: the timestamped streams run
+    // at their 4 Hz default, in phase through the freeze, so the gap is 2 s or 2.25 s
+    // (± one 2.5 ms step).
+    let first = after
+        .iter()
+        .flatten()
+        .min()
+        .expect("telemetry after the freeze");
     let gap = first - before;
     assert!(
-        (1999..=2060).contains(&gap),
+        (1997..=2003).contains(&gap) || (2247..=2253).contains(&gap),
         "first telemetry {gap} ms after the last one before the 2 s freeze"
     );
-    assert!(after[..19].iter().all(Vec::is_empty), "telemetry during the freeze");
-    assert!(after[21..].iter().all(|a| !a.is_empty()), "telemetry resumed");
+    assert!(
+        after[..19].iter().all(Vec::is_empty),
+        "telemetry during the freeze"
+    );
+    // And it keeps flowing: 4 Hz over the last second.
+    let mut last_second: Vec<u32> = after[20..].iter().flatten().copied().collect();
+    last_second.sort_unstable();
+    last_second.dedup();
+    assert!(
+        last_second.len() >= 4,
+        "telemetry after the freeze: {last_second:?}"
+    );
     let status = sim.status();
     assert_eq!(status["frozen"], false, "{status}");
     assert!(

@@ -1,7 +1,9 @@
 //! `flightd sim` tracks a feasible trajectory streamed over UDP like the link streams it:
 //! GUIDED, arm, takeoff, then SET_POSITION_TARGET_LOCAL_NED with position, velocity and
-//! acceleration (type_mask 3072) along a circle at 50 Hz. The truth log measures the error
-//! as the distance to the circle, which does not depend on the wall clock or latency.
+//! acceleration (type_mask 3072) along a circle at 50 Hz of sim time. The circle is flown
+//! with the sim's clock in manual mode, one target per 20 ms advanced by the test, so a
+//! scheduler stall of either process changes nothing; the truth log measures the error as
+//! the distance to the circle.
 
 mod sim_support;
 
@@ -9,7 +11,6 @@ use hal::frames::{enu_to_ned, type_mask};
 use mavlink::dialects::ardupilotmega::{self as apm, MavMessage};
 use nalgebra::Vector3;
 use sim_support::*;
-use std::time::{Duration, Instant};
 
 #[test]
 fn streamed_circle_is_tracked_within_30_cm() {
@@ -42,13 +43,14 @@ fn streamed_circle_is_tracked_within_30_cm() {
     let (r, speed, h) = (8.0, 3.0, 10.0);
     let w = speed / r;
     let centre = Vector3::new(-r, 0.0, h);
-    let t_start = sim.status()["t"].as_f64().unwrap();
-    let start = Instant::now();
-    let mut next = start;
+    // From here sim time moves only when the test advances it.
+    sim.console("clock manual");
+    let t_start = sim.console.advance(0.0);
     let lap = std::f64::consts::TAU / w;
-    // One and a half laps of plan time, streamed at 50 Hz on the wall clock.
-    while start.elapsed().as_secs_f64() < 1.5 * lap {
-        let t = start.elapsed().as_secs_f64();
+    // One and a half laps of plan time, a target per 20 ms of sim time.
+    let targets = (1.5 * lap / 0.02).ceil() as usize;
+    for i in 0..targets {
+        let t = i as f64 * 0.02;
         let (s, c) = (w * t).sin_cos();
         let p = centre + Vector3::new(r * c, r * s, 0.0);
         let v = Vector3::new(-r * w * s, r * w * c, 0.0);
@@ -74,10 +76,7 @@ fn streamed_circle_is_tracked_within_30_cm() {
                 coordinate_frame: apm::MavFrame::MAV_FRAME_LOCAL_NED,
             },
         ));
-        next += Duration::from_millis(20);
-        if let Some(d) = next.checked_duration_since(Instant::now()) {
-            std::thread::sleep(d);
-        }
+        sim.console.advance(0.02);
     }
     let status = sim.status();
     assert_eq!(status["last_target"]["type_mask"], 3072, "{status}");

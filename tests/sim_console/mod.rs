@@ -70,6 +70,16 @@ impl SimConsole {
         self.stdin.flush().unwrap();
     }
 
+    /// `advance SECONDS` (with `clock manual`): returns once the sim has run them and
+    /// handled the traffic, with the sim time it reached, s.
+    pub fn advance(&mut self, seconds: f64) -> f64 {
+        self.command(&format!("advance {seconds}"));
+        let line = self.lines.recv_timeout(DEADLINE).expect("advance answer");
+        line.strip_prefix("advanced ")
+            .and_then(|t| t.trim().parse().ok())
+            .unwrap_or_else(|| panic!("not an advance answer: {line}"))
+    }
+
     /// The sim's `status` JSON.
     pub fn status(&mut self) -> serde_json::Value {
         self.command("status");

@@ -101,6 +101,29 @@ impl Sim {
     }
 }
 
+impl Sim {
+    /// With `clock manual`: says hello, advances the sim `seconds` and returns every
+    /// message it sent meanwhile (all sent before the console's answer).
+    pub fn advance(&mut self, seconds: f64) -> Vec<MavMessage> {
+        self.heartbeat();
+        self.console.advance(seconds);
+        self.received()
+    }
+
+    /// Every message already in the socket's queue, decoded.
+    pub fn received(&mut self) -> Vec<MavMessage> {
+        self.socket.set_nonblocking(true).unwrap();
+        let mut out = vec![];
+        let mut buf = [0u8; 4096];
+        while let Ok(n) = self.socket.recv(&mut buf) {
+            let mut stats = hal::sim::inbound::InboundStats::default();
+            hal::sim::inbound::decode_datagram(&buf[..n], &mut stats, |m| out.push(m.message));
+        }
+        self.socket.set_nonblocking(false).unwrap();
+        out
+    }
+}
+
 /// time_boot_ms of the timestamped telemetry messages.
 pub fn time_boot_ms(m: &MavMessage) -> Option<u32> {
     match m {

@@ -82,14 +82,37 @@ pub enum ConsoleCommand {
     SetHome,
     /// `status`: print one JSON line of state on stdout.
     Status,
+    /// `clock manual|wall`: `manual` stops following the wall clock, so sim time moves only
+    /// by `advance` (deterministic stepping for the sim's own tests, whatever the scheduler
+    /// does); `wall` paces it by the wall clock again from the current sim time (the
+    /// default, and what the link and the daemon fly against).
+    Clock(SimClock),
+    /// `advance SECONDS`: with `clock manual`, run that much sim time (rounded to whole
+    /// 2.5 ms steps, up to 60 s), handling the MAVLink traffic and sending the telemetry due
+    /// after every step, then print `advanced T` (T the sim time, s) on stdout. With the
+    /// wall clock it only prints the line. The truth log's `mono_ns` follows sim time, so
+    /// in manual mode it no longer matches other processes' clocks.
+    Advance(f64),
     /// `quit`.
     Quit,
 }
 
+/// What paces the sim's time.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SimClock {
+    /// Sim time follows the wall clock (default).
+    Wall,
+    /// Sim time moves only by the console's `advance`.
+    Manual,
+}
+
+/// Longest single `advance`, s.
+pub const MAX_ADVANCE_S: f64 = 60.0;
+
 /// A console line that is not a command.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 #[error(
-    "console: {reason} in {line:?}; commands: loss PCT, freeze SECONDS, mode NAME, battery PCT, gps off|on, wind E N U, sethome, status, quit"
+    "console: {reason} in {line:?}; commands: loss PCT, freeze SECONDS, mode NAME, battery PCT, gps off|on, wind E N U, sethome, status, clock manual|wall, advance SECONDS, quit"
 )]
 pub struct ConsoleError {
     /// The line as typed.
@@ -141,6 +164,18 @@ impl ConsoleCommand {
                 _ => return Err(err("wind takes three numbers E N U")),
             },
             "status" => ConsoleCommand::Status,
+            "clock" => match one()?.to_ascii_lowercase().as_str() {
+                "manual" => ConsoleCommand::Clock(SimClock::Manual),
+                "wall" => ConsoleCommand::Clock(SimClock::Wall),
+                _ => return Err(err("clock takes manual or wall")),
+            },
+            "advance" => {
+                let s = number(one()?)?;
+                if !(0.0..=MAX_ADVANCE_S).contains(&s) {
+                    return Err(err("advance takes 0..=60 seconds"));
+                }
+                ConsoleCommand::Advance(s)
+            }
             "sethome" => ConsoleCommand::SetHome,
             "quit" | "exit" => ConsoleCommand::Quit,
             _ => return Err(err("unknown command")),
@@ -152,6 +187,32 @@ impl ConsoleCommand {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn parses_the_clock_commands() {
+        assert_eq!(
+            ConsoleCommand::parse("clock manual").unwrap(),
+            Some(ConsoleCommand::Clock(SimClock::Manual))
+        );
+        assert_eq!(
+            ConsoleCommand::parse("clock WALL").unwrap(),
+            Some(ConsoleCommand::Clock(SimClock::Wall))
+        );
+        assert_eq!(
+            ConsoleCommand::parse("advance 0.02").unwrap(),
+            Some(ConsoleCommand::Advance(0.02))
+        );
+        for bad in [
+            "clock",
+            "clock fast",
+            "advance",
+            "advance -1",
+            "advance 61",
+            "advance x",
+        ] {
+            assert!(ConsoleCommand::parse(bad).is_err(), "{bad}");
+        }
+    }
 
     #[test]
     fn parses_every_console_command() {

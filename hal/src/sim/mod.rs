@@ -24,7 +24,7 @@ pub mod telemetry;
 pub mod truth_log;
 pub mod world;
 
-use faults::{ConsoleCommand, WireFaults};
+use faults::{ConsoleCommand, SimClock, WireFaults};
 use mavlink_server::MavlinkServer;
 use nalgebra::Vector3;
 use planner_core::geo::{GeoError, Geodetic};
@@ -242,6 +242,8 @@ fn apply_console(
                 .map_err(SimError::Stdout)?;
         }
         ConsoleCommand::Quit => return Ok(true),
+        // The clock is the run loop's own (see `run`).
+        ConsoleCommand::Clock(_) | ConsoleCommand::Advance(_) => {}
     }
     Ok(false)
 }
@@ -302,28 +304,64 @@ pub fn run(config: SimConfig) -> Result<(), SimError> {
     }
 
     let dt = 1.0 / SIM_RATE_HZ;
-    let start = Instant::now();
+    // Wall clock: sim time is `steps_at_start` steps at `start`, then follows the wall
+    // clock. Manual: it moves only by the console's `advance`.
+    let mut start = Instant::now();
+    let mut steps_at_start: u64 = 0;
+    let mut clock = SimClock::Wall;
     if let Some(t) = truth.as_mut() {
         t.set_clock(crate::msg::monotonic_now_ns());
     }
     let mut steps: u64 = 0;
+    let step = |world: &mut World, truth: &mut Option<TruthLog>| -> Result<(), SimError> {
+        world.step(dt);
+        if let Some(t) = truth.as_mut() {
+            t.record(world).map_err(|source| SimError::TruthLog {
+                path: config.truth_log.clone().unwrap_or_default(),
+                source,
+            })?;
+        }
+        Ok(())
+    };
     loop {
-        // Catch up with the wall clock in fixed steps; the step itself never changes.
-        let due = (start.elapsed().as_secs_f64() / dt) as u64;
-        while steps < due {
-            world.step(dt);
-            steps += 1;
-            if let Some(t) = truth.as_mut() {
-                t.record(&world).map_err(|source| SimError::TruthLog {
-                    path: config.truth_log.clone().unwrap_or_default(),
-                    source,
-                })?;
+        if clock == SimClock::Wall {
+            // Catch up with the wall clock in fixed steps; the step itself never changes.
+            let due = steps_at_start + (start.elapsed().as_secs_f64() / dt) as u64;
+            while steps < due {
+                step(&mut world, &mut truth)?;
+                steps += 1;
             }
         }
         server.poll(&mut world);
         server.publish(&mut world);
         while let Ok(line) = rx.try_recv() {
             match ConsoleCommand::parse(&line) {
+                Ok(Some(ConsoleCommand::Clock(c))) => {
+                    clock = c;
+                    start = Instant::now();
+                    steps_at_start = steps;
+                    tracing::info!(clock = ?c, t = world.time_s, "sim clock");
+                }
+                Ok(Some(ConsoleCommand::Advance(seconds))) => {
+                    if clock == SimClock::Manual {
+                        // Each step as the wall-clock loop runs it when it keeps up: the
+                        // step, then the inbound traffic, then the telemetry due.
+                        for _ in 0..(seconds / dt).round() as u64 {
+                            step(&mut world, &mut truth)?;
+                            steps += 1;
+                            server.poll(&mut world);
+                            server.publish(&mut world);
+                        }
+                    } else {
+                        tracing::warn!(
+                            "advance needs clock manual: sim time follows the wall clock"
+                        );
+                    }
+                    let mut out = io::stdout().lock();
+                    writeln!(out, "advanced {}", world.time_s)
+                        .and_then(|_| out.flush())
+                        .map_err(SimError::Stdout)?;
+                }
                 Ok(Some(cmd)) => {
                     if apply_console(cmd, &mut world, &mut server)? {
                         tracing::info!("quit");
@@ -334,10 +372,16 @@ pub fn run(config: SimConfig) -> Result<(), SimError> {
                 Err(e) => tracing::warn!(%e, "console"),
             }
         }
-        let next = start + Duration::from_secs_f64((steps + 1) as f64 * dt);
-        let now = Instant::now();
-        if next > now {
-            std::thread::sleep(next - now);
+        match clock {
+            SimClock::Wall => {
+                let next =
+                    start + Duration::from_secs_f64((steps + 1 - steps_at_start) as f64 * dt);
+                let now = Instant::now();
+                if next > now {
+                    std::thread::sleep(next - now);
+                }
+            }
+            SimClock::Manual => std::thread::sleep(Duration::from_micros(200)),
         }
     }
 }
