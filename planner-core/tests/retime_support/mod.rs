@@ -1,10 +1,12 @@
 //! Analytic camera trajectories for the retime tests and benches ("generated shots"): a
 //! geometric curve g(τ) flown with the rest-to-rest easing τ = e(t/T), e the degree-9
-//! polynomial with derivatives 1..=4 zero at both ends.
+//! polynomial with derivatives 1..=4 zero at both ends. Their derivatives come from the
+//! generic Faà di Bruno of `planner_core::chain`, not from the retime's own
+//! `retime::progress::compose` (which the retime tests exercise).
 #![allow(dead_code)]
 
 use nalgebra::Vector3;
-use planner_core::retime::progress::compose;
+use planner_core::chain::compose;
 use planner_core::trajectory::{CameraState, Trajectory};
 
 /// A curve and its derivatives 0..=4 with respect to τ ∈ [0, 1].
@@ -45,10 +47,11 @@ impl Trajectory for Analytic {
         let t = t.clamp(0.0, self.duration_s);
         let u = t / self.duration_s;
         let e = easing(u);
-        let mut d = [0.0; 4];
+        // τ(t) = e(t/T) and its time derivatives 1..=4.
+        let mut d = [e[0], 0.0, 0.0, 0.0, 0.0];
         let mut scale = 1.0 / self.duration_s;
-        for k in 0..4 {
-            d[k] = e[k + 1] * scale;
+        for k in 1..5 {
+            d[k] = e[k] * scale;
             scale /= self.duration_s;
         }
         let (f, a) = ((self.from)(e[0]), (self.at)(e[0]));
