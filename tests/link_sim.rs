@@ -90,11 +90,41 @@ fn wait_near(sim: &mut Sim, target: [f64; 3], tolerance_m: f64, what: &str) -> [
     }
 }
 
+/// A truth-log path for one test (the sim writes its true state and mode every 20 ms).
+fn truth_path(name: &str) -> std::path::PathBuf {
+    std::env::temp_dir().join(format!("{}-truth.jsonl", instance(name)))
+}
+
+/// The autopilot's modes in the order the sim's truth log recorded them, each run of
+/// equal lines once: the sim's own record, independent of the link's counters and of
+/// which 1 Hz heartbeats the test happened to see.
+fn truth_modes(path: &std::path::Path) -> Vec<String> {
+    let text = std::fs::read_to_string(path).expect("truth log");
+    let mut modes: Vec<String> = vec![];
+    for line in text.lines().filter(|l| l.ends_with('}')) {
+        let v: serde_json::Value = serde_json::from_str(line).expect("truth line");
+        if let Some(m) = v["mode"].as_str()
+            && modes.last().map(String::as_str) != Some(m)
+        {
+            modes.push(m.to_string());
+        }
+    }
+    modes
+}
+
 #[test]
 fn flies_to_the_planned_point_with_home_50_m_from_the_ekf_origin() {
     // Powered up 30 m east and 40 m south of the launch point, carried there and armed:
     // ArduCopter's EKF origin (the origin of LOCAL_NED) is 50 m from home.
-    let mut f = airborne_with("origin", &["--power-up-offset", "30,-40"]);
+    // The altitude floor is above home, and home moves to the vehicle below (12 m up): with
+    // the default 2 m floor the plan's setpoints would then be rejected and the link hold,
+    // brake and loiter. A floor of 0 keeps them flying, to see the target not jump.
+    let mut f = taken_off(
+        "origin",
+        &["--power-up-offset", "30,-40"],
+        &["--engage-max-distance-m", "50", "--min-altitude-m", "0"],
+    );
+    f.watcher.engage(SESSION);
     let s = f
         .watcher
         .wait_for("EKF origin known", |s| s.ekf_origin_age_s.is_finite());
@@ -126,15 +156,15 @@ fn flies_to_the_planned_point_with_home_50_m_from_the_ekf_origin() {
     assert_eq!(moved.ekf_origin, s.ekf_origin, "the EKF origin stays");
     std::thread::sleep(Duration::from_millis(1500));
     wait_near(&mut f.sim, target, 0.3, "planned point after sethome");
-    assert_eq!(
-        f.watcher.last.unwrap().safety(),
-        Some(SafetyState::Streaming)
-    );
+    f.watcher.drain();
+    let now = f.watcher.last.unwrap();
+    assert_eq!(now.safety(), Some(SafetyState::Streaming), "{now:?}");
 }
 
 #[test]
 fn stale_setpoints_become_a_position_hold_then_brake_then_loiter() {
-    let mut f = airborne("stale");
+    let truth = truth_path("stale");
+    let mut f = airborne_with("stale", &["--truth-log", truth.to_str().unwrap()]);
     let mut publisher = Publisher::start(&f.inst, setpoint_at([2.0, 0.0, 10.0], 0.0));
     f.watcher.wait_for("streaming", |s| {
         s.safety() == Some(SafetyState::Streaming) && s.setpoints_sent > 10
@@ -162,15 +192,24 @@ fn stale_setpoints_become_a_position_hold_then_brake_then_loiter() {
         d < 2.0,
         "hold {held:?} is {d:.2} m from the vehicle at {now:?}"
     );
-    // No setpoint for 1 s: BRAKE, then LOITER, seen in the autopilot's own heartbeat.
+    // No setpoint for 1 s: BRAKE, then LOITER, seen in the autopilot's own heartbeat
+    // (the link sends LOITER only after a BRAKE heartbeat, so BRAKE must show in one;
+    // the watcher sees every state the link published).
     f.watcher.wait_for("BRAKE in the heartbeat", |s| {
         s.custom_mode == CopterMode::Brake.custom_mode()
-            || s.custom_mode == CopterMode::Loiter.custom_mode()
     });
-    f.watcher.wait_for("LOITER in the heartbeat", |s| {
+    let loiter = f.watcher.wait_for("LOITER in the heartbeat", |s| {
         s.custom_mode == CopterMode::Loiter.custom_mode()
     });
-    assert_eq!(f.watcher.last.unwrap().brakes, 1);
+    assert_eq!(loiter.brakes, 1);
+    // And in the sim's own record: GUIDED, then BRAKE, then LOITER, nothing between.
+    let modes = truth_modes(&truth);
+    assert!(
+        modes.ends_with(&["GUIDED".into(), "BRAKE".into(), "LOITER".into()]),
+        "modes the sim flew: {modes:?}"
+    );
+    drop(f);
+    let _ = std::fs::remove_file(&truth);
 }
 
 #[test]
@@ -295,7 +334,8 @@ fn norm(v: &serde_json::Value) -> f64 {
 
 #[test]
 fn sigterm_while_flying_holds_brakes_loiters_then_exits() {
-    let mut f = airborne("sigterm");
+    let truth = truth_path("sigterm");
+    let mut f = airborne_with("sigterm", &["--truth-log", truth.to_str().unwrap()]);
     // A target 40 m east with 4 m/s feed-forward: the vehicle is moving at the stop.
     let mut sp = setpoint_at([40.0, 0.0, 10.0], 0.0);
     sp.velocity_enu_mps = [4.0, 0.0, 0.0];
@@ -323,6 +363,15 @@ fn sigterm_while_flying_holds_brakes_loiters_then_exits() {
         "hold at {held:?}, vehicle at {:?} when the stop was sent",
         at_stop.position_enu_m
     );
+    // It braked: the sim's own record of its modes ends GUIDED, BRAKE, LOITER (a link
+    // that went straight to LOITER would leave the vehicle in LOITER too).
+    let modes = truth_modes(&truth);
+    assert!(
+        modes.ends_with(&["GUIDED".into(), "BRAKE".into(), "LOITER".into()]),
+        "modes the sim flew: {modes:?}"
+    );
+    drop(f);
+    let _ = std::fs::remove_file(&truth);
 }
 
 #[test]
@@ -333,13 +382,25 @@ fn vehicle_state_is_published_at_20_hz_or_more() {
     let mut link = spawn_link(&format!("udpout:127.0.0.1:{port}"), &inst, &[]);
     let mut w = Watcher::new(&inst);
     w.wait_for("first state", |_| true);
-    // Count by the publisher's own stamps (CLOCK_MONOTONIC), not by how fast we poll.
-    let first = w.last.unwrap();
-    let s = w.wait_for("4 s of states", |s| {
-        s.stamp_ns >= first.stamp_ns + 4_000_000_000
+    // Judged by the publisher's own stamps (CLOCK_MONOTONIC), not by how fast we poll, and
+    // by the median interval between consecutive states: a scheduler stall of the link
+    // (or of this test: the watcher sees every queued state) stretches a few intervals,
+    // not the median; a link publishing below 20 Hz has a median above 50 ms.
+    let mut prev = w.last.unwrap();
+    let mut intervals_ms: Vec<f64> = vec![];
+    let s = w.wait_for("100 consecutive states", |s| {
+        if s.seq == prev.seq + 1 {
+            intervals_ms.push((s.stamp_ns - prev.stamp_ns) as f64 * 1e-6);
+        }
+        prev = *s;
+        intervals_ms.len() >= 100
     });
-    let rate = (s.seq - first.seq) as f64 / ((s.stamp_ns - first.stamp_ns) as f64 * 1e-9);
-    assert!(rate >= 20.0, "vehicle-state at {rate:.1} Hz");
+    intervals_ms.sort_by(f64::total_cmp);
+    let median = intervals_ms[intervals_ms.len() / 2];
+    assert!(
+        median <= 50.0,
+        "vehicle-state every {median:.1} ms (median of 100): below 20 Hz"
+    );
     assert_eq!(s.link(), Some(LinkStatus::Connecting));
     assert!(s.heartbeat_age_s.is_infinite());
     // Flying nothing, the link exits cleanly on SIGTERM.
@@ -459,4 +520,137 @@ fn setpoints_stamped_in_the_future_are_rejected_and_go_stale() {
     f.watcher
         .wait_for("BRAKE", |s| s.brakes >= 1 && s.future_stamps > 50);
     assert_eq!(f.watcher.last.unwrap().setpoints_sent, sent);
+}
+
+#[test]
+fn the_watcher_sees_a_state_that_was_never_the_newest_when_it_polled() {
+    // A test thread starved for a second finds ~25 states queued; a BRAKE that showed in
+    // one 1 Hz heartbeat may be in none but the middle ones. Publish 40 states before the
+    // watcher looks, BRAKE in the 20th only.
+    let inst = instance("watcher");
+    let node = hal::link::bus::node().unwrap();
+    let publisher = hal::link::bus::vehicle_state_service(&node, &inst)
+        .unwrap()
+        .publisher_builder()
+        .create()
+        .unwrap();
+    let mut w = Watcher::new(&inst);
+    let brake = CopterMode::Brake.custom_mode();
+    for seq in 1..=40 {
+        let mut m = hal::msg::VehicleStateMsg::unknown();
+        m.seq = seq;
+        m.custom_mode = if seq == 20 {
+            brake
+        } else {
+            CopterMode::Guided.custom_mode()
+        };
+        publisher.send_copy(m).unwrap();
+    }
+    let s = w.wait_for_within("the one BRAKE state", Duration::from_secs(5), |s| {
+        s.custom_mode == brake
+    });
+    assert_eq!(s.seq, 20);
+    // The states after it stay queued for the next wait, none lost.
+    let next = w.wait_for_within("the state after it", Duration::from_secs(5), |s| s.seq > 20);
+    assert_eq!(next.seq, 21);
+    w.drain();
+    assert_eq!((w.last.unwrap().seq, w.received, w.lost), (40, 40, 0));
+}
+
+#[test]
+fn with_a_key_an_unsigned_autopilot_is_heard_only_with_accept_unsigned() {
+    // The sim does not sign its frames.
+    let port = free_udp_port();
+    let mut sim = spawn_sim(port);
+    let key = std::env::temp_dir().join(format!("{}.key", instance("unsignedkey")));
+    std::fs::write(
+        &key,
+        "00112233445566778899aabbccddeeff00112233445566778899aabbccddeeff",
+    )
+    .unwrap();
+    let key_arg = key.to_str().unwrap();
+    let mavlink = format!("udpout:127.0.0.1:{port}");
+
+    // Without --accept-unsigned: the sim answers the link (it is the sim's peer) and its
+    // frames are dropped by the receive path for 3 s of the sim's own time.
+    let inst = instance("nounsigned");
+    let link = spawn_link(&mavlink, &inst, &["--signing-key", key_arg]);
+    let mut w = Watcher::new(&inst);
+    w.wait_for("a first state", |_| true);
+    let start = Instant::now();
+    let since = loop {
+        let s = sim.status();
+        if !s["peer"].is_null() {
+            break s["t"].as_f64().unwrap();
+        }
+        assert!(
+            start.elapsed() < DEADLINE,
+            "the sim never heard the link: {s}"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    while sim.status()["t"].as_f64().unwrap() < since + 3.0 {
+        assert!(start.elapsed() < DEADLINE, "the sim's clock stands still");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    w.drain();
+    let s = w.last.unwrap();
+    assert!(
+        s.heartbeat_age_s.is_infinite(),
+        "unsigned heartbeat taken: {s:?}"
+    );
+    assert_eq!(s.link(), Some(LinkStatus::Connecting));
+    assert_eq!(s.rx_frames, 0, "unsigned frames decoded");
+    drop(link);
+
+    // With it, the same sim is heard.
+    let inst = instance("acceptunsigned");
+    let _link = spawn_link(
+        &mavlink,
+        &inst,
+        &["--signing-key", key_arg, "--accept-unsigned"],
+    );
+    let mut w = Watcher::new(&inst);
+    w.wait_for("connected to the unsigned sim", |s| {
+        s.link() == Some(LinkStatus::Connected) && s.heartbeat_age_s.is_finite()
+    });
+    let _ = std::fs::remove_file(&key);
+}
+
+#[test]
+fn a_second_signal_while_stopping_exits_at_once_with_status_1() {
+    let mut f = airborne("twosignals");
+    // Moving east at 4 m/s: the stop (hold, BRAKE until slow, LOITER) takes a while.
+    let mut sp = setpoint_at([40.0, 0.0, 10.0], 0.0);
+    sp.velocity_enu_mps = [4.0, 0.0, 0.0];
+    let _publisher = Publisher::start(&f.inst, sp);
+    f.watcher.wait_for("moving east at > 1.5 m/s", |s| {
+        s.safety() == Some(SafetyState::Streaming) && s.velocity_enu_mps[0] > 1.5
+    });
+    let pid = f.link.0.id().to_string();
+    let kill = |pid: &str| {
+        let sent = std::process::Command::new("kill")
+            .args(["-TERM", pid])
+            .status()
+            .expect("run kill");
+        assert!(sent.success(), "kill -TERM {pid}");
+    };
+    kill(&pid);
+    // The first signal was handled: the link is stopping (it no longer streams).
+    f.watcher.wait_for("the stop under way", |s| {
+        s.safety() != Some(SafetyState::Streaming)
+    });
+    kill(&pid);
+    let start = Instant::now();
+    let status = loop {
+        if let Some(status) = f.link.0.try_wait().unwrap() {
+            break status;
+        }
+        assert!(
+            start.elapsed() < DEADLINE,
+            "flightd link still running after two signals"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    assert_eq!(status.code(), Some(1), "flightd link exit: {status}");
 }
