@@ -134,6 +134,50 @@ pub fn shortest_stop_m(v: f64, a: f64, j: f64) -> f64 {
     }
 }
 
+/// The shortest distance (m) a vehicle moving at `v` (m/s) and accelerating at `a0` (m/s²,
+/// along its motion: positive speeding up) needs to stop with its acceleration at most `a`
+/// (m/s²) and its jerk at most `j` (m/s³), on a straight line: the jerk at −j until the
+/// deceleration reaches its peak `p` ≤ `a`, `−p` held, the jerk at +j to rest. The peak is
+/// `a` when the hold is not negative, else bisected so that the hold is zero. With `a0 = 0`
+/// it is [`shortest_stop_m`]. A stop that starts while the vehicle accelerates (`a0 > 0`)
+/// first swings its acceleration round, `(a0 + p) / j` s, and flies on meanwhile.
+pub fn shortest_stop_from_m(v: f64, a0: f64, a: f64, j: f64) -> f64 {
+    let a0 = a0.clamp(-a, a);
+    // Speed left after the jerk-in (a0 → −p) and the jerk-out (−p → 0) phases, m/s.
+    let left = |p: f64| {
+        let t1 = (a0 + p) / j;
+        v + a0 * t1 - 0.5 * j * t1 * t1 - 0.5 * p * p / j
+    };
+    let peak = if left(a) >= 0.0 {
+        a
+    } else {
+        // left(p) decreases with p from left(max(−a0, 0)); the peak where it is zero.
+        let (mut lo, mut hi) = ((-a0).max(0.0), a);
+        for _ in 0..60 {
+            let mid = 0.5 * (lo + hi);
+            if left(mid) >= 0.0 {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        lo
+    };
+    let t1 = (a0 + peak) / j;
+    let hold = if peak > 0.0 {
+        left(peak).max(0.0) / peak
+    } else {
+        0.0
+    };
+    let t3 = peak / j;
+    // Distance of each phase from its start speed and acceleration under constant jerk.
+    let phase =
+        |v: f64, acc: f64, jerk: f64, t: f64| v * t + 0.5 * acc * t * t + jerk * t * t * t / 6.0;
+    let v1 = v + a0 * t1 - 0.5 * j * t1 * t1;
+    let v2 = v1 - peak * hold;
+    (phase(v, a0, -j, t1) + phase(v1, -peak, 0.0, hold) + phase(v2, -peak, j, t3)).max(0.0)
+}
+
 /// What a full stop did, from the truth log: the vehicle's speed when the datagram left,
 /// the time to below 0.2 m/s, the distance flown meanwhile, the rest position's distance
 /// to the path, and the bound of [`shortest_stop_m`].
@@ -155,6 +199,19 @@ fn measure_stop(
         .collect();
     let first = span.first().ok_or("no truth line after the stop")?;
     let v0 = first.vel.norm();
+    // The vehicle's acceleration along its motion when the datagram left: over the 0.1 s of
+    // truth before it.
+    let before = lines
+        .iter()
+        .rev()
+        .find(|l| l.mono_ns + 100_000_000 <= first.mono_ns);
+    let a0 = match before {
+        Some(b) if v0 > 0.0 => {
+            let dt = (first.mono_ns - b.mono_ns) as f64 * 1e-9;
+            (first.vel - b.vel).dot(&first.vel) / (v0 * dt)
+        }
+        _ => 0.0,
+    };
     // At rest: the first line from which the speed stays below 0.2 m/s until the resume.
     let rest = (0..span.len())
         .rev()
@@ -174,9 +231,14 @@ fn measure_stop(
         })
         .fold(f64::INFINITY, f64::min);
     let a_max = planner_core::vehicle::GRAVITY_MPS2 * vehicle.tilt_max_rad.tan();
-    let bound = shortest_stop_m(v0, a_max, planner_core::time_scale::AUTOPILOT_JERK_MPS3);
+    let jerk = planner_core::time_scale::AUTOPILOT_JERK_MPS3;
+    let bound = shortest_stop_m(v0, a_max, jerk);
+    let from_state = shortest_stop_from_m(v0, a0, a_max, jerk);
     Ok(json!({
         "speed_at_stop_mps": v0,
+        "acceleration_at_stop_mps2": a0,
+        "shortest_stop_from_state_m": from_state,
+        "stop_distance_ratio_from_state": if from_state > 0.0 { distance / from_state } else { f64::NAN },
         "stop_time_s": (span[rest].mono_ns - sent_ns) as f64 * 1e-9,
         "stop_distance_m": distance,
         "stopped_distance_to_path_m": to_path,
@@ -560,5 +622,53 @@ mod tests {
         // The two agree where they meet, v = a²/j.
         let v = a * a / j;
         assert!((shortest_stop_m(v, a, j) - (v * v / (2.0 * a) + v * a / (2.0 * j))).abs() < 1e-9);
+    }
+
+    /// Stops by integration: the jerk at −j while the stop from the state reached cannot
+    /// be finished by a jerk of +j alone, released at +j otherwise (the time-optimal rule
+    /// of a jerk-limited stop), the acceleration clamped to [−a, a].
+    fn integrated_stop(v: f64, a0: f64, a: f64, j: f64) -> f64 {
+        let dt = 1e-5;
+        let (mut vel, mut acc, mut x) = (v, a0, 0.0f64);
+        while vel > 1e-9 || acc < 0.0 {
+            // Speed lost releasing −acc to 0 at +j: acc²/2j (when decelerating).
+            let release = if acc < 0.0 {
+                acc * acc / (2.0 * j)
+            } else {
+                0.0
+            };
+            let jerk = if acc >= 0.0 || vel > release { -j } else { j };
+            acc = (acc + jerk * dt).clamp(-a, a);
+            x += vel * dt;
+            vel += acc * dt;
+            if vel < 0.0 {
+                break;
+            }
+        }
+        x
+    }
+
+    #[test]
+    fn the_shortest_stop_from_a_state_matches_an_integration() {
+        let (a, j) = (5.66, 5.0);
+        for (v, a0) in [
+            (9.76, 0.0),
+            (7.13, 4.0),
+            (9.4, -0.5),
+            (2.0, 3.0),
+            (4.0, -3.0),
+            (1.0, 0.0),
+        ] {
+            let d = shortest_stop_from_m(v, a0, a, j);
+            let x = integrated_stop(v, a0, a, j);
+            assert!(
+                (d - x).abs() < 2e-3 * (1.0 + x),
+                "v {v} a0 {a0}: {d} vs {x}"
+            );
+        }
+        // No acceleration: the bound of shortest_stop_m.
+        for v in [1.0, 6.0, 9.76] {
+            assert!((shortest_stop_from_m(v, 0.0, a, j) - shortest_stop_m(v, a, j)).abs() < 1e-9);
+        }
     }
 }

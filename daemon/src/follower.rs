@@ -14,7 +14,7 @@
 
 use hal::msg::{GeoOrigin, SETPOINT_VERSION, Setpoint, setpoint_flags};
 use planner_core::flight_path::FlightPath;
-use planner_core::time_scale::{self, RampKind};
+use planner_core::time_scale::{self, RampKind, RampShape};
 
 /// One leg of a flight.
 #[derive(Clone, Debug)]
@@ -54,9 +54,11 @@ impl Target {
 enum Motion {
     /// τ = `tau_ref` + (now − `t_ref`).
     Flying { t_ref_ns: u64, tau_ref: f64 },
-    /// A ramp of `kind` and `length_s` that started at `t_ref` and plan time `tau_ref`.
+    /// A ramp of `kind`, `shape` and `length_s` that started at `t_ref` and plan time
+    /// `tau_ref`.
     Ramping {
         kind: RampKind,
+        shape: RampShape,
         t_ref_ns: u64,
         tau_ref: f64,
         length_s: f64,
@@ -255,12 +257,14 @@ impl Follower {
             }
             Motion::Ramping {
                 kind,
+                shape,
                 t_ref_ns,
                 tau_ref,
                 length_s,
             } => {
+                let t = secs(now_ns, t_ref_ns);
                 let [tau, l, ld, _, _] =
-                    time_scale::ramp_plan_time(kind, tau_ref, length_s, secs(now_ns, t_ref_ns));
+                    time_scale::ramp_plan_time(kind, shape, tau_ref, length_s, t);
                 if tau >= duration {
                     // The path ends at rest: past its end there is nothing to scale.
                     (duration, 0.0, 0.0)
@@ -284,6 +288,7 @@ impl Follower {
             t_ref_ns,
             tau_ref,
             length_s,
+            ..
         } = self.motion
             && secs(now_ns, t_ref_ns) >= length_s
         {
@@ -343,9 +348,10 @@ impl Follower {
         match (self.motion, target) {
             (Motion::Flying { t_ref_ns, tau_ref }, Target::Pause | Target::Stop) => {
                 let tau = tau_ref + secs(now_ns, t_ref_ns);
-                let length_s = self.legs[self.leg].path.ramp_length_s(RampKind::Stop, tau);
+                let (shape, length_s) = self.legs[self.leg].path.ramp(RampKind::Stop, tau);
                 self.motion = Motion::Ramping {
                     kind: RampKind::Stop,
+                    shape,
                     t_ref_ns: now_ns,
                     tau_ref: tau,
                     length_s,
@@ -354,11 +360,10 @@ impl Follower {
             (Motion::Resting { tau }, Target::Fly) => {
                 let duration = self.legs[self.leg].path.duration_s();
                 if tau < duration {
-                    let length_s = self.legs[self.leg]
-                        .path
-                        .ramp_length_s(RampKind::Resume, tau);
+                    let (shape, length_s) = self.legs[self.leg].path.ramp(RampKind::Resume, tau);
                     self.motion = Motion::Ramping {
                         kind: RampKind::Resume,
+                        shape,
                         t_ref_ns: now_ns,
                         tau_ref: tau,
                         length_s,
@@ -377,10 +382,12 @@ impl Follower {
             Motion::Flying { t_ref_ns, tau_ref } => tau_ref + secs(now_ns, t_ref_ns),
             Motion::Ramping {
                 kind,
+                shape,
                 t_ref_ns,
                 tau_ref,
                 length_s,
-            } => time_scale::ramp_plan_time(kind, tau_ref, length_s, secs(now_ns, t_ref_ns))[0],
+            } => time_scale::ramp_plan_time(kind, shape, tau_ref, length_s, secs(now_ns, t_ref_ns))
+                [0],
             Motion::Resting { tau } => tau,
         }
     }

@@ -15,7 +15,7 @@
 use crate::dynamics::Dynamics;
 use crate::feasibility;
 use crate::geo::Geodetic;
-use crate::time_scale::{self, RampError, RampKind};
+use crate::time_scale::{self, RampError, RampKind, RampShape};
 use crate::trajectory::Trajectory;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::{PI, TAU};
@@ -61,6 +61,9 @@ pub struct RampEntry {
     pub t_s: f64,
     /// Length of the stop ramp, s.
     pub stop_s: f64,
+    /// Shape of the stop ramp (absent in files written before the S-curve: the septic).
+    #[serde(default)]
+    pub stop_shape: RampShape,
     /// Length of the resume ramp, s.
     pub resume_s: f64,
     /// Whether both keep every limit of the vehicle (checked every [`RAMP_CHECK_STEP_S`]).
@@ -160,6 +163,7 @@ impl FlightPath {
             ramps.push(RampEntry {
                 t_s,
                 stop_s: stop.length_s,
+                stop_shape: stop.shape,
                 resume_s: resume.length_s,
                 feasible: stop.feasible && resume.feasible,
             });
@@ -238,17 +242,26 @@ impl FlightPath {
     /// longest of the two table entries around `t`, so a start between grid points gets
     /// the longer of its neighbours' checked ramps.
     pub fn ramp_length_s(&self, kind: RampKind, t: f64) -> f64 {
+        self.ramp(kind, t).1
+    }
+
+    /// The shape and length (s) of the ramp of `kind` to start at plan time `t` (s): those
+    /// of the longer of the two table entries around `t` (a resume is always the septic).
+    /// No allocation.
+    pub fn ramp(&self, kind: RampKind, t: f64) -> (RampShape, f64) {
         let pick = |r: &RampEntry| match kind {
-            RampKind::Stop => r.stop_s,
-            RampKind::Resume => r.resume_s,
+            RampKind::Stop => (r.stop_shape, r.stop_s),
+            RampKind::Resume => (RampShape::Septic, r.resume_s),
         };
         let n = self.ramps.len();
         if n == 0 {
-            return time_scale::RAMP_LENGTHS_S[time_scale::RAMP_LENGTHS_S.len() - 1];
+            let longest = time_scale::RAMP_LENGTHS_S[time_scale::RAMP_LENGTHS_S.len() - 1];
+            return (RampShape::Septic, longest);
         }
         let k = ((t.max(0.0) / RAMP_GRID_S) as usize).min(n - 1);
         let next = (k + 1).min(n - 1);
-        pick(&self.ramps[k]).max(pick(&self.ramps[next]))
+        let (a, b) = (pick(&self.ramps[k]), pick(&self.ramps[next]));
+        if b.1 > a.1 { b } else { a }
     }
 
     /// Number of planned images at or before plan time `t`, s.
@@ -354,6 +367,14 @@ impl FlightPath {
             {
                 return Err(invalid(format!(
                     "ramps[{i}] must start at {want} s with lengths in (0, 60] s"
+                )));
+            }
+            if let RampShape::SCurve { jerk_fraction } = r.stop_shape
+                && !(crate::s_curve::MIN_JERK_FRACTION..=1.0).contains(&jerk_fraction)
+            {
+                return Err(invalid(format!(
+                    "ramps[{i}].stop_shape has the jerk fraction {jerk_fraction}, not in [{}, 1]",
+                    crate::s_curve::MIN_JERK_FRACTION
                 )));
             }
         }

@@ -15,6 +15,7 @@ pub mod mission;
 pub mod plan_report;
 pub mod planning;
 pub mod retime;
+pub mod s_curve;
 pub mod scan;
 pub mod shot;
 pub mod spline;

@@ -5,25 +5,38 @@
 //! length `L` seconds, and to resume from 0 back to 1. The path flown is `p(τ(t))`: the
 //! planned path, never a shortcut, only its timing changes.
 //!
-//! The ramp is `λ(u) = 1 − S(u)` (stop) or `λ(u) = S(u)` (resume) with `u = t / L` and
-//! `S(u) = 35u⁴ − 84u⁵ + 70u⁶ − 20u⁷`, the septic smoothstep: `S'`, `S''`, `S'''` vanish at
-//! both ends, so λ is C3 and the scaled trajectory keeps the velocity, acceleration, jerk
-//! and snap continuity of the trajectory itself (thrust and body rates do not jump). A stop
-//! ramp covers `L / 2` seconds of plan time.
+//! The ramp is `λ(u) = 1 − S(u)` (stop) or `λ(u) = S(u)` (resume) with `u = t / L` and a
+//! [`RampShape`] `S` rising from 0 to 1:
+//!
+//! * a **resume** takes the septic smoothstep `S(u) = 35u⁴ − 84u⁵ + 70u⁶ − 20u⁷`: `S'`,
+//!   `S''`, `S'''` vanish at both ends, so λ is C3 and the scaled trajectory keeps the
+//!   velocity, acceleration, jerk and snap continuity of the trajectory itself (thrust and
+//!   body rates do not jump);
+//! * a **stop** takes the jerk-limited S-curve ([`crate::s_curve`]) of the jerk fraction
+//!   that stops soonest — the time-optimal stop's own shape: λ̈ held at its bound, then λ̇
+//!   held, then λ̈ back to 0. λ is C1: the acceleration stays continuous, the jerk steps at
+//!   the S-curve's joins and stays bounded. The septic is the stop's fallback where no
+//!   S-curve keeps the limits.
+//!
+//! Both shapes are point-symmetric, so a stop ramp of length `L` covers `L / 2` seconds of
+//! plan time.
 //!
 //! How short a ramp may be is not assumed: [`shortest_ramp`] checks the scaled trajectory
-//! with the planner's own feasibility check ([`crate::feasibility::check`]) for ramp
-//! lengths from [`RAMP_LENGTHS_S`] and returns the first that keeps every limit.
+//! with the planner's own feasibility check ([`crate::feasibility::check`]) and the
+//! autopilot's jerk ([`AUTOPILOT_JERK_MPS3`]) for ramp lengths from [`RAMP_LENGTHS_S`]
+//! (refined by [`BISECTIONS`] halvings), for each shape of [`STOP_SHAPES`] (a stop) or the
+//! septic (a resume), and returns the shortest that keeps every limit.
 
 use crate::chain;
 use crate::dynamics::Dynamics;
 use crate::feasibility::{self, FeasibilityError, FeasibilitySettings};
+use crate::s_curve::SCurve;
 use crate::trajectory::{CameraState, Trajectory};
 
 /// Times the gap between the longest ramp of [`RAMP_LENGTHS_S`] that fails and the first
-/// that keeps the limits is halved ([`shortest_ramp`]): the length found is within 1/8 of
-/// that gap of the shortest.
-pub const BISECTIONS: usize = 3;
+/// that keeps the limits is halved ([`shortest_ramp`]): the length found is within 1/32 of
+/// that gap of the shortest (0.03 s between 3 and 4 s, 1 % of a 3.3 s stop).
+pub const BISECTIONS: usize = 5;
 
 /// The ramp lengths tried, s, shortest first (refined by [`BISECTIONS`]).
 pub const RAMP_LENGTHS_S: [f64; 12] = [
@@ -54,6 +67,63 @@ pub fn smoothstep_integral(u: f64) -> f64 {
     u5 * (7.0 - 14.0 * u + 10.0 * u * u - 2.5 * u * u * u)
 }
 
+/// How a ramp's `S(u)` rises from 0 to 1 (`u` = time into the ramp / its length).
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RampShape {
+    /// The septic smoothstep ([`smoothstep`]), C3: the resume's shape, the stop's fallback,
+    /// and the shape of the stops of a path file written before the S-curve.
+    #[default]
+    Septic,
+    /// The jerk-limited S-curve whose two jerk phases take `jerk_fraction` ∈ (0, 1] of the
+    /// ramp's time ([`crate::s_curve`]), C1.
+    SCurve {
+        /// Share of the ramp's time in its jerk phases.
+        jerk_fraction: f64,
+    },
+}
+
+/// The shapes a stop ramp is searched over, in this order ([`shortest_ramp`]): S-curves
+/// from the triangle (the time-optimal shape below `v = a² / j`, 6.4 m/s for the IRIS+) to a
+/// long plateau (the time-optimal stop on a straight line spends `(2a/j) / (v/a + a/j)` of
+/// its time in its jerk phases: 0.79 from 9.8 m/s, 0.62 from 14 m/s; on a curve the
+/// centripetal terms bind the jerk phases and nearly triangular shapes win), then the septic
+/// (the fallback).
+pub const STOP_SHAPES: [RampShape; 5] = [
+    RampShape::SCurve { jerk_fraction: 1.0 },
+    RampShape::SCurve { jerk_fraction: 0.9 },
+    RampShape::SCurve { jerk_fraction: 0.8 },
+    RampShape::SCurve { jerk_fraction: 0.6 },
+    RampShape::Septic,
+];
+
+impl RampShape {
+    /// The S-curve of this shape (`None`: the septic, and a jerk fraction out of range,
+    /// which is flown as the septic).
+    fn s_curve(self) -> Option<SCurve> {
+        match self {
+            RampShape::Septic => None,
+            RampShape::SCurve { jerk_fraction } => SCurve::new(jerk_fraction),
+        }
+    }
+
+    /// `[S, S′, S″, S‴, S⁗]` at `u` (clamped to [0, 1]).
+    pub fn at(self, u: f64) -> [f64; 5] {
+        self.s_curve().map_or_else(|| smoothstep(u), |c| c.at(u))
+    }
+
+    /// `∫₀ᵘ S`, for `u` clamped to [0, 1] (½ at `u = 1`).
+    pub fn integral(self, u: f64) -> f64 {
+        self.s_curve()
+            .map_or_else(|| smoothstep_integral(u), |c| c.integral(u))
+    }
+
+    /// Where inside (0, 1) `S″` steps (the septic: nowhere).
+    pub fn joins(self) -> Option<[f64; 2]> {
+        self.s_curve().map(|c| c.joins())
+    }
+}
+
 /// Which way a ramp changes the time scale.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
@@ -65,13 +135,20 @@ pub enum RampKind {
 }
 
 /// Plan time and its derivatives 1..=4 in wall time, `[τ, τ̇, τ̈, τ⃛, τ⁗]`, at `t` seconds
-/// into a ramp of `kind` and length `length_s` that starts at plan time `start_s`. Before
-/// the ramp (`t < 0`) and after it (`t > length_s`) the scale is constant.
-pub fn ramp_plan_time(kind: RampKind, start_s: f64, length_s: f64, t: f64) -> [f64; 5] {
+/// into a ramp of `kind`, `shape` and length `length_s` that starts at plan time `start_s`.
+/// Before the ramp (`t < 0`) and after it (`t > length_s`) the scale is constant. No
+/// allocation.
+pub fn ramp_plan_time(
+    kind: RampKind,
+    shape: RampShape,
+    start_s: f64,
+    length_s: f64,
+    t: f64,
+) -> [f64; 5] {
     let l = length_s;
     let u = t / l;
-    let [s, s1, s2, s3, _] = smoothstep(u);
-    let i = smoothstep_integral(u);
+    let [s, s1, s2, s3, _] = shape.at(u);
+    let i = shape.integral(u);
     // Past the end the scale stays at its final value.
     let extra = (t - l).max(0.0);
     match kind {
@@ -98,19 +175,35 @@ pub fn ramp_plan_time(kind: RampKind, start_s: f64, length_s: f64, t: f64) -> [f
 pub struct Ramped<'a> {
     inner: &'a dyn Trajectory,
     kind: RampKind,
+    shape: RampShape,
     start_s: f64,
     length_s: f64,
 }
 
 impl<'a> Ramped<'a> {
-    /// `inner` flown through a ramp of `kind` and `length_s` (s, > 0) from plan time `start_s`.
-    pub fn new(inner: &'a dyn Trajectory, kind: RampKind, start_s: f64, length_s: f64) -> Self {
+    /// `inner` flown through a ramp of `kind`, `shape` and `length_s` (s, > 0) from plan
+    /// time `start_s`.
+    pub fn new(
+        inner: &'a dyn Trajectory,
+        kind: RampKind,
+        shape: RampShape,
+        start_s: f64,
+        length_s: f64,
+    ) -> Self {
         Ramped {
             inner,
             kind,
+            shape,
             start_s,
             length_s,
         }
+    }
+
+    /// Times into the ramp (s) where its jerk steps: the S-curve's joins (the septic: none).
+    pub fn joins_s(&self) -> Option<[f64; 2]> {
+        self.shape
+            .joins()
+            .map(|[a, b]| [a * self.length_s, b * self.length_s])
     }
 }
 
@@ -121,7 +214,7 @@ impl Trajectory for Ramped<'_> {
 
     fn state(&self, t: f64) -> CameraState {
         let t = t.clamp(0.0, self.length_s);
-        let tau = ramp_plan_time(self.kind, self.start_s, self.length_s, t);
+        let tau = ramp_plan_time(self.kind, self.shape, self.start_s, self.length_s, t);
         let inner_t = tau[0].clamp(0.0, self.inner.duration());
         let s = self.inner.state(inner_t);
         // Outside the inner trajectory's span the camera is at rest there.
@@ -149,6 +242,8 @@ pub enum RampError {
 /// The shortest ramp found for one start time.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct RampChoice {
+    /// Its shape (the septic when none keeps every limit).
+    pub shape: RampShape,
     /// Ramp length, s (the longest of [`RAMP_LENGTHS_S`] when none keeps every limit).
     pub length_s: f64,
     /// Whether the scaled trajectory keeps every limit over the ramp.
@@ -165,10 +260,30 @@ pub const AUTOPILOT_JERK_MPS3: f64 = 5.0;
 /// m/s³.
 fn peak_jerk(trajectory: &dyn Trajectory, t0: f64, t1: f64, step_s: f64) -> (f64, f64) {
     let n = ((t1 - t0) / step_s).ceil().max(1.0) as usize;
-    (0..=n).fold((0.0f64, 0.0f64), |(h, v), k| {
-        let j = trajectory.state(t0 + (t1 - t0) * k as f64 / n as f64).from[3];
+    peak_jerk_at(
+        trajectory,
+        (0..=n).map(|k| t0 + (t1 - t0) * k as f64 / n as f64),
+    )
+}
+
+/// Largest horizontal and vertical jerk of `trajectory` at `times` (s), m/s³.
+fn peak_jerk_at(trajectory: &dyn Trajectory, times: impl Iterator<Item = f64>) -> (f64, f64) {
+    times.fold((0.0f64, 0.0f64), |(h, v), t| {
+        let j = trajectory.state(t).from[3];
         (h.max(j.xy().norm()), v.max(j.z.abs()))
     })
+}
+
+/// Largest horizontal and vertical jerk of a ramp, m/s³: sampled every `step_s`, and on both
+/// sides of each join, where the jerk steps and a grid would miss its extremes.
+fn peak_ramp_jerk(ramped: &Ramped, step_s: f64) -> (f64, f64) {
+    let (h, v) = peak_jerk(ramped, 0.0, ramped.length_s, step_s);
+    let Some(joins) = ramped.joins_s() else {
+        return (h, v);
+    };
+    let e = 1e-9 * ramped.length_s.max(1.0);
+    let (jh, jv) = peak_jerk_at(ramped, joins.into_iter().flat_map(|t| [t - e, t + e]));
+    (h.max(jh), v.max(jv))
 }
 
 /// How much above the plan's own peak jerk a ramp may reach where that peak is above
@@ -177,11 +292,18 @@ fn peak_jerk(trajectory: &dyn Trajectory, t0: f64, t1: f64, step_s: f64) -> (f64
 /// peak at the ramp's start, where the ramp's own terms are still small but not zero).
 pub const OWN_JERK_MARGIN: f64 = 1.05;
 
-/// The shortest ramp of [`RAMP_LENGTHS_S`] from plan time `start_s` whose scaled trajectory
-/// keeps every limit of `dynamics`' vehicle, checked every `step_s` seconds, and whose
-/// total jerk (`p‴ λ³ + 3 p″ λ λ̇ + p′ λ̈`, what ArduCopter's position controller limits)
-/// stays within [`AUTOPILOT_JERK_MPS3`] horizontally and vertically — or, where the plan's
-/// own peak over the span the ramp covers is higher, within [`OWN_JERK_MARGIN`] of it.
+/// The shortest ramp from plan time `start_s` whose scaled trajectory keeps every limit
+/// of `dynamics`' vehicle, checked every `step_s` seconds, and whose total jerk
+/// (`p‴ λ³ + 3 p″ λ λ̇ + p′ λ̈`, what ArduCopter's position controller limits) stays within
+/// [`AUTOPILOT_JERK_MPS3`] horizontally and vertically — or, where the plan's own peak over
+/// the span the ramp covers is higher, within [`OWN_JERK_MARGIN`] of it.
+///
+/// A resume takes the septic, a stop the shortest over [`STOP_SHAPES`]. For each shape the
+/// lengths of [`RAMP_LENGTHS_S`] are tried shortest first and the gap between the longest
+/// that fails and the first that passes is halved [`BISECTIONS`] times; a shape after the
+/// first is only tried below the shortest length found so far. When no shape passes at any
+/// length the choice is the septic at the longest length, not feasible (the preflight
+/// refuses such a path).
 pub fn shortest_ramp(
     dynamics: &Dynamics,
     trajectory: &dyn Trajectory,
@@ -193,46 +315,80 @@ pub fn shortest_ramp(
         step_s,
         ..Default::default()
     };
-    let keeps_limits = |length_s: f64| -> Result<bool, RampError> {
-        let ramped = Ramped::new(trajectory, kind, start_s, length_s);
+    let keeps_limits = |shape: RampShape, length_s: f64| -> Result<bool, RampError> {
+        let ramped = Ramped::new(trajectory, kind, shape, start_s, length_s);
         let (own_h, own_v) = peak_jerk(
             trajectory,
             start_s,
             (start_s + 0.5 * length_s).min(trajectory.duration()),
             step_s,
         );
-        let (h, v) = peak_jerk(&ramped, 0.0, length_s, step_s);
+        let (h, v) = peak_ramp_jerk(&ramped, step_s);
         let bound = |own: f64| AUTOPILOT_JERK_MPS3.max(OWN_JERK_MARGIN * own) + 1e-9;
         let smooth = h <= bound(own_h) && v <= bound(own_v);
         Ok(smooth && feasibility::check(dynamics, &ramped, &settings)?.feasible)
     };
-    for (i, &length_s) in RAMP_LENGTHS_S.iter().enumerate() {
-        if !keeps_limits(length_s)? {
-            continue;
+    let shapes: &[RampShape] = match kind {
+        RampKind::Stop => &STOP_SHAPES,
+        RampKind::Resume => &[RampShape::Septic],
+    };
+    let mut best: Option<(RampShape, f64)> = None;
+    for &shape in shapes {
+        let below = best.map_or(f64::INFINITY, |(_, l)| l);
+        if let Some(length_s) = shortest_length(|l| keeps_limits(shape, l), below)? {
+            best = Some((shape, length_s));
         }
-        // Between the longest that failed and this one, halve the gap BISECTIONS times
-        // (a shorter ramp stops sooner: a stop covers L / 2 s of plan time).
-        let mut ok = length_s;
-        if i > 0 {
-            let mut failed = RAMP_LENGTHS_S[i - 1];
-            for _ in 0..BISECTIONS {
-                let mid = 0.5 * (failed + ok);
-                if keeps_limits(mid)? {
-                    ok = mid;
-                } else {
-                    failed = mid;
-                }
+    }
+    Ok(match best {
+        Some((shape, length_s)) => RampChoice {
+            shape,
+            length_s,
+            feasible: true,
+        },
+        None => RampChoice {
+            shape: RampShape::Septic,
+            length_s: RAMP_LENGTHS_S[RAMP_LENGTHS_S.len() - 1],
+            feasible: false,
+        },
+    })
+}
+
+/// The shortest length (s) under `below` that `keeps_limits`: the first of
+/// [`RAMP_LENGTHS_S`] under `below` that passes (or `below` itself, when it passes and no
+/// shorter one of the list does), refined by [`BISECTIONS`] halvings of the gap to the
+/// longest that failed. `None` when none passes.
+fn shortest_length(
+    mut keeps_limits: impl FnMut(f64) -> Result<bool, RampError>,
+    below: f64,
+) -> Result<Option<f64>, RampError> {
+    let mut failed = None;
+    let mut ok = None;
+    for &length_s in RAMP_LENGTHS_S.iter().take_while(|&&l| l < below) {
+        if keeps_limits(length_s)? {
+            ok = Some(length_s);
+            break;
+        }
+        failed = Some(length_s);
+    }
+    if ok.is_none() && below.is_finite() && keeps_limits(below)? {
+        ok = Some(below);
+    }
+    let Some(mut ok) = ok else {
+        return Ok(None);
+    };
+    // Halve the gap to the longest that failed (a shorter ramp stops sooner: a stop covers
+    // L / 2 s of plan time).
+    if let Some(mut failed) = failed {
+        for _ in 0..BISECTIONS {
+            let mid = 0.5 * (failed + ok);
+            if keeps_limits(mid)? {
+                ok = mid;
+            } else {
+                failed = mid;
             }
         }
-        return Ok(RampChoice {
-            length_s: ok,
-            feasible: true,
-        });
     }
-    Ok(RampChoice {
-        length_s: RAMP_LENGTHS_S[RAMP_LENGTHS_S.len() - 1],
-        feasible: false,
-    })
+    Ok(Some(ok))
 }
 
 #[cfg(test)]
@@ -267,17 +423,24 @@ mod tests {
 
     #[test]
     fn a_stop_ramp_covers_half_its_length_and_ends_at_rest() {
-        let [tau, l1, l2, l3, l4] = ramp_plan_time(RampKind::Stop, 10.0, 4.0, 4.0);
+        let [tau, l1, l2, l3, l4] =
+            ramp_plan_time(RampKind::Stop, RampShape::Septic, 10.0, 4.0, 4.0);
         assert!((tau - 12.0).abs() < 1e-12);
         assert_eq!([l1, l2, l3, l4], [0.0, 0.0, 0.0, 0.0]);
         // After the end, still at rest.
-        assert!((ramp_plan_time(RampKind::Stop, 10.0, 4.0, 9.0)[0] - 12.0).abs() < 1e-12);
-        let start = ramp_plan_time(RampKind::Stop, 10.0, 4.0, 0.0);
+        assert!(
+            (ramp_plan_time(RampKind::Stop, RampShape::Septic, 10.0, 4.0, 9.0)[0] - 12.0).abs()
+                < 1e-12
+        );
+        let start = ramp_plan_time(RampKind::Stop, RampShape::Septic, 10.0, 4.0, 0.0);
         assert_eq!(start, [10.0, 1.0, 0.0, 0.0, 0.0]);
         // Resume: from rest to full speed; then plan time runs at 1.
-        let r = ramp_plan_time(RampKind::Resume, 12.0, 4.0, 4.0);
+        let r = ramp_plan_time(RampKind::Resume, RampShape::Septic, 12.0, 4.0, 4.0);
         assert!((r[0] - 14.0).abs() < 1e-12 && r[1] == 1.0);
-        assert!((ramp_plan_time(RampKind::Resume, 12.0, 4.0, 6.0)[0] - 16.0).abs() < 1e-12);
+        assert!(
+            (ramp_plan_time(RampKind::Resume, RampShape::Septic, 12.0, 4.0, 6.0)[0] - 16.0).abs()
+                < 1e-12
+        );
     }
 
     /// A uniform circle of radius `r` (m) at speed `v` (m/s), 20 m up, looking at its centre.
@@ -322,10 +485,10 @@ mod tests {
     #[test]
     fn the_ramped_path_is_the_planned_path_and_its_speed_is_scaled() {
         let c = circle(30.0, 8.0, 60.0);
-        let ramped = Ramped::new(&c, RampKind::Stop, 5.0, 3.0);
+        let ramped = Ramped::new(&c, RampKind::Stop, RampShape::Septic, 5.0, 3.0);
         for k in 0..=30 {
             let t = k as f64 * 0.1;
-            let tau = ramp_plan_time(RampKind::Stop, 5.0, 3.0, t);
+            let tau = ramp_plan_time(RampKind::Stop, RampShape::Septic, 5.0, 3.0, t);
             let s = ramped.state(t);
             let p = c.state(tau[0]);
             assert!(
@@ -346,7 +509,7 @@ mod tests {
     #[test]
     fn the_ramped_derivatives_match_finite_differences() {
         let c = circle(30.0, 8.0, 60.0);
-        let ramped = Ramped::new(&c, RampKind::Resume, 2.0, 2.0);
+        let ramped = Ramped::new(&c, RampKind::Resume, RampShape::Septic, 2.0, 2.0);
         let h = 1e-4;
         for t in [0.3, 0.9, 1.4] {
             let (a, b, m) = (ramped.state(t - h), ramped.state(t + h), ramped.state(t));
@@ -361,48 +524,235 @@ mod tests {
         }
     }
 
+    /// A straight line east at `v` m/s, 20 m up, looking at a point 100 m to its north.
+    struct Line {
+        v: f64,
+        duration: f64,
+    }
+
+    impl Trajectory for Line {
+        fn duration(&self) -> f64 {
+            self.duration
+        }
+        fn state(&self, t: f64) -> CameraState {
+            let t = t.clamp(0.0, self.duration);
+            let z = Vector3::zeros();
+            CameraState {
+                t,
+                from: [
+                    Vector3::new(self.v * t, 0.0, 20.0),
+                    Vector3::new(self.v, 0.0, 0.0),
+                    z,
+                    z,
+                    z,
+                ],
+                at: [
+                    Vector3::new(self.v * t, 100.0, 0.0),
+                    Vector3::new(self.v, 0.0, 0.0),
+                    z,
+                    z,
+                    z,
+                ],
+            }
+        }
+    }
+
+    fn iris() -> Dynamics {
+        Dynamics::new(&Vehicle::preset("iris-plus").unwrap()).unwrap()
+    }
+
+    /// The jerk-limited time-optimal stop from `v` (m/s) with the deceleration at most `a`
+    /// (m/s²) and the jerk at most `j` (m/s³), m: jerk −j for a/j s, −a held, jerk +j for
+    /// a/j s (point-symmetric, so the distance is v·T/2 with T = v/a + a/j); a triangle
+    /// (T = 2·sqrt(v/j)) when `a` is not reached, v < a²/j.
+    fn time_optimal_stop_m(v: f64, a: f64, j: f64) -> f64 {
+        let t = if v < a * a / j {
+            2.0 * (v / j).sqrt()
+        } else {
+            v / a + a / j
+        };
+        0.5 * v * t
+    }
+
+    /// The tilt limit's deceleration on level flight, g·tan(tilt_max), m/s².
+    fn tilt_deceleration() -> f64 {
+        crate::vehicle::GRAVITY_MPS2 * Vehicle::preset("iris-plus").unwrap().tilt_max_rad.tan()
+    }
+
     #[test]
-    fn a_fast_circle_needs_a_longer_ramp_than_a_slow_one() {
-        let vehicle = Vehicle::preset("iris-plus").unwrap();
-        let dynamics = Dynamics::new(&vehicle).unwrap();
+    fn a_stop_on_a_straight_line_is_close_to_the_time_optimal_one() {
+        let dynamics = iris();
+        let a = tilt_deceleration();
+        for v in [1.0, 2.0, 5.0, 8.0, 9.5] {
+            let line = Line { v, duration: 60.0 };
+            let c = shortest_ramp(&dynamics, &line, RampKind::Stop, 10.0, 0.02).unwrap();
+            assert!(c.feasible, "{v}: {c:?}");
+            assert!(matches!(c.shape, RampShape::SCurve { .. }), "{v}: {c:?}");
+            // A stop covers L/2 s of plan time at v.
+            let d = 0.5 * c.length_s * v;
+            let best = time_optimal_stop_m(v, a, AUTOPILOT_JERK_MPS3);
+            let ratio = d / best;
+            // Never shorter than the optimum (the limits are really kept), within 5 % of it
+            // (the jerk fractions tried and the last bisection step).
+            eprintln!("line {v} m/s: stop {d:.3} m, optimum {best:.3} m, ratio {ratio:.4}, {c:?}");
+            assert!(
+                (0.995..=1.05).contains(&ratio),
+                "{v} m/s: {d} m, optimum {best} m, {c:?}"
+            );
+        }
+    }
+
+    /// Position of the ramp of `choice` on `traj` from plan time `start` at `t` s, from the
+    /// plan time alone (no derivative of the code under test).
+    fn flown(traj: &dyn Trajectory, choice: RampChoice, start: f64, t: f64) -> Vector3<f64> {
+        let tau = ramp_plan_time(RampKind::Stop, choice.shape, start, choice.length_s, t)[0];
+        traj.state(tau).from[0]
+    }
+
+    #[test]
+    fn a_stop_on_a_circle_keeps_the_tilt_and_the_jerk_at_every_fine_sample() {
+        let dynamics = iris();
+        let tilt_max = Vehicle::preset("iris-plus").unwrap().tilt_max_rad;
+        // 9.5 m/s on 30 m: 3.0 m/s² of centripetal acceleration before the stop starts.
+        let c = circle(30.0, 9.5, 60.0);
+        let choice = shortest_ramp(&dynamics, &c, RampKind::Stop, 10.0, 0.02).unwrap();
+        assert!(
+            choice.feasible && matches!(choice.shape, RampShape::SCurve { .. }),
+            "{choice:?}"
+        );
+        // Finite differences of the flown position every millisecond (3rd differences for
+        // the jerk, over ±2 ms), the tilt from the acceleration and gravity.
+        let h = 1e-3;
+        let x = |t: f64| flown(&c, choice, 10.0, t);
+        let (mut tilt_peak, mut jerk_peak) = (0.0f64, 0.0f64);
+        let n = (choice.length_s / h).round() as usize;
+        for k in 0..=n {
+            let t = k as f64 * h;
+            let acc = (x(t + h) - 2.0 * x(t) + x(t - h)) / (h * h);
+            let jerk = (x(t + 2.0 * h) - 2.0 * x(t + h) + 2.0 * x(t - h) - x(t - 2.0 * h))
+                / (2.0 * h * h * h);
+            let tilt = acc.xy().norm().atan2(crate::vehicle::GRAVITY_MPS2 + acc.z);
+            tilt_peak = tilt_peak.max(tilt);
+            jerk_peak = jerk_peak.max(jerk.xy().norm());
+        }
+        eprintln!(
+            "circle: tilt peak {:.3} deg (limit {:.1}), jerk peak {jerk_peak:.4} m/s³, {choice:?}",
+            tilt_peak.to_degrees(),
+            tilt_max.to_degrees()
+        );
+        // Within the limits (the search samples every 20 ms; the fine samples find at most
+        // a hair more), and close to them: the ramp is as short as they allow.
+        assert!(
+            tilt_peak <= tilt_max * 1.002,
+            "tilt {} deg",
+            tilt_peak.to_degrees()
+        );
+        assert!(jerk_peak <= AUTOPILOT_JERK_MPS3 * 1.002, "jerk {jerk_peak}");
+        assert!(
+            jerk_peak > 0.95 * AUTOPILOT_JERK_MPS3 || tilt_peak > 0.95 * tilt_max,
+            "neither limit binds: tilt {} deg, jerk {jerk_peak}, {choice:?}",
+            tilt_peak.to_degrees()
+        );
+        // Within 25 % of the straight-line time-optimal stop from 9.5 m/s, though the
+        // circle's own acceleration takes part of the tilt and its terms add to the jerk.
+        let ratio =
+            0.5 * choice.length_s * 9.5 / time_optimal_stop_m(9.5, tilt_deceleration(), 5.0);
+        eprintln!("circle: {ratio:.4} × the straight-line time-optimal stop");
+        assert!(ratio <= 1.25, "{ratio} {choice:?}");
+    }
+
+    #[test]
+    fn an_s_curve_stop_is_continuous_to_the_acceleration_at_its_ends_and_joins() {
+        let c = circle(30.0, 9.5, 60.0);
+        let shape = RampShape::SCurve { jerk_fraction: 0.8 };
+        let ramped = Ramped::new(&c, RampKind::Stop, shape, 10.0, 3.5);
+        // At its start it flies on as the plan does (λ = 1, λ̇ = 0); the jerk starts.
+        let (start, plan) = (ramped.state(0.0), c.state(10.0));
+        for k in 0..3 {
+            assert!(
+                (start.from[k] - plan.from[k]).norm() < 1e-12,
+                "derivative {k}"
+            );
+        }
+        // At its end it is at rest: no speed, no acceleration.
+        let end = ramped.state(3.5);
+        assert!(end.from[1].norm() < 1e-12 && end.from[2].norm() < 1e-12);
+        // At the joins position, velocity, acceleration are continuous; the jerk steps.
+        let e = 1e-9;
+        for t in ramped.joins_s().unwrap() {
+            let (a, b) = (ramped.state(t - e), ramped.state(t + e));
+            for k in 0..3 {
+                assert!(
+                    (a.from[k] - b.from[k]).norm() < 1e-6,
+                    "derivative {k} at {t}"
+                );
+            }
+            assert!(
+                (a.from[3] - b.from[3]).norm() > 0.5,
+                "the jerk steps at {t}"
+            );
+        }
+        // And the derivatives are those of the position (finite differences), off the joins.
+        let h = 1e-5;
+        for t in [0.3, 1.0, 1.75, 3.2] {
+            let (a, b, m) = (ramped.state(t - h), ramped.state(t + h), ramped.state(t));
+            for k in 0..3 {
+                let fd = (b.from[k] - a.from[k]) / (2.0 * h);
+                assert!(
+                    (fd - m.from[k + 1]).norm() < 1e-4 * (1.0 + m.from[k + 1].norm()),
+                    "k {k} t {t}"
+                );
+            }
+        }
+        // The plan time covered is half the length (point symmetry), as for the septic.
+        assert!((ramp_plan_time(RampKind::Stop, shape, 10.0, 3.5, 3.5)[0] - 11.75).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_fast_circle_needs_a_longer_stop_than_a_slow_one() {
+        let dynamics = iris();
         let slow = circle(30.0, 2.0, 60.0);
         let fast = circle(30.0, 9.5, 60.0);
         let a = shortest_ramp(&dynamics, &slow, RampKind::Stop, 10.0, 0.02).unwrap();
         let b = shortest_ramp(&dynamics, &fast, RampKind::Stop, 10.0, 0.02).unwrap();
         assert!(a.feasible && b.feasible, "{a:?} {b:?}");
         assert!(b.length_s > a.length_s, "{a:?} {b:?}");
-        // Braking from v along the path peaks at a jerk of v·max|S''|/L² = 7.51 v/L²: from
-        // 2 m/s a ramp needs L ≥ sqrt(15.03 / 5) = 1.73 s for ArduPilot's 5 m/s³ (the tilt
-        // alone would allow 1 s). 1.5 s fails, 2 s passes; bisected: 1.75 passes, 1.625 and
-        // 1.6875 fail.
-        assert_eq!(a.length_s, 1.75, "{a:?}");
-        // The chosen ramps really keep every limit, and the next shorter ones do not.
+        // From 2 m/s the triangle (jerk fraction 1) is the time-optimal shape: its λ̈ peaks
+        // at 4/L², so ArduPilot's 5 m/s³ asks L ≥ sqrt(4·2/5) = 1.265 s (the septic needed
+        // 1.73 s); the jerk fraction 0.9 asks 1.271 s, within the last bisection step, and
+        // may win by that step.
+        assert!(
+            matches!(a.shape, RampShape::SCurve { jerk_fraction } if jerk_fraction >= 0.9),
+            "{a:?}"
+        );
+        assert!((1.26..1.32).contains(&a.length_s), "{a:?}");
+        // The chosen ramps really keep every limit, and a ramp of the same shape shorter by
+        // the last bisection step (1/32 of the gap of the lengths tried around it) does not.
         let settings = FeasibilitySettings::default();
         for (traj, choice) in [(&slow, a), (&fast, b)] {
-            let ok = Ramped::new(traj, RampKind::Stop, 10.0, choice.length_s);
+            let ok = Ramped::new(traj, RampKind::Stop, choice.shape, 10.0, choice.length_s);
             assert!(
                 feasibility::check(&dynamics, &ok, &settings)
                     .unwrap()
                     .feasible
             );
-            // The circles' own jerk (v³/r², under 1 m/s³) is below ArduPilot's: the whole
-            // ramped jerk stays within 5 m/s³.
-            let (h, _) = peak_jerk(&ok, 0.0, choice.length_s, 0.02);
-            assert!(h <= AUTOPILOT_JERK_MPS3, "{h}");
-            // A ramp shorter by the last bisection step (1/8 of the gap of the lengths
-            // tried around it) breaks a limit or ArduPilot's jerk.
+            let (h, _) = peak_ramp_jerk(&ok, 0.02);
+            assert!(h <= AUTOPILOT_JERK_MPS3 + 1e-9, "{h}");
             let i = RAMP_LENGTHS_S
                 .iter()
                 .position(|&l| l >= choice.length_s)
                 .unwrap();
-            let step = (RAMP_LENGTHS_S[i] - RAMP_LENGTHS_S[i - 1]) / 8.0;
+            let step = (RAMP_LENGTHS_S[i] - RAMP_LENGTHS_S[i - 1]) / 32.0;
             let shorter = choice.length_s - step;
-            let short = Ramped::new(traj, RampKind::Stop, 10.0, shorter);
-            let (h, _) = peak_jerk(&short, 0.0, shorter, 0.02);
+            let short = Ramped::new(traj, RampKind::Stop, choice.shape, 10.0, shorter);
+            let (h, _) = peak_ramp_jerk(&short, 0.02);
             let infeasible = !feasibility::check(&dynamics, &short, &settings)
                 .unwrap()
                 .feasible;
             assert!(h > AUTOPILOT_JERK_MPS3 || infeasible, "{h}");
         }
+        // A resume is still the septic.
+        let r = shortest_ramp(&dynamics, &slow, RampKind::Resume, 10.0, 0.02).unwrap();
+        assert_eq!(r.shape, RampShape::Septic);
     }
 }
