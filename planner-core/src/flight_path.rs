@@ -624,6 +624,37 @@ mod tests {
     }
 
     #[test]
+    fn a_file_without_stop_shapes_flies_the_septic_and_a_bad_shape_is_named() {
+        let traj = Poly { duration: 2.0 };
+        let path = FlightPath::plan(&dynamics(), &traj, None, &[]).unwrap();
+        // Written before the S-curve: no `stop_shape`.
+        let mut v: serde_json::Value = serde_json::from_str(&path.to_json()).unwrap();
+        for r in v["ramps"].as_array_mut().unwrap() {
+            r.as_object_mut().unwrap().remove("stop_shape");
+        }
+        let old = FlightPath::from_json(&v.to_string()).unwrap();
+        assert!(old.ramps.iter().all(|r| r.stop_shape == RampShape::Septic));
+        assert_eq!(old.ramp(RampKind::Stop, 0.7).0, RampShape::Septic);
+        // A jerk fraction out of (0, 1] is refused, by name.
+        let mut bad = path.clone();
+        bad.ramps[2].stop_shape = RampShape::SCurve { jerk_fraction: 1.5 };
+        let e = FlightPath::from_json(&bad.to_json())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("ramps[2].stop_shape"), "{e}");
+        // The stop takes the shape of the longer neighbour with its length.
+        let mut p = path.clone();
+        p.ramps[1].stop_s = 3.0;
+        p.ramps[1].stop_shape = RampShape::SCurve { jerk_fraction: 0.8 };
+        p.ramps[2].stop_s = 1.0;
+        assert_eq!(
+            p.ramp(RampKind::Stop, 0.7),
+            (RampShape::SCurve { jerk_fraction: 0.8 }, 3.0)
+        );
+        assert_eq!(p.ramp(RampKind::Resume, 0.7).0, RampShape::Septic);
+    }
+
+    #[test]
     fn a_ramp_between_grid_points_takes_the_longer_neighbour() {
         let traj = Poly { duration: 2.0 };
         let mut path = FlightPath::plan(&dynamics(), &traj, None, &[]).unwrap();
