@@ -15,7 +15,7 @@
 use crate::dynamics::Dynamics;
 use crate::feasibility;
 use crate::geo::Geodetic;
-use crate::time_scale::{self, RampError, RampKind};
+use crate::time_scale::{self, RampError, RampKind, RampShape};
 use crate::trajectory::Trajectory;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::{PI, TAU};
@@ -61,6 +61,9 @@ pub struct RampEntry {
     pub t_s: f64,
     /// Length of the stop ramp, s.
     pub stop_s: f64,
+    /// Shape of the stop ramp (absent in files written before the S-curve: the septic).
+    #[serde(default)]
+    pub stop_shape: RampShape,
     /// Length of the resume ramp, s.
     pub resume_s: f64,
     /// Whether both keep every limit of the vehicle (checked every [`RAMP_CHECK_STEP_S`]).
@@ -160,6 +163,7 @@ impl FlightPath {
             ramps.push(RampEntry {
                 t_s,
                 stop_s: stop.length_s,
+                stop_shape: stop.shape,
                 resume_s: resume.length_s,
                 feasible: stop.feasible && resume.feasible,
             });
@@ -238,17 +242,26 @@ impl FlightPath {
     /// longest of the two table entries around `t`, so a start between grid points gets
     /// the longer of its neighbours' checked ramps.
     pub fn ramp_length_s(&self, kind: RampKind, t: f64) -> f64 {
+        self.ramp(kind, t).1
+    }
+
+    /// The shape and length (s) of the ramp of `kind` to start at plan time `t` (s): those
+    /// of the longer of the two table entries around `t` (a resume is always the septic).
+    /// No allocation.
+    pub fn ramp(&self, kind: RampKind, t: f64) -> (RampShape, f64) {
         let pick = |r: &RampEntry| match kind {
-            RampKind::Stop => r.stop_s,
-            RampKind::Resume => r.resume_s,
+            RampKind::Stop => (r.stop_shape, r.stop_s),
+            RampKind::Resume => (RampShape::Septic, r.resume_s),
         };
         let n = self.ramps.len();
         if n == 0 {
-            return time_scale::RAMP_LENGTHS_S[time_scale::RAMP_LENGTHS_S.len() - 1];
+            let longest = time_scale::RAMP_LENGTHS_S[time_scale::RAMP_LENGTHS_S.len() - 1];
+            return (RampShape::Septic, longest);
         }
         let k = ((t.max(0.0) / RAMP_GRID_S) as usize).min(n - 1);
         let next = (k + 1).min(n - 1);
-        pick(&self.ramps[k]).max(pick(&self.ramps[next]))
+        let (a, b) = (pick(&self.ramps[k]), pick(&self.ramps[next]));
+        if b.1 > a.1 { b } else { a }
     }
 
     /// Number of planned images at or before plan time `t`, s.
@@ -354,6 +367,14 @@ impl FlightPath {
             {
                 return Err(invalid(format!(
                     "ramps[{i}] must start at {want} s with lengths in (0, 60] s"
+                )));
+            }
+            if let RampShape::SCurve { jerk_fraction } = r.stop_shape
+                && !(crate::s_curve::MIN_JERK_FRACTION..=1.0).contains(&jerk_fraction)
+            {
+                return Err(invalid(format!(
+                    "ramps[{i}].stop_shape has the jerk fraction {jerk_fraction}, not in [{}, 1]",
+                    crate::s_curve::MIN_JERK_FRACTION
                 )));
             }
         }
@@ -600,6 +621,37 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("not a flight path"), "{e}");
+    }
+
+    #[test]
+    fn a_file_without_stop_shapes_flies_the_septic_and_a_bad_shape_is_named() {
+        let traj = Poly { duration: 2.0 };
+        let path = FlightPath::plan(&dynamics(), &traj, None, &[]).unwrap();
+        // Written before the S-curve: no `stop_shape`.
+        let mut v: serde_json::Value = serde_json::from_str(&path.to_json()).unwrap();
+        for r in v["ramps"].as_array_mut().unwrap() {
+            r.as_object_mut().unwrap().remove("stop_shape");
+        }
+        let old = FlightPath::from_json(&v.to_string()).unwrap();
+        assert!(old.ramps.iter().all(|r| r.stop_shape == RampShape::Septic));
+        assert_eq!(old.ramp(RampKind::Stop, 0.7).0, RampShape::Septic);
+        // A jerk fraction out of (0, 1] is refused, by name.
+        let mut bad = path.clone();
+        bad.ramps[2].stop_shape = RampShape::SCurve { jerk_fraction: 1.5 };
+        let e = FlightPath::from_json(&bad.to_json())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("ramps[2].stop_shape"), "{e}");
+        // The stop takes the shape of the longer neighbour with its length.
+        let mut p = path.clone();
+        p.ramps[1].stop_s = 3.0;
+        p.ramps[1].stop_shape = RampShape::SCurve { jerk_fraction: 0.8 };
+        p.ramps[2].stop_s = 1.0;
+        assert_eq!(
+            p.ramp(RampKind::Stop, 0.7),
+            (RampShape::SCurve { jerk_fraction: 0.8 }, 3.0)
+        );
+        assert_eq!(p.ramp(RampKind::Resume, 0.7).0, RampShape::Septic);
     }
 
     #[test]
