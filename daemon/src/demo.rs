@@ -43,6 +43,11 @@ pub struct DemoArgs {
     /// until the vehicle is at rest, measure the stop, RESUME and finish.
     #[arg(long, value_name = "S", requires = "fly")]
     pub stop_at: Option<f64>,
+    /// With --stop-at: N bad datagrams (right magic and length, wrong tag: each costs the
+    /// listener an HMAC) sent as fast as the socket takes them, the FULL_STOP halfway
+    /// through; the refusals and the stop's latency are in the JSON.
+    #[arg(long, value_name = "N", requires = "stop_at", default_value_t = 0)]
+    pub flood: usize,
     /// Wind in the sim, E,N,U m/s.
     #[arg(long, value_name = "E,N,U", allow_hyphen_values = true)]
     pub wind: Option<String>,
@@ -323,6 +328,7 @@ fn run_in(args: &DemoArgs, dir: &Path) -> Result<bool, String> {
             at_s,
             to: safety,
             key: dir.join("safety.key"),
+            flood: args.flood,
         });
         let result = crate::demo_fly::fly(
             &url,

@@ -75,6 +75,35 @@ pub struct StopAt {
     pub to: std::net::SocketAddr,
     /// The key file (the daemon creates it at start).
     pub key: std::path::PathBuf,
+    /// Bad datagrams around the stop (`--flood`): the stop goes halfway through them.
+    pub flood: usize,
+}
+
+/// Sends `n` datagrams of the right magic, command and length with a wrong tag to `to` (each one
+/// an HMAC the listener computes and refuses) from another thread, as fast as the socket
+/// takes them; returns when half are out, with the thread (joined: the number sent).
+fn flood(to: std::net::SocketAddr, n: usize) -> Result<std::thread::JoinHandle<usize>, String> {
+    let socket = std::net::UdpSocket::bind("127.0.0.1:0").map_err(|e| format!("flood: {e}"))?;
+    let (half_tx, half_rx) = std::sync::mpsc::channel();
+    let sender = std::thread::spawn(move || {
+        let mut d = [0u8; crate::safety_datagram::DATAGRAM_LEN];
+        d[..4].copy_from_slice(&crate::safety_datagram::MAGIC);
+        // A valid command, so the listener gets as far as the tag.
+        d[4] = crate::safety_datagram::Command::FullStop.byte();
+        let mut sent = 0;
+        for i in 0..n {
+            d[8..16].copy_from_slice(&(i as u64).to_le_bytes());
+            if socket.send_to(&d, to).is_ok() {
+                sent += 1;
+            }
+            if i == n / 2 {
+                let _ = half_tx.send(());
+            }
+        }
+        sent
+    });
+    let _ = half_rx.recv();
+    Ok(sender)
 }
 
 /// Sends `command` over the safety channel and waits for its acknowledgement (2 s);
@@ -381,7 +410,13 @@ pub fn fly(
             && f["follower"]["leg"] == 1
             && f["follower"]["plan_time_s"].as_f64().unwrap_or(0.0) >= at.at_s
         {
+            let flooding = if at.flood > 0 {
+                Some(flood(at.to, at.flood)?)
+            } else {
+                None
+            };
             let sent = signed(at, crate::safety_datagram::Command::FullStop)?;
+            let flood_sent = flooding.map(|f| f.join().unwrap_or(0));
             // At rest on the path, then 2 s of holding.
             let rest_by = Instant::now() + Duration::from_secs(60);
             let held = loop {
@@ -396,6 +431,13 @@ pub fn fly(
             };
             std::thread::sleep(Duration::from_secs(4));
             let resumed = signed(at, crate::safety_datagram::Command::Resume)?;
+            let mut held = held;
+            if let Some(n) = flood_sent {
+                held["flood"] = json!({
+                    "sent": n,
+                    "refused": api.ok("GET", "/status", None)?["safety"]["refused"],
+                });
+            }
             stopped = Some((sent, resumed, held));
         }
         if matches!(
@@ -465,6 +507,9 @@ pub fn fly(
             .map(|us| us * 1e-3)
             .into();
         m["stopped_at_plan_time_s"] = held["follower"]["plan_time_s"].clone();
+        if !held["flood"].is_null() {
+            m["flood"] = held["flood"].clone();
+        }
         out["stop"] = m;
     }
     if let Mission::Scan(m) = &file.mission {

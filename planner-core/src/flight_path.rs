@@ -15,13 +15,15 @@
 use crate::dynamics::Dynamics;
 use crate::feasibility;
 use crate::geo::Geodetic;
-use crate::time_scale::{self, RampError, RampKind, RampShape};
+use crate::time_scale::{self, RampChoice, RampError, RampKind, RampShape};
 use crate::trajectory::Trajectory;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::{PI, TAU};
 
-/// `format` of the file form.
-pub const FLIGHT_PATH_FORMAT: &str = "flightd/flight-path@1";
+/// `format` of the file form. `@2`: ramp entries carry their stop's shape and hold the
+/// ramps flown from anywhere in their gap of the grid (a flightd that reads `@1` refuses
+/// it, rather than flying an S-curve's length with its septic).
+pub const FLIGHT_PATH_FORMAT: &str = "flightd/flight-path@2";
 /// Largest step between samples, s.
 pub const PATH_STEP_S: f64 = 0.05;
 /// Step of the ramp table's start times, s.
@@ -54,15 +56,16 @@ pub struct PathPoint {
     pub gimbal_pitch_rad: f64,
 }
 
-/// The shortest checked ramps from one start time.
+/// The ramps flown from any start in one gap of the grid, `[t_s, t_s + RAMP_GRID_S)` (the
+/// last entry: at the end), each checked from the gap's start, middle and end.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct RampEntry {
-    /// Plan time the ramp starts at, s.
+    /// Plan time the gap starts at, s.
     pub t_s: f64,
     /// Length of the stop ramp, s.
     pub stop_s: f64,
-    /// Shape of the stop ramp (absent in files written before the S-curve: the septic).
-    #[serde(default)]
+    /// Shape of the stop ramp: one of [`time_scale::STOP_SHAPES`].
     pub stop_shape: RampShape,
     /// Length of the resume ramp, s.
     pub resume_s: f64,
@@ -144,24 +147,24 @@ impl FlightPath {
             .take_while(|&t| t < duration)
             .collect();
         starts.push(duration);
+        // The shortest checked ramps from each grid point, then for each gap the ramps that
+        // keep the limits from anywhere in it.
+        let shortest = |kind: RampKind, t_s: f64| {
+            time_scale::shortest_ramp(dynamics, trajectory, kind, t_s, RAMP_CHECK_STEP_S)
+        };
+        let mut points = Vec::with_capacity(starts.len());
+        for &t_s in &starts {
+            points.push((shortest(RampKind::Stop, t_s)?, shortest(RampKind::Resume, t_s)?));
+        }
         let mut ramps = Vec::with_capacity(starts.len());
-        for t_s in starts {
-            let stop = time_scale::shortest_ramp(
-                dynamics,
-                trajectory,
-                RampKind::Stop,
-                t_s,
-                RAMP_CHECK_STEP_S,
-            )?;
-            let resume = time_scale::shortest_ramp(
-                dynamics,
-                trajectory,
-                RampKind::Resume,
-                t_s,
-                RAMP_CHECK_STEP_S,
-            )?;
+        for k in 0..starts.len() {
+            let next = (k + 1).min(starts.len() - 1);
+            let gap = (starts[k], starts[next]);
+            let stop = gap_ramp(dynamics, trajectory, RampKind::Stop, gap, points[k].0, points[next].0)?;
+            let resume =
+                gap_ramp(dynamics, trajectory, RampKind::Resume, gap, points[k].1, points[next].1)?;
             ramps.push(RampEntry {
-                t_s,
+                t_s: starts[k],
                 stop_s: stop.length_s,
                 stop_shape: stop.shape,
                 resume_s: resume.length_s,
@@ -238,30 +241,25 @@ impl FlightPath {
         out
     }
 
-    /// The ramp length (s) to use for a ramp of `kind` starting at plan time `t` (s): the
-    /// longest of the two table entries around `t`, so a start between grid points gets
-    /// the longer of its neighbours' checked ramps.
+    /// The ramp length (s) to use for a ramp of `kind` starting at plan time `t` (s).
     pub fn ramp_length_s(&self, kind: RampKind, t: f64) -> f64 {
         self.ramp(kind, t).1
     }
 
     /// The shape and length (s) of the ramp of `kind` to start at plan time `t` (s): those
-    /// of the longer of the two table entries around `t` (a resume is always the septic).
-    /// No allocation.
+    /// of the table entry of the gap holding `t` (a resume is always the septic). No
+    /// allocation.
     pub fn ramp(&self, kind: RampKind, t: f64) -> (RampShape, f64) {
-        let pick = |r: &RampEntry| match kind {
-            RampKind::Stop => (r.stop_shape, r.stop_s),
-            RampKind::Resume => (RampShape::Septic, r.resume_s),
-        };
         let n = self.ramps.len();
         if n == 0 {
             let longest = time_scale::RAMP_LENGTHS_S[time_scale::RAMP_LENGTHS_S.len() - 1];
             return (RampShape::Septic, longest);
         }
-        let k = ((t.max(0.0) / RAMP_GRID_S) as usize).min(n - 1);
-        let next = (k + 1).min(n - 1);
-        let (a, b) = (pick(&self.ramps[k]), pick(&self.ramps[next]));
-        if b.1 > a.1 { b } else { a }
+        let r = &self.ramps[((t.max(0.0) / RAMP_GRID_S) as usize).min(n - 1)];
+        match kind {
+            RampKind::Stop => (r.stop_shape, r.stop_s),
+            RampKind::Resume => (RampShape::Septic, r.resume_s),
+        }
     }
 
     /// Number of planned images at or before plan time `t`, s.
@@ -284,14 +282,21 @@ impl FlightPath {
 
     /// Reads and checks the file form.
     pub fn from_json(text: &str) -> Result<FlightPath, FlightPathError> {
-        let file: FlightPathFile =
+        /// The format alone, read first: a file of another format need not parse as ours.
+        #[derive(Deserialize)]
+        struct Format {
+            format: String,
+        }
+        let f: Format =
             serde_json::from_str(text).map_err(|e| invalid(format!("not a flight path: {e}")))?;
-        if file.format != FLIGHT_PATH_FORMAT {
+        if f.format != FLIGHT_PATH_FORMAT {
             return Err(invalid(format!(
-                "format is {:?}, expected {FLIGHT_PATH_FORMAT:?}",
-                file.format
+                "format is {:?}, expected {FLIGHT_PATH_FORMAT:?} (written by another flightd: plan the mission again)",
+                f.format
             )));
         }
+        let file: FlightPathFile =
+            serde_json::from_str(text).map_err(|e| invalid(format!("not a flight path: {e}")))?;
         if file.columns != COLUMNS {
             return Err(invalid(format!(
                 "columns are {:?}, expected {COLUMNS:?}",
@@ -369,12 +374,11 @@ impl FlightPath {
                     "ramps[{i}] must start at {want} s with lengths in (0, 60] s"
                 )));
             }
-            if let RampShape::SCurve { jerk_fraction } = r.stop_shape
-                && !(crate::s_curve::MIN_JERK_FRACTION..=1.0).contains(&jerk_fraction)
-            {
+            if !time_scale::STOP_SHAPES.contains(&r.stop_shape) {
                 return Err(invalid(format!(
-                    "ramps[{i}].stop_shape has the jerk fraction {jerk_fraction}, not in [{}, 1]",
-                    crate::s_curve::MIN_JERK_FRACTION
+                    "ramps[{i}].stop_shape is {:?}, not one of the searched shapes {:?}",
+                    r.stop_shape,
+                    time_scale::STOP_SHAPES
                 )));
             }
         }
@@ -504,6 +508,73 @@ impl Quintic {
     }
 }
 
+/// The ramp of `kind` to fly from any start in `gap` (s, its start and end plan times),
+/// given the shortest checked ramps from its two ends (`at_start`, `at_end`): the longer of
+/// the two, else the other, else the shapes of the search at the lengths of
+/// [`time_scale::RAMP_LENGTHS_S`] above the longer, whichever first keeps the limits from the
+/// gap's start, middle and end; not feasible when none does.
+fn gap_ramp(
+    dynamics: &Dynamics,
+    trajectory: &dyn Trajectory,
+    kind: RampKind,
+    gap: (f64, f64),
+    at_start: RampChoice,
+    at_end: RampChoice,
+) -> Result<RampChoice, FlightPathError> {
+    let (longer, shorter) = if at_end.length_s > at_start.length_s {
+        (at_end, at_start)
+    } else {
+        (at_start, at_end)
+    };
+    if !(longer.feasible && shorter.feasible) {
+        return Ok(RampChoice {
+            feasible: false,
+            ..longer
+        });
+    }
+    let shapes: &[RampShape] = match kind {
+        RampKind::Stop => &time_scale::STOP_SHAPES,
+        RampKind::Resume => &[RampShape::Septic],
+    };
+    let candidates = [(longer.shape, longer.length_s), (shorter.shape, shorter.length_s)]
+        .into_iter()
+        .chain(
+            time_scale::RAMP_LENGTHS_S
+                .iter()
+                .filter(|&&l| l > longer.length_s)
+                .flat_map(|&l| shapes.iter().map(move |&shape| (shape, l))),
+        );
+    let starts = [gap.0, 0.5 * (gap.0 + gap.1), gap.1];
+    for (shape, length_s) in candidates {
+        let mut keeps = true;
+        for &t in &starts {
+            if !time_scale::ramp_keeps_limits(
+                dynamics,
+                trajectory,
+                kind,
+                shape,
+                t,
+                length_s,
+                RAMP_CHECK_STEP_S,
+            )? {
+                keeps = false;
+                break;
+            }
+        }
+        if keeps {
+            return Ok(RampChoice {
+                shape,
+                length_s,
+                feasible: true,
+            });
+        }
+    }
+    Ok(RampChoice {
+        feasible: false,
+        ..longer
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -624,25 +695,35 @@ mod tests {
     }
 
     #[test]
-    fn a_file_without_stop_shapes_flies_the_septic_and_a_bad_shape_is_named() {
+    fn an_older_format_and_a_shape_the_search_never_makes_are_refused_by_name() {
         let traj = Poly { duration: 2.0 };
         let path = FlightPath::plan(&dynamics(), &traj, None, &[]).unwrap();
-        // Written before the S-curve: no `stop_shape`.
+        // `@1` files held per-point ramps without their shape: flying one as `@2` would fly
+        // an S-curve's length with the septic.
         let mut v: serde_json::Value = serde_json::from_str(&path.to_json()).unwrap();
+        v["format"] = "flightd/flight-path@1".into();
         for r in v["ramps"].as_array_mut().unwrap() {
             r.as_object_mut().unwrap().remove("stop_shape");
         }
-        let old = FlightPath::from_json(&v.to_string()).unwrap();
-        assert!(old.ramps.iter().all(|r| r.stop_shape == RampShape::Septic));
-        assert_eq!(old.ramp(RampKind::Stop, 0.7).0, RampShape::Septic);
-        // A jerk fraction out of (0, 1] is refused, by name.
-        let mut bad = path.clone();
-        bad.ramps[2].stop_shape = RampShape::SCurve { jerk_fraction: 1.5 };
-        let e = FlightPath::from_json(&bad.to_json())
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("ramps[2].stop_shape"), "{e}");
-        // The stop takes the shape of the longer neighbour with its length.
+        let e = FlightPath::from_json(&v.to_string()).unwrap_err().to_string();
+        assert!(e.contains("flight-path@1") && e.contains("plan the mission again"), "{e}");
+        // Only the shapes the search tries: a jerk fraction it never makes is refused.
+        for f in [1.5, 0.7, 0.01] {
+            let mut bad = path.clone();
+            bad.ramps[2].stop_shape = RampShape::SCurve { jerk_fraction: f };
+            let e = FlightPath::from_json(&bad.to_json()).unwrap_err().to_string();
+            assert!(e.contains("ramps[2].stop_shape"), "{f}: {e}");
+        }
+        let mut unknown: serde_json::Value = serde_json::from_str(&path.to_json()).unwrap();
+        unknown["ramps"][0]["stop_shap"] = 1.into();
+        assert!(FlightPath::from_json(&unknown.to_string()).is_err());
+    }
+
+    #[test]
+    fn a_ramp_is_the_entry_of_its_gap_checked_from_both_ends_and_the_middle() {
+        let traj = Poly { duration: 2.0 };
+        let d = dynamics();
+        let path = FlightPath::plan(&d, &traj, None, &[]).unwrap();
         let mut p = path.clone();
         p.ramps[1].stop_s = 3.0;
         p.ramps[1].stop_shape = RampShape::SCurve { jerk_fraction: 0.8 };
@@ -651,20 +732,25 @@ mod tests {
             p.ramp(RampKind::Stop, 0.7),
             (RampShape::SCurve { jerk_fraction: 0.8 }, 3.0)
         );
+        assert_eq!(p.ramp(RampKind::Stop, 1.2).1, 1.0);
         assert_eq!(p.ramp(RampKind::Resume, 0.7).0, RampShape::Septic);
-    }
-
-    #[test]
-    fn a_ramp_between_grid_points_takes_the_longer_neighbour() {
-        let traj = Poly { duration: 2.0 };
-        let mut path = FlightPath::plan(&dynamics(), &traj, None, &[]).unwrap();
-        path.ramps[1].stop_s = 3.0;
-        path.ramps[2].stop_s = 1.0;
-        assert_eq!(path.ramp_length_s(RampKind::Stop, 0.7), 3.0);
-        assert_eq!(path.ramp_length_s(RampKind::Stop, 0.2), 3.0);
-        assert_eq!(
-            path.ramp_length_s(RampKind::Stop, 1.2),
-            path.ramps[3].stop_s.max(1.0)
-        );
+        // Every entry of the planned table keeps the limits from anywhere in its gap, not
+        // only from where it was searched (here every 0.05 s of each gap).
+        for (k, r) in path.ramps.iter().enumerate() {
+            let t1 = path.ramps.get(k + 1).map_or(r.t_s, |n| n.t_s);
+            for i in 0..=10 {
+                let t = r.t_s + (t1 - r.t_s) * i as f64 / 10.0;
+                for (kind, shape, len) in [
+                    (RampKind::Stop, r.stop_shape, r.stop_s),
+                    (RampKind::Resume, RampShape::Septic, r.resume_s),
+                ] {
+                    assert!(
+                        time_scale::ramp_keeps_limits(&d, &traj, kind, shape, t, len, RAMP_CHECK_STEP_S)
+                            .unwrap(),
+                        "{kind:?} of gap {k} from {t} s"
+                    );
+                }
+            }
+        }
     }
 }

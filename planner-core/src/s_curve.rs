@@ -33,7 +33,7 @@ pub struct SCurve {
 }
 
 /// The smallest jerk fraction [`SCurve::new`] accepts (below it the jerk phases are so
-/// short that `J` is over 20 000).
+/// short that `J = 1 / (h (1 − h))` is over 200).
 pub const MIN_JERK_FRACTION: f64 = 0.01;
 
 impl SCurve {

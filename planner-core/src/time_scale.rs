@@ -32,6 +32,7 @@ use crate::dynamics::Dynamics;
 use crate::feasibility::{self, FeasibilityError, FeasibilitySettings};
 use crate::s_curve::SCurve;
 use crate::trajectory::{CameraState, Trajectory};
+use crate::vehicle::GRAVITY_MPS2;
 
 /// Times the gap between the longest ramp of [`RAMP_LENGTHS_S`] that fails and the first
 /// that keeps the limits is halved ([`shortest_ramp`]): the length found is within 1/32 of
@@ -259,11 +260,7 @@ pub const AUTOPILOT_JERK_MPS3: f64 = 5.0;
 /// Largest horizontal and vertical jerk of `trajectory` on `[t0, t1]` sampled every `step_s`,
 /// m/s³.
 fn peak_jerk(trajectory: &dyn Trajectory, t0: f64, t1: f64, step_s: f64) -> (f64, f64) {
-    let n = ((t1 - t0) / step_s).ceil().max(1.0) as usize;
-    peak_jerk_at(
-        trajectory,
-        (0..=n).map(|k| t0 + (t1 - t0) * k as f64 / n as f64),
-    )
+    peak_jerk_at(trajectory, times(t0, t1, step_s))
 }
 
 /// Largest horizontal and vertical jerk of `trajectory` at `times` (s), m/s³.
@@ -274,15 +271,15 @@ fn peak_jerk_at(trajectory: &dyn Trajectory, times: impl Iterator<Item = f64>) -
     })
 }
 
-/// Largest horizontal and vertical jerk of a ramp, m/s³: sampled every `step_s`, and on both
-/// sides of each join, where the jerk steps and a grid would miss its extremes.
+/// Largest horizontal and vertical jerk of a ramp, m/s³: sampled every `step_s`, on both
+/// sides of each join, and just inside both ends, where the jerk steps and a grid would
+/// miss its extremes (the S-curve's `S″` is ±J up to its last instant, 0 at it).
 fn peak_ramp_jerk(ramped: &Ramped, step_s: f64) -> (f64, f64) {
     let (h, v) = peak_jerk(ramped, 0.0, ramped.length_s, step_s);
-    let Some(joins) = ramped.joins_s() else {
-        return (h, v);
-    };
     let e = 1e-9 * ramped.length_s.max(1.0);
-    let (jh, jv) = peak_jerk_at(ramped, joins.into_iter().flat_map(|t| [t - e, t + e]));
+    let ends = [e, ramped.length_s - e];
+    let joins = ramped.joins_s().into_iter().flatten().flat_map(|t| [t - e, t + e]);
+    let (jh, jv) = peak_jerk_at(ramped, joins.chain(ends));
     (h.max(jh), v.max(jv))
 }
 
@@ -291,6 +288,60 @@ fn peak_ramp_jerk(ramped: &Ramped, step_s: f64) -> (f64, f64) {
 /// the ramp must not make it materially worse (the plan's `p‴ λ³` term alone reaches the
 /// peak at the ramp's start, where the ramp's own terms are still small but not zero).
 pub const OWN_JERK_MARGIN: f64 = 1.05;
+
+/// Share of ArduCopter's jerk and tilt limits a ramp may use where the plan itself stays
+/// below them (a factor): the rest is left to the position controller's corrections (wind,
+/// drag, the 20 ms lag of 50 Hz setpoints), which `limit_accel_xy` in AC_PosControl.cpp
+/// would otherwise clip along the path first, lengthening the stop.
+pub const AUTOPILOT_HEADROOM: f64 = 0.9;
+
+/// Largest horizontal acceleration of `trajectory` at `times` (s), m/s².
+fn peak_accel_xy_at(trajectory: &dyn Trajectory, times: impl Iterator<Item = f64>) -> f64 {
+    times.fold(0.0f64, |m, t| m.max(trajectory.state(t).from[2].xy().norm()))
+}
+
+/// `n + 1` times evenly from `t0` to `t1` (s), `n` the steps of at most `step_s`.
+fn times(t0: f64, t1: f64, step_s: f64) -> impl Iterator<Item = f64> {
+    let n = ((t1 - t0) / step_s).ceil().max(1.0) as usize;
+    (0..=n).map(move |k| t0 + (t1 - t0) * k as f64 / n as f64)
+}
+
+/// Whether the ramp of `kind` and `shape`, `length_s` long from plan time `start_s`, keeps
+/// every limit of `dynamics`' vehicle (checked every `step_s`), a total jerk within
+/// [`AUTOPILOT_HEADROOM`] × [`AUTOPILOT_JERK_MPS3`] (or [`OWN_JERK_MARGIN`] × the plan's own
+/// peak over the span, where that is higher) horizontally and vertically, and a horizontal
+/// acceleration within [`AUTOPILOT_HEADROOM`] × g·tan(tilt limit) (ArduCopter's own bound on
+/// it, `limit_accel_xy`; or the plan's own peak over the span, where that is higher).
+pub fn ramp_keeps_limits(
+    dynamics: &Dynamics,
+    trajectory: &dyn Trajectory,
+    kind: RampKind,
+    shape: RampShape,
+    start_s: f64,
+    length_s: f64,
+    step_s: f64,
+) -> Result<bool, RampError> {
+    let ramped = Ramped::new(trajectory, kind, shape, start_s, length_s);
+    let span_end = (start_s + 0.5 * length_s).min(trajectory.duration());
+    let (own_h, own_v) = peak_jerk(trajectory, start_s, span_end, step_s);
+    let (h, v) = peak_ramp_jerk(&ramped, step_s);
+    let jerk_bound =
+        |own: f64| (AUTOPILOT_HEADROOM * AUTOPILOT_JERK_MPS3).max(OWN_JERK_MARGIN * own) + 1e-9;
+    if h > jerk_bound(own_h) || v > jerk_bound(own_v) {
+        return Ok(false);
+    }
+    let vehicle = dynamics.vehicle();
+    let own_a = peak_accel_xy_at(trajectory, times(start_s, span_end, step_s));
+    let a_bound = (AUTOPILOT_HEADROOM * GRAVITY_MPS2 * vehicle.tilt_max_rad.tan()).max(own_a) + 1e-9;
+    if peak_accel_xy_at(&ramped, times(0.0, length_s, step_s)) > a_bound {
+        return Ok(false);
+    }
+    let settings = FeasibilitySettings {
+        step_s,
+        ..Default::default()
+    };
+    Ok(feasibility::check(dynamics, &ramped, &settings)?.feasible)
+}
 
 /// The shortest ramp from plan time `start_s` whose scaled trajectory keeps every limit
 /// of `dynamics`' vehicle, checked every `step_s` seconds, and whose total jerk
@@ -311,22 +362,10 @@ pub fn shortest_ramp(
     start_s: f64,
     step_s: f64,
 ) -> Result<RampChoice, RampError> {
-    let settings = FeasibilitySettings {
-        step_s,
-        ..Default::default()
-    };
-    let keeps_limits = |shape: RampShape, length_s: f64| -> Result<bool, RampError> {
-        let ramped = Ramped::new(trajectory, kind, shape, start_s, length_s);
-        let (own_h, own_v) = peak_jerk(
-            trajectory,
-            start_s,
-            (start_s + 0.5 * length_s).min(trajectory.duration()),
-            step_s,
-        );
-        let (h, v) = peak_ramp_jerk(&ramped, step_s);
-        let bound = |own: f64| AUTOPILOT_JERK_MPS3.max(OWN_JERK_MARGIN * own) + 1e-9;
-        let smooth = h <= bound(own_h) && v <= bound(own_v);
-        Ok(smooth && feasibility::check(dynamics, &ramped, &settings)?.feasible)
+    let keeps_limits = |shape: RampShape, length_s: f64| {
+        ramp_keeps_limits(
+            dynamics, trajectory, kind, shape, start_s, length_s, step_s,
+        )
     };
     let shapes: &[RampShape] = match kind {
         RampKind::Stop => &STOP_SHAPES,
