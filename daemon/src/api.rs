@@ -165,9 +165,18 @@ pub fn router(state: AppStateArc, max_concurrent: usize) -> Router {
         .route("/flight/abort", post(abort_flight))
         .route("/plans/{id}/path", get(get_plan_path))
         .route("/events", get(events))
+        // The web UI's live view and the exports (issue #15).
+        .route("/vehicle", get(vehicle))
+        .route("/plans/{id}/export.kml", get(export_kml))
+        .route("/plans/{id}/export.geojson", get(export_geojson))
+        .route("/plans/{id}/export.csv", get(export_csv))
+        .route("/plans/{id}/export.odm-geo.txt", get(export_odm_geo))
+        .route("/plans/{id}/export.colmap-images.txt", get(export_colmap))
         .route_layer(middleware::from_fn_with_state(state.clone(), require_token));
     Router::new()
         .route("/health", get(health))
+        // The web UI's files (no data: served without the token, see web.rs).
+        .merge(crate::web::router())
         .merge(authed)
         .fallback(|| async {
             ApiError::new(
@@ -376,7 +385,8 @@ async fn get_mission(
     Path(id): Path<String>,
 ) -> Result<Json<Value>, ApiError> {
     let id = checked_id(&id, Kind::Mission)?.to_string();
-    let (meta, bytes) = blocking(move || Ok(s.store.read(Kind::Mission, &id)?)).await?;
+    let st = s.clone();
+    let (meta, bytes) = blocking(move || Ok(st.store.read(Kind::Mission, &id)?)).await?;
     let doc: Value = serde_json::from_slice(&bytes).map_err(|e| {
         ApiError::new(
             StatusCode::INTERNAL_SERVER_ERROR,
@@ -384,7 +394,17 @@ async fn get_mission(
             format!("stored mission {} is not JSON: {e}", meta.id),
         )
     })?;
-    Ok(Json(json!({ "meta": meta_json(&meta), "mission": doc })))
+    let mut out = json!({ "meta": meta_json(&meta), "mission": doc });
+    // A shot's keyframes in its local frame (ENU, m; Horus files converted as `flightd
+    // plan` converts them), for the web UI's preview.
+    if let Ok(Mission::Shot(m)) = parse_mission(&String::from_utf8_lossy(&bytes), &s.presets) {
+        out["keyframes"] = m
+            .keyframes
+            .iter()
+            .map(|k| json!({ "t": k.t, "look_from": k.look_from, "look_at": k.look_at }))
+            .collect();
+    }
+    Ok(Json(out))
 }
 
 async fn delete_mission(
@@ -839,4 +859,203 @@ async fn get_plan_path(
     let id = checked_id(&id, Kind::Plan)?.to_string();
     let (_, bytes) = blocking(move || Ok(s.store.read(Kind::Path, &id)?)).await?;
     Ok(([(header::CONTENT_TYPE, "application/json")], bytes).into_response())
+}
+
+// ---- The web UI's live view and the exports (issue #15; `docs/api.md`, "Exports") ----
+
+/// `GET /vehicle`: where the vehicle is now, also in the current or last flight's frame.
+async fn vehicle(State(s): State<AppStateArc>) -> Result<Json<Value>, ApiError> {
+    let (age, m) = s.link.latest().ok_or_else(|| {
+        ApiError::new(
+            StatusCode::NOT_FOUND,
+            "no-vehicle",
+            "the link has published no vehicle state yet: is `flightd link` running on link.instance?",
+        )
+    })?;
+    let origin = s.flights.status().and_then(|f| f.origin);
+    let view = crate::link_monitor::VehicleView::of(&m, age, origin);
+    Ok(Json(
+        serde_json::to_value(view).expect("a vehicle view serialises"),
+    ))
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ExportQuery {
+    /// `LAT,LON,ALT_M`: the origin of a plan whose mission has none.
+    origin: Option<String>,
+}
+
+impl From<crate::exports::ExportError> for ApiError {
+    fn from(e: crate::exports::ExportError) -> Self {
+        use crate::exports::ExportError as E;
+        match e {
+            E::NoOrigin | E::BadOrigin(_) => ApiError {
+                path: Some("origin".into()),
+                ..ApiError::bad(e.to_string())
+            },
+            E::NoImages => ApiError::new(StatusCode::NOT_FOUND, "no-images", e.to_string()),
+            E::BadSample { .. } => {
+                ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, "store", e.to_string())
+            }
+        }
+    }
+}
+
+/// The plan's name and flight path, and the frame to place it with.
+async fn export_input(
+    s: AppStateArc,
+    id: String,
+    q: &ExportQuery,
+) -> Result<
+    (
+        String,
+        String,
+        planner_core::flight_path::FlightPath,
+        Option<planner_core::geo::Geodetic>,
+    ),
+    ApiError,
+> {
+    let id = checked_id(&id, Kind::Plan)?.to_string();
+    let origin = q
+        .origin
+        .as_deref()
+        .map(crate::exports::parse_origin)
+        .transpose()?;
+    blocking(move || {
+        let plan = s.store.find(Kind::Plan, &id)?;
+        let (_, bytes) = s.store.read(Kind::Path, &id).map_err(|e| match e {
+            StoreError::NotFound { .. } => ApiError::new(
+                StatusCode::NOT_FOUND,
+                "no-path",
+                "this plan has no flight path (a scan without a flyable trajectory): nothing to export",
+            ),
+            e => e.into(),
+        })?;
+        let path = planner_core::flight_path::FlightPath::from_json(&String::from_utf8_lossy(&bytes))
+            .map_err(|e| {
+                ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, "store", format!("stored flight path: {e}"))
+            })?;
+        Ok((id, plan.name, path, origin))
+    })
+    .await
+}
+
+/// A download: content type and a file name made of the plan's name.
+fn download(content_type: &'static str, name: &str, suffix: &str, body: String) -> Response {
+    let safe: String = name
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || "-_.".contains(c) {
+                c
+            } else {
+                '_'
+            }
+        })
+        .take(100)
+        .collect();
+    (
+        [
+            (header::CONTENT_TYPE, content_type.to_string()),
+            (
+                header::CONTENT_DISPOSITION,
+                format!("attachment; filename=\"{safe}{suffix}\""),
+            ),
+        ],
+        body,
+    )
+        .into_response()
+}
+
+async fn export_kml(
+    State(s): State<AppStateArc>,
+    Path(id): Path<String>,
+    Query(q): Query<ExportQuery>,
+) -> Result<Response, ApiError> {
+    let (_, name, path, origin) = export_input(s, id, &q).await?;
+    let frame = crate::exports::frame_of(&path, origin)?;
+    let kml = crate::exports::kml_tour(&name, &path, &frame);
+    Ok(download(
+        "application/vnd.google-earth.kml+xml",
+        &name,
+        ".kml",
+        kml,
+    ))
+}
+
+async fn export_geojson(
+    State(s): State<AppStateArc>,
+    Path(id): Path<String>,
+    Query(q): Query<ExportQuery>,
+) -> Result<Response, ApiError> {
+    let (id, name, path, origin) = export_input(s, id, &q).await?;
+    let frame = crate::exports::frame_of(&path, origin)?;
+    let g = crate::exports::geojson_paths(&name, &id, &path, &frame);
+    Ok(download(
+        "application/geo+json",
+        &name,
+        ".geojson",
+        g.to_string(),
+    ))
+}
+
+async fn export_odm_geo(
+    State(s): State<AppStateArc>,
+    Path(id): Path<String>,
+    Query(q): Query<ExportQuery>,
+) -> Result<Response, ApiError> {
+    let (_, name, path, origin) = export_input(s, id, &q).await?;
+    let frame = crate::exports::frame_of(&path, origin)?;
+    let text = crate::exports::odm_geo(&path, &frame)?;
+    Ok(download(
+        "text/plain; charset=utf-8",
+        &name,
+        "-geo.txt",
+        text,
+    ))
+}
+
+async fn export_colmap(
+    State(s): State<AppStateArc>,
+    Path(id): Path<String>,
+) -> Result<Response, ApiError> {
+    let q = ExportQuery { origin: None };
+    let (_, name, path, _) = export_input(s, id, &q).await?;
+    let text = crate::exports::colmap_images(&path)?;
+    Ok(download(
+        "text/plain; charset=utf-8",
+        &name,
+        "-images.txt",
+        text,
+    ))
+}
+
+/// `GET /plans/{id}/export.csv`: the report's samples (a plan made with `"samples": true`).
+async fn export_csv(
+    State(s): State<AppStateArc>,
+    Path(id): Path<String>,
+) -> Result<Response, ApiError> {
+    let id = checked_id(&id, Kind::Plan)?.to_string();
+    let (meta, bytes) = blocking(move || Ok(s.store.read(Kind::Plan, &id)?)).await?;
+    let report: Value = serde_json::from_slice(&bytes).map_err(|e| {
+        ApiError::new(
+            StatusCode::INTERNAL_SERVER_ERROR,
+            "store",
+            format!("stored plan {} is not JSON: {e}", meta.id),
+        )
+    })?;
+    let samples = report["samples"].as_array().ok_or_else(|| {
+        ApiError::new(
+            StatusCode::NOT_FOUND,
+            "no-samples",
+            "this plan was made without samples: plan the mission again with {\"samples\": true}",
+        )
+    })?;
+    let csv = crate::exports::samples_csv(samples)?;
+    Ok(download(
+        "text/csv; charset=utf-8",
+        &meta.name,
+        "-samples.csv",
+        csv,
+    ))
 }

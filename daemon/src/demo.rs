@@ -64,6 +64,14 @@ const EXAMPLE_MISSIONS: [(&str, &str); 3] = [
     ),
 ];
 
+/// The origin of the example missions (`examples/shots`, `examples/scans`): where the sim's
+/// vehicle starts when the demo serves.
+const EXAMPLES_HOME: planner_core::geo::Geodetic = planner_core::geo::Geodetic {
+    lat_deg: 37.427475,
+    lon_deg: -122.170251,
+    alt_m: 32.0,
+};
+
 /// The example scenes (name, contents).
 const EXAMPLE_SCENES: [(&str, &str); 1] = [(
     "shed-coarse",
@@ -240,9 +248,9 @@ fn run_in(args: &DemoArgs, dir: &Path) -> Result<bool, String> {
         Some(m) => Some(crate::demo_fly::read_mission(m)?),
         None => None,
     };
-    let home = fly
-        .as_ref()
-        .map_or(crate::demo_fly::SIM_DEFAULT_HOME, |f| f.home);
+    // Serving, the sim's vehicle waits at the example missions' origin, so the operator can
+    // fly them from the web UI; with --fly, on the ground below the mission's first pose.
+    let home = fly.as_ref().map_or(EXAMPLES_HOME, |f| f.home);
     let truth = dir.join("truth.jsonl");
     let mut sim_args = vec![
         "sim".to_string(),

@@ -109,6 +109,85 @@ struct Latest {
     error: Option<String>,
 }
 
+/// Where the vehicle is, for the web UI's live view (`GET /vehicle`).
+#[derive(Clone, Debug, Serialize)]
+pub struct VehicleView {
+    /// Age of the newest vehicle state, s (the link is alive below 0.2 s).
+    pub age_s: f64,
+    /// Whether the link is alive.
+    pub alive: bool,
+    /// Age of the global position (GLOBAL_POSITION_INT), s (`null`: never received).
+    pub position_age_s: Option<f64>,
+    /// Latitude, longitude (degrees, WGS84) and altitude above mean sea level (m).
+    pub lat_deg: f64,
+    /// Degrees.
+    pub lon_deg: f64,
+    /// m AMSL.
+    pub alt_amsl_m: f64,
+    /// Height above home, m.
+    pub relative_alt_m: f64,
+    /// Position ENU about the current (or last) flight's origin — the plan's frame — m;
+    /// `null` before a flight has an origin.
+    pub position_plan_m: Option<[f64; 3]>,
+    /// Velocity, ENU, m/s.
+    pub velocity_enu_mps: [f64; 3],
+    /// Horizontal and vertical speed, m/s.
+    pub speed_horizontal_mps: f64,
+    /// m/s, up positive.
+    pub speed_vertical_mps: f64,
+    /// Yaw, rad, counter-clockwise from east.
+    pub yaw_rad: f64,
+    /// Gimbal pitch, rad (0 level, negative down).
+    pub gimbal_pitch_rad: f64,
+    /// Armed.
+    pub armed: bool,
+    /// MAV_LANDED_STATE (1 on the ground, 2 in the air, 3 taking off, 4 landing).
+    pub landed_state: u32,
+    /// ArduCopter mode number.
+    pub custom_mode: u32,
+}
+
+impl VehicleView {
+    /// The view of a vehicle state `age_s` old, its position also in the frame about
+    /// `plan_origin` (the flight's origin) when given.
+    pub fn of(
+        m: &VehicleStateMsg,
+        age_s: f64,
+        plan_origin: Option<planner_core::geo::Geodetic>,
+    ) -> VehicleView {
+        use planner_core::geo::{Geodetic, LocalFrame};
+        let g = Geodetic::new(
+            m.position_global.lat_deg,
+            m.position_global.lon_deg,
+            m.position_global.alt_amsl_m,
+        );
+        let position_age_s = finite(m.global_position_age_s);
+        let position_plan_m = plan_origin
+            .filter(|_| position_age_s.is_some())
+            .and_then(|o| LocalFrame::new(o).ok())
+            .map(|f| f.to_enu(&g).into());
+        let v = m.velocity_enu_mps;
+        VehicleView {
+            age_s,
+            alive: age_s < ALIVE_WITHIN_S,
+            position_age_s,
+            lat_deg: g.lat_deg,
+            lon_deg: g.lon_deg,
+            alt_amsl_m: g.alt_m,
+            relative_alt_m: m.relative_alt_m,
+            position_plan_m,
+            velocity_enu_mps: v,
+            speed_horizontal_mps: v[0].hypot(v[1]),
+            speed_vertical_mps: v[2],
+            yaw_rad: m.attitude_rpy_rad[2],
+            gimbal_pitch_rad: m.gimbal_pitch_rad,
+            armed: m.armed != 0,
+            landed_state: m.landed_state,
+            custom_mode: m.custom_mode,
+        }
+    }
+}
+
 /// The watcher; stops its thread when dropped.
 pub struct LinkMonitor {
     instance: String,
@@ -143,6 +222,16 @@ impl LinkMonitor {
             stop,
             thread: Some(thread),
         }
+    }
+
+    /// The newest vehicle state and its age (s, as [`LinkMonitor::view`] counts it).
+    pub fn latest(&self) -> Option<(f64, VehicleStateMsg)> {
+        let latest = lock(&self.latest);
+        let now = hal::msg::monotonic_now_ns();
+        latest.msg.as_ref().map(|(received, m)| {
+            let by_stamp = now.saturating_sub(m.stamp_ns) as f64 * 1e-9;
+            (by_stamp.max(received.elapsed().as_secs_f64()), *m)
+        })
     }
 
     /// How the link stands now.
@@ -200,4 +289,38 @@ fn watch(instance: &str, latest: &Mutex<Latest>, stop: &AtomicBool) -> Result<()
         std::thread::sleep(Duration::from_millis(50));
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use planner_core::geo::{Geodetic, LocalFrame};
+
+    #[test]
+    fn the_vehicle_is_placed_in_the_flights_frame() {
+        let origin = Geodetic::new(37.427475, -122.170251, 32.0);
+        let frame = LocalFrame::new(origin).unwrap();
+        let at = frame.to_geodetic(&nalgebra::Vector3::new(10.0, -5.0, 7.0));
+        let mut m = VehicleStateMsg::unknown();
+        m.position_global = hal::msg::GeoOrigin {
+            lat_deg: at.lat_deg,
+            lon_deg: at.lon_deg,
+            alt_amsl_m: at.alt_m,
+        };
+        m.global_position_age_s = 0.05;
+        m.velocity_enu_mps = [3.0, 4.0, -1.0];
+        let v = VehicleView::of(&m, 0.01, Some(origin));
+        let p = v.position_plan_m.expect("in the plan's frame");
+        assert!(
+            (p[0] - 10.0).abs() < 1e-6 && (p[1] + 5.0).abs() < 1e-6 && (p[2] - 7.0).abs() < 1e-6
+        );
+        assert!((v.speed_horizontal_mps - 5.0).abs() < 1e-12);
+        assert_eq!(v.speed_vertical_mps, -1.0);
+        assert!(v.alive);
+        // No flight origin, or no position ever: no plan-frame position.
+        assert!(VehicleView::of(&m, 0.01, None).position_plan_m.is_none());
+        m.global_position_age_s = hal::msg::NEVER_S;
+        let stale = VehicleView::of(&m, 0.5, Some(origin));
+        assert!(stale.position_plan_m.is_none() && stale.position_age_s.is_none() && !stale.alive);
+    }
 }

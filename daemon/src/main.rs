@@ -12,6 +12,7 @@ mod config;
 mod daemon;
 mod demo;
 mod demo_fly;
+mod exports;
 mod flight;
 mod follower;
 mod follower_thread;
@@ -27,6 +28,7 @@ mod sim_cmd;
 mod stop_cmd;
 mod stop_line;
 mod store;
+mod web;
 
 /// Logs to stderr at `info`, or as `RUST_LOG` says, in colour only on a terminal (journald
 /// stores escape codes verbatim); a second call is a no-op. iceoryx2's own log (its

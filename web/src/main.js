@@ -1,0 +1,319 @@
+// The operator page: login (the API token, kept in sessionStorage), missions, the plan's
+// preview and feasibility plots, the flight and the exports. Everything comes from the
+// daemon's API (docs/api.md); nothing is loaded from elsewhere.
+
+import './style.css';
+import { api, token, setToken, whenUnauthorized, followEvents } from './api.js';
+import { $, showError, clearError, fmt } from './ui.js';
+import { ratios, pathSamples, progressCurve, sampleAt } from './feasibility.js';
+import { TopView } from './topview.js';
+import { View3D } from './view3d.js';
+import { feasibilityPlots, progressPlot } from './plots.js';
+import { Missions } from './missions.js';
+import { Flight } from './flight.js';
+
+const top = new TopView($('top'));
+const view3d = new View3D($('three'));
+let current = null; // {planId, report, samples, mission}
+let stopEvents = null;
+
+const flight = new Flight({
+  onVehicle: (p) => {
+    top.setVehicle(p);
+    view3d.setVehicle(p);
+  },
+});
+
+const missions = new Missions({
+  onSelect: (m) => {
+    if (!m) for (const id of ['plan-panel', 'preview-panel', 'plots-panel', 'exports-panel']) $(id).hidden = true;
+  },
+  onOpenPlan: (planId, m) => openPlan(planId, m),
+});
+
+// ---- Login ----
+
+function askToken(message) {
+  if (stopEvents) stopEvents();
+  stopEvents = null;
+  $('login').hidden = false;
+  if (message) showError('login-error', { message });
+  $('token').focus();
+}
+
+whenUnauthorized(() => {
+  setToken(null);
+  askToken('The daemon refused the token: type it again.');
+});
+
+$('login-form').addEventListener('submit', async (e) => {
+  e.preventDefault();
+  clearError('login-error');
+  setToken($('token').value.trim());
+  try {
+    await start();
+  } catch (err) {
+    if (err.status !== 401) showError('login-error', err);
+  }
+});
+
+$('logout').addEventListener('click', () => {
+  setToken(null);
+  location.reload();
+});
+
+async function start() {
+  const status = await api('GET', '/status');
+  $('login').hidden = true;
+  $('token').value = '';
+  showLink(status.link);
+  await missions.refresh();
+  await flight.load();
+  stopEvents = followEvents(
+    {
+      job: (j) => missions.jobEvent(j),
+      flight: (f) => flight.update(f),
+      status: (s) => showLink(s.link),
+      lagged: () => flight.load(),
+    },
+    (on) => {
+      $('events-state').textContent = `events: ${on ? 'on' : 'reconnecting'}`;
+      $('events-state').dataset.on = String(on);
+    },
+  );
+}
+
+function showLink(link) {
+  const el = $('link-state');
+  const st = link.state;
+  el.textContent = `link: ${link.alive ? (st ? st.link_status : 'alive') : 'not alive'}${st ? ` · GPS fix ${st.gps_fix_type} · battery ${st.battery_remaining_pct >= 0 ? `${st.battery_remaining_pct.toFixed(0)} %` : '?'}` : ''}`;
+  el.dataset.ok = String(!!(link.alive && st && st.link_status === 'connected'));
+}
+
+// ---- A plan: summary, preview, plots, exports ----
+
+async function openPlan(planId, mission) {
+  const report = await api('GET', `/plans/${planId}`);
+  let samples = null;
+  let worst = null;
+  if (report.kind === 'shot') {
+    try {
+      samples = (await api('GET', `/plans/${planId}/samples`)).samples;
+      worst = ratios(report, samples).worst;
+    } catch (e) {
+      if (e.code !== 'no-samples') throw e;
+    }
+  }
+  let path = null;
+  try {
+    path = await api('GET', `/plans/${planId}/path`);
+  } catch (e) {
+    if (e.status !== 404) throw e;
+  }
+  current = { planId, report, samples, mission, path };
+  summary(report, !!samples, !!path);
+  const along = path ? pathSamples(path) : [];
+  const shown = samples || along;
+  const images = path ? path.triggers_s.map((t) => sampleAt(along, t).p) : [];
+  const data = {
+    samples: shown,
+    worst,
+    keyframes: mission.keyframes || [],
+    images,
+    at: (t) => sampleAt(shown, t),
+  };
+  $('preview-panel').hidden = !shown.length;
+  const note = $('scan-note');
+  note.hidden = report.kind !== 'scan';
+  if (report.kind === 'scan') {
+    note.textContent = path
+      ? `Scan: the flight path and its ${images.length} image positions (yellow), from GET /plans/${planId}/path. The scan report carries no per-sample limits, scene mesh, image frusta or coverage map yet (issue #16), so the path is drawn uncoloured and those are not shown.`
+      : 'Scan: this plan has no flight path (no flyable trajectory); the scan report carries no path of its own yet (issue #16), so there is nothing to draw.';
+  }
+  if (shown.length) {
+    top.set(data);
+    view3d.set(data);
+    const end = shown[shown.length - 1].t;
+    $('time').max = String(end);
+    setTime(0);
+  }
+  plots(report, samples);
+  $('exports-panel').hidden = false;
+  flight.setPlan(path ? planId : null, report.feasible);
+  document.body.dataset.plan = planId;
+}
+
+function summary(report, hasSamples, hasPath) {
+  const box = $('summary');
+  box.textContent = '';
+  const h = document.createElement('p');
+  h.className = `verdict ${report.feasible ? 'ok' : 'bad'}`;
+  h.id = 'verdict';
+  if (report.kind === 'shot') {
+    const r = report.retime;
+    h.textContent = `${report.name} on ${report.vehicle}: ${report.feasible ? 'FEASIBLE' : 'INFEASIBLE'}, ${fmt(report.duration_s)} s`;
+    box.appendChild(h);
+    const p = document.createElement('p');
+    p.id = 'retime';
+    p.dataset.method = r.method;
+    p.textContent = `timing: ${r.method}${r.method !== 'none' ? `, ${fmt(r.duration_s)} s instead of the designed ${fmt(r.original_duration_s)} s (max rate change ${Math.round(r.max_sdot_deviation * 100)} %)` : ` (designed ${fmt(r.original_duration_s)} s)`}; uniform stretch ${fmt(r.stretch_duration_s)} s; fastest feasible ${fmt(r.fastest_duration_s)} s${r.reason ? `; ${r.reason}` : ''}`;
+    box.appendChild(p);
+  } else {
+    const plan = report.report && report.report.plan;
+    h.textContent = `${report.name} (scan): ${report.feasible ? 'FEASIBLE' : 'INFEASIBLE'}`;
+    box.appendChild(h);
+    if (plan) {
+      const p = document.createElement('p');
+      const fl = plan.flight || {};
+      p.textContent = `path ${plan.status}: ${fmt(plan.length_m, 0)} m of ${fmt(plan.budget_m, 0)} m budget, coverage ${fmt(plan.coverage_along_path, 0)} of ${fmt(plan.coverage_max, 0)} sr along the path; flight ${fl.status}${fl.message ? ` (${fl.message})` : ''}, ${fmt(fl.duration_s, 1)} s, ${fl.triggers} images, ${fl.stops} stops`;
+      box.appendChild(p);
+    }
+  }
+  const list = (title, items) => {
+    if (!items.length) return;
+    const d = document.createElement('details');
+    d.open = title.startsWith('violations');
+    d.innerHTML = `<summary>${title} (${items.length})</summary><ul></ul>`;
+    for (const x of items) {
+      const li = document.createElement('li');
+      li.textContent = x;
+      d.querySelector('ul').appendChild(li);
+    }
+    box.appendChild(d);
+  };
+  const viol = report.violations || (report.airspace && report.airspace.violations) || [];
+  list('violations', viol.map((v) => `${v.quantity}: ${fmt(v.t_start)}–${fmt(v.t_end)} s, worst ${fmt(v.worst)} ${v.unit} at ${fmt(v.t_worst)} s (limit ${fmt(v.limit)})`));
+  list('warnings', report.warnings || []);
+  if (report.kind === 'shot' && !hasSamples) {
+    const p = document.createElement('p');
+    p.className = 'note';
+    p.textContent = 'This plan was made without samples: plan again (the page asks for samples) to see the plots and the coloured paths.';
+    box.appendChild(p);
+  }
+  if (!hasPath) {
+    const p = document.createElement('p');
+    p.className = 'note';
+    p.textContent = 'No flight path: this plan cannot be flown or exported as a tour.';
+    box.appendChild(p);
+  }
+}
+
+function plots(report, samples) {
+  const box = $('plots');
+  box.textContent = '';
+  $('compare-state').textContent = '';
+  if (!samples || !samples.length) {
+    $('plots-panel').hidden = true;
+    return;
+  }
+  $('plots-panel').hidden = false;
+  for (const fig of feasibilityPlots(report, samples)) box.appendChild(fig);
+  const curves = [{ name: `flown (${report.retime.method})`, ...progressCurve(samples) }];
+  box.appendChild(progressPlot(report.retime, curves));
+  current.curves = curves;
+  $('compare').hidden = report.retime.method === 'none';
+}
+
+/** Plans the designed (`off`) and `stretch` timings of the same mission and adds their
+ *  progress curves to the progress plot. */
+$('compare').addEventListener('click', async () => {
+  const c = current;
+  const state = $('compare-state');
+  state.textContent = 'planning the designed and stretched timings…';
+  const curves = [...c.curves];
+  for (const mode of ['off', 'stretch']) {
+    const job = await missions.plan(c.mission, { samples: true, retime: mode }, { primary: false });
+    if (!job || job.state !== 'done') {
+      state.textContent = `the ${mode} timing could not be planned`;
+      return;
+    }
+    const s = (await api('GET', `/plans/${job.plan_id}/samples`)).samples;
+    curves.push({ name: mode === 'off' ? 'designed' : 'stretched', ...progressCurve(s) });
+  }
+  if (current !== c) return;
+  const old = $('plots').querySelector('.progress');
+  old.replaceWith(progressPlot(c.report.retime, curves));
+  state.textContent = 'designed, stretched and flown progress on one plot';
+});
+
+// ---- Scrub and play ----
+
+let playing = null;
+function setTime(t) {
+  $('time').value = String(t);
+  $('time-label').textContent = `${t.toFixed(2)} s`;
+  top.setTime(t);
+  view3d.setTime(t);
+}
+$('time').addEventListener('input', (e) => setTime(+e.target.value));
+$('play').addEventListener('click', () => {
+  if (playing) {
+    cancelAnimationFrame(playing);
+    playing = null;
+    $('play').textContent = '▶';
+    return;
+  }
+  $('play').textContent = '❚❚';
+  let last = performance.now();
+  const end = +$('time').max;
+  if (+$('time').value >= end) setTime(0);
+  const step = (now) => {
+    const t = Math.min(+$('time').value + (now - last) / 1000, end);
+    last = now;
+    setTime(t);
+    if (t < end) playing = requestAnimationFrame(step);
+    else {
+      playing = null;
+      $('play').textContent = '▶';
+    }
+  };
+  playing = requestAnimationFrame(step);
+});
+
+for (const b of document.querySelectorAll('.tabs button')) {
+  b.addEventListener('click', () => {
+    for (const x of document.querySelectorAll('.tabs button')) x.classList.toggle('on', x === b);
+    const three = b.dataset.view === '3d';
+    $('top').hidden = three;
+    $('three').hidden = !three;
+    view3d.show(three);
+    if (three && view3d.error) {
+      $('three-error').hidden = false;
+      $('three-error').textContent = view3d.error;
+    }
+    if (!three) top.draw();
+  });
+}
+
+// ---- Exports ----
+
+for (const b of document.querySelectorAll('[data-export]')) {
+  b.addEventListener('click', async () => {
+    clearError('export-error');
+    const kind = b.dataset.export;
+    const origin = $('export-origin').value.trim();
+    const q = origin && kind !== 'csv' && kind !== 'colmap-images.txt' ? `?origin=${encodeURIComponent(origin)}` : '';
+    try {
+      const r = await api('GET', `/plans/${current.planId}/export.${kind}${q}`, undefined, { raw: true });
+      const blob = await r.blob();
+      const name = (r.headers.get('Content-Disposition') || '').match(/filename="([^"]+)"/);
+      const a = document.createElement('a');
+      a.href = URL.createObjectURL(blob);
+      a.download = name ? name[1] : `plan.${kind}`;
+      document.body.appendChild(a);
+      a.click();
+      a.remove();
+      setTimeout(() => URL.revokeObjectURL(a.href), 10000);
+    } catch (e) {
+      showError('export-error', e, `${kind}: `);
+    }
+  });
+}
+
+// ---- Start ----
+
+if (token()) {
+  start().catch((e) => askToken(e.status === 401 ? null : e.message));
+} else {
+  askToken();
+}

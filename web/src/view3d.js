@@ -1,0 +1,151 @@
+// The 3-D view of a plan (three.js): look-from path coloured by the worst limit ratio per
+// sample, look-at path, keyframes, images (scans), the virtual camera's frustum at the
+// scrubbed time and the live vehicle. Plan frame ENU (x east, y north, z up, m) maps to
+// three's axes as (x, z, −y). Renders on demand (no loop), and only while shown.
+
+import * as THREE from 'three';
+import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
+import { ratioRgb } from './feasibility.js';
+
+const V = (p) => new THREE.Vector3(p[0], p[2], -p[1]);
+
+export class View3D {
+  constructor(container) {
+    this.container = container;
+    this.renderer = null;
+    this.error = null;
+    this.data = null;
+    this.t = 0;
+    this.visible = false;
+  }
+
+  /** Starts WebGL the first time the view is shown; false (with `error`) if it cannot. */
+  start() {
+    if (this.renderer || this.error) return !this.error;
+    try {
+      this.renderer = new THREE.WebGLRenderer({ antialias: true });
+    } catch (e) {
+      this.error = `the 3-D view needs WebGL, which this browser could not start (${e.message})`;
+      return false;
+    }
+    this.renderer.setPixelRatio(window.devicePixelRatio || 1);
+    this.container.appendChild(this.renderer.domElement);
+    this.scene = new THREE.Scene();
+    this.scene.background = new THREE.Color('#10161d');
+    this.view = new THREE.PerspectiveCamera(50, 1, 0.1, 5000);
+    this.controls = new OrbitControls(this.view, this.renderer.domElement);
+    this.controls.addEventListener('change', () => this.render());
+    this.scene.add(new THREE.AmbientLight(0xffffff, 1));
+    this.group = new THREE.Group();
+    this.scene.add(this.group);
+    this.virtual = new THREE.PerspectiveCamera(60, 16 / 9, 0.5, 10);
+    this.helper = new THREE.CameraHelper(this.virtual);
+    this.scene.add(this.virtual, this.helper);
+    this.vehicleMesh = new THREE.Mesh(
+      new THREE.SphereGeometry(0.8, 16, 12),
+      new THREE.MeshBasicMaterial({ color: 0xff5ad2 }),
+    );
+    this.vehicleMesh.visible = false;
+    this.scene.add(this.vehicleMesh);
+    new ResizeObserver(() => this.resize()).observe(this.container);
+    if (this.data) this.build();
+    return true;
+  }
+
+  show(on) {
+    this.visible = on;
+    if (on && this.start()) {
+      this.resize();
+    }
+  }
+
+  resize() {
+    if (!this.renderer) return;
+    const w = this.container.clientWidth;
+    const h = this.container.clientHeight;
+    if (!w || !h) return;
+    this.renderer.setSize(w, h);
+    this.view.aspect = w / h;
+    this.view.updateProjectionMatrix();
+    this.render();
+  }
+
+  set(data) {
+    this.data = data;
+    if (this.renderer) this.build();
+  }
+
+  build() {
+    this.group.clear();
+    const { samples, worst, keyframes, images } = this.data;
+    const from = [];
+    const colours = [];
+    samples.forEach((s, i) => {
+      from.push(...V(s.p).toArray());
+      colours.push(...(worst ? ratioRgb(worst[i]) : [0.9, 0.9, 0.9]));
+    });
+    const g1 = new THREE.BufferGeometry();
+    g1.setAttribute('position', new THREE.Float32BufferAttribute(from, 3));
+    g1.setAttribute('color', new THREE.Float32BufferAttribute(colours, 3));
+    this.group.add(new THREE.Line(g1, new THREE.LineBasicMaterial({ vertexColors: true })));
+    const g2 = new THREE.BufferGeometry().setFromPoints(samples.map((s) => V(s.look_at)));
+    this.group.add(new THREE.Line(g2, new THREE.LineBasicMaterial({ color: 0x5aa9ff })));
+    const kfGeo = new THREE.BoxGeometry(1, 1, 1);
+    for (const k of keyframes) {
+      const a = new THREE.Mesh(kfGeo, new THREE.MeshBasicMaterial({ color: 0xffffff, wireframe: true }));
+      a.position.copy(V(k.look_from));
+      const b = new THREE.Mesh(kfGeo, new THREE.MeshBasicMaterial({ color: 0x5aa9ff, wireframe: true }));
+      b.position.copy(V(k.look_at));
+      this.group.add(a, b);
+    }
+    if (images.length) {
+      const g3 = new THREE.BufferGeometry().setFromPoints(images.map(V));
+      this.group.add(new THREE.Points(g3, new THREE.PointsMaterial({ color: 0xffd24a, size: 0.8 })));
+    }
+    // The ground grid and the framing of the view.
+    const box = new THREE.Box3().setFromObject(this.group);
+    const size = box.getSize(new THREE.Vector3());
+    const centre = box.getCenter(new THREE.Vector3());
+    const span = Math.max(size.x, size.z, 10);
+    const grid = new THREE.GridHelper(Math.ceil(span * 1.4), 14, 0x2c3a48, 0x1f2a35);
+    grid.position.set(centre.x, Math.min(0, box.min.y), centre.z);
+    this.group.add(grid);
+    this.controls.target.copy(centre);
+    this.view.position.copy(centre).add(new THREE.Vector3(span * 0.8, span * 0.7, span * 0.9));
+    this.view.far = span * 20;
+    this.view.updateProjectionMatrix();
+    this.controls.update();
+    this.placeCamera();
+  }
+
+  setTime(t) {
+    this.t = t;
+    if (this.renderer && this.data) this.placeCamera();
+  }
+
+  placeCamera() {
+    const s = this.data.at(this.t);
+    if (!s) return;
+    const p = V(s.p);
+    const l = V(s.look_at);
+    this.virtual.position.copy(p);
+    this.virtual.far = Math.max(p.distanceTo(l), 2);
+    this.virtual.fov = this.data.vfov_deg || 40;
+    this.virtual.lookAt(l);
+    this.virtual.updateProjectionMatrix();
+    this.virtual.updateMatrixWorld();
+    this.helper.update();
+    this.render();
+  }
+
+  setVehicle(p) {
+    if (!this.renderer) return;
+    this.vehicleMesh.visible = !!p;
+    if (p) this.vehicleMesh.position.copy(V(p));
+    this.render();
+  }
+
+  render() {
+    if (this.renderer && this.visible) this.renderer.render(this.scene, this.view);
+  }
+}

@@ -1,0 +1,192 @@
+// The operator page in headless Chromium (playwright-core), against a running daemon, link
+// and simulated autopilot; run by tests/web_ui.rs, which starts and stops those.
+//
+// Environment: FLIGHTD_URL, FLIGHTD_TOKEN, SHOT (a Horus shot file), BAD (a mission file
+// the daemon refuses), SCREENSHOTS (a directory), CHROMIUM (the browser's executable).
+// Prints one JSON line of what it saw and exits 0, or prints the failure and exits 1.
+// Every wait is on a condition with a generous timeout; nothing sleeps.
+
+import { chromium } from 'playwright-core';
+import { readFileSync, mkdirSync } from 'node:fs';
+import { basename, join } from 'node:path';
+
+const env = (k) => {
+  const v = process.env[k];
+  if (!v) throw new Error(`${k} is not set (tests/web_ui.rs sets it)`);
+  return v;
+};
+const base = env('FLIGHTD_URL');
+const token = env('FLIGHTD_TOKEN');
+const shotPath = env('SHOT');
+const badPath = env('BAD');
+const shots = env('SCREENSHOTS');
+mkdirSync(shots, { recursive: true });
+
+const seen = { external: [], pageErrors: [] };
+const LONG = 120_000;
+
+function check(cond, what) {
+  if (!cond) throw new Error(`check failed: ${what}`);
+}
+
+async function login(page) {
+  await page.goto(`${base}/`);
+  await page.waitForSelector('#login:not([hidden])');
+  await page.fill('#token', token);
+  await page.click('#login-form button[type=submit]');
+  await page.waitForSelector('#login', { state: 'hidden' });
+}
+
+function watch(page) {
+  page.on('request', (r) => {
+    const u = r.url();
+    if (!u.startsWith(base) && !u.startsWith('blob:') && !u.startsWith('data:')) seen.external.push(u);
+  });
+  page.on('pageerror', (e) => seen.pageErrors.push(e.message));
+}
+
+/** The vehicle's plan-frame position as the page shows it, or null. */
+async function vehiclePos(page) {
+  const pos = await page.getAttribute('#vehicle-state', 'data-pos');
+  return pos ? JSON.parse(pos) : null;
+}
+
+const browser = await chromium.launch({
+  executablePath: env('CHROMIUM'),
+  args: ['--enable-unsafe-swiftshader', '--use-angle=swiftshader', '--no-sandbox'],
+});
+try {
+  const context = await browser.newContext({ viewport: { width: 1280, height: 900 }, acceptDownloads: true });
+  const page = await context.newPage();
+  page.setDefaultTimeout(LONG);
+  watch(page);
+
+  // Login: a wrong token is refused, the right one kept for the session.
+  await page.goto(`${base}/`);
+  await page.waitForSelector('#login:not([hidden])');
+  await page.screenshot({ path: join(shots, '01-login.png') });
+  await page.fill('#token', 'not-the-token');
+  await page.click('#login-form button[type=submit]');
+  await page.waitForSelector('#login-error:not([hidden])');
+  await page.fill('#token', token);
+  await page.click('#login-form button[type=submit]');
+  await page.waitForSelector('#login', { state: 'hidden' });
+  check((await page.evaluate(() => sessionStorage.getItem('flightd-token'))) === token, 'the token is kept in sessionStorage');
+  await page.waitForSelector('#link-state[data-ok="true"]');
+
+  // A bad file: the error names the field; the list does not change.
+  const before = await page.locator('#missions li').count();
+  await page.setInputFiles('#file', badPath);
+  await page.waitForSelector('#upload-error:not([hidden])');
+  const badText = await page.textContent('#upload-error');
+  const badField = await page.textContent('#upload-error .field code');
+  check(badField.length > 0, `the error names a field: ${badText}`);
+  check((await page.locator('#missions li').count()) === before, 'a refused file adds no mission');
+  await page.screenshot({ path: join(shots, '02-bad-file.png') });
+
+  // The shot, dropped on the drop zone: uploaded, planned (progress bar), retimed.
+  const text = readFileSync(shotPath, 'utf8');
+  const dt = await page.evaluateHandle(([t, name]) => {
+    const d = new DataTransfer();
+    d.items.add(new File([t], name, { type: 'application/json' }));
+    return d;
+  }, [text, basename(shotPath)]);
+  await page.dispatchEvent('#drop', 'drop', { dataTransfer: dt });
+  await page.waitForSelector('#job-progress:not([hidden])');
+  await page.waitForSelector('#verdict');
+  check(!(await page.isVisible('#upload-error')), 'the shot was accepted');
+  check((await page.locator('#missions li').count()) === before + 1, 'the shot is listed');
+  const verdict = await page.textContent('#verdict');
+  const method = await page.getAttribute('#retime', 'data-method');
+  check(method === 'progress-curve', `the shot is retimed (method ${method})`);
+  const jobState = await page.getAttribute('#job-progress', 'data-state');
+  check(jobState === 'done', `the job ended done (${jobState})`);
+
+  // Plots: thrust, speed, tilt, gimbal, progress; limit lines on the four feasibility plots.
+  const plots = await page.$$eval('.plot', (figs) => figs.map((f) => ({
+    title: f.dataset.title,
+    limits: f.querySelectorAll('.limit').length,
+    series: f.querySelectorAll('.series').length,
+  })));
+  check(plots.length === 5, `five plots (${JSON.stringify(plots)})`);
+  for (const p of plots.slice(0, 4)) check(p.limits > 0 && p.series > 0, `limit lines and curves on ${p.title}`);
+  check(plots[4].series >= 1, 'a progress curve');
+  await page.locator('#plots-panel').scrollIntoViewIfNeeded();
+  await page.screenshot({ path: join(shots, '03-plots.png'), fullPage: true });
+
+  // Preview: scrub half way; the 3-D view.
+  await page.locator('#preview-panel').scrollIntoViewIfNeeded();
+  await page.$eval('#time', (el) => {
+    el.value = String(+el.max / 2);
+    el.dispatchEvent(new Event('input'));
+  });
+  const label = await page.textContent('#time-label');
+  check(label !== '0.00 s', `scrubbed to ${label}`);
+  await page.screenshot({ path: join(shots, '04-top-view.png') });
+  await page.click('.tabs button[data-view="3d"]');
+  const webgl = await page.waitForFunction(() => document.querySelector('#three canvas') || !document.getElementById('three-error').hidden);
+  const view3d = (await page.$('#three canvas')) ? 'webgl' : await page.textContent('#three-error');
+  await page.screenshot({ path: join(shots, '05-3d-view.png') });
+  await webgl.dispose();
+  await page.click('.tabs button[data-view="top"]');
+
+  // Fly: the vehicle moves on the preview; full stop; the vehicle stops.
+  await page.click('#fly');
+  await page.waitForFunction(() => ['takeoff', 'transit', 'shot'].includes(document.getElementById('phase').textContent));
+  await page.waitForFunction(() => document.getElementById('phase').textContent === 'shot', null, { timeout: LONG });
+  const p0 = await vehiclePos(page);
+  check(p0, 'the vehicle shows in the plan frame');
+  await page.waitForFunction(
+    (p) => {
+      const s = document.getElementById('vehicle-state').dataset.pos;
+      if (!s) return false;
+      const q = JSON.parse(s);
+      return Math.hypot(q[0] - p[0], q[1] - p[1], q[2] - p[2]) > 2;
+    },
+    p0,
+    { timeout: LONG },
+  );
+  const p1 = await vehiclePos(page);
+  await page.screenshot({ path: join(shots, '06-flying.png') });
+  await page.click('#full-stop');
+  await page.waitForSelector('#stop-banner.stopped', { timeout: LONG });
+  await page.waitForSelector('#vehicle-state[data-rest="true"]', { timeout: LONG });
+  await page.waitForSelector('#stop-banner.stopped.rest', { timeout: LONG });
+  const banner = await page.textContent('#stop-banner');
+  const phase = await page.textContent('#phase');
+  check(phase === 'stopped', `the flight ended stopped (${phase})`);
+  await page.screenshot({ path: join(shots, '07-stopped.png') });
+
+  // Phone size: the full-stop control is on screen without scrolling.
+  const phone = await browser.newContext({ viewport: { width: 390, height: 844 }, hasTouch: true, isMobile: true });
+  const pp = await phone.newPage();
+  pp.setDefaultTimeout(LONG);
+  watch(pp);
+  await login(pp);
+  await pp.waitForSelector('#stop-banner.stopped');
+  const box = await pp.locator('#full-stop').boundingBox();
+  const scrollY = await pp.evaluate(() => window.scrollY);
+  const onTop = await pp.evaluate(() => {
+    const b = document.getElementById('full-stop').getBoundingClientRect();
+    return document.elementFromPoint(b.x + b.width / 2, b.y + b.height / 2) === document.getElementById('full-stop');
+  });
+  check(scrollY === 0, 'not scrolled');
+  check(box && box.x >= 0 && box.y >= 0 && box.x + box.width <= 390 && box.y + box.height <= 844, `the full stop is inside the 390×844 viewport: ${JSON.stringify(box)}`);
+  check(box.height >= 60 && box.width >= 200, `the full stop is large: ${JSON.stringify(box)}`);
+  check(onTop, 'nothing covers the full stop');
+  await pp.screenshot({ path: join(shots, '08-phone.png') });
+  // And it stays on screen when the page is scrolled.
+  await pp.evaluate(() => window.scrollTo(0, document.body.scrollHeight));
+  const box2 = await pp.locator('#full-stop').boundingBox();
+  check(box2.y + box2.height <= 844 && box2.y >= 0, 'the full stop stays on screen when scrolled');
+  await phone.close();
+
+  check(seen.external.length === 0, `nothing loaded from outside the daemon: ${seen.external.join(', ')}`);
+  check(seen.pageErrors.length === 0, `no script errors: ${seen.pageErrors.join(' | ')}`);
+  console.log(JSON.stringify({ ok: true, verdict, method, plots, view3d, badText, moved: [p0, p1], banner, phone: box }));
+} catch (e) {
+  console.log(JSON.stringify({ ok: false, error: String(e && e.stack ? e.stack : e), seen }));
+  process.exitCode = 1;
+} finally {
+  await browser.close();
+}
