@@ -42,6 +42,7 @@ export class Flight {
   async start() {
     clearError('flight-error');
     $('refusals').textContent = '';
+    $('preflight').textContent = '';
     $('stop-banner').hidden = true;
     try {
       const r = await api('POST', '/flights', { plan_id: this.plan }, { raw: 'conflict' });
@@ -60,6 +61,7 @@ export class Flight {
   }
 
   showRefusals(r) {
+    $('preflight').textContent = '';
     const box = $('refusals');
     box.innerHTML = '<h3>The preflight refused the flight; nothing moved</h3><table><thead><tr><th>check</th><th>why</th></tr></thead><tbody></tbody></table>';
     for (const x of r.refusals) {
@@ -104,6 +106,12 @@ export class Flight {
     $('follower').textContent = fo ? `· follower ${fo.state}, time scale ${fmt(fo.time_scale)}, plan time ${fmt(fo.plan_time_s, 1)} s` : '';
     $('flight-progress').value = f.progress || 0;
     $('flight-progress-label').textContent = `${Math.round((f.progress || 0) * 100)} % of ${fmt(f.plan_duration_s, 1)} s · flight ${f.id} of ${f.mission}`;
+    // The preflight passed once the flight is past it.
+    if (f.phase !== 'preflight' && f.phase !== 'refused') {
+      $('preflight').textContent = `preflight of flight ${f.id}: every check passed`;
+      $('preflight').className = 'ok';
+      $('refusals').textContent = '';
+    }
     const ol = $('phases');
     ol.textContent = '';
     for (const p of f.phases || []) {

@@ -114,7 +114,8 @@ async function openPlan(planId, mission) {
   summary(report, !!samples, !!path);
   const along = path ? pathSamples(path) : [];
   const shown = samples || along;
-  const images = path ? path.triggers_s.map((t) => sampleAt(along, t).p) : [];
+  // The planned image poses: the camera at each trigger time of the path (scans).
+  const images = path ? path.triggers_s.map((t) => sampleAt(along, t)) : [];
   const data = {
     samples: shown,
     worst,
@@ -230,6 +231,7 @@ $('compare').addEventListener('click', async () => {
     const s = (await api('GET', `/plans/${job.plan_id}/samples`)).samples;
     curves.push({ name: mode === 'off' ? 'designed' : 'stretched', ...progressCurve(s) });
   }
+  await missions.listPlans();
   if (current !== c) return;
   const old = $('plots').querySelector('.progress');
   old.replaceWith(progressPlot(c.report.retime, curves));

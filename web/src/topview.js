@@ -106,7 +106,7 @@ export class TopView {
       g.stroke();
     });
     g.fillStyle = '#ffd24a';
-    for (const p of images) g.fillRect(X(p) - 2, Y(p) - 2, 4, 4);
+    for (const { p } of images) g.fillRect(X(p) - 2, Y(p) - 2, 4, 4);
     this.camera(g, X, Y, scale);
     // The vehicle: its trail and where it is now.
     if (this.trail.length > 1) {
@@ -160,7 +160,9 @@ export class TopView {
     if (!s) return;
     const half = (this.data.hfov_rad || (70 * Math.PI) / 180) / 2;
     const yaw = Math.atan2(s.look_at[1] - s.p[1], s.look_at[0] - s.p[0]);
-    const len = Math.max(Math.hypot(s.look_at[0] - s.p[0], s.look_at[1] - s.p[1]), 30 / scale);
+    // To the look-at point, but no longer than a fifth of the view (far look-at points).
+    const span = Math.max(this.bounds[2] - this.bounds[0], this.bounds[3] - this.bounds[1]);
+    const len = Math.max(Math.min(Math.hypot(s.look_at[0] - s.p[0], s.look_at[1] - s.p[1]), span / 5), 30 / scale);
     const a = [s.p[0] + len * Math.cos(yaw - half), s.p[1] + len * Math.sin(yaw - half)];
     const b = [s.p[0] + len * Math.cos(yaw + half), s.p[1] + len * Math.sin(yaw + half)];
     g.fillStyle = 'rgba(255,255,255,0.15)';

@@ -9,6 +9,27 @@ import { ratioRgb } from './feasibility.js';
 
 const V = (p) => new THREE.Vector3(p[0], p[2], -p[1]);
 
+/** Depth of an image's frustum as drawn, m; its horizontal and vertical fields of view, deg. */
+const IMAGE_DEPTH_M = 2;
+const IMAGE_HFOV_DEG = 60;
+const IMAGE_VFOV_DEG = 40;
+
+/** A small frustum per planned image (scans): apex at the camera, towards its look-at. */
+function imageFrusta(images) {
+  const cam = new THREE.PerspectiveCamera(IMAGE_VFOV_DEG, Math.tan((IMAGE_HFOV_DEG * Math.PI) / 360) / Math.tan((IMAGE_VFOV_DEG * Math.PI) / 360), 0.01, IMAGE_DEPTH_M);
+  const pts = [];
+  for (const im of images) {
+    cam.position.copy(V(im.p));
+    cam.lookAt(V(im.look_at));
+    cam.updateMatrixWorld();
+    cam.updateProjectionMatrix();
+    const corners = [[-1, -1], [1, -1], [1, 1], [-1, 1]].map(([x, y]) => new THREE.Vector3(x, y, 1).unproject(cam));
+    for (let k = 0; k < 4; k++) pts.push(cam.position.clone(), corners[k], corners[k], corners[(k + 1) % 4]);
+  }
+  const g = new THREE.BufferGeometry().setFromPoints(pts);
+  return new THREE.LineSegments(g, new THREE.LineBasicMaterial({ color: 0xffd24a }));
+}
+
 export class View3D {
   constructor(container) {
     this.container = container;
@@ -98,10 +119,7 @@ export class View3D {
       b.position.copy(V(k.look_at));
       this.group.add(a, b);
     }
-    if (images.length) {
-      const g3 = new THREE.BufferGeometry().setFromPoints(images.map(V));
-      this.group.add(new THREE.Points(g3, new THREE.PointsMaterial({ color: 0xffd24a, size: 0.8 })));
-    }
+    if (images.length) this.group.add(imageFrusta(images));
     // The ground grid and the framing of the view.
     const box = new THREE.Box3().setFromObject(this.group);
     const size = box.getSize(new THREE.Vector3());

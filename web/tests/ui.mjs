@@ -114,6 +114,25 @@ try {
   await page.locator('#plots-panel').scrollIntoViewIfNeeded();
   await page.screenshot({ path: join(shots, '03-plots.png'), fullPage: true });
 
+  // The designed and stretched timings planned too: three progress curves on one plot.
+  await page.click('#compare');
+  await page.waitForFunction(() => document.querySelectorAll('.plot.progress .series').length === 3);
+  // The designed timing breaks the climb limit: its plots highlight the violations.
+  await page.click('#plans li button:has-text("timing off")');
+  await page.waitForFunction(() => document.getElementById('retime')?.dataset.method === 'none');
+  const violations = await page.locator('.plot .violation').count();
+  const overLimit = await page.locator('.plot .over').count();
+  check(violations > 0 && overLimit > 0, `the design's violations are highlighted (${violations} intervals, ${overLimit} curves)`);
+  await page.screenshot({ path: join(shots, '03b-designed-violations.png'), fullPage: true });
+  // The preflight refuses to fly it, saying why; nothing moves.
+  await page.click('#fly');
+  await page.waitForSelector('#refusals table');
+  const refusal = await page.textContent('#refusals');
+  check(refusal.includes('plan') && refusal.includes('infeasible'), `the refusal names the plan check: ${refusal}`);
+  // Back to the retimed plan, which flies.
+  await page.click("#plans li button:has-text(\"timing the mission's\")");
+  await page.waitForFunction(() => document.getElementById('retime')?.dataset.method === 'progress-curve');
+
   // Preview: scrub half way; the 3-D view.
   await page.locator('#preview-panel').scrollIntoViewIfNeeded();
   await page.$eval('#time', (el) => {
@@ -134,6 +153,12 @@ try {
   await page.click('#fly');
   await page.waitForFunction(() => ['takeoff', 'transit', 'shot'].includes(document.getElementById('phase').textContent));
   await page.waitForFunction(() => document.getElementById('phase').textContent === 'shot', null, { timeout: LONG });
+  check((await page.textContent('#preflight')).includes('every check passed'), 'the preflight passed');
+  // Pause: the follower comes to rest on the path; resume.
+  await page.click('#pause');
+  await page.waitForFunction(() => document.getElementById('follower').textContent.includes('follower paused'));
+  await page.click('#resume');
+  await page.waitForFunction(() => document.getElementById('follower').textContent.includes('follower flying'));
   const p0 = await vehiclePos(page);
   check(p0, 'the vehicle shows in the plan frame');
   await page.waitForFunction(
@@ -147,7 +172,8 @@ try {
     { timeout: LONG },
   );
   const p1 = await vehiclePos(page);
-  await page.screenshot({ path: join(shots, '06-flying.png') });
+  await page.locator('#preview-panel').scrollIntoViewIfNeeded();
+  await page.screenshot({ path: join(shots, '06-flying.png'), fullPage: true });
   await page.click('#full-stop');
   await page.waitForSelector('#stop-banner.stopped', { timeout: LONG });
   await page.waitForSelector('#vehicle-state[data-rest="true"]', { timeout: LONG });
@@ -156,6 +182,11 @@ try {
   const phase = await page.textContent('#phase');
   check(phase === 'stopped', `the flight ended stopped (${phase})`);
   await page.screenshot({ path: join(shots, '07-stopped.png') });
+
+  // Exports from the page: a KML download named after the mission.
+  const [download] = await Promise.all([page.waitForEvent('download'), page.click('[data-export="kml"]')]);
+  const kmlName = download.suggestedFilename();
+  check(kmlName.endsWith('.kml'), `a KML download (${kmlName})`);
 
   // Phone size: the full-stop control is on screen without scrolling.
   const phone = await browser.newContext({ viewport: { width: 390, height: 844 }, hasTouch: true, isMobile: true });
@@ -183,7 +214,7 @@ try {
 
   check(seen.external.length === 0, `nothing loaded from outside the daemon: ${seen.external.join(', ')}`);
   check(seen.pageErrors.length === 0, `no script errors: ${seen.pageErrors.join(' | ')}`);
-  console.log(JSON.stringify({ ok: true, verdict, method, plots, view3d, badText, moved: [p0, p1], banner, phone: box }));
+  console.log(JSON.stringify({ ok: true, verdict, method, plots, violations, refusal, kmlName, view3d, badText, moved: [p0, p1], banner, phone: box }));
 } catch (e) {
   console.log(JSON.stringify({ ok: false, error: String(e && e.stack ? e.stack : e), seen }));
   process.exitCode = 1;
