@@ -179,6 +179,7 @@ fn an_operator_uploads_plans_flies_and_stops_a_shot_in_the_browser() {
         "02-bad-file",
         "03-plots",
         "04-top-view",
+        "04b-side-view",
         "05-3d-view",
         "06-flying",
         "07-stopped",

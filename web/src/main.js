@@ -13,13 +13,15 @@ import { Missions } from './missions.js';
 import { Flight } from './flight.js';
 
 const top = new TopView($('top'));
+const side = new TopView($('side'), 'side');
+const flat = [top, side];
 const view3d = new View3D($('three'));
 let current = null; // {planId, report, samples, mission}
 let stopEvents = null;
 
 const flight = new Flight({
   onVehicle: (p) => {
-    top.setVehicle(p);
+    for (const v of flat) v.setVehicle(p);
     view3d.setVehicle(p);
   },
 });
@@ -132,7 +134,7 @@ async function openPlan(planId, mission) {
       : 'Scan: this plan has no flight path (no flyable trajectory); the scan report carries no path of its own yet (issue #16), so there is nothing to draw.';
   }
   if (shown.length) {
-    top.set(data);
+    for (const v of flat) v.set(data);
     view3d.set(data);
     const end = shown[shown.length - 1].t;
     $('time').max = String(end);
@@ -213,29 +215,49 @@ function plots(report, samples) {
   box.appendChild(progressPlot(report.retime, curves));
   current.curves = curves;
   $('compare').hidden = report.retime.method === 'none';
+  refreshProgress(current).catch((e) => showError('plan-error', e));
 }
 
-/** Plans the designed (`off`) and `stretch` timings of the same mission and adds their
- *  progress curves to the progress plot. */
+/**
+ * The progress curves of the other timings of the same mission already planned with
+ * samples: the designed (`retime: off`) and the uniformly stretched (`stretch`) ones.
+ */
+async function comparisonCurves(c) {
+  const { plans } = await api('GET', '/plans');
+  const out = [];
+  for (const [mode, name] of [['off', 'designed'], ['stretch', 'stretched']]) {
+    const p = plans.find((x) => x.details.mission_id === c.mission.id && x.id !== c.planId && x.details.options && x.details.options.retime === mode && x.details.options.samples);
+    if (!p) continue;
+    const s = (await api('GET', `/plans/${p.id}/samples`)).samples;
+    out.push({ name, ...progressCurve(s) });
+  }
+  return out;
+}
+
+/** Redraws the progress plot with the flown curve and the other timings planned. */
+async function refreshProgress(c) {
+  const curves = [...c.curves, ...(await comparisonCurves(c))];
+  if (current !== c) return curves.length;
+  const old = $('plots').querySelector('.progress');
+  if (old) old.replaceWith(progressPlot(c.report.retime, curves));
+  return curves.length;
+}
+
+/** Plans the designed and stretched timings of the same mission to compare. */
 $('compare').addEventListener('click', async () => {
   const c = current;
   const state = $('compare-state');
   state.textContent = 'planning the designed and stretched timings…';
-  const curves = [...c.curves];
   for (const mode of ['off', 'stretch']) {
     const job = await missions.plan(c.mission, { samples: true, retime: mode }, { primary: false });
     if (!job || job.state !== 'done') {
       state.textContent = `the ${mode} timing could not be planned`;
       return;
     }
-    const s = (await api('GET', `/plans/${job.plan_id}/samples`)).samples;
-    curves.push({ name: mode === 'off' ? 'designed' : 'stretched', ...progressCurve(s) });
   }
   await missions.listPlans();
-  if (current !== c) return;
-  const old = $('plots').querySelector('.progress');
-  old.replaceWith(progressPlot(c.report.retime, curves));
-  state.textContent = 'designed, stretched and flown progress on one plot';
+  const n = await refreshProgress(c);
+  state.textContent = `${n} timings on the progress plot`;
 });
 
 // ---- Scrub and play ----
@@ -244,7 +266,7 @@ let playing = null;
 function setTime(t) {
   $('time').value = String(t);
   $('time-label').textContent = `${t.toFixed(2)} s`;
-  top.setTime(t);
+  for (const v of flat) v.setTime(t);
   view3d.setTime(t);
 }
 $('time').addEventListener('input', (e) => setTime(+e.target.value));
@@ -276,14 +298,15 @@ for (const b of document.querySelectorAll('.tabs button')) {
   b.addEventListener('click', () => {
     for (const x of document.querySelectorAll('.tabs button')) x.classList.toggle('on', x === b);
     const three = b.dataset.view === '3d';
-    $('top').hidden = three;
+    $('top').hidden = b.dataset.view !== 'top';
+    $('side').hidden = b.dataset.view !== 'side';
     $('three').hidden = !three;
     view3d.show(three);
     if (three && view3d.error) {
       $('three-error').hidden = false;
       $('three-error').textContent = view3d.error;
     }
-    if (!three) top.draw();
+    if (!three) for (const v of flat) v.draw();
   });
 }
 

@@ -183,7 +183,7 @@ export function progressPlot(retime, curves) {
   const markers = [];
   const add = (name, v) => Number.isFinite(v) && markers.push({ t: v, name: `${name} ${v.toFixed(2)} s` });
   add('designed', retime.original_duration_s);
-  add('flown', retime.duration_s);
+  if (retime.duration_s !== retime.original_duration_s) add('flown', retime.duration_s);
   if (retime.stretch_duration_s !== retime.duration_s) add('stretch', retime.stretch_duration_s);
   const fig = plot({
     title: `Progress along the path (retime: ${retime.method})`,

@@ -1,13 +1,32 @@
-// The top view of a plan: look-from and look-at paths in the local frame (x east, y north,
-// m) on a canvas, the look-from path coloured by the worst limit ratio per sample, the
+// The top view (x east, y north, m) and the side view (along the look-from path's main
+// horizontal direction against height, m) of a plan in its local frame, on a canvas: the look-from path coloured by the worst limit ratio per sample, the
 // keyframes marked, the camera's horizontal field of view at the scrubbed time, images
 // (scans), and the live vehicle with its trail.
 
 import { ratioColour } from './feasibility.js';
 
+/** The horizontal unit direction along which a path spreads most (principal axis), [e, n]. */
+function mainDirection(points) {
+  const n = points.length || 1;
+  const mx = points.reduce((a, p) => a + p[0], 0) / n;
+  const my = points.reduce((a, p) => a + p[1], 0) / n;
+  let [sxx, syy, sxy] = [0, 0, 0];
+  for (const p of points) {
+    sxx += (p[0] - mx) ** 2;
+    syy += (p[1] - my) ** 2;
+    sxy += (p[0] - mx) * (p[1] - my);
+  }
+  if (sxx + syy < 1e-6) return [1, 0];
+  const angle = 0.5 * Math.atan2(2 * sxy, sxx - syy);
+  return [Math.cos(angle), Math.sin(angle)];
+}
+
 export class TopView {
-  constructor(canvas) {
+  /** `mode`: `top` (east, north) or `side` (along the path's main direction, up). */
+  constructor(canvas, mode = 'top') {
     this.canvas = canvas;
+    this.mode = mode;
+    this.proj = (p) => [p[0], p[1]];
     this.data = null;
     this.t = 0;
     this.vehicle = null;
@@ -20,11 +39,17 @@ export class TopView {
     this.data = data;
     this.trail = [];
     this.vehicle = null;
+    if (this.mode === 'side') {
+      const d = mainDirection(data.samples.map((x) => x.p));
+      this.direction = d;
+      this.proj = (p) => [p[0] * d[0] + p[1] * d[1], p[2]];
+    }
     const pts = [];
     for (const s of data.samples) pts.push(s.p, s.look_at);
     for (const k of data.keyframes) pts.push(k.look_from, k.look_at);
     let [x0, y0, x1, y1] = [Infinity, Infinity, -Infinity, -Infinity];
-    for (const p of pts) {
+    for (const q of pts) {
+      const p = this.proj(q);
       x0 = Math.min(x0, p[0]);
       x1 = Math.max(x1, p[0]);
       y0 = Math.min(y0, p[1]);
@@ -45,7 +70,7 @@ export class TopView {
     this.vehicle = p;
     if (p) {
       const last = this.trail[this.trail.length - 1];
-      if (!last || Math.hypot(p[0] - last[0], p[1] - last[1]) > 0.2) this.trail.push(p);
+      if (!last || Math.hypot(p[0] - last[0], p[1] - last[1], p[2] - last[2]) > 0.2) this.trail.push(p);
       if (this.trail.length > 2000) this.trail.shift();
     }
     this.draw();
@@ -68,9 +93,11 @@ export class TopView {
     const scale = Math.min(w / (x1 - x0), h / (y1 - y0));
     const ox = (w - scale * (x1 - x0)) / 2;
     const oy = (h - scale * (y1 - y0)) / 2;
-    const X = (p) => ox + (p[0] - x0) * scale;
-    const Y = (p) => h - (oy + (p[1] - y0) * scale);
-    this.grid(g, w, h, scale, X, Y);
+    const gx = (p) => ox + (p[0] - x0) * scale;
+    const gy = (p) => h - (oy + (p[1] - y0) * scale);
+    this.grid(g, w, h, scale, gx, gy);
+    const X = (p) => gx(this.proj(p));
+    const Y = (p) => gy(this.proj(p));
     const { samples, worst, keyframes, images } = this.data;
     // Look-at path: thin, dashed.
     g.setLineDash([4, 3]);
@@ -107,7 +134,7 @@ export class TopView {
     });
     g.fillStyle = '#ffd24a';
     for (const { p } of images) g.fillRect(X(p) - 2, Y(p) - 2, 4, 4);
-    this.camera(g, X, Y, scale);
+    this.camera(g, gx, gy, scale);
     // The vehicle: its trail and where it is now.
     if (this.trail.length > 1) {
       g.strokeStyle = '#ff5ad2';
@@ -151,33 +178,40 @@ export class TopView {
       g.stroke();
       g.fillText(`${y} m`, 2, Y([0, y]) - 2);
     }
-    g.fillText('N ↑  (x east, y north, m)', w - 150, 14);
+    if (this.mode === 'top') g.fillText('N ↑  (x east, y north, m)', w - 150, 14);
+    else {
+      const deg = ((90 - (Math.atan2(this.direction[1], this.direction[0]) * 180) / Math.PI) + 360) % 360;
+      g.fillText(`side: along heading ${deg.toFixed(0)}° → , up ↑ (m)`, w - 210, 14);
+    }
   }
 
   /** The virtual camera at the scrubbed time: its position and horizontal field of view. */
-  camera(g, X, Y, scale) {
+  camera(g, gx, gy, scale) {
     const s = this.data.at(this.t);
     if (!s) return;
-    const half = (this.data.hfov_rad || (70 * Math.PI) / 180) / 2;
-    const yaw = Math.atan2(s.look_at[1] - s.p[1], s.look_at[0] - s.p[0]);
+    // The field of view in the view's plane: horizontal in the top view, vertical in the side.
+    const half = (this.mode === 'top' ? this.data.hfov_rad || (60 * Math.PI) / 180 : this.data.vfov_rad || (40 * Math.PI) / 180) / 2;
+    const p = this.proj(s.p);
+    const q = this.proj(s.look_at);
+    const yaw = Math.atan2(q[1] - p[1], q[0] - p[0]);
     // To the look-at point, but no longer than a fifth of the view (far look-at points).
     const span = Math.max(this.bounds[2] - this.bounds[0], this.bounds[3] - this.bounds[1]);
-    const len = Math.max(Math.min(Math.hypot(s.look_at[0] - s.p[0], s.look_at[1] - s.p[1]), span / 5), 30 / scale);
-    const a = [s.p[0] + len * Math.cos(yaw - half), s.p[1] + len * Math.sin(yaw - half)];
-    const b = [s.p[0] + len * Math.cos(yaw + half), s.p[1] + len * Math.sin(yaw + half)];
+    const len = Math.max(Math.min(Math.hypot(q[0] - p[0], q[1] - p[1]), span / 5), 30 / scale);
+    const a = [p[0] + len * Math.cos(yaw - half), p[1] + len * Math.sin(yaw - half)];
+    const b = [p[0] + len * Math.cos(yaw + half), p[1] + len * Math.sin(yaw + half)];
     g.fillStyle = 'rgba(255,255,255,0.15)';
     g.strokeStyle = '#fff';
     g.lineWidth = 1.5;
     g.beginPath();
-    g.moveTo(X(s.p), Y(s.p));
-    g.lineTo(X(a), Y(a));
-    g.lineTo(X(b), Y(b));
+    g.moveTo(gx(p), gy(p));
+    g.lineTo(gx(a), gy(a));
+    g.lineTo(gx(b), gy(b));
     g.closePath();
     g.fill();
     g.stroke();
     g.fillStyle = '#fff';
     g.beginPath();
-    g.arc(X(s.p), Y(s.p), 4, 0, 2 * Math.PI);
+    g.arc(gx(p), gy(p), 4, 0, 2 * Math.PI);
     g.fill();
   }
 }

@@ -142,12 +142,14 @@ try {
   const label = await page.textContent('#time-label');
   check(label !== '0.00 s', `scrubbed to ${label}`);
   await page.screenshot({ path: join(shots, '04-top-view.png') });
+  await page.click('.tabs button[data-view="side"]');
+  await page.screenshot({ path: join(shots, '04b-side-view.png') });
   await page.click('.tabs button[data-view="3d"]');
   const webgl = await page.waitForFunction(() => document.querySelector('#three canvas') || !document.getElementById('three-error').hidden);
   const view3d = (await page.$('#three canvas')) ? 'webgl' : await page.textContent('#three-error');
   await page.screenshot({ path: join(shots, '05-3d-view.png') });
   await webgl.dispose();
-  await page.click('.tabs button[data-view="top"]');
+  await page.click('.tabs button[data-view="side"]');
 
   // Fly: the vehicle moves on the preview; full stop; the vehicle stops.
   await page.click('#fly');
