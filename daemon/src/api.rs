@@ -1048,7 +1048,11 @@ async fn export_csv(
         ApiError::new(
             StatusCode::NOT_FOUND,
             "no-samples",
-            "this plan was made without samples: plan the mission again with {\"samples\": true}",
+            if report["kind"] == "scan" {
+                "a scan's report has no samples (only a shot's has): export its path as KML or GeoJSON, its images as geo.txt or images.txt"
+            } else {
+                "this plan was made without samples: plan the mission again with {\"samples\": true}"
+            },
         )
     })?;
     let csv = crate::exports::samples_csv(samples)?;

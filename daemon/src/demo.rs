@@ -366,6 +366,7 @@ fn run_in(args: &DemoArgs, dir: &Path) -> Result<bool, String> {
     }
     println!("flightd demo: serving {url}");
     println!("flightd demo: token {token}");
+    println!("flightd demo: web UI  {url}/  (open it in a browser and log in with the token)");
     println!("flightd demo: try  curl -H 'Authorization: Bearer {token}' {url}/missions");
     println!(
         "flightd demo: full stop  flightd stop --to {safety} --key {}",

@@ -103,7 +103,8 @@ mod tests {
         let parts = |attr: &'static str| index.split(attr).skip(1);
         for part in parts("src=\"").chain(parts("href=\"")) {
             let url = part.split('"').next().unwrap();
-            if url.starts_with('#') {
+            // In-page references and inline data (the empty favicon) load nothing.
+            if url.starts_with('#') || url.starts_with("data:") {
                 continue;
             }
             assert!(

@@ -130,7 +130,7 @@ async function openPlan(planId, mission) {
   note.hidden = report.kind !== 'scan';
   if (report.kind === 'scan') {
     note.textContent = path
-      ? `Scan: the flight path and its ${images.length} image positions (yellow), from GET /plans/${planId}/path. The scan report carries no per-sample limits, scene mesh, image frusta or coverage map yet (issue #16), so the path is drawn uncoloured and those are not shown.`
+      ? `Scan: the flight path and its ${images.length} images (yellow: the camera's planned pose at each trigger time, a frustum each in the 3-D view), from GET /plans/${planId}/path. The scan report carries no per-sample limits, scene mesh, selected views or coverage map yet (issue #16), so the path is drawn uncoloured and those are not shown.`
       : 'Scan: this plan has no flight path (no flyable trajectory); the scan report carries no path of its own yet (issue #16), so there is nothing to draw.';
   }
   if (shown.length) {
@@ -142,6 +142,17 @@ async function openPlan(planId, mission) {
   }
   plots(report, samples);
   $('exports-panel').hidden = false;
+  const why = {
+    kml: path ? '' : 'this plan has no flight path',
+    geojson: path ? '' : 'this plan has no flight path',
+    csv: samples ? '' : report.kind === 'scan' ? "a scan's report has no samples" : 'this plan was made without samples',
+    'odm-geo.txt': images.length ? '' : 'this plan takes no images (scans do)',
+    'colmap-images.txt': images.length ? '' : 'this plan takes no images (scans do)',
+  };
+  for (const b of document.querySelectorAll('[data-export]')) {
+    b.disabled = !!why[b.dataset.export];
+    b.title = why[b.dataset.export];
+  }
   flight.setPlan(path ? planId : null, report.feasible);
   document.body.dataset.plan = planId;
 }
