@@ -404,6 +404,30 @@ fn a_plan_exports_as_kml_geojson_and_csv_and_the_page_is_served() {
     assert_eq!(r.status, 400);
     assert!(r.json()["message"].as_str().unwrap().contains("latitude"));
 
+    // What the page draws besides the plan: a shot's keyframes in its local frame, and a
+    // scene's mesh as uploaded.
+    let mission_id = d.req("GET", "/missions", None).json()["missions"][0]["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let m = d
+        .req("GET", &format!("/missions/{mission_id}"), None)
+        .json();
+    let kf = m["keyframes"].as_array().unwrap();
+    assert_eq!(kf.len(), 5, "{m}");
+    assert_eq!(kf[0]["look_from"], serde_json::json!([30.0, 0.0, 30.0]));
+    assert_eq!(kf[4]["look_at"], serde_json::json!([0.0, 0.0, 28.0]));
+    let obj = std::fs::read(repo().join("examples/scenes/shed-coarse.obj")).unwrap();
+    let scene = d.req("POST", "/scenes?name=shed", Some(&obj)).json();
+    let sid = scene["id"].as_str().unwrap();
+    let r = d.req("GET", &format!("/scenes/{sid}/data"), None);
+    assert_eq!(r.status, 200);
+    assert_eq!(r.body, obj);
+    assert_eq!(
+        d.req_anon("GET", &format!("/scenes/{sid}/data")).status,
+        401
+    );
+
     // The page: served without the token (it holds no data), the data only with it.
     let page = d.req_anon("GET", "/");
     assert_eq!(page.status, 200);

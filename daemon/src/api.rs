@@ -167,6 +167,7 @@ pub fn router(state: AppStateArc, max_concurrent: usize) -> Router {
         .route("/events", get(events))
         // The web UI's live view and the exports (issue #15).
         .route("/vehicle", get(vehicle))
+        .route("/scenes/{id}/data", get(get_scene_data))
         .route("/plans/{id}/export.kml", get(export_kml))
         .route("/plans/{id}/export.geojson", get(export_geojson))
         .route("/plans/{id}/export.csv", get(export_csv))
@@ -900,6 +901,21 @@ impl From<crate::exports::ExportError> for ApiError {
             }
         }
     }
+}
+
+/// `GET /scenes/{id}/data`: the scene's mesh as uploaded (OBJ or PLY), for the 3-D preview.
+async fn get_scene_data(
+    State(s): State<AppStateArc>,
+    Path(id): Path<String>,
+) -> Result<Response, ApiError> {
+    let id = checked_id(&id, Kind::Scene)?.to_string();
+    let (meta, bytes) = blocking(move || Ok(s.store.read(Kind::Scene, &id)?)).await?;
+    let content_type = if meta.format == "obj" {
+        "model/obj"
+    } else {
+        "application/octet-stream"
+    };
+    Ok(([(header::CONTENT_TYPE, content_type)], bytes).into_response())
 }
 
 /// The plan's name and flight path, and the frame to place it with.

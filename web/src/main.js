@@ -130,7 +130,7 @@ async function openPlan(planId, mission) {
   note.hidden = report.kind !== 'scan';
   if (report.kind === 'scan') {
     note.textContent = path
-      ? `Scan: the flight path and its ${images.length} images (yellow: the camera's planned pose at each trigger time, a frustum each in the 3-D view), from GET /plans/${planId}/path. The scan report carries no per-sample limits, scene mesh, selected views or coverage map yet (issue #16), so the path is drawn uncoloured and those are not shown.`
+      ? `Scan: the flight path and its ${images.length} images (yellow: the camera's planned pose at each trigger time, a frustum each in the 3-D view), from GET /plans/${planId}/path. The scene mesh (grey, 3-D view) is the stored scene. The scan report carries no per-sample limits, selected views or coverage map yet (issue #16), so the path is drawn uncoloured and there is no coverage heat map.`
       : 'Scan: this plan has no flight path (no flyable trajectory); the scan report carries no path of its own yet (issue #16), so there is nothing to draw.';
   }
   if (shown.length) {
@@ -141,6 +141,7 @@ async function openPlan(planId, mission) {
     setTime(0);
   }
   plots(report, samples);
+  loadSceneMesh(planId).catch((e) => showError('plan-error', e, 'scene mesh: '));
   $('exports-panel').hidden = false;
   const why = {
     kml: path ? '' : 'this plan has no flight path',
@@ -155,6 +156,22 @@ async function openPlan(planId, mission) {
   }
   flight.setPlan(path ? planId : null, report.feasible);
   document.body.dataset.plan = planId;
+}
+
+/** The scene mesh of a scan's plan (its `scene_id`) into the 3-D view, else none. */
+async function loadSceneMesh(planId) {
+  const { plans } = await api('GET', '/plans');
+  const meta = plans.find((p) => p.id === planId);
+  const sceneId = meta && meta.details.scene_id;
+  if (!sceneId) {
+    view3d.setSceneMesh(null, null);
+    return;
+  }
+  const scene = await api('GET', `/scenes/${sceneId}`);
+  const r = await api('GET', `/scenes/${sceneId}/data`, undefined, { raw: true });
+  const bytes = await r.arrayBuffer();
+  if (current && current.planId === planId) view3d.setSceneMesh(scene.format, bytes);
+  document.body.dataset.sceneMesh = scene.name;
 }
 
 function summary(report, hasSamples, hasPath) {

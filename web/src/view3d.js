@@ -5,6 +5,8 @@
 
 import * as THREE from 'three';
 import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
+import { OBJLoader } from 'three/addons/loaders/OBJLoader.js';
+import { PLYLoader } from 'three/addons/loaders/PLYLoader.js';
 import { ratioRgb } from './feasibility.js';
 
 const V = (p) => new THREE.Vector3(p[0], p[2], -p[1]);
@@ -56,9 +58,17 @@ export class View3D {
     this.view = new THREE.PerspectiveCamera(50, 1, 0.1, 5000);
     this.controls = new OrbitControls(this.view, this.renderer.domElement);
     this.controls.addEventListener('change', () => this.render());
-    this.scene.add(new THREE.AmbientLight(0xffffff, 1));
+    this.scene.add(new THREE.AmbientLight(0xffffff, 0.6));
+    const sun = new THREE.DirectionalLight(0xffffff, 1.2);
+    sun.position.set(0.4, 1, 0.3);
+    this.scene.add(sun);
     this.group = new THREE.Group();
     this.scene.add(this.group);
+    // The scan's scene mesh, in the plan's frame (z up): turned into three's y-up axes.
+    this.meshGroup = new THREE.Group();
+    this.meshGroup.rotation.x = -Math.PI / 2;
+    this.scene.add(this.meshGroup);
+    if (this.mesh) this.meshGroup.add(this.mesh);
     this.virtual = new THREE.PerspectiveCamera(60, 16 / 9, 0.5, 10);
     this.helper = new THREE.CameraHelper(this.virtual);
     this.scene.add(this.virtual, this.helper);
@@ -134,6 +144,30 @@ export class View3D {
     this.view.updateProjectionMatrix();
     this.controls.update();
     this.placeCamera();
+  }
+
+  /**
+   * The scene of a scan: `format` `obj` (text) or `ply` (bytes, ASCII or binary) as
+   * uploaded; null removes it.
+   */
+  setSceneMesh(format, data) {
+    if (this.mesh && this.meshGroup) this.meshGroup.remove(this.mesh);
+    this.mesh = null;
+    if (data) {
+      const material = new THREE.MeshLambertMaterial({ color: 0x8899aa, transparent: true, opacity: 0.75, side: THREE.DoubleSide });
+      if (format === 'obj') {
+        this.mesh = new OBJLoader().parse(new TextDecoder().decode(data));
+        this.mesh.traverse((o) => {
+          if (o.isMesh) o.material = material;
+        });
+      } else {
+        const g = new PLYLoader().parse(data);
+        g.computeVertexNormals();
+        this.mesh = new THREE.Mesh(g, material);
+      }
+      if (this.meshGroup) this.meshGroup.add(this.mesh);
+    }
+    this.render();
   }
 
   setTime(t) {
