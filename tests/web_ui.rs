@@ -21,8 +21,10 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-/// The shot flown: retimed (progress curve), 15 s, its first pose 7 m above the ground.
-const SHOT: &str = "MISSIONPLANNER_Shot2.json";
+/// The shot flown: retimed (progress curve; as designed it breaks the speed limit), 39 s,
+/// its first pose 19 m above the ground: long enough that the page's pause, resume and
+/// stop come well inside it however slowly a loaded machine runs the browser.
+const SHOT: &str = "MISSIONPLANNER_Shot3.json";
 const CHROMIUM: &str = "/usr/bin/chromium";
 
 /// Fails, naming what to run, when the browser or the npm packages are missing.

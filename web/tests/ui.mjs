@@ -23,6 +23,12 @@ const shots = env('SCREENSHOTS');
 mkdirSync(shots, { recursive: true });
 
 const seen = { external: [], pageErrors: [] };
+/** When each step ended, s since the start: where the time goes. */
+const started = Date.now();
+const steps = {};
+const mark = (name) => {
+  steps[name] = (Date.now() - started) / 1000;
+};
 const LONG = 120_000;
 
 function check(cond, what) {
@@ -51,13 +57,30 @@ async function vehiclePos(page) {
   return pos ? JSON.parse(pos) : null;
 }
 
+let page = null;
+/** What the page shows of the flight, for a failure's report. */
+async function flightState() {
+  if (!page) return null;
+  const text = async (sel) => (await page.$(sel)) ? page.textContent(sel) : null;
+  await page.screenshot({ path: join(shots, 'failure.png'), fullPage: true }).catch(() => {});
+  return {
+    phase: await text('#phase'),
+    follower: await text('#follower'),
+    progress: await text('#flight-progress-label'),
+    vehicle: await text('#vehicle-state'),
+    banner: await text('#stop-banner'),
+    phases: await text('#phases'),
+    flightError: await text('#flight-error'),
+  };
+}
+
 const browser = await chromium.launch({
   executablePath: env('CHROMIUM'),
   args: ['--enable-unsafe-swiftshader', '--use-angle=swiftshader', '--no-sandbox'],
 });
 try {
   const context = await browser.newContext({ viewport: { width: 1280, height: 900 }, acceptDownloads: true });
-  const page = await context.newPage();
+  page = await context.newPage();
   page.setDefaultTimeout(LONG);
   watch(page);
 
@@ -73,6 +96,7 @@ try {
   await page.waitForSelector('#login', { state: 'hidden' });
   check((await page.evaluate(() => sessionStorage.getItem('flightd-token'))) === token, 'the token is kept in sessionStorage');
   await page.waitForSelector('#link-state[data-ok="true"]');
+  mark('logged-in');
 
   // A bad file: the error names the field; the list does not change.
   const before = await page.locator('#missions li').count();
@@ -83,6 +107,7 @@ try {
   check(badField.length > 0, `the error names a field: ${badText}`);
   check((await page.locator('#missions li').count()) === before, 'a refused file adds no mission');
   await page.screenshot({ path: join(shots, '02-bad-file.png') });
+  mark('bad-file');
 
   // The shot, dropped on the drop zone: uploaded, planned (progress bar), retimed.
   const text = readFileSync(shotPath, 'utf8');
@@ -113,6 +138,7 @@ try {
   check(plots[4].series >= 1, 'a progress curve');
   await page.locator('#plots-panel').scrollIntoViewIfNeeded();
   await page.screenshot({ path: join(shots, '03-plots.png'), fullPage: true });
+  mark('planned');
 
   // The designed and stretched timings planned too: three progress curves on one plot.
   await page.click('#compare');
@@ -132,6 +158,7 @@ try {
   // Back to the retimed plan, which flies.
   await page.click("#plans li button:has-text(\"timing the mission's\")");
   await page.waitForFunction(() => document.getElementById('retime')?.dataset.method === 'progress-curve');
+  mark('compared');
 
   // Preview: scrub half way; the 3-D view.
   await page.locator('#preview-panel').scrollIntoViewIfNeeded();
@@ -149,20 +176,17 @@ try {
   const view3d = (await page.$('#three canvas')) ? 'webgl' : await page.textContent('#three-error');
   await page.screenshot({ path: join(shots, '05-3d-view.png') });
   await webgl.dispose();
+  mark('previews');
   await page.click('.tabs button[data-view="side"]');
 
-  // Fly: the vehicle moves on the preview; full stop; the vehicle stops.
+  // Fly: the vehicle moves on the preview (take-off and transit); in the shot, pause,
+  // resume and the full stop — each step waits only for the page to show the last, so the
+  // stop comes early in the 39 s shot; the vehicle stops.
   await page.click('#fly');
   await page.waitForFunction(() => ['takeoff', 'transit', 'shot'].includes(document.getElementById('phase').textContent));
-  await page.waitForFunction(() => document.getElementById('phase').textContent === 'shot', null, { timeout: LONG });
-  check((await page.textContent('#preflight')).includes('every check passed'), 'the preflight passed');
-  // Pause: the follower comes to rest on the path; resume.
-  await page.click('#pause');
-  await page.waitForFunction(() => document.getElementById('follower').textContent.includes('follower paused'));
-  await page.click('#resume');
-  await page.waitForFunction(() => document.getElementById('follower').textContent.includes('follower flying'));
+  await page.waitForSelector('#vehicle-state[data-pos]');
   const p0 = await vehiclePos(page);
-  check(p0, 'the vehicle shows in the plan frame');
+  check((await page.textContent('#preflight')).includes('every check passed'), 'the preflight passed');
   await page.waitForFunction(
     (p) => {
       const s = document.getElementById('vehicle-state').dataset.pos;
@@ -175,11 +199,21 @@ try {
   );
   const p1 = await vehiclePos(page);
   await page.locator('#preview-panel').scrollIntoViewIfNeeded();
-  await page.screenshot({ path: join(shots, '06-flying.png'), fullPage: true });
+  await page.screenshot({ path: join(shots, '06-flying.png') });
+  mark('moved');
+  await page.waitForFunction(() => document.getElementById('phase').textContent === 'shot', null, { timeout: LONG });
+  mark('shot');
+  await page.click('#pause');
+  await page.waitForFunction(() => document.getElementById('follower').textContent.includes('follower paused'));
+  mark('paused');
+  await page.click('#resume');
+  await page.waitForFunction(() => document.getElementById('follower').textContent.includes('follower flying'));
+  mark('resumed');
   await page.click('#full-stop');
   await page.waitForSelector('#stop-banner.stopped', { timeout: LONG });
   await page.waitForSelector('#vehicle-state[data-rest="true"]', { timeout: LONG });
   await page.waitForSelector('#stop-banner.stopped.rest', { timeout: LONG });
+  mark('stopped');
   const banner = await page.textContent('#stop-banner');
   const phase = await page.textContent('#phase');
   check(phase === 'stopped', `the flight ended stopped (${phase})`);
@@ -213,12 +247,13 @@ try {
   const box2 = await pp.locator('#full-stop').boundingBox();
   check(box2.y + box2.height <= 844 && box2.y >= 0, 'the full stop stays on screen when scrolled');
   await phone.close();
+  mark('phone');
 
   check(seen.external.length === 0, `nothing loaded from outside the daemon: ${seen.external.join(', ')}`);
   check(seen.pageErrors.length === 0, `no script errors: ${seen.pageErrors.join(' | ')}`);
-  console.log(JSON.stringify({ ok: true, verdict, method, plots, violations, refusal, kmlName, view3d, badText, moved: [p0, p1], banner, phone: box }));
+  console.log(JSON.stringify({ ok: true, steps, verdict, method, plots, violations, refusal, kmlName, view3d, badText, moved: [p0, p1], banner, phone: box }));
 } catch (e) {
-  console.log(JSON.stringify({ ok: false, error: String(e && e.stack ? e.stack : e), seen }));
+  console.log(JSON.stringify({ ok: false, steps, error: String(e && e.stack ? e.stack : e), seen, page: await flightState().catch((x) => String(x)) }));
   process.exitCode = 1;
 } finally {
   await browser.close();
