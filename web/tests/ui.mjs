@@ -136,8 +136,7 @@ try {
   check(plots.length === 5, `five plots (${JSON.stringify(plots)})`);
   for (const p of plots.slice(0, 4)) check(p.limits > 0 && p.series > 0, `limit lines and curves on ${p.title}`);
   check(plots[4].series >= 1, 'a progress curve');
-  await page.locator('#plots-panel').scrollIntoViewIfNeeded();
-  await page.screenshot({ path: join(shots, '03-plots.png'), fullPage: true });
+  await page.locator('#plots-panel').screenshot({ path: join(shots, '03-plots.png') });
   mark('planned');
 
   // The designed and stretched timings planned too: three progress curves on one plot.
@@ -149,7 +148,7 @@ try {
   const violations = await page.locator('.plot .violation').count();
   const overLimit = await page.locator('.plot .over').count();
   check(violations > 0 && overLimit > 0, `the design's violations are highlighted (${violations} intervals, ${overLimit} curves)`);
-  await page.screenshot({ path: join(shots, '03b-designed-violations.png'), fullPage: true });
+  await page.locator('#plots-panel').screenshot({ path: join(shots, '03b-designed-violations.png') });
   // The preflight refuses to fly it, saying why; nothing moves.
   await page.click('#fly');
   await page.waitForSelector('#refusals table');
