@@ -276,12 +276,13 @@ $('compare').addEventListener('click', async () => {
   const c = current;
   const state = $('compare-state');
   state.textContent = 'planning the designed and stretched timings…';
-  for (const mode of ['off', 'stretch']) {
-    const job = await missions.plan(c.mission, { samples: true, retime: mode }, { primary: false });
-    if (!job || job.state !== 'done') {
-      state.textContent = `the ${mode} timing could not be planned`;
-      return;
-    }
+  // Both at once: the daemon runs up to planner.max_jobs side by side.
+  const modes = ['off', 'stretch'];
+  const jobs = await Promise.all(modes.map((mode) => missions.plan(c.mission, { samples: true, retime: mode }, { primary: false })));
+  const failed = modes.filter((_, k) => !jobs[k] || jobs[k].state !== 'done');
+  if (failed.length) {
+    state.textContent = `the ${failed.join(' and ')} timing could not be planned`;
+    return;
   }
   await missions.listPlans();
   const n = await refreshProgress(c);

@@ -35,14 +35,6 @@ function check(cond, what) {
   if (!cond) throw new Error(`check failed: ${what}`);
 }
 
-async function login(page) {
-  await page.goto(`${base}/`);
-  await page.waitForSelector('#login:not([hidden])');
-  await page.fill('#token', token);
-  await page.click('#login-form button[type=submit]');
-  await page.waitForSelector('#login', { state: 'hidden' });
-}
-
 function watch(page) {
   page.on('request', (r) => {
     const u = r.url();
@@ -223,12 +215,13 @@ try {
   const kmlName = download.suggestedFilename();
   check(kmlName.endsWith('.kml'), `a KML download (${kmlName})`);
 
-  // Phone size: the full-stop control is on screen without scrolling.
-  const phone = await browser.newContext({ viewport: { width: 390, height: 844 }, hasTouch: true, isMobile: true });
-  const pp = await phone.newPage();
-  pp.setDefaultTimeout(LONG);
-  watch(pp);
-  await login(pp);
+  // Phone size: the same tab at 390×844, reloaded (the token stays in the tab's
+  // sessionStorage: no login); the stop shows, and the full-stop control is on screen
+  // without scrolling.
+  await page.setViewportSize({ width: 390, height: 844 });
+  await page.reload();
+  const pp = page;
+  await pp.waitForSelector('#login', { state: 'hidden' });
   await pp.waitForSelector('#stop-banner.stopped');
   const box = await pp.locator('#full-stop').boundingBox();
   const scrollY = await pp.evaluate(() => window.scrollY);
@@ -245,7 +238,6 @@ try {
   await pp.evaluate(() => window.scrollTo(0, document.body.scrollHeight));
   const box2 = await pp.locator('#full-stop').boundingBox();
   check(box2.y + box2.height <= 844 && box2.y >= 0, 'the full stop stays on screen when scrolled');
-  await phone.close();
   mark('phone');
 
   check(seen.external.length === 0, `nothing loaded from outside the daemon: ${seen.external.join(', ')}`);
