@@ -26,6 +26,10 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 use subtle::ConstantTimeEq;
 
+/// The web UI's live view, the scene data and the exports (issue #15).
+#[path = "api_ui.rs"]
+mod ui;
+
 /// What the handlers share.
 pub struct AppState {
     /// The store.
@@ -166,13 +170,16 @@ pub fn router(state: AppStateArc, max_concurrent: usize) -> Router {
         .route("/plans/{id}/path", get(get_plan_path))
         .route("/events", get(events))
         // The web UI's live view and the exports (issue #15).
-        .route("/vehicle", get(vehicle))
-        .route("/scenes/{id}/data", get(get_scene_data))
-        .route("/plans/{id}/export.kml", get(export_kml))
-        .route("/plans/{id}/export.geojson", get(export_geojson))
-        .route("/plans/{id}/export.csv", get(export_csv))
-        .route("/plans/{id}/export.odm-geo.txt", get(export_odm_geo))
-        .route("/plans/{id}/export.colmap-images.txt", get(export_colmap))
+        .route("/vehicle", get(ui::vehicle))
+        .route("/scenes/{id}/data", get(ui::get_scene_data))
+        .route("/plans/{id}/export.kml", get(ui::export_kml))
+        .route("/plans/{id}/export.geojson", get(ui::export_geojson))
+        .route("/plans/{id}/export.csv", get(ui::export_csv))
+        .route("/plans/{id}/export.odm-geo.txt", get(ui::export_odm_geo))
+        .route(
+            "/plans/{id}/export.colmap-images.txt",
+            get(ui::export_colmap),
+        )
         .route_layer(middleware::from_fn_with_state(state.clone(), require_token));
     Router::new()
         .route("/health", get(health))
@@ -860,222 +867,4 @@ async fn get_plan_path(
     let id = checked_id(&id, Kind::Plan)?.to_string();
     let (_, bytes) = blocking(move || Ok(s.store.read(Kind::Path, &id)?)).await?;
     Ok(([(header::CONTENT_TYPE, "application/json")], bytes).into_response())
-}
-
-// ---- The web UI's live view and the exports (issue #15; `docs/api.md`, "Exports") ----
-
-/// `GET /vehicle`: where the vehicle is now, also in the current or last flight's frame.
-async fn vehicle(State(s): State<AppStateArc>) -> Result<Json<Value>, ApiError> {
-    let (age, m) = s.link.latest().ok_or_else(|| {
-        ApiError::new(
-            StatusCode::NOT_FOUND,
-            "no-vehicle",
-            "the link has published no vehicle state yet: is `flightd link` running on link.instance?",
-        )
-    })?;
-    let origin = s.flights.status().and_then(|f| f.origin);
-    let view = crate::link_monitor::VehicleView::of(&m, age, origin);
-    Ok(Json(
-        serde_json::to_value(view).expect("a vehicle view serialises"),
-    ))
-}
-
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct ExportQuery {
-    /// `LAT,LON,ALT_M`: the origin of a plan whose mission has none.
-    origin: Option<String>,
-}
-
-impl From<crate::exports::ExportError> for ApiError {
-    fn from(e: crate::exports::ExportError) -> Self {
-        use crate::exports::ExportError as E;
-        match e {
-            E::NoOrigin | E::BadOrigin(_) => ApiError {
-                path: Some("origin".into()),
-                ..ApiError::bad(e.to_string())
-            },
-            E::NoImages => ApiError::new(StatusCode::NOT_FOUND, "no-images", e.to_string()),
-            E::BadSample { .. } => {
-                ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, "store", e.to_string())
-            }
-        }
-    }
-}
-
-/// `GET /scenes/{id}/data`: the scene's mesh as uploaded (OBJ or PLY), for the 3-D preview.
-async fn get_scene_data(
-    State(s): State<AppStateArc>,
-    Path(id): Path<String>,
-) -> Result<Response, ApiError> {
-    let id = checked_id(&id, Kind::Scene)?.to_string();
-    let (meta, bytes) = blocking(move || Ok(s.store.read(Kind::Scene, &id)?)).await?;
-    let content_type = if meta.format == "obj" {
-        "model/obj"
-    } else {
-        "application/octet-stream"
-    };
-    Ok(([(header::CONTENT_TYPE, content_type)], bytes).into_response())
-}
-
-/// The plan's name and flight path, and the frame to place it with.
-async fn export_input(
-    s: AppStateArc,
-    id: String,
-    q: &ExportQuery,
-) -> Result<
-    (
-        String,
-        String,
-        planner_core::flight_path::FlightPath,
-        Option<planner_core::geo::Geodetic>,
-    ),
-    ApiError,
-> {
-    let id = checked_id(&id, Kind::Plan)?.to_string();
-    let origin = q
-        .origin
-        .as_deref()
-        .map(crate::exports::parse_origin)
-        .transpose()?;
-    blocking(move || {
-        let plan = s.store.find(Kind::Plan, &id)?;
-        let (_, bytes) = s.store.read(Kind::Path, &id).map_err(|e| match e {
-            StoreError::NotFound { .. } => ApiError::new(
-                StatusCode::NOT_FOUND,
-                "no-path",
-                "this plan has no flight path (a scan without a flyable trajectory): nothing to export",
-            ),
-            e => e.into(),
-        })?;
-        let path = planner_core::flight_path::FlightPath::from_json(&String::from_utf8_lossy(&bytes))
-            .map_err(|e| {
-                ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, "store", format!("stored flight path: {e}"))
-            })?;
-        Ok((id, plan.name, path, origin))
-    })
-    .await
-}
-
-/// A download: content type and a file name made of the plan's name.
-fn download(content_type: &'static str, name: &str, suffix: &str, body: String) -> Response {
-    let safe: String = name
-        .chars()
-        .map(|c| {
-            if c.is_ascii_alphanumeric() || "-_.".contains(c) {
-                c
-            } else {
-                '_'
-            }
-        })
-        .take(100)
-        .collect();
-    (
-        [
-            (header::CONTENT_TYPE, content_type.to_string()),
-            (
-                header::CONTENT_DISPOSITION,
-                format!("attachment; filename=\"{safe}{suffix}\""),
-            ),
-        ],
-        body,
-    )
-        .into_response()
-}
-
-async fn export_kml(
-    State(s): State<AppStateArc>,
-    Path(id): Path<String>,
-    Query(q): Query<ExportQuery>,
-) -> Result<Response, ApiError> {
-    let (_, name, path, origin) = export_input(s, id, &q).await?;
-    let frame = crate::exports::frame_of(&path, origin)?;
-    let kml = crate::exports::kml_tour(&name, &path, &frame);
-    Ok(download(
-        "application/vnd.google-earth.kml+xml",
-        &name,
-        ".kml",
-        kml,
-    ))
-}
-
-async fn export_geojson(
-    State(s): State<AppStateArc>,
-    Path(id): Path<String>,
-    Query(q): Query<ExportQuery>,
-) -> Result<Response, ApiError> {
-    let (id, name, path, origin) = export_input(s, id, &q).await?;
-    let frame = crate::exports::frame_of(&path, origin)?;
-    let g = crate::exports::geojson_paths(&name, &id, &path, &frame);
-    Ok(download(
-        "application/geo+json",
-        &name,
-        ".geojson",
-        g.to_string(),
-    ))
-}
-
-async fn export_odm_geo(
-    State(s): State<AppStateArc>,
-    Path(id): Path<String>,
-    Query(q): Query<ExportQuery>,
-) -> Result<Response, ApiError> {
-    let (_, name, path, origin) = export_input(s, id, &q).await?;
-    let frame = crate::exports::frame_of(&path, origin)?;
-    let text = crate::exports::odm_geo(&path, &frame)?;
-    Ok(download(
-        "text/plain; charset=utf-8",
-        &name,
-        "-geo.txt",
-        text,
-    ))
-}
-
-async fn export_colmap(
-    State(s): State<AppStateArc>,
-    Path(id): Path<String>,
-) -> Result<Response, ApiError> {
-    let q = ExportQuery { origin: None };
-    let (_, name, path, _) = export_input(s, id, &q).await?;
-    let text = crate::exports::colmap_images(&path)?;
-    Ok(download(
-        "text/plain; charset=utf-8",
-        &name,
-        "-images.txt",
-        text,
-    ))
-}
-
-/// `GET /plans/{id}/export.csv`: the report's samples (a plan made with `"samples": true`).
-async fn export_csv(
-    State(s): State<AppStateArc>,
-    Path(id): Path<String>,
-) -> Result<Response, ApiError> {
-    let id = checked_id(&id, Kind::Plan)?.to_string();
-    let (meta, bytes) = blocking(move || Ok(s.store.read(Kind::Plan, &id)?)).await?;
-    let report: Value = serde_json::from_slice(&bytes).map_err(|e| {
-        ApiError::new(
-            StatusCode::INTERNAL_SERVER_ERROR,
-            "store",
-            format!("stored plan {} is not JSON: {e}", meta.id),
-        )
-    })?;
-    let samples = report["samples"].as_array().ok_or_else(|| {
-        ApiError::new(
-            StatusCode::NOT_FOUND,
-            "no-samples",
-            if report["kind"] == "scan" {
-                "a scan's report has no samples (only a shot's has): export its path as KML or GeoJSON, its images as geo.txt or images.txt"
-            } else {
-                "this plan was made without samples: plan the mission again with {\"samples\": true}"
-            },
-        )
-    })?;
-    let csv = crate::exports::samples_csv(samples)?;
-    Ok(download(
-        "text/csv; charset=utf-8",
-        &meta.name,
-        "-samples.csv",
-        csv,
-    ))
 }
