@@ -393,8 +393,12 @@ async fn get_mission(
     Path(id): Path<String>,
 ) -> Result<Json<Value>, ApiError> {
     let id = checked_id(&id, Kind::Mission)?.to_string();
-    let st = s.clone();
-    let (meta, bytes) = blocking(move || Ok(st.store.read(Kind::Mission, &id)?)).await?;
+    let (meta, bytes, keyframes) = blocking(move || {
+        let (meta, bytes) = s.store.read(Kind::Mission, &id)?;
+        let keyframes = ui::shot_keyframes(&bytes, &s.presets);
+        Ok((meta, bytes, keyframes))
+    })
+    .await?;
     let doc: Value = serde_json::from_slice(&bytes).map_err(|e| {
         ApiError::new(
             StatusCode::INTERNAL_SERVER_ERROR,
@@ -403,14 +407,8 @@ async fn get_mission(
         )
     })?;
     let mut out = json!({ "meta": meta_json(&meta), "mission": doc });
-    // A shot's keyframes in its local frame (ENU, m; Horus files converted as `flightd
-    // plan` converts them), for the web UI's preview.
-    if let Ok(Mission::Shot(m)) = parse_mission(&String::from_utf8_lossy(&bytes), &s.presets) {
-        out["keyframes"] = m
-            .keyframes
-            .iter()
-            .map(|k| json!({ "t": k.t, "look_from": k.look_from, "look_at": k.look_at }))
-            .collect();
+    if let Some(k) = keyframes {
+        out["keyframes"] = k;
     }
     Ok(Json(out))
 }

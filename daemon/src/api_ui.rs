@@ -4,6 +4,21 @@
 
 use super::*;
 
+/// A stored shot's keyframes in its local frame (ENU, m; a Horus file's converted as
+/// `flightd plan` converts it) for `GET /missions/{id}`: `[{t, look_from, look_at}]`;
+/// `None` for a scan.
+pub(super) fn shot_keyframes(bytes: &[u8], presets: &VehiclePresets) -> Option<Value> {
+    match parse_mission(&String::from_utf8_lossy(bytes), presets) {
+        Ok(Mission::Shot(m)) => Some(
+            m.keyframes
+                .iter()
+                .map(|k| json!({ "t": k.t, "look_from": k.look_from, "look_at": k.look_at }))
+                .collect(),
+        ),
+        _ => None,
+    }
+}
+
 /// `GET /vehicle`: where the vehicle is now, also in the current or last flight's frame.
 pub(super) async fn vehicle(State(s): State<AppStateArc>) -> Result<Json<Value>, ApiError> {
     let (age, m) = s.link.latest().ok_or_else(|| {
