@@ -26,6 +26,10 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 use subtle::ConstantTimeEq;
 
+/// The web UI's live view, the scene data and the exports (issue #15).
+#[path = "api_ui.rs"]
+mod ui;
+
 /// What the handlers share.
 pub struct AppState {
     /// The store.
@@ -165,9 +169,22 @@ pub fn router(state: AppStateArc, max_concurrent: usize) -> Router {
         .route("/flight/abort", post(abort_flight))
         .route("/plans/{id}/path", get(get_plan_path))
         .route("/events", get(events))
+        // The web UI's live view and the exports (issue #15).
+        .route("/vehicle", get(ui::vehicle))
+        .route("/scenes/{id}/data", get(ui::get_scene_data))
+        .route("/plans/{id}/export.kml", get(ui::export_kml))
+        .route("/plans/{id}/export.geojson", get(ui::export_geojson))
+        .route("/plans/{id}/export.csv", get(ui::export_csv))
+        .route("/plans/{id}/export.odm-geo.txt", get(ui::export_odm_geo))
+        .route(
+            "/plans/{id}/export.colmap-images.txt",
+            get(ui::export_colmap),
+        )
         .route_layer(middleware::from_fn_with_state(state.clone(), require_token));
     Router::new()
         .route("/health", get(health))
+        // The web UI's files (no data: served without the token, see web.rs).
+        .merge(crate::web::router())
         .merge(authed)
         .fallback(|| async {
             ApiError::new(
@@ -376,7 +393,12 @@ async fn get_mission(
     Path(id): Path<String>,
 ) -> Result<Json<Value>, ApiError> {
     let id = checked_id(&id, Kind::Mission)?.to_string();
-    let (meta, bytes) = blocking(move || Ok(s.store.read(Kind::Mission, &id)?)).await?;
+    let (meta, bytes, keyframes) = blocking(move || {
+        let (meta, bytes) = s.store.read(Kind::Mission, &id)?;
+        let keyframes = ui::shot_keyframes(&bytes, &s.presets);
+        Ok((meta, bytes, keyframes))
+    })
+    .await?;
     let doc: Value = serde_json::from_slice(&bytes).map_err(|e| {
         ApiError::new(
             StatusCode::INTERNAL_SERVER_ERROR,
@@ -384,7 +406,11 @@ async fn get_mission(
             format!("stored mission {} is not JSON: {e}", meta.id),
         )
     })?;
-    Ok(Json(json!({ "meta": meta_json(&meta), "mission": doc })))
+    let mut out = json!({ "meta": meta_json(&meta), "mission": doc });
+    if let Some(k) = keyframes {
+        out["keyframes"] = k;
+    }
+    Ok(Json(out))
 }
 
 async fn delete_mission(

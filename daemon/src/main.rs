@@ -12,6 +12,7 @@ mod config;
 mod daemon;
 mod demo;
 mod demo_fly;
+mod exports;
 mod flight;
 mod follower;
 mod follower_thread;
@@ -28,6 +29,7 @@ mod sim_cmd;
 mod stop_cmd;
 mod stop_line;
 mod store;
+mod web;
 
 #[derive(Parser)]
 #[command(
