@@ -389,7 +389,11 @@ struct Shared {
     /// 0 = disarmed, else 1 + ms since `epoch` at arming.
     armed_at: AtomicU64,
     epoch: Instant,
+    /// Tells the receiving thread to stop.
     stop: AtomicBool,
+    /// Tells the persisting thread to write what is pending and stop: set only once the
+    /// receiving thread has ended, so a mark it handed over last is never lost.
+    persist_stop: AtomicBool,
     accepted: [AtomicU64; 3],
     refused: [AtomicU64; RefusalKind::ALL.len()],
     dead_man_stops: AtomicU64,
@@ -463,6 +467,7 @@ impl SafetyListener {
             armed_at: AtomicU64::new(0),
             epoch: Instant::now(),
             stop: AtomicBool::new(false),
+            persist_stop: AtomicBool::new(false),
             accepted: Default::default(),
             refused: Default::default(),
             dead_man_stops: AtomicU64::new(0),
@@ -494,7 +499,7 @@ impl SafetyListener {
         {
             Ok(t) => t,
             Err(e) => {
-                shared.stop.store(true, Ordering::Release);
+                shared.persist_stop.store(true, Ordering::Release);
                 persister.thread().unpark();
                 let _ = persister.join();
                 return Err(ListenerError::Thread(e));
@@ -568,9 +573,14 @@ impl SafetyListener {
 }
 
 impl Drop for SafetyListener {
+    /// Stops the receiving thread, then (once it has ended) the persisting one, which
+    /// writes the last mark handed over first.
     fn drop(&mut self) {
         self.shared.stop.store(true, Ordering::Release);
-        for t in self.threads.drain(..) {
+        for (i, t) in self.threads.drain(..).enumerate() {
+            if i == 1 {
+                self.shared.persist_stop.store(true, Ordering::Release);
+            }
             t.thread().unpark();
             let _ = t.join();
         }
@@ -663,8 +673,10 @@ impl Worker {
                 self.shared.line.raise(received_ns);
                 (self.handler)(SafetyEvent::FullStop(StopCause::Datagram { counter, from }));
                 accepted.fetch_add(1, Ordering::Relaxed);
-                self.answer(&d, from);
+                // The mark is handed over before the answer, so a sender that reads the
+                // counters after its acknowledgement sees it; the write follows.
                 self.persist_later();
+                self.answer(&d, from);
                 tracing::warn!(
                     counter,
                     %from,
@@ -700,8 +712,8 @@ impl Worker {
                 }
                 (self.handler)(SafetyEvent::Ping { counter, from });
                 accepted.fetch_add(1, Ordering::Relaxed);
-                self.answer(&d, from);
                 self.persist_later();
+                self.answer(&d, from);
                 tracing::debug!(counter, %from, "safety: PING accepted");
             }
         }
@@ -762,7 +774,7 @@ impl StateWriter {
 fn persist_loop(w: &StateWriter, shared: &Shared) {
     let mut failed_at = 0;
     loop {
-        let stopping = shared.stop.load(Ordering::Acquire);
+        let stopping = shared.persist_stop.load(Ordering::Acquire);
         let p = w.pending.load(Ordering::Acquire);
         if p > w.written() && p > failed_at {
             match w.write_now(p) {
