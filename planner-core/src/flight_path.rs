@@ -32,6 +32,9 @@ pub const RAMP_GRID_S: f64 = 0.5;
 pub const RAMP_CHECK_STEP_S: f64 = 0.02;
 /// Most samples a path may have (1 800 s at 0.05 s, and some).
 pub const MAX_PATH_SAMPLES: usize = 40_000;
+/// Starts a ramp entry is checked from, evenly over its gap of the grid, both ends
+/// included (every 0.1 s).
+pub const GAP_CHECKS: usize = 6;
 /// Most images a path may trigger.
 pub const MAX_TRIGGERS: usize = 20_000;
 
@@ -57,7 +60,7 @@ pub struct PathPoint {
 }
 
 /// The ramps flown from any start in one gap of the grid, `[t_s, t_s + RAMP_GRID_S)` (the
-/// last entry: at the end), each checked from the gap's start, middle and end.
+/// last entry: at the end), each checked from [`GAP_CHECKS`] starts over the gap.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RampEntry {
@@ -511,8 +514,9 @@ impl Quintic {
 /// The ramp of `kind` to fly from any start in `gap` (s, its start and end plan times),
 /// given the shortest checked ramps from its two ends (`at_start`, `at_end`): the longer of
 /// the two, else the other, else the shapes of the search at the lengths of
-/// [`time_scale::RAMP_LENGTHS_S`] above the longer, whichever first keeps the limits from the
-/// gap's start, middle and end; not feasible when none does.
+/// [`time_scale::RAMP_LENGTHS_S`] above the longer, whichever first keeps the limits from
+/// [`GAP_CHECKS`] starts evenly over the gap, both ends included; not feasible when none
+/// does.
 fn gap_ramp(
     dynamics: &Dynamics,
     trajectory: &dyn Trajectory,
@@ -544,10 +548,10 @@ fn gap_ramp(
                 .filter(|&&l| l > longer.length_s)
                 .flat_map(|&l| shapes.iter().map(move |&shape| (shape, l))),
         );
-    let starts = [gap.0, 0.5 * (gap.0 + gap.1), gap.1];
+    let starts = (0..GAP_CHECKS).map(|i| gap.0 + (gap.1 - gap.0) * i as f64 / (GAP_CHECKS - 1) as f64);
     for (shape, length_s) in candidates {
         let mut keeps = true;
-        for &t in &starts {
+        for t in starts.clone() {
             if !time_scale::ramp_keeps_limits(
                 dynamics,
                 trajectory,
@@ -689,6 +693,10 @@ mod tests {
             .to_string();
         assert!(e.contains("triggers_s[0]"), "{e}");
         let e = FlightPath::from_json("{\"format\": \"x\"}")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("format is \"x\""), "{e}");
+        let e = FlightPath::from_json("{\"formats\": 2}")
             .unwrap_err()
             .to_string();
         assert!(e.contains("not a flight path"), "{e}");

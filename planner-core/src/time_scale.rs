@@ -618,10 +618,19 @@ mod tests {
         crate::vehicle::GRAVITY_MPS2 * Vehicle::preset("iris-plus").unwrap().tilt_max_rad.tan()
     }
 
+    /// What a ramp may use of the deceleration and of the jerk: [`AUTOPILOT_HEADROOM`] of
+    /// g·tan(tilt_max) (m/s²) and of [`AUTOPILOT_JERK_MPS3`] (m/s³).
+    fn ramp_limits() -> (f64, f64) {
+        (
+            AUTOPILOT_HEADROOM * tilt_deceleration(),
+            AUTOPILOT_HEADROOM * AUTOPILOT_JERK_MPS3,
+        )
+    }
+
     #[test]
     fn a_stop_on_a_straight_line_is_close_to_the_time_optimal_one() {
         let dynamics = iris();
-        let a = tilt_deceleration();
+        let (a, j) = ramp_limits();
         for v in [1.0, 2.0, 5.0, 8.0, 9.5] {
             let line = Line { v, duration: 60.0 };
             let c = shortest_ramp(&dynamics, &line, RampKind::Stop, 10.0, 0.02).unwrap();
@@ -629,10 +638,11 @@ mod tests {
             assert!(matches!(c.shape, RampShape::SCurve { .. }), "{v}: {c:?}");
             // A stop covers L/2 s of plan time at v.
             let d = 0.5 * c.length_s * v;
-            let best = time_optimal_stop_m(v, a, AUTOPILOT_JERK_MPS3);
+            let best = time_optimal_stop_m(v, a, j);
             let ratio = d / best;
-            // Never shorter than the optimum (the limits are really kept), within 5 % of it
-            // (the jerk fractions tried and the last bisection step).
+            // Never shorter than the optimum within the ramp's share of the limits (they
+            // are really kept), within 5 % of it (the jerk fractions tried and the last
+            // bisection step).
             eprintln!("line {v} m/s: stop {d:.3} m, optimum {best:.3} m, ratio {ratio:.4}, {c:?}");
             assert!(
                 (0.995..=1.05).contains(&ratio),
@@ -679,23 +689,22 @@ mod tests {
             tilt_peak.to_degrees(),
             tilt_max.to_degrees()
         );
-        // Within the limits (the search samples every 20 ms; the fine samples find at most
-        // a hair more), and close to them: the ramp is as short as they allow.
+        // Within the ramp's share of the limits (the search samples every 20 ms; the fine
+        // samples find at most a hair more), and close to them: the ramp is as short as
+        // they allow. Level flight: the horizontal acceleration is g·tan(tilt).
+        let (a_max, j_max) = ramp_limits();
+        let a_peak = crate::vehicle::GRAVITY_MPS2 * tilt_peak.tan();
+        assert!(tilt_peak <= tilt_max, "tilt {} deg", tilt_peak.to_degrees());
+        assert!(a_peak <= a_max * 1.002, "horizontal acceleration {a_peak} m/s²");
+        assert!(jerk_peak <= j_max * 1.002, "jerk {jerk_peak}");
         assert!(
-            tilt_peak <= tilt_max * 1.002,
-            "tilt {} deg",
-            tilt_peak.to_degrees()
-        );
-        assert!(jerk_peak <= AUTOPILOT_JERK_MPS3 * 1.002, "jerk {jerk_peak}");
-        assert!(
-            jerk_peak > 0.95 * AUTOPILOT_JERK_MPS3 || tilt_peak > 0.95 * tilt_max,
+            jerk_peak > 0.95 * j_max || a_peak > 0.95 * a_max,
             "neither limit binds: tilt {} deg, jerk {jerk_peak}, {choice:?}",
             tilt_peak.to_degrees()
         );
         // Within 25 % of the straight-line time-optimal stop from 9.5 m/s, though the
         // circle's own acceleration takes part of the tilt and its terms add to the jerk.
-        let ratio =
-            0.5 * choice.length_s * 9.5 / time_optimal_stop_m(9.5, tilt_deceleration(), 5.0);
+        let ratio = 0.5 * choice.length_s * 9.5 / time_optimal_stop_m(9.5, a_max, j_max);
         eprintln!("circle: {ratio:.4} × the straight-line time-optimal stop");
         assert!(ratio <= 1.25, "{ratio} {choice:?}");
     }
@@ -757,14 +766,14 @@ mod tests {
         assert!(a.feasible && b.feasible, "{a:?} {b:?}");
         assert!(b.length_s > a.length_s, "{a:?} {b:?}");
         // From 2 m/s the triangle (jerk fraction 1) is the time-optimal shape: its λ̈ peaks
-        // at 4/L², so ArduPilot's 5 m/s³ asks L ≥ sqrt(4·2/5) = 1.265 s (the septic needed
-        // 1.73 s); the jerk fraction 0.9 asks 1.271 s, within the last bisection step, and
-        // may win by that step.
+        // at 4/L², so 0.9 × ArduPilot's 5 m/s³ asks L ≥ sqrt(4·2/4.5) = 1.333 s (the septic
+        // needs more); the jerk fraction 0.9 asks 1.340 s, within the last bisection step,
+        // and may win by that step.
         assert!(
             matches!(a.shape, RampShape::SCurve { jerk_fraction } if jerk_fraction >= 0.9),
             "{a:?}"
         );
-        assert!((1.26..1.32).contains(&a.length_s), "{a:?}");
+        assert!((1.33..1.39).contains(&a.length_s), "{a:?}");
         // The chosen ramps really keep every limit, and a ramp of the same shape shorter by
         // the last bisection step (1/32 of the gap of the lengths tried around it) does not.
         let settings = FeasibilitySettings::default();
@@ -776,19 +785,24 @@ mod tests {
                     .feasible
             );
             let (h, _) = peak_ramp_jerk(&ok, 0.02);
-            assert!(h <= AUTOPILOT_JERK_MPS3 + 1e-9, "{h}");
+            assert!(h <= AUTOPILOT_HEADROOM * AUTOPILOT_JERK_MPS3 + 1e-9, "{h}");
             let i = RAMP_LENGTHS_S
                 .iter()
                 .position(|&l| l >= choice.length_s)
                 .unwrap();
             let step = (RAMP_LENGTHS_S[i] - RAMP_LENGTHS_S[i - 1]) / 32.0;
             let shorter = choice.length_s - step;
-            let short = Ramped::new(traj, RampKind::Stop, choice.shape, 10.0, shorter);
-            let (h, _) = peak_ramp_jerk(&short, 0.02);
-            let infeasible = !feasibility::check(&dynamics, &short, &settings)
-                .unwrap()
-                .feasible;
-            assert!(h > AUTOPILOT_JERK_MPS3 || infeasible, "{h}");
+            let keeps = ramp_keeps_limits(
+                &dynamics,
+                traj,
+                RampKind::Stop,
+                choice.shape,
+                10.0,
+                shorter,
+                0.02,
+            )
+            .unwrap();
+            assert!(!keeps, "{shorter} s keeps the limits too: {choice:?}");
         }
         // A resume is still the septic.
         let r = shortest_ramp(&dynamics, &slow, RampKind::Resume, 10.0, 0.02).unwrap();
