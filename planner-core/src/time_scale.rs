@@ -311,7 +311,8 @@ fn times(t0: f64, t1: f64, step_s: f64) -> impl Iterator<Item = f64> {
 /// [`AUTOPILOT_HEADROOM`] × [`AUTOPILOT_JERK_MPS3`] (or [`OWN_JERK_MARGIN`] × the plan's own
 /// peak over the span, where that is higher) horizontally and vertically, and a horizontal
 /// acceleration within [`AUTOPILOT_HEADROOM`] × g·tan(tilt limit) (ArduCopter's own bound on
-/// it, `limit_accel_xy`; or the plan's own peak over the span, where that is higher).
+/// it, `limit_accel_xy`; or [`OWN_JERK_MARGIN`] × the plan's own peak over the span, where
+/// that is higher, up to the tilt limit the feasibility check holds).
 pub fn ramp_keeps_limits(
     dynamics: &Dynamics,
     trajectory: &dyn Trajectory,
@@ -332,7 +333,10 @@ pub fn ramp_keeps_limits(
     }
     let vehicle = dynamics.vehicle();
     let own_a = peak_accel_xy_at(trajectory, times(start_s, span_end, step_s));
-    let a_bound = (AUTOPILOT_HEADROOM * GRAVITY_MPS2 * vehicle.tilt_max_rad.tan()).max(own_a) + 1e-9;
+    // Where the plan itself is near the tilt limit (braking into a curve), as much as its
+    // own peak and 5 % more: the feasibility check below still holds the limit itself.
+    let a_bound =
+        (AUTOPILOT_HEADROOM * GRAVITY_MPS2 * vehicle.tilt_max_rad.tan()).max(OWN_JERK_MARGIN * own_a) + 1e-9;
     if peak_accel_xy_at(&ramped, times(0.0, length_s, step_s)) > a_bound {
         return Ok(false);
     }
