@@ -383,6 +383,36 @@ fn scan_mission_plans_and_compares_with_the_baselines() {
             "{b}"
         );
     }
+    // The plan's geometry (docs/plan-report.md): the flown path's keyframes (no samples
+    // without --samples), its images, grid nodes and per-sample coverage.
+    assert_eq!(p["path"]["source"], "trajectory");
+    assert!(
+        p["path"].get("samples").is_none(),
+        "samples only with --samples"
+    );
+    assert!(!p["path"]["keyframes"].as_array().unwrap().is_empty());
+    assert_eq!(
+        p["images"].as_array().unwrap().len() as u64,
+        p["flight"]["triggers"].as_u64().unwrap()
+    );
+    assert!(!p["grid_nodes"].as_array().unwrap().is_empty());
+    assert!(p["surface_samples"].as_array().unwrap().len() <= 2000);
+    // Each baseline's path and images, the gains adding up to its coverage.
+    for b in ["overhead", "random", "next_best_view"] {
+        let base = &r["report"]["baselines"][b];
+        assert_eq!(base["path"]["source"], "camera_path", "{b}");
+        let gains: f64 = base["images"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|i| i["gain_sr"].as_f64().unwrap())
+            .sum();
+        let along = base["coverage_along_path"].as_f64().unwrap();
+        assert!(
+            (gains - along).abs() <= 1e-9 * along.max(1.0),
+            "{b}: {gains} vs {along}"
+        );
+    }
 }
 
 #[test]

@@ -755,20 +755,9 @@ fn scan(f: &ScanFile, presets: &VehiclePresets) -> Result<ScanMission, Errors> {
     }
     let scan_region = region(&f.scan_region, "scan_region", home, &mut errs);
     let flight_region = region(&f.flight_region, "flight_region", home, &mut errs);
-    if let (Some(s), Some(fl)) = (&scan_region, &flight_region)
-        && !fl.contains_box(s)
-    {
-        errs.push(
-            "scan_region",
-            format!(
-                "must lie inside flight_region: scan_region is {:?}..{:?}, flight_region {:?}..{:?}",
-                s.min.as_slice(),
-                s.max.as_slice(),
-                fl.min.as_slice(),
-                fl.max.as_slice()
-            ),
-        );
-    }
+    // No containment check between the two regions: `scan_region` is what to cover,
+    // `flight_region` where to fly, and the scan region may reach past the flight region
+    // (the ground below the floor, a tower above the ceiling; mission format).
     positive(f.grid_spacing_m, "grid_spacing_m", "m", &mut errs);
     let budget = match (f.budget.distance_m, f.budget.time_s) {
         (Some(d), None) => {
@@ -1708,10 +1697,17 @@ mod tests {
     }
 
     #[test]
-    fn scan_region_lies_inside_flight_region() {
+    fn scan_region_may_reach_past_flight_region() {
+        // The ground plane 1 m below the flight floor and a tower above the ceiling.
         let mut v = scan_doc();
+        v["scan_region"]["min"] = json!([-17, -12, -1]);
         v["scan_region"]["max"] = json!([17, 12, 60]);
-        fails_at(&v, "scan_region", &["inside flight_region"]);
+        let Mission::Scan(s) = parse(&v).unwrap() else {
+            panic!("expected a scan")
+        };
+        assert_eq!(s.scan_region.min.z, -1.0);
+        assert_eq!(s.scan_region.max.z, 60.0);
+        assert_eq!(s.flight_region.max.z, 58.0);
     }
 
     #[test]

@@ -79,7 +79,8 @@ pub struct PlanOptions {
     /// retime settings' 100), in [[`limits::MIN_RETIME_SAMPLES`],
     /// [`limits::MAX_RETIME_SAMPLES`]].
     pub retime_samples: Option<usize>,
-    /// Shot: put every sample of the check grid in the report (`--samples`).
+    /// Shot: put every sample of the check grid in the report; scan: the flown trajectory
+    /// sampled every 0.1 s (`report.plan.path.samples`) (`--samples`).
     pub samples: bool,
     /// Scan: also plan the OVERHEAD, RANDOM and NEXT-BEST-VIEW baselines (`--compare`).
     pub compare: bool,
@@ -496,7 +497,10 @@ fn plan_scan(
         let plan = scan::plan_scan_with_progress(&problem, scene, &settings, &mut stage)?;
         (plan, None)
     };
-    let report = scan::PlanReport::from_outcome(&plan, problem.budget_m);
+    let mut report = scan::PlanReport::from_outcome(&plan, problem.budget_m);
+    if options.samples {
+        report = report.with_trajectory_samples(&plan);
+    }
     let mut out = ScanPlanReport::new(&m.name, report, baselines);
     let mut path = None;
     if let Some(f) = &plan.flyable {

@@ -53,7 +53,8 @@ pub fn random_orientations(nodes: usize, orientations: usize, seed: u64) -> Vec<
 
 /// The OVERHEAD path from `root` within `budget_m` (m): an orbit around the scan region's
 /// centre and a lawnmower over it at the lowest height (≥ the scene top plus the margin)
-/// where both are in free space, then back to the root. `None` when no free height exists.
+/// where both are in free space, then back to the root. `None` when no free height exists
+/// or the scan region does not overlap the flight region horizontally.
 pub fn overhead(
     scan_region: &Aabb,
     flight_region: &Aabb,
@@ -63,6 +64,17 @@ pub fn overhead(
     budget_m: f64,
     occupancy: &Occupancy,
 ) -> Option<CameraPath> {
+    // The lawnmower sweeps the part of the scan region the camera may fly over (the scan
+    // region may reach past the flight region).
+    let mut swept = *scan_region;
+    for a in 0..2 {
+        swept.min[a] = swept.min[a].max(flight_region.min[a]);
+        swept.max[a] = swept.max[a].min(flight_region.max[a]);
+        if swept.min[a] > swept.max[a] {
+            return None;
+        }
+    }
+    let scan_region = &swept;
     let centre = scan_region.center();
     let half = scan_region.size() * 0.5;
     let fl_half = flight_region.size() * 0.5;

@@ -62,7 +62,7 @@ pub struct Visibility<'a> {
 }
 
 /// Start rays this far (m) off the surface along the normal.
-const SURFACE_OFFSET_M: f64 = 0.01;
+pub const SURFACE_OFFSET_M: f64 = 0.01;
 
 impl<'a> Visibility<'a> {
     /// Prepares frames and directions for `samples`.
@@ -246,6 +246,11 @@ impl CoverageState {
         } else {
             self.covered[j][k >> 6] &= !bit;
         }
+    }
+
+    /// The covered directions of sample `j`.
+    pub fn mask(&self, j: usize) -> Mask {
+        self.covered[j]
     }
 
     /// Marks the (sample, mask) pairs covered.

@@ -19,10 +19,12 @@ pub mod flyable;
 pub mod greedy;
 pub mod grid_graph;
 pub mod ground_set;
+pub mod image_coverage;
 pub mod local_search;
 pub mod occupancy;
 pub mod orienteering;
 pub mod report;
+pub mod report_geometry;
 pub mod scan_trajectory;
 pub mod scene;
 pub mod settings;
@@ -49,6 +51,7 @@ use coverage::{CameraPose, CoverageModel, Visibility};
 use greedy::{GreedyResult, lazy_greedy, lazy_greedy_seeded};
 use grid_graph::{GridGraph, TerminalPaths};
 use ground_set::GroundSet;
+use image_coverage::ImageCoverage;
 use local_search::{LocalSearchSettings, OrienteeringInstance, local_search, local_search_from};
 use occupancy::Occupancy;
 use orienteering::{MilpOutcome, MilpStatus};
@@ -201,6 +204,16 @@ pub struct ScanOutcome {
     pub flyable: Option<flyable::FlyableScan>,
     /// What the flyable stage achieved.
     pub flight: FlightReport,
+    /// The images of the flown trajectory (of `path` when there is none), scored image by
+    /// image and sample by sample.
+    pub images: ImageCoverage,
+    /// The distinct grid nodes of `walk` in walk order: (index in the ground set,
+    /// position in m).
+    pub grid_nodes: Vec<(usize, Vector3<f64>)>,
+    /// The surface samples scored.
+    pub samples: SurfaceSamples,
+    /// The constants of the coverage model.
+    pub coverage_model: report_geometry::CoverageModelOut,
 }
 
 fn ms(t: Instant) -> f64 {
@@ -751,6 +764,15 @@ impl ScanContext {
             self.settings.retime_trajectory.then_some(&retime_settings),
         );
         let flight = FlightReport::of(&built);
+        let interval = self.problem.image_interval_m;
+        let images = image_coverage::score(
+            &self.visibility(),
+            match &built {
+                Ok(f) => image_coverage::flown_images(f, interval),
+                Err(_) => image_coverage::path_images(&path, interval),
+            },
+            self.settings.worker_threads(),
+        );
         let retime_ms = flight.retime.as_ref().map_or(0.0, |r| r.solve_ms);
         stage_ms.insert("trajectory".into(), (ms(t) - retime_ms).max(0.0));
         stage_ms.insert("retime".into(), retime_ms);
@@ -771,8 +793,16 @@ impl ScanContext {
                 _ => ScanStatus::NoBound,
             }
         };
+        let grid_nodes = Self::distinct(&walk, nodes)
+            .into_iter()
+            .map(|v| (v, self.ground.nodes[v]))
+            .collect();
         ScanOutcome {
             status,
+            images,
+            grid_nodes,
+            samples: self.samples.clone(),
+            coverage_model: report_geometry::CoverageModelOut::of(&self.settings),
             length_m: path.length_m(),
             walk,
             path,
@@ -887,15 +917,16 @@ pub fn compare_scan_with_progress(
     let ctx = ScanContext::prepare_with_progress(problem, scene, settings, progress)?;
     let plan = ctx.plan_with_progress(progress);
     progress("baselines", 0.0);
-    let eval = |p: Option<CameraPath>| match p {
-        Some(p) => BaselineReport {
-            coverage_along_path: ctx.coverage_along(&p),
-            length_m: p.length_m(),
-        },
-        None => BaselineReport {
-            coverage_along_path: 0.0,
-            length_m: 0.0,
-        },
+    let eval = |p: Option<CameraPath>| {
+        let images = image_coverage::score(
+            &ctx.visibility(),
+            p.as_ref().map_or_else(Vec::new, |p| {
+                image_coverage::path_images(p, problem.image_interval_m)
+            }),
+            ctx.settings.worker_threads(),
+        );
+        let along = p.as_ref().map_or(0.0, |p| ctx.coverage_along(p));
+        BaselineReport::of(p.as_ref(), along, &images)
     };
     let overhead = eval(ctx.overhead());
     progress("baselines", 1.0 / 3.0);

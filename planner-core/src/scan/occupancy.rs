@@ -8,6 +8,13 @@
 //! A voxel is *free* when its box is at least the margin away from the box of every solid
 //! voxel (box-to-box distance, not centre-to-centre), so every point of a free voxel is at
 //! least `safety_margin_m` from the mesh. Points outside the flight region are never free.
+//!
+//! The voxels cover the flight region padded on every side by the margin and a voxel
+//! ([`Occupancy::padding_m`]), so that the scene just outside the flight region keeps the
+//! camera at the margin too: the scan region may reach past the flight region (the ground
+//! below the airspace floor, a tower above the ceiling), and the surfaces there are
+//! obstacles as much as those inside. The padding is a whole number of voxels, so the voxel
+//! faces stay aligned with the flight region's corner (and its grid nodes).
 
 use std::collections::VecDeque;
 
@@ -36,10 +43,13 @@ pub enum Voxel {
     Free = 2,
 }
 
-/// A voxel grid over the flight region.
+/// A voxel grid over the flight region (and its padding).
 #[derive(Clone, Debug)]
 pub struct Occupancy {
+    /// The flight region: only points inside it can be free, m.
     region: Aabb,
+    /// Corner of the voxel grid (the region's, less the padding), m.
+    origin: Vector3<f64>,
     voxel_m: f64,
     dims: [usize; 3],
     cells: Vec<Voxel>,
@@ -54,12 +64,14 @@ impl Occupancy {
         voxel_m: f64,
         safety_margin_m: f64,
     ) -> Occupancy {
-        let ext = flight_region.size();
+        let pad = Self::padding_m(voxel_m, safety_margin_m);
+        let ext = flight_region.size().add_scalar(2.0 * pad);
         let dims = [0, 1, 2].map(|a| ((ext[a] / voxel_m).ceil() as usize).max(1));
         let n = dims[0] * dims[1] * dims[2];
         let mut surface = vec![false; n];
         let mut occ = Occupancy {
             region: *flight_region,
+            origin: flight_region.min.add_scalar(-pad),
             voxel_m,
             dims,
             cells: vec![Voxel::Solid; n],
@@ -157,6 +169,13 @@ impl Occupancy {
         occ
     }
 
+    /// Padding of the voxel grid beyond the flight region on every side, m: the margin
+    /// rounded up to whole voxels, plus one voxel (so a surface just outside the padding
+    /// is farther than the margin from the region).
+    pub fn padding_m(voxel_m: f64, safety_margin_m: f64) -> f64 {
+        ((safety_margin_m / voxel_m).ceil() + 1.0) * voxel_m
+    }
+
     fn index(&self, v: [usize; 3]) -> usize {
         (v[2] * self.dims[1] + v[1]) * self.dims[0] + v[0]
     }
@@ -185,7 +204,7 @@ impl Occupancy {
     fn cell_of(&self, p: &Vector3<f64>) -> Option<usize> {
         let mut v = [0usize; 3];
         for a in 0..3 {
-            let f = (p[a] - self.region.min[a]) / self.voxel_m;
+            let f = (p[a] - self.origin[a]) / self.voxel_m;
             if f.is_nan() || f < -1e-9 || f > self.dims[a] as f64 + 1e-9 {
                 return None;
             }
@@ -250,7 +269,7 @@ impl Occupancy {
         self.voxel_m
     }
 
-    /// Voxels per axis.
+    /// Voxels per axis (of the padded grid).
     pub fn dims(&self) -> [usize; 3] {
         self.dims
     }

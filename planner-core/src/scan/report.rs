@@ -2,7 +2,10 @@
 
 use serde::Serialize;
 
+use super::camera_path::CameraPath;
 use super::flyable::{FlyableError, FlyableScan};
+use super::image_coverage::ImageCoverage;
+use super::report_geometry::{CoverageModelOut, GridNodeOut, ImageOut, PathOut, SurfaceSampleOut};
 use super::{ScanOutcome, ScanStatus, StageTimes};
 use crate::retime::{RetimeInfo, RetimeStatus};
 use crate::trajectory::Trajectory;
@@ -121,6 +124,20 @@ pub struct PlanReport {
     pub mip_gap: Option<f64>,
     /// The flyable trajectory.
     pub flight: FlightReport,
+    /// Coverage of the reported `images` (as flown), sr: the sum of the surface samples'
+    /// `coverage_sr` and of the images' `gain_sr`.
+    pub coverage_of_images: f64,
+    /// The constants of the coverage model the figures are scored with.
+    pub coverage_model: CoverageModelOut,
+    /// The path flown: the trajectory's keyframes (its samples with `--samples`), or the
+    /// camera path's vertices when no trajectory was built.
+    pub path: PathOut,
+    /// Every image, in the order taken.
+    pub images: Vec<ImageOut>,
+    /// The grid nodes the walk visits, in walk order.
+    pub grid_nodes: Vec<GridNodeOut>,
+    /// Every surface sample with its coverage by `images`.
+    pub surface_samples: Vec<SurfaceSampleOut>,
 }
 
 impl PlanReport {
@@ -137,7 +154,29 @@ impl PlanReport {
             stage_ms: plan.stage_ms.clone(),
             mip_gap: plan.mip_gap,
             flight: plan.flight.clone(),
+            coverage_of_images: plan.images.total_sr,
+            coverage_model: plan.coverage_model,
+            path: match &plan.flyable {
+                Some(f) => PathOut::of_flyable(f),
+                None => PathOut::of_camera_path(&plan.path),
+            },
+            images: ImageOut::all(&plan.images),
+            grid_nodes: plan
+                .grid_nodes
+                .iter()
+                .map(|(i, p)| GridNodeOut::new(*i, p))
+                .collect(),
+            surface_samples: SurfaceSampleOut::all(&plan.samples, &plan.images.per_sample_sr),
         }
+    }
+
+    /// Adds the samples of the flown trajectory to `path` (`--samples`; nothing without a
+    /// trajectory).
+    pub fn with_trajectory_samples(mut self, plan: &ScanOutcome) -> Self {
+        if let Some(f) = &plan.flyable {
+            self.path = self.path.with_samples(f);
+        }
+        self
     }
 }
 
@@ -148,6 +187,22 @@ pub struct BaselineReport {
     pub coverage_along_path: f64,
     /// Path length, m.
     pub length_m: f64,
+    /// Its camera path's vertices (none when the baseline found no path).
+    pub path: PathOut,
+    /// Its images every `image_interval_m` along the path, with their gains.
+    pub images: Vec<ImageOut>,
+}
+
+impl BaselineReport {
+    /// The report of a baseline's `path` (`None`: it found none) whose `images` are scored.
+    pub fn of(path: Option<&CameraPath>, coverage_along_path: f64, images: &ImageCoverage) -> Self {
+        BaselineReport {
+            coverage_along_path,
+            length_m: path.map_or(0.0, CameraPath::length_m),
+            path: PathOut::of_camera_path(path.unwrap_or(&CameraPath::default())),
+            images: ImageOut::all(images),
+        }
+    }
 }
 
 /// The three baselines.
