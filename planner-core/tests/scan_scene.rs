@@ -9,7 +9,7 @@ use planner_core::scan::ground_set::{GroundSet, axis_grid, downward_hemisphere};
 use planner_core::scan::occupancy::{FACE_TOLERANCE_M, Occupancy, Voxel};
 use planner_core::scan::scene::{Scene, SceneError, SceneLimits};
 use planner_core::scan::surface_samples::sample_surface;
-use scan_scenes::{barn, cuboid, v};
+use scan_scenes::{barn, cuboid, quad, v};
 
 /// A unit-ish cube as vertices + quads, plus one degenerate face (repeated vertex).
 fn cube_mesh() -> (Vec<[f64; 3]>, Vec<Vec<u32>>) {
@@ -244,6 +244,47 @@ fn occupancy_fills_enclosed_space_dilates_and_keeps_the_ceiling_free() {
         "inside the margin voxel"
     );
     assert!(dist(v(face, 0.5, 5.5)) >= 3.0);
+}
+
+/// The scan region may reach past the flight region: the scene outside it (here the ground
+/// 2 m below the airspace floor) keeps the camera at the margin, and the inside of a mesh
+/// open below the floor is still enclosed (the flood fill does not go round through the
+/// space below the floor).
+#[test]
+fn the_scene_below_the_flight_region_keeps_its_margin_and_open_meshes_stay_enclosed() {
+    let mut t = Vec::new();
+    quad(
+        &mut t,
+        v(-30.0, -30.0, 0.0),
+        v(30.0, -30.0, 0.0),
+        v(30.0, 30.0, 0.0),
+        v(-30.0, 30.0, 0.0),
+    );
+    let ground = Scene::from_triangles(t).unwrap();
+    let region = Aabb::new(v(-10.0, -10.0, 2.0), v(10.0, 10.0, 20.0));
+    let occ = Occupancy::build(&ground, &region, 1.0, 3.0);
+    assert!(!occ.is_free(&v(0.5, 0.5, 2.5)), "2.5 m above the ground");
+    assert!(occ.is_free(&v(0.5, 0.5, 4.5)), "4.5 m above the ground");
+    let mut free = 0;
+    for i in 0..=200 {
+        for k in 0..=180 {
+            let p = v(-10.0 + 0.1 * i as f64, 0.37, 2.0 + 0.1 * k as f64);
+            if occ.is_free(&p) {
+                free += 1;
+                assert!(p.z >= 3.0, "{p:?} is free {} m above the ground", p.z);
+            }
+        }
+    }
+    assert!(free > 0);
+    // A box from the ground up, without a bottom face and without a ground: its inside
+    // from the floor up is enclosed, beside it is free.
+    let mut t = Vec::new();
+    cuboid(&mut t, v(-5.0, -5.0, 0.0), v(5.0, 5.0, 10.0), false);
+    let open = Scene::from_triangles(t).unwrap();
+    let region = Aabb::new(v(-20.0, -20.0, 2.0), v(20.0, 20.0, 30.0));
+    let occ = Occupancy::build(&open, &region, 1.0, 2.0);
+    assert_eq!(occ.voxel(&v(0.5, 0.5, 3.5)), Some(Voxel::Solid), "inside");
+    assert!(occ.is_free(&v(9.5, 0.5, 3.5)), "beside the box");
 }
 
 #[test]

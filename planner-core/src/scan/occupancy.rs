@@ -13,8 +13,10 @@
 //! ([`Occupancy::padding_m`]), so that the scene just outside the flight region keeps the
 //! camera at the margin too: the scan region may reach past the flight region (the ground
 //! below the airspace floor, a tower above the ceiling), and the surfaces there are
-//! obstacles as much as those inside. The padding is a whole number of voxels, so the voxel
-//! faces stay aligned with the flight region's corner (and its grid nodes).
+//! obstacles as much as those inside. Only the padding's surface voxels are solid (the
+//! flood fill stays in the region, so the inside of a mesh open below the floor is still
+//! enclosed). The padding is a whole number of voxels, so the voxel faces stay aligned with
+//! the flight region's corner (and its grid nodes).
 
 use std::collections::VecDeque;
 
@@ -65,13 +67,17 @@ impl Occupancy {
         safety_margin_m: f64,
     ) -> Occupancy {
         let pad = Self::padding_m(voxel_m, safety_margin_m);
-        let ext = flight_region.size().add_scalar(2.0 * pad);
-        let dims = [0, 1, 2].map(|a| ((ext[a] / voxel_m).ceil() as usize).max(1));
+        // Voxels of padding on each side, and the region's voxels [np, np + inner[a]).
+        let np = (pad / voxel_m).round() as usize;
+        let ext = flight_region.size();
+        let inner = [0, 1, 2].map(|a| ((ext[a] / voxel_m).ceil() as usize).max(1));
+        let dims = inner.map(|d| d + 2 * np);
+        let in_region = |v: [usize; 3]| (0..3).all(|a| v[a] >= np && v[a] < np + inner[a]);
         let n = dims[0] * dims[1] * dims[2];
         let mut surface = vec![false; n];
         let mut occ = Occupancy {
             region: *flight_region,
-            origin: flight_region.min.add_scalar(-pad),
+            origin: flight_region.min.add_scalar(-(np as f64) * voxel_m),
             voxel_m,
             dims,
             cells: vec![Voxel::Solid; n],
@@ -99,12 +105,14 @@ impl Occupancy {
                 }
             }
         }
-        // 2. Flood fill from the ceiling layer through non-surface voxels.
+        // 2. Flood fill from the region's ceiling layer through its non-surface voxels (not
+        // through the padding: space reached only from below the floor or beside the region
+        // is not flyable, and the inside of a mesh open below the floor stays enclosed).
         let mut reached = vec![false; n];
         let mut queue = VecDeque::new();
-        let top = dims[2] - 1;
-        for y in 0..dims[1] {
-            for x in 0..dims[0] {
+        let top = np + inner[2] - 1;
+        for y in np..np + inner[1] {
+            for x in np..np + inner[0] {
                 let c = occ.index([x, y, top]);
                 if !surface[c] {
                     reached[c] = true;
@@ -121,14 +129,21 @@ impl Occupancy {
                 }
                 w[a] = k as usize;
                 let c = occ.index(w);
-                if !reached[c] && !surface[c] {
+                if in_region(w) && !reached[c] && !surface[c] {
                     reached[c] = true;
                     queue.push_back(w);
                 }
             }
         }
-        for (cell, &r) in occ.cells.iter_mut().zip(&reached) {
-            if r {
+        // The padding is never free to fly (it is outside the region), but only its
+        // surface voxels are obstacles: the rest is marked free so that it does not dilate.
+        for (c, cell) in occ.cells.iter_mut().enumerate() {
+            let v = [
+                c % dims[0],
+                (c / dims[0]) % dims[1],
+                c / (dims[0] * dims[1]),
+            ];
+            if reached[c] || (!in_region(v) && !surface[c]) {
                 *cell = Voxel::Free;
             }
         }
