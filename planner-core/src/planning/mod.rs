@@ -80,7 +80,7 @@ pub struct PlanOptions {
     /// [`limits::MAX_RETIME_SAMPLES`]].
     pub retime_samples: Option<usize>,
     /// Shot: put every sample of the check grid in the report; scan: the flown trajectory
-    /// sampled every 0.1 s (`report.plan.path.samples`) (`--samples`).
+    /// sampled at a step of at most 0.1 s (`report.plan.path.samples`) (`--samples`).
     pub samples: bool,
     /// Scan: also plan the OVERHEAD, RANDOM and NEXT-BEST-VIEW baselines (`--compare`).
     pub compare: bool,

@@ -78,8 +78,9 @@ pub struct PathOut {
     pub source: PathSource,
     /// The keyframes, in path order.
     pub keyframes: Vec<KeyframeOut>,
-    /// The flown trajectory every [`TRAJECTORY_SAMPLE_STEP_S`] from 0 to its duration
-    /// (both ends), at most [`MAX_TRAJECTORY_SAMPLES`]; with `--samples` only.
+    /// The flown trajectory on a uniform grid from 0 to its duration (both ends), of step
+    /// duration / ⌈duration / [`TRAJECTORY_SAMPLE_STEP_S`]⌉, at most
+    /// [`MAX_TRAJECTORY_SAMPLES`] samples; with `--samples` only.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub samples: Option<Vec<TrajectorySampleOut>>,
 }
