@@ -6,8 +6,15 @@
 //! coverage model → lazy greedy (additive rewards) → orienteering (local search, then the
 //! MILP of eq. 4.11 for the bound) → local search on the true coverage of the walk →
 //! camera path with images every `image_interval_m`, each aimed (orientation chosen for the
-//! coverage of all images together).
+//! coverage of all images together) → the flyable trajectory → its images as flown, scored
+//! image by image and sample by sample ([`image_coverage`]) for the report's geometry
+//! ([`report_geometry`]: path, images, grid nodes, per-sample coverage).
 //! [`compare_scan`] also runs the OVERHEAD, RANDOM and NEXT-BEST-VIEW baselines.
+//!
+//! The scan region (what to cover) may reach past the flight region (where to fly): the
+//! samples come from the scan region, the grid, the free space and every pose from the
+//! flight region, and the scene outside the flight region still keeps its margin
+//! ([`occupancy`]).
 
 pub mod aiming;
 pub mod baselines;
