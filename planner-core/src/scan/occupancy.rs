@@ -50,8 +50,10 @@ pub enum Voxel {
 pub struct Occupancy {
     /// The flight region: only points inside it can be free, m.
     region: Aabb,
-    /// Corner of the voxel grid (the region's, less the padding), m.
-    origin: Vector3<f64>,
+    /// Voxels of padding on each side of the region.
+    pad_voxels: usize,
+    /// Voxels of the region per axis: the grid's [pad_voxels, pad_voxels + inner).
+    inner: [usize; 3],
     voxel_m: f64,
     dims: [usize; 3],
     cells: Vec<Voxel>,
@@ -77,7 +79,8 @@ impl Occupancy {
         let mut surface = vec![false; n];
         let mut occ = Occupancy {
             region: *flight_region,
-            origin: flight_region.min.add_scalar(-(np as f64) * voxel_m),
+            pad_voxels: np,
+            inner,
             voxel_m,
             dims,
             cells: vec![Voxel::Solid; n],
@@ -216,16 +219,26 @@ impl Occupancy {
             })
     }
 
-    fn cell_of(&self, p: &Vector3<f64>) -> Option<usize> {
+    /// The grid voxel holding `p` (m), its indices clamped to `[lo[a], hi[a]]`; `None`
+    /// beyond the grid. Indices count from the region's corner (as without padding, so
+    /// that a point on a voxel face falls in the same voxel) and are shifted by the padding.
+    fn cell_clamped(&self, p: &Vector3<f64>, lo: [usize; 3], hi: [usize; 3]) -> Option<usize> {
+        let np = self.pad_voxels as f64;
         let mut v = [0usize; 3];
         for a in 0..3 {
-            let f = (p[a] - self.origin[a]) / self.voxel_m;
-            if f.is_nan() || f < -1e-9 || f > self.dims[a] as f64 + 1e-9 {
+            let f = (p[a] - self.region.min[a]) / self.voxel_m;
+            if f.is_nan() || f < -np - 1e-9 || f > self.dims[a] as f64 - np + 1e-9 {
                 return None;
             }
-            v[a] = (f.max(0.0) as usize).min(self.dims[a] - 1);
+            let k = f.floor() as i64 + self.pad_voxels as i64;
+            v[a] = k.clamp(lo[a] as i64, hi[a] as i64) as usize;
         }
         Some(self.index(v))
+    }
+
+    /// The grid voxel holding `p` (m), padding included.
+    fn cell_of(&self, p: &Vector3<f64>) -> Option<usize> {
+        self.cell_clamped(p, [0; 3], self.dims.map(|d| d - 1))
     }
 
     /// The state of the voxel holding `p` (m); `None` outside the flight region (with a
@@ -238,7 +251,10 @@ impl Occupancy {
             return None;
         }
         let p = &p.sup(&self.region.min).inf(&self.region.max);
-        self.cell_of(p).map(|c| self.cells[c])
+        // A point on the region's far faces is in the region's last voxel, not the padding's.
+        let lo = [self.pad_voxels; 3];
+        let hi = [0, 1, 2].map(|a| self.pad_voxels + self.inner[a] - 1);
+        self.cell_clamped(p, lo, hi).map(|c| self.cells[c])
     }
 
     /// Whether `p` (m) is in free space inside the flight region: in a free voxel.
