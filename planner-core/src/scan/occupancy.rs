@@ -8,6 +8,15 @@
 //! A voxel is *free* when its box is at least the margin away from the box of every solid
 //! voxel (box-to-box distance, not centre-to-centre), so every point of a free voxel is at
 //! least `safety_margin_m` from the mesh. Points outside the flight region are never free.
+//!
+//! The voxels cover the flight region padded on every side by the margin and a voxel
+//! ([`Occupancy::padding_m`]), so that the scene just outside the flight region keeps the
+//! camera at the margin too: the scan region may reach past the flight region (the ground
+//! below the airspace floor, a tower above the ceiling), and the surfaces there are
+//! obstacles as much as those inside. Only the padding's surface voxels are solid (the
+//! flood fill stays in the region, so the inside of a mesh open below the floor is still
+//! enclosed). The padding is a whole number of voxels, so the voxel faces stay aligned with
+//! the flight region's corner (and its grid nodes).
 
 use std::collections::VecDeque;
 
@@ -36,10 +45,15 @@ pub enum Voxel {
     Free = 2,
 }
 
-/// A voxel grid over the flight region.
+/// A voxel grid over the flight region (and its padding).
 #[derive(Clone, Debug)]
 pub struct Occupancy {
+    /// The flight region: only points inside it can be free, m.
     region: Aabb,
+    /// Voxels of padding on each side of the region.
+    pad_voxels: usize,
+    /// Voxels of the region per axis: the grid's [pad_voxels, pad_voxels + inner).
+    inner: [usize; 3],
     voxel_m: f64,
     dims: [usize; 3],
     cells: Vec<Voxel>,
@@ -54,12 +68,19 @@ impl Occupancy {
         voxel_m: f64,
         safety_margin_m: f64,
     ) -> Occupancy {
+        let pad = Self::padding_m(voxel_m, safety_margin_m);
+        // Voxels of padding on each side, and the region's voxels [np, np + inner[a]).
+        let np = (pad / voxel_m).round() as usize;
         let ext = flight_region.size();
-        let dims = [0, 1, 2].map(|a| ((ext[a] / voxel_m).ceil() as usize).max(1));
+        let inner = [0, 1, 2].map(|a| ((ext[a] / voxel_m).ceil() as usize).max(1));
+        let dims = inner.map(|d| d + 2 * np);
+        let in_region = |v: [usize; 3]| (0..3).all(|a| v[a] >= np && v[a] < np + inner[a]);
         let n = dims[0] * dims[1] * dims[2];
         let mut surface = vec![false; n];
         let mut occ = Occupancy {
             region: *flight_region,
+            pad_voxels: np,
+            inner,
             voxel_m,
             dims,
             cells: vec![Voxel::Solid; n],
@@ -87,12 +108,14 @@ impl Occupancy {
                 }
             }
         }
-        // 2. Flood fill from the ceiling layer through non-surface voxels.
+        // 2. Flood fill from the region's ceiling layer through its non-surface voxels (not
+        // through the padding: space reached only from below the floor or beside the region
+        // is not flyable, and the inside of a mesh open below the floor stays enclosed).
         let mut reached = vec![false; n];
         let mut queue = VecDeque::new();
-        let top = dims[2] - 1;
-        for y in 0..dims[1] {
-            for x in 0..dims[0] {
+        let top = np + inner[2] - 1;
+        for y in np..np + inner[1] {
+            for x in np..np + inner[0] {
                 let c = occ.index([x, y, top]);
                 if !surface[c] {
                     reached[c] = true;
@@ -109,14 +132,21 @@ impl Occupancy {
                 }
                 w[a] = k as usize;
                 let c = occ.index(w);
-                if !reached[c] && !surface[c] {
+                if in_region(w) && !reached[c] && !surface[c] {
                     reached[c] = true;
                     queue.push_back(w);
                 }
             }
         }
-        for (cell, &r) in occ.cells.iter_mut().zip(&reached) {
-            if r {
+        // The padding is never free to fly (it is outside the region), but only its
+        // surface voxels are obstacles: the rest is marked free so that it does not dilate.
+        for (c, cell) in occ.cells.iter_mut().enumerate() {
+            let v = [
+                c % dims[0],
+                (c / dims[0]) % dims[1],
+                c / (dims[0] * dims[1]),
+            ];
+            if reached[c] || (!in_region(v) && !surface[c]) {
                 *cell = Voxel::Free;
             }
         }
@@ -157,6 +187,13 @@ impl Occupancy {
         occ
     }
 
+    /// Padding of the voxel grid beyond the flight region on every side, m: the margin
+    /// rounded up to whole voxels, plus one voxel (so a surface just outside the padding
+    /// is farther than the margin from the region).
+    pub fn padding_m(voxel_m: f64, safety_margin_m: f64) -> f64 {
+        ((safety_margin_m / voxel_m).ceil() + 1.0) * voxel_m
+    }
+
     fn index(&self, v: [usize; 3]) -> usize {
         (v[2] * self.dims[1] + v[1]) * self.dims[0] + v[0]
     }
@@ -182,16 +219,26 @@ impl Occupancy {
             })
     }
 
-    fn cell_of(&self, p: &Vector3<f64>) -> Option<usize> {
+    /// The grid voxel holding `p` (m), its indices clamped to `[lo[a], hi[a]]`; `None`
+    /// beyond the grid. Indices count from the region's corner (as without padding, so
+    /// that a point on a voxel face falls in the same voxel) and are shifted by the padding.
+    fn cell_clamped(&self, p: &Vector3<f64>, lo: [usize; 3], hi: [usize; 3]) -> Option<usize> {
+        let np = self.pad_voxels as f64;
         let mut v = [0usize; 3];
         for a in 0..3 {
             let f = (p[a] - self.region.min[a]) / self.voxel_m;
-            if f.is_nan() || f < -1e-9 || f > self.dims[a] as f64 + 1e-9 {
+            if f.is_nan() || f < -np - 1e-9 || f > self.dims[a] as f64 - np + 1e-9 {
                 return None;
             }
-            v[a] = (f.max(0.0) as usize).min(self.dims[a] - 1);
+            let k = f.floor() as i64 + self.pad_voxels as i64;
+            v[a] = k.clamp(lo[a] as i64, hi[a] as i64) as usize;
         }
         Some(self.index(v))
+    }
+
+    /// The grid voxel holding `p` (m), padding included.
+    fn cell_of(&self, p: &Vector3<f64>) -> Option<usize> {
+        self.cell_clamped(p, [0; 3], self.dims.map(|d| d - 1))
     }
 
     /// The state of the voxel holding `p` (m); `None` outside the flight region (with a
@@ -204,7 +251,10 @@ impl Occupancy {
             return None;
         }
         let p = &p.sup(&self.region.min).inf(&self.region.max);
-        self.cell_of(p).map(|c| self.cells[c])
+        // A point on the region's far faces is in the region's last voxel, not the padding's.
+        let lo = [self.pad_voxels; 3];
+        let hi = [0, 1, 2].map(|a| self.pad_voxels + self.inner[a] - 1);
+        self.cell_clamped(p, lo, hi).map(|c| self.cells[c])
     }
 
     /// Whether `p` (m) is in free space inside the flight region: in a free voxel.
@@ -250,7 +300,7 @@ impl Occupancy {
         self.voxel_m
     }
 
-    /// Voxels per axis.
+    /// Voxels per axis (of the padded grid).
     pub fn dims(&self) -> [usize; 3] {
         self.dims
     }
