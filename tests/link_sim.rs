@@ -523,6 +523,30 @@ fn setpoints_stamped_in_the_future_are_rejected_and_go_stale() {
 }
 
 #[test]
+fn setpoints_stamped_in_the_past_go_stale_though_they_keep_arriving() {
+    // A setpoint published 1 s before the link reads it (a stalled publisher queue, a
+    // follower replaying old samples) is 1 s old, whenever it arrives.
+    let mut f = airborne("past");
+    let publisher = Publisher::start(&f.inst, setpoint_at([0.0, 0.0, 10.0], 0.0));
+    f.watcher.wait_for("streaming", |s| {
+        s.safety() == Some(SafetyState::Streaming) && s.setpoints_sent > 10
+    });
+    let holds = f.watcher.last.unwrap().stale_holds;
+    publisher.stamp_offset_ns.store(
+        0u64.wrapping_sub(1_000_000_000),
+        std::sync::atomic::Ordering::Relaxed,
+    );
+    let s = f
+        .watcher
+        .wait_for("a hold on 1 s old setpoints", |s| s.stale_holds > holds);
+    assert!(
+        s.setpoint_age_s >= 0.9,
+        "the published age counts from the stamp: {s:?}"
+    );
+    assert_eq!(s.future_stamps, 0, "{s:?}");
+}
+
+#[test]
 fn the_watcher_sees_a_state_that_was_never_the_newest_when_it_polled() {
     // A test thread starved for a second finds ~25 states queued; a BRAKE that showed in
     // one 1 Hz heartbeat may be in none but the middle ones. Publish 40 states before the

@@ -19,7 +19,7 @@ use iceoryx2::prelude::*;
 /// Version of [`Setpoint`] this build writes and reads.
 pub const SETPOINT_VERSION: u32 = 2;
 /// Version of [`VehicleStateMsg`] this build writes and reads.
-pub const VEHICLE_STATE_VERSION: u32 = 3;
+pub const VEHICLE_STATE_VERSION: u32 = 4;
 /// Version of [`LinkCommand`] this build writes and reads.
 pub const LINK_COMMAND_VERSION: u32 = 2;
 
@@ -122,8 +122,9 @@ pub struct Setpoint {
     pub acceleration_enu_mps2: [f64; 3],
     /// Yaw, rad, counter-clockwise from east.
     pub yaw_rad: f64,
-    /// Yaw rate, rad/s, counter-clockwise seen from above. Checked for finiteness; not
-    /// sent to the autopilot by this version (the yaw is).
+    /// Yaw rate, rad/s, counter-clockwise seen from above: the yaw's feed-forward, sent
+    /// with it (ArduCopter advances the yaw target at this rate until the next setpoint).
+    /// Must be the derivative of `yaw_rad` (0 when not turning).
     pub yaw_rate_radps: f64,
     /// Point the camera looks at, ENU about `origin`, m (valid with `LOOK_AT_VALID`).
     pub look_at_enu_m: [f64; 3],
@@ -568,8 +569,8 @@ pub struct VehicleStateMsg {
     pub session_id: u64,
     /// Sequence number of the last setpoint received (valid or not).
     pub last_setpoint_seq: u64,
-    /// Age of the last accepted setpoint: now − the later of its stamp and its receive
-    /// time, s.
+    /// Age of the last accepted setpoint: now − the earlier of its stamp and its
+    /// receive time, s.
     pub setpoint_age_s: f64,
     /// Setpoints forwarded to the autopilot.
     pub setpoints_sent: u64,
@@ -579,8 +580,9 @@ pub struct VehicleStateMsg {
     pub future_stamps: u64,
     /// [`RejectReason`] of the last rejected setpoint, as u32.
     pub last_reject_reason: u32,
-    /// Padding, always 0.
-    pub reserved0: u32,
+    /// `udpin` only: datagrams ignored because they did not come from the pinned
+    /// autopilot address (or, before the pin, held no frame that may pin it). Saturates.
+    pub foreign_datagrams: u32,
     /// Hold targets sent because setpoints went stale or the origin changed (events).
     pub stale_holds: u64,
     /// Times the pilot took over (mode away from GUIDED).
@@ -670,7 +672,7 @@ impl VehicleStateMsg {
             setpoints_rejected: 0,
             future_stamps: 0,
             last_reject_reason: RejectReason::None as u32,
-            reserved0: 0,
+            foreign_datagrams: 0,
             stale_holds: 0,
             pilot_overrides: 0,
             link_losses: 0,

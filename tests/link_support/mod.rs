@@ -97,7 +97,8 @@ pub struct Publisher {
     stop: Arc<AtomicBool>,
     pub sent: Arc<AtomicU64>,
     pub target: Arc<Mutex<Setpoint>>,
-    /// Added to every stamp, ns (a publisher on another clock stamps in the future).
+    /// Added to every stamp (wrapping), ns: a publisher on another clock stamps in the
+    /// future; `0u64.wrapping_sub(d)` stamps d ns in the past.
     pub stamp_offset_ns: Arc<AtomicU64>,
     handle: Option<std::thread::JoinHandle<()>>,
 }
@@ -124,7 +125,8 @@ impl Publisher {
                 seq += 1;
                 let mut sp = *t.lock().unwrap();
                 sp.seq = seq;
-                sp.stamp_ns = hal::msg::monotonic_now_ns() + o.load(Ordering::Relaxed);
+                // Wrapping: an offset of 0 − d stamps d ns in the past.
+                sp.stamp_ns = hal::msg::monotonic_now_ns().wrapping_add(o.load(Ordering::Relaxed));
                 publisher.send_copy(sp).unwrap();
                 n.fetch_add(1, Ordering::Relaxed);
                 std::thread::sleep(Duration::from_millis(20));

@@ -4,14 +4,18 @@
 //! | string | meaning |
 //! | --- | --- |
 //! | `serial:/dev/ttyAMA0:921600` | serial device and baud rate |
-//! | `udpin:0.0.0.0:14550` | listen on UDP; answer whoever sent last |
+//! | `udpin:0.0.0.0:14550` | listen on UDP; answer one pinned peer ([`crate::link::udp_peer`]) |
 //! | `udpout:127.0.0.1:14555` | send to a UDP address |
 //! | `tcpout:host:5760` | connect to a TCP server |
 //! | `tcpin:0.0.0.0:5760` | accept one TCP client |
 
+use crate::link::udp_peer::{PeerCounters, PinnedUdp};
 use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::{MavConnection, MavlinkVersion, SigningConfig};
+use std::net::{SocketAddr, TcpListener, TcpStream};
 use std::path::Path;
+use std::sync::Arc;
+use std::time::Duration;
 
 /// A blocking MAVLink connection shared by the receive thread and the sender.
 pub type SharedConnection = dyn MavConnection<MavMessage> + Send + Sync;
@@ -181,18 +185,66 @@ pub struct Signing {
     pub accept_unsigned: bool,
 }
 
+/// How long one TCP send may block the link's main loop before it fails (counted as a TX
+/// error, which the safety state machine answers). rust-mavlink's own TCP transport sets
+/// no write timeout: a peer that stops reading (a wedged router, a dead Wi-Fi bridge whose
+/// connection has not timed out) would block the loop in `send` for good once the socket
+/// buffer is full. A partly written frame is resynchronised by the receiver's parser.
+pub const TCP_WRITE_TIMEOUT: Duration = Duration::from_millis(5);
+
+/// A TCP stream as rust-mavlink's connection, with the link's timeouts: reads time out
+/// after 100 ms as rust-mavlink's own `tcpout` does, writes after [`TCP_WRITE_TIMEOUT`];
+/// Nagle off (one frame, one segment).
+fn tcp(stream: TcpStream) -> std::io::Result<mavlink::Connection<MavMessage>> {
+    use mavlink::Connectable;
+    stream.set_read_timeout(Some(Duration::from_millis(100)))?;
+    stream.set_write_timeout(Some(TCP_WRITE_TIMEOUT))?;
+    stream.set_nodelay(true)?;
+    mavlink::TcpConfig::from_stream(stream)?.connect::<MavMessage>()
+}
+
+/// Who a `udpin` connection talks to (see [`crate::link::udp_peer`]).
+#[derive(Debug, Clone, Default)]
+pub struct UdpInPeer {
+    /// A fixed peer address; `None` pins the first signed frame from the autopilot (the
+    /// first autopilot heartbeat without signing).
+    pub peer: Option<SocketAddr>,
+    /// The autopilot's system id.
+    pub target_system: u8,
+    /// Datagrams ignored for their source.
+    pub counters: Arc<PeerCounters>,
+}
+
 /// Opens a MAVLink 2 connection to `endpoint`, signing outgoing frames and checking
-/// inbound signatures when `signing` is set.
+/// inbound signatures when `signing` is set. A `udpin` endpoint talks only to the peer
+/// `udp` pins.
 pub fn open(
     endpoint: &Endpoint,
     signing: Option<&Signing>,
+    udp: &UdpInPeer,
 ) -> Result<Box<SharedConnection>, ConnectionError> {
     let address = endpoint.address();
-    let mut conn =
-        mavlink::connect::<MavMessage>(&address).map_err(|source| ConnectionError::Open {
-            address: address.clone(),
-            source,
-        })?;
+    let open_err = |source| ConnectionError::Open {
+        address: address.clone(),
+        source,
+    };
+    let mut conn: Box<SharedConnection> = match endpoint {
+        Endpoint::UdpIn(listen) => Box::new(
+            PinnedUdp::bind(listen, udp.peer, udp.target_system, udp.counters.clone())
+                .map_err(open_err)?,
+        ),
+        Endpoint::TcpOut(a) => {
+            let stream = TcpStream::connect(a).map_err(open_err)?;
+            Box::new(tcp(stream).map_err(open_err)?)
+        }
+        Endpoint::TcpIn(a) => {
+            let listener = TcpListener::bind(a).map_err(open_err)?;
+            let (stream, from) = listener.accept().map_err(open_err)?;
+            tracing::info!(peer = %from, "tcpin: autopilot connected");
+            Box::new(tcp(stream).map_err(open_err)?)
+        }
+        _ => Box::new(mavlink::connect::<MavMessage>(&address).map_err(open_err)?),
+    };
     conn.set_protocol_version(MavlinkVersion::V2);
     // Accept MAVLink 1 frames from old radios, reply in MAVLink 2.
     conn.set_allow_recv_any_version(true);
@@ -204,7 +256,7 @@ pub fn open(
             s.accept_unsigned,
         )));
     }
-    Ok(Box::new(conn))
+    Ok(conn)
 }
 
 #[cfg(test)]
@@ -280,10 +332,53 @@ mod tests {
     }
 
     #[test]
+    fn a_tcp_peer_that_stops_reading_makes_sends_fail_instead_of_blocking() {
+        use mavlink::dialects::ardupilotmega::HEARTBEAT_DATA;
+        let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+        let address = listener.local_addr().unwrap();
+        // The peer accepts and then never reads.
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let (s, _) = listener.accept().unwrap();
+            let _ = rx.recv(); // hold the stream open until the test ends
+            drop(s);
+        });
+        let conn = open(
+            &Endpoint::TcpOut(address.to_string()),
+            None,
+            &UdpInPeer::default(),
+        )
+        .unwrap();
+        // The sender on its own thread: it reports the first failed send. Without a write
+        // timeout a send blocks once both socket buffers are full, and nothing is reported.
+        let (done_tx, done_rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let header = mavlink::MavHeader::default();
+            let hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA::default());
+            for n in 0..10_000_000u64 {
+                if let Err(e) = conn.send(&header, &hb) {
+                    let _ = done_tx.send(Some((n, e.to_string())));
+                    return;
+                }
+            }
+            let _ = done_tx.send(None);
+        });
+        // A generous deadline: filling the buffers takes well under a second here.
+        let r = done_rx.recv_timeout(Duration::from_secs(60));
+        let _ = tx.send(());
+        match r {
+            Ok(Some((n, e))) => assert!(n > 0, "the first send failed: {e}"),
+            Ok(None) => panic!("10 M sends to a peer that never reads all succeeded"),
+            Err(_) => panic!("a send blocked for 60 s: no write timeout"),
+        }
+    }
+
+    #[test]
     fn opening_a_missing_serial_device_is_an_error_not_a_panic() {
         let e = open(
             &Endpoint::parse("serial:/dev/does-not-exist-flightd:57600").unwrap(),
             None,
+            &UdpInPeer::default(),
         );
         assert!(matches!(e, Err(ConnectionError::Open { .. })));
     }

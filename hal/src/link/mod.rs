@@ -20,6 +20,7 @@ pub mod connection;
 pub mod inbound;
 pub mod safety;
 pub mod setpoint_writer;
+pub mod udp_peer;
 pub mod vehicle_state;
 
 use crate::frames::CopterMode;
@@ -78,6 +79,10 @@ pub struct LinkConfig {
     pub state_rate_hz: f64,
     /// Optional probe of the setpoint path (receive → datagram sent), for benchmarks.
     pub latency: Option<Arc<LatencyRecorder>>,
+    /// `udpin` only: the autopilot's address (`HOST:PORT`). Datagrams from anywhere else
+    /// are ignored (`foreign_datagrams`). `None` pins the first frame from the autopilot
+    /// component signed with our key (the first autopilot heartbeat without signing).
+    pub udp_peer: Option<std::net::SocketAddr>,
     /// Optional count of main-loop steps (one atomic increment per step), for a watchdog
     /// that checks the loop still runs (`flightd link` pings systemd's by it).
     pub loop_count: Option<Arc<std::sync::atomic::AtomicU64>>,
@@ -137,6 +142,7 @@ impl LinkConfig {
             commands: CommandConfig::default(),
             state_rate_hz: 25.0,
             latency: None,
+            udp_peer: None,
             loop_count: None,
         }
     }
@@ -217,7 +223,70 @@ pub fn our_heartbeat() -> HEARTBEAT_DATA {
     }
 }
 
-type Frame = (MavHeader, MavMessage);
+/// One decoded inbound frame.
+struct Frame {
+    header: MavHeader,
+    msg: MavMessage,
+    /// COMMAND_ACK only: its target_system and target_component (MAVLink 2 extension
+    /// fields the ardupilotmega dialect of rust-mavlink decodes only with its
+    /// `mav2-message-extensions` feature, read here from the raw payload; 0 when absent).
+    ack_target: (u8, u8),
+}
+
+/// Whether a heartbeat is an ArduPilot vehicle's own (not a GCS, gimbal, camera,
+/// companion or other peripheral that reports in the same system).
+fn is_copter(hb: &HEARTBEAT_DATA) -> bool {
+    hb.autopilot == MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA
+        && !matches!(
+            hb.mavtype,
+            MavType::MAV_TYPE_GCS
+                | MavType::MAV_TYPE_GIMBAL
+                | MavType::MAV_TYPE_CAMERA
+                | MavType::MAV_TYPE_ONBOARD_CONTROLLER
+                | MavType::MAV_TYPE_ADSB
+                | MavType::MAV_TYPE_ANTENNA_TRACKER
+                | MavType::MAV_TYPE_FLARM
+                | MavType::MAV_TYPE_SERVO
+                | MavType::MAV_TYPE_ODID
+                | MavType::MAV_TYPE_BATTERY
+                | MavType::MAV_TYPE_CHARGING_STATION
+                | MavType::MAV_TYPE_LOG
+                | MavType::MAV_TYPE_OSD
+                | MavType::MAV_TYPE_IMU
+                | MavType::MAV_TYPE_GPS
+                | MavType::MAV_TYPE_WINCH
+                | MavType::MAV_TYPE_GENERIC
+        )
+}
+
+/// COMMAND_ACK's message id.
+const COMMAND_ACK_ID: u32 = 77;
+
+/// Decodes a raw frame; COMMAND_ACK's target fields (payload bytes 8 and 9: command u16,
+/// result u8, then the extensions progress u8, result_param2 i32, target_system u8,
+/// target_component u8; MAVLink 2 trims trailing zero bytes) come from the payload.
+fn decode_raw(raw: &mavlink::MAVLinkMessageRaw) -> Result<Frame, mavlink::error::ParserError> {
+    use mavlink::Message;
+    let msg = MavMessage::parse(raw.version(), raw.message_id(), raw.payload())?;
+    let p = raw.payload();
+    let ack_target = if raw.message_id() == COMMAND_ACK_ID {
+        (
+            p.get(8).copied().unwrap_or(0),
+            p.get(9).copied().unwrap_or(0),
+        )
+    } else {
+        (0, 0)
+    };
+    Ok(Frame {
+        header: MavHeader {
+            system_id: raw.system_id(),
+            component_id: raw.component_id(),
+            sequence: raw.sequence(),
+        },
+        msg,
+        ack_target,
+    })
+}
 
 /// Counters the receive thread updates.
 #[derive(Debug, Default)]
@@ -265,6 +334,7 @@ type ConnSlot = Arc<RwLock<Option<Arc<SharedConnection>>>>;
 fn receive_thread(
     endpoint: Endpoint,
     signing: Option<Signing>,
+    udp: connection::UdpInPeer,
     slot: ConnSlot,
     tx: SyncSender<Frame>,
     counters: Arc<RxCounters>,
@@ -274,7 +344,7 @@ fn receive_thread(
     while !stop.load(Ordering::Relaxed) {
         let conn = slot.read().map(|g| g.clone()).unwrap_or(None);
         let Some(conn) = conn else {
-            match connection::open(&endpoint, signing.as_ref()) {
+            match connection::open(&endpoint, signing.as_ref(), &udp) {
                 Ok(c) => {
                     tracing::info!(address = %endpoint.address(), "autopilot connection re-opened");
                     if let Ok(mut g) = slot.write() {
@@ -290,7 +360,10 @@ fn receive_thread(
             }
             continue;
         };
-        match conn.recv() {
+        match conn
+            .recv_raw()
+            .and_then(|raw| decode_raw(&raw).map_err(Into::into))
+        {
             Ok(frame) => {
                 counters.frames.fetch_add(1, Ordering::Relaxed);
                 if let Err(TrySendError::Full(_)) = tx.try_send(frame) {
@@ -367,6 +440,14 @@ struct Latest {
 }
 
 /// A session command waiting for the safety step, with the caller's id.
+/// When a setpoint counts from for its age, CLOCK_MONOTONIC ns: the earlier of its stamp
+/// and its receipt. A stamp in the past (published long ago, read late) ages it from the
+/// stamp; one ahead of the receipt (within the future tolerance; beyond it the setpoint
+/// is rejected) from the receipt, so no stamp makes a setpoint look younger than it is.
+fn setpoint_time_ns(l: &Latest) -> u64 {
+    l.sp.stamp_ns.min(l.received_ns)
+}
+
 #[derive(Debug, Clone, Copy)]
 struct PendingRequest {
     id: u64,
@@ -400,13 +481,22 @@ struct Link {
     tx_log: LogLimit,
     sp_log: LogLimit,
     wrong_system: u64,
+    /// Frames of our system from a component other than the autopilot, or heartbeats that
+    /// are not the identified autopilot's.
+    wrong_component: u64,
+    /// The autopilot's MAV_TYPE and autopilot id, from its first heartbeat.
+    autopilot_identity: Option<(MavType, MavAutopilot)>,
+    /// COMMAND_ACKs addressed to another system or component.
+    foreign_acks: u64,
+    /// Datagrams a `udpin` connection ignored for their source.
+    peer_counters: Arc<udp_peer::PeerCounters>,
     streams_requested_s: f64,
     streams_received: bool,
     origin_requested_s: f64,
     origin_changed: bool,
     send_failed: bool,
     request: Option<PendingRequest>,
-    /// A DO_SET_ROI was sent and not cleared yet.
+    /// A gimbal target (ROI or pitch) was sent and not released yet.
     roi_sent: bool,
     heartbeat: Ticker,
     state_ticker: Ticker,
@@ -559,12 +649,39 @@ impl Link {
         }
     }
 
-    fn on_frame(&mut self, now: f64, header: MavHeader, msg: &MavMessage) {
+    fn on_frame(&mut self, now: f64, header: MavHeader, msg: &MavMessage, ack_target: (u8, u8)) {
         if header.system_id != u32::from(self.config.target_system) {
             self.wrong_system += 1;
             return;
         }
+        // Only the autopilot itself: a gimbal, camera or companion of the same system
+        // sends heartbeats too (MAV_TYPE_GIMBAL in custom_mode 0 would read as STABILIZE).
+        if header.component_id != udp_peer::AUTOPILOT_COMPID {
+            self.wrong_component += 1;
+            return;
+        }
+        if let MavMessage::HEARTBEAT(hb) = msg {
+            match self.autopilot_identity {
+                None if is_copter(hb) => {
+                    self.autopilot_identity = Some((hb.mavtype, hb.autopilot));
+                    tracing::info!(mav_type = ?hb.mavtype, autopilot = ?hb.autopilot, "autopilot identified");
+                }
+                Some(id) if id == (hb.mavtype, hb.autopilot) => {}
+                _ => {
+                    self.wrong_component += 1;
+                    return;
+                }
+            }
+        }
         if let MavMessage::COMMAND_ACK(ack) = msg {
+            // ArduPilot addresses its ACK to the sender of the command (GCS_Common.cpp,
+            // handle_command_long / handle_command_int: msg.sysid, msg.compid); an ACK
+            // for another component's command is not ours. Absent (0, 0): a sender that
+            // does not fill them (MAVLink 1, old firmware) is taken as before.
+            if ack_target != (0, 0) && ack_target != (self.config.sysid, self.config.compid) {
+                self.foreign_acks += 1;
+                return;
+            }
             if ack.command == self.writer.camera_command()
                 && self.captures.on_ack(
                     ack.result == mavlink::dialects::ardupilotmega::MavResult::MAV_RESULT_ACCEPTED,
@@ -607,13 +724,6 @@ impl Link {
                 });
             for f in done.into_iter().flatten() {
                 self.report(f);
-            }
-            if header.component_id != self.target_component {
-                self.target_component = header.component_id;
-                self.commands
-                    .set_target(self.config.target_system, header.component_id);
-                self.writer
-                    .set_target(self.config.target_system, header.component_id);
             }
         }
         if matches!(msg, MavMessage::LOCAL_POSITION_NED(_)) {
@@ -693,8 +803,8 @@ impl Link {
 
     /// Step: telemetry and acknowledgements from the receive thread.
     fn receive_telemetry(&mut self, now: f64, rx: &Receiver<Frame>) {
-        while let Ok((h, m)) = rx.try_recv() {
-            self.on_frame(now, h, &m);
+        while let Ok(f) = rx.try_recv() {
+            self.on_frame(now, f.header, &f.msg, f.ack_target);
         }
     }
 
@@ -800,7 +910,7 @@ impl Link {
             now_s: now,
             setpoint_age_s: self
                 .latest
-                .map(|l| now_ns.saturating_sub(l.sp.stamp_ns.max(l.received_ns)) as f64 * 1e-9),
+                .map(|l| now_ns.saturating_sub(setpoint_time_ns(&l)) as f64 * 1e-9),
             new_setpoint: self.new_setpoint,
             setpoint_hold: self.latest.is_some_and(|l| l.sp.has(setpoint_flags::HOLD)),
             custom_mode: self.state.heartbeat_s.map(|_| self.state.custom_mode),
@@ -917,7 +1027,7 @@ impl Link {
                 return;
             }
         }
-        if sp.has(setpoint_flags::LOOK_AT_VALID) {
+        if sp.has(setpoint_flags::LOOK_AT_VALID) || sp.has(setpoint_flags::GIMBAL_PITCH_VALID) {
             let vehicle = self.state.position_enu_m;
             if let Ok(Some(m)) = self.writer.gimbal(now, sp, &frames, &vehicle) {
                 self.roi_sent = true;
@@ -927,8 +1037,9 @@ impl Link {
     }
 
     fn clear_roi(&mut self, now: f64) {
-        let m = self.writer.roi_none();
-        self.send(now, &m);
+        if let Some(m) = self.writer.release_gimbal() {
+            self.send(now, &m);
+        }
         self.roi_sent = false;
     }
 
@@ -1072,12 +1183,18 @@ impl Link {
         self.out.safety_state = self.safety.state() as u32;
         self.out.session_id = self.safety.session().unwrap_or(0);
         self.out.rx_frames = self.counters.frames.load(Ordering::Relaxed);
-        self.out.rx_errors = self.counters.errors.load(Ordering::Relaxed) + self.wrong_system;
+        self.out.rx_errors = self.counters.errors.load(Ordering::Relaxed)
+            + self.wrong_system
+            + self.wrong_component
+            + self.foreign_acks;
+        self.out.foreign_datagrams = self
+            .peer_counters
+            .foreign_datagrams
+            .load(Ordering::Relaxed)
+            .min(u64::from(u32::MAX)) as u32;
         self.out.rx_dropped = self.counters.dropped.load(Ordering::Relaxed);
         self.out.setpoint_age_s = match self.latest {
-            Some(l) => {
-                monotonic_now_ns().saturating_sub(l.sp.stamp_ns.max(l.received_ns)) as f64 * 1e-9
-            }
+            Some(l) => monotonic_now_ns().saturating_sub(setpoint_time_ns(&l)) as f64 * 1e-9,
             None => crate::msg::NEVER_S,
         };
         if let Err(e) = publisher.send_copy(self.out)
@@ -1178,7 +1295,12 @@ impl LinkLoop {
             .create()
             .map_err(|e| LinkError::Config(format!("vehicle-state publisher: {e:?}")))?;
 
-        let conn = connection::open(&config.endpoint, config.signing.as_ref())?;
+        let udp = connection::UdpInPeer {
+            peer: config.udp_peer,
+            target_system: config.target_system,
+            counters: Arc::new(udp_peer::PeerCounters::default()),
+        };
+        let conn = connection::open(&config.endpoint, config.signing.as_ref(), &udp)?;
         let slot: ConnSlot = Arc::new(RwLock::new(Some(Arc::from(conn))));
         let counters = Arc::new(RxCounters::default());
         let (tx, rx): (SyncSender<Frame>, Receiver<Frame>) = sync_channel(1024);
@@ -1187,16 +1309,17 @@ impl LinkLoop {
         // rest.
         let rx_stop = Arc::new(AtomicBool::new(false));
         {
-            let (endpoint, signing, slot, counters, stop) = (
+            let (endpoint, signing, udp, slot, counters, stop) = (
                 config.endpoint.clone(),
                 config.signing.clone(),
+                udp.clone(),
                 slot.clone(),
                 counters.clone(),
                 rx_stop.clone(),
             );
             std::thread::Builder::new()
                 .name("link-rx".into())
-                .spawn(move || receive_thread(endpoint, signing, slot, tx, counters, stop))
+                .spawn(move || receive_thread(endpoint, signing, udp, slot, tx, counters, stop))
                 .map_err(|e| LinkError::Config(format!("cannot start the receive thread: {e}")))?;
         }
         tracing::info!(address = %config.endpoint.address(), instance = %config.instance, sysid = config.sysid, compid = config.compid, "flightd link running");
@@ -1229,6 +1352,10 @@ impl LinkLoop {
             tx_log: LogLimit::new(5.0),
             sp_log: LogLimit::new(5.0),
             wrong_system: 0,
+            wrong_component: 0,
+            autopilot_identity: None,
+            foreign_acks: 0,
+            peer_counters: udp.counters.clone(),
             streams_requested_s: f64::NEG_INFINITY,
             streams_received: false,
             origin_requested_s: f64::NEG_INFINITY,
@@ -1338,11 +1465,15 @@ mod tests {
         }
 
         fn send(&mut self, sysid: u8, key: Option<[u8; 32]>, msg: &MavMessage) {
+            self.send_as(sysid, 1, key, msg);
+        }
+
+        fn send_as(&mut self, sysid: u8, compid: u8, key: Option<[u8; 32]>, msg: &MavMessage) {
             let signing =
                 key.map(|k| SigningData::from_config(SigningConfig::new(k, 0, true, false)));
             let header = MavHeader {
                 system_id: u32::from(sysid),
-                component_id: 1,
+                component_id: compid,
                 sequence: self.seq,
             };
             self.seq = self.seq.wrapping_add(1);
@@ -1497,6 +1628,177 @@ mod tests {
             l.state.heartbeat_s.is_some()
         });
         assert_eq!(link.link.wrong_system, 1);
+    }
+
+    fn heartbeat_of(mavtype: MavType, autopilot: MavAutopilot, mode: CopterMode) -> MavMessage {
+        MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            custom_mode: mode.custom_mode(),
+            mavtype,
+            autopilot,
+            base_mode: MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+            system_status: MavState::MAV_STATE_STANDBY,
+            mavlink_version: 3,
+        })
+    }
+
+    #[test]
+    fn only_the_autopilot_component_is_the_vehicle_and_commands_stay_addressed_to_it() {
+        let mut peer = Peer::new();
+        let (mut link, t0) = start(&peer, "compid", None);
+        meet(&mut link, &mut peer, t0);
+        peer.send(1, None, &guided_heartbeat());
+        step_until(&mut link, t0, "the autopilot's heartbeat", |l| {
+            l.state.heartbeat_s.is_some()
+        });
+        // Component 1 with another identity (a GCS or a second autopilot program
+        // misconfigured onto the same ids) is not the identified autopilot either.
+        peer.send(
+            1,
+            None,
+            &heartbeat_of(
+                MavType::MAV_TYPE_GCS,
+                MavAutopilot::MAV_AUTOPILOT_INVALID,
+                CopterMode::Loiter,
+            ),
+        );
+        step_until(&mut link, t0, "the impostor's heartbeat counted", |l| {
+            l.wrong_component == 1
+        });
+        // Then a MAVLink gimbal of the same system (component 154, custom_mode 0 = STABILIZE):
+        // not the vehicle's mode, and not whom commands go to.
+        peer.send_as(
+            1,
+            154,
+            None,
+            &heartbeat_of(
+                MavType::MAV_TYPE_GIMBAL,
+                MavAutopilot::MAV_AUTOPILOT_INVALID,
+                CopterMode::Stabilize,
+            ),
+        );
+        step_until(&mut link, t0, "the gimbal's heartbeat counted", |l| {
+            l.wrong_component == 2
+        });
+        assert_eq!(
+            link.link.state.custom_mode,
+            CopterMode::Guided.custom_mode(),
+            "another component's heartbeat changed the vehicle's mode"
+        );
+        assert_eq!(
+            link.link.autopilot_identity,
+            Some((
+                MavType::MAV_TYPE_QUADROTOR,
+                MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA
+            ))
+        );
+        // A command goes to component 1.
+        peer.receive();
+        let node = bus::node().unwrap();
+        let commands = bus::link_command_service(&node, &link.link.config.instance)
+            .unwrap()
+            .publisher_builder()
+            .create()
+            .unwrap();
+        commands
+            .send_copy(LinkCommand::new(3, CommandKind::Arm))
+            .unwrap();
+        let start = Instant::now();
+        let arm = loop {
+            link.step(t0 + 0.1, false);
+            if let Some(c) = peer.receive().into_iter().find_map(|m| match m {
+                MavMessage::COMMAND_LONG(c)
+                    if c.command == MavCmd::MAV_CMD_COMPONENT_ARM_DISARM =>
+                {
+                    Some(c)
+                }
+                _ => None,
+            }) {
+                break c;
+            }
+            assert!(start.elapsed() < DEADLINE, "no arm command went out");
+            std::thread::sleep(Duration::from_millis(2));
+        };
+        assert_eq!((arm.target_system, arm.target_component), (1, 1));
+        // Published in rx_errors.
+        link.step(t0 + 0.2, false);
+        assert!(link.link.out.rx_errors >= 2, "{:?}", link.link.out);
+    }
+
+    /// A COMMAND_ACK frame with its MAVLink 2 extension fields (target_system,
+    /// target_component), which rust-mavlink's COMMAND_ACK_DATA does not carry without
+    /// `mav2-message-extensions`: serialised by hand.
+    fn ack_frame(command: MavCmd, seq: u8, target: (u8, u8)) -> Vec<u8> {
+        use mavlink::MessageData;
+        let c = command as u16;
+        let payload = [
+            c as u8,
+            (c >> 8) as u8,
+            mavlink::dialects::ardupilotmega::MavResult::MAV_RESULT_ACCEPTED as u8,
+            0,
+            0,
+            0,
+            0,
+            0,
+            target.0,
+            target.1,
+        ];
+        let mut f = vec![0xFD, payload.len() as u8, 0, 0, seq, 1, 1, 77, 0, 0];
+        f.extend_from_slice(&payload);
+        let crc = mavlink::calculate_crc(
+            &f[1..],
+            mavlink::dialects::ardupilotmega::COMMAND_ACK_DATA::EXTRA_CRC,
+        );
+        f.extend_from_slice(&crc.to_le_bytes());
+        f
+    }
+
+    #[test]
+    fn an_ack_addressed_to_another_component_does_not_finish_our_command() {
+        let mut peer = Peer::new();
+        let (mut link, t0) = start(&peer, "acktarget", None);
+        meet(&mut link, &mut peer, t0);
+        peer.send(1, None, &guided_heartbeat());
+        step_until(&mut link, t0, "the heartbeat", |l| {
+            l.state.heartbeat_s.is_some()
+        });
+        let node = bus::node().unwrap();
+        let commands = bus::link_command_service(&node, &link.link.config.instance)
+            .unwrap()
+            .publisher_builder()
+            .create()
+            .unwrap();
+        commands
+            .send_copy(LinkCommand::new(4, CommandKind::Arm))
+            .unwrap();
+        link.step(t0 + 0.1, false);
+        assert_eq!(link.link.commands.in_flight(), 1);
+        let to = peer.link.unwrap();
+        // ArduPilot answers each sender's command to that sender: this ACK is for the
+        // GCS's (255, 190) ARM, not ours.
+        let gcs = ack_frame(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1, (255, 190));
+        peer.socket.send_to(&gcs, to).unwrap();
+        step_until(&mut link, t0 + 0.1, "the GCS's ACK counted", |l| {
+            l.foreign_acks == 1
+        });
+        assert_eq!(
+            link.link.commands.in_flight(),
+            1,
+            "another component's ACK finished our command"
+        );
+        assert_eq!(
+            link.link.out.command(4).map(|r| r.outcome),
+            Some(CommandOutcome::Pending as u32)
+        );
+        // Positive control: the ACK addressed to us (1, 191) finishes it.
+        let ours = ack_frame(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 2, (1, 191));
+        peer.socket.send_to(&ours, to).unwrap();
+        step_until(&mut link, t0 + 0.1, "our ACK", |l| {
+            l.commands.in_flight() == 0
+        });
+        assert_eq!(
+            link.link.out.command(4).map(|r| r.outcome),
+            Some(CommandOutcome::Accepted as u32)
+        );
     }
 
     /// The SET_MESSAGE_INTERVAL requests in `msgs`: (message id, interval µs).

@@ -4,10 +4,10 @@
 //! (DO_DIGICAM_CONTROL or IMAGE_START_CAPTURE). Pure encoding: no I/O, no allocation.
 
 use crate::frames::{FrameLink, TargetFields, yaw_enu_to_ned};
-use crate::msg::{GeoOrigin, Setpoint};
+use crate::msg::{GeoOrigin, Setpoint, setpoint_flags};
 use mavlink::dialects::ardupilotmega::{
-    COMMAND_LONG_DATA, GIMBAL_MANAGER_SET_PITCHYAW_DATA, GimbalManagerFlags, MavCmd, MavFrame,
-    MavMessage, PositionTargetTypemask, SET_POSITION_TARGET_GLOBAL_INT_DATA,
+    COMMAND_INT_DATA, COMMAND_LONG_DATA, GIMBAL_MANAGER_SET_PITCHYAW_DATA, GimbalManagerFlags,
+    MavCmd, MavFrame, MavMessage, PositionTargetTypemask, SET_POSITION_TARGET_GLOBAL_INT_DATA,
     SET_POSITION_TARGET_LOCAL_NED_DATA,
 };
 use nalgebra::Vector3;
@@ -25,10 +25,23 @@ pub enum TargetFrame {
 }
 
 /// How the gimbal is pointed at the look-at point.
+///
+/// Never a DO_SET_ROI_LOCATION addressed to no gimbal (param1 = 0): ArduCopter hands that
+/// one to the vehicle (GCS_Common.cpp `handle_command_do_set_roi_location` →
+/// GCS_MAVLINK_Copter `handle_command_do_set_roi` → autoyaw.cpp `AutoYaw::set_roi`), which
+/// turns the nose to the ROI whenever the mount has no pan axis and fights the streamed
+/// yaw.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum GimbalProtocol {
-    /// COMMAND_LONG MAV_CMD_DO_SET_ROI_LOCATION (altitude relative to home).
+    /// COMMAND_LONG MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW: the setpoint's gimbal pitch (or the
+    /// pitch towards the look-at point), yaw 0 in the body frame (the camera looks along
+    /// the nose, which the streamed yaw steers). AP_Mount only; never the vehicle's yaw.
     #[default]
+    Pitch,
+    /// COMMAND_INT MAV_CMD_DO_SET_ROI_LOCATION, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT (6), lat/lon
+    /// × 10⁷, param1 = `gimbal_device_id`: AP_Mount only (ArduPilot with
+    /// `handle_command_do_set_roi_location`; older firmware ignores param1 and takes the
+    /// vehicle's yaw as above).
     Roi,
     /// GIMBAL_MANAGER_SET_PITCHYAW (gimbal protocol v2), earth-frame yaw.
     GimbalV2,
@@ -72,8 +85,8 @@ macro_rules! choice {
 
 choice!(TargetFrame, "--target-frame", "local-ned, global-int", {
     "local-ned" => TargetFrame::LocalNed, "global-int" => TargetFrame::GlobalInt });
-choice!(GimbalProtocol, "--gimbal", "roi, gimbal-v2", {
-    "roi" => GimbalProtocol::Roi, "gimbal-v2" => GimbalProtocol::GimbalV2 });
+choice!(GimbalProtocol, "--gimbal", "pitch, roi, gimbal-v2", {
+    "pitch" => GimbalProtocol::Pitch, "roi" => GimbalProtocol::Roi, "gimbal-v2" => GimbalProtocol::GimbalV2 });
 choice!(CameraProtocol, "--camera", "digicam, image-capture", {
     "digicam" => CameraProtocol::Digicam, "image-capture" => CameraProtocol::ImageCapture });
 
@@ -96,19 +109,28 @@ pub struct WriterConfig {
     pub roi_period_s: f64,
     /// GIMBAL_MANAGER_SET_PITCHYAW period, s. Default 0.1.
     pub gimbal_v2_period_s: f64,
+    /// The gimbal ROI and pitch commands address: 1..=6 the autopilot's mount instance
+    /// (MNTn), or a MAVLink gimbal's component id. Never 0 (that ROI is the vehicle's).
+    /// Default 1.
+    pub gimbal_device_id: u8,
+    /// A pitch command is re-sent when the pitch changed more than this, rad. Default
+    /// 0.5° (and every `roi_period_s`).
+    pub pitch_min_change_rad: f64,
 }
 
 impl Default for WriterConfig {
     fn default() -> Self {
         WriterConfig {
             frame: TargetFrame::LocalNed,
-            gimbal: GimbalProtocol::Roi,
+            gimbal: GimbalProtocol::Pitch,
             camera: CameraProtocol::Digicam,
             target_system: 1,
             target_component: 1,
             roi_min_move_m: 0.5,
             roi_period_s: 1.0,
             gimbal_v2_period_s: 0.1,
+            gimbal_device_id: 1,
+            pitch_min_change_rad: 0.5f64.to_radians(),
         }
     }
 }
@@ -152,6 +174,7 @@ pub struct SetpointWriter {
     config: WriterConfig,
     link: Option<FrameLink>,
     last_roi: Option<(f64, Vector3<f64>)>,
+    last_pitch: Option<(f64, f64)>,
     last_gimbal_s: f64,
     image_seq: u32,
 }
@@ -163,6 +186,7 @@ impl SetpointWriter {
             config,
             link: None,
             last_roi: None,
+            last_pitch: None,
             last_gimbal_s: f64::NEG_INFINITY,
             image_seq: 0,
         }
@@ -214,7 +238,9 @@ impl SetpointWriter {
     }
 
     /// SET_POSITION_TARGET_* for a streaming setpoint: position + velocity + acceleration +
-    /// yaw (type_mask 2048), or position + yaw only when `hold` (type_mask 2552).
+    /// yaw + yaw rate (type_mask 0: ArduCopter's ModeGuided::set_yaw_state takes the yaw
+    /// with its rate, AutoYaw ANGLE_RATE, and integrates the rate between setpoints), or
+    /// position + yaw only when `hold` (type_mask 2552).
     pub fn position_target(
         &mut self,
         sp: &Setpoint,
@@ -226,7 +252,10 @@ impl SetpointWriter {
         let fields = if hold {
             TargetFields::POSITION_YAW
         } else {
-            TargetFields::POS_VEL_ACC_YAW
+            TargetFields {
+                yaw_rate: true,
+                ..TargetFields::POS_VEL_ACC_YAW
+            }
         };
         let p = Vector3::from(sp.position_enu_m);
         let (v, a) = if hold {
@@ -238,7 +267,23 @@ impl SetpointWriter {
             )
         };
         let yaw = l.yaw_to_ned(sp.yaw_rad);
-        self.encode(&l, frames, &p, &v, &a, yaw, fields, time_boot_ms)
+        // CCW seen from above (ENU) → clockwise (NED); the frames' small rotation about
+        // the vertical does not change a rate.
+        let yaw_rate = if hold {
+            0.0
+        } else {
+            crate::frames::yaw_rate_enu_to_ned(sp.yaw_rate_radps)
+        };
+        self.encode(
+            &l,
+            frames,
+            &p,
+            &v,
+            &a,
+            (yaw, yaw_rate),
+            fields,
+            time_boot_ms,
+        )
     }
 
     /// A position-only hold (with yaw) at `position_enu_m` about the EKF origin (where
@@ -260,7 +305,7 @@ impl SetpointWriter {
             position_enu_m,
             &z,
             &z,
-            yaw_enu_to_ned(yaw_enu_rad),
+            (yaw_enu_to_ned(yaw_enu_rad), 0.0),
             TargetFields::POSITION_YAW,
             time_boot_ms,
         )
@@ -274,7 +319,7 @@ impl SetpointWriter {
         p_enu: &Vector3<f64>,
         v_ned: &Vector3<f64>,
         a_ned: &Vector3<f64>,
-        yaw_ned: f64,
+        (yaw_ned, yaw_rate_ned): (f64, f64),
         fields: TargetFields,
         time_boot_ms: u32,
     ) -> Result<MavMessage, WriteError> {
@@ -294,7 +339,7 @@ impl SetpointWriter {
                     afy: a_ned.y as f32,
                     afz: a_ned.z as f32,
                     yaw: yaw_ned as f32,
-                    yaw_rate: 0.0,
+                    yaw_rate: yaw_rate_ned as f32,
                     type_mask,
                     target_system: self.config.target_system,
                     target_component: self.config.target_component,
@@ -319,7 +364,7 @@ impl SetpointWriter {
                     afy: a_ned.y as f32,
                     afz: a_ned.z as f32,
                     yaw: yaw_ned as f32,
-                    yaw_rate: 0.0,
+                    yaw_rate: yaw_rate_ned as f32,
                     type_mask,
                     target_system: self.config.target_system,
                     target_component: self.config.target_component,
@@ -341,6 +386,15 @@ impl SetpointWriter {
     ) -> Result<Option<MavMessage>, WriteError> {
         let l = self.frame_link(&sp.origin, frames)?;
         let look_home = l.position_to_local_enu(&Vector3::from(sp.look_at_enu_m));
+        let look_at = sp.flags & setpoint_flags::LOOK_AT_VALID != 0;
+        let pitch_given = sp.flags & setpoint_flags::GIMBAL_PITCH_VALID != 0;
+        let usable = match self.config.gimbal {
+            GimbalProtocol::Pitch => look_at || pitch_given,
+            GimbalProtocol::Roi | GimbalProtocol::GimbalV2 => look_at,
+        };
+        if !usable {
+            return Ok(None);
+        }
         match self.config.gimbal {
             GimbalProtocol::Roi => {
                 let due = match self.last_roi {
@@ -358,16 +412,39 @@ impl SetpointWriter {
                     self.home_alt(frames)?,
                 );
                 self.last_roi = Some((now_s, look_home));
-                Ok(Some(MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+                // COMMAND_INT: lat/lon × 10⁷ (a COMMAND_LONG's f32 degrees step ≈ 1 m here).
+                #[allow(deprecated)]
+                let frame = MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT;
+                Ok(Some(MavMessage::COMMAND_INT(COMMAND_INT_DATA {
                     command: MavCmd::MAV_CMD_DO_SET_ROI_LOCATION,
-                    param1: 0.0, // gimbal device id: all
-                    param5: (g.lat_int as f64 * 1e-7) as f32,
-                    param6: (g.lon_int as f64 * 1e-7) as f32,
-                    param7: g.relative_alt_m as f32,
+                    frame,
+                    param1: f32::from(self.gimbal_device_id()),
+                    x: g.lat_int,
+                    y: g.lon_int,
+                    z: g.relative_alt_m as f32,
                     target_system: self.config.target_system,
                     target_component: self.config.target_component,
-                    ..COMMAND_LONG_DATA::DEFAULT
+                    ..COMMAND_INT_DATA::DEFAULT
                 })))
+            }
+            GimbalProtocol::Pitch => {
+                let pitch = if pitch_given {
+                    sp.gimbal_pitch_rad
+                } else {
+                    pitch_yaw_towards(vehicle_enu_m, &look_home).0
+                };
+                let due = match self.last_pitch {
+                    None => true,
+                    Some((t, p)) => {
+                        (p - pitch).abs() > self.config.pitch_min_change_rad
+                            || now_s - t >= self.config.roi_period_s
+                    }
+                };
+                if !due {
+                    return Ok(None);
+                }
+                self.last_pitch = Some((now_s, pitch));
+                Ok(Some(self.pitch_command(pitch)))
             }
             GimbalProtocol::GimbalV2 => {
                 if now_s - self.last_gimbal_s < self.config.gimbal_v2_period_s {
@@ -400,16 +477,57 @@ impl SetpointWriter {
         }
     }
 
-    /// MAV_CMD_DO_SET_ROI_NONE: the gimbal (and, after an ROI, the vehicle's yaw) back to
-    /// the autopilot's default. Sent when a session ends.
-    pub fn roi_none(&mut self) -> MavMessage {
-        self.last_roi = None;
+    /// The gimbal id the commands address (0 is refused: it means the vehicle's ROI).
+    fn gimbal_device_id(&self) -> u8 {
+        self.config.gimbal_device_id.max(1)
+    }
+
+    /// MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW (COMMAND_LONG): `pitch_rad` (0 level, negative
+    /// down), yaw 0 in the body frame (flags 0: no YAW_LOCK), rates NaN, param7 the gimbal.
+    /// AP_Mount::handle_command_do_gimbal_manager_pitchyaw takes angles only when pitch
+    /// and yaw are both given (degrees).
+    fn pitch_command(&self, pitch_rad: f64) -> MavMessage {
         MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-            command: MavCmd::MAV_CMD_DO_SET_ROI_NONE,
+            command: MavCmd::MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW,
+            param1: pitch_rad.to_degrees() as f32,
+            param2: 0.0,
+            param3: f32::NAN,
+            param4: f32::NAN,
+            param5: 0.0,
+            param6: 0.0,
+            param7: f32::from(self.gimbal_device_id()),
             target_system: self.config.target_system,
             target_component: self.config.target_component,
-            ..COMMAND_LONG_DATA::DEFAULT
+            confirmation: 0,
         })
+    }
+
+    /// What ends the session's gimbal targeting, if anything was sent: for `roi`,
+    /// MAV_CMD_DO_SET_ROI_NONE (COMMAND_INT, param1 the gimbal: only the mount's ROI is
+    /// cleared, AP_Mount::handle_command_do_set_roi → clear_roi_target); for `pitch`, the
+    /// gimbal back level ahead; `gimbal-v2` needs nothing (its targets are re-sent at
+    /// 10 Hz or not at all).
+    pub fn release_gimbal(&mut self) -> Option<MavMessage> {
+        match self.config.gimbal {
+            GimbalProtocol::Roi => {
+                self.last_roi.take()?;
+                #[allow(deprecated)]
+                let frame = MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT;
+                Some(MavMessage::COMMAND_INT(COMMAND_INT_DATA {
+                    command: MavCmd::MAV_CMD_DO_SET_ROI_NONE,
+                    frame,
+                    param1: f32::from(self.gimbal_device_id()),
+                    target_system: self.config.target_system,
+                    target_component: self.config.target_component,
+                    ..COMMAND_INT_DATA::DEFAULT
+                }))
+            }
+            GimbalProtocol::Pitch => {
+                self.last_pitch.take()?;
+                Some(self.pitch_command(0.0))
+            }
+            GimbalProtocol::GimbalV2 => None,
+        }
     }
 
     /// The camera command for one photo.
@@ -475,6 +593,7 @@ mod tests {
         s.velocity_enu_mps = [1.0, 2.0, 0.5];
         s.acceleration_enu_mps2 = [0.1, -0.2, 0.3];
         s.yaw_rad = FRAC_PI_2; // facing north
+        s.yaw_rate_radps = 0.25; // turning left (CCW)
         s
     }
 
@@ -486,8 +605,14 @@ mod tests {
         else {
             panic!("wrong message")
         };
-        assert_eq!(m.type_mask.bits(), 2048);
-        assert_eq!(m.type_mask.bits() | type_mask::YAW_IGNORE, 3072);
+        // Everything in use: position, velocity, acceleration, yaw and its rate.
+        assert_eq!(m.type_mask.bits(), 0);
+        assert_eq!(
+            m.type_mask.bits() | type_mask::YAW_IGNORE | type_mask::YAW_RATE_IGNORE,
+            3072
+        );
+        // The yaw-rate feed-forward, clockwise as NED counts it.
+        assert!((m.yaw_rate + 0.25).abs() < 1e-6, "{}", m.yaw_rate);
         assert_eq!(m.coordinate_frame, MavFrame::MAV_FRAME_LOCAL_NED);
         assert_eq!((m.x, m.y, m.z), (20.0, 10.0, -5.0));
         assert_eq!((m.vx, m.vy, m.vz), (2.0, 1.0, -0.5));
@@ -537,7 +662,8 @@ mod tests {
         );
         assert_eq!((m.lat_int, m.lon_int), (374_275_000, -1_221_702_000));
         assert!((m.alt - 15.0).abs() < 1e-4);
-        assert_eq!(m.type_mask.bits(), 2048);
+        assert_eq!(m.type_mask.bits(), 0);
+        assert!((m.yaw_rate + 0.25).abs() < 1e-6);
     }
 
     #[test]
@@ -630,22 +756,88 @@ mod tests {
     }
 
     #[test]
-    fn roi_is_rate_limited_and_relative_to_home() {
-        let mut w = SetpointWriter::new(WriterConfig::default());
+    fn roi_is_a_command_int_for_the_gimbal_rate_limited_and_relative_to_home() {
+        let mut w = SetpointWriter::new(WriterConfig {
+            gimbal: GimbalProtocol::Roi,
+            ..WriterConfig::default()
+        });
         let mut s = sp();
         s.flags |= setpoint_flags::LOOK_AT_VALID;
         s.look_at_enu_m = [0.0, 0.0, 2.0];
         let v = Vector3::zeros();
-        let Some(MavMessage::COMMAND_LONG(c)) = w.gimbal(0.0, &s, &frames(), &v).unwrap() else {
-            panic!()
+        let Some(MavMessage::COMMAND_INT(c)) = w.gimbal(0.0, &s, &frames(), &v).unwrap() else {
+            panic!("not a COMMAND_INT")
         };
         assert_eq!(c.command, MavCmd::MAV_CMD_DO_SET_ROI_LOCATION);
-        assert!((c.param5 as f64 - 37.4275).abs() < 1e-5);
-        assert!((c.param7 - 2.0).abs() < 1e-4);
+        assert_eq!(c.frame as u32, 6, "MAV_FRAME_GLOBAL_RELATIVE_ALT_INT");
+        // param1 addresses the gimbal: 0 would hand the ROI to the vehicle's yaw.
+        assert_eq!(c.param1, 1.0);
+        // Degrees × 10⁷, no f32 rounding (an f32 of 37.4275° is off by ~0.2 m, of
+        // -122.17° by ~0.4 m: steps of ~1 m as the point moves).
+        assert_eq!((c.x, c.y), (374_275_000, -1_221_702_000));
+        assert!((c.z - 2.0).abs() < 1e-4);
         assert_eq!(w.gimbal(0.1, &s, &frames(), &v).unwrap(), None);
         s.look_at_enu_m = [1.0, 0.0, 2.0];
         assert!(w.gimbal(0.2, &s, &frames(), &v).unwrap().is_some());
         assert!(w.gimbal(1.3, &s, &frames(), &v).unwrap().is_some());
+        // Released: the mount's ROI cleared, addressed to the gimbal too; only once.
+        let Some(MavMessage::COMMAND_INT(n)) = w.release_gimbal() else {
+            panic!("no ROI_NONE")
+        };
+        assert_eq!(n.command, MavCmd::MAV_CMD_DO_SET_ROI_NONE);
+        assert_eq!(n.param1, 1.0);
+        assert_eq!(w.release_gimbal(), None);
+        // A configured 0 is not sent (it is the vehicle's ROI).
+        let mut z = SetpointWriter::new(WriterConfig {
+            gimbal: GimbalProtocol::Roi,
+            gimbal_device_id: 0,
+            ..WriterConfig::default()
+        });
+        let Some(MavMessage::COMMAND_INT(c)) = z.gimbal(0.0, &s, &frames(), &v).unwrap() else {
+            panic!()
+        };
+        assert_eq!(c.param1, 1.0);
+    }
+
+    #[test]
+    fn the_default_gimbal_command_is_a_pitch_that_leaves_the_vehicle_yaw_alone() {
+        let mut w = SetpointWriter::new(WriterConfig::default());
+        let mut s = sp();
+        let v = Vector3::new(0.0, 0.0, 10.0);
+        // Neither a look-at point nor a pitch: nothing.
+        assert_eq!(w.gimbal(0.0, &s, &frames(), &v).unwrap(), None);
+        s.flags |= setpoint_flags::GIMBAL_PITCH_VALID;
+        s.gimbal_pitch_rad = -0.5;
+        let Some(MavMessage::COMMAND_LONG(c)) = w.gimbal(0.0, &s, &frames(), &v).unwrap() else {
+            panic!()
+        };
+        assert_eq!(c.command, MavCmd::MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW);
+        assert!((c.param1 as f64 - (-0.5f64).to_degrees()).abs() < 1e-4);
+        // Yaw 0 in the body frame (no YAW_LOCK flag): both angles given, as AP_Mount needs.
+        assert_eq!((c.param2, c.param5), (0.0, 0.0));
+        assert!(c.param3.is_nan() && c.param4.is_nan());
+        assert_eq!(c.param7, 1.0);
+        // Re-sent when the pitch changes by more than 0.5°, or after 1 s.
+        assert_eq!(w.gimbal(0.1, &s, &frames(), &v).unwrap(), None);
+        s.gimbal_pitch_rad = -0.52;
+        assert!(w.gimbal(0.2, &s, &frames(), &v).unwrap().is_some());
+        assert_eq!(w.gimbal(0.3, &s, &frames(), &v).unwrap(), None);
+        assert!(w.gimbal(1.3, &s, &frames(), &v).unwrap().is_some());
+        // A look-at point without a pitch: the pitch towards it from the vehicle.
+        let mut l = SetpointWriter::new(WriterConfig::default());
+        let mut t = sp();
+        t.flags |= setpoint_flags::LOOK_AT_VALID;
+        t.look_at_enu_m = [10.0, 0.0, 0.0];
+        let Some(MavMessage::COMMAND_LONG(c)) = l.gimbal(0.0, &t, &frames(), &v).unwrap() else {
+            panic!()
+        };
+        assert!((c.param1 + 45.0).abs() < 1e-3, "{}", c.param1);
+        // Released: level again.
+        let Some(MavMessage::COMMAND_LONG(r)) = w.release_gimbal() else {
+            panic!()
+        };
+        assert_eq!(r.param1, 0.0);
+        assert_eq!(w.release_gimbal(), None);
     }
 
     #[test]
@@ -660,7 +852,8 @@ mod tests {
             gimbal: GimbalProtocol::GimbalV2,
             ..WriterConfig::default()
         });
-        let s = sp();
+        let mut s = sp();
+        s.flags |= setpoint_flags::LOOK_AT_VALID;
         let v = Vector3::new(0.0, 0.0, 10.0);
         let Some(MavMessage::GIMBAL_MANAGER_SET_PITCHYAW(g)) =
             w.gimbal(0.0, &s, &frames(), &v).unwrap()

@@ -624,8 +624,18 @@ impl Autopilot {
             return TargetOutcome::Landed;
         }
         let now = self.now_s;
+        // ModeGuided::set_yaw_state: yaw with its rate → AutoYaw ANGLE_RATE (the angle
+        // advances by the rate between targets, until GUID_TIMEOUT stops it); yaw alone →
+        // ANGLE_RATE with rate 0.
         match (t.yaw_rad, t.yaw_rate_radps) {
-            (Some(y), _) => self.yaw = YawMode::Fixed(wrap_pi(y)),
+            (Some(y), Some(r)) => {
+                self.yaw = YawMode::Rate {
+                    yaw: wrap_pi(y),
+                    rate: r,
+                    updated_s: now,
+                }
+            }
+            (Some(y), None) => self.yaw = YawMode::Fixed(wrap_pi(y)),
             (None, Some(r)) => {
                 let yaw = self.yaw_now(view);
                 self.yaw = YawMode::Rate {
@@ -658,25 +668,43 @@ impl Autopilot {
         TargetOutcome::Accepted
     }
 
-    /// MAV_CMD_DO_SET_ROI_LOCATION: point the gimbal (and in GUIDED the nose) at `roi_enu_m`.
-    pub fn set_roi(&mut self, roi_enu_m: Vector3<f64>, view: &VehicleView) {
+    /// An ROI: the gimbal points at `roi_enu_m`; `vehicle` (the vehicle's ROI, not one
+    /// addressed to a mount) also turns the nose to it, as AutoYaw::set_roi does when the
+    /// mount has no pan axis (the sim's has none). The next target with a yaw takes the
+    /// yaw back (ModeGuided::set_yaw_state), as on ArduCopter.
+    pub fn set_roi(&mut self, roi_enu_m: Vector3<f64>, vehicle: bool) {
         self.gimbal.set_target(GimbalTarget::Roi(roi_enu_m));
-        self.yaw = YawMode::Roi { last: view.yaw_rad };
+        if vehicle {
+            let last = self.yaw_target();
+            self.yaw = YawMode::Roi { last };
+        }
     }
 
-    /// MAV_CMD_DO_SET_ROI_NONE: gimbal back to level, nose holds its heading.
-    pub fn clear_roi(&mut self, view: &VehicleView) {
+    /// MAV_CMD_DO_SET_ROI_NONE: gimbal back to level; `vehicle` also ends a vehicle ROI
+    /// (AutoYaw::set_roi of an empty location: its default mode; the nose holds its
+    /// heading here).
+    pub fn clear_roi(&mut self, view: &VehicleView, vehicle: bool) {
         self.gimbal.set_target(GimbalTarget::Neutral);
-        if matches!(self.yaw, YawMode::Roi { .. }) {
+        if vehicle && matches!(self.yaw, YawMode::Roi { .. }) {
             self.yaw = YawMode::Fixed(view.yaw_rad);
         }
     }
 
-    /// GIMBAL_MANAGER_SET_PITCHYAW / MOUNT_CONTROL: a fixed gimbal pitch, rad.
-    pub fn set_gimbal_pitch(&mut self, pitch_rad: f64, view: &VehicleView) {
+    /// GIMBAL_MANAGER_PITCHYAW / MOUNT_CONTROL: a fixed gimbal pitch, rad. AP_Mount only:
+    /// the vehicle's yaw mode is left as it is (an ROI keeps the nose).
+    pub fn set_gimbal_pitch(&mut self, pitch_rad: f64) {
         self.gimbal.set_target(GimbalTarget::Pitch(pitch_rad));
-        if matches!(self.yaw, YawMode::Roi { .. }) {
-            self.yaw = YawMode::Fixed(view.yaw_rad);
+    }
+
+    /// Whether the nose is pointed at an ROI (AutoYaw ROI).
+    pub fn yaw_is_roi(&self) -> bool {
+        matches!(self.yaw, YawMode::Roi { .. })
+    }
+
+    /// The yaw the autopilot is steering to, rad ENU.
+    pub fn yaw_target(&self) -> f64 {
+        match self.yaw {
+            YawMode::Fixed(y) | YawMode::Rate { yaw: y, .. } | YawMode::Roi { last: y } => y,
         }
     }
 
@@ -1192,6 +1220,41 @@ mod tests {
     }
 
     #[test]
+    fn yaw_with_its_rate_advances_between_targets_until_the_guided_timeout() {
+        // ModeGuided::set_yaw_state(use_yaw, use_yaw_rate) → AutoYaw ANGLE_RATE: the yaw
+        // target moves on at the rate after the message (yaw_cd += rate · dt), and
+        // posvelaccel_control_run holds it after GUID_TIMEOUT (3 s) without a target.
+        let mut b = Bench::airborne_at_10m();
+        let v = b.view();
+        let t = GuidedTarget {
+            position_enu_m: Some(b.pos()),
+            yaw_rad: Some(0.0),
+            yaw_rate_radps: Some(0.2),
+            ..GuidedTarget::default()
+        };
+        assert_eq!(b.ap.set_guided_target(t, &v), TargetOutcome::Accepted);
+        b.run(1.0);
+        let after_1s = b.ap.yaw_target();
+        assert!((after_1s - 0.2).abs() < 0.01, "yaw target {after_1s}");
+        b.run(5.0);
+        let held = b.ap.yaw_target();
+        assert!(
+            (held - 0.6).abs() < 0.02,
+            "stops at GUID_TIMEOUT (3 s × 0.2 rad/s): {held}"
+        );
+        // Yaw alone: the angle, no rate.
+        let v = b.view();
+        let t = GuidedTarget {
+            position_enu_m: Some(b.pos()),
+            yaw_rad: Some(1.0),
+            ..GuidedTarget::default()
+        };
+        b.ap.set_guided_target(t, &v);
+        b.run(1.0);
+        assert!((b.ap.yaw_target() - 1.0).abs() < 1e-9);
+    }
+
+    #[test]
     fn type_mask_outcomes() {
         let mut b = Bench::new();
         let v = b.view();
@@ -1303,8 +1366,7 @@ mod tests {
     #[test]
     fn roi_points_the_nose_and_the_gimbal() {
         let mut b = Bench::airborne_at_10m();
-        let v = b.view();
-        b.ap.set_roi(Vector3::new(0.0, 10.0, 0.0), &v);
+        b.ap.set_roi(Vector3::new(0.0, 10.0, 0.0), true);
         b.run(5.0);
         let yaw = b.body.state().yaw_rad();
         assert!(

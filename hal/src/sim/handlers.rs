@@ -95,12 +95,11 @@ pub fn handle(ctx: &mut Context<'_>, message: &MavMessage, reply: &mut impl FnMu
                 target,
             );
         }
+        // AP_Mount::handle_gimbal_manager_set_pitchyaw: angles (rad) when pitch and yaw are
+        // both given; the vehicle's yaw is not touched.
         MavMessage::GIMBAL_MANAGER_SET_PITCHYAW(g) => {
-            if g.pitch.is_finite() {
-                let view = ctx.world.view();
-                ctx.world
-                    .autopilot
-                    .set_gimbal_pitch(f64::from(g.pitch), &view);
+            if g.pitch.is_finite() && !g.yaw.is_nan() {
+                ctx.world.autopilot.set_gimbal_pitch(f64::from(g.pitch));
             }
         }
         MavMessage::HEARTBEAT(_) => {}
@@ -240,23 +239,75 @@ fn command(
                 _ => MAV_RESULT_FAILED,
             }
         }
-        MavCmd::MAV_CMD_DO_SET_ROI_LOCATION | MavCmd::MAV_CMD_DO_SET_ROI => {
+        // GCS_MAVLINK::handle_command_do_set_roi (legacy DO_SET_ROI: param1 is a mode, not
+        // a gimbal): always the vehicle's ROI.
+        MavCmd::MAV_CMD_DO_SET_ROI => {
             let Some(roi) = roi_location(ctx.world, p, location) else {
                 return MAV_RESULT_DENIED;
             };
-            ctx.world.autopilot.set_roi(roi, &view);
+            // GCS_MAVLINK_Copter::handle_command_do_set_roi → AutoYaw::set_roi: the
+            // sim's gimbal has no pan axis (has_pan_control false), so the nose turns.
+            ctx.world.autopilot.set_roi(roi, true);
             MAV_RESULT_ACCEPTED
         }
-        MavCmd::MAV_CMD_DO_SET_ROI_NONE => {
-            ap.clear_roi(&view);
+        // GCS_MAVLINK::handle_command_do_set_roi_location: param1 NaN or 0 → the vehicle's
+        // ROI as above (ROI_NONE: AutoYaw back to its default, mount ROI cleared); any
+        // other param1 addresses one mount only (AP_Mount::handle_command_do_set_roi) and
+        // never touches the vehicle's yaw.
+        MavCmd::MAV_CMD_DO_SET_ROI_LOCATION | MavCmd::MAV_CMD_DO_SET_ROI_NONE => {
+            if p[0].is_infinite() {
+                return MAV_RESULT_DENIED;
+            }
+            let vehicle = p[0].is_nan() || p[0] == 0.0;
+            let roi = if cmd == MavCmd::MAV_CMD_DO_SET_ROI_LOCATION {
+                let Some(roi) = roi_location(ctx.world, p, location) else {
+                    return MAV_RESULT_DENIED;
+                };
+                Some(roi)
+            } else {
+                None
+            };
+            if !vehicle {
+                if p[0] < 0.0 || p[0] > 255.0 || p[0] != p[0].floor() {
+                    return MAV_RESULT_DENIED;
+                }
+                if !is_sim_gimbal(p[0]) {
+                    return MAV_RESULT_FAILED;
+                }
+            }
+            let ap = &mut ctx.world.autopilot;
+            match roi {
+                Some(roi) => ap.set_roi(roi, vehicle),
+                None => ap.clear_roi(&view, vehicle),
+            }
             MAV_RESULT_ACCEPTED
         }
-        MavCmd::MAV_CMD_DO_MOUNT_CONTROL | MavCmd::MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW => {
+        MavCmd::MAV_CMD_DO_MOUNT_CONTROL => {
             if !p[0].is_finite() {
                 return MAV_RESULT_DENIED;
             }
-            ap.set_gimbal_pitch(f64::from(p[0]).to_radians(), &view);
+            ap.set_gimbal_pitch(f64::from(p[0]).to_radians());
             MAV_RESULT_ACCEPTED
+        }
+        // AP_Mount::handle_command_do_gimbal_manager_pitchyaw: gimbal id in param7 (z),
+        // flags in param5 (x); angles (deg) only when pitch and yaw are both given, else
+        // rates, else (all NaN) the yaw lock alone; never the vehicle's yaw.
+        MavCmd::MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW => {
+            if !is_sim_gimbal(p[6]) && p[6] != 0.0 {
+                return MAV_RESULT_FAILED;
+            }
+            let (pitch, yaw, pitch_rate, yaw_rate) = (p[0], p[1], p[2], p[3]);
+            if !pitch.is_nan() && !yaw.is_nan() {
+                ap.set_gimbal_pitch(f64::from(pitch).to_radians());
+                MAV_RESULT_ACCEPTED
+            } else if !pitch_rate.is_nan() && !yaw_rate.is_nan() {
+                // Rate targets are not simulated: refused rather than faked.
+                MAV_RESULT_UNSUPPORTED
+            } else if pitch.is_nan() && yaw.is_nan() && pitch_rate.is_nan() && yaw_rate.is_nan() {
+                MAV_RESULT_ACCEPTED
+            } else {
+                MAV_RESULT_FAILED
+            }
         }
         MavCmd::MAV_CMD_DO_DIGICAM_CONTROL => {
             // param5 = 1: shoot.
@@ -274,6 +325,13 @@ fn command(
         }
         _ => MAV_RESULT_UNSUPPORTED,
     }
+}
+
+/// Whether a gimbal id names the sim's one mount: instance 1 (MNT1) or its MAVLink
+/// component id (MAV_COMP_ID_GIMBAL, 154), as AP_Mount::mount_device_from_mavlink_gimbal_id
+/// resolves them (0, the primary, is the caller's business).
+fn is_sim_gimbal(id: f32) -> bool {
+    id == 1.0 || id == 154.0
 }
 
 /// The ROI of a DO_SET_ROI_LOCATION in ENU about home. COMMAND_LONG carries lat, lon in
@@ -637,7 +695,7 @@ mod tests {
         let mut ctx = fixture.ctx();
         let m = MavMessage::GIMBAL_MANAGER_SET_PITCHYAW(apm::GIMBAL_MANAGER_SET_PITCHYAW_DATA {
             pitch: -0.5,
-            yaw: f32::NAN,
+            yaw: 0.0, // AP_Mount takes angles only with both pitch and yaw
             target_system: 1,
             target_component: 1,
             ..apm::GIMBAL_MANAGER_SET_PITCHYAW_DATA::DEFAULT
@@ -651,6 +709,99 @@ mod tests {
             panic!()
         };
         assert_eq!(ms.pointing_a, (-0.5f64.to_degrees() * 100.0).round() as i32);
+    }
+
+    /// The autopilot's reference points in the link's terms.
+    fn link_frames(w: &World) -> crate::link::setpoint_writer::AutopilotFrames {
+        let geo = |g: Geodetic| crate::msg::GeoOrigin {
+            lat_deg: g.lat_deg,
+            lon_deg: g.lon_deg,
+            alt_amsl_m: g.alt_m,
+        };
+        crate::link::setpoint_writer::AutopilotFrames {
+            ekf_origin: Some(geo(w.frame.origin())),
+            home: Some(geo(home_geodetic(w))),
+        }
+    }
+
+    #[test]
+    fn the_links_gimbal_commands_point_the_gimbal_and_leave_the_vehicles_yaw_alone() {
+        use crate::link::setpoint_writer::{GimbalProtocol, SetpointWriter, WriterConfig};
+        use crate::msg::{Setpoint, setpoint_flags};
+        for protocol in [
+            GimbalProtocol::Pitch,
+            GimbalProtocol::Roi,
+            GimbalProtocol::GimbalV2,
+        ] {
+            let mut fixture = Fixture::new();
+            let mut ctx = fixture.ctx();
+            let frames = link_frames(ctx.world);
+            let origin = frames.home.unwrap();
+            let mut sp = Setpoint::at_rest(1, 1, origin, [0.0, 0.0, 10.0], 0.0);
+            sp.flags |= setpoint_flags::LOOK_AT_VALID | setpoint_flags::GIMBAL_PITCH_VALID;
+            sp.look_at_enu_m = [20.0, 0.0, 0.0];
+            sp.gimbal_pitch_rad = -0.4;
+            let mut w = SetpointWriter::new(WriterConfig {
+                gimbal: protocol,
+                ..WriterConfig::default()
+            });
+            let before = ctx.world.autopilot.gimbal().target();
+            let m = w
+                .gimbal(0.0, &sp, &frames, &Vector3::new(0.0, 0.0, 10.0))
+                .unwrap()
+                .expect("a gimbal command");
+            let r = run(&mut ctx, m);
+            if !r.is_empty() {
+                assert_eq!(ack_of(&r), MavResult::MAV_RESULT_ACCEPTED, "{protocol:?}");
+            }
+            assert_ne!(
+                ctx.world.autopilot.gimbal().target(),
+                before,
+                "{protocol:?}: the gimbal was not pointed"
+            );
+            assert!(
+                !ctx.world.autopilot.yaw_is_roi(),
+                "{protocol:?}: the gimbal command took the vehicle's yaw (AutoYaw ROI)"
+            );
+            if let Some(m) = w.release_gimbal() {
+                let r = run(&mut ctx, m);
+                assert_eq!(ack_of(&r), MavResult::MAV_RESULT_ACCEPTED, "{protocol:?}");
+            }
+        }
+        // What the sim models (GCS_Common.cpp handle_command_do_set_roi_location, param1 0
+        // → the vehicle's ROI): the link's old command, a COMMAND_LONG ROI addressed to no
+        // gimbal, does take the yaw.
+        let mut fixture = Fixture::new();
+        let mut ctx = fixture.ctx();
+        let r = run(
+            &mut ctx,
+            long(
+                MavCmd::MAV_CMD_DO_SET_ROI_LOCATION,
+                [0.0, 0.0, 0.0, 0.0, 37.4277, -122.1702, 0.0],
+            ),
+        );
+        assert_eq!(ack_of(&r), MavResult::MAV_RESULT_ACCEPTED);
+        assert!(ctx.world.autopilot.yaw_is_roi());
+        // A pitch command does not end it (AP_Mount only); ROI_NONE does.
+        run(
+            &mut ctx,
+            long(
+                MavCmd::MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW,
+                [-10.0, 0.0, f32::NAN, f32::NAN, 0.0, 0.0, 1.0],
+            ),
+        );
+        assert!(ctx.world.autopilot.yaw_is_roi());
+        run(&mut ctx, long(MavCmd::MAV_CMD_DO_SET_ROI_NONE, [0.0; 7]));
+        assert!(!ctx.world.autopilot.yaw_is_roi());
+        // An ROI for a gimbal the autopilot does not have fails.
+        let r = run(
+            &mut ctx,
+            long(
+                MavCmd::MAV_CMD_DO_SET_ROI_LOCATION,
+                [7.0, 0.0, 0.0, 0.0, 37.4277, -122.1702, 0.0],
+            ),
+        );
+        assert_eq!(ack_of(&r), MavResult::MAV_RESULT_FAILED);
     }
 
     #[test]
