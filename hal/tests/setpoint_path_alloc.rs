@@ -2,7 +2,7 @@
 //! ([`LinkLoop::step`], what `flightd link` runs every 0.5 ms) is stepped on the test
 //! thread while a global allocator counts that thread's allocations: receive the
 //! iceoryx2 sample, admit it, step the safety machine, encode and send
-//! SET_POSITION_TARGET_LOCAL_NED, the gimbal ROI and the camera trigger with rust-mavlink,
+//! SET_POSITION_TARGET_LOCAL_NED, the gimbal pitch and the camera trigger with rust-mavlink,
 //! apply the telemetry and ACKs the receive thread decoded, periodic sends, publish the
 //! vehicle state. A fake autopilot (a plain UDP socket on its own thread) hovers in
 //! GUIDED in the air, answers every command and decodes what arrives. One setpoint is
@@ -184,7 +184,8 @@ fn autopilot(socket: UdpSocket, signed: bool, seen: Arc<Seen>, stop: Arc<AtomicB
             }
             MavMessage::COMMAND_LONG(c) => {
                 match c.command {
-                    apm::MavCmd::MAV_CMD_DO_SET_ROI_LOCATION => {
+                    // The default gimbal command (pitch towards the look-at point).
+                    apm::MavCmd::MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW => {
                         seen.rois.fetch_add(1, Ordering::Relaxed);
                     }
                     apm::MavCmd::MAV_CMD_DO_DIGICAM_CONTROL => {
@@ -358,7 +359,11 @@ fn setpoint_path(signed: bool, name: &str) {
         "targets decoded: {}",
         seen.targets.load(Ordering::Relaxed)
     );
-    assert!(seen.rois.load(Ordering::Relaxed) > 10, "ROI commands");
+    assert!(
+        seen.rois.load(Ordering::Relaxed) > 10,
+        "gimbal commands: {}",
+        seen.rois.load(Ordering::Relaxed)
+    );
     assert!(
         seen.triggers.load(Ordering::Relaxed) > 100,
         "camera triggers: {}",
