@@ -1691,6 +1691,24 @@ mod tests {
                 MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA
             ))
         );
+        // Telemetry of another component (a gimbal's position-like message) is not the
+        // vehicle's either.
+        peer.send_as(
+            1,
+            154,
+            None,
+            &MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
+                z: -50.0,
+                ..Default::default()
+            }),
+        );
+        step_until(&mut link, t0, "the gimbal's position counted", |l| {
+            l.wrong_component == 3
+        });
+        assert!(
+            !link.link.streams_received,
+            "another component's LOCAL_POSITION_NED was taken"
+        );
         // A command goes to component 1.
         peer.receive();
         let node = bus::node().unwrap();
