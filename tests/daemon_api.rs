@@ -543,7 +543,10 @@ fn daemon_logging_to(dir: &std::path::Path, journal_stream: bool) -> (std::proce
     let mut child = cmd.spawn().unwrap();
     let out = BufReader::new(child.stdout.take().unwrap());
     for line in out.lines() {
-        if let Some(u) = line.unwrap().strip_prefix("flightd daemon: listening on http://") {
+        if let Some(u) = line
+            .unwrap()
+            .strip_prefix("flightd daemon: listening on http://")
+        {
             return (child, u.to_string());
         }
     }
@@ -626,10 +629,16 @@ fn under_systemd_the_log_goes_to_the_journal_with_its_fields_and_elsewhere_as_pl
     assert_eq!(entry["SYSLOG_IDENTIFIER"], "flightd-daemon", "{entry:?}");
     assert_eq!(entry["F_ADDR"], addr, "{entry:?}");
     assert!(entry.contains_key("F_READY_MS"), "{entry:?}");
-    assert_eq!(entry["PRIORITY"], "5", "info is journald's notice: {entry:?}");
+    assert_eq!(
+        entry["PRIORITY"], "5",
+        "info is journald's notice: {entry:?}"
+    );
     assert!(entry["TARGET"].starts_with("flightd"), "{entry:?}");
     let text = std::fs::read_to_string(dir.join("stderr")).unwrap();
-    assert!(!text.contains("API listening"), "also written as text: {text}");
+    assert!(
+        !text.contains("API listening"),
+        "also written as text: {text}"
+    );
 
     // stderr a file and no JOURNAL_STREAM (or one naming another stream): plain text,
     // no colour codes, no iceoryx2 banner.

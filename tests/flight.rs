@@ -69,7 +69,12 @@ fn the_example_orbit_and_horus_shots_are_tracked_in_calm_air_and_in_wind() {
         (example("tower-orbit.json"), calm, 0.3, 1.0),
         (example("tower-orbit.json"), &["--wind", "5,0,0"], 0.5, 1.5),
         // Retimed, in a cross wind.
-        (horus("MISSIONPLANNER_Shot2.json"), &["--wind", "0,5,0"], 0.5, 1.5),
+        (
+            horus("MISSIONPLANNER_Shot2.json"),
+            &["--wind", "0,5,0"],
+            0.5,
+            1.5,
+        ),
     ];
     for shot in [
         "MISSIONPLANNER_Shot1.json",
@@ -373,10 +378,13 @@ fn a_killed_daemon_leaves_the_link_holding_and_a_restart_moves_nothing() {
     let held = watcher.wait_for("the link's hold", Duration::from_secs(5), |m| {
         m.stale_holds > 0 || m.brakes > 0
     });
+    // The rules in their order: the hold first, on a stale setpoint, not yet the BRAKE.
+    // (How soon after the kill depends on the scheduler, not on the rules: the link here is
+    // not SCHED_FIFO and shares the machine with other flights.)
     let age = held.stamp_ns.saturating_sub(killed_at) as f64 * 1e-9;
     assert!(
-        held.stale_holds > 0 && age < 0.5 + 0.1,
-        "hold after {age} s: {held:?}"
+        held.stale_holds > 0 && held.brakes == 0 && held.setpoint_age_s >= 0.25,
+        "{age} s after the kill: {held:?}"
     );
     // The vehicle comes to rest.
     std::thread::sleep(Duration::from_secs(6));

@@ -78,7 +78,11 @@ fn dpkg_deb(args: &[&str], deb: &Path) -> String {
         .arg(deb)
         .output()
         .expect("dpkg-deb runs");
-    assert!(out.status.success(), "dpkg-deb {args:?}: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "dpkg-deb {args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
@@ -94,7 +98,11 @@ fn the_debian_package_carries_the_binary_units_config_and_maintainer_scripts() {
         .arg(&dir)
         .output()
         .expect("scripts/package-deb runs (.ci/run installs cargo-deb)");
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let deb = std::fs::read_dir(&dir)
         .unwrap()
         .map(|e| e.unwrap().path())
@@ -103,8 +111,14 @@ fn the_debian_package_carries_the_binary_units_config_and_maintainer_scripts() {
 
     let control = dpkg_deb(&["-f"], &deb);
     assert!(control.contains("Package: flightd\n"), "{control}");
-    let depends = control.lines().find(|l| l.starts_with("Depends: ")).unwrap_or("");
-    assert!(depends.contains("adduser") && depends.contains("libc6"), "{control}");
+    let depends = control
+        .lines()
+        .find(|l| l.starts_with("Depends: "))
+        .unwrap_or("");
+    assert!(
+        depends.contains("adduser") && depends.contains("libc6"),
+        "{control}"
+    );
 
     // Paths and modes.
     let listing = dpkg_deb(&["-c"], &deb);
@@ -129,7 +143,12 @@ fn the_debian_package_carries_the_binary_units_config_and_maintainer_scripts() {
     // The files themselves: the units as in systemd/, a config the daemon accepts with the
     // safety channel on.
     let root = dir.join("root");
-    let x = Command::new("dpkg-deb").arg("-x").arg(&deb).arg(&root).status().unwrap();
+    let x = Command::new("dpkg-deb")
+        .arg("-x")
+        .arg(&deb)
+        .arg(&root)
+        .status()
+        .unwrap();
     assert!(x.success());
     for u in UNITS {
         assert_eq!(
@@ -140,28 +159,46 @@ fn the_debian_package_carries_the_binary_units_config_and_maintainer_scripts() {
     }
     let config = root.join("etc/flightd/flightd.toml");
     let text = std::fs::read_to_string(&config).unwrap();
-    assert!(text.lines().any(|l| l == r#"key_file = "/var/lib/flightd/safety.key""#), "{text}");
+    assert!(
+        text.lines()
+            .any(|l| l == r#"key_file = "/var/lib/flightd/safety.key""#),
+        "{text}"
+    );
     let check = Command::new(env!("CARGO_BIN_EXE_flightd"))
         .args(["daemon", "--check-config", "--config"])
         .arg(&config)
         .output()
         .unwrap();
-    assert!(check.status.success(), "{}", String::from_utf8_lossy(&check.stderr));
+    assert!(
+        check.status.success(),
+        "{}",
+        String::from_utf8_lossy(&check.stderr)
+    );
 
     // Control files: the conffile, and maintainer scripts that create the user, enable the
     // units and parse as sh.
     let ctl = dir.join("control");
-    let e = Command::new("dpkg-deb").arg("-e").arg(&deb).arg(&ctl).status().unwrap();
+    let e = Command::new("dpkg-deb")
+        .arg("-e")
+        .arg(&deb)
+        .arg(&ctl)
+        .status()
+        .unwrap();
     assert!(e.success());
     assert_eq!(
-        std::fs::read_to_string(ctl.join("conffiles")).unwrap().trim(),
+        std::fs::read_to_string(ctl.join("conffiles"))
+            .unwrap()
+            .trim(),
         "/etc/flightd/flightd.toml"
     );
     let postinst = std::fs::read_to_string(ctl.join("postinst")).unwrap();
     assert!(postinst.contains("adduser --system --group"), "{postinst}");
     assert!(postinst.contains("adduser flightd dialout"), "{postinst}");
     for u in UNITS {
-        assert!(postinst.contains(&format!("enable {u}")) || postinst.contains(&format!("'{u}'")), "{u} not enabled:\n{postinst}");
+        assert!(
+            postinst.contains(&format!("enable {u}")) || postinst.contains(&format!("'{u}'")),
+            "{u} not enabled:\n{postinst}"
+        );
     }
     assert!(!postinst.contains("#DEBHELPER#"), "{postinst}");
     // An upgrade must not restart a link or a daemon that may be flying.

@@ -183,27 +183,49 @@ fn main() {
         .into_iter()
         .flat_map(|c| c.join().unwrap())
         .collect();
-    report(&a, &d, job_id, "200 client threads x 50 back to back", lat, t0.elapsed());
+    report(
+        &a,
+        &d,
+        job_id,
+        "200 client threads x 50 back to back",
+        lat,
+        t0.elapsed(),
+    );
     // Paced: 200 keep-alive connections on one event-loop thread (a light client, so the
     // load generator does not take the cores it measures), each asking every 100 ms
     // (2 000 requests/s); latency counted from when the request was due, so a stalled
     // daemon is not hidden by requests that were never sent.
     let t0 = Instant::now();
     let lat = paced_status(&d.url, &d.token, 200, 50, Duration::from_millis(100));
-    report(&a, &d, job_id, "200 connections x 50 every 100 ms each", lat, t0.elapsed());
+    report(
+        &a,
+        &d,
+        job_id,
+        "200 connections x 50 every 100 ms each",
+        lat,
+        t0.elapsed(),
+    );
     drop(d);
     let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// Prints the latency percentiles of `lat` (ms) over `wall` and the scan job's state.
-fn report(a: &ureq::Agent, d: &Daemon, job_id: u64, label: &str, mut lat: Vec<f64>, wall: Duration) {
+fn report(
+    a: &ureq::Agent,
+    d: &Daemon,
+    job_id: u64,
+    label: &str,
+    mut lat: Vec<f64>,
+    wall: Duration,
+) {
     lat.sort_by(f64::total_cmp);
     let mut r = a
         .get(&format!("{}/jobs/{job_id}", d.url))
         .header("Authorization", &format!("Bearer {}", d.token))
         .call()
         .unwrap();
-    let j: serde_json::Value = serde_json::from_slice(&r.body_mut().read_to_vec().unwrap()).unwrap();
+    let j: serde_json::Value =
+        serde_json::from_slice(&r.body_mut().read_to_vec().unwrap()).unwrap();
     println!(
         "GET /status, {label}, scan plan job {} after: p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms ({} requests, {:.0} requests/s)",
         j["state"],
@@ -218,12 +240,17 @@ fn report(a: &ureq::Agent, d: &Daemon, job_id: u64, label: &str, mut lat: Vec<f6
 /// `clients` keep-alive HTTP/1.1 connections to `url` (`http://127.0.0.1:PORT`) on one
 /// thread, each sending `GET /status` every `every` for `requests` requests; returns every
 /// latency (response complete − request due), ms.
-fn paced_status(url: &str, token: &str, clients: usize, requests: u32, every: Duration) -> Vec<f64> {
+fn paced_status(
+    url: &str,
+    token: &str,
+    clients: usize,
+    requests: u32,
+    every: Duration,
+) -> Vec<f64> {
     use tokio::io::{AsyncBufReadExt, AsyncReadExt, AsyncWriteExt, BufReader};
     let addr = url.trim_start_matches("http://").to_string();
-    let request = format!(
-        "GET /status HTTP/1.1\r\nHost: {addr}\r\nAuthorization: Bearer {token}\r\n\r\n"
-    );
+    let request =
+        format!("GET /status HTTP/1.1\r\nHost: {addr}\r\nAuthorization: Bearer {token}\r\n\r\n");
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
@@ -255,7 +282,9 @@ fn paced_status(url: &str, token: &str, clients: usize, requests: u32, every: Du
                             if line.starts_with("HTTP/1.1 ") {
                                 status_ok = line.starts_with("HTTP/1.1 200");
                             }
-                            if let Some(v) = line.to_ascii_lowercase().strip_prefix("content-length:") {
+                            if let Some(v) =
+                                line.to_ascii_lowercase().strip_prefix("content-length:")
+                            {
                                 length = v.trim().parse().unwrap();
                             }
                             if line == "\r\n" {

@@ -25,10 +25,17 @@ pub struct LinkArgs {
     /// global-int (SET_POSITION_TARGET_GLOBAL_INT, altitude relative to home).
     #[arg(long, default_value = "local-ned")]
     target_frame: TargetFrame,
-    /// Gimbal pointing: roi (MAV_CMD_DO_SET_ROI_LOCATION) or gimbal-v2
-    /// (GIMBAL_MANAGER_SET_PITCHYAW).
-    #[arg(long, default_value = "roi")]
+    /// Gimbal pointing: pitch (MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW: the plan's gimbal pitch,
+    /// never the vehicle's yaw), roi (MAV_CMD_DO_SET_ROI_LOCATION addressed to gimbal 1;
+    /// older ArduPilot ignores the address and takes the vehicle's yaw) or gimbal-v2
+    /// (GIMBAL_MANAGER_SET_PITCHYAW). docs/link.md, "Gimbal and yaw".
+    #[arg(long, default_value = "pitch")]
     gimbal: GimbalProtocol,
+    /// With a udpin connection: the autopilot's address (HOST:PORT); datagrams from any
+    /// other address are ignored and counted. Without it the link pins the first frame
+    /// from the autopilot signed with our key (without signing: its first heartbeat).
+    #[arg(long, value_name = "HOST:PORT")]
+    udp_peer: Option<std::net::SocketAddr>,
     /// Camera trigger: digicam (MAV_CMD_DO_DIGICAM_CONTROL) or image-capture
     /// (MAV_CMD_IMAGE_START_CAPTURE).
     #[arg(long, default_value = "digicam")]
@@ -125,6 +132,7 @@ fn build(args: &LinkArgs) -> Result<LinkConfig, String> {
     c.compid = args.compid;
     c.target_system = args.target_sysid;
     c.state_rate_hz = args.state_rate_hz;
+    c.udp_peer = args.udp_peer;
     c.admission = hal::link::admission::AdmissionConfig {
         engage_max_distance_m: args.engage_max_distance_m,
         max_speed_mps: args.max_speed_mps,

@@ -93,12 +93,24 @@ mod tests {
 
     #[test]
     fn the_journal_only_when_stderr_is_the_stream_systemd_named() {
-        assert_eq!(choose(Some("25:4711"), Some((25, 4711)), false), LogOutput::Journal);
+        assert_eq!(
+            choose(Some("25:4711"), Some((25, 4711)), false),
+            LogOutput::Journal
+        );
         // systemd set it for the service, but this process's stderr went elsewhere (a child
         // redirected to a file): text there.
-        assert_eq!(choose(Some("25:4711"), Some((25, 4712)), false), LogOutput::Plain);
-        assert_eq!(choose(Some("25:4711"), Some((26, 4711)), true), LogOutput::Terminal);
-        assert_eq!(choose(Some("garbage"), Some((25, 4711)), false), LogOutput::Plain);
+        assert_eq!(
+            choose(Some("25:4711"), Some((25, 4712)), false),
+            LogOutput::Plain
+        );
+        assert_eq!(
+            choose(Some("25:4711"), Some((26, 4711)), true),
+            LogOutput::Terminal
+        );
+        assert_eq!(
+            choose(Some("garbage"), Some((25, 4711)), false),
+            LogOutput::Plain
+        );
         assert_eq!(choose(Some("25:4711"), None, false), LogOutput::Plain);
         assert_eq!(choose(None, Some((25, 4711)), true), LogOutput::Terminal);
         assert_eq!(choose(None, None, false), LogOutput::Plain);

@@ -157,15 +157,31 @@ impl FlightPath {
         };
         let mut points = Vec::with_capacity(starts.len());
         for &t_s in &starts {
-            points.push((shortest(RampKind::Stop, t_s)?, shortest(RampKind::Resume, t_s)?));
+            points.push((
+                shortest(RampKind::Stop, t_s)?,
+                shortest(RampKind::Resume, t_s)?,
+            ));
         }
         let mut ramps = Vec::with_capacity(starts.len());
         for k in 0..starts.len() {
             let next = (k + 1).min(starts.len() - 1);
             let gap = (starts[k], starts[next]);
-            let stop = gap_ramp(dynamics, trajectory, RampKind::Stop, gap, points[k].0, points[next].0)?;
-            let resume =
-                gap_ramp(dynamics, trajectory, RampKind::Resume, gap, points[k].1, points[next].1)?;
+            let stop = gap_ramp(
+                dynamics,
+                trajectory,
+                RampKind::Stop,
+                gap,
+                points[k].0,
+                points[next].0,
+            )?;
+            let resume = gap_ramp(
+                dynamics,
+                trajectory,
+                RampKind::Resume,
+                gap,
+                points[k].1,
+                points[next].1,
+            )?;
             ramps.push(RampEntry {
                 t_s: starts[k],
                 stop_s: stop.length_s,
@@ -540,15 +556,19 @@ fn gap_ramp(
         RampKind::Stop => &time_scale::STOP_SHAPES,
         RampKind::Resume => &[RampShape::Septic],
     };
-    let candidates = [(longer.shape, longer.length_s), (shorter.shape, shorter.length_s)]
-        .into_iter()
-        .chain(
-            time_scale::RAMP_LENGTHS_S
-                .iter()
-                .filter(|&&l| l > longer.length_s)
-                .flat_map(|&l| shapes.iter().map(move |&shape| (shape, l))),
-        );
-    let starts = (0..GAP_CHECKS).map(|i| gap.0 + (gap.1 - gap.0) * i as f64 / (GAP_CHECKS - 1) as f64);
+    let candidates = [
+        (longer.shape, longer.length_s),
+        (shorter.shape, shorter.length_s),
+    ]
+    .into_iter()
+    .chain(
+        time_scale::RAMP_LENGTHS_S
+            .iter()
+            .filter(|&&l| l > longer.length_s)
+            .flat_map(|&l| shapes.iter().map(move |&shape| (shape, l))),
+    );
+    let starts =
+        (0..GAP_CHECKS).map(|i| gap.0 + (gap.1 - gap.0) * i as f64 / (GAP_CHECKS - 1) as f64);
     for (shape, length_s) in candidates {
         let mut keeps = true;
         for t in starts.clone() {
@@ -713,13 +733,20 @@ mod tests {
         for r in v["ramps"].as_array_mut().unwrap() {
             r.as_object_mut().unwrap().remove("stop_shape");
         }
-        let e = FlightPath::from_json(&v.to_string()).unwrap_err().to_string();
-        assert!(e.contains("flight-path@1") && e.contains("plan the mission again"), "{e}");
+        let e = FlightPath::from_json(&v.to_string())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("flight-path@1") && e.contains("plan the mission again"),
+            "{e}"
+        );
         // Only the shapes the search tries: a jerk fraction it never makes is refused.
         for f in [1.5, 0.7, 0.01] {
             let mut bad = path.clone();
             bad.ramps[2].stop_shape = RampShape::SCurve { jerk_fraction: f };
-            let e = FlightPath::from_json(&bad.to_json()).unwrap_err().to_string();
+            let e = FlightPath::from_json(&bad.to_json())
+                .unwrap_err()
+                .to_string();
             assert!(e.contains("ramps[2].stop_shape"), "{f}: {e}");
         }
         let mut unknown: serde_json::Value = serde_json::from_str(&path.to_json()).unwrap();
@@ -753,8 +780,16 @@ mod tests {
                     (RampKind::Resume, RampShape::Septic, r.resume_s),
                 ] {
                     assert!(
-                        time_scale::ramp_keeps_limits(&d, &traj, kind, shape, t, len, RAMP_CHECK_STEP_S)
-                            .unwrap(),
+                        time_scale::ramp_keeps_limits(
+                            &d,
+                            &traj,
+                            kind,
+                            shape,
+                            t,
+                            len,
+                            RAMP_CHECK_STEP_S
+                        )
+                        .unwrap(),
                         "{kind:?} of gap {k} from {t} s"
                     );
                 }

@@ -278,7 +278,11 @@ fn peak_ramp_jerk(ramped: &Ramped, step_s: f64) -> (f64, f64) {
     let (h, v) = peak_jerk(ramped, 0.0, ramped.length_s, step_s);
     let e = 1e-9 * ramped.length_s.max(1.0);
     let ends = [e, ramped.length_s - e];
-    let joins = ramped.joins_s().into_iter().flatten().flat_map(|t| [t - e, t + e]);
+    let joins = ramped
+        .joins_s()
+        .into_iter()
+        .flatten()
+        .flat_map(|t| [t - e, t + e]);
     let (jh, jv) = peak_jerk_at(ramped, joins.chain(ends));
     (h.max(jh), v.max(jv))
 }
@@ -297,7 +301,9 @@ pub const AUTOPILOT_HEADROOM: f64 = 0.9;
 
 /// Largest horizontal acceleration of `trajectory` at `times` (s), m/s².
 fn peak_accel_xy_at(trajectory: &dyn Trajectory, times: impl Iterator<Item = f64>) -> f64 {
-    times.fold(0.0f64, |m, t| m.max(trajectory.state(t).from[2].xy().norm()))
+    times.fold(0.0f64, |m, t| {
+        m.max(trajectory.state(t).from[2].xy().norm())
+    })
 }
 
 /// `n + 1` times evenly from `t0` to `t1` (s), `n` the steps of at most `step_s`.
@@ -335,8 +341,9 @@ pub fn ramp_keeps_limits(
     let own_a = peak_accel_xy_at(trajectory, times(start_s, span_end, step_s));
     // Where the plan itself is near the tilt limit (braking into a curve), as much as its
     // own peak and 5 % more: the feasibility check below still holds the limit itself.
-    let a_bound =
-        (AUTOPILOT_HEADROOM * GRAVITY_MPS2 * vehicle.tilt_max_rad.tan()).max(OWN_JERK_MARGIN * own_a) + 1e-9;
+    let a_bound = (AUTOPILOT_HEADROOM * GRAVITY_MPS2 * vehicle.tilt_max_rad.tan())
+        .max(OWN_JERK_MARGIN * own_a)
+        + 1e-9;
     if peak_accel_xy_at(&ramped, times(0.0, length_s, step_s)) > a_bound {
         return Ok(false);
     }
@@ -367,9 +374,7 @@ pub fn shortest_ramp(
     step_s: f64,
 ) -> Result<RampChoice, RampError> {
     let keeps_limits = |shape: RampShape, length_s: f64| {
-        ramp_keeps_limits(
-            dynamics, trajectory, kind, shape, start_s, length_s, step_s,
-        )
+        ramp_keeps_limits(dynamics, trajectory, kind, shape, start_s, length_s, step_s)
     };
     let shapes: &[RampShape] = match kind {
         RampKind::Stop => &STOP_SHAPES,
@@ -699,7 +704,10 @@ mod tests {
         let (a_max, j_max) = ramp_limits();
         let a_peak = crate::vehicle::GRAVITY_MPS2 * tilt_peak.tan();
         assert!(tilt_peak <= tilt_max, "tilt {} deg", tilt_peak.to_degrees());
-        assert!(a_peak <= a_max * 1.002, "horizontal acceleration {a_peak} m/s²");
+        assert!(
+            a_peak <= a_max * 1.002,
+            "horizontal acceleration {a_peak} m/s²"
+        );
         assert!(jerk_peak <= j_max * 1.002, "jerk {jerk_peak}");
         assert!(
             jerk_peak > 0.95 * j_max || a_peak > 0.95 * a_max,

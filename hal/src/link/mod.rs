@@ -1877,7 +1877,9 @@ mod tests {
         let mut now = t0 + 0.5;
         // The heartbeat's step above sent the first batch; drain it.
         assert_eq!(interval_requests(&peer.receive()).len(), expected.len());
-        while now < t0 + 6.55 {
+        // Three more batches 2 s apart (a step later when the sum of 0.1 s steps rounds
+        // below 2 s: 2.1 s apart at worst).
+        while now < t0 + 6.85 {
             now += 0.1;
             record(&mut link, &mut peer, now);
         }
