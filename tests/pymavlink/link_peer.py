@@ -209,8 +209,8 @@ def main():
     else:
         if tgt["frame"] != mavutil.mavlink.MAV_FRAME_LOCAL_NED:
             errors.append(f"coordinate_frame {tgt['frame']} is not MAV_FRAME_LOCAL_NED (1)")
-        if tgt["type_mask"] != 2048:
-            errors.append(f"type_mask {tgt['type_mask']} is not 2048 (pos+vel+acc+yaw)")
+        if tgt["type_mask"] != 0:
+            errors.append(f"type_mask {tgt['type_mask']} is not 0 (pos+vel+acc+yaw+yaw rate: every field used)")
         for i, (got, want) in enumerate(zip(tgt["ned"], expect)):
             if abs(got - want) > 0.02:
                 errors.append(f"NED[{i}] = {got}, expected {want}")
