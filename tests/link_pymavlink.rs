@@ -87,7 +87,10 @@ fn pymavlink_decodes_heartbeat_streams_and_setpoints() {
     let r = run_peer("pyplain", None);
     assert_eq!(r["heartbeat"]["type"], 18);
     assert_eq!(r["heartbeat"]["compid"], 191);
-    assert_eq!(r["target"]["type_mask"], 0, "pos, vel, acc, yaw and yaw rate all used");
+    assert_eq!(
+        r["target"]["type_mask"], 0,
+        "pos, vel, acc, yaw and yaw rate all used"
+    );
     assert_eq!(r["target"]["frame"], 1);
     // The peer's EKF origin is ~35 m from home: the target is about the origin.
     assert!(r["origin_requests"].as_u64().unwrap() >= 1);

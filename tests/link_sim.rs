@@ -98,18 +98,34 @@ fn truth_path(name: &str) -> std::path::PathBuf {
 /// The autopilot's modes in the order the sim's truth log recorded them, each run of
 /// equal lines once: the sim's own record, independent of the link's counters and of
 /// which 1 Hz heartbeats the test happened to see.
-fn truth_modes(path: &std::path::Path) -> Vec<String> {
-    let text = std::fs::read_to_string(path).expect("truth log");
-    let mut modes: Vec<String> = vec![];
-    for line in text.lines().filter(|l| l.ends_with('}')) {
-        let v: serde_json::Value = serde_json::from_str(line).expect("truth line");
-        if let Some(m) = v["mode"].as_str()
-            && modes.last().map(String::as_str) != Some(m)
-        {
-            modes.push(m.to_string());
+/// The modes in the sim's truth log, in order, once the log reaches sim time `until_s`
+/// (s): the sim writes a line every 20 ms of sim time, so a mode the console already shows
+/// may not be in the file yet.
+fn truth_modes(path: &std::path::Path, until_s: f64) -> Vec<String> {
+    let start = Instant::now();
+    loop {
+        let text = std::fs::read_to_string(path).expect("truth log");
+        let mut modes: Vec<String> = vec![];
+        let mut last_t = f64::NEG_INFINITY;
+        for line in text.lines().filter(|l| l.ends_with('}')) {
+            let v: serde_json::Value = serde_json::from_str(line).expect("truth line");
+            if let Some(m) = v["mode"].as_str() {
+                last_t = v["t"].as_f64().expect("truth line t");
+                if modes.last().map(String::as_str) != Some(m) {
+                    modes.push(m.to_string());
+                }
+            }
         }
+        if last_t >= until_s {
+            return modes;
+        }
+        assert!(
+            start.elapsed() < DEADLINE,
+            "truth log {} ends at t = {last_t} s, the sim was at {until_s} s",
+            path.display()
+        );
+        std::thread::sleep(Duration::from_millis(20));
     }
-    modes
 }
 
 #[test]
@@ -203,7 +219,8 @@ fn stale_setpoints_become_a_position_hold_then_brake_then_loiter() {
     });
     assert_eq!(loiter.brakes, 1);
     // And in the sim's own record: GUIDED, then BRAKE, then LOITER, nothing between.
-    let modes = truth_modes(&truth);
+    let now_s = f.sim.status()["t"].as_f64().expect("sim time");
+    let modes = truth_modes(&truth, now_s);
     assert!(
         modes.ends_with(&["GUIDED".into(), "BRAKE".into(), "LOITER".into()]),
         "modes the sim flew: {modes:?}"
@@ -365,7 +382,7 @@ fn sigterm_while_flying_holds_brakes_loiters_then_exits() {
     );
     // It braked: the sim's own record of its modes ends GUIDED, BRAKE, LOITER (a link
     // that went straight to LOITER would leave the vehicle in LOITER too).
-    let modes = truth_modes(&truth);
+    let modes = truth_modes(&truth, sim["t"].as_f64().expect("sim time"));
     assert!(
         modes.ends_with(&["GUIDED".into(), "BRAKE".into(), "LOITER".into()]),
         "modes the sim flew: {modes:?}"

@@ -31,11 +31,13 @@ pub struct LinkArgs {
     /// (GIMBAL_MANAGER_SET_PITCHYAW). docs/link.md, "Gimbal and yaw".
     #[arg(long, default_value = "pitch")]
     gimbal: GimbalProtocol,
-    /// With a udpin connection: the autopilot's address (HOST:PORT); datagrams from any
-    /// other address are ignored and counted. Without it the link pins the first frame
-    /// from the autopilot signed with our key (without signing: its first heartbeat).
-    #[arg(long, value_name = "HOST:PORT")]
-    udp_peer: Option<std::net::SocketAddr>,
+    /// With a udpin connection: the autopilot's address, HOST (any port: the link follows
+    /// the autopilot to a new port after 2 s of silence, as after a router restart) or
+    /// HOST:PORT (that one only); datagrams from elsewhere are ignored and counted.
+    /// Required without a signing key; with one, the link pins the first frame signed
+    /// with it.
+    #[arg(long, value_name = "HOST[:PORT]")]
+    udp_peer: Option<hal::link::udp_peer::UdpPeer>,
     /// Camera trigger: digicam (MAV_CMD_DO_DIGICAM_CONTROL) or image-capture
     /// (MAV_CMD_IMAGE_START_CAPTURE).
     #[arg(long, default_value = "digicam")]
@@ -70,6 +72,9 @@ pub struct LinkArgs {
     /// Lowest setpoint altitude above home, m.
     #[arg(long, default_value_t = 2.0, allow_hyphen_values = true)]
     min_altitude_m: f64,
+    /// Largest yaw-rate feed-forward a setpoint may carry, rad/s (default π, 180°/s).
+    #[arg(long, default_value_t = std::f64::consts::PI)]
+    max_yaw_rate_radps: f64,
 }
 
 /// Runs `flightd link`. The first SIGTERM or SIGINT asks the link to stop: a vehicle it
@@ -138,6 +143,7 @@ fn build(args: &LinkArgs) -> Result<LinkConfig, String> {
         max_speed_mps: args.max_speed_mps,
         max_acceleration_mps2: args.max_acceleration_mps2,
         min_altitude_m: args.min_altitude_m,
+        max_yaw_rate_radps: args.max_yaw_rate_radps,
         ..hal::link::admission::AdmissionConfig::default()
     };
     c.admission

@@ -280,11 +280,13 @@ pub enum RejectReason {
     Frame = 11,
     /// `trigger_count` went down within the session.
     TriggerCount = 12,
+    /// Yaw-rate feed-forward above `max_yaw_rate_radps`.
+    YawRate = 13,
 }
 
 impl RejectReason {
     /// Every reason.
-    pub const ALL: [RejectReason; 13] = [
+    pub const ALL: [RejectReason; 14] = [
         RejectReason::None,
         RejectReason::Version,
         RejectReason::Flags,
@@ -298,6 +300,7 @@ impl RejectReason {
         RejectReason::AltitudeFloor,
         RejectReason::Frame,
         RejectReason::TriggerCount,
+        RejectReason::YawRate,
     ];
 
     /// From the wire number, `None` if unknown.

@@ -2,7 +2,10 @@
 //! source of the last datagram it read, before checking anything in it: one datagram from
 //! any host that reaches the port would redirect every setpoint. The link pins its peer
 //! (a configured address, the first frame signed with our key, or the first autopilot
-//! heartbeat) and ignores, and counts, datagrams from anywhere else.
+//! heartbeat from the configured host) and ignores, and counts, datagrams from anywhere
+//! else; when the pinned peer falls silent for the link-loss limit (an autopilot or router
+//! restarted on a new source port), the pin may move, unless the configured peer names
+//! its port.
 //!
 //! The real loop ([`LinkLoop::step`]) runs on the test thread against a fake ArduCopter
 //! (a UDP socket on its own thread that sends first, as an autopilot configured to send to
@@ -11,6 +14,7 @@
 //! with a generous deadline; nothing is judged by wall-clock speed.
 
 use hal::link::connection::{Endpoint, Signing, SigningKey};
+use hal::link::udp_peer::UdpPeer;
 use hal::link::{LinkConfig, LinkLoop, bus, now_s};
 use hal::msg::{CommandKind, GeoOrigin, LinkCommand, SafetyState, Setpoint, VehicleStateMsg};
 use mavlink::dialects::ardupilotmega::{
@@ -140,12 +144,144 @@ fn autopilot(
 /// How the link learns its peer in one case.
 #[derive(Clone, Copy, PartialEq)]
 enum Pin {
-    /// The first heartbeat from the autopilot (no signing).
-    FirstHeartbeat,
+    /// `--udp-peer 127.0.0.1`: the first heartbeat from the host (no signing).
+    Host,
     /// The first frame signed with our key.
     FirstSigned,
-    /// `LinkConfig::udp_peer`; the attacker speaks first.
+    /// `--udp-peer 127.0.0.1:PORT`; the attacker speaks first.
     Configured,
+}
+
+/// The link's configuration for `pin`, listening on `link_addr`; `ap_addr` is the
+/// autopilot's address.
+fn config_for(pin: Pin, link_addr: SocketAddr, ap_addr: SocketAddr, instance: &str) -> LinkConfig {
+    let mut config = LinkConfig::new(Endpoint::UdpIn(link_addr.to_string()));
+    config.instance = instance.to_string();
+    config.signing = (pin == Pin::FirstSigned).then(|| Signing {
+        key: SigningKey(KEY),
+        link_id: 0,
+        accept_unsigned: false,
+    });
+    let host = UdpPeer {
+        ip: "127.0.0.1".parse().unwrap(),
+        port: None,
+    };
+    config.udp_peer = match pin {
+        Pin::Host => Some(host),
+        Pin::FirstSigned => None,
+        Pin::Configured => Some(UdpPeer {
+            port: Some(ap_addr.port()),
+            ..host
+        }),
+    };
+    config
+}
+
+/// The link's iceoryx2 services, seen from the daemon's side.
+struct Daemon {
+    _node: iceoryx2::node::Node<iceoryx2::service::ipc::Service>,
+    publisher: iceoryx2::port::publisher::Publisher<iceoryx2::service::ipc::Service, Setpoint, ()>,
+    commands:
+        iceoryx2::port::publisher::Publisher<iceoryx2::service::ipc::Service, LinkCommand, ()>,
+    states: iceoryx2::port::subscriber::Subscriber<
+        iceoryx2::service::ipc::Service,
+        VehicleStateMsg,
+        (),
+    >,
+    last: VehicleStateMsg,
+    setpoints: u64,
+    engaged: bool,
+}
+
+impl Daemon {
+    fn new(instance: &str) -> Daemon {
+        let node = bus::node().unwrap();
+        Daemon {
+            publisher: bus::setpoint_service(&node, instance)
+                .unwrap()
+                .publisher_builder()
+                .create()
+                .unwrap(),
+            commands: bus::link_command_service(&node, instance)
+                .unwrap()
+                .publisher_builder()
+                .create()
+                .unwrap(),
+            states: bus::vehicle_state_service(&node, instance)
+                .unwrap()
+                .subscriber_builder()
+                .create()
+                .unwrap(),
+            last: VehicleStateMsg::unknown(),
+            setpoints: 0,
+            engaged: false,
+            _node: node,
+        }
+    }
+
+    /// One step of the link, then the daemon's side: read the states, engage once the
+    /// vehicle is up and the origin known, then publish a setpoint per step.
+    fn step(&mut self, link: &mut LinkLoop) {
+        link.step(now_s(), false);
+        while let Some(s) = self.states.receive().unwrap() {
+            self.last = *s.payload();
+        }
+        if !self.engaged
+            && self.last.takeoff_complete == 1
+            && self.last.ekf_origin_age_s.is_finite()
+        {
+            let mut c = LinkCommand::new(1, CommandKind::Engage);
+            c.session_id = 1;
+            self.commands.send_copy(c).unwrap();
+            self.engaged = true;
+        }
+        if self.engaged {
+            self.setpoints += 1;
+            let k = self.setpoints;
+            let sp = Setpoint::at_rest(k, 1, HOME, [k as f64 * 0.001, 0.0, 10.0], 0.0);
+            self.publisher.send_copy(sp).unwrap();
+        }
+    }
+}
+
+/// A fake autopilot running on its own thread until dropped.
+struct RunningAutopilot {
+    seen: Arc<Seen>,
+    stop: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl RunningAutopilot {
+    fn start(socket: UdpSocket, link: SocketAddr, signed: bool) -> RunningAutopilot {
+        let seen = Arc::new(Seen::default());
+        let stop = Arc::new(AtomicBool::new(false));
+        let thread = {
+            let (seen, stop) = (seen.clone(), stop.clone());
+            std::thread::spawn(move || autopilot(socket, link, signed, seen, stop))
+        };
+        RunningAutopilot {
+            seen,
+            stop,
+            thread: Some(thread),
+        }
+    }
+
+    fn datagrams(&self) -> u64 {
+        self.seen.datagrams.load(Ordering::Relaxed)
+    }
+
+    fn targets(&self) -> u64 {
+        self.seen.targets.load(Ordering::Relaxed)
+    }
+}
+
+impl Drop for RunningAutopilot {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
 }
 
 /// The attacker: every 10 ms, a GUIDED heartbeat from system 1, component 1 (unsigned, or
@@ -174,17 +310,7 @@ fn spoofing_cannot_redirect(pin: Pin, name: &str) {
     evil.set_nonblocking(true).unwrap();
 
     let instance = format!("udpin{}{name}", std::process::id());
-    let mut config = LinkConfig::new(Endpoint::UdpIn(link_addr.to_string()));
-    config.instance = instance.clone();
-    config.signing = signed.then(|| Signing {
-        key: SigningKey(KEY),
-        link_id: 0,
-        accept_unsigned: false,
-    });
-    if pin == Pin::Configured {
-        config.udp_peer = Some(ap_addr);
-    }
-    let mut link = LinkLoop::start(config).unwrap();
+    let mut link = LinkLoop::start(config_for(pin, link_addr, ap_addr, &instance)).unwrap();
 
     let mut evil_seq = 0u8;
     let mut spoof = |n: &mut u64| {
@@ -197,68 +323,28 @@ fn spoofing_cannot_redirect(pin: Pin, name: &str) {
         // Speaking first does not make the attacker the peer.
         spoof(&mut spoofed);
     }
-    let seen = Arc::new(Seen::default());
-    let stop = Arc::new(AtomicBool::new(false));
-    let ap = {
-        let (seen, stop) = (seen.clone(), stop.clone());
-        std::thread::spawn(move || autopilot(ap_socket, link_addr, signed, seen, stop))
-    };
-
-    let node = bus::node().unwrap();
-    let publisher = bus::setpoint_service(&node, &instance)
-        .unwrap()
-        .publisher_builder()
-        .create()
-        .unwrap();
-    let commands = bus::link_command_service(&node, &instance)
-        .unwrap()
-        .publisher_builder()
-        .create()
-        .unwrap();
-    let states = bus::vehicle_state_service(&node, &instance)
-        .unwrap()
-        .subscriber_builder()
-        .create()
-        .unwrap();
-    let mut last = VehicleStateMsg::unknown();
-    let mut k = 0u64;
-    let setpoint = |k: u64| Setpoint::at_rest(k, 1, HOME, [k as f64 * 0.001, 0.0, 10.0], 0.0);
-    let mut engage_sent = false;
+    let ap = RunningAutopilot::start(ap_socket, link_addr, signed);
+    let mut daemon = Daemon::new(&instance);
     let start = Instant::now();
     let mut evil_buf = [0u8; 512];
     let mut evil_got = 0u64;
     let mut targets_after_spoof = None;
     let mut last_spoof = Instant::now();
     loop {
-        link.step(now_s(), false);
-        while let Some(s) = states.receive().unwrap() {
-            last = *s.payload();
-        }
+        daemon.step(&mut link);
         while let Ok((_, _)) = evil.recv_from(&mut evil_buf) {
             evil_got += 1;
         }
         // The attacker keeps at it from the autopilot's first frame on.
-        if seen.datagrams.load(Ordering::Relaxed) > 0
-            && last_spoof.elapsed() >= Duration::from_millis(10)
-        {
+        if ap.datagrams() > 0 && last_spoof.elapsed() >= Duration::from_millis(10) {
             spoof(&mut spoofed);
             last_spoof = Instant::now();
         }
-        if !engage_sent && last.takeoff_complete == 1 && last.ekf_origin_age_s.is_finite() {
-            let mut c = LinkCommand::new(1, CommandKind::Engage);
-            c.session_id = 1;
-            commands.send_copy(c).unwrap();
-            engage_sent = true;
-        }
-        if engage_sent {
-            k += 1;
-            publisher.send_copy(setpoint(k)).unwrap();
-        }
-        if last.safety() == Some(SafetyState::Streaming) && targets_after_spoof.is_none() {
-            targets_after_spoof = Some(seen.targets.load(Ordering::Relaxed));
+        if daemon.last.safety() == Some(SafetyState::Streaming) && targets_after_spoof.is_none() {
+            targets_after_spoof = Some(ap.targets());
         }
         if let Some(t0) = targets_after_spoof
-            && seen.targets.load(Ordering::Relaxed) >= t0 + 200
+            && ap.targets() >= t0 + 200
             && spoofed >= 40
         {
             break;
@@ -266,26 +352,24 @@ fn spoofing_cannot_redirect(pin: Pin, name: &str) {
         assert!(
             start.elapsed() < DEADLINE,
             "{name}: the link never streamed 200 targets to the autopilot while spoofed \
-             (autopilot received {} datagrams, {} targets; the attacker received {evil_got}): {last:?}",
-            seen.datagrams.load(Ordering::Relaxed),
-            seen.targets.load(Ordering::Relaxed),
+             (autopilot received {} datagrams, {} targets; the attacker received {evil_got}): {:?}",
+            ap.datagrams(),
+            ap.targets(),
+            daemon.last,
         );
         std::thread::sleep(Duration::from_millis(2));
     }
     // One more publication for the counters.
     let until = Instant::now() + Duration::from_millis(200);
     while Instant::now() < until {
-        link.step(now_s(), false);
-        while let Some(s) = states.receive().unwrap() {
-            last = *s.payload();
-        }
+        daemon.step(&mut link);
         std::thread::sleep(Duration::from_millis(2));
     }
     while let Ok((_, _)) = evil.recv_from(&mut evil_buf) {
         evil_got += 1;
     }
-    stop.store(true, Ordering::Relaxed);
-    ap.join().unwrap();
+    drop(ap);
+    let last = daemon.last;
 
     assert_eq!(
         evil_got, 0,
@@ -305,7 +389,7 @@ fn spoofing_cannot_redirect(pin: Pin, name: &str) {
     );
     // Without signing the autopilot's datagrams before its first heartbeat cannot pin
     // the peer and are dropped too: its first LOCAL_POSITION_NED goes out just before it.
-    let own = u64::from(pin == Pin::FirstHeartbeat);
+    let own = u64::from(pin == Pin::Host);
     assert!(
         u64::from(last.foreign_datagrams) <= spoofed + own,
         "{name}: the autopilot's own datagrams were counted as foreign: {} of {spoofed}",
@@ -313,9 +397,100 @@ fn spoofing_cannot_redirect(pin: Pin, name: &str) {
     );
 }
 
+/// The autopilot streams to the link from one port, falls silent there and comes back
+/// from another (a mavlink-router or SITL restart: a new ephemeral source port). Returns
+/// the datagrams the link sent to the new port within `watch` after the move, and the
+/// last vehicle state.
+fn autopilot_moves(pin: Pin, name: &str, watch: Duration) -> (u64, VehicleStateMsg) {
+    let signed = pin == Pin::FirstSigned;
+    let link_addr: SocketAddr = format!("127.0.0.1:{}", free_port()).parse().unwrap();
+    let old_socket = UdpSocket::bind("127.0.0.1:0").unwrap();
+    let old_addr = old_socket.local_addr().unwrap();
+    let instance = format!("udpmove{}{name}", std::process::id());
+    let mut link = LinkLoop::start(config_for(pin, link_addr, old_addr, &instance)).unwrap();
+    let mut daemon = Daemon::new(&instance);
+
+    let old = RunningAutopilot::start(old_socket, link_addr, signed);
+    let start = Instant::now();
+    while !(daemon.last.safety() == Some(SafetyState::Streaming) && old.targets() >= 50) {
+        daemon.step(&mut link);
+        assert!(
+            start.elapsed() < DEADLINE,
+            "{name}: never streamed from the first port: {:?}",
+            daemon.last
+        );
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    drop(old);
+    let new = RunningAutopilot::start(UdpSocket::bind("127.0.0.1:0").unwrap(), link_addr, signed);
+    let moved = Instant::now();
+    while moved.elapsed() < watch {
+        daemon.step(&mut link);
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let got = new.datagrams();
+    drop(new);
+    (got, daemon.last)
+}
+
+#[test]
+fn the_pin_follows_the_autopilot_to_a_new_port_of_the_configured_host_after_silence() {
+    // The link-loss limit is 2 s: the new port is foreign until the old one has been
+    // silent that long, then its next heartbeat moves the pin, and the link talks to it
+    // and hears the autopilot again.
+    let (got, last) = autopilot_moves(Pin::Host, "host", Duration::from_secs(5));
+    assert!(got > 0, "the link never answered the new port: {last:?}");
+    assert!(
+        last.heartbeat_age_s < 1.0,
+        "the link lost the autopilot: {last:?}"
+    );
+    assert!(
+        last.foreign_datagrams > 0,
+        "the silence was not waited out: {last:?}"
+    );
+}
+
+#[test]
+fn the_pin_follows_a_signed_autopilot_to_a_new_address_after_silence() {
+    let (got, last) = autopilot_moves(Pin::FirstSigned, "signedmove", Duration::from_secs(5));
+    assert!(got > 0, "the link never answered the new port: {last:?}");
+    assert!(
+        last.heartbeat_age_s < 1.0,
+        "the link lost the autopilot: {last:?}"
+    );
+    assert!(
+        last.foreign_datagrams > 0,
+        "the silence was not waited out: {last:?}"
+    );
+}
+
+#[test]
+fn a_configured_port_is_never_left() {
+    // Three link-loss limits of silence from the configured port: the new one is never
+    // answered and every datagram from it is counted.
+    let (got, last) = autopilot_moves(Pin::Configured, "fixed", Duration::from_secs(6));
+    assert_eq!(
+        got, 0,
+        "the link answered an address it was not given: {last:?}"
+    );
+    assert!(
+        last.heartbeat_age_s > 2.0,
+        "the link heard the new port: {last:?}"
+    );
+    assert!(last.foreign_datagrams > 0, "{last:?}");
+}
+
+#[test]
+fn an_unsigned_udpin_without_a_peer_is_refused() {
+    let mut config = LinkConfig::new(Endpoint::UdpIn(format!("127.0.0.1:{}", free_port())));
+    config.instance = format!("udpbare{}", std::process::id());
+    let err = LinkLoop::start(config).err().expect("refused").to_string();
+    assert!(err.contains("--udp-peer"), "{err}");
+}
+
 #[test]
 fn a_spoofed_datagram_cannot_redirect_an_unsigned_udpin_link() {
-    spoofing_cannot_redirect(Pin::FirstHeartbeat, "hb");
+    spoofing_cannot_redirect(Pin::Host, "hb");
 }
 
 #[test]

@@ -1,7 +1,8 @@
 //! Which received setpoints the link accepts at all, before the safety rules decide what
 //! to send: the contract ([`Setpoint::validate`]), the clock (no stamps from the future),
 //! the session (only the engaged one), and the limits of the configuration (speed,
-//! acceleration, an altitude floor above home, and a first setpoint close to the vehicle).
+//! acceleration, yaw rate, an altitude floor above home, and a first setpoint close to the
+//! vehicle).
 //! Pure: `check(setpoint, context) -> Result<(), RejectReason>`, no I/O, no allocation.
 
 use crate::frames::FrameLink;
@@ -26,6 +27,10 @@ pub struct AdmissionConfig {
     pub max_acceleration_mps2: f64,
     /// Lowest setpoint altitude above home, m. Default 2.
     pub min_altitude_m: f64,
+    /// Largest yaw-rate feed-forward (sent in SET_POSITION_TARGET_*), rad/s. Default π
+    /// (180°/s; ArduCopter limits the yaw rate by ATC_RATE_Y_MAX, which is 0, none, by
+    /// default: a corrupt rate would be flown).
+    pub max_yaw_rate_radps: f64,
 }
 
 impl Default for AdmissionConfig {
@@ -36,6 +41,7 @@ impl Default for AdmissionConfig {
             max_speed_mps: 15.0,
             max_acceleration_mps2: 10.0,
             min_altitude_m: 2.0,
+            max_yaw_rate_radps: std::f64::consts::PI,
         }
     }
 }
@@ -49,6 +55,7 @@ impl AdmissionConfig {
             ("engage_max_distance_m", self.engage_max_distance_m),
             ("max_speed_mps", self.max_speed_mps),
             ("max_acceleration_mps2", self.max_acceleration_mps2),
+            ("max_yaw_rate_radps", self.max_yaw_rate_radps),
         ];
         for (name, v) in positive {
             if !(v.is_finite() && v > 0.0) {
@@ -126,6 +133,9 @@ impl Admission {
         }
         if Vector3::from(sp.acceleration_enu_mps2).norm() > c.max_acceleration_mps2 {
             return Err(RejectReason::Acceleration);
+        }
+        if sp.yaw_rate_radps.abs() > c.max_yaw_rate_radps {
+            return Err(RejectReason::YawRate);
         }
         let (Some(ekf), Some(home)) = (cx.ekf_origin, cx.home) else {
             return Err(RejectReason::Frame);
@@ -231,6 +241,11 @@ mod tests {
         let mut s = sp();
         s.position_enu_m[2] = 1.9;
         assert_eq!(check(&s, &cx()), Err(R::AltitudeFloor));
+        let mut y = sp();
+        y.yaw_rate_radps = -3.2; // past π either way
+        assert_eq!(check(&y, &cx()), Err(R::YawRate));
+        y.yaw_rate_radps = 3.1;
+        assert_eq!(check(&y, &cx()), Ok(()));
         // Home 5 m above the EKF origin (set in flight): 6 m about the origin is 1 m above
         // home, below the floor.
         let mut c = cx();

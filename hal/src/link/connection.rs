@@ -9,10 +9,10 @@
 //! | `tcpout:host:5760` | connect to a TCP server |
 //! | `tcpin:0.0.0.0:5760` | accept one TCP client |
 
-use crate::link::udp_peer::{PeerCounters, PinnedUdp};
+use crate::link::udp_peer::{PeerCounters, PinnedUdp, UdpPeer};
 use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::{MavConnection, MavlinkVersion, SigningConfig};
-use std::net::{SocketAddr, TcpListener, TcpStream};
+use std::net::{TcpListener, TcpStream};
 use std::path::Path;
 use std::sync::Arc;
 use std::time::Duration;
@@ -39,6 +39,15 @@ pub enum ConnectionError {
         /// The I/O error.
         #[source]
         source: std::io::Error,
+    },
+    /// An unsigned `udpin` with no peer configured: whoever speaks first as the autopilot
+    /// would receive the setpoints.
+    #[error(
+        "{address} is unsigned and names no peer: give --udp-peer HOST[:PORT] (the autopilot's address) or a --signing-key"
+    )]
+    UnsignedUdpIn {
+        /// The connection string.
+        address: String,
     },
     /// The signing key file cannot be read.
     #[error("cannot read signing key {path}: {source}")]
@@ -206,9 +215,12 @@ fn tcp(stream: TcpStream) -> std::io::Result<mavlink::Connection<MavMessage>> {
 /// Who a `udpin` connection talks to (see [`crate::link::udp_peer`]).
 #[derive(Debug, Clone, Default)]
 pub struct UdpInPeer {
-    /// A fixed peer address; `None` pins the first signed frame from the autopilot (the
-    /// first autopilot heartbeat without signing).
-    pub peer: Option<SocketAddr>,
+    /// Who may be the peer: a host, or a host and port; `None` (signed links only): the
+    /// first address with a frame signed with our key.
+    pub peer: Option<UdpPeer>,
+    /// Silence of the pinned peer after which another allowed address may take its place
+    /// (the link-loss limit). Unused when `peer` names a port.
+    pub repin_after: Duration,
     /// The autopilot's system id.
     pub target_system: u8,
     /// Datagrams ignored for their source.
@@ -229,9 +241,18 @@ pub fn open(
         source,
     };
     let mut conn: Box<SharedConnection> = match endpoint {
+        Endpoint::UdpIn(_) if signing.is_none() && udp.peer.is_none() => {
+            return Err(ConnectionError::UnsignedUdpIn { address });
+        }
         Endpoint::UdpIn(listen) => Box::new(
-            PinnedUdp::bind(listen, udp.peer, udp.target_system, udp.counters.clone())
-                .map_err(open_err)?,
+            PinnedUdp::bind(
+                listen,
+                udp.peer,
+                udp.repin_after,
+                udp.target_system,
+                udp.counters.clone(),
+            )
+            .map_err(open_err)?,
         ),
         Endpoint::TcpOut(a) => {
             let stream = TcpStream::connect(a).map_err(open_err)?;

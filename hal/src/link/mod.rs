@@ -79,10 +79,12 @@ pub struct LinkConfig {
     pub state_rate_hz: f64,
     /// Optional probe of the setpoint path (receive → datagram sent), for benchmarks.
     pub latency: Option<Arc<LatencyRecorder>>,
-    /// `udpin` only: the autopilot's address (`HOST:PORT`). Datagrams from anywhere else
-    /// are ignored (`foreign_datagrams`). `None` pins the first frame from the autopilot
-    /// component signed with our key (the first autopilot heartbeat without signing).
-    pub udp_peer: Option<std::net::SocketAddr>,
+    /// `udpin` only: the autopilot's address, `HOST` (any port; the pin moves to a new
+    /// port after the link-loss limit of silence) or `HOST:PORT` (fixed). Datagrams from
+    /// anywhere else are ignored (`foreign_datagrams`). `None` (signed links only) pins
+    /// the first frame from the autopilot component signed with our key. An unsigned
+    /// `udpin` without it is refused.
+    pub udp_peer: Option<udp_peer::UdpPeer>,
     /// Optional count of main-loop steps (one atomic increment per step), for a watchdog
     /// that checks the loop still runs (`flightd link` pings systemd's by it).
     pub loop_count: Option<Arc<std::sync::atomic::AtomicU64>>,
@@ -480,6 +482,8 @@ struct Link {
     start_s: f64,
     tx_log: LogLimit,
     sp_log: LogLimit,
+    /// Gimbal commands the autopilot did not accept (logged, rate-limited).
+    gimbal_log: LogLimit,
     wrong_system: u64,
     /// Frames of our system from a component other than the autopilot, or heartbeats that
     /// are not the identified autopilot's.
@@ -667,6 +671,18 @@ impl Link {
                     tracing::info!(mav_type = ?hb.mavtype, autopilot = ?hb.autopilot, "autopilot identified");
                 }
                 Some(id) if id == (hb.mavtype, hb.autopilot) => {}
+                // After a link loss (a reboot, another vehicle on the same port) the
+                // autopilot is identified anew.
+                Some(_)
+                    if is_copter(hb)
+                        && self
+                            .state
+                            .heartbeat_age_s(now)
+                            .is_none_or(|a| a > self.config.safety.link_lost_after_s) =>
+                {
+                    self.autopilot_identity = Some((hb.mavtype, hb.autopilot));
+                    tracing::warn!(mav_type = ?hb.mavtype, autopilot = ?hb.autopilot, "autopilot identified anew after a link loss");
+                }
                 _ => {
                     self.wrong_component += 1;
                     return;
@@ -688,6 +704,14 @@ impl Link {
                 )
             {
                 return;
+            }
+            if self.writer.is_gimbal_command(ack.command)
+                && ack.result != mavlink::dialects::ardupilotmega::MavResult::MAV_RESULT_ACCEPTED
+                && let Some(n) = self.gimbal_log.allow(now)
+            {
+                // Gimbal commands are re-sent, not retried: a refusal (no mount, a gimbal
+                // id it does not have) is only reported.
+                tracing::warn!(command = ?ack.command, result = ?ack.result, suppressed = n, "gimbal command not accepted");
             }
             if let Some(f) = self.commands.on_ack(now, ack) {
                 self.report(f);
@@ -1297,6 +1321,7 @@ impl LinkLoop {
 
         let udp = connection::UdpInPeer {
             peer: config.udp_peer,
+            repin_after: Duration::from_secs_f64(config.safety.link_lost_after_s),
             target_system: config.target_system,
             counters: Arc::new(udp_peer::PeerCounters::default()),
         };
@@ -1351,6 +1376,7 @@ impl LinkLoop {
             start_s: start,
             tx_log: LogLimit::new(5.0),
             sp_log: LogLimit::new(5.0),
+            gimbal_log: LogLimit::new(5.0),
             wrong_system: 0,
             wrong_component: 0,
             autopilot_identity: None,

@@ -14,6 +14,15 @@ use nalgebra::Vector3;
 use planner_core::geo::{GeoError, Geodetic};
 use std::str::FromStr;
 
+/// MAV_MOUNT_MODE_RC_TARGETING, as MAV_CMD_DO_MOUNT_CONFIGURE's param1.
+const MOUNT_MODE_RC_TARGETING: f32 = 3.0;
+
+/// MAV_CMD_DO_MOUNT_CONFIGURE: deprecated in MAVLink, but still the only command that
+/// puts ArduPilot's mount back in RC targeting (AP_Mount::handle_command; the gimbal
+/// manager's flags reach retract and neutral only).
+#[allow(deprecated)]
+const MOUNT_CONFIGURE: MavCmd = MavCmd::MAV_CMD_DO_MOUNT_CONFIGURE;
+
 /// Which SET_POSITION_TARGET_* message carries the setpoints.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum TargetFrame {
@@ -504,9 +513,11 @@ impl SetpointWriter {
 
     /// What ends the session's gimbal targeting, if anything was sent: for `roi`,
     /// MAV_CMD_DO_SET_ROI_NONE (COMMAND_INT, param1 the gimbal: only the mount's ROI is
-    /// cleared, AP_Mount::handle_command_do_set_roi → clear_roi_target); for `pitch`, the
-    /// gimbal back level ahead; `gimbal-v2` needs nothing (its targets are re-sent at
-    /// 10 Hz or not at all).
+    /// cleared and the mount goes back to its default mode, AP_Mount_Backend::
+    /// clear_roi_target); for `pitch`, MAV_CMD_DO_MOUNT_CONFIGURE to RC targeting (a pitch
+    /// target leaves AP_Mount in MAVLink targeting, where the pilot's gimbal sticks do
+    /// nothing; RC targeting is MNTx_DEFLT_MODE's default, and what a pilot who took over
+    /// needs); `gimbal-v2` needs nothing (its targets are re-sent at 10 Hz or not at all).
     pub fn release_gimbal(&mut self) -> Option<MavMessage> {
         match self.config.gimbal {
             GimbalProtocol::Roi => {
@@ -524,9 +535,30 @@ impl SetpointWriter {
             }
             GimbalProtocol::Pitch => {
                 self.last_pitch.take()?;
-                Some(self.pitch_command(0.0))
+                Some(MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+                    command: MOUNT_CONFIGURE,
+                    param1: MOUNT_MODE_RC_TARGETING,
+                    target_system: self.config.target_system,
+                    target_component: self.config.target_component,
+                    ..COMMAND_LONG_DATA::DEFAULT
+                }))
             }
             GimbalProtocol::GimbalV2 => None,
+        }
+    }
+
+    /// Whether `cmd` is one of the gimbal commands this protocol sends.
+    pub fn is_gimbal_command(&self, cmd: MavCmd) -> bool {
+        match self.config.gimbal {
+            GimbalProtocol::Roi => matches!(
+                cmd,
+                MavCmd::MAV_CMD_DO_SET_ROI_LOCATION | MavCmd::MAV_CMD_DO_SET_ROI_NONE
+            ),
+            GimbalProtocol::Pitch => matches!(
+                cmd,
+                MavCmd::MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW | MOUNT_CONFIGURE
+            ),
+            GimbalProtocol::GimbalV2 => false,
         }
     }
 
@@ -832,11 +864,12 @@ mod tests {
             panic!()
         };
         assert!((c.param1 + 45.0).abs() < 1e-3, "{}", c.param1);
-        // Released: level again.
+        // Released: the mount back to RC targeting (the pilot's sticks).
         let Some(MavMessage::COMMAND_LONG(r)) = w.release_gimbal() else {
             panic!()
         };
-        assert_eq!(r.param1, 0.0);
+        assert_eq!(r.command, MOUNT_CONFIGURE);
+        assert_eq!(r.param1, MOUNT_MODE_RC_TARGETING);
         assert_eq!(w.release_gimbal(), None);
     }
 

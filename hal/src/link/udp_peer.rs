@@ -1,19 +1,27 @@
 //! `udpin` with one peer. rust-mavlink's own `udpin` transport takes its reply address
 //! from every datagram it reads, before the frame's signature (or anything else) is
 //! checked, so any host that can reach the port redirects our setpoints with one byte.
-//! This transport reads each datagram itself (`recv_from`), keeps the source address only
-//! once the peer is pinned, and ignores (and counts) datagrams from any other address.
+//! This transport reads each datagram itself (`recv_from`), answers only the pinned peer,
+//! and ignores (and counts) datagrams from any other address.
 //!
-//! The peer is pinned by, in order of preference:
-//! 1. a configured address (`LinkConfig::udp_peer`, `--udp-peer`): nothing else is read;
-//! 2. with signing, the first frame from the autopilot component (the configured system
-//!    id, component 1) that carries a valid signature with our key;
-//! 3. without signing, the first HEARTBEAT from the autopilot component (weaker: anyone
-//!    on the network who speaks first wins; configure the address or sign).
+//! Who may be the peer ([`UdpPeer`], `--udp-peer`):
+//! - `HOST:PORT`: that address only; the pin never moves.
+//! - `HOST`: any port of that host. The port is pinned by the first *pinning frame* from
+//!   it, and moves to another port of the host when the pinned one has been silent for
+//!   [`UdpInPeer::repin_after`](super::connection::UdpInPeer) (the link-loss limit): a
+//!   mavlink-router, MAVProxy or SITL restart, or an autopilot reboot behind a router,
+//!   sends from a new ephemeral port.
+//! - none (signed links only): any address, pinned and moved the same way.
+//!
+//! A pinning frame comes from the autopilot component (the configured system id,
+//! component 1) and, with signing, carries a valid signature with our key; without
+//! signing it is a HEARTBEAT (weaker: a host allowed by `--udp-peer HOST` that speaks
+//! first as the autopilot wins, which is why an unsigned `udpin` needs `--udp-peer`).
 //!
 //! Before the pin nothing is sent (no destination) and only the pinning frame is handed
-//! on. The pin is never moved: an autopilot that changes address (a new DHCP lease)
-//! needs a restart of the link, which is what a configured address would need anyway.
+//! on. The peer lives in one atomic word, so the sending thread reads it without a lock.
+//! IPv4 only: the autopilot links we know of (mavlink-router, MAVProxy, ArduPilot's own
+//! UDP ports) are IPv4, and one word holds an IPv4 address and port.
 
 use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::error::{MessageReadError, MessageWriteError};
@@ -22,9 +30,10 @@ use mavlink::{
     SigningConfig, SigningData,
 };
 use std::io;
-use std::net::{SocketAddr, UdpSocket};
+use std::net::{Ipv4Addr, SocketAddr, SocketAddrV4, UdpSocket};
 use std::sync::atomic::{AtomicU8, AtomicU64, Ordering};
-use std::sync::{Arc, Mutex, OnceLock};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
 
 /// MAVLink 2 incompatibility flag: the frame is signed.
 const IFLAG_SIGNED: u8 = 0x01;
@@ -35,23 +44,94 @@ pub const AUTOPILOT_COMPID: u8 = 1;
 /// Frames queued from one datagram (a datagram normally holds one).
 const QUEUE: usize = 16;
 
+/// Who may be the `udpin` peer (`--udp-peer`): a host, and optionally its port.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct UdpPeer {
+    /// The autopilot's (or its router's) IPv4 address.
+    pub ip: Ipv4Addr,
+    /// The port, if fixed; `None` lets the pin move between ports of `ip`.
+    pub port: Option<u16>,
+}
+
+impl UdpPeer {
+    fn allows(&self, from: SocketAddrV4) -> bool {
+        *from.ip() == self.ip && self.port.is_none_or(|p| p == from.port())
+    }
+}
+
+impl std::str::FromStr for UdpPeer {
+    type Err = String;
+
+    /// `HOST` or `HOST:PORT`, HOST an IPv4 address.
+    fn from_str(s: &str) -> Result<Self, String> {
+        if let Ok(a) = s.parse::<SocketAddrV4>() {
+            return Ok(UdpPeer {
+                ip: *a.ip(),
+                port: Some(a.port()),
+            });
+        }
+        s.parse::<Ipv4Addr>()
+            .map(|ip| UdpPeer { ip, port: None })
+            .map_err(|_| format!("{s:?} is not IPV4 or IPV4:PORT"))
+    }
+}
+
+impl std::fmt::Display for UdpPeer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.port {
+            Some(p) => write!(f, "{}:{p}", self.ip),
+            None => write!(f, "{}", self.ip),
+        }
+    }
+}
+
+/// An optional IPv4 address and port in one atomic word: bit 48 set when present, the
+/// address in bits 16..48, the port in bits 0..16.
+#[derive(Debug, Default)]
+struct AtomicPeer(AtomicU64);
+
+impl AtomicPeer {
+    const SET: u64 = 1 << 48;
+
+    fn store(&self, a: SocketAddrV4) {
+        let word = Self::SET | (u64::from(a.ip().to_bits()) << 16) | u64::from(a.port());
+        self.0.store(word, Ordering::Release);
+    }
+
+    fn load(&self) -> Option<SocketAddrV4> {
+        let w = self.0.load(Ordering::Acquire);
+        (w & Self::SET != 0)
+            .then(|| SocketAddrV4::new(Ipv4Addr::from_bits((w >> 16) as u32), w as u16))
+    }
+}
+
 /// Datagrams ignored because of where they came from, shared with the link.
 #[derive(Debug, Default)]
 pub struct PeerCounters {
     /// Datagrams from an address other than the pinned peer, or, before the pin, with no
     /// frame that may pin it.
     pub foreign_datagrams: AtomicU64,
+    /// Times the pin moved to a new address after the pinned one fell silent.
+    pub repins: AtomicU64,
+    /// Datagrams holding more than [`QUEUE`] frames: the frames past it were dropped.
+    pub overfull_datagrams: AtomicU64,
 }
 
 struct Rx {
     buf: Box<[u8; 65_536]>,
     queue: std::collections::VecDeque<MAVLinkMessageRaw>,
+    /// When a frame last came from the pinned peer.
+    heard: Instant,
 }
 
 /// A `udpin` connection that talks to one peer only.
 pub struct PinnedUdp {
     socket: UdpSocket,
-    peer: OnceLock<SocketAddr>,
+    peer: AtomicPeer,
+    /// Who may be the peer; `None`: anyone with a signed pinning frame.
+    allowed: Option<UdpPeer>,
+    /// Silence of the pinned peer after which another allowed address may pin.
+    repin_after: Duration,
     target_system: u8,
     signing: Option<SigningData>,
     signed_pin: bool,
@@ -63,21 +143,32 @@ pub struct PinnedUdp {
 }
 
 impl PinnedUdp {
-    /// Binds `listen`; `peer` pins the peer at once.
+    /// Binds `listen` (an IPv4 address); `allowed` with a port pins that peer at once.
+    /// `repin_after`: how long the pinned peer must be silent before another allowed
+    /// address may take its place (the link-loss limit).
     pub fn bind(
         listen: &str,
-        peer: Option<SocketAddr>,
+        allowed: Option<UdpPeer>,
+        repin_after: Duration,
         target_system: u8,
         counters: Arc<PeerCounters>,
     ) -> io::Result<PinnedUdp> {
         let socket = UdpSocket::bind(listen)?;
-        let pinned = OnceLock::new();
-        if let Some(p) = peer {
-            let _ = pinned.set(p);
+        if !socket.local_addr()?.is_ipv4() {
+            return Err(io::Error::new(
+                io::ErrorKind::InvalidInput,
+                "udpin listens on an IPv4 address only",
+            ));
+        }
+        let peer = AtomicPeer::default();
+        if let Some(UdpPeer { ip, port: Some(p) }) = allowed {
+            peer.store(SocketAddrV4::new(ip, p));
         }
         Ok(PinnedUdp {
             socket,
-            peer: pinned,
+            peer,
+            allowed,
+            repin_after,
             target_system,
             signing: None,
             signed_pin: false,
@@ -87,6 +178,7 @@ impl PinnedUdp {
             rx: Mutex::new(Rx {
                 buf: Box::new([0; 65_536]),
                 queue: std::collections::VecDeque::with_capacity(QUEUE),
+                heard: Instant::now(),
             }),
             counters,
         })
@@ -94,7 +186,20 @@ impl PinnedUdp {
 
     /// The pinned peer, if any.
     pub fn peer(&self) -> Option<SocketAddr> {
-        self.peer.get().copied()
+        self.peer.load().map(SocketAddr::V4)
+    }
+
+    /// Whether a pinning frame from `from` may take the pin now: `from` is allowed, and
+    /// nothing is pinned yet or the pinned peer has been silent for `repin_after` (never
+    /// when the configured peer names its port).
+    fn may_pin(&self, from: SocketAddrV4, pinned: Option<SocketAddrV4>, heard: Instant) -> bool {
+        if self.allowed.is_some_and(|a| !a.allows(from)) {
+            return false;
+        }
+        match pinned {
+            None => true,
+            Some(p) => p != from && heard.elapsed() >= self.repin_after,
+        }
     }
 
     /// Whether `raw` may pin the peer.
@@ -114,35 +219,58 @@ impl PinnedUdp {
 
     fn read_datagram(&self, rx: &mut Rx) -> Result<(), MessageReadError> {
         let (n, from) = self.socket.recv_from(&mut rx.buf[..])?;
-        let pinned = self.peer.get().copied();
-        if pinned.is_some_and(|p| p != from) {
+        let SocketAddr::V4(from) = from else {
+            self.counters
+                .foreign_datagrams
+                .fetch_add(1, Ordering::Relaxed);
+            return Ok(());
+        };
+        let pinned = self.peer.load();
+        let from_peer = pinned == Some(from);
+        if !from_peer && !self.may_pin(from, pinned, rx.heard) {
             self.counters
                 .foreign_datagrams
                 .fetch_add(1, Ordering::Relaxed);
             return Ok(());
         }
         let mut reader = MavlinkReader::new(&rx.buf[..n]);
-        let mut pinned_now = pinned.is_some();
+        let mut accepted = from_peer;
         let mut errors = None;
         // Each read consumes at least one byte (a frame, or a byte of garbage skipped),
-        // so at most n + 1 reads per datagram.
+        // so at most n + 1 reads per datagram. The queue is empty when a datagram is
+        // read; frames past QUEUE are dropped and the datagram counted.
         for _ in 0..=n {
-            if rx.queue.len() >= QUEUE {
-                break;
-            }
             let r = if self.any_version {
                 reader.read_any_raw_message_signed::<MavMessage>(self.signing.as_ref())
             } else {
                 reader.read_raw_message_signed::<MavMessage>(self.version, self.signing.as_ref())
             };
+            if r.is_ok() && rx.queue.len() >= QUEUE {
+                self.counters
+                    .overfull_datagrams
+                    .fetch_add(1, Ordering::Relaxed);
+                break;
+            }
             match r {
                 Ok(raw) => {
-                    if !pinned_now && self.pins(&raw) {
-                        let _ = self.peer.set(from);
-                        pinned_now = true;
-                        tracing::info!(peer = %from, "udpin: autopilot peer pinned");
+                    if !accepted && self.pins(&raw) {
+                        self.peer.store(from);
+                        accepted = true;
+                        match pinned {
+                            None => tracing::info!(peer = %from, "udpin: autopilot peer pinned"),
+                            Some(old) => {
+                                self.counters.repins.fetch_add(1, Ordering::Relaxed);
+                                tracing::warn!(
+                                    peer = %from,
+                                    old = %old,
+                                    silent_s = rx.heard.elapsed().as_secs_f64(),
+                                    "udpin: the pinned peer fell silent; autopilot peer moved"
+                                );
+                            }
+                        }
                     }
-                    if pinned_now {
+                    if accepted {
+                        rx.heard = Instant::now();
                         rx.queue.push_back(raw);
                     }
                 }
@@ -150,7 +278,7 @@ impl PinnedUdp {
                 Err(e) => errors = Some(e),
             }
         }
-        if !pinned_now {
+        if !accepted {
             self.counters
                 .foreign_datagrams
                 .fetch_add(1, Ordering::Relaxed);
@@ -209,7 +337,7 @@ impl MavConnection<MavMessage> for PinnedUdp {
     }
 
     fn send(&self, header: &MavHeader, data: &MavMessage) -> Result<usize, MessageWriteError> {
-        let Some(peer) = self.peer.get() else {
+        let Some(peer) = self.peer.load() else {
             return Ok(0); // nobody to talk to yet, as rust-mavlink's udpin
         };
         let header = MavHeader {
@@ -229,7 +357,7 @@ impl MavConnection<MavMessage> for PinnedUdp {
     }
 
     fn send_raw(&self, data: &MAVLinkMessageRaw) -> Result<usize, MessageWriteError> {
-        let Some(peer) = self.peer.get() else {
+        let Some(peer) = self.peer.load() else {
             return Ok(0);
         };
         let bytes = match data {

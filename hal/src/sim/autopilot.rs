@@ -680,14 +680,34 @@ impl Autopilot {
         }
     }
 
-    /// MAV_CMD_DO_SET_ROI_NONE: gimbal back to level; `vehicle` also ends a vehicle ROI
-    /// (AutoYaw::set_roi of an empty location: its default mode; the nose holds its
-    /// heading here).
+    /// MAV_CMD_DO_SET_ROI_NONE: a gimbal pointing at an ROI goes back to its default mode
+    /// (AP_Mount_Backend::clear_roi_target: only from GPS point; a MAVLink pitch target
+    /// stays); `vehicle` also ends a vehicle ROI (AutoYaw::set_roi of an empty location:
+    /// its default mode; the nose holds its heading here).
     pub fn clear_roi(&mut self, view: &VehicleView, vehicle: bool) {
-        self.gimbal.set_target(GimbalTarget::Neutral);
+        if matches!(self.gimbal.target(), GimbalTarget::Roi(_)) {
+            self.gimbal.set_target(GimbalTarget::Neutral);
+        }
         if vehicle && matches!(self.yaw, YawMode::Roi { .. }) {
             self.yaw = YawMode::Fixed(view.yaw_rad);
         }
+    }
+
+    /// MAV_CMD_DO_MOUNT_CONFIGURE: the mount's mode (MAV_MOUNT_MODE, AP_Mount::
+    /// handle_command_do_mount_configure → AP_Mount_Backend::set_mode). Retract, neutral
+    /// and RC targeting level the sim's gimbal (it has no retract and no RC gimbal input);
+    /// MAVLink targeting holds the pitch it has; GPS point keeps an ROI. `false` (refused)
+    /// for an invalid mode and for the pointing the sim does not simulate (another
+    /// system, home, GPS point with no ROI).
+    pub fn configure_mount(&mut self, mode: u8) -> bool {
+        let target = match (mode, self.gimbal.target()) {
+            (0 | 1 | 3, _) => GimbalTarget::Neutral,
+            (2, _) => GimbalTarget::Pitch(self.gimbal.pitch_rad()),
+            (4, t @ GimbalTarget::Roi(_)) => t,
+            _ => return false,
+        };
+        self.gimbal.set_target(target);
+        true
     }
 
     /// GIMBAL_MANAGER_PITCHYAW / MOUNT_CONTROL: a fixed gimbal pitch, rad. AP_Mount only:

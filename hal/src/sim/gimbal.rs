@@ -6,12 +6,24 @@ use nalgebra::Vector3;
 /// What the gimbal is told to do.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum GimbalTarget {
-    /// Level (pitch 0), the power-on state.
+    /// The power-on state: AP_Mount's default mode (MNTx_DEFLT_MODE, RC targeting), and
+    /// the sim has no RC gimbal input: level (pitch 0).
     Neutral,
-    /// A fixed pitch, rad (0 level, negative down).
+    /// A fixed pitch, rad (0 level, negative down): MAVLink targeting.
     Pitch(f64),
-    /// Point at a region of interest, ENU about home, m.
+    /// Point at a region of interest, ENU about home, m: GPS point.
     Roi(Vector3<f64>),
+}
+
+impl GimbalTarget {
+    /// The MAV_MOUNT_MODE AP_Mount is in for this target.
+    pub fn mount_mode_name(&self) -> &'static str {
+        match self {
+            GimbalTarget::Neutral => "RC_TARGETING",
+            GimbalTarget::Pitch(_) => "MAVLINK_TARGETING",
+            GimbalTarget::Roi(_) => "GPS_POINT",
+        }
+    }
 }
 
 /// Gimbal state: the target, the pitch reached and its slew rate.

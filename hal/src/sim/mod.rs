@@ -192,6 +192,7 @@ pub fn status_json(world: &World, server: &MavlinkServer) -> serde_json::Value {
         "yaw_rad": s.yaw_rad(),
         "triggers": ap.triggers(),
         "gimbal_pitch_deg": ap.gimbal().pitch_rad().to_degrees(),
+        "gimbal_mode": ap.gimbal().target().mount_mode_name(),
         "roi": roi,
         "last_target": last_target,
         "battery_pct": ap.battery().remaining_pct(),
