@@ -463,6 +463,21 @@ impl Safety {
         }
         let stopping = self.stop_requested_s.is_some();
 
+        // A mode someone else chose ends the session first: a request handled in the same
+        // step must not hide it.
+        let overridden = match self.state {
+            SafetyState::Engaged
+            | SafetyState::Streaming
+            | SafetyState::HoldRequested
+            | SafetyState::HoldStale => hb.not_ours(),
+            // BRAKE is the mode we asked for; anything else (RTL, LAND, LOITER from the
+            // sticks …) is someone else's.
+            SafetyState::Brake => hb.not_ours() && !hb.brake(),
+            SafetyState::Idle | SafetyState::Loiter | SafetyState::PilotOverride => false,
+        };
+        if overridden {
+            self.override_by_pilot(i, &mut s);
+        }
         self.decide_request(i, hb, stopping, &mut s);
         if s.request.is_none() {
             self.apply_rules(i, hb, fresh, age, stopping, &mut s);
@@ -498,9 +513,7 @@ impl Safety {
         match self.state {
             SafetyState::Idle | SafetyState::Loiter | SafetyState::PilotOverride => {}
             SafetyState::Engaged => {
-                if hb.not_ours() {
-                    self.override_by_pilot(i, s);
-                } else if stopping {
+                if stopping {
                     self.session = None;
                     self.enter(SafetyState::Idle, i.now_s);
                 } else if hb.guided() && fresh && i.new_setpoint && i.frame_ready && i.airborne {
@@ -508,7 +521,7 @@ impl Safety {
                 }
             }
             SafetyState::Streaming | SafetyState::HoldRequested | SafetyState::HoldStale
-                if stopping && !hb.not_ours() =>
+                if stopping =>
             {
                 s.ev.stop_brake = true;
                 if i.position_fresh {
@@ -518,9 +531,7 @@ impl Safety {
                 self.brake(i, hb, s);
             }
             SafetyState::Streaming | SafetyState::HoldRequested => {
-                if hb.not_ours() {
-                    self.override_by_pilot(i, s);
-                } else if i.send_failed {
+                if i.send_failed {
                     s.ev.send_failure = true;
                     self.hold_or_brake(i, hb, s);
                 } else if i.frame_changed || !i.frame_ready {
@@ -537,9 +548,7 @@ impl Safety {
                 }
             }
             SafetyState::HoldStale => {
-                if hb.not_ours() {
-                    self.override_by_pilot(i, s);
-                } else if i.send_failed {
+                if i.send_failed {
                     // The hold itself could not be sent.
                     s.ev.send_failure = true;
                     self.brake(i, hb, s);
@@ -558,10 +567,7 @@ impl Safety {
             }
             SafetyState::Brake => {
                 let elapsed = i.now_s - self.entered_s;
-                if hb.not_ours() && !hb.brake() {
-                    // Someone else chose a mode (RTL, LAND, LOITER from the sticks …).
-                    self.override_by_pilot(i, s);
-                } else if !self.brake_commanded && hb.guided() {
+                if !self.brake_commanded && hb.guided() {
                     // BRAKE was due while no fresh GUIDED heartbeat could justify it.
                     self.brake_commanded = true;
                     self.entered_s = i.now_s;
@@ -1273,6 +1279,31 @@ mod tests {
         // The request is first seen at the first step, 0.01 s after `start`.
         let t = gave_up_at.expect("gave up") - 0.01;
         assert!((10.0 - 1e-9..10.011).contains(&t), "{t}");
+    }
+
+    #[test]
+    fn a_request_in_the_same_step_does_not_hide_a_pilot_override() {
+        // Found by the property test below: a LOITER heartbeat arriving with a BrakeNow
+        // request was not seen as an override, and once the link was lost the session's
+        // setpoints were forwarded again (a pilot switching back to GUIDED would have had
+        // the vehicle fly them without a new engage).
+        let mut w = World::new();
+        w.stream(0.1);
+        w.mode = Some(LOITER);
+        w.heartbeat();
+        let o = w.request(SessionRequest::BrakeNow);
+        assert!(o.events.pilot_override, "{o:?}");
+        assert_eq!(
+            o.request,
+            Some(RequestResult::Refused(RefusalReason::NotGuided))
+        );
+        assert_eq!(w.safety.state(), SafetyState::PilotOverride);
+        assert_eq!(w.safety.session(), None);
+        // The heartbeat goes missing, a stale one says GUIDED: nothing is forwarded.
+        w.mode = Some(GUIDED);
+        w.now += 3.0;
+        w.publish();
+        assert_eq!(w.step(0.0).setpoint, SetpointAction::None);
     }
 
     #[test]
