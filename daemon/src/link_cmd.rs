@@ -31,11 +31,11 @@ pub struct LinkArgs {
     /// (GIMBAL_MANAGER_SET_PITCHYAW). docs/link.md, "Gimbal and yaw".
     #[arg(long, default_value = "pitch")]
     gimbal: GimbalProtocol,
-    /// With a udpin connection: the autopilot's address, HOST (any port: the link follows
-    /// the autopilot to a new port after 2 s of silence, as after a router restart) or
-    /// HOST:PORT (that one only); datagrams from elsewhere are ignored and counted.
-    /// Required without a signing key; with one, the link pins the first frame signed
-    /// with it.
+    /// With a udpin connection: the autopilot's address, HOST:PORT (that one only;
+    /// required without a signing key) or, signed, HOST (any port: the link follows the
+    /// autopilot to a new port after 2 s of silence, as after a router restart, and starts
+    /// over with it); datagrams from elsewhere are ignored and counted. Signed without it,
+    /// the link pins the first frame signed with the key.
     #[arg(long, value_name = "HOST[:PORT]")]
     udp_peer: Option<hal::link::udp_peer::UdpPeer>,
     /// Camera trigger: digicam (MAV_CMD_DO_DIGICAM_CONTROL) or image-capture

@@ -1,155 +1,41 @@
 //! Who a `udpin` link talks to (issue #11 item 9). rust-mavlink's own `udpin` answers the
 //! source of the last datagram it read, before checking anything in it: one datagram from
 //! any host that reaches the port would redirect every setpoint. The link pins its peer
-//! (a configured address, the first frame signed with our key, or the first autopilot
-//! heartbeat from the configured host) and ignores, and counts, datagrams from anywhere
-//! else; when the pinned peer falls silent for the link-loss limit (an autopilot or router
-//! restarted on a new source port), the pin may move, unless the configured peer names
-//! its port.
+//! (a configured address, the only choice without signing; or the first frame signed with
+//! our key, from the configured host if one is given) and ignores, and counts, datagrams
+//! from anywhere else. A signed pin moves to a new port of the same host once the pinned
+//! one has been silent for the link-loss limit (an autopilot or router restarted on a new
+//! source port), and the link then starts over with a new autopilot.
 //!
 //! The real loop ([`LinkLoop::step`]) runs on the test thread against a fake ArduCopter
-//! (a UDP socket on its own thread that sends first, as an autopilot configured to send to
+//! (`support::fake_copter`, a UDP socket on its own thread that sends first, as an autopilot configured to send to
 //! the companion does: ArduPilot's `udpclient` / mavlink-router endpoint) hovering in
 //! GUIDED; an attacker on another port sends frames to the link throughout. Waits poll
 //! with a generous deadline; nothing is judged by wall-clock speed.
 
+mod support;
+
 use hal::link::connection::{Endpoint, Signing, SigningKey};
 use hal::link::udp_peer::UdpPeer;
 use hal::link::{LinkConfig, LinkLoop, bus, now_s};
-use hal::msg::{CommandKind, GeoOrigin, LinkCommand, SafetyState, Setpoint, VehicleStateMsg};
-use mavlink::dialects::ardupilotmega::{
-    self as apm, COMMAND_ACK_DATA, EXTENDED_SYS_STATE_DATA, GPS_GLOBAL_ORIGIN_DATA, HEARTBEAT_DATA,
-    HOME_POSITION_DATA, LOCAL_POSITION_NED_DATA, MavMessage,
-};
-use mavlink::{MavHeader, MavlinkReader, SigningConfig, SigningData};
+use hal::msg::{CommandKind, LinkCommand, SafetyState, Setpoint, VehicleStateMsg};
+use mavlink::{SigningConfig, SigningData};
 use std::net::{SocketAddr, UdpSocket};
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
+use support::fake_copter::{FakeCopter, FakeCopterConfig, HOME, frame, guided_heartbeat};
 
-const HOME: GeoOrigin = GeoOrigin {
-    lat_deg: 37.4275,
-    lon_deg: -122.1702,
-    alt_amsl_m: 30.0,
-};
 const KEY: [u8; 32] = [9; 32];
 const DEADLINE: Duration = Duration::from_secs(30);
-
-fn frame(msg: &MavMessage, signing: Option<&SigningData>, seq: u8) -> Vec<u8> {
-    let mut buf = Vec::with_capacity(300);
-    let header = MavHeader {
-        system_id: 1,
-        component_id: 1,
-        sequence: seq,
-    };
-    mavlink::write_v2_msg_signed(&mut buf, header, msg, signing).unwrap();
-    buf
-}
-
-fn guided_heartbeat() -> MavMessage {
-    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
-        custom_mode: 4, // GUIDED
-        mavtype: apm::MavType::MAV_TYPE_QUADROTOR,
-        autopilot: apm::MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
-        base_mode: apm::MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-            | apm::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED,
-        system_status: apm::MavState::MAV_STATE_ACTIVE,
-        mavlink_version: 3,
-    })
-}
-
-/// Datagrams one side received from the link.
-#[derive(Default)]
-struct Seen {
-    datagrams: AtomicU64,
-    targets: AtomicU64,
-}
-
-/// A fake ArduCopter on `socket`, sending to `link` from the start: hovering 10 m above
-/// home (= the EKF origin) in GUIDED, armed, in the air; answers every COMMAND_LONG
-/// with ACCEPTED and GPS_GLOBAL_ORIGIN requests with the origin.
-fn autopilot(
-    socket: UdpSocket,
-    link: SocketAddr,
-    signed: bool,
-    seen: Arc<Seen>,
-    stop: Arc<AtomicBool>,
-) {
-    socket
-        .set_read_timeout(Some(Duration::from_millis(5)))
-        .unwrap();
-    let signing = signed.then(|| SigningData::from_config(SigningConfig::new(KEY, 0, true, false)));
-    let mut seq: u8 = 0;
-    let mut send = |msg: MavMessage| {
-        let _ = socket.send_to(&frame(&msg, signing.as_ref(), seq), link);
-        seq = seq.wrapping_add(1);
-    };
-    let (mut next_fast, mut next_slow) = (Instant::now(), Instant::now());
-    let mut buf = [0u8; 2048];
-    while !stop.load(Ordering::Relaxed) {
-        let now = Instant::now();
-        if now >= next_fast {
-            next_fast = now + Duration::from_millis(20);
-            send(MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
-                z: -10.0,
-                ..Default::default()
-            }));
-        }
-        if now >= next_slow {
-            next_slow = now + Duration::from_millis(200);
-            send(guided_heartbeat());
-            send(MavMessage::HOME_POSITION(HOME_POSITION_DATA {
-                latitude: (HOME.lat_deg * 1e7).round() as i32,
-                longitude: (HOME.lon_deg * 1e7).round() as i32,
-                altitude: (HOME.alt_amsl_m * 1e3) as i32,
-                q: [1.0, 0.0, 0.0, 0.0],
-                ..Default::default()
-            }));
-            send(MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA {
-                landed_state: apm::MavLandedState::MAV_LANDED_STATE_IN_AIR,
-                ..Default::default()
-            }));
-        }
-        let Ok((n, _)) = socket.recv_from(&mut buf) else {
-            continue;
-        };
-        seen.datagrams.fetch_add(1, Ordering::Relaxed);
-        let mut reader = MavlinkReader::new(&buf[..n]);
-        let Ok((_, msg)) = reader.read_any_message::<MavMessage>() else {
-            continue;
-        };
-        match msg {
-            MavMessage::SET_POSITION_TARGET_LOCAL_NED(_) => {
-                seen.targets.fetch_add(1, Ordering::Relaxed);
-            }
-            MavMessage::COMMAND_LONG(c) => {
-                if c.command == apm::MavCmd::MAV_CMD_REQUEST_MESSAGE && c.param1 == 49.0 {
-                    send(MavMessage::GPS_GLOBAL_ORIGIN(GPS_GLOBAL_ORIGIN_DATA {
-                        latitude: (HOME.lat_deg * 1e7).round() as i32,
-                        longitude: (HOME.lon_deg * 1e7).round() as i32,
-                        altitude: (HOME.alt_amsl_m * 1e3) as i32,
-                        ..Default::default()
-                    }));
-                }
-                send(MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
-                    command: c.command,
-                    result: apm::MavResult::MAV_RESULT_ACCEPTED,
-                }));
-            }
-            _ => {}
-        }
-    }
-}
 
 /// How the link learns its peer in one case.
 #[derive(Clone, Copy, PartialEq)]
 enum Pin {
-    /// `--udp-peer 127.0.0.1`: the first heartbeat from the host (no signing).
-    Host,
-    /// The first frame signed with our key.
-    FirstSigned,
-    /// `--udp-peer 127.0.0.1:PORT`; the attacker speaks first.
+    /// `--udp-peer 127.0.0.1:PORT`, unsigned; the attacker speaks first.
     Configured,
+    /// Signed, no `--udp-peer`: the first frame signed with our key.
+    FirstSigned,
+    /// Signed, `--udp-peer 127.0.0.1`: the first signed frame from that host.
+    SignedHost,
 }
 
 /// The link's configuration for `pin`, listening on `link_addr`; `ap_addr` is the
@@ -157,7 +43,7 @@ enum Pin {
 fn config_for(pin: Pin, link_addr: SocketAddr, ap_addr: SocketAddr, instance: &str) -> LinkConfig {
     let mut config = LinkConfig::new(Endpoint::UdpIn(link_addr.to_string()));
     config.instance = instance.to_string();
-    config.signing = (pin == Pin::FirstSigned).then(|| Signing {
+    config.signing = (pin != Pin::Configured).then(|| Signing {
         key: SigningKey(KEY),
         link_id: 0,
         accept_unsigned: false,
@@ -167,12 +53,12 @@ fn config_for(pin: Pin, link_addr: SocketAddr, ap_addr: SocketAddr, instance: &s
         port: None,
     };
     config.udp_peer = match pin {
-        Pin::Host => Some(host),
-        Pin::FirstSigned => None,
         Pin::Configured => Some(UdpPeer {
             port: Some(ap_addr.port()),
             ..host
         }),
+        Pin::FirstSigned => None,
+        Pin::SignedHost => Some(host),
     };
     config
 }
@@ -244,44 +130,17 @@ impl Daemon {
     }
 }
 
-/// A fake autopilot running on its own thread until dropped.
-struct RunningAutopilot {
-    seen: Arc<Seen>,
-    stop: Arc<AtomicBool>,
-    thread: Option<std::thread::JoinHandle<()>>,
-}
-
-impl RunningAutopilot {
-    fn start(socket: UdpSocket, link: SocketAddr, signed: bool) -> RunningAutopilot {
-        let seen = Arc::new(Seen::default());
-        let stop = Arc::new(AtomicBool::new(false));
-        let thread = {
-            let (seen, stop) = (seen.clone(), stop.clone());
-            std::thread::spawn(move || autopilot(socket, link, signed, seen, stop))
-        };
-        RunningAutopilot {
-            seen,
-            stop,
-            thread: Some(thread),
-        }
-    }
-
-    fn datagrams(&self) -> u64 {
-        self.seen.datagrams.load(Ordering::Relaxed)
-    }
-
-    fn targets(&self) -> u64 {
-        self.seen.targets.load(Ordering::Relaxed)
-    }
-}
-
-impl Drop for RunningAutopilot {
-    fn drop(&mut self) {
-        self.stop.store(true, Ordering::Relaxed);
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
-        }
-    }
+/// The fake autopilot, sending to the link from the start (signed with [`KEY`] when
+/// `signed`).
+fn autopilot(socket: UdpSocket, link: SocketAddr, signed: bool) -> FakeCopter {
+    FakeCopter::start(
+        socket,
+        FakeCopterConfig {
+            link: Some(link),
+            key: signed.then_some(KEY),
+            targets_to: None,
+        },
+    )
 }
 
 /// The attacker: every 10 ms, a GUIDED heartbeat from system 1, component 1 (unsigned, or
@@ -302,7 +161,7 @@ fn free_port() -> u16 {
 }
 
 fn spoofing_cannot_redirect(pin: Pin, name: &str) {
-    let signed = pin == Pin::FirstSigned;
+    let signed = pin != Pin::Configured;
     let link_addr: SocketAddr = format!("127.0.0.1:{}", free_port()).parse().unwrap();
     let ap_socket = UdpSocket::bind("127.0.0.1:0").unwrap();
     let ap_addr = ap_socket.local_addr().unwrap();
@@ -323,7 +182,7 @@ fn spoofing_cannot_redirect(pin: Pin, name: &str) {
         // Speaking first does not make the attacker the peer.
         spoof(&mut spoofed);
     }
-    let ap = RunningAutopilot::start(ap_socket, link_addr, signed);
+    let ap = autopilot(ap_socket, link_addr, signed);
     let mut daemon = Daemon::new(&instance);
     let start = Instant::now();
     let mut evil_buf = [0u8; 512];
@@ -387,22 +246,29 @@ fn spoofing_cannot_redirect(pin: Pin, name: &str) {
         "{name}: {} foreign datagrams counted of {spoofed} sent",
         last.foreign_datagrams
     );
-    // Without signing the autopilot's datagrams before its first heartbeat cannot pin
-    // the peer and are dropped too: its first LOCAL_POSITION_NED goes out just before it.
-    let own = u64::from(pin == Pin::Host);
+    // The autopilot's own datagrams are never foreign (its first signed frame pins).
     assert!(
-        u64::from(last.foreign_datagrams) <= spoofed + own,
+        u64::from(last.foreign_datagrams) <= spoofed,
         "{name}: the autopilot's own datagrams were counted as foreign: {} of {spoofed}",
         last.foreign_datagrams
     );
 }
 
+/// What the link did after the autopilot moved.
+struct Moved {
+    /// Datagrams the link sent to the new address.
+    datagrams: u64,
+    /// Position targets among them.
+    targets: u64,
+    last: VehicleStateMsg,
+}
+
 /// The autopilot streams to the link from one port, falls silent there and comes back
-/// from another (a mavlink-router or SITL restart: a new ephemeral source port). Returns
-/// the datagrams the link sent to the new port within `watch` after the move, and the
-/// last vehicle state.
-fn autopilot_moves(pin: Pin, name: &str, watch: Duration) -> (u64, VehicleStateMsg) {
-    let signed = pin == Pin::FirstSigned;
+/// from another (a mavlink-router or SITL restart: a new ephemeral source port) on host
+/// `new_ip`; the daemon side keeps publishing its session's setpoints. What the link did
+/// within `watch` of the move.
+fn autopilot_moves(pin: Pin, name: &str, new_ip: &str, watch: Duration) -> Moved {
+    let signed = pin != Pin::Configured;
     let link_addr: SocketAddr = format!("127.0.0.1:{}", free_port()).parse().unwrap();
     let old_socket = UdpSocket::bind("127.0.0.1:0").unwrap();
     let old_addr = old_socket.local_addr().unwrap();
@@ -410,7 +276,7 @@ fn autopilot_moves(pin: Pin, name: &str, watch: Duration) -> (u64, VehicleStateM
     let mut link = LinkLoop::start(config_for(pin, link_addr, old_addr, &instance)).unwrap();
     let mut daemon = Daemon::new(&instance);
 
-    let old = RunningAutopilot::start(old_socket, link_addr, signed);
+    let old = autopilot(old_socket, link_addr, signed);
     let start = Instant::now();
     while !(daemon.last.safety() == Some(SafetyState::Streaming) && old.targets() >= 50) {
         daemon.step(&mut link);
@@ -422,45 +288,89 @@ fn autopilot_moves(pin: Pin, name: &str, watch: Duration) -> (u64, VehicleStateM
         std::thread::sleep(Duration::from_millis(2));
     }
     drop(old);
-    let new = RunningAutopilot::start(UdpSocket::bind("127.0.0.1:0").unwrap(), link_addr, signed);
+    let new = autopilot(
+        UdpSocket::bind(format!("{new_ip}:0")).unwrap(),
+        link_addr,
+        signed,
+    );
     let moved = Instant::now();
     while moved.elapsed() < watch {
         daemon.step(&mut link);
         std::thread::sleep(Duration::from_millis(2));
     }
-    let got = new.datagrams();
+    let out = Moved {
+        datagrams: new.datagrams(),
+        targets: new.targets(),
+        last: daemon.last,
+    };
     drop(new);
-    (got, daemon.last)
+    out
+}
+
+/// The pin moved: the link talks to the new port and hears the autopilot again, but as a
+/// new autopilot: the session ended and none of its setpoints reached the new address.
+fn assert_followed(m: &Moved) {
+    let last = &m.last;
+    assert!(
+        m.datagrams > 0,
+        "the link never answered the new port: {last:?}"
+    );
+    assert!(
+        last.heartbeat_age_s < 1.0,
+        "the link lost the autopilot: {last:?}"
+    );
+    assert!(
+        last.foreign_datagrams > 0,
+        "the silence was not waited out: {last:?}"
+    );
+    assert_eq!(
+        m.targets, 0,
+        "the old session's setpoints were flown at the new address: {last:?}"
+    );
+    assert_eq!(last.safety(), Some(SafetyState::Idle), "{last:?}");
 }
 
 #[test]
-fn the_pin_follows_the_autopilot_to_a_new_port_of_the_configured_host_after_silence() {
+fn a_signed_pin_follows_the_autopilot_to_a_new_port_and_starts_over() {
     // The link-loss limit is 2 s: the new port is foreign until the old one has been
-    // silent that long, then its next heartbeat moves the pin, and the link talks to it
-    // and hears the autopilot again.
-    let (got, last) = autopilot_moves(Pin::Host, "host", Duration::from_secs(5));
-    assert!(got > 0, "the link never answered the new port: {last:?}");
-    assert!(
-        last.heartbeat_age_s < 1.0,
-        "the link lost the autopilot: {last:?}"
-    );
-    assert!(
-        last.foreign_datagrams > 0,
-        "the silence was not waited out: {last:?}"
-    );
+    // silent that long, then its next signed frame moves the pin.
+    assert_followed(&autopilot_moves(
+        Pin::FirstSigned,
+        "signedmove",
+        "127.0.0.1",
+        Duration::from_secs(5),
+    ));
 }
 
 #[test]
-fn the_pin_follows_a_signed_autopilot_to_a_new_address_after_silence() {
-    let (got, last) = autopilot_moves(Pin::FirstSigned, "signedmove", Duration::from_secs(5));
-    assert!(got > 0, "the link never answered the new port: {last:?}");
-    assert!(
-        last.heartbeat_age_s < 1.0,
-        "the link lost the autopilot: {last:?}"
+fn a_signed_pin_follows_a_new_port_of_the_configured_host() {
+    assert_followed(&autopilot_moves(
+        Pin::SignedHost,
+        "hostmove",
+        "127.0.0.1",
+        Duration::from_secs(5),
+    ));
+}
+
+#[test]
+fn a_signed_pin_never_moves_to_another_host() {
+    // 127.0.0.2 is another host on the loopback network. A signature proves who wrote
+    // a frame, not where it came from: a relay must not become the peer.
+    let m = autopilot_moves(
+        Pin::FirstSigned,
+        "otherhost",
+        "127.0.0.2",
+        Duration::from_secs(6),
+    );
+    assert_eq!(
+        m.datagrams, 0,
+        "the link answered another host: {:?}",
+        m.last
     );
     assert!(
-        last.foreign_datagrams > 0,
-        "the silence was not waited out: {last:?}"
+        m.last.heartbeat_age_s > 2.0,
+        "the link heard the other host: {:?}",
+        m.last
     );
 }
 
@@ -468,29 +378,45 @@ fn the_pin_follows_a_signed_autopilot_to_a_new_address_after_silence() {
 fn a_configured_port_is_never_left() {
     // Three link-loss limits of silence from the configured port: the new one is never
     // answered and every datagram from it is counted.
-    let (got, last) = autopilot_moves(Pin::Configured, "fixed", Duration::from_secs(6));
+    let m = autopilot_moves(
+        Pin::Configured,
+        "fixed",
+        "127.0.0.1",
+        Duration::from_secs(6),
+    );
     assert_eq!(
-        got, 0,
-        "the link answered an address it was not given: {last:?}"
+        m.datagrams, 0,
+        "the link answered an address it was not given: {:?}",
+        m.last
     );
     assert!(
-        last.heartbeat_age_s > 2.0,
-        "the link heard the new port: {last:?}"
+        m.last.heartbeat_age_s > 2.0,
+        "the link heard the new port: {:?}",
+        m.last
     );
-    assert!(last.foreign_datagrams > 0, "{last:?}");
+    assert!(m.last.foreign_datagrams > 0, "{:?}", m.last);
 }
 
 #[test]
-fn an_unsigned_udpin_without_a_peer_is_refused() {
-    let mut config = LinkConfig::new(Endpoint::UdpIn(format!("127.0.0.1:{}", free_port())));
-    config.instance = format!("udpbare{}", std::process::id());
-    let err = LinkLoop::start(config).err().expect("refused").to_string();
-    assert!(err.contains("--udp-peer"), "{err}");
+fn an_unsigned_udpin_needs_a_fixed_peer_address() {
+    for peer in [
+        None,
+        Some(UdpPeer {
+            ip: "127.0.0.1".parse().unwrap(),
+            port: None,
+        }),
+    ] {
+        let mut config = LinkConfig::new(Endpoint::UdpIn(format!("127.0.0.1:{}", free_port())));
+        config.instance = format!("udpbare{}", std::process::id());
+        config.udp_peer = peer;
+        let err = LinkLoop::start(config).err().expect("refused").to_string();
+        assert!(err.contains("--udp-peer HOST:PORT"), "{err}");
+    }
 }
 
 #[test]
 fn a_spoofed_datagram_cannot_redirect_an_unsigned_udpin_link() {
-    spoofing_cannot_redirect(Pin::Host, "hb");
+    spoofing_cannot_redirect(Pin::Configured, "configured");
 }
 
 #[test]
@@ -499,6 +425,6 @@ fn a_spoofed_datagram_cannot_redirect_a_signed_udpin_link() {
 }
 
 #[test]
-fn a_configured_peer_is_the_only_one_even_when_the_attacker_speaks_first() {
-    spoofing_cannot_redirect(Pin::Configured, "configured");
+fn a_spoofed_datagram_cannot_redirect_a_signed_link_pinned_to_a_host() {
+    spoofing_cannot_redirect(Pin::SignedHost, "signedhost");
 }

@@ -4,7 +4,7 @@
 //! iceoryx2 sample, admit it, step the safety machine, encode and send
 //! SET_POSITION_TARGET_LOCAL_NED, the gimbal pitch and the camera trigger with rust-mavlink,
 //! apply the telemetry and ACKs the receive thread decoded, periodic sends, publish the
-//! vehicle state. A fake autopilot (a plain UDP socket on its own thread) hovers in
+//! vehicle state. A fake autopilot (`support::fake_copter`, a UDP socket on its own thread) hovers in
 //! GUIDED in the air, answers every command and decodes what arrives. One setpoint is
 //! published before each step, outside the count, with a moving look-at point and one
 //! photo each, so every counted step forwards a target.
@@ -15,22 +15,17 @@
 //! state at 25 Hz, so a step that published one may allocate once; every other step must
 //! not allocate at all.
 
+mod support;
+
 use hal::link::connection::{Endpoint, Signing, SigningKey};
 use hal::link::{LinkConfig, LinkLoop, bus, now_s};
-use hal::msg::{
-    CommandKind, GeoOrigin, LinkCommand, SafetyState, Setpoint, VehicleStateMsg, setpoint_flags,
-};
-use mavlink::dialects::ardupilotmega::{
-    self as apm, COMMAND_ACK_DATA, EXTENDED_SYS_STATE_DATA, GPS_GLOBAL_ORIGIN_DATA, HEARTBEAT_DATA,
-    HOME_POSITION_DATA, LOCAL_POSITION_NED_DATA, MavMessage,
-};
-use mavlink::{MavHeader, MavlinkReader, SigningConfig, SigningData};
+use hal::msg::{CommandKind, LinkCommand, SafetyState, Setpoint, VehicleStateMsg, setpoint_flags};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
-use std::net::{SocketAddr, UdpSocket};
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::net::UdpSocket;
+use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
+use support::fake_copter::{FakeCopter, FakeCopterConfig, HOME};
 
 /// Counts the allocations a thread makes while its [`COUNTING`] is set, in its own
 /// [`ALLOCATIONS`] (tests run in parallel threads; the link's receive thread and the fake
@@ -70,12 +65,6 @@ unsafe impl GlobalAlloc for CountingAllocator {
 #[global_allocator]
 static ALLOCATOR: CountingAllocator = CountingAllocator;
 
-const HOME: GeoOrigin = GeoOrigin {
-    lat_deg: 37.4275,
-    lon_deg: -122.1702,
-    alt_amsl_m: 30.0,
-};
-
 const KEY: [u8; 32] = [7; 32];
 
 #[test]
@@ -88,144 +77,18 @@ fn signed_frames_allocate_nothing_either() {
     setpoint_path(true, "signed");
 }
 
-/// What the fake autopilot decoded from the link.
-#[derive(Default)]
-struct Seen {
-    targets: AtomicU64,
-    rois: AtomicU64,
-    triggers: AtomicU64,
-    /// Frames whose MAVLink 2 signed flag was not what the test expects.
-    wrong_signing: AtomicU64,
-}
-
-/// A fake ArduCopter on `socket`: hovering 10 m above home (= the EKF origin) in GUIDED,
-/// armed, in the air; answers every COMMAND_LONG with ACCEPTED and a GPS_GLOBAL_ORIGIN
-/// request with the origin. Runs until `stop`.
-fn autopilot(socket: UdpSocket, signed: bool, seen: Arc<Seen>, stop: Arc<AtomicBool>) {
-    socket
-        .set_read_timeout(Some(Duration::from_millis(5)))
-        .unwrap();
-    let signing = signed.then(|| SigningData::from_config(SigningConfig::new(KEY, 0, true, false)));
-    let mut peer: Option<SocketAddr> = None;
-    let mut seq: u8 = 0;
-    let mut send = |peer: Option<SocketAddr>, msg: MavMessage| {
-        let Some(to) = peer else { return };
-        let mut buf = Vec::with_capacity(300);
-        let header = MavHeader {
-            system_id: 1,
-            component_id: 1,
-            sequence: seq,
-        };
-        seq = seq.wrapping_add(1);
-        mavlink::write_v2_msg_signed(&mut buf, header, &msg, signing.as_ref()).unwrap();
-        let _ = socket.send_to(&buf, to);
-    };
-    let (mut next_fast, mut next_slow) = (Instant::now(), Instant::now());
-    let mut buf = [0u8; 2048];
-    while !stop.load(Ordering::Relaxed) {
-        let now = Instant::now();
-        if now >= next_fast {
-            next_fast = now + Duration::from_millis(20);
-            send(
-                peer,
-                MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
-                    z: -10.0,
-                    ..Default::default()
-                }),
-            );
-        }
-        if now >= next_slow {
-            next_slow = now + Duration::from_millis(200);
-            send(
-                peer,
-                MavMessage::HEARTBEAT(HEARTBEAT_DATA {
-                    custom_mode: 4, // GUIDED
-                    mavtype: apm::MavType::MAV_TYPE_QUADROTOR,
-                    autopilot: apm::MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
-                    base_mode: apm::MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-                        | apm::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED,
-                    system_status: apm::MavState::MAV_STATE_ACTIVE,
-                    mavlink_version: 3,
-                }),
-            );
-            send(
-                peer,
-                MavMessage::HOME_POSITION(HOME_POSITION_DATA {
-                    latitude: (HOME.lat_deg * 1e7).round() as i32,
-                    longitude: (HOME.lon_deg * 1e7).round() as i32,
-                    altitude: (HOME.alt_amsl_m * 1e3) as i32,
-                    q: [1.0, 0.0, 0.0, 0.0],
-                    ..Default::default()
-                }),
-            );
-            send(
-                peer,
-                MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA {
-                    landed_state: apm::MavLandedState::MAV_LANDED_STATE_IN_AIR,
-                    ..Default::default()
-                }),
-            );
-        }
-        let Ok((n, from)) = socket.recv_from(&mut buf) else {
-            continue;
-        };
-        peer = Some(from);
-        // MAVLink 2 incompat_flags bit 0: the frame is signed.
-        if buf[0] == 0xFD && (buf[2] & 1 == 1) != signed {
-            seen.wrong_signing.fetch_add(1, Ordering::Relaxed);
-        }
-        let mut reader = MavlinkReader::new(&buf[..n]);
-        let Ok((_, msg)) = reader.read_any_message::<MavMessage>() else {
-            continue;
-        };
-        match msg {
-            MavMessage::SET_POSITION_TARGET_LOCAL_NED(_) => {
-                seen.targets.fetch_add(1, Ordering::Relaxed);
-            }
-            MavMessage::COMMAND_LONG(c) => {
-                match c.command {
-                    // The default gimbal command (pitch towards the look-at point).
-                    apm::MavCmd::MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW => {
-                        seen.rois.fetch_add(1, Ordering::Relaxed);
-                    }
-                    apm::MavCmd::MAV_CMD_DO_DIGICAM_CONTROL => {
-                        seen.triggers.fetch_add(1, Ordering::Relaxed);
-                    }
-                    apm::MavCmd::MAV_CMD_REQUEST_MESSAGE if c.param1 == 49.0 => send(
-                        peer,
-                        MavMessage::GPS_GLOBAL_ORIGIN(GPS_GLOBAL_ORIGIN_DATA {
-                            latitude: (HOME.lat_deg * 1e7).round() as i32,
-                            longitude: (HOME.lon_deg * 1e7).round() as i32,
-                            altitude: (HOME.alt_amsl_m * 1e3) as i32,
-                            ..Default::default()
-                        }),
-                    ),
-                    _ => {}
-                }
-                send(
-                    peer,
-                    MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
-                        command: c.command,
-                        result: apm::MavResult::MAV_RESULT_ACCEPTED,
-                        ..Default::default()
-                    }),
-                );
-            }
-            _ => {}
-        }
-    }
-}
-
 /// Steps the real link loop through a warm-up and 500 counted setpoints.
 fn setpoint_path(signed: bool, name: &str) {
     let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
     let address = socket.local_addr().unwrap();
-    let seen = Arc::new(Seen::default());
-    let stop = Arc::new(AtomicBool::new(false));
-    let peer = {
-        let (seen, stop) = (seen.clone(), stop.clone());
-        std::thread::spawn(move || autopilot(socket, signed, seen, stop))
-    };
+    let peer = FakeCopter::start(
+        socket,
+        FakeCopterConfig {
+            link: None,
+            key: signed.then_some(KEY),
+            targets_to: None,
+        },
+    );
 
     let instance = format!("alloc{}{name}", std::process::id());
     let mut config = LinkConfig::new(Endpoint::UdpOut(address.to_string()));
@@ -336,8 +199,8 @@ fn setpoint_path(signed: bool, name: &str) {
         std::thread::sleep(Duration::from_millis(1));
     }
     let s = settle(&mut link, &mut last);
-    stop.store(true, Ordering::Relaxed);
-    peer.join().unwrap();
+    let seen = peer.seen.clone();
+    drop(peer);
 
     assert_eq!(
         quiet_allocations, 0,
@@ -360,9 +223,9 @@ fn setpoint_path(signed: bool, name: &str) {
         seen.targets.load(Ordering::Relaxed)
     );
     assert!(
-        seen.rois.load(Ordering::Relaxed) > 10,
+        seen.gimbal.load(Ordering::Relaxed) > 10,
         "gimbal commands: {}",
-        seen.rois.load(Ordering::Relaxed)
+        seen.gimbal.load(Ordering::Relaxed)
     );
     assert!(
         seen.triggers.load(Ordering::Relaxed) > 100,

@@ -28,8 +28,10 @@ pub struct AdmissionConfig {
     /// Lowest setpoint altitude above home, m. Default 2.
     pub min_altitude_m: f64,
     /// Largest yaw-rate feed-forward (sent in SET_POSITION_TARGET_*), rad/s. Default π
-    /// (180°/s; ArduCopter limits the yaw rate by ATC_RATE_Y_MAX, which is 0, none, by
-    /// default: a corrupt rate would be flown).
+    /// (180°/s). A sanity bound on the publisher: ArduCopter integrates the rate into its
+    /// yaw target between setpoints and slews the heading at most ATC_RATE_Y_MAX, or
+    /// ATC_SLEW_YAW (60°/s by default) when that is 0; a plan asking for more than π is
+    /// broken.
     pub max_yaw_rate_radps: f64,
 }
 

@@ -208,6 +208,22 @@ impl Commands {
         }
     }
 
+    /// Cancels every command still waiting (the autopilot at the other end changed):
+    /// reported as superseded, never re-sent.
+    pub fn cancel_all(&mut self, finished: &mut dyn FnMut(Finished)) {
+        for slot in self.slots.iter_mut() {
+            if let Some(f) = slot.take() {
+                finished(Finished {
+                    id: f.id,
+                    request: f.request,
+                    outcome: CommandOutcome::Superseded,
+                    result: None,
+                });
+            }
+        }
+        self.mode = None;
+    }
+
     /// Changes the autopilot address (learned from its heartbeat).
     pub fn set_target(&mut self, target_system: u8, target_component: u8) {
         self.target_system = target_system;

@@ -40,10 +40,10 @@ pub enum ConnectionError {
         #[source]
         source: std::io::Error,
     },
-    /// An unsigned `udpin` with no peer configured: whoever speaks first as the autopilot
-    /// would receive the setpoints.
+    /// An unsigned `udpin` without a fixed peer address: whoever speaks first as the
+    /// autopilot, or forges its address, would receive the setpoints.
     #[error(
-        "{address} is unsigned and names no peer: give --udp-peer HOST[:PORT] (the autopilot's address) or a --signing-key"
+        "{address} is unsigned: give --udp-peer HOST:PORT (the autopilot's fixed address) or a --signing-key"
     )]
     UnsignedUdpIn {
         /// The connection string.
@@ -215,8 +215,8 @@ fn tcp(stream: TcpStream) -> std::io::Result<mavlink::Connection<MavMessage>> {
 /// Who a `udpin` connection talks to (see [`crate::link::udp_peer`]).
 #[derive(Debug, Clone, Default)]
 pub struct UdpInPeer {
-    /// Who may be the peer: a host, or a host and port; `None` (signed links only): the
-    /// first address with a frame signed with our key.
+    /// Who may be the peer: a host and port (the only choice without signing), a host, or
+    /// `None` (signed links only): the first address with a frame signed with our key.
     pub peer: Option<UdpPeer>,
     /// Silence of the pinned peer after which another allowed address may take its place
     /// (the link-loss limit). Unused when `peer` names a port.
@@ -241,7 +241,7 @@ pub fn open(
         source,
     };
     let mut conn: Box<SharedConnection> = match endpoint {
-        Endpoint::UdpIn(_) if signing.is_none() && udp.peer.is_none() => {
+        Endpoint::UdpIn(_) if signing.is_none() && udp.peer.is_none_or(|p| p.port.is_none()) => {
             return Err(ConnectionError::UnsignedUdpIn { address });
         }
         Endpoint::UdpIn(listen) => Box::new(

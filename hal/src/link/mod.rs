@@ -492,8 +492,10 @@ struct Link {
     autopilot_identity: Option<(MavType, MavAutopilot)>,
     /// COMMAND_ACKs addressed to another system or component.
     foreign_acks: u64,
-    /// Datagrams a `udpin` connection ignored for their source.
+    /// Datagrams a `udpin` connection ignored for their source, and its pin's moves.
     peer_counters: Arc<udp_peer::PeerCounters>,
+    /// The pin moves acted on ([`Link::forget_autopilot`]).
+    peer_moves: u64,
     streams_requested_s: f64,
     streams_received: bool,
     origin_requested_s: f64,
@@ -531,6 +533,47 @@ impl Link {
                 false
             }
         }
+    }
+
+    /// A `udpin` pin that moved to a new address (udp_peer.rs): the vehicle there may not
+    /// be the one the session flew. The session ends with nothing due (no BRAKE, no
+    /// LOITER, no command retried: the vehicle keeps its last target and its own
+    /// failsafes), everything known about the autopilot is forgotten (identity, modes,
+    /// EKF origin, home, position: a new session needs them fresh), and only then may
+    /// the connection send to the new address.
+    fn follow_peer_moves(&mut self, now: f64) {
+        let moves = self.peer_counters.repins.load(Ordering::Acquire);
+        if moves == self.peer_moves {
+            return;
+        }
+        tracing::warn!(
+            session = ?self.safety.session(),
+            "the autopilot's address changed: session ended, the autopilot's state forgotten"
+        );
+        self.safety.forget_autopilot(now);
+        self.state = VehicleState::default();
+        self.autopilot_identity = None;
+        let mut done = [None; commands::MAX_IN_FLIGHT];
+        let mut n = 0;
+        self.commands.cancel_all(&mut |f| {
+            done[n] = Some(f);
+            n += 1;
+        });
+        for f in done.into_iter().flatten() {
+            self.report(f);
+        }
+        let _ = self.writer.release_gimbal(); // the new peer's gimbal was never ours
+        self.roi_sent = false;
+        self.latest = None;
+        self.admitted_session = None;
+        self.first_of_session = true;
+        self.streams_requested_s = f64::NEG_INFINITY;
+        self.streams_received = false;
+        self.origin_requested_s = f64::NEG_INFINITY;
+        self.peer_moves = moves;
+        self.peer_counters
+            .repins_acknowledged
+            .store(moves, Ordering::Release);
     }
 
     fn send_command(&mut self, now: f64, c: &COMMAND_LONG_DATA) {
@@ -671,18 +714,8 @@ impl Link {
                     tracing::info!(mav_type = ?hb.mavtype, autopilot = ?hb.autopilot, "autopilot identified");
                 }
                 Some(id) if id == (hb.mavtype, hb.autopilot) => {}
-                // After a link loss (a reboot, another vehicle on the same port) the
-                // autopilot is identified anew.
-                Some(_)
-                    if is_copter(hb)
-                        && self
-                            .state
-                            .heartbeat_age_s(now)
-                            .is_none_or(|a| a > self.config.safety.link_lost_after_s) =>
-                {
-                    self.autopilot_identity = Some((hb.mavtype, hb.autopilot));
-                    tracing::warn!(mav_type = ?hb.mavtype, autopilot = ?hb.autopilot, "autopilot identified anew after a link loss");
-                }
+                // Another airframe is another vehicle: never taken over mid-session (a
+                // `udpin` pin that moves forgets the identity with the session).
                 _ => {
                     self.wrong_component += 1;
                     return;
@@ -1382,6 +1415,7 @@ impl LinkLoop {
             autopilot_identity: None,
             foreign_acks: 0,
             peer_counters: udp.counters.clone(),
+            peer_moves: 0,
             streams_requested_s: f64::NEG_INFINITY,
             streams_received: false,
             origin_requested_s: f64::NEG_INFINITY,
@@ -1411,6 +1445,7 @@ impl LinkLoop {
     /// loop may end (the stop is complete).
     pub fn step(&mut self, now: f64, stop_requested: bool) -> bool {
         let link = &mut self.link;
+        link.follow_peer_moves(now);
         link.receive_telemetry(now, &self.rx);
         link.poll_setpoints(now, &self.sp_sub);
         link.poll_commands(now, &self.cmd_sub, stop_requested);

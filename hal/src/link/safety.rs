@@ -320,6 +320,17 @@ impl Safety {
         matches!(self.state, SafetyState::Brake | SafetyState::PilotOverride)
     }
 
+    /// The autopilot at the other end may not be the one the session flew (a `udpin`
+    /// pin that moved to a new address): the session ends with nothing due (no BRAKE, no
+    /// LOITER; the vehicle keeps the last target it has), and the link status starts
+    /// over. A stop request stands.
+    pub fn forget_autopilot(&mut self, now_s: f64) {
+        self.session = None;
+        self.brake_commanded = false;
+        self.link = LinkStatus::Connecting;
+        self.enter(SafetyState::Idle, now_s);
+    }
+
     fn enter(&mut self, state: SafetyState, now_s: f64) {
         self.state = state;
         self.entered_s = now_s;

@@ -14,15 +14,6 @@ use nalgebra::Vector3;
 use planner_core::geo::{GeoError, Geodetic};
 use std::str::FromStr;
 
-/// MAV_MOUNT_MODE_RC_TARGETING, as MAV_CMD_DO_MOUNT_CONFIGURE's param1.
-const MOUNT_MODE_RC_TARGETING: f32 = 3.0;
-
-/// MAV_CMD_DO_MOUNT_CONFIGURE: deprecated in MAVLink, but still the only command that
-/// puts ArduPilot's mount back in RC targeting (AP_Mount::handle_command; the gimbal
-/// manager's flags reach retract and neutral only).
-#[allow(deprecated)]
-const MOUNT_CONFIGURE: MavCmd = MavCmd::MAV_CMD_DO_MOUNT_CONFIGURE;
-
 /// Which SET_POSITION_TARGET_* message carries the setpoints.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum TargetFrame {
@@ -514,10 +505,12 @@ impl SetpointWriter {
     /// What ends the session's gimbal targeting, if anything was sent: for `roi`,
     /// MAV_CMD_DO_SET_ROI_NONE (COMMAND_INT, param1 the gimbal: only the mount's ROI is
     /// cleared and the mount goes back to its default mode, AP_Mount_Backend::
-    /// clear_roi_target); for `pitch`, MAV_CMD_DO_MOUNT_CONFIGURE to RC targeting (a pitch
-    /// target leaves AP_Mount in MAVLink targeting, where the pilot's gimbal sticks do
-    /// nothing; RC targeting is MNTx_DEFLT_MODE's default, and what a pilot who took over
-    /// needs); `gimbal-v2` needs nothing (its targets are re-sent at 10 Hz or not at all).
+    /// clear_roi_target); for `pitch`, the gimbal back level ahead (the mount stays in
+    /// MAVLink targeting; a pilot's gimbal stick puts it in RC targeting by itself,
+    /// AP_Mount_Backend::set_rctargeting_on_rcinput_change — a MOUNT_CONFIGURE to RC
+    /// targeting would instead jump the camera to the middle of the RC range, −35° with
+    /// the default limits); `gimbal-v2` needs nothing (its targets are re-sent at 10 Hz or
+    /// not at all).
     pub fn release_gimbal(&mut self) -> Option<MavMessage> {
         match self.config.gimbal {
             GimbalProtocol::Roi => {
@@ -535,13 +528,7 @@ impl SetpointWriter {
             }
             GimbalProtocol::Pitch => {
                 self.last_pitch.take()?;
-                Some(MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-                    command: MOUNT_CONFIGURE,
-                    param1: MOUNT_MODE_RC_TARGETING,
-                    target_system: self.config.target_system,
-                    target_component: self.config.target_component,
-                    ..COMMAND_LONG_DATA::DEFAULT
-                }))
+                Some(self.pitch_command(0.0))
             }
             GimbalProtocol::GimbalV2 => None,
         }
@@ -554,10 +541,7 @@ impl SetpointWriter {
                 cmd,
                 MavCmd::MAV_CMD_DO_SET_ROI_LOCATION | MavCmd::MAV_CMD_DO_SET_ROI_NONE
             ),
-            GimbalProtocol::Pitch => matches!(
-                cmd,
-                MavCmd::MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW | MOUNT_CONFIGURE
-            ),
+            GimbalProtocol::Pitch => matches!(cmd, MavCmd::MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW),
             GimbalProtocol::GimbalV2 => false,
         }
     }
@@ -864,12 +848,12 @@ mod tests {
             panic!()
         };
         assert!((c.param1 + 45.0).abs() < 1e-3, "{}", c.param1);
-        // Released: the mount back to RC targeting (the pilot's sticks).
+        // Released: level again.
         let Some(MavMessage::COMMAND_LONG(r)) = w.release_gimbal() else {
             panic!()
         };
-        assert_eq!(r.command, MOUNT_CONFIGURE);
-        assert_eq!(r.param1, MOUNT_MODE_RC_TARGETING);
+        assert_eq!(r.command, MavCmd::MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW);
+        assert_eq!(r.param1, 0.0);
         assert_eq!(w.release_gimbal(), None);
     }
 

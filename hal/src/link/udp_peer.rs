@@ -5,18 +5,24 @@
 //! and ignores (and counts) datagrams from any other address.
 //!
 //! Who may be the peer ([`UdpPeer`], `--udp-peer`):
-//! - `HOST:PORT`: that address only; the pin never moves.
-//! - `HOST`: any port of that host. The port is pinned by the first *pinning frame* from
-//!   it, and moves to another port of the host when the pinned one has been silent for
-//!   [`UdpInPeer::repin_after`](super::connection::UdpInPeer) (the link-loss limit): a
-//!   mavlink-router, MAVProxy or SITL restart, or an autopilot reboot behind a router,
-//!   sends from a new ephemeral port.
-//! - none (signed links only): any address, pinned and moved the same way.
+//! - `HOST:PORT`: that address only; the pin never moves. The only choice without
+//!   signing: UDP source addresses are trivially forged on a shared Wi-Fi, so an unsigned
+//!   pin that could move could be taken.
+//! - `HOST` (signed links): the first pinning frame from any port of that host.
+//! - none (signed links): the first pinning frame from anywhere.
 //!
 //! A pinning frame comes from the autopilot component (the configured system id,
-//! component 1) and, with signing, carries a valid signature with our key; without
-//! signing it is a HEARTBEAT (weaker: a host allowed by `--udp-peer HOST` that speaks
-//! first as the autopilot wins, which is why an unsigned `udpin` needs `--udp-peer`).
+//! component 1) and carries a valid signature with our key (an unsigned link pins its
+//! configured address only). A signed pin **moves to another port of the same host**
+//! when the pinned address has been silent for `repin_after` (the link-loss limit): a
+//! mavlink-router, MAVProxy or SITL restart, or an autopilot reboot behind a router, sends
+//! from a new ephemeral port. It never moves to another host: a signature proves who
+//! wrote a frame, not where it came from, and a frame relayed from elsewhere would make
+//! the relay a man in the middle. Each move is counted ([`PeerCounters::repins`]), and
+//! nothing is sent to the new address until the link has acknowledged the move
+//! ([`PeerCounters::repins_acknowledged`]): the link ends the session and forgets the
+//! autopilot's state first, since the vehicle at the new address may not be the one it
+//! flew.
 //!
 //! Before the pin nothing is sent (no destination) and only the pinning frame is handed
 //! on. The peer lives in one atomic word, so the sending thread reads it without a lock.
@@ -37,8 +43,6 @@ use std::time::{Duration, Instant};
 
 /// MAVLink 2 incompatibility flag: the frame is signed.
 const IFLAG_SIGNED: u8 = 0x01;
-/// HEARTBEAT's message id.
-const HEARTBEAT_ID: u32 = 0;
 /// The autopilot's component id (MAV_COMP_ID_AUTOPILOT1).
 pub const AUTOPILOT_COMPID: u8 = 1;
 /// Frames queued from one datagram (a datagram normally holds one).
@@ -113,6 +117,9 @@ pub struct PeerCounters {
     pub foreign_datagrams: AtomicU64,
     /// Times the pin moved to a new address after the pinned one fell silent.
     pub repins: AtomicU64,
+    /// The `repins` the link has acted on (session ended, autopilot state forgotten);
+    /// nothing is sent while it lags `repins`.
+    pub repins_acknowledged: AtomicU64,
     /// Datagrams holding more than [`QUEUE`] frames: the frames past it were dropped.
     pub overfull_datagrams: AtomicU64,
 }
@@ -190,31 +197,32 @@ impl PinnedUdp {
     }
 
     /// Whether a pinning frame from `from` may take the pin now: `from` is allowed, and
-    /// nothing is pinned yet or the pinned peer has been silent for `repin_after` (never
-    /// when the configured peer names its port).
+    /// nothing is pinned yet, or the pinned peer on the same host has been silent for
+    /// `repin_after` (never when the configured peer names its port; never another host).
     fn may_pin(&self, from: SocketAddrV4, pinned: Option<SocketAddrV4>, heard: Instant) -> bool {
         if self.allowed.is_some_and(|a| !a.allows(from)) {
             return false;
         }
         match pinned {
             None => true,
-            Some(p) => p != from && heard.elapsed() >= self.repin_after,
+            Some(p) => p != from && p.ip() == from.ip() && heard.elapsed() >= self.repin_after,
         }
     }
 
-    /// Whether `raw` may pin the peer.
+    /// Whether the link has acted on every move of the pin (sending waits until then).
+    fn moves_acknowledged(&self) -> bool {
+        self.counters.repins.load(Ordering::Acquire)
+            == self.counters.repins_acknowledged.load(Ordering::Acquire)
+    }
+
+    /// Whether `raw` may pin the peer: a frame from the autopilot component signed with
+    /// our key (the reader verified the signature of every signed frame it returned). An
+    /// unsigned link is pinned by its configured address alone.
     fn pins(&self, raw: &MAVLinkMessageRaw) -> bool {
-        if raw.system_id() != u32::from(self.target_system)
-            || raw.component_id() != AUTOPILOT_COMPID
-        {
-            return false;
-        }
-        if self.signed_pin {
-            // The reader verified the signature of every signed frame it returned.
-            matches!(raw, MAVLinkMessageRaw::V2(m) if m.incompatibility_flags() & IFLAG_SIGNED != 0)
-        } else {
-            raw.message_id() == HEARTBEAT_ID
-        }
+        self.signed_pin
+            && raw.system_id() == u32::from(self.target_system)
+            && raw.component_id() == AUTOPILOT_COMPID
+            && matches!(raw, MAVLinkMessageRaw::V2(m) if m.incompatibility_flags() & IFLAG_SIGNED != 0)
     }
 
     fn read_datagram(&self, rx: &mut Rx) -> Result<(), MessageReadError> {
@@ -259,7 +267,7 @@ impl PinnedUdp {
                         match pinned {
                             None => tracing::info!(peer = %from, "udpin: autopilot peer pinned"),
                             Some(old) => {
-                                self.counters.repins.fetch_add(1, Ordering::Relaxed);
+                                self.counters.repins.fetch_add(1, Ordering::Release);
                                 tracing::warn!(
                                     peer = %from,
                                     old = %old,
@@ -340,6 +348,9 @@ impl MavConnection<MavMessage> for PinnedUdp {
         let Some(peer) = self.peer.load() else {
             return Ok(0); // nobody to talk to yet, as rust-mavlink's udpin
         };
+        if !self.moves_acknowledged() {
+            return Ok(0); // the link has not yet forgotten the previous peer
+        }
         let header = MavHeader {
             sequence: self.sequence.fetch_add(1, Ordering::Relaxed),
             ..*header
@@ -360,6 +371,9 @@ impl MavConnection<MavMessage> for PinnedUdp {
         let Some(peer) = self.peer.load() else {
             return Ok(0);
         };
+        if !self.moves_acknowledged() {
+            return Ok(0);
+        }
         let bytes = match data {
             MAVLinkMessageRaw::V1(m) => m.raw_bytes(),
             MAVLinkMessageRaw::V2(m) => m.raw_bytes(),

@@ -693,23 +693,6 @@ impl Autopilot {
         }
     }
 
-    /// MAV_CMD_DO_MOUNT_CONFIGURE: the mount's mode (MAV_MOUNT_MODE, AP_Mount::
-    /// handle_command_do_mount_configure → AP_Mount_Backend::set_mode). Retract, neutral
-    /// and RC targeting level the sim's gimbal (it has no retract and no RC gimbal input);
-    /// MAVLink targeting holds the pitch it has; GPS point keeps an ROI. `false` (refused)
-    /// for an invalid mode and for the pointing the sim does not simulate (another
-    /// system, home, GPS point with no ROI).
-    pub fn configure_mount(&mut self, mode: u8) -> bool {
-        let target = match (mode, self.gimbal.target()) {
-            (0 | 1 | 3, _) => GimbalTarget::Neutral,
-            (2, _) => GimbalTarget::Pitch(self.gimbal.pitch_rad()),
-            (4, t @ GimbalTarget::Roi(_)) => t,
-            _ => return false,
-        };
-        self.gimbal.set_target(target);
-        true
-    }
-
     /// GIMBAL_MANAGER_PITCHYAW / MOUNT_CONTROL: a fixed gimbal pitch, rad. AP_Mount only:
     /// the vehicle's yaw mode is left as it is (an ROI keeps the nose).
     pub fn set_gimbal_pitch(&mut self, pitch_rad: f64) {

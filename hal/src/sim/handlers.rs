@@ -282,22 +282,6 @@ fn command(
             }
             MAV_RESULT_ACCEPTED
         }
-        // AP_Mount::handle_command_do_mount_configure: param1 the mode, range-checked;
-        // an invalid one DENIED.
-        MavCmd::MAV_CMD_DO_MOUNT_CONFIGURE => {
-            let mode = p[0];
-            if mode.is_nan() || !(0.0..=255.0).contains(&mode) {
-                return MAV_RESULT_DENIED;
-            }
-            if mode as u8 > 6 {
-                return MAV_RESULT_DENIED;
-            }
-            if ap.configure_mount(mode as u8) {
-                MAV_RESULT_ACCEPTED
-            } else {
-                MAV_RESULT_UNSUPPORTED
-            }
-        }
         MavCmd::MAV_CMD_DO_MOUNT_CONTROL => {
             if !p[0].is_finite() {
                 return MAV_RESULT_DENIED;
@@ -782,17 +766,19 @@ mod tests {
             if let Some(m) = w.release_gimbal() {
                 let r = run(&mut ctx, m);
                 assert_eq!(ack_of(&r), MavResult::MAV_RESULT_ACCEPTED, "{protocol:?}");
-                // Released, the mount is back in its default mode (RC targeting: the
-                // pilot's gimbal sticks), not left in MAVLink targeting or GPS point.
-                assert_eq!(
-                    ctx.world.autopilot.gimbal().target().mount_mode_name(),
-                    "RC_TARGETING",
-                    "{protocol:?}"
-                );
+                // Released: an ROI is cleared to the default mode; a pitch target is
+                // level (the mount stays in MAVLink targeting until a gimbal stick moves).
+                let g = ctx.world.autopilot.gimbal();
+                match protocol {
+                    GimbalProtocol::Roi => {
+                        assert_eq!(g.target().mount_mode_name(), "RC_TARGETING")
+                    }
+                    _ => assert_eq!(g.wanted_pitch_rad(&Vector3::zeros()), 0.0, "{protocol:?}"),
+                }
             }
         }
         // ROI_NONE leaves a MAVLink pitch target alone (clear_roi_target changes the mode
-        // only from GPS point); MOUNT_CONFIGURE refuses a mode past HOME_LOCATION.
+        // only from GPS point).
         let mut fixture = Fixture::new();
         let mut ctx = fixture.ctx();
         run(
@@ -813,14 +799,6 @@ mod tests {
             ctx.world.autopilot.gimbal().target().mount_mode_name(),
             "MAVLINK_TARGETING"
         );
-        let r = run(
-            &mut ctx,
-            long(
-                MavCmd::MAV_CMD_DO_MOUNT_CONFIGURE,
-                [7.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-            ),
-        );
-        assert_eq!(ack_of(&r), MavResult::MAV_RESULT_DENIED);
         // What the sim models (GCS_Common.cpp handle_command_do_set_roi_location, param1 0
         // → the vehicle's ROI): the link's old command, a COMMAND_LONG ROI addressed to no
         // gimbal, does take the yaw.
