@@ -2,7 +2,8 @@
 //! daemon` on localhost, and the page in headless Chromium driven by playwright-core
 //! (`web/tests/ui.mjs`): log in, a bad file refused with its field named, a Horus shot
 //! dropped, planned and retimed (plots with limit lines), flown, the vehicle seen moving,
-//! a full stop and the vehicle at rest, and the full-stop control on a 390×844 screen.
+//! a full stop and the vehicle at rest, a scan planned and previewed with its coverage
+//! heat map, a mission deleted, and the full-stop control on a 390×844 screen.
 //! Screenshots go to `target/web-ui-screenshots/`.
 //!
 //! And the exports (KML parsed as XML, GeoJSON, CSV) and the page's routes over HTTP.
@@ -89,7 +90,12 @@ fn run_browser_script(env: &[(&str, String)], limit: Duration) -> Value {
         if Instant::now() > deadline {
             let _ = child.kill();
             let _ = child.wait();
-            panic!("the browser script ran over {} s", limit.as_secs());
+            let mut err = String::new();
+            let _ = child.stderr.take().unwrap().read_to_string(&mut err);
+            panic!(
+                "the browser script ran over {} s; the steps it finished (stderr):\n{err}",
+                limit.as_secs()
+            );
         }
         std::thread::sleep(Duration::from_millis(100));
     };
@@ -134,12 +140,32 @@ fn an_operator_uploads_plans_flies_and_stops_a_shot_in_the_browser() {
             ("FLIGHTD_TOKEN", stack.daemon.token.clone()),
             ("SHOT", shot.display().to_string()),
             ("BAD", bad.display().to_string()),
+            (
+                "SCAN",
+                repo()
+                    .join("examples/scans/shed-scan.json")
+                    .display()
+                    .to_string(),
+            ),
+            (
+                "SCENE",
+                repo()
+                    .join("examples/scenes/shed-coarse.obj")
+                    .display()
+                    .to_string(),
+            ),
             ("SCREENSHOTS", screenshots().display().to_string()),
             ("CHROMIUM", CHROMIUM.into()),
         ],
-        Duration::from_secs(240),
+        // A hang guard, not a speed check: 72–104 s on a quiet machine, over 240 s under
+        // a build on both cores.
+        Duration::from_secs(600),
     );
     eprintln!("browser: {report}");
+    assert!(
+        report["heatmap"].as_u64().is_some_and(|n| n > 0),
+        "no coverage heat map: {report}"
+    );
     assert!(
         report["badText"]
             .as_str()

@@ -172,13 +172,19 @@ pub fn router(state: AppStateArc, max_concurrent: usize) -> Router {
         // The web UI's live view and the exports (issue #15).
         .route("/vehicle", get(ui::vehicle))
         .route("/scenes/{id}/data", get(ui::get_scene_data))
-        .route("/plans/{id}/export.kml", get(ui::export_kml))
-        .route("/plans/{id}/export.geojson", get(ui::export_geojson))
+        .route("/plans/{id}/export.kml", ui::export(ui::PathExport::Kml))
+        .route(
+            "/plans/{id}/export.geojson",
+            ui::export(ui::PathExport::GeoJson),
+        )
         .route("/plans/{id}/export.csv", get(ui::export_csv))
-        .route("/plans/{id}/export.odm-geo.txt", get(ui::export_odm_geo))
+        .route(
+            "/plans/{id}/export.odm-geo.txt",
+            ui::export(ui::PathExport::OdmGeo),
+        )
         .route(
             "/plans/{id}/export.colmap-images.txt",
-            get(ui::export_colmap),
+            ui::export(ui::PathExport::Colmap),
         )
         .route_layer(middleware::from_fn_with_state(state.clone(), require_token));
     Router::new()

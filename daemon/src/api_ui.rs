@@ -138,67 +138,55 @@ fn download(content_type: &'static str, name: &str, suffix: &str, body: String) 
         .into_response()
 }
 
-pub(super) async fn export_kml(
-    State(s): State<AppStateArc>,
-    Path(id): Path<String>,
-    Query(q): Query<ExportQuery>,
-) -> Result<Response, ApiError> {
-    let (_, name, path, origin) = export_input(s, id, &q).await?;
-    let frame = crate::exports::frame_of(&path, origin)?;
-    let kml = crate::exports::kml_tour(&name, &path, &frame);
-    Ok(download(
-        "application/vnd.google-earth.kml+xml",
-        &name,
-        ".kml",
-        kml,
-    ))
+/// What a plan's flight path is exported as.
+#[derive(Debug, Clone, Copy)]
+pub(super) enum PathExport {
+    /// A Google Earth tour of the camera (`export.kml`).
+    Kml,
+    /// The look-from and look-at paths (`export.geojson`).
+    GeoJson,
+    /// A scan's image positions for OpenDroneMap (`export.odm-geo.txt`).
+    OdmGeo,
+    /// A scan's image poses as a COLMAP `images.txt` (`export.colmap-images.txt`; local
+    /// frame, so `origin` is not used).
+    Colmap,
 }
 
-pub(super) async fn export_geojson(
-    State(s): State<AppStateArc>,
-    Path(id): Path<String>,
-    Query(q): Query<ExportQuery>,
-) -> Result<Response, ApiError> {
-    let (id, name, path, origin) = export_input(s, id, &q).await?;
-    let frame = crate::exports::frame_of(&path, origin)?;
-    let g = crate::exports::geojson_paths(&name, &id, &path, &frame);
-    Ok(download(
-        "application/geo+json",
-        &name,
-        ".geojson",
-        g.to_string(),
-    ))
-}
-
-pub(super) async fn export_odm_geo(
-    State(s): State<AppStateArc>,
-    Path(id): Path<String>,
-    Query(q): Query<ExportQuery>,
-) -> Result<Response, ApiError> {
-    let (_, name, path, origin) = export_input(s, id, &q).await?;
-    let frame = crate::exports::frame_of(&path, origin)?;
-    let text = crate::exports::odm_geo(&path, &frame)?;
-    Ok(download(
-        "text/plain; charset=utf-8",
-        &name,
-        "-geo.txt",
-        text,
-    ))
-}
-
-pub(super) async fn export_colmap(
-    State(s): State<AppStateArc>,
-    Path(id): Path<String>,
-) -> Result<Response, ApiError> {
-    let q = ExportQuery { origin: None };
-    let (_, name, path, _) = export_input(s, id, &q).await?;
-    let text = crate::exports::colmap_images(&path)?;
-    Ok(download(
-        "text/plain; charset=utf-8",
-        &name,
-        "-images.txt",
-        text,
-    ))
+/// `GET /plans/{id}/export.*` for one [`PathExport`]; `?origin=LAT,LON,ALT_M` places a
+/// plan whose mission has no origin.
+pub(super) fn export(kind: PathExport) -> axum::routing::MethodRouter<AppStateArc> {
+    get(
+        move |State(s): State<AppStateArc>,
+              Path(id): Path<String>,
+              Query(q): Query<ExportQuery>| async move {
+            let (id, name, path, origin) = export_input(s, id, &q).await?;
+            let frame = || crate::exports::frame_of(&path, origin);
+            use crate::exports as x;
+            let (content_type, suffix, body) = match kind {
+                PathExport::Kml => (
+                    "application/vnd.google-earth.kml+xml",
+                    ".kml",
+                    x::kml_tour(&name, &path, &frame()?),
+                ),
+                PathExport::GeoJson => (
+                    "application/geo+json",
+                    ".geojson",
+                    x::geojson_paths(&name, &id, &path, &frame()?).to_string(),
+                ),
+                PathExport::OdmGeo => (
+                    "text/plain; charset=utf-8",
+                    "-geo.txt",
+                    x::odm_geo(&path, &frame()?)?,
+                ),
+                PathExport::Colmap => (
+                    "text/plain; charset=utf-8",
+                    "-images.txt",
+                    x::colmap_images(&path)?,
+                ),
+            };
+            Ok::<_, ApiError>(download(content_type, &name, suffix, body))
+        },
+    )
 }
 
 /// `GET /plans/{id}/export.csv`: the report's samples (a plan made with `"samples": true`).

@@ -118,20 +118,26 @@ async function openPlan(planId, mission) {
   const shown = samples || along;
   // The planned image poses: the camera at each trigger time of the path (scans).
   const images = path ? path.triggers_s.map((t) => sampleAt(along, t)) : [];
+  const coverage = coverageOf(report);
   const data = {
     samples: shown,
     worst,
     keyframes: mission.keyframes || [],
     images,
+    coverage,
     at: (t) => sampleAt(shown, t),
   };
+  document.body.dataset.heatmap = coverage ? String(coverage.samples.length) : '';
   $('preview-panel').hidden = !shown.length;
   const note = $('scan-note');
   note.hidden = report.kind !== 'scan';
   if (report.kind === 'scan') {
+    const heat = coverage
+      ? ` The coverage heat map (3-D view): a point per surface sample, dark blue uncovered through green to yellow, every direction of its hemisphere seen (${coverage.samples.length} samples, ${fmt(coverage.of_images, 0)} of ${fmt(coverage.total_sr, 0)} sr covered by the images as flown).`
+      : '';
     note.textContent = path
-      ? `Scan: the flight path and its ${images.length} images (yellow: the camera's planned pose at each trigger time, a frustum each in the 3-D view), from GET /plans/${planId}/path. The scene mesh (grey, 3-D view) is the stored scene. The scan report carries no per-sample limits, selected views or coverage map yet (issue #16), so the path is drawn uncoloured and there is no coverage heat map.`
-      : 'Scan: this plan has no flight path (no flyable trajectory); the scan report carries no path of its own yet (issue #16), so there is nothing to draw.';
+      ? `Scan: the flight path (uncoloured: a scan's report has no per-sample limits) and its ${images.length} images (yellow: the camera's planned pose at each trigger time, a frustum each in the 3-D view), from GET /plans/${planId}/path. The scene mesh (grey, 3-D view) is the stored scene.${heat}`
+      : `Scan: this plan has no flight path (no flyable trajectory), so there is no path to draw.${heat}`;
   }
   if (shown.length) {
     for (const v of flat) v.set(data);
@@ -156,6 +162,19 @@ async function openPlan(planId, mission) {
   }
   flight.setPlan(path ? planId : null, report.feasible);
   document.body.dataset.plan = planId;
+}
+
+/**
+ * A scan report's coverage heat map (docs/plan-report.md: `plan.surface_samples`, each
+ * sample's coverage by the flown images, sr, out of `coverage_model.sample_max_sr`), or
+ * null for a shot or a report without it.
+ */
+function coverageOf(report) {
+  const plan = report.kind === 'scan' && report.report && report.report.plan;
+  const samples = plan && plan.surface_samples;
+  const max = plan && plan.coverage_model && plan.coverage_model.sample_max_sr;
+  if (!Array.isArray(samples) || !samples.length || !(max > 0)) return null;
+  return { samples, max_sr: max, of_images: plan.coverage_of_images, total_sr: max * samples.length };
 }
 
 /** The scene mesh of a scan's plan (its `scene_id`) into the 3-D view, else none. */

@@ -1,6 +1,6 @@
 // The 3-D view of a plan (three.js): look-from path coloured by the worst limit ratio per
-// sample, look-at path, keyframes, images (scans), the virtual camera's frustum at the
-// scrubbed time and the live vehicle. Plan frame ENU (x east, y north, z up, m) maps to
+// sample, look-at path, keyframes, images and the coverage heat map (scans), the virtual
+// camera's frustum at the scrubbed time and the live vehicle. Plan frame ENU (x east, y north, z up, m) maps to
 // three's axes as (x, z, −y). Renders on demand (no loop), and only while shown.
 
 import * as THREE from 'three';
@@ -15,6 +15,38 @@ const V = (p) => new THREE.Vector3(p[0], p[2], -p[1]);
 const IMAGE_DEPTH_M = 2;
 const IMAGE_HFOV_DEG = 60;
 const IMAGE_VFOV_DEG = 40;
+
+/**
+ * Colour of a coverage fraction (0 uncovered … 1 every direction of the sample's
+ * hemisphere seen): dark blue through teal and green to yellow, as viridis.
+ */
+export function coverageRgb(f) {
+  const stops = [
+    [0.267, 0.005, 0.329],
+    [0.229, 0.322, 0.546],
+    [0.128, 0.567, 0.551],
+    [0.369, 0.789, 0.383],
+    [0.993, 0.906, 0.144],
+  ];
+  const x = Math.min(Math.max(Number.isFinite(f) ? f : 0, 0), 1) * (stops.length - 1);
+  const i = Math.min(Math.floor(x), stops.length - 2);
+  const u = x - i;
+  return stops[i].map((a, k) => a + (stops[i + 1][k] - a) * u);
+}
+
+/** The coverage heat map: a point per surface sample, coloured by its coverage fraction. */
+function heatMap(coverage) {
+  const pos = [];
+  const col = [];
+  for (const s of coverage.samples) {
+    pos.push(...V(s.p).toArray());
+    col.push(...coverageRgb(s.coverage_sr / coverage.max_sr));
+  }
+  const g = new THREE.BufferGeometry();
+  g.setAttribute('position', new THREE.Float32BufferAttribute(pos, 3));
+  g.setAttribute('color', new THREE.Float32BufferAttribute(col, 3));
+  return new THREE.Points(g, new THREE.PointsMaterial({ size: 0.35, vertexColors: true }));
+}
 
 /** A small frustum per planned image (scans): apex at the camera, towards its look-at. */
 function imageFrusta(images) {
@@ -130,6 +162,7 @@ export class View3D {
       this.group.add(a, b);
     }
     if (images.length) this.group.add(imageFrusta(images));
+    if (this.data.coverage) this.group.add(heatMap(this.data.coverage));
     // The ground grid and the framing of the view.
     const box = new THREE.Box3().setFromObject(this.group);
     const size = box.getSize(new THREE.Vector3());

@@ -2,7 +2,8 @@
 // and simulated autopilot; run by tests/web_ui.rs, which starts and stops those.
 //
 // Environment: FLIGHTD_URL, FLIGHTD_TOKEN, SHOT (a Horus shot file), BAD (a mission file
-// the daemon refuses), SCREENSHOTS (a directory), CHROMIUM (the browser's executable).
+// the daemon refuses), SCAN and SCENE (a scan mission and its scene mesh), SCREENSHOTS (a
+// directory), CHROMIUM (the browser's executable).
 // Prints one JSON line of what it saw and exits 0, or prints the failure and exits 1.
 // Every wait is on a condition with a generous timeout; nothing sleeps.
 
@@ -19,6 +20,8 @@ const base = env('FLIGHTD_URL');
 const token = env('FLIGHTD_TOKEN');
 const shotPath = env('SHOT');
 const badPath = env('BAD');
+const scanPath = env('SCAN');
+const scenePath = env('SCENE');
 const shots = env('SCREENSHOTS');
 mkdirSync(shots, { recursive: true });
 
@@ -28,6 +31,7 @@ const started = Date.now();
 const steps = {};
 const mark = (name) => {
   steps[name] = (Date.now() - started) / 1000;
+  console.error(`step ${name} at ${steps[name]} s`); // what a killed run got through
 };
 const LONG = 120_000;
 
@@ -215,6 +219,52 @@ try {
   const kmlName = download.suggestedFilename();
   check(kmlName.endsWith('.kml'), `a KML download (${kmlName})`);
 
+  // A scan: its scene and mission stored through the API (the page uploads missions
+  // only), then opened, planned with the progress bar and previewed in the page: the
+  // scene mesh and the coverage heat map (a point per surface sample) in the 3-D view.
+  const auth = { Authorization: `Bearer ${token}` };
+  const sceneName = basename(scenePath).replace(/\.[^.]*$/, '');
+  let r = await fetch(`${base}/scenes?name=${sceneName}`, { method: 'POST', headers: auth, body: readFileSync(scenePath) });
+  check(r.ok, `the scene is stored (${r.status} ${await r.text()})`);
+  r = await fetch(`${base}/missions`, { method: 'POST', headers: auth, body: readFileSync(scanPath, 'utf8') });
+  const scanMeta = await r.json();
+  check(r.ok, `the scan mission is stored (${r.status} ${JSON.stringify(scanMeta)})`);
+  await page.reload();
+  await page.waitForSelector('#login', { state: 'hidden' });
+  await page.waitForSelector(`#missions li[data-id="${scanMeta.id}"]`);
+  const listed = await page.locator('#missions li').count();
+  await page.click(`#missions li[data-id="${scanMeta.id}"] .name`);
+  await page.waitForSelector('#plan-panel:not([hidden])');
+  await page.click('#plan-btn');
+  await page.waitForSelector('#job-progress:not([hidden])');
+  await page.waitForFunction(() => (document.getElementById('verdict')?.textContent || '').includes('(scan)'), null, { timeout: LONG });
+  await page.waitForFunction(() => Number(document.body.dataset.heatmap) > 0);
+  const heatmap = Number(await page.evaluate(() => document.body.dataset.heatmap));
+  const scanPlanId = await page.evaluate(() => document.body.dataset.plan);
+  r = await fetch(`${base}/plans/${scanPlanId}`, { headers: auth });
+  const scanPlan = await r.json();
+  const stored = scanPlan.report && scanPlan.report.plan && scanPlan.report.plan.surface_samples;
+  check(Array.isArray(stored) && stored.length === heatmap, `a heat-map point per surface sample of the report (${heatmap} shown, ${stored && stored.length} in the report)`);
+  await page.waitForFunction((n) => document.body.dataset.sceneMesh === n, sceneName);
+  const scanNote = await page.textContent('#scan-note');
+  check(scanNote.includes('heat map'), `the scan note explains the heat map: ${scanNote}`);
+  const scanVerdict = await page.textContent('#verdict');
+  await page.click('.tabs button[data-view="3d"]');
+  await page.waitForFunction(() => document.querySelector('#three canvas') || !document.getElementById('three-error').hidden);
+  await page.locator('#preview-panel').scrollIntoViewIfNeeded();
+  await page.screenshot({ path: join(shots, '07b-scan-heat-map.png') });
+  mark('scan');
+
+  // Delete the scan mission from the list (confirmed): it is gone from the page and the
+  // store.
+  page.once('dialog', (d) => d.accept());
+  await page.click(`#missions li[data-id="${scanMeta.id}"] .del`);
+  await page.waitForFunction((id) => !document.querySelector(`#missions li[data-id="${id}"]`), scanMeta.id);
+  check((await page.locator('#missions li').count()) === listed - 1, 'one mission fewer in the list');
+  r = await fetch(`${base}/missions/${scanMeta.id}`, { headers: auth });
+  check(r.status === 404, `the deleted mission is gone from the store (${r.status})`);
+  mark('deleted');
+
   // Phone size: the same tab at 390×844, reloaded (the token stays in the tab's
   // sessionStorage: no login); the stop shows, and the full-stop control is on screen
   // without scrolling.
@@ -242,7 +292,7 @@ try {
 
   check(seen.external.length === 0, `nothing loaded from outside the daemon: ${seen.external.join(', ')}`);
   check(seen.pageErrors.length === 0, `no script errors: ${seen.pageErrors.join(' | ')}`);
-  console.log(JSON.stringify({ ok: true, steps, verdict, method, plots, violations, refusal, kmlName, view3d, badText, moved: [p0, p1], banner, phone: box }));
+  console.log(JSON.stringify({ ok: true, steps, verdict, method, plots, violations, refusal, kmlName, view3d, badText, moved: [p0, p1], banner, scanVerdict, heatmap, phone: box }));
 } catch (e) {
   console.log(JSON.stringify({ ok: false, steps, error: String(e && e.stack ? e.stack : e), seen, page: await flightState().catch((x) => String(x)) }));
   process.exitCode = 1;
