@@ -294,7 +294,14 @@ fn paced_status(
                         body.resize(length, 0);
                         r.read_exact(&mut body).await.unwrap();
                         assert!(status_ok, "GET /status was not 200");
-                        lat.push((tokio::time::Instant::now() - due).as_secs_f64() * 1e3);
+                        let ms = (tokio::time::Instant::now() - due).as_secs_f64() * 1e3;
+                        if ms > 50.0 {
+                            eprintln!(
+                                "slow: client {c} request {k} {ms:.1} ms at {:.3} s",
+                                (due - start).as_secs_f64()
+                            );
+                        }
+                        lat.push(ms);
                     }
                     lat
                 })

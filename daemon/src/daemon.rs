@@ -234,8 +234,7 @@ async fn serve(config: Config, config_path: &Path, started: Instant) -> Result<(
         safety,
     });
     drop(token);
-    let listener = tokio::net::TcpListener::bind(config.api.bind)
-        .await
+    let listener = listen(config.api.bind)
         .map_err(|e| format!("api.bind {}: cannot listen: {e}", config.api.bind))?;
     let addr = listener
         .local_addr()
@@ -296,6 +295,23 @@ async fn shutdown_signal() {
     }
 }
 
+/// Connections the kernel queues for the API before they are accepted.
+/// `TcpListener::bind` asks for 128 (std's value): 200 clients connecting at once (phones
+/// reconnecting after a Wi-Fi drop, the `daemon_bench` load) overflow that, and each
+/// dropped SYN costs its client a 1 s retransmission.
+const API_BACKLOG: u32 = 1024;
+
+/// The API's listening socket on `addr`, with [`API_BACKLOG`].
+fn listen(addr: std::net::SocketAddr) -> std::io::Result<tokio::net::TcpListener> {
+    let socket = match addr {
+        std::net::SocketAddr::V4(_) => tokio::net::TcpSocket::new_v4()?,
+        std::net::SocketAddr::V6(_) => tokio::net::TcpSocket::new_v6()?,
+    };
+    socket.set_reuseaddr(true)?;
+    socket.bind(addr)?;
+    socket.listen(API_BACKLOG)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -314,5 +330,27 @@ mod tests {
         let e = load_or_create_token(&path).unwrap_err();
         assert!(e.contains("0644") && e.contains("chmod 600"), "{e}");
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn three_hundred_clients_connecting_at_once_are_all_queued() {
+        // Nothing accepts: the kernel completes a handshake only for what the backlog
+        // holds, and a connect beyond it waits (SYN retransmissions) until it times out.
+        // With std's backlog of 128 the 130th connect would time out.
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .unwrap();
+        let listener = rt
+            .block_on(async { listen("127.0.0.1:0".parse().unwrap()) })
+            .unwrap();
+        let addr = listener.local_addr().unwrap();
+        let clients: Vec<_> = (0..300)
+            .map(|i| {
+                std::net::TcpStream::connect_timeout(&addr, std::time::Duration::from_secs(10))
+                    .unwrap_or_else(|e| panic!("connection {i} was not queued: {e}"))
+            })
+            .collect();
+        assert_eq!(clients.len(), 300);
     }
 }
