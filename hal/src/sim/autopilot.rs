@@ -7,14 +7,32 @@
 //! rad), as ArduCopter's own local frame: the origin is where the autopilot got its first
 //! GPS fix (its power-up position), home is a separate point that moves at arming and on
 //! DO_SET_HOME. The MAVLink layer converts frames before calling in.
+//!
+//! This file is the core (the mode switch of ArduCopter's mode.cpp, arming, failsafes,
+//! the step); as in ArduCopter, each mode family has its own file in `autopilot/`:
+//! `mode_guided.rs`, `mode_rtl_land.rs`, `mode_brake_loiter.rs`, with the yaw target in
+//! `yaw.rs` and landing detection in `landing.rs`.
+
+mod landing;
+mod mode_brake_loiter;
+mod mode_guided;
+mod mode_rtl_land;
+#[cfg(test)]
+mod test_bench;
+mod yaw;
+
+pub use mode_guided::{GuidedTarget, LastTarget, TargetOutcome};
 
 use super::battery::{Battery, BatterySettings};
-use super::controller::{ControlCommand, TrackTarget};
+use super::controller::ControlCommand;
 use super::gimbal::{Gimbal, GimbalTarget};
 use super::physics::BodyState;
-use crate::frames::{CopterMode, wrap_pi};
+use crate::frames::CopterMode;
+use mode_guided::GuidedState;
+use mode_rtl_land::RtlPhase;
 use nalgebra::{Vector2, Vector3};
 use planner_core::vehicle::Vehicle;
+use yaw::YawMode;
 
 /// Parameters of the flight logic, named after their ArduCopter counterparts.
 #[derive(Clone, Debug, PartialEq)]
@@ -90,40 +108,6 @@ impl VehicleView {
             on_ground,
         }
     }
-}
-
-/// A GUIDED target after frame conversion: ENU, the fields the type_mask left in use.
-#[derive(Clone, Copy, Debug, PartialEq, Default)]
-pub struct GuidedTarget {
-    /// Position, m.
-    pub position_enu_m: Option<Vector3<f64>>,
-    /// Velocity, m/s.
-    pub velocity_enu_mps: Option<Vector3<f64>>,
-    /// Acceleration, m/s².
-    pub acceleration_enu_mps2: Option<Vector3<f64>>,
-    /// Heading, rad, ENU.
-    pub yaw_rad: Option<f64>,
-    /// Heading rate, rad/s, counter-clockwise positive.
-    pub yaw_rate_radps: Option<f64>,
-    /// The type_mask asked for a force instead of an acceleration.
-    pub force: bool,
-}
-
-/// What happened to a GUIDED target.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum TargetOutcome {
-    /// Flying it.
-    Accepted,
-    /// Not in GUIDED: ignored, as ArduPilot does.
-    NotInGuided,
-    /// Armed but landed (no takeoff yet): remembered, not flown, as ArduPilot does.
-    Landed,
-    /// Disarmed: ignored.
-    NotArmed,
-    /// The FORCE_SET bit is set: ArduPilot does not support force targets.
-    ForceNotSupported,
-    /// Position, velocity and acceleration all ignored: nothing to fly.
-    NoMotionFields,
 }
 
 /// Why a mode change was refused.
@@ -221,53 +205,6 @@ pub struct Notice {
     pub text: String,
 }
 
-/// The last GUIDED target received, for inspection.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct LastTarget {
-    /// Sim time it arrived, s.
-    pub received_s: f64,
-    /// The target.
-    pub target: GuidedTarget,
-    /// What was done with it.
-    pub outcome: TargetOutcome,
-}
-
-#[derive(Clone, Copy, Debug, PartialEq)]
-enum GuidedState {
-    Hold {
-        position: Vector3<f64>,
-    },
-    Takeoff {
-        goal: Vector3<f64>,
-        carrot_z: f64,
-    },
-    Position {
-        position: Vector3<f64>,
-        velocity: Vector3<f64>,
-        acceleration: Vector3<f64>,
-        updated_s: f64,
-    },
-    Velocity {
-        velocity: Vector3<f64>,
-        acceleration: Vector3<f64>,
-        updated_s: f64,
-    },
-}
-
-#[derive(Clone, Copy, Debug, PartialEq)]
-enum YawMode {
-    Fixed(f64),
-    Rate { yaw: f64, rate: f64, updated_s: f64 },
-    Roi { last: f64 },
-}
-
-#[derive(Clone, Copy, Debug, PartialEq)]
-enum RtlPhase {
-    Climb { z_goal: f64 },
-    Return { carrot: Vector3<f64> },
-    Land,
-}
-
 /// The simulated autopilot's flight logic.
 #[derive(Clone, Debug)]
 pub struct Autopilot {
@@ -348,14 +285,6 @@ impl Autopilot {
         }
     }
 
-    /// A GUIDED take-off is climbing (ModeGuided::is_taking_off): EXTENDED_SYS_STATE
-    /// reports MAV_LANDED_STATE_TAKEOFF.
-    pub fn taking_off(&self) -> bool {
-        self.mode == CopterMode::Guided
-            && self.flying
-            && matches!(self.guided, GuidedState::Takeoff { .. })
-    }
-
     /// Home, ENU about the EKF origin, m; `None` before the first GPS fix.
     pub fn home_enu_m(&self) -> Option<Vector3<f64>> {
         self.home_enu_m
@@ -427,16 +356,6 @@ impl Autopilot {
     pub fn last_target(&self) -> Option<LastTarget> {
         self.last_target
     }
-    /// The position GUIDED is holding or flying to now, when it has one (ENU, m).
-    pub fn guided_position_target(&self) -> Option<Vector3<f64>> {
-        match self.guided {
-            GuidedState::Hold { position } | GuidedState::Position { position, .. } => {
-                Some(position)
-            }
-            GuidedState::Takeoff { goal, .. } => Some(goal),
-            GuidedState::Velocity { .. } => None,
-        }
-    }
     /// Takes the notices produced since the last call.
     pub fn take_notices(&mut self) -> Vec<Notice> {
         std::mem::take(&mut self.notices)
@@ -480,35 +399,16 @@ impl Autopilot {
     }
 
     fn enter(&mut self, mode: CopterMode, view: &VehicleView) {
-        let p = view.position_enu_m;
         self.mode = mode;
         self.yaw = YawMode::Fixed(view.yaw_rad);
         match mode {
-            CopterMode::Guided => {
-                self.guided = GuidedState::Hold {
-                    position: self.stopping_point(view, self.settings.loiter_decel_mps2),
-                };
-            }
-            CopterMode::Loiter => {
-                self.stop_point = self.stopping_point(view, self.settings.loiter_decel_mps2)
-            }
-            CopterMode::Brake => {
-                self.stop_point = self.stopping_point(view, self.settings.brake_decel_mps2)
-            }
-            CopterMode::Rtl => {
-                self.rtl = RtlPhase::Climb {
-                    z_goal: p.z.max(self.home_z_m() + self.settings.rtl_altitude_m),
-                };
-                self.stop_point = self.stopping_point(view, self.settings.loiter_decel_mps2);
-            }
-            CopterMode::Land => self.start_landing(p),
+            CopterMode::Guided => self.guided_init(view),
+            CopterMode::Loiter => self.loiter_init(view),
+            CopterMode::Brake => self.brake_init(view),
+            CopterMode::Rtl => self.rtl_init(view),
+            CopterMode::Land => self.start_landing(view.position_enu_m),
             _ => {}
         }
-    }
-
-    fn start_landing(&mut self, p: Vector3<f64>) {
-        self.land_hold = p;
-        self.land_carrot_z = p.z;
     }
 
     /// Where the vehicle comes to rest braking at `decel` m/s² from its present velocity.
@@ -568,147 +468,10 @@ impl Autopilot {
         Ok(())
     }
 
-    /// MAV_CMD_NAV_TAKEOFF: climb to `altitude_m` above home at the takeoff speed.
-    pub fn takeoff(&mut self, altitude_m: f64, view: &VehicleView) -> Result<(), TakeoffRefusal> {
-        if self.mode != CopterMode::Guided {
-            return Err(TakeoffRefusal::NotGuided { mode: self.mode });
-        }
-        if !self.armed {
-            return Err(TakeoffRefusal::NotArmed);
-        }
-        if self.flying {
-            return Err(TakeoffRefusal::AlreadyFlying);
-        }
-        if !altitude_m.is_finite() || altitude_m <= 0.0 {
-            return Err(TakeoffRefusal::BadAltitude { altitude_m });
-        }
-        let p = view.position_enu_m;
-        self.guided = GuidedState::Takeoff {
-            goal: Vector3::new(p.x, p.y, self.home_z_m() + altitude_m),
-            carrot_z: p.z,
-        };
-        self.flying = true;
-        self.takeoff_at_s = self.now_s;
-        self.on_ground_since_s = None;
-        Ok(())
-    }
-
-    /// A SET_POSITION_TARGET_* after frame conversion.
-    pub fn set_guided_target(&mut self, target: GuidedTarget, view: &VehicleView) -> TargetOutcome {
-        let outcome = self.apply_target(&target, view);
-        self.last_target = Some(LastTarget {
-            received_s: self.now_s,
-            target,
-            outcome,
-        });
-        outcome
-    }
-
-    fn apply_target(&mut self, t: &GuidedTarget, view: &VehicleView) -> TargetOutcome {
-        if self.mode != CopterMode::Guided {
-            return TargetOutcome::NotInGuided;
-        }
-        if !self.armed {
-            return TargetOutcome::NotArmed;
-        }
-        if t.force {
-            return TargetOutcome::ForceNotSupported;
-        }
-        if t.position_enu_m.is_none()
-            && t.velocity_enu_mps.is_none()
-            && t.acceleration_enu_mps2.is_none()
-        {
-            return TargetOutcome::NoMotionFields;
-        }
-        if !self.flying {
-            return TargetOutcome::Landed;
-        }
-        let now = self.now_s;
-        // ModeGuided::set_yaw_state: yaw with its rate → AutoYaw ANGLE_RATE (the angle
-        // advances by the rate between targets, until GUID_TIMEOUT stops it); yaw alone →
-        // ANGLE_RATE with rate 0.
-        match (t.yaw_rad, t.yaw_rate_radps) {
-            (Some(y), Some(r)) => {
-                self.yaw = YawMode::Rate {
-                    yaw: wrap_pi(y),
-                    rate: r,
-                    updated_s: now,
-                }
-            }
-            (Some(y), None) => self.yaw = YawMode::Fixed(wrap_pi(y)),
-            (None, Some(r)) => {
-                let yaw = self.yaw_now(view);
-                self.yaw = YawMode::Rate {
-                    yaw,
-                    rate: r,
-                    updated_s: now,
-                }
-            }
-            (None, None) => {}
-        }
-        let acc = t.acceleration_enu_mps2.unwrap_or_else(Vector3::zeros);
-        self.guided = match (t.position_enu_m, t.velocity_enu_mps) {
-            (Some(p), v) => GuidedState::Position {
-                position: p,
-                velocity: v.unwrap_or_else(Vector3::zeros),
-                acceleration: acc,
-                updated_s: now,
-            },
-            (None, Some(v)) => GuidedState::Velocity {
-                velocity: v,
-                acceleration: acc,
-                updated_s: now,
-            },
-            (None, None) => GuidedState::Velocity {
-                velocity: view.velocity_enu_mps,
-                acceleration: acc,
-                updated_s: now,
-            },
-        };
-        TargetOutcome::Accepted
-    }
-
-    /// An ROI: the gimbal points at `roi_enu_m`; `vehicle` (the vehicle's ROI, not one
-    /// addressed to a mount) also turns the nose to it, as AutoYaw::set_roi does when the
-    /// mount has no pan axis (the sim's has none). The next target with a yaw takes the
-    /// yaw back (ModeGuided::set_yaw_state), as on ArduCopter.
-    pub fn set_roi(&mut self, roi_enu_m: Vector3<f64>, vehicle: bool) {
-        self.gimbal.set_target(GimbalTarget::Roi(roi_enu_m));
-        if vehicle {
-            let last = self.yaw_target();
-            self.yaw = YawMode::Roi { last };
-        }
-    }
-
-    /// MAV_CMD_DO_SET_ROI_NONE: a gimbal pointing at an ROI goes back to its default mode
-    /// (AP_Mount_Backend::clear_roi_target: only from GPS point; a MAVLink pitch target
-    /// stays); `vehicle` also ends a vehicle ROI (AutoYaw::set_roi of an empty location:
-    /// its default mode; the nose holds its heading here).
-    pub fn clear_roi(&mut self, view: &VehicleView, vehicle: bool) {
-        if matches!(self.gimbal.target(), GimbalTarget::Roi(_)) {
-            self.gimbal.set_target(GimbalTarget::Neutral);
-        }
-        if vehicle && matches!(self.yaw, YawMode::Roi { .. }) {
-            self.yaw = YawMode::Fixed(view.yaw_rad);
-        }
-    }
-
     /// GIMBAL_MANAGER_PITCHYAW / MOUNT_CONTROL: a fixed gimbal pitch, rad. AP_Mount only:
     /// the vehicle's yaw mode is left as it is (an ROI keeps the nose).
     pub fn set_gimbal_pitch(&mut self, pitch_rad: f64) {
         self.gimbal.set_target(GimbalTarget::Pitch(pitch_rad));
-    }
-
-    /// Whether the nose is pointed at an ROI (AutoYaw ROI).
-    pub fn yaw_is_roi(&self) -> bool {
-        matches!(self.yaw, YawMode::Roi { .. })
-    }
-
-    /// The yaw the autopilot is steering to, rad ENU.
-    pub fn yaw_target(&self) -> f64 {
-        match self.yaw {
-            YawMode::Fixed(y) | YawMode::Rate { yaw: y, .. } | YawMode::Roi { last: y } => y,
-        }
     }
 
     /// DO_DIGICAM_CONTROL / IMAGE_START_CAPTURE: one camera trigger.
@@ -730,17 +493,6 @@ impl Autopilot {
         self.battery.set_remaining_pct(pct);
         if pct >= self.settings.battery_low_pct {
             self.battery_warned = false;
-        }
-    }
-
-    fn yaw_now(&self, view: &VehicleView) -> f64 {
-        match self.yaw {
-            YawMode::Fixed(y) => y,
-            YawMode::Rate { yaw, .. } => yaw,
-            YawMode::Roi { last } => {
-                let _ = view;
-                last
-            }
         }
     }
 
@@ -794,15 +546,10 @@ impl Autopilot {
             return ControlCommand::Idle;
         }
         let yaw = self.yaw_now(view);
-        let yaw_rate = match self.yaw {
-            YawMode::Rate { rate, .. } => rate,
-            _ => 0.0,
-        };
+        let yaw_rate = self.yaw_rate_now();
         match self.mode {
             CopterMode::Guided => self.guided_command(dt_s, view, yaw, yaw_rate),
-            CopterMode::Loiter | CopterMode::Brake => {
-                ControlCommand::Track(TrackTarget::hold(self.stop_point, yaw))
-            }
+            CopterMode::Loiter | CopterMode::Brake => self.brake_loiter_command(yaw),
             CopterMode::Rtl => self.rtl_command(dt_s, view, yaw),
             CopterMode::Land => self.land_command(dt_s, yaw),
             _ => ControlCommand::Level {
@@ -811,546 +558,86 @@ impl Autopilot {
             },
         }
     }
-
-    fn update_yaw(&mut self, dt_s: f64, view: &VehicleView) {
-        let timeout = self.settings.guided_timeout_s;
-        let now = self.now_s;
-        match &mut self.yaw {
-            YawMode::Rate {
-                yaw,
-                rate,
-                updated_s,
-            } => {
-                if now - *updated_s > timeout {
-                    *rate = 0.0;
-                }
-                *yaw = wrap_pi(*yaw + *rate * dt_s);
-            }
-            YawMode::Roi { last } => {
-                if let Some(roi) = self.gimbal.roi_enu_m() {
-                    let d = roi - view.position_enu_m;
-                    if d.x.hypot(d.y) > 1.0 {
-                        *last = d.y.atan2(d.x);
-                    }
-                }
-            }
-            YawMode::Fixed(_) => {}
-        }
-    }
-
-    fn detect_landing(&mut self, view: &VehicleView) {
-        if !self.flying || self.now_s - self.takeoff_at_s < 2.0 {
-            self.on_ground_since_s = None;
-            return;
-        }
-        if !view.on_ground {
-            self.on_ground_since_s = None;
-            return;
-        }
-        let since = *self.on_ground_since_s.get_or_insert(self.now_s);
-        if self.now_s - since >= self.settings.landed_detect_s {
-            self.flying = false;
-            self.on_ground_since_s = None;
-            self.notice(Severity::Info, "Landed");
-            if matches!(self.mode, CopterMode::Land | CopterMode::Rtl) {
-                self.armed = false;
-                self.notice(Severity::Info, "Disarming motors");
-            } else {
-                self.armed_at_s = self.now_s;
-            }
-        }
-    }
-
-    fn guided_command(
-        &mut self,
-        dt_s: f64,
-        view: &VehicleView,
-        yaw: f64,
-        yaw_rate: f64,
-    ) -> ControlCommand {
-        let now = self.now_s;
-        let timeout = self.settings.guided_timeout_s;
-        let stop = self.stopping_point(view, self.settings.loiter_decel_mps2);
-        let speed = self.settings.takeoff_speed_mps.min(self.climb_max_mps);
-        let target = match &mut self.guided {
-            GuidedState::Hold { position } => TrackTarget::hold(*position, yaw),
-            GuidedState::Takeoff { goal, carrot_z } => {
-                *carrot_z = (*carrot_z + speed * dt_s).min(goal.z);
-                let climbing = *carrot_z < goal.z;
-                let t = TrackTarget {
-                    position_enu_m: Some(Vector3::new(goal.x, goal.y, *carrot_z)),
-                    velocity_enu_mps: Some(Vector3::new(
-                        0.0,
-                        0.0,
-                        if climbing { speed } else { 0.0 },
-                    )),
-                    acceleration_enu_mps2: Vector3::zeros(),
-                    yaw_rad: yaw,
-                    yaw_rate_radps: 0.0,
-                };
-                if (view.position_enu_m.z - goal.z).abs() < 0.1 {
-                    self.guided = GuidedState::Hold { position: *goal };
-                }
-                t
-            }
-            GuidedState::Position {
-                position,
-                velocity,
-                acceleration,
-                updated_s,
-            } => {
-                if now - *updated_s > timeout {
-                    *velocity = Vector3::zeros();
-                    *acceleration = Vector3::zeros();
-                }
-                // ArduPilot advances the position target with the feed-forward between updates.
-                *position += *velocity * dt_s + *acceleration * (0.5 * dt_s * dt_s);
-                *velocity += *acceleration * dt_s;
-                TrackTarget {
-                    position_enu_m: Some(*position),
-                    velocity_enu_mps: Some(*velocity),
-                    acceleration_enu_mps2: *acceleration,
-                    yaw_rad: yaw,
-                    yaw_rate_radps: yaw_rate,
-                }
-            }
-            GuidedState::Velocity {
-                velocity,
-                acceleration,
-                updated_s,
-            } => {
-                if now - *updated_s > timeout {
-                    self.guided = GuidedState::Hold { position: stop };
-                    self.notice(Severity::Info, "Guided velocity target timed out: stopping");
-                    TrackTarget::hold(stop, yaw)
-                } else {
-                    *velocity += *acceleration * dt_s;
-                    let (v, a) = (self.descent_max_mps, self.climb_max_mps);
-                    velocity.z = velocity.z.clamp(-v, a);
-                    TrackTarget {
-                        position_enu_m: None,
-                        velocity_enu_mps: Some(*velocity),
-                        acceleration_enu_mps2: *acceleration,
-                        yaw_rad: yaw,
-                        yaw_rate_radps: yaw_rate,
-                    }
-                }
-            }
-        };
-        ControlCommand::Track(target)
-    }
-
-    fn rtl_command(&mut self, dt_s: f64, view: &VehicleView, yaw: f64) -> ControlCommand {
-        let p = view.position_enu_m;
-        match &mut self.rtl {
-            RtlPhase::Climb { z_goal } => {
-                let goal = Vector3::new(self.stop_point.x, self.stop_point.y, *z_goal);
-                if (p.z - *z_goal).abs() < 0.5 {
-                    self.rtl = RtlPhase::Return { carrot: goal };
-                }
-                ControlCommand::Track(TrackTarget::hold(goal, yaw))
-            }
-            RtlPhase::Return { carrot } => {
-                let home = self.home_enu_m.unwrap_or_else(Vector3::zeros);
-                let to_home = Vector2::new(home.x - carrot.x, home.y - carrot.y);
-                let d = to_home.norm();
-                let step = self.settings.rtl_speed_mps * dt_s;
-                let (dir, vel) = if d > step {
-                    let u = to_home / d;
-                    (u * step, u * self.settings.rtl_speed_mps)
-                } else {
-                    (to_home, Vector2::zeros())
-                };
-                carrot.x += dir.x;
-                carrot.y += dir.y;
-                let c = *carrot;
-                if d <= step && Vector2::new(p.x - home.x, p.y - home.y).norm() < 1.0 {
-                    self.rtl = RtlPhase::Land;
-                    self.start_landing(Vector3::new(home.x, home.y, p.z));
-                }
-                ControlCommand::Track(TrackTarget {
-                    position_enu_m: Some(c),
-                    velocity_enu_mps: Some(Vector3::new(vel.x, vel.y, 0.0)),
-                    acceleration_enu_mps2: Vector3::zeros(),
-                    yaw_rad: yaw,
-                    yaw_rate_radps: 0.0,
-                })
-            }
-            RtlPhase::Land => self.land_command(dt_s, yaw),
-        }
-    }
-
-    fn land_command(&mut self, dt_s: f64, yaw: f64) -> ControlCommand {
-        let high = self.land_carrot_z > self.settings.land_alt_low_m;
-        let rate = if high {
-            self.settings.land_speed_high_mps
-        } else {
-            self.settings.land_speed_mps
-        }
-        .min(self.descent_max_mps);
-        if !self.gps_ok {
-            return ControlCommand::Level {
-                climb_rate_mps: -rate,
-                yaw_rad: yaw,
-            };
-        }
-        self.land_carrot_z = (self.land_carrot_z - rate * dt_s).max(-1.0);
-        ControlCommand::Track(TrackTarget {
-            position_enu_m: Some(Vector3::new(
-                self.land_hold.x,
-                self.land_hold.y,
-                self.land_carrot_z,
-            )),
-            velocity_enu_mps: Some(Vector3::new(0.0, 0.0, -rate)),
-            acceleration_enu_mps2: Vector3::zeros(),
-            yaw_rad: yaw,
-            yaw_rate_radps: 0.0,
-        })
-    }
 }
-
 #[cfg(test)]
 mod tests {
-    use super::super::controller::{Controller, ControllerGains};
-    use super::super::physics::{Environment, PhysicsSettings, RigidBody};
+    use super::test_bench::{Bench, airborne_at_10m, bench};
     use super::*;
-
-    const DT: f64 = 1.0 / 400.0;
-
-    /// Autopilot + controller + physics with a fake clock advanced in fixed steps.
-    struct Bench {
-        ap: Autopilot,
-        ctl: Controller,
-        body: RigidBody,
-        t: f64,
-        thrust: f64,
-    }
-
-    impl Bench {
-        fn new() -> Bench {
-            let v = Vehicle::iris_plus();
-            Bench {
-                ap: Autopilot::new(
-                    &v,
-                    AutopilotSettings::default(),
-                    BatterySettings::default(),
-                    100.0,
-                ),
-                ctl: Controller::new(&v, ControllerGains::default()),
-                body: RigidBody::new(
-                    &v,
-                    PhysicsSettings::default(),
-                    BodyState::at_rest(Vector3::zeros(), 0.0),
-                ),
-                t: 0.0,
-                thrust: 0.0,
-            }
-        }
-        fn view(&self) -> VehicleView {
-            VehicleView::of(self.body.state(), self.body.on_ground())
-        }
-        fn run(&mut self, seconds: f64) {
-            let n = (seconds / DT).round() as usize;
-            for _ in 0..n {
-                self.t += DT;
-                let view = self.view();
-                let cmd = self.ap.step(self.t, DT, &view, self.thrust);
-                let out = self.ctl.step(DT, self.body.state(), &cmd);
-                self.body
-                    .step(DT, &out.motor_thrust_n, &Environment::default());
-                self.thrust = self.body.state().motor_thrust_n.sum();
-            }
-        }
-        fn pos(&self) -> Vector3<f64> {
-            self.body.state().position_enu_m
-        }
-        fn airborne_at_10m() -> Bench {
-            let mut b = Bench::new();
-            b.ap.set_mode(CopterMode::Guided, &b.view()).unwrap();
-            b.ap.arm(false).unwrap();
-            let v = b.view();
-            b.ap.takeoff(10.0, &v).unwrap();
-            b.run(10.0);
-            b
-        }
-    }
-
-    #[test]
-    fn guided_takeoff_reaches_the_altitude_and_holds() {
-        let b = Bench::airborne_at_10m();
-        assert!(
-            (b.pos() - Vector3::new(0.0, 0.0, 10.0)).norm() < 0.15,
-            "{}",
-            b.pos()
-        );
-        assert!(b.ap.flying() && b.ap.armed());
-        assert_eq!(
-            b.ap.guided_position_target(),
-            Some(Vector3::new(0.0, 0.0, 10.0))
-        );
-    }
 
     #[test]
     fn disarmed_vehicle_stays_on_the_ground() {
-        let mut b = Bench::new();
+        let mut b = bench();
         b.run(5.0);
         assert_eq!(b.pos(), Vector3::zeros());
-        assert!(!b.ap.armed());
+        assert!(!b.autopilot.armed());
     }
 
     #[test]
     fn arming_checks_refuse_without_gps_and_with_low_battery() {
-        let mut b = Bench::new();
-        b.ap.set_mode(CopterMode::Guided, &b.view()).unwrap();
-        b.ap.set_gps(false);
+        let mut b = bench();
+        b.autopilot.set_mode(CopterMode::Guided, &b.view()).unwrap();
+        b.autopilot.set_gps(false);
         assert_eq!(
-            b.ap.arm(false),
+            b.autopilot.arm(false),
             Err(ArmRefusal::NoGpsFix {
                 mode: CopterMode::Guided
             })
         );
-        assert!(!b.ap.armed());
-        b.ap.set_gps(true);
-        b.ap.set_battery_pct(10.0);
+        assert!(!b.autopilot.armed());
+        b.autopilot.set_gps(true);
+        b.autopilot.set_battery_pct(10.0);
         assert!(matches!(
-            b.ap.arm(false),
+            b.autopilot.arm(false),
             Err(ArmRefusal::BatteryLow { .. })
         ));
-        assert!(!b.ap.armed());
-        b.ap.set_battery_pct(80.0);
-        assert_eq!(b.ap.arm(false), Ok(()));
-        assert!(b.ap.armed());
+        assert!(!b.autopilot.armed());
+        b.autopilot.set_battery_pct(80.0);
+        assert_eq!(b.autopilot.arm(false), Ok(()));
+        assert!(b.autopilot.armed());
         // Modes that are not armable.
-        let mut c = Bench::new();
-        c.ap.set_mode(CopterMode::Land, &c.view()).unwrap();
+        let mut c = bench();
+        c.autopilot.set_mode(CopterMode::Land, &c.view()).unwrap();
         assert_eq!(
-            c.ap.arm(false),
+            c.autopilot.arm(false),
             Err(ArmRefusal::ModeNotArmable {
                 mode: CopterMode::Land
             })
         );
         // STABILIZE does not need GPS.
-        let mut d = Bench::new();
-        d.ap.set_gps(false);
-        assert_eq!(d.ap.arm(false), Ok(()));
+        let mut d = bench();
+        d.autopilot.set_gps(false);
+        assert_eq!(d.autopilot.arm(false), Ok(()));
     }
 
     #[test]
     fn gps_modes_are_refused_without_gps() {
-        let mut b = Bench::new();
-        b.ap.set_gps(false);
+        let mut b = bench();
+        b.autopilot.set_gps(false);
         assert_eq!(
-            b.ap.set_mode(CopterMode::Guided, &b.view()),
+            b.autopilot.set_mode(CopterMode::Guided, &b.view()),
             Err(ModeRefusal::NeedsPosition {
                 mode: CopterMode::Guided
             })
         );
-        assert_eq!(b.ap.set_mode(CopterMode::Land, &b.view()), Ok(()));
+        assert_eq!(b.autopilot.set_mode(CopterMode::Land, &b.view()), Ok(()));
         assert!(matches!(
-            b.ap.set_mode(CopterMode::AltHold, &b.view()),
+            b.autopilot.set_mode(CopterMode::AltHold, &b.view()),
             Err(ModeRefusal::NotSimulated { .. })
         ));
     }
 
     #[test]
-    fn takeoff_needs_guided_and_armed() {
-        let mut b = Bench::new();
-        let v = b.view();
-        assert_eq!(
-            b.ap.takeoff(10.0, &v),
-            Err(TakeoffRefusal::NotGuided {
-                mode: CopterMode::Stabilize
-            })
-        );
-        b.ap.set_mode(CopterMode::Guided, &v).unwrap();
-        assert_eq!(b.ap.takeoff(10.0, &v), Err(TakeoffRefusal::NotArmed));
-        b.ap.arm(false).unwrap();
-        assert!(matches!(
-            b.ap.takeoff(-1.0, &v),
-            Err(TakeoffRefusal::BadAltitude { .. })
-        ));
-    }
-
-    #[test]
-    fn velocity_target_times_out_after_3_s_and_the_vehicle_stops() {
-        let mut b = Bench::airborne_at_10m();
-        let v = b.view();
-        let t = GuidedTarget {
-            velocity_enu_mps: Some(Vector3::new(2.0, 0.0, 0.0)),
-            ..GuidedTarget::default()
-        };
-        assert_eq!(b.ap.set_guided_target(t, &v), TargetOutcome::Accepted);
-        b.run(2.5);
-        let vx = b.body.state().velocity_enu_mps.x;
-        assert!(
-            (vx - 2.0).abs() < 0.2,
-            "still flying the target before the timeout: vx = {vx}"
-        );
-        b.run(4.0);
-        let s = b.body.state();
-        assert!(
-            s.velocity_enu_mps.norm() < 0.1,
-            "stopped after the timeout: {}",
-            s.velocity_enu_mps
-        );
-        let x_stopped = s.position_enu_m.x;
-        b.run(2.0);
-        assert!(
-            (b.pos().x - x_stopped).abs() < 0.05,
-            "holds where it stopped"
-        );
-        assert!(
-            x_stopped > 5.0 && x_stopped < 8.5,
-            "moved about 3 s × 2 m/s plus braking: {x_stopped}"
-        );
-    }
-
-    #[test]
-    fn position_targets_do_not_time_out_but_their_feed_forward_does() {
-        let mut b = Bench::airborne_at_10m();
-        let v = b.view();
-        let t = GuidedTarget {
-            position_enu_m: Some(Vector3::new(3.0, 4.0, 12.0)),
-            velocity_enu_mps: Some(Vector3::new(0.5, 0.0, 0.0)),
-            ..GuidedTarget::default()
-        };
-        assert_eq!(b.ap.set_guided_target(t, &v), TargetOutcome::Accepted);
-        b.run(15.0);
-        // Extrapolated with 0.5 m/s for 3 s, then the feed-forward is dropped and the
-        // position target stays.
-        let goal = Vector3::new(3.0 + 1.5, 4.0, 12.0);
-        assert!((b.pos() - goal).norm() < 0.1, "{} vs {goal}", b.pos());
-    }
-
-    #[test]
-    fn yaw_with_its_rate_advances_between_targets_until_the_guided_timeout() {
-        // ModeGuided::set_yaw_state(use_yaw, use_yaw_rate) → AutoYaw ANGLE_RATE: the yaw
-        // target moves on at the rate after the message (yaw_cd += rate · dt), and
-        // posvelaccel_control_run holds it after GUID_TIMEOUT (3 s) without a target.
-        let mut b = Bench::airborne_at_10m();
-        let v = b.view();
-        let t = GuidedTarget {
-            position_enu_m: Some(b.pos()),
-            yaw_rad: Some(0.0),
-            yaw_rate_radps: Some(0.2),
-            ..GuidedTarget::default()
-        };
-        assert_eq!(b.ap.set_guided_target(t, &v), TargetOutcome::Accepted);
-        b.run(1.0);
-        let after_1s = b.ap.yaw_target();
-        assert!((after_1s - 0.2).abs() < 0.01, "yaw target {after_1s}");
-        b.run(5.0);
-        let held = b.ap.yaw_target();
-        assert!(
-            (held - 0.6).abs() < 0.02,
-            "stops at GUID_TIMEOUT (3 s × 0.2 rad/s): {held}"
-        );
-        // Yaw alone: the angle, no rate.
-        let v = b.view();
-        let t = GuidedTarget {
-            position_enu_m: Some(b.pos()),
-            yaw_rad: Some(1.0),
-            ..GuidedTarget::default()
-        };
-        b.ap.set_guided_target(t, &v);
-        b.run(1.0);
-        assert!((b.ap.yaw_target() - 1.0).abs() < 1e-9);
-    }
-
-    #[test]
-    fn type_mask_outcomes() {
-        let mut b = Bench::new();
-        let v = b.view();
-        let t = GuidedTarget {
-            position_enu_m: Some(Vector3::new(1.0, 0.0, 5.0)),
-            ..GuidedTarget::default()
-        };
-        assert_eq!(b.ap.set_guided_target(t, &v), TargetOutcome::NotInGuided);
-        b.ap.set_mode(CopterMode::Guided, &v).unwrap();
-        assert_eq!(b.ap.set_guided_target(t, &v), TargetOutcome::NotArmed);
-        b.ap.arm(false).unwrap();
-        assert_eq!(b.ap.set_guided_target(t, &v), TargetOutcome::Landed);
-        assert_eq!(
-            b.ap.set_guided_target(GuidedTarget { force: true, ..t }, &v),
-            TargetOutcome::ForceNotSupported
-        );
-        assert_eq!(
-            b.ap.set_guided_target(
-                GuidedTarget {
-                    yaw_rad: Some(1.0),
-                    ..GuidedTarget::default()
-                },
-                &v
-            ),
-            TargetOutcome::NoMotionFields
-        );
-        assert_eq!(
-            b.ap.last_target().unwrap().outcome,
-            TargetOutcome::NoMotionFields
-        );
-    }
-
-    #[test]
-    fn land_descends_and_disarms_on_touchdown() {
-        let mut b = Bench::airborne_at_10m();
-        b.ap.set_mode(CopterMode::Land, &b.view()).unwrap();
-        b.run(30.0);
-        assert_eq!(b.pos().z, 0.0);
-        assert!(!b.ap.armed() && !b.ap.flying());
-    }
-
-    #[test]
-    fn rtl_climbs_returns_and_lands_at_home() {
-        let mut b = Bench::airborne_at_10m();
-        let v = b.view();
-        b.ap.set_guided_target(
-            GuidedTarget {
-                position_enu_m: Some(Vector3::new(20.0, 10.0, 10.0)),
-                ..GuidedTarget::default()
-            },
-            &v,
-        );
-        b.run(15.0);
-        b.ap.set_mode(CopterMode::Rtl, &b.view()).unwrap();
-        let mut max_z: f64 = 0.0;
-        for _ in 0..60 {
-            b.run(1.0);
-            max_z = max_z.max(b.pos().z);
-        }
-        assert!(max_z > 14.5, "climbed to RTL_ALT: {max_z}");
-        assert!(b.pos().norm() < 0.5, "landed at home: {}", b.pos());
-        assert!(!b.ap.armed());
-    }
-
-    #[test]
-    fn brake_stops_a_moving_vehicle_quickly() {
-        let mut b = Bench::airborne_at_10m();
-        let v = b.view();
-        b.ap.set_guided_target(
-            GuidedTarget {
-                velocity_enu_mps: Some(Vector3::new(5.0, 0.0, 0.0)),
-                ..GuidedTarget::default()
-            },
-            &v,
-        );
-        b.run(2.5);
-        b.ap.set_mode(CopterMode::Brake, &b.view()).unwrap();
-        b.run(5.0);
-        assert!(b.body.state().velocity_enu_mps.norm() < 0.1);
-        assert_eq!(b.ap.mode(), CopterMode::Brake);
-    }
-
-    #[test]
     fn gps_loss_in_flight_lands() {
-        let mut b = Bench::airborne_at_10m();
-        b.ap.set_gps(false);
+        let mut b = airborne_at_10m();
+        b.autopilot.set_gps(false);
         b.run(0.1);
-        assert_eq!(b.ap.mode(), CopterMode::Land);
+        assert_eq!(b.autopilot.mode(), CopterMode::Land);
         b.run(30.0);
         assert_eq!(b.pos().z, 0.0);
-        assert!(!b.ap.armed());
+        assert!(!b.autopilot.armed());
         assert!(
-            b.ap.take_notices()
+            b.autopilot
+                .take_notices()
                 .iter()
                 .any(|n| n.text.contains("EKF failsafe"))
         );
@@ -1358,32 +645,18 @@ mod tests {
 
     #[test]
     fn auto_disarm_when_not_taking_off() {
-        let mut b = Bench::new();
-        b.ap.arm(false).unwrap();
+        let mut b = bench();
+        b.autopilot.arm(false).unwrap();
         b.run(9.0);
-        assert!(b.ap.armed());
+        assert!(b.autopilot.armed());
         b.run(2.0);
-        assert!(!b.ap.armed());
-    }
-
-    #[test]
-    fn roi_points_the_nose_and_the_gimbal() {
-        let mut b = Bench::airborne_at_10m();
-        b.ap.set_roi(Vector3::new(0.0, 10.0, 0.0), true);
-        b.run(5.0);
-        let yaw = b.body.state().yaw_rad();
-        assert!(
-            (wrap_pi(yaw - std::f64::consts::FRAC_PI_2)).abs() < 0.02,
-            "yaw {yaw}"
-        );
-        assert!((b.ap.gimbal().pitch_rad() + std::f64::consts::FRAC_PI_4).abs() < 0.02);
-        assert_eq!(b.ap.trigger_camera(), 1);
+        assert!(!b.autopilot.armed());
     }
 
     #[test]
     fn battery_drains_while_flying() {
-        let b = Bench::airborne_at_10m();
-        let pct = b.ap.battery().remaining_pct();
+        let b = airborne_at_10m();
+        let pct = b.autopilot.battery().remaining_pct();
         assert!(pct < 100.0 && pct > 98.0, "{pct}");
     }
 }
