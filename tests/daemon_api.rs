@@ -419,6 +419,89 @@ fn a_job_past_its_time_limit_is_ended_and_the_daemon_stays_responsive() {
     assert_eq!(s["jobs"]["by_state"]["timed_out"], 2, "{s}");
 }
 
+/// The pids of `pid`'s children (Linux: every thread's `children` list).
+fn children_of(pid: u32) -> Vec<u32> {
+    let mut out = vec![];
+    let Ok(tasks) = std::fs::read_dir(format!("/proc/{pid}/task")) else {
+        return out;
+    };
+    for t in tasks.flatten() {
+        if let Ok(c) = std::fs::read_to_string(t.path().join("children")) {
+            out.extend(c.split_whitespace().filter_map(|p| p.parse::<u32>().ok()));
+        }
+    }
+    out
+}
+
+/// Whether `pid` is still a live process (a zombie counts as gone).
+fn alive(pid: u32) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat")).is_ok_and(|s| {
+        !s.rsplit(')')
+            .next()
+            .unwrap_or("")
+            .trim_start()
+            .starts_with('Z')
+    })
+}
+
+#[test]
+fn a_planner_does_not_outlive_a_daemon_killed_with_sigkill() {
+    // systemd's final stop, the OOM killer or a crash: the daemon drops nothing, so
+    // kill_on_drop cannot end its planners; the parent-death signal does.
+    let dir = test_dir("orphan");
+    write_config(&dir, "");
+    let mut d = Daemon::start(&dir);
+    d.req(
+        "POST",
+        "/scenes?name=shed-coarse",
+        Some(SHED_OBJ.as_bytes()),
+    );
+    let big = SHED_SCAN
+        .replace("\"grid_spacing_m\": 4.0", "\"grid_spacing_m\": 1.0")
+        .replace(
+            "[-12, -12, 0], \"max\": [12, 12, 16]",
+            "[-40, -40, 0], \"max\": [40, 40, 30]",
+        )
+        .replace("\"root\": [-12, -12, 16]", "\"root\": [-40, -40, 30]")
+        .replace("\"distance_m\": 160", "\"distance_m\": 1500");
+    let m = d.req("POST", "/missions", Some(big.as_bytes()));
+    assert_eq!(m.status, 201, "{}", m.text());
+    let id = m.json()["id"].as_str().unwrap().to_string();
+    let job = d
+        .req(
+            "POST",
+            &format!("/missions/{id}/plan"),
+            Some(br#"{"compare": true}"#),
+        )
+        .json();
+    let daemon = d.child.id();
+    let start = std::time::Instant::now();
+    let is_planner = |p: &u32| {
+        std::fs::read(format!("/proc/{p}/cmdline"))
+            .is_ok_and(|c| c.split(|&b| b == 0).nth(1) == Some(b"plan".as_slice()))
+    };
+    let planners = loop {
+        let c: Vec<u32> = children_of(daemon).into_iter().filter(is_planner).collect();
+        if !c.is_empty() {
+            break c;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "the job never started a planner: {job}"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    d.kill();
+    let start = std::time::Instant::now();
+    while planners.iter().any(|&p| alive(p)) {
+        assert!(
+            start.elapsed() < Duration::from_secs(30),
+            "planner {planners:?} still running after the daemon was killed"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
 #[test]
 fn kill_9_during_uploads_keeps_every_acknowledged_mission_and_no_partial_one() {
     let dir = test_dir("kill9");

@@ -693,16 +693,37 @@ fn prune(inner: &mut Inner) {
     }
 }
 
-/// Pins the child to the cores not reserved for the flight path, lowers its priority and
-/// bounds its address space.
+/// Pins the child to the cores not reserved for the flight path, lowers its priority,
+/// bounds its address space, and has it killed when the daemon dies.
+///
+/// `kill_on_drop` ends a child when the daemon drops it, but a daemon killed by SIGKILL
+/// (systemd's final stop, the OOM killer, a crash) drops nothing: its planners would run on
+/// as orphans, on the planning cores, for as long as their missions take. The kernel's
+/// parent-death signal (PR_SET_PDEATHSIG) kills them instead. It fires when the *thread*
+/// that forked ends: the fork happens in `cmd.spawn()` on a tokio worker thread, which
+/// lives as long as the runtime (never spawn from a `spawn_blocking` thread, which ends
+/// after 10 s idle).
 fn confine(cmd: &mut tokio::process::Command, reserved_cores: usize, max_memory_bytes: u64) {
-    // The affinity mask is computed here, before the fork: only system calls run in the
-    // child between fork and exec.
+    // The affinity mask and our pid are computed here, before the fork: only system calls
+    // run in the child between fork and exec.
     let mask = planner_cpus(reserved_cores);
-    // SAFETY: the closure calls only async-signal-safe system calls (sched_setaffinity,
-    // setpriority, setrlimit) on values computed before the fork; it allocates nothing.
+    let daemon = std::process::id() as libc::pid_t;
+    // SAFETY: the closure calls only async-signal-safe system calls (prctl, getppid,
+    // _exit, sched_setaffinity, setpriority, setrlimit) on values computed before the
+    // fork; it allocates nothing.
     unsafe {
         cmd.pre_exec(move || {
+            libc::prctl(
+                libc::PR_SET_PDEATHSIG,
+                libc::SIGKILL as libc::c_ulong,
+                0,
+                0,
+                0,
+            );
+            if libc::getppid() != daemon {
+                // The daemon died before the signal was armed.
+                libc::_exit(1);
+            }
             if let Some(set) = &mask {
                 libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), set);
             }
