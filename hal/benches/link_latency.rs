@@ -88,6 +88,7 @@ fn main() {
         engage.session_id = 1;
         commands.send_copy(engage).unwrap();
         let deadline = monotonic_now_ns() + 500_000_000;
+        let mut last = None;
         while monotonic_now_ns() < deadline {
             while let Ok(Some(s)) = states.receive() {
                 if s.payload().command(id).map(|r| r.outcome)
@@ -95,10 +96,15 @@ fn main() {
                 {
                     break 'engage;
                 }
+                last = Some(*s.payload());
             }
             std::thread::sleep(Duration::from_millis(10));
         }
-        assert!(id < 60, "the link never accepted the engage");
+        assert!(
+            id < 60,
+            "the link never accepted the engage (autopilot received {} datagrams): {last:?}",
+            autopilot.datagrams()
+        );
     }
     let mut e2e = Vec::with_capacity(samples);
     let mut seq = 0u64;

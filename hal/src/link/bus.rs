@@ -33,8 +33,50 @@ fn err(what: &'static str, service: &str, e: impl std::fmt::Debug) -> BusError {
 /// A pub-sub service of the link, the same settings everywhere.
 pub type Service<T> = PortFactory<ipc::Service, T, ()>;
 
-/// A node for this process. Dead nodes of crashed processes are cleaned up first.
+/// Where iceoryx2's POSIX shared memory lives (Linux), and the prefix of its segments
+/// (iceoryx2's default `global.prefix`; no config file is used).
+const SHM_DIR: &str = "/dev/shm";
+const SHM_PREFIX: &str = "iox2_";
+
+/// A segment still empty this long was abandoned, s: creating one takes microseconds
+/// between `shm_open` and `ftruncate`.
+const ABANDONED_AFTER_S: f64 = 1.0;
+
+/// Removes the empty dynamic-config segments (`iox2_*.dynamic`, 0 bytes, older than
+/// [`ABANDONED_AFTER_S`]) of processes killed between creating and sizing them, and
+/// returns how many. iceoryx2 0.10 waits for such a segment forever
+/// (`posix_shared_memory::Builder::open_impl` retries `MappingSizeIsZero` with no
+/// timeout), so the dead-node cleanup in [`node`], and with it the start of the link or
+/// the daemon, would hang after one SIGKILL at the wrong moment.
+pub fn remove_abandoned_segments(dir: &std::path::Path) -> usize {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return 0;
+    };
+    let mut removed = 0;
+    for e in entries.flatten() {
+        let name = e.file_name();
+        let name = name.to_string_lossy();
+        if !(name.starts_with(SHM_PREFIX) && name.ends_with(".dynamic")) {
+            continue;
+        }
+        let Ok(meta) = e.metadata() else { continue };
+        let old = meta
+            .modified()
+            .ok()
+            .and_then(|m| m.elapsed().ok())
+            .is_some_and(|age| age.as_secs_f64() > ABANDONED_AFTER_S);
+        if meta.len() == 0 && old && std::fs::remove_file(e.path()).is_ok() {
+            tracing::warn!(segment = %name, "removed an abandoned empty iceoryx2 segment");
+            removed += 1;
+        }
+    }
+    removed
+}
+
+/// A node for this process. Dead nodes of crashed processes are cleaned up first
+/// (abandoned empty segments before them, see [`remove_abandoned_segments`]).
 pub fn node() -> Result<Node<ipc::Service>, BusError> {
+    remove_abandoned_segments(std::path::Path::new(SHM_DIR));
     let _ = Node::<ipc::Service>::list(Config::global_config(), |state| {
         if let NodeState::Dead(view) = state {
             let _ = view.try_remove_stale_resources();
@@ -89,4 +131,35 @@ pub fn link_command_service(
     instance: &str,
 ) -> Result<Service<LinkCommand>, BusError> {
     open(node, &link_command_service_name(instance), 0, 8)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::time::{Duration, SystemTime};
+
+    #[test]
+    fn only_old_empty_dynamic_segments_are_removed() {
+        let dir = std::env::temp_dir().join(format!("flightd-shm-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = |name: &str, bytes: &[u8], age_s: u64| {
+            let p = dir.join(name);
+            std::fs::write(&p, bytes).unwrap();
+            let f = std::fs::File::options().write(true).open(&p).unwrap();
+            f.set_modified(SystemTime::now() - Duration::from_secs(age_s))
+                .unwrap();
+            p
+        };
+        let abandoned = file("iox2_abc_123.dynamic", b"", 5);
+        let creating = file("iox2_abc_456.dynamic", b"", 0);
+        let sized = file("iox2_abc_789.dynamic", b"data", 5);
+        let other = file("iox2_abc_node.0_10_0.global_mgmt", b"", 5);
+        let foreign = file("other_abc.dynamic", b"", 5);
+        assert_eq!(remove_abandoned_segments(&dir), 1);
+        assert!(!abandoned.exists());
+        for kept in [&creating, &sized, &other, &foreign] {
+            assert!(kept.exists(), "{} was removed", kept.display());
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }
