@@ -353,6 +353,19 @@ fn bad_uploads_are_refused_with_the_path_and_change_nothing() {
     assert_eq!(listing(&d), before, "refused uploads change nothing");
 }
 
+/// The shed scan over a wide flight region at a fine grid: with the baselines, far more
+/// than a second of planning.
+fn long_scan() -> String {
+    SHED_SCAN
+        .replace("\"grid_spacing_m\": 4.0", "\"grid_spacing_m\": 1.0")
+        .replace(
+            "[-12, -12, 0], \"max\": [12, 12, 16]",
+            "[-40, -40, 0], \"max\": [40, 40, 30]",
+        )
+        .replace("\"root\": [-12, -12, 16]", "\"root\": [-40, -40, 30]")
+        .replace("\"distance_m\": 160", "\"distance_m\": 1500")
+}
+
 #[test]
 fn a_job_past_its_time_limit_is_ended_and_the_daemon_stays_responsive() {
     let dir = test_dir("limit");
@@ -363,16 +376,7 @@ fn a_job_past_its_time_limit_is_ended_and_the_daemon_stays_responsive() {
         "/scenes?name=shed-coarse",
         Some(SHED_OBJ.as_bytes()),
     );
-    // A scan with the baselines over a wide flight region at a fine grid takes far more
-    // than a second of planning.
-    let big = SHED_SCAN
-        .replace("\"grid_spacing_m\": 4.0", "\"grid_spacing_m\": 1.0")
-        .replace(
-            "[-12, -12, 0], \"max\": [12, 12, 16]",
-            "[-40, -40, 0], \"max\": [40, 40, 30]",
-        )
-        .replace("\"root\": [-12, -12, 16]", "\"root\": [-40, -40, 30]")
-        .replace("\"distance_m\": 160", "\"distance_m\": 1500");
+    let big = long_scan();
     let m = d.req("POST", "/missions", Some(big.as_bytes()));
     assert_eq!(m.status, 201, "{}", m.text());
     let id = m.json()["id"].as_str().unwrap().to_string();
@@ -456,14 +460,7 @@ fn a_planner_does_not_outlive_a_daemon_killed_with_sigkill() {
         "/scenes?name=shed-coarse",
         Some(SHED_OBJ.as_bytes()),
     );
-    let big = SHED_SCAN
-        .replace("\"grid_spacing_m\": 4.0", "\"grid_spacing_m\": 1.0")
-        .replace(
-            "[-12, -12, 0], \"max\": [12, 12, 16]",
-            "[-40, -40, 0], \"max\": [40, 40, 30]",
-        )
-        .replace("\"root\": [-12, -12, 16]", "\"root\": [-40, -40, 30]")
-        .replace("\"distance_m\": 160", "\"distance_m\": 1500");
+    let big = long_scan();
     let m = d.req("POST", "/missions", Some(big.as_bytes()));
     assert_eq!(m.status, 201, "{}", m.text());
     let id = m.json()["id"].as_str().unwrap().to_string();

@@ -33,22 +33,23 @@ fn err(what: &'static str, service: &str, e: impl std::fmt::Debug) -> BusError {
 /// A pub-sub service of the link, the same settings everywhere.
 pub type Service<T> = PortFactory<ipc::Service, T, ()>;
 
-/// Where iceoryx2's POSIX shared memory lives (Linux), and the prefix of its segments
-/// (iceoryx2's default `global.prefix`; no config file is used).
+/// Where iceoryx2's POSIX shared memory lives (Linux).
 const SHM_DIR: &str = "/dev/shm";
-const SHM_PREFIX: &str = "iox2_";
 
 /// A segment still empty this long was abandoned, s: creating one takes microseconds
 /// between `shm_open` and `ftruncate`.
 const ABANDONED_AFTER_S: f64 = 1.0;
 
-/// Removes the empty dynamic-config segments (`iox2_*.dynamic`, 0 bytes, older than
-/// [`ABANDONED_AFTER_S`]) of processes killed between creating and sizing them, and
-/// returns how many. iceoryx2 0.10 waits for such a segment forever
+/// Removes the empty segments (0 bytes, older than [`ABANDONED_AFTER_S`], named with
+/// iceoryx2's `prefix`, `iox2_` by default) of processes killed between creating and
+/// sizing them, and returns how many. iceoryx2 0.10 waits for such a segment forever
 /// (`posix_shared_memory::Builder::open_impl` retries `MappingSizeIsZero` with no
-/// timeout), so the dead-node cleanup in [`node`], and with it the start of the link or
-/// the daemon, would hang after one SIGKILL at the wrong moment.
-pub fn remove_abandoned_segments(dir: &std::path::Path) -> usize {
+/// timeout; iceoryx2 itself never leaves a live segment empty: `create` truncates it
+/// right after `shm_open`), so the dead-node cleanup in [`node`], and with it the start
+/// of the link or the daemon, would hang after one SIGKILL at the wrong moment. The same
+/// wait can hit a running process opening a connection segment; the link's systemd
+/// watchdog restarts a loop that hangs there, and this sweep then clears it.
+pub fn remove_abandoned_segments(dir: &std::path::Path, prefix: &str) -> usize {
     let Ok(entries) = std::fs::read_dir(dir) else {
         return 0;
     };
@@ -56,7 +57,7 @@ pub fn remove_abandoned_segments(dir: &std::path::Path) -> usize {
     for e in entries.flatten() {
         let name = e.file_name();
         let name = name.to_string_lossy();
-        if !(name.starts_with(SHM_PREFIX) && name.ends_with(".dynamic")) {
+        if !name.starts_with(prefix) {
             continue;
         }
         let Ok(meta) = e.metadata() else { continue };
@@ -76,7 +77,8 @@ pub fn remove_abandoned_segments(dir: &std::path::Path) -> usize {
 /// A node for this process. Dead nodes of crashed processes are cleaned up first
 /// (abandoned empty segments before them, see [`remove_abandoned_segments`]).
 pub fn node() -> Result<Node<ipc::Service>, BusError> {
-    remove_abandoned_segments(std::path::Path::new(SHM_DIR));
+    let prefix = Config::global_config().global.prefix.as_str().to_string();
+    remove_abandoned_segments(std::path::Path::new(SHM_DIR), &prefix);
     let _ = Node::<ipc::Service>::list(Config::global_config(), |state| {
         if let NodeState::Dead(view) = state {
             let _ = view.try_remove_stale_resources();
@@ -153,11 +155,12 @@ mod tests {
         let abandoned = file("iox2_abc_123.dynamic", b"", 5);
         let creating = file("iox2_abc_456.dynamic", b"", 0);
         let sized = file("iox2_abc_789.dynamic", b"data", 5);
-        let other = file("iox2_abc_node.0_10_0.global_mgmt", b"", 5);
+        let connection = file("iox2_abc_321.connection", b"", 5);
+        let sized_mgmt = file("iox2_abc_node.0_10_0.global_mgmt", b"0123", 5);
         let foreign = file("other_abc.dynamic", b"", 5);
-        assert_eq!(remove_abandoned_segments(&dir), 1);
-        assert!(!abandoned.exists());
-        for kept in [&creating, &sized, &other, &foreign] {
+        assert_eq!(remove_abandoned_segments(&dir, "iox2_"), 2);
+        assert!(!abandoned.exists() && !connection.exists());
+        for kept in [&creating, &sized, &sized_mgmt, &foreign] {
             assert!(kept.exists(), "{} was removed", kept.display());
         }
         std::fs::remove_dir_all(&dir).unwrap();

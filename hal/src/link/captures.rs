@@ -62,6 +62,19 @@ impl Captures {
         self.seen = 0;
     }
 
+    /// The autopilot changed (a `udpin` pin that moved): the captures owed and in flight
+    /// are failed, none is sent to the new vehicle.
+    pub fn abandon(&mut self) {
+        self.counts.failed = self
+            .counts
+            .failed
+            .saturating_add(self.owed)
+            .saturating_add(self.len as u64);
+        self.owed = 0;
+        self.len = 0;
+        self.seen = 0;
+    }
+
     /// The trigger count of an accepted setpoint of the session: what it adds is owed.
     pub fn on_setpoint(&mut self, trigger_count: u64) {
         if trigger_count > self.seen {
@@ -215,5 +228,18 @@ mod tests {
         c.on_setpoint(1);
         assert_eq!(c.counts().requested, 5);
         assert_eq!(c.seen(), 1);
+    }
+
+    #[test]
+    fn abandoned_captures_are_failed_and_never_sent() {
+        let mut c = Captures::new(1.0);
+        c.start_session();
+        c.on_setpoint(3);
+        assert!(c.take_due(0.0)); // one in flight, two owed
+        c.abandon();
+        assert_eq!(c.counts().failed, 3);
+        assert_eq!(c.owed(), 0);
+        assert!(!c.take_due(0.1));
+        assert!(!c.on_ack(true), "no capture waits for an ACK");
     }
 }

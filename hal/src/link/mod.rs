@@ -564,6 +564,7 @@ impl Link {
         }
         let _ = self.writer.release_gimbal(); // the new peer's gimbal was never ours
         self.roi_sent = false;
+        self.captures.abandon();
         self.latest = None;
         self.admitted_session = None;
         self.first_of_session = true;
@@ -861,6 +862,9 @@ impl Link {
     /// Step: telemetry and acknowledgements from the receive thread.
     fn receive_telemetry(&mut self, now: f64, rx: &Receiver<Frame>) {
         while let Ok(f) = rx.try_recv() {
+            // A move of the pin counted while this step runs is acted on before the new
+            // peer's first frame (the receive thread counts it before queueing any).
+            self.follow_peer_moves(now);
             self.on_frame(now, f.header, &f.msg, f.ack_target);
         }
     }

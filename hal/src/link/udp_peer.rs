@@ -262,12 +262,17 @@ impl PinnedUdp {
             match r {
                 Ok(raw) => {
                     if !accepted && self.pins(&raw) {
+                        // A move is counted before the new peer is stored: a sender that
+                        // sees the new peer (Acquire) then sees the move unacknowledged
+                        // and sends nothing until the link has forgotten the old one.
+                        if pinned.is_some() {
+                            self.counters.repins.fetch_add(1, Ordering::Release);
+                        }
                         self.peer.store(from);
                         accepted = true;
                         match pinned {
                             None => tracing::info!(peer = %from, "udpin: autopilot peer pinned"),
                             Some(old) => {
-                                self.counters.repins.fetch_add(1, Ordering::Release);
                                 tracing::warn!(
                                     peer = %from,
                                     old = %old,
