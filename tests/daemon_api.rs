@@ -353,6 +353,18 @@ fn bad_uploads_are_refused_with_the_path_and_change_nothing() {
     assert_eq!(listing(&d), before, "refused uploads change nothing");
 }
 
+/// Stores the shed scene and [`long_scan`] in `d`; the mission's id.
+fn store_long_scan(d: &Daemon) -> String {
+    d.req(
+        "POST",
+        "/scenes?name=shed-coarse",
+        Some(SHED_OBJ.as_bytes()),
+    );
+    let m = d.req("POST", "/missions", Some(long_scan().as_bytes()));
+    assert_eq!(m.status, 201, "{}", m.text());
+    m.json()["id"].as_str().unwrap().to_string()
+}
+
 /// The shed scan over a wide flight region at a fine grid: with the baselines, far more
 /// than a second of planning.
 fn long_scan() -> String {
@@ -371,15 +383,7 @@ fn a_job_past_its_time_limit_is_ended_and_the_daemon_stays_responsive() {
     let dir = test_dir("limit");
     write_config(&dir, "[planner]\ntime_limit_s = 1\nmax_jobs = 2\n");
     let d = Daemon::start(&dir);
-    d.req(
-        "POST",
-        "/scenes?name=shed-coarse",
-        Some(SHED_OBJ.as_bytes()),
-    );
-    let big = long_scan();
-    let m = d.req("POST", "/missions", Some(big.as_bytes()));
-    assert_eq!(m.status, 201, "{}", m.text());
-    let id = m.json()["id"].as_str().unwrap().to_string();
+    let id = store_long_scan(&d);
     let a = d
         .req(
             "POST",
@@ -455,15 +459,7 @@ fn a_planner_does_not_outlive_a_daemon_killed_with_sigkill() {
     let dir = test_dir("orphan");
     write_config(&dir, "");
     let mut d = Daemon::start(&dir);
-    d.req(
-        "POST",
-        "/scenes?name=shed-coarse",
-        Some(SHED_OBJ.as_bytes()),
-    );
-    let big = long_scan();
-    let m = d.req("POST", "/missions", Some(big.as_bytes()));
-    assert_eq!(m.status, 201, "{}", m.text());
-    let id = m.json()["id"].as_str().unwrap().to_string();
+    let id = store_long_scan(&d);
     let job = d
         .req(
             "POST",

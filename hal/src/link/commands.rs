@@ -152,6 +152,15 @@ pub fn command_long(
     c
 }
 
+/// Which waiting commands [`Commands::cancel`] ends.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Which {
+    /// The mode commands (DO_SET_MODE).
+    Modes,
+    /// Every command.
+    All,
+}
+
 impl Commands {
     /// An empty table addressing the autopilot (`target_system`, `target_component`).
     pub fn new(config: CommandConfig, target_system: u8, target_component: u8) -> Self {
@@ -191,37 +200,26 @@ impl Commands {
         }
     }
 
-    /// Cancels the mode commands still waiting (the pilot took over): reported as
-    /// superseded, never re-sent.
-    pub fn cancel_mode_commands(&mut self, finished: &mut dyn FnMut(Finished)) {
+    /// Cancels the commands still waiting — only the mode commands (`Which::Modes`: the
+    /// pilot took over) or all of them (`Which::All`: the autopilot at the other end
+    /// changed): reported as superseded, never re-sent.
+    pub fn cancel(&mut self, which: Which, finished: &mut dyn FnMut(Finished)) {
         for slot in self.slots.iter_mut() {
             let Some(f) = slot else { continue };
-            if matches!(f.request, CommandRequest::SetMode(_)) {
-                finished(Finished {
-                    id: f.id,
-                    request: f.request,
-                    outcome: CommandOutcome::Superseded,
-                    result: None,
-                });
-                *slot = None;
+            if which == Which::Modes && !matches!(f.request, CommandRequest::SetMode(_)) {
+                continue;
             }
+            finished(Finished {
+                id: f.id,
+                request: f.request,
+                outcome: CommandOutcome::Superseded,
+                result: None,
+            });
+            *slot = None;
         }
-    }
-
-    /// Cancels every command still waiting (the autopilot at the other end changed):
-    /// reported as superseded, never re-sent.
-    pub fn cancel_all(&mut self, finished: &mut dyn FnMut(Finished)) {
-        for slot in self.slots.iter_mut() {
-            if let Some(f) = slot.take() {
-                finished(Finished {
-                    id: f.id,
-                    request: f.request,
-                    outcome: CommandOutcome::Superseded,
-                    result: None,
-                });
-            }
+        if which == Which::All {
+            self.mode = None;
         }
-        self.mode = None;
     }
 
     /// Changes the autopilot address (learned from its heartbeat).
@@ -581,7 +579,7 @@ mod tests {
         t.start(1.0, 6, CommandRequest::Arm, true, &mut |_| {})
             .unwrap();
         let mut cancelled = vec![];
-        t.cancel_mode_commands(&mut |f| cancelled.push((f.id, f.outcome)));
+        t.cancel(Which::Modes, &mut |f| cancelled.push((f.id, f.outcome)));
         assert_eq!(cancelled, vec![(5, CommandOutcome::Superseded)]);
         assert_eq!(t.in_flight(), 1, "arm still waits");
     }

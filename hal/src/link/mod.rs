@@ -553,15 +553,7 @@ impl Link {
         self.safety.forget_autopilot(now);
         self.state = VehicleState::default();
         self.autopilot_identity = None;
-        let mut done = [None; commands::MAX_IN_FLIGHT];
-        let mut n = 0;
-        self.commands.cancel_all(&mut |f| {
-            done[n] = Some(f);
-            n += 1;
-        });
-        for f in done.into_iter().flatten() {
-            self.report(f);
-        }
+        self.cancel_commands(commands::Which::All);
         let _ = self.writer.release_gimbal(); // the new peer's gimbal was never ours
         self.roi_sent = false;
         self.captures.abandon();
@@ -575,6 +567,19 @@ impl Link {
         self.peer_counters
             .repins_acknowledged
             .store(moves, Ordering::Release);
+    }
+
+    /// Cancels `which` waiting commands and reports each (on the stack: no allocation).
+    fn cancel_commands(&mut self, which: commands::Which) {
+        let mut done = [None; commands::MAX_IN_FLIGHT];
+        let mut n = 0;
+        self.commands.cancel(which, &mut |f| {
+            done[n] = Some(f);
+            n += 1;
+        });
+        for f in done.into_iter().flatten() {
+            self.report(f);
+        }
     }
 
     fn send_command(&mut self, now: f64, c: &COMMAND_LONG_DATA) {
@@ -1034,15 +1039,7 @@ impl Link {
 
         let request = self.request.take();
         if o.events.pilot_override {
-            let mut done = [None; commands::MAX_IN_FLIGHT];
-            let mut n = 0;
-            self.commands.cancel_mode_commands(&mut |f| {
-                done[n] = Some(f);
-                n += 1;
-            });
-            for f in done.into_iter().flatten() {
-                self.report(f);
-            }
+            self.cancel_commands(commands::Which::Modes);
         }
         if (o.events.released || o.events.pilot_override || o.events.brake) && self.roi_sent {
             self.clear_roi(now);
