@@ -8,12 +8,15 @@
 //! Run: `cargo bench -p hal --bench link_latency` (LINK_BENCH_SAMPLES, default 1000, at
 //! 50 Hz like the follower).
 
+#[path = "../tests/support/daemon_ports.rs"]
+mod daemon_ports;
 #[path = "../tests/support/fake_copter.rs"]
 mod fake_copter;
 
+use daemon_ports::DaemonPorts;
 use fake_copter::{FakeCopter, FakeCopterConfig, HOME};
 use hal::link::connection::Endpoint;
-use hal::link::{LatencyRecorder, LinkConfig, bus, run};
+use hal::link::{LatencyRecorder, LinkConfig, run};
 use hal::msg::{CommandKind, CommandOutcome, LinkCommand, Setpoint, monotonic_now_ns};
 use std::net::UdpSocket;
 use std::sync::Arc;
@@ -64,23 +67,9 @@ fn main() {
     let link_stop = stop.clone();
     let link = std::thread::spawn(move || run(config, link_stop).unwrap());
 
-    let node = bus::node().unwrap();
-    let publisher = bus::setpoint_service(&node, &instance)
-        .unwrap()
-        .publisher_builder()
-        .create()
-        .unwrap();
+    let ports = DaemonPorts::open(&instance);
+    let (publisher, commands, states) = (&ports.setpoints, &ports.commands, &ports.states);
     // Engage session 1 (retried until the link has the fake autopilot's telemetry).
-    let commands = bus::link_command_service(&node, &instance)
-        .unwrap()
-        .publisher_builder()
-        .create()
-        .unwrap();
-    let states = bus::vehicle_state_service(&node, &instance)
-        .unwrap()
-        .subscriber_builder()
-        .create()
-        .unwrap();
     let mut id = 0;
     'engage: loop {
         id += 1;

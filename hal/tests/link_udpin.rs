@@ -17,11 +17,12 @@ mod support;
 
 use hal::link::connection::{Endpoint, Signing, SigningKey};
 use hal::link::udp_peer::UdpPeer;
-use hal::link::{LinkConfig, LinkLoop, bus, now_s};
+use hal::link::{LinkConfig, LinkLoop, now_s};
 use hal::msg::{CommandKind, LinkCommand, SafetyState, Setpoint, VehicleStateMsg};
 use mavlink::{SigningConfig, SigningData};
 use std::net::{SocketAddr, UdpSocket};
 use std::time::{Duration, Instant};
+use support::daemon_ports::DaemonPorts;
 use support::fake_copter::{FakeCopter, FakeCopterConfig, HOME, frame, guided_heartbeat};
 
 const KEY: [u8; 32] = [9; 32];
@@ -63,17 +64,9 @@ fn config_for(pin: Pin, link_addr: SocketAddr, ap_addr: SocketAddr, instance: &s
     config
 }
 
-/// The link's iceoryx2 services, seen from the daemon's side.
+/// The daemon's side of the link: its ports and what it has seen and done.
 struct Daemon {
-    _node: iceoryx2::node::Node<iceoryx2::service::ipc::Service>,
-    publisher: iceoryx2::port::publisher::Publisher<iceoryx2::service::ipc::Service, Setpoint, ()>,
-    commands:
-        iceoryx2::port::publisher::Publisher<iceoryx2::service::ipc::Service, LinkCommand, ()>,
-    states: iceoryx2::port::subscriber::Subscriber<
-        iceoryx2::service::ipc::Service,
-        VehicleStateMsg,
-        (),
-    >,
+    ports: DaemonPorts,
     last: VehicleStateMsg,
     setpoints: u64,
     engaged: bool,
@@ -81,27 +74,11 @@ struct Daemon {
 
 impl Daemon {
     fn new(instance: &str) -> Daemon {
-        let node = bus::node().unwrap();
         Daemon {
-            publisher: bus::setpoint_service(&node, instance)
-                .unwrap()
-                .publisher_builder()
-                .create()
-                .unwrap(),
-            commands: bus::link_command_service(&node, instance)
-                .unwrap()
-                .publisher_builder()
-                .create()
-                .unwrap(),
-            states: bus::vehicle_state_service(&node, instance)
-                .unwrap()
-                .subscriber_builder()
-                .create()
-                .unwrap(),
+            ports: DaemonPorts::open(instance),
             last: VehicleStateMsg::unknown(),
             setpoints: 0,
             engaged: false,
-            _node: node,
         }
     }
 
@@ -109,7 +86,7 @@ impl Daemon {
     /// vehicle is up and the origin known, then publish a setpoint per step.
     fn step(&mut self, link: &mut LinkLoop) {
         link.step(now_s(), false);
-        while let Some(s) = self.states.receive().unwrap() {
+        while let Some(s) = self.ports.states.receive().unwrap() {
             self.last = *s.payload();
         }
         if !self.engaged
@@ -118,14 +95,14 @@ impl Daemon {
         {
             let mut c = LinkCommand::new(1, CommandKind::Engage);
             c.session_id = 1;
-            self.commands.send_copy(c).unwrap();
+            self.ports.commands.send_copy(c).unwrap();
             self.engaged = true;
         }
         if self.engaged {
             self.setpoints += 1;
             let k = self.setpoints;
             let sp = Setpoint::at_rest(k, 1, HOME, [k as f64 * 0.001, 0.0, 10.0], 0.0);
-            self.publisher.send_copy(sp).unwrap();
+            self.ports.setpoints.send_copy(sp).unwrap();
         }
     }
 }

@@ -18,13 +18,14 @@
 mod support;
 
 use hal::link::connection::{Endpoint, Signing, SigningKey};
-use hal::link::{LinkConfig, LinkLoop, bus, now_s};
+use hal::link::{LinkConfig, LinkLoop, now_s};
 use hal::msg::{CommandKind, LinkCommand, SafetyState, Setpoint, VehicleStateMsg, setpoint_flags};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::net::UdpSocket;
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
+use support::daemon_ports::DaemonPorts;
 use support::fake_copter::{FakeCopter, FakeCopterConfig, HOME};
 
 /// Counts the allocations a thread makes while its [`COUNTING`] is set, in its own
@@ -100,22 +101,8 @@ fn setpoint_path(signed: bool, name: &str) {
     });
     let mut link = LinkLoop::start(config).unwrap();
 
-    let node = bus::node().unwrap();
-    let publisher = bus::setpoint_service(&node, &instance)
-        .unwrap()
-        .publisher_builder()
-        .create()
-        .unwrap();
-    let commands = bus::link_command_service(&node, &instance)
-        .unwrap()
-        .publisher_builder()
-        .create()
-        .unwrap();
-    let states = bus::vehicle_state_service(&node, &instance)
-        .unwrap()
-        .subscriber_builder()
-        .create()
-        .unwrap();
+    let ports = DaemonPorts::open(&instance);
+    let (publisher, commands, states) = (&ports.setpoints, &ports.commands, &ports.states);
     let mut last: Option<VehicleStateMsg> = None;
     // The vehicle states the loop published since the last call (outside the count).
     let drain = |last: &mut Option<VehicleStateMsg>| {
