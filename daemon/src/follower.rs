@@ -4,7 +4,9 @@
 //! [`FlightPath`] that starts and ends at rest, flown back to back. The follower keeps
 //! the plan time `τ` of the current leg and the time scale `λ = dτ/dt`: 1 when flying, 0
 //! when paused. Pause and stop ramp λ to 0 along the checked ramp of the path
-//! ([`planner_core::time_scale`]); resume ramps it back. The setpoint at plan time `τ` is
+//! ([`planner_core::time_scale`]); resume ramps it back. A pause or stop during a resume
+//! ramp starts at once, from the resume's λ and λ̇ ([`ScaleStop`]), so the vehicle's
+//! velocity and acceleration stay continuous. The setpoint at plan time `τ` is
 //! the path's position there, its velocity times λ and its acceleration times λ² plus the
 //! velocity times λ̇, so the vehicle always flies the planned path, only slower.
 //!
@@ -14,7 +16,7 @@
 
 use hal::msg::{GeoOrigin, SETPOINT_VERSION, Setpoint, setpoint_flags};
 use planner_core::flight_path::FlightPath;
-use planner_core::time_scale::{self, RampKind, RampShape};
+use planner_core::time_scale::{self, RampKind, RampShape, ScaleStop};
 
 /// One leg of a flight.
 #[derive(Clone, Debug)]
@@ -49,22 +51,65 @@ impl Target {
     }
 }
 
+/// One ramp of the time scale: `kind` and `shape`, `length_s` long, started at `t_ref_ns`
+/// (CLOCK_MONOTONIC) from plan time `tau_ref` (s).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Ramp {
+    kind: RampKind,
+    shape: RampShape,
+    t_ref_ns: u64,
+    tau_ref: f64,
+    length_s: f64,
+}
+
+impl Ramp {
+    /// `[τ, λ, λ̇, λ̈, λ⃛]` at `now_ns`.
+    fn at(&self, now_ns: u64) -> [f64; 5] {
+        let t = secs(now_ns, self.t_ref_ns);
+        time_scale::ramp_plan_time(self.kind, self.shape, self.tau_ref, self.length_s, t)
+    }
+
+    /// Whether it has run its length at `now_ns`.
+    fn ended(&self, now_ns: u64) -> bool {
+        secs(now_ns, self.t_ref_ns) >= self.length_s
+    }
+
+    /// When it ends, ns.
+    fn end_ns(&self) -> u64 {
+        self.t_ref_ns + (self.length_s * 1e9) as u64
+    }
+}
+
 /// How the follower moves now.
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Motion {
     /// τ = `tau_ref` + (now − `t_ref`).
     Flying { t_ref_ns: u64, tau_ref: f64 },
-    /// A ramp of `kind`, `shape` and `length_s` that started at `t_ref` and plan time
+    /// A ramp alone.
+    Ramping(Ramp),
+    /// A pause or stop asked for during a resume ramp: the jerk-limited stop of λ from
+    /// where the resume had taken it ([`ScaleStop`]), started at `t_ref_ns` from plan time
     /// `tau_ref`.
-    Ramping {
-        kind: RampKind,
-        shape: RampShape,
+    StoppingInResume {
+        stop: ScaleStop,
         t_ref_ns: u64,
         tau_ref: f64,
-        length_s: f64,
     },
     /// At rest at plan time `tau`.
     Resting { tau: f64 },
+}
+
+/// The stop of λ from a resume ramp's state `[λ, λ̇]`, within the rates of the checked
+/// stop ramp (`shape`, `length_s` s) from the plan time it starts at: its largest λ̇ and λ̈
+/// ([`RampShape::peaks`]). `None` while turning λ̇ round at that λ̈ would carry λ above 1
+/// (`λ + λ̇² / 2λ̈ > 1`: the vehicle would fly faster than the plan): the resume goes on
+/// until it would not, at the latest to its end.
+fn stop_in_resume(state: [f64; 2], shape: RampShape, length_s: f64) -> Option<ScaleStop> {
+    let [lambda, rate] = state;
+    let [slope, curvature] = shape.peaks();
+    let jerk = curvature / (length_s * length_s);
+    let stop = ScaleStop::new(lambda, rate, slope / length_s, jerk);
+    (stop.peak_lambda() <= 1.0).then_some(stop)
 }
 
 /// What the follower is doing, as `/status` shows it.
@@ -229,11 +274,12 @@ impl Follower {
     pub fn state(&self) -> FollowerState {
         match self.motion {
             Motion::Flying { .. } => FollowerState::Flying,
-            Motion::Ramping {
+            Motion::Ramping(Ramp {
                 kind: RampKind::Stop,
                 ..
-            } => FollowerState::Stopping,
-            Motion::Ramping { .. } => FollowerState::Resuming,
+            })
+            | Motion::StoppingInResume { .. } => FollowerState::Stopping,
+            Motion::Ramping(_) => FollowerState::Resuming,
             Motion::Resting { tau } => {
                 if self.stopped {
                     FollowerState::Stopped
@@ -255,22 +301,17 @@ impl Follower {
             Motion::Flying { t_ref_ns, tau_ref } => {
                 ((tau_ref + secs(now_ns, t_ref_ns)).min(duration), 1.0, 0.0)
             }
-            Motion::Ramping {
-                kind,
-                shape,
+            Motion::Ramping(ramp) => {
+                let [tau, l, ld, _, _] = ramp.at(now_ns);
+                at_most_the_end(tau, l, ld, duration)
+            }
+            Motion::StoppingInResume {
+                stop,
                 t_ref_ns,
                 tau_ref,
-                length_s,
             } => {
-                let t = secs(now_ns, t_ref_ns);
-                let [tau, l, ld, _, _] =
-                    time_scale::ramp_plan_time(kind, shape, tau_ref, length_s, t);
-                if tau >= duration {
-                    // The path ends at rest: past its end there is nothing to scale.
-                    (duration, 0.0, 0.0)
-                } else {
-                    (tau, l, ld)
-                }
+                let [covered, l, ld] = stop.at(secs(now_ns, t_ref_ns));
+                at_most_the_end(tau_ref + covered, l, ld, duration)
             }
             Motion::Resting { tau } => (tau.min(duration), 0.0, 0.0),
         }
@@ -283,25 +324,27 @@ impl Follower {
         }
         let target = if self.stopped { Target::Stop } else { target };
         // A ramp that has run its length ends.
-        if let Motion::Ramping {
-            kind,
-            t_ref_ns,
-            tau_ref,
-            length_s,
-            ..
-        } = self.motion
-            && secs(now_ns, t_ref_ns) >= length_s
-        {
-            let end_ns = t_ref_ns + (length_s * 1e9) as u64;
-            self.motion = match kind {
-                RampKind::Stop => Motion::Resting {
-                    tau: tau_ref + 0.5 * length_s,
-                },
-                RampKind::Resume => Motion::Flying {
-                    t_ref_ns: end_ns,
-                    tau_ref: tau_ref + 0.5 * length_s,
-                },
-            };
+        match self.motion {
+            Motion::Ramping(ramp) if ramp.ended(now_ns) => {
+                let tau = ramp.tau_ref + 0.5 * ramp.length_s;
+                self.motion = match ramp.kind {
+                    RampKind::Stop => Motion::Resting { tau },
+                    RampKind::Resume => Motion::Flying {
+                        t_ref_ns: ramp.end_ns(),
+                        tau_ref: tau,
+                    },
+                };
+            }
+            Motion::StoppingInResume {
+                stop,
+                t_ref_ns,
+                tau_ref,
+            } if secs(now_ns, t_ref_ns) >= stop.duration_s() => {
+                self.motion = Motion::Resting {
+                    tau: tau_ref + stop.at(stop.duration_s())[0],
+                };
+            }
+            _ => {}
         }
         // A leg flown to its end hands over to the next one, carrying the time past its
         // end; the last one rests at its end.
@@ -322,7 +365,7 @@ impl Follower {
                 }),
                 // A ramp or a rest at the end of a leg waits there unless asked to fly,
                 // and then starts the next leg from rest.
-                Motion::Ramping { .. } | Motion::Resting { .. }
+                Motion::Ramping(_) | Motion::StoppingInResume { .. } | Motion::Resting { .. }
                     if has_next && target == Target::Fly =>
                 {
                     Some(Motion::Resting { tau: 0.0 })
@@ -348,31 +391,47 @@ impl Follower {
         match (self.motion, target) {
             (Motion::Flying { t_ref_ns, tau_ref }, Target::Pause | Target::Stop) => {
                 let tau = tau_ref + secs(now_ns, t_ref_ns);
+                self.motion = Motion::Ramping(self.ramp(RampKind::Stop, tau, now_ns));
+            }
+            (
+                Motion::Ramping(
+                    resume @ Ramp {
+                        kind: RampKind::Resume,
+                        ..
+                    },
+                ),
+                Target::Pause | Target::Stop,
+            ) => {
+                let [tau, lambda, rate, _, _] = resume.at(now_ns);
                 let (shape, length_s) = self.legs[self.leg].path.ramp(RampKind::Stop, tau);
-                self.motion = Motion::Ramping {
-                    kind: RampKind::Stop,
-                    shape,
-                    t_ref_ns: now_ns,
-                    tau_ref: tau,
-                    length_s,
-                };
+                if let Some(stop) = stop_in_resume([lambda, rate], shape, length_s) {
+                    self.motion = Motion::StoppingInResume {
+                        stop,
+                        t_ref_ns: now_ns,
+                        tau_ref: tau,
+                    };
+                }
             }
             (Motion::Resting { tau }, Target::Fly) => {
                 let duration = self.legs[self.leg].path.duration_s();
                 if tau < duration {
-                    let (shape, length_s) = self.legs[self.leg].path.ramp(RampKind::Resume, tau);
-                    self.motion = Motion::Ramping {
-                        kind: RampKind::Resume,
-                        shape,
-                        t_ref_ns: now_ns,
-                        tau_ref: tau,
-                        length_s,
-                    };
+                    self.motion = Motion::Ramping(self.ramp(RampKind::Resume, tau, now_ns));
                 }
             }
-            // Ramps run to their end before the target is looked at again: a pause during
-            // a resume ramp (or the reverse) starts when the ramp ends, so λ never jumps.
+            // A resume asked for during a stop ramp waits for the vehicle to be at rest.
             _ => {}
+        }
+    }
+
+    /// The ramp of `kind` from plan time `tau` (s) of the current leg, starting at `now_ns`.
+    fn ramp(&self, kind: RampKind, tau: f64, now_ns: u64) -> Ramp {
+        let (shape, length_s) = self.legs[self.leg].path.ramp(kind, tau);
+        Ramp {
+            kind,
+            shape,
+            t_ref_ns: now_ns,
+            tau_ref: tau,
+            length_s,
         }
     }
 
@@ -380,16 +439,24 @@ impl Follower {
     fn scale_unclamped(&self, now_ns: u64) -> f64 {
         match self.motion {
             Motion::Flying { t_ref_ns, tau_ref } => tau_ref + secs(now_ns, t_ref_ns),
-            Motion::Ramping {
-                kind,
-                shape,
+            Motion::Ramping(ramp) => ramp.at(now_ns)[0],
+            Motion::StoppingInResume {
+                stop,
                 t_ref_ns,
                 tau_ref,
-                length_s,
-            } => time_scale::ramp_plan_time(kind, shape, tau_ref, length_s, secs(now_ns, t_ref_ns))
-                [0],
+            } => tau_ref + stop.at(secs(now_ns, t_ref_ns))[0],
             Motion::Resting { tau } => tau,
         }
+    }
+}
+
+/// `(τ, λ, λ̇)` clamped to a leg of `duration` s: the path ends at rest, so past its end
+/// there is nothing to scale.
+fn at_most_the_end(tau: f64, lambda: f64, lambda_dot: f64, duration: f64) -> (f64, f64, f64) {
+    if tau >= duration {
+        (duration, 0.0, 0.0)
+    } else {
+        (tau, lambda, lambda_dot)
     }
 }
 
@@ -537,6 +604,9 @@ mod tests {
             for (target, ticks) in [
                 (Target::Fly, 200),
                 (Target::Pause, 400),
+                (Target::Fly, 20),
+                // A pause during the resume ramp.
+                (Target::Pause, 400),
                 (Target::Fly, 400),
                 (Target::Fly, 1500),
                 (Target::Stop, 400),
@@ -547,7 +617,7 @@ mod tests {
                 }
             }
         });
-        assert_eq!(n, 0, "allocations in 2 900 steps");
+        assert_eq!(n, 0, "allocations in 3 320 steps");
         // Both legs were flown to the end (the stop came after).
         let (_, info) = f.step(t + 20 * MS, Target::Stop);
         assert_eq!(info.leg, 1);
@@ -594,5 +664,125 @@ mod tests {
         let steps = run(&mut f, t + 30 * S, t + 60 * S, Target::Fly);
         assert_eq!(steps[0].1.leg, 1);
         assert_eq!(steps.last().unwrap().1.state, FollowerState::Finished);
+    }
+
+    /// Peak horizontal acceleration (m/s²) and jerk (m/s³) of the setpoints of `steps`
+    /// (1 ms apart): the acceleration as sent, the jerk from its differences.
+    fn peaks(steps: &[(Setpoint, StepInfo)]) -> (f64, f64) {
+        let acc = |sp: &Setpoint| Vector3::from(sp.acceleration_enu_mps2);
+        let a = steps
+            .iter()
+            .map(|(sp, _)| acc(sp).xy().norm())
+            .fold(0.0, f64::max);
+        let j = steps
+            .windows(2)
+            .map(|w| (acc(&w[1].0) - acc(&w[0].0)).norm() / 1e-3)
+            .fold(0.0, f64::max);
+        (a, j)
+    }
+
+    /// A stop at `into` s of a resume ramp from a pause 3 s into the transit: the steps of
+    /// the resume (1 ms apart) up to the stop, and from it to rest and 1 s beyond.
+    fn stop_during_resume(into: f64) -> (Vec<(Setpoint, StepInfo)>, Vec<(Setpoint, StepInfo)>) {
+        let mut f = Follower::new(legs(), ORIGIN, 1, 0);
+        run(&mut f, 0, 3 * S, Target::Fly);
+        run(&mut f, 3 * S, 12 * S, Target::Pause);
+        assert_eq!(f.state(), FollowerState::Paused);
+        let t_stop = 12 * S + (into * 1e9) as u64;
+        let resume: Vec<_> = (12 * S..t_stop)
+            .step_by(MS as usize)
+            .map(|t| f.step(t, Target::Fly))
+            .collect();
+        let stop: Vec<_> = (t_stop..t_stop + 12 * S)
+            .step_by(MS as usize)
+            .map(|t| f.step(t, Target::Stop))
+            .collect();
+        (resume, stop)
+    }
+
+    #[test]
+    fn a_stop_during_a_resume_slows_at_once_with_the_speed_and_acceleration_continuous() {
+        let legs = legs();
+        let path = legs[0].path.clone();
+        let d = Dynamics::new(&Vehicle::preset("iris-plus").unwrap()).unwrap();
+        let a_max = planner_core::vehicle::GRAVITY_MPS2 * d.vehicle().tilt_max_rad.tan();
+        for into in [0.1, 0.5, 1.0, 1.5] {
+            let (resume, stop) = stop_during_resume(into);
+            let (last_resume, first_stop) = (resume.last().unwrap(), stop[0]);
+            assert_eq!(last_resume.1.state, FollowerState::Resuming, "{into}");
+            let resume_len = path.ramp_length_s(RampKind::Resume, resume[0].1.plan_time_s);
+            assert!(
+                into < resume_len,
+                "{into} s is inside the {resume_len} s resume"
+            );
+            // The stop starts in the very step that sees it, or as soon as turning round at
+            // the stop ramp's rates keeps λ ≤ 1: before the resume would have ended.
+            let switch_at = stop
+                .iter()
+                .position(|(_, i)| i.state == FollowerState::Stopping)
+                .unwrap();
+            assert!(
+                (switch_at as f64) < (resume_len - into) * 1e3 - 1.0,
+                "{into}: stopping after {switch_at} ms"
+            );
+            // Across the switch and through the stop the setpoints' acceleration (continuous:
+            // no 1 ms difference above the jerk bound) stays within the share of the tilt
+            // limit the checked ramps keep to, and the jerk within ArduCopter's (the ramps'
+            // 0.9 share of it is passed by 2 % where the stop waits for the resume, 1 s in).
+            let joined: Vec<_> = resume.iter().chain(&stop).copied().collect();
+            let (a_peak, j_peak) = peaks(&joined);
+            // Speeding up for how long after the stop, at rest where.
+            let slower_at = stop
+                .iter()
+                .position(|(_, i)| i.time_scale < first_stop.1.time_scale)
+                .unwrap();
+            let (held, info) = *stop.last().unwrap();
+            let resume_end = resume[0].1.plan_time_s + resume_len / 2.0;
+            let waited = resume_end + path.ramp_length_s(RampKind::Stop, resume_end) / 2.0;
+            eprintln!(
+                "stop {into} s into a {resume_len:.3} s resume: stopping after {switch_at} ms, \
+                 peak {a_peak:.3} m/s², {j_peak:.3} m/s³; slower after {slower_at} ms; at rest \
+                 at plan time {:.3} s \
+                 (waiting for the resume: {waited:.3} s)",
+                info.plan_time_s
+            );
+            assert!(a_peak <= 0.9 * a_max + 1e-9, "{into}: {a_peak} m/s²");
+            assert!(
+                j_peak <= time_scale::AUTOPILOT_JERK_MPS3,
+                "{into}: {j_peak} m/s³"
+            );
+            // λ never above 1 (never faster than the plan), and falling once it has turned.
+            assert!(
+                stop.iter().all(|(_, i)| i.time_scale <= 1.0),
+                "{into}: λ above 1"
+            );
+            for w in stop[slower_at..].windows(2) {
+                assert!(
+                    w[1].1.time_scale <= w[0].1.time_scale + 1e-12,
+                    "{into}: λ rose"
+                );
+            }
+            // At rest on the path, holding.
+            assert_eq!(info.state, FollowerState::Stopped, "{into}");
+            assert_eq!(held.velocity_enu_mps, [0.0; 3]);
+            assert_eq!(held.acceleration_enu_mps2, [0.0; 3]);
+            assert_eq!(held.position_enu_m, path.at(info.plan_time_s).position_m);
+            // The plan time covered is the setpoints' own ∫λ dt.
+            let covered: f64 = stop
+                .windows(2)
+                .map(|w| 0.5 * (w[0].1.time_scale + w[1].1.time_scale) * 1e-3)
+                .sum();
+            let moved = info.plan_time_s - first_stop.1.plan_time_s;
+            assert!(
+                (covered - moved).abs() < 1e-5,
+                "{into}: ∫λ {covered} s, τ moved {moved} s"
+            );
+            // Sooner than a stop that waited for the resume to end.
+            assert!(
+                info.plan_time_s < waited,
+                "{into}: {} s, waiting {waited} s",
+                info.plan_time_s
+            );
+        }
     }
 }

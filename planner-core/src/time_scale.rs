@@ -125,6 +125,107 @@ impl RampShape {
     }
 }
 
+impl RampShape {
+    /// `[max S′, max |S″|]` over [0, 1]: a ramp of length `L` moves λ at most `max S′ / L`
+    /// per second and `λ̇` at most `max |S″| / L²` per second.
+    pub fn peaks(self) -> [f64; 2] {
+        match self.s_curve() {
+            Some(c) => [c.peak_slope(), c.peak_curvature()],
+            None => [SEPTIC_PEAK_SLOPE, SEPTIC_PEAK_CURVATURE],
+        }
+    }
+}
+
+/// The septic smoothstep's largest `S′`, at `u = ½`: 140 / 64.
+pub const SEPTIC_PEAK_SLOPE: f64 = 2.1875;
+
+/// The septic smoothstep's largest `|S″|`, at `u = ½ ± √5 / 10`: `84 √5 / 25`.
+pub const SEPTIC_PEAK_CURVATURE: f64 = 7.513_188_404_399_293;
+
+/// A stop of the time scale from a state `(λ₀, λ̇₀)` with `λ̇₀ ≥ 0`: what a pause or stop
+/// asked for during a resume ramp flies. λ̈ is held at `−jerk` until λ̇ reaches `−peak`,
+/// λ̇ is held at `−peak`, then λ̈ is held at `+jerk` until λ and λ̇ are 0 — the jerk-limited
+/// time-optimal stop of λ with `|λ̇| ≤ rate_max` (a triangle, `peak < rate_max`, when λ₀ is
+/// small). λ and λ̇ are continuous with the resume at its start, so the vehicle's velocity
+/// and acceleration do not jump and it starts slowing at once; λ̈ steps there, as at an
+/// S-curve's joins. From `(1, 0)` with the S-curve's own rates it is that S-curve's stop.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ScaleStop {
+    lambda0: f64,
+    rate0: f64,
+    jerk: f64,
+    peak: f64,
+    /// The ends of the three phases, s from the start.
+    ends: [f64; 3],
+}
+
+impl ScaleStop {
+    /// The stop from `lambda0` (in [0, 1]) and `rate0` (λ̇, 1/s, negative taken as 0) with
+    /// `|λ̇| ≤ rate_max` (1/s) and `|λ̈| ≤ jerk` (1/s²), both > 0.
+    pub fn new(lambda0: f64, rate0: f64, rate_max: f64, jerk: f64) -> ScaleStop {
+        let (l0, r0, j) = (lambda0.clamp(0.0, 1.0), rate0.max(0.0), jerk);
+        // With no plateau, λ₀ = (2 peak² − r₀²) / 2j.
+        let triangle = (0.5 * (2.0 * j * l0 + r0 * r0)).sqrt();
+        let peak = triangle.min(rate_max);
+        let t1 = (r0 + peak) / j;
+        let t2 = if triangle > rate_max {
+            (l0 - (2.0 * peak * peak - r0 * r0) / (2.0 * j)) / peak
+        } else {
+            0.0
+        };
+        let t3 = peak / j;
+        ScaleStop {
+            lambda0: l0,
+            rate0: r0,
+            jerk: j,
+            peak,
+            ends: [t1, t1 + t2, t1 + t2 + t3],
+        }
+    }
+
+    /// How long it takes, s.
+    pub fn duration_s(&self) -> f64 {
+        self.ends[2]
+    }
+
+    /// `[∫₀ᵗ λ, λ, λ̇]` at `t` s from its start (plan time covered, s; the time scale; its
+    /// rate, 1/s); before the start the start, past the end at rest.
+    pub fn at(&self, t: f64) -> [f64; 3] {
+        let (j, p) = (self.jerk, self.peak);
+        let [e1, e2, e3] = self.ends;
+        let t = t.clamp(0.0, e3);
+        // Phase 1: λ̇ from r₀ down to −peak.
+        let phase1 = |x: f64| {
+            let (l0, r0) = (self.lambda0, self.rate0);
+            [
+                l0 * x + r0 * x * x / 2.0 - j * x * x * x / 6.0,
+                l0 + r0 * x - j * x * x / 2.0,
+                r0 - j * x,
+            ]
+        };
+        if t <= e1 {
+            return phase1(t);
+        }
+        let [i1, l1, _] = phase1(e1);
+        let x = t - e1;
+        if t <= e2 {
+            return [i1 + l1 * x - p * x * x / 2.0, l1 - p * x, -p];
+        }
+        let (w, x) = (e2 - e1, t - e2);
+        let (i2, l2) = (i1 + l1 * w - p * w * w / 2.0, l1 - p * w);
+        [
+            i2 + l2 * x - p * x * x / 2.0 + j * x * x * x / 6.0,
+            (l2 - p * x + j * x * x / 2.0).max(0.0),
+            -p + j * x,
+        ]
+    }
+
+    /// The largest λ it reaches (λ₀, or more while λ̇ is still positive).
+    pub fn peak_lambda(&self) -> f64 {
+        self.lambda0 + self.rate0 * self.rate0 / (2.0 * self.jerk)
+    }
+}
+
 /// Which way a ramp changes the time scale.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
@@ -819,5 +920,97 @@ mod tests {
         // A resume is still the septic.
         let r = shortest_ramp(&dynamics, &slow, RampKind::Resume, 10.0, 0.02).unwrap();
         assert_eq!(r.shape, RampShape::Septic);
+    }
+
+    #[test]
+    fn the_septic_peaks_are_its_largest_slope_and_curvature() {
+        let (mut s1, mut s2) = (0.0f64, 0.0f64);
+        for k in 0..=100_000 {
+            let [_, a, b, _, _] = smoothstep(k as f64 / 100_000.0);
+            s1 = s1.max(a);
+            s2 = s2.max(b.abs());
+        }
+        assert!((s1 - SEPTIC_PEAK_SLOPE).abs() < 1e-9, "{s1}");
+        assert!((s2 - SEPTIC_PEAK_CURVATURE).abs() < 1e-8, "{s2}");
+        assert_eq!(
+            RampShape::Septic.peaks(),
+            [SEPTIC_PEAK_SLOPE, SEPTIC_PEAK_CURVATURE]
+        );
+    }
+
+    #[test]
+    fn a_scale_stop_from_full_speed_is_the_s_curve_stop() {
+        for f in [1.0, 0.8, 0.6] {
+            let shape = RampShape::SCurve { jerk_fraction: f };
+            let l = 3.2;
+            let [a, j] = shape.peaks();
+            let stop = ScaleStop::new(1.0, 0.0, a / l, j / (l * l));
+            assert!(
+                (stop.duration_s() - l).abs() < 1e-12,
+                "{f}: {}",
+                stop.duration_s()
+            );
+            for k in 0..=64 {
+                let t = l * k as f64 / 64.0;
+                let [tau, lambda, rate, _, _] = ramp_plan_time(RampKind::Stop, shape, 0.0, l, t);
+                let [i, sl, sr] = stop.at(t);
+                assert!(
+                    (i - tau).abs() < 1e-12 && (sl - lambda).abs() < 1e-12,
+                    "{f} {t}"
+                );
+                assert!((sr - rate).abs() < 1e-9, "{f} {t}: {sr} {rate}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_scale_stop_from_a_rising_scale_is_continuous_bounded_and_ends_at_rest() {
+        let (rate_max, jerk) = (0.5, 0.4);
+        for (l0, r0) in [(0.1, 0.3), (0.5, 0.9), (0.9, 0.2), (0.02, 0.05), (1.0, 0.0)] {
+            let stop = ScaleStop::new(l0, r0, rate_max, jerk);
+            let [i, l, r] = stop.at(0.0);
+            assert_eq!((i, l, r), (0.0, l0, r0), "starts where the resume is");
+            let end = stop.at(stop.duration_s());
+            assert!(
+                end[1].abs() < 1e-12 && end[2].abs() < 1e-12,
+                "{l0} {r0}: {end:?}"
+            );
+            // λ̇ is the derivative of λ and λ of the integral; λ̈ within the jerk, λ̇ within
+            // its bound, λ at most its peak.
+            let (n, d) = (4000, stop.duration_s());
+            let h = d / n as f64;
+            for k in 1..n {
+                let t = k as f64 * h;
+                let (a, b) = (stop.at(t - 1e-6), stop.at(t + 1e-6));
+                let here = stop.at(t);
+                assert!(
+                    ((b[0] - a[0]) / 2e-6 - here[1]).abs() < 1e-6,
+                    "{l0} {r0} {t}"
+                );
+                assert!(
+                    ((b[1] - a[1]) / 2e-6 - here[2]).abs() < 1e-5,
+                    "{l0} {r0} {t}"
+                );
+                assert!(((b[2] - a[2]) / 2e-6).abs() <= jerk + 1e-6);
+                assert!(here[2] >= -rate_max - 1e-12);
+                assert!(here[1] <= stop.peak_lambda() + 1e-12 && here[1] >= 0.0);
+            }
+        }
+        // From a high state it reaches the rate bound and holds it: a plateau.
+        let long = ScaleStop::new(1.0, 0.0, 0.2, 1.0);
+        assert!((long.at(2.0)[2] + 0.2).abs() < 1e-12);
+        assert!((long.duration_s() - (1.0 / 0.2 + 0.2 / 1.0)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn keeping_a_septic_resume_below_one_never_needs_more_than_its_own_peak_curvature() {
+        // Turning λ̇ round from a resume's state at |λ̈| = c reaches λ + λ̇²/2c; with the
+        // septic's own peak curvature that stays at or below 1 from every point of the ramp
+        // (length 1: rates scale with it).
+        for k in 0..=10_000 {
+            let [s, s1, _, _, _] = smoothstep(k as f64 / 10_000.0);
+            let reach = s + s1 * s1 / (2.0 * SEPTIC_PEAK_CURVATURE);
+            assert!(reach <= 1.0 + 1e-12, "u {}: {reach}", k as f64 / 10_000.0);
+        }
     }
 }
