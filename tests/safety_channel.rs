@@ -403,3 +403,59 @@ fn bad_arguments_exit_2_and_no_listener_exits_1() {
     assert_eq!(out.status.code(), Some(1), "{out:?}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn a_good_stop_gets_through_a_flood_of_ten_thousand_bad_datagrams() {
+    let dir = test_dir("safety-flood");
+    write_config(&dir, SAFETY);
+    let key = write_key(&dir, "safety.key", KEY_HEX);
+    let d = SafeDaemon::start(&dir);
+    // 10 000 datagrams with the right magic, command and length and a wrong key's tag
+    // (each one an HMAC the listener computes before refusing it), as fast as one socket
+    // sends them; the signed FULL_STOP goes once half of them are out.
+    let sent = Arc::new(std::sync::atomic::AtomicUsize::new(0));
+    let (to, count) = (d.udp, sent.clone());
+    let flood = std::thread::spawn(move || {
+        let s = UdpSocket::bind("127.0.0.1:0").unwrap();
+        let bad = datagram(WRONG_HEX, 1, 5);
+        for _ in 0..10_000 {
+            // A full kernel buffer drops the datagram; the flood goes on.
+            let _ = s.send_to(&bad, to);
+            count.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        }
+    });
+    while sent.load(std::sync::atomic::Ordering::Relaxed) < 5_000 {
+        std::thread::yield_now();
+    }
+    let out = send_cmd("stop", d.udp, &key, "10");
+    flood.join().unwrap();
+    assert!(
+        out.status.success(),
+        "{:?}\n{}\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stdout).contains("FULL_STOP acknowledged"));
+    // The stop is latched, and the flood was read and refused (by its tag), not just
+    // dropped unread: every one the kernel queued is counted once the queue drains.
+    let t = Instant::now();
+    let s = loop {
+        let s = d.safety_status();
+        let tag = s["refused"]["tag"].as_u64().unwrap();
+        let again = d.safety_status()["refused"]["tag"].as_u64().unwrap();
+        if tag == again && tag > 0 || t.elapsed() > Duration::from_secs(30) {
+            break s;
+        }
+        std::thread::sleep(Duration::from_millis(200));
+    };
+    assert_eq!(s["full_stop"], true, "{s}");
+    assert_eq!(s["accepted"]["full_stop"], 1, "{s}");
+    let tag = s["refused"]["tag"].as_u64().unwrap();
+    assert!((1..=10_000).contains(&tag), "{s}");
+    assert_eq!(s["refused"]["magic"], 0, "{s}");
+    assert_eq!(s["refused"]["length"], 0, "{s}");
+    eprintln!("flood: {tag} of 10 000 refused by their tag, the rest dropped by the kernel");
+    drop(d);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
