@@ -2,6 +2,11 @@
 //! on localhost, MAVLink over UDP, the operator API over HTTP. Each test flies in real time
 //! (the sim steps with the wall clock), so the assertions are about where the vehicle went,
 //! never about how long anything took.
+//!
+//! A flight mostly waits for the vehicle: a stack takes well under a tenth of a core. The
+//! tests therefore run with their own harness (libtest-mimic: the same command line and
+//! output as `cargo test`'s), all of them at once unless `--test-threads` says otherwise;
+//! libtest's default, one per core, left this file at a quarter of CI's time.
 
 mod flight_support;
 
@@ -62,7 +67,6 @@ fn fly_all(flights: &[Tracked]) {
     }
 }
 
-#[test]
 fn the_example_orbit_and_horus_shots_are_tracked_in_calm_air_and_in_wind() {
     let calm: &[&str] = &[];
     let mut flights: Vec<Tracked> = vec![
@@ -88,7 +92,6 @@ fn the_example_orbit_and_horus_shots_are_tracked_in_calm_air_and_in_wind() {
     fly_all(&flights);
 }
 
-#[test]
 fn an_infeasible_example_is_refused_at_preflight() {
     let r = demo_fly(&example("tower-flyover.json"), &[]);
     assert_eq!(r["completed"], false, "{r}");
@@ -123,7 +126,6 @@ fn holds_on_the_path(s: &Stack, f: &serde_json::Value, path: &FlightPath) -> f64
     tau
 }
 
-#[test]
 fn a_pause_rests_on_the_path_holds_and_resume_finishes_the_shot() {
     let s = Stack::start("pause", HOME, &[], "");
     s.wait_link_ready();
@@ -161,7 +163,6 @@ fn signed(verb: &str, to: std::net::SocketAddr, key: &std::path::Path) {
     );
 }
 
-#[test]
 fn a_signed_full_stop_rests_on_the_path_holds_through_api_resume_and_resume_finishes() {
     let s = Stack::start(
         "fullstop",
@@ -212,7 +213,6 @@ fn a_signed_full_stop_rests_on_the_path_holds_through_api_resume_and_resume_fini
     assert_eq!(end["progress"], 1.0);
 }
 
-#[test]
 fn a_pilot_mode_change_mid_flight_aborts_the_flight() {
     let mut s = Stack::start("pilot", HOME, &[], "");
     s.wait_link_ready();
@@ -232,7 +232,6 @@ fn a_pilot_mode_change_mid_flight_aborts_the_flight() {
     assert_eq!(s.sim.status()["mode"], "LOITER");
 }
 
-#[test]
 fn a_low_battery_stops_along_the_path_and_returns_to_launch() {
     let mut s = Stack::start("battery", HOME, &[], "");
     s.wait_link_ready();
@@ -254,7 +253,6 @@ fn a_low_battery_stops_along_the_path_and_returns_to_launch() {
     }
 }
 
-#[test]
 fn a_lost_autopilot_link_ends_the_flight_in_the_links_brake() {
     let mut s = Stack::start("linkloss", HOME, &[], "");
     s.wait_link_ready();
@@ -291,7 +289,6 @@ fn a_lost_autopilot_link_ends_the_flight_in_the_links_brake() {
     }
 }
 
-#[test]
 fn preflight_refusals_are_named_and_nothing_moves() {
     // No GPS fix.
     let mut s = Stack::start("nofix", HOME, &["--gps-loss"], "");
@@ -362,7 +359,6 @@ fn preflight_refusals_are_named_and_nothing_moves() {
     assert_eq!(s.sim.status()["armed"], false);
 }
 
-#[test]
 fn a_killed_daemon_leaves_the_link_holding_and_a_restart_moves_nothing() {
     let mut s = Stack::start("kill", HOME, &[], "");
     s.wait_link_ready();
@@ -465,7 +461,6 @@ impl Watcher {
     }
 }
 
-#[test]
 fn the_example_scan_is_flown_with_every_image_captured_and_its_coverage_kept() {
     let scene = repo().join("examples/scenes/shed-coarse.obj");
     let r = demo_fly(
@@ -491,4 +486,32 @@ fn the_example_scan_is_flown_with_every_image_captured_and_its_coverage_kept() {
         cp > 0.0 && cf >= 0.97 * cp,
         "planned {cp} sr, flown {cf} sr: {r}"
     );
+}
+
+/// How many flights run at once by default: all of them.
+const FLIGHTS_AT_ONCE: usize = 10;
+
+/// The trials of the test functions named, each under its own name.
+macro_rules! trials {
+    ($($test:ident),* $(,)?) => {
+        vec![$(libtest_mimic::Trial::test(stringify!($test), || Ok($test()))),*]
+    };
+}
+
+fn main() -> std::process::ExitCode {
+    let mut args = libtest_mimic::Arguments::from_args();
+    args.test_threads.get_or_insert(FLIGHTS_AT_ONCE);
+    let trials = trials![
+        the_example_orbit_and_horus_shots_are_tracked_in_calm_air_and_in_wind,
+        an_infeasible_example_is_refused_at_preflight,
+        a_pause_rests_on_the_path_holds_and_resume_finishes_the_shot,
+        a_signed_full_stop_rests_on_the_path_holds_through_api_resume_and_resume_finishes,
+        a_pilot_mode_change_mid_flight_aborts_the_flight,
+        a_low_battery_stops_along_the_path_and_returns_to_launch,
+        a_lost_autopilot_link_ends_the_flight_in_the_links_brake,
+        preflight_refusals_are_named_and_nothing_moves,
+        a_killed_daemon_leaves_the_link_holding_and_a_restart_moves_nothing,
+        the_example_scan_is_flown_with_every_image_captured_and_its_coverage_kept,
+    ];
+    libtest_mimic::run(&args, trials).exit_code()
 }
