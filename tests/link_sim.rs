@@ -1,6 +1,6 @@
 //! `flightd link` against the real `flightd sim` over UDP on localhost: stale setpoints,
-//! pilot override, link loss, the daemon disappearing, SIGTERM while flying, and the
-//! vehicle-state rate.
+//! pilot override, link loss, the daemon disappearing, SIGTERM while flying (link
+//! commands refused from the signal on, a second signal), and the vehicle-state rate.
 //! Every wait polls with a generous deadline; nothing asserts on wall-clock durations
 //! (the 250 ms / 1 s / 2 s thresholds are checked with a fake clock in hal's unit tests).
 
@@ -668,6 +668,14 @@ fn a_second_signal_while_stopping_exits_at_once_with_status_1() {
     f.watcher.wait_for("moving east at > 1.5 m/s", |s| {
         s.safety() == Some(SafetyState::Streaming) && s.velocity_enu_mps[0] > 1.5
     });
+    // The sim stops answering: the stop the first signal starts can then end only by
+    // its BRAKE and LOITER commands failing (4 sends 1 s apart each) or by the 10 s
+    // limit, seconds away, so the second signal lands while stopping even when this
+    // thread is stalled between the two (unfrozen, the whole stop takes ≈ 2 s here).
+    // The console answers in order: once `status` says frozen, the freeze is in force.
+    f.sim.command("freeze 60");
+    let sim = f.sim.status();
+    assert_eq!(sim["frozen"], true, "{sim}");
     let pid = f.link.0.id().to_string();
     let kill = |pid: &str| {
         let sent = std::process::Command::new("kill")
@@ -694,4 +702,66 @@ fn a_second_signal_while_stopping_exits_at_once_with_status_1() {
         std::thread::sleep(Duration::from_millis(20));
     };
     assert_eq!(status.code(), Some(1), "flightd link exit: {status}");
+}
+
+#[test]
+fn link_commands_are_refused_from_the_first_signal_on() {
+    // docs/link.md: "Link commands from the daemon are refused from the signal on" (a
+    // mode command would replace the stop's BRAKE or LOITER). End to end: SIGTERM to the
+    // `flightd link` process, not a stop requested inside the loop.
+    let mut f = airborne("refusedstop");
+    let _publisher = Publisher::start(&f.inst, setpoint_at([0.0, 0.0, 10.0], 0.0));
+    f.watcher.wait_for("streaming", |s| {
+        s.safety() == Some(SafetyState::Streaming) && s.setpoints_sent > 10
+    });
+    let guided = || {
+        let mut c = LinkCommand::new(0, CommandKind::SetMode);
+        c.custom_mode = CopterMode::Guided.custom_mode();
+        c
+    };
+    // Control: before the signal the same command goes to the autopilot and is accepted.
+    let before = f.watcher.command_report(guided());
+    assert_eq!(
+        before.outcome,
+        CommandOutcome::Accepted as u32,
+        "{before:?}"
+    );
+    // The sim stops answering, so the stop cannot end for seconds (BRAKE and LOITER
+    // must fail first, 4 sends 1 s apart each, or the 10 s limit pass): the commands
+    // below reach a link that is still stopping even if this thread stalls. The console
+    // answers in order: once `status` says frozen, the freeze is in force.
+    f.sim.command("freeze 60");
+    let sim = f.sim.status();
+    assert_eq!(sim["frozen"], true, "{sim}");
+    let pid = f.link.0.id().to_string();
+    let sent = std::process::Command::new("kill")
+        .args(["-TERM", &pid])
+        .status()
+        .expect("run kill");
+    assert!(sent.success(), "kill -TERM {pid}");
+    f.watcher.wait_for("the stop under way", |s| {
+        s.safety() != Some(SafetyState::Streaming)
+    });
+    let mode = f.watcher.command_report(guided());
+    let mut engage = LinkCommand::new(0, CommandKind::Engage);
+    engage.session_id = SESSION + 1;
+    let session = f.watcher.command_report(engage);
+    for r in [mode, session] {
+        assert_eq!(r.outcome, CommandOutcome::Refused as u32, "{r:?}");
+        assert_eq!(r.refusal, RefusalReason::Stopping as u32, "{r:?}");
+        assert_eq!(r.mav_result, hal::msg::NO_MAV_RESULT, "nothing sent: {r:?}");
+    }
+    // The stop still ends by itself (its commands failed or its limit passed): status 0.
+    let start = Instant::now();
+    let status = loop {
+        if let Some(status) = f.link.0.try_wait().unwrap() {
+            break status;
+        }
+        assert!(
+            start.elapsed() < DEADLINE,
+            "flightd link still running {DEADLINE:?} after SIGTERM"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    assert!(status.success(), "flightd link exit: {status}");
 }
