@@ -765,3 +765,72 @@ fn link_commands_are_refused_from_the_first_signal_on() {
     };
     assert!(status.success(), "flightd link exit: {status}");
 }
+
+#[test]
+fn frames_from_another_system_are_dropped_and_counted() {
+    // docs/link.md, `--target-sysid`: frames from other systems are counted in
+    // `rx_errors` and dropped. A second vehicle (system 2) heard on the link's port says
+    // LOITER, armed: taken for the autopilot's it would end the session as a pilot
+    // override.
+    use mavlink::dialects::ardupilotmega::{self as apm, MavMessage};
+    let mut f = airborne("othersystem");
+    let _publisher = Publisher::start(&f.inst, setpoint_at([0.0, 0.0, 10.0], 0.0));
+    let before = f.watcher.wait_for("streaming", |s| {
+        s.safety() == Some(SafetyState::Streaming) && s.setpoints_sent > 10
+    });
+    let status = f.sim.status();
+    let link: std::net::SocketAddr = status["peer"]
+        .as_str()
+        .unwrap_or_else(|| panic!("the sim knows the link's address: {status}"))
+        .parse()
+        .unwrap();
+    let socket = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let loiter = MavMessage::HEARTBEAT(apm::HEARTBEAT_DATA {
+        custom_mode: CopterMode::Loiter.custom_mode(),
+        mavtype: apm::MavType::MAV_TYPE_QUADROTOR,
+        autopilot: apm::MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
+        base_mode: apm::MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+            | apm::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED,
+        system_status: apm::MavState::MAV_STATE_ACTIVE,
+        mavlink_version: 3,
+    });
+    let send = |system_id: u8, count: u8| {
+        for sequence in 0..count {
+            let mut raw = mavlink::MAVLinkV2MessageRaw::new();
+            raw.serialize_message(
+                mavlink::MavHeader {
+                    system_id: system_id.into(),
+                    component_id: 1,
+                    sequence,
+                },
+                &loiter,
+            );
+            socket.send_to(raw.raw_bytes(), link).unwrap();
+        }
+    };
+    send(2, 5);
+    let counted = f
+        .watcher
+        .wait_for("system 2's five frames in rx_errors", |s| {
+            s.rx_errors >= before.rx_errors + 5
+        });
+    // Dropped: the session streams on in GUIDED, no override (a state published once
+    // all five were handled, and one 10 setpoints later).
+    let later = f.watcher.wait_for("10 more setpoints", |s| {
+        s.setpoints_sent >= counted.setpoints_sent + 10
+    });
+    for s in [counted, later] {
+        assert_eq!(s.safety(), Some(SafetyState::Streaming), "{s:?}");
+        assert_eq!(s.pilot_overrides, 0, "{s:?}");
+        assert_eq!(s.custom_mode, CopterMode::Guided.custom_mode(), "{s:?}");
+        assert_eq!(s.session_id, SESSION, "{s:?}");
+    }
+    // Control: the same frame from system 1 reaches the link and is the autopilot's.
+    send(1, 1);
+    let s = f
+        .watcher
+        .wait_for("system 1's LOITER heartbeat taken", |s| {
+            s.pilot_overrides >= 1
+        });
+    assert_eq!(s.safety(), Some(SafetyState::PilotOverride), "{s:?}");
+}
