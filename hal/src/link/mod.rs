@@ -1896,6 +1896,73 @@ mod tests {
     }
 
     #[test]
+    fn streams_are_requested_again_at_once_after_a_link_recovery() {
+        // docs/link.md, "What it sends": the streams are re-requested every 30 s once
+        // LOCAL_POSITION_NED flows "and after a link recovery" (an autopilot that rebooted
+        // forgot them), not only at the next 30 s mark. On the test's clock.
+        use crate::msg::LinkStatus;
+        let mut peer = Peer::new();
+        let (mut link, t0) = start(&peer, "streamsback", None);
+        meet(&mut link, &mut peer, t0);
+        peer.send(1, None, &guided_heartbeat());
+        step_until(&mut link, t0, "the heartbeat", |l| {
+            l.state.heartbeat_s.is_some()
+        });
+        peer.send(
+            1,
+            None,
+            &MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA::default()),
+        );
+        step_until(&mut link, t0, "the position", |l| l.streams_received);
+        let first = interval_requests(&peer.receive()).len();
+        assert_eq!(first, 12, "the first batch, at the first heartbeat");
+        // Heartbeats every second for 5 s: no batch (the next is due 30 s after the first).
+        let mut now = t0;
+        for _ in 0..5 {
+            now += 1.0;
+            peer.send(1, None, &guided_heartbeat());
+            step_until(&mut link, now, "a heartbeat", |l| {
+                l.state.heartbeat_s == Some(now)
+            });
+            assert_eq!(interval_requests(&peer.receive()), vec![], "at {now} s");
+        }
+        // 3 s of silence: the link is lost (2 s limit); still no batch.
+        now += 3.0;
+        link.step(now, false);
+        assert_eq!(link.link.safety.link(), LinkStatus::LinkLost);
+        assert_eq!(link.link.out.link_losses, 1);
+        assert_eq!(interval_requests(&peer.receive()), vec![]);
+        // The heartbeat comes back 8 s after the first batch: all twelve are asked for
+        // again in the step that takes it.
+        now += 0.1;
+        peer.send(1, None, &guided_heartbeat());
+        step_until(&mut link, now, "the heartbeat after the loss", |l| {
+            l.state.heartbeat_s == Some(now)
+        });
+        assert_eq!(link.link.safety.link(), LinkStatus::Connected);
+        let mut again = interval_requests(&peer.receive());
+        again.sort_by_key(|e| e.0);
+        let ids: Vec<u32> = again.iter().map(|e| e.0).collect();
+        assert_eq!(
+            ids,
+            [0, 1, 24, 30, 32, 33, 85, 147, 158, 193, 242, 245],
+            "requests after the recovery: {again:?}"
+        );
+        // And the next batch is 30 s after that one, not after the first (each step
+        // takes its heartbeat: no second loss).
+        for _ in 0..295 {
+            now += 0.1;
+            peer.send(1, None, &guided_heartbeat());
+            step_until(&mut link, now, "a heartbeat", |l| {
+                l.state.heartbeat_s == Some(now)
+            });
+            if !interval_requests(&peer.receive()).is_empty() {
+                panic!("a batch {:.1} s after the recovery's", now - (t0 + 8.1));
+            }
+        }
+    }
+
+    #[test]
     fn streams_are_requested_every_2_s_until_position_flows_then_every_30_s() {
         // docs/link.md, "What it sends": these twelve messages at these intervals, µs.
         let mut expected: Vec<(u32, f32)> = vec![
