@@ -689,19 +689,28 @@ fn a_second_signal_while_stopping_exits_at_once_with_status_1() {
     f.watcher.wait_for("the stop under way", |s| {
         s.safety() != Some(SafetyState::Streaming)
     });
+    let second = Instant::now();
     kill(&pid);
-    let start = Instant::now();
     let status = loop {
         if let Some(status) = f.link.0.try_wait().unwrap() {
             break status;
         }
         assert!(
-            start.elapsed() < DEADLINE,
+            second.elapsed() < DEADLINE,
             "flightd link still running after two signals"
         );
         std::thread::sleep(Duration::from_millis(20));
     };
     assert_eq!(status.code(), Some(1), "flightd link exit: {status}");
+    // At once, not at the end of the stop: with the sim frozen the first signal's stop
+    // lasts until its 10 s limit (link_commands_are_refused_from_the_first_signal_on
+    // exits so, status 0), a link that ignored the second signal would exit ≈ 10 s
+    // after it. 5 s leaves room for a stalled scheduler either way.
+    assert!(
+        second.elapsed() < Duration::from_secs(5),
+        "exited {:?} after the second signal",
+        second.elapsed()
+    );
 }
 
 #[test]
