@@ -93,7 +93,8 @@ fn arm(sim: &mut Sim, on: bool) -> apm::MavResult {
 #[test]
 fn gps_loss_blocks_arming_in_guided_not_stabilize_and_low_battery_blocks_arming() {
     // AP_Arming_Copter::mandatory_position_checks: a mode that requires a position
-    // (GUIDED, LOITER …) needs a position estimate to arm; STABILIZE does not.
+    // (GUIDED, LOITER …) needs a position estimate to arm, forced or not; STABILIZE does
+    // not.
     let mut sim = Sim::spawn(&["--battery-pct", "80"]);
     sim.wait_for("a 3D fix", |m| match m {
         MavMessage::GPS_RAW_INT(g) => {
@@ -117,6 +118,17 @@ fn gps_loss_blocks_arming_in_guided_not_stabilize_and_low_battery_blocks_arming(
         arm(&mut sim, true),
         apm::MavResult::MAV_RESULT_FAILED,
         "armed in GUIDED without GPS"
+    );
+    assert_eq!(sim.status()["armed"], false);
+    // Forced (param2 = 2989) too: ArduCopter's forced arm still runs its mandatory
+    // checks (AP_Arming_Copter::mandatory_checks → mandatory_position_checks).
+    assert_eq!(
+        sim.command(command_long(
+            apm::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            [1.0, 2989.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        )),
+        apm::MavResult::MAV_RESULT_FAILED,
+        "force-armed in GUIDED without GPS"
     );
     assert_eq!(sim.status()["armed"], false);
     // The refusal is the mode's need of a position: in STABILIZE the same vehicle,

@@ -421,7 +421,11 @@ impl Autopilot {
         Vector3::new(p.x + dxy.x, p.y + dxy.y, (p.z + dz).max(0.0))
     }
 
-    /// Arms the motors after ArduPilot's pre-arm checks; `force` (param2 = 2989) skips them.
+    /// Arms the motors after ArduPilot's pre-arm checks; `force` (param2 = 2989) skips
+    /// them but not the position check: a forced arm runs `AP_Arming_Copter::
+    /// mandatory_checks` ("mandatory checks that cannot be bypassed", AP_Arming_Copter.h),
+    /// whose `mandatory_position_checks` refuses a mode that requires a position without
+    /// one ("Need Position Estimate").
     pub fn arm(&mut self, force: bool) -> Result<(), ArmRefusal> {
         if self.armed {
             return Ok(());
@@ -432,10 +436,10 @@ impl Autopilot {
         ) {
             return Err(ArmRefusal::ModeNotArmable { mode: self.mode });
         }
+        if Self::mode_needs_position(self.mode) && !self.gps_ok {
+            return Err(ArmRefusal::NoGpsFix { mode: self.mode });
+        }
         if !force {
-            if Self::mode_needs_position(self.mode) && !self.gps_ok {
-                return Err(ArmRefusal::NoGpsFix { mode: self.mode });
-            }
             let pct = self.battery.remaining_pct();
             if pct < self.settings.battery_low_pct {
                 return Err(ArmRefusal::BatteryLow {
@@ -584,6 +588,14 @@ mod tests {
             })
         );
         assert!(!b.autopilot.armed());
+        // Forced too: the position check is one of ArduCopter's mandatory checks.
+        assert_eq!(
+            b.autopilot.arm(true),
+            Err(ArmRefusal::NoGpsFix {
+                mode: CopterMode::Guided
+            })
+        );
+        assert!(!b.autopilot.armed());
         b.autopilot.set_gps(true);
         b.autopilot.set_battery_pct(10.0);
         assert!(matches!(
@@ -591,6 +603,10 @@ mod tests {
             Err(ArmRefusal::BatteryLow { .. })
         ));
         assert!(!b.autopilot.armed());
+        // The battery check is not mandatory: a forced arm skips it.
+        assert_eq!(b.autopilot.arm(true), Ok(()));
+        assert!(b.autopilot.armed());
+        b.autopilot.disarm(false).unwrap();
         b.autopilot.set_battery_pct(80.0);
         assert_eq!(b.autopilot.arm(false), Ok(()));
         assert!(b.autopilot.armed());
