@@ -1,6 +1,6 @@
 //! `flightd link` against the real `flightd sim` over UDP on localhost: stale setpoints,
-//! pilot override, link loss, the daemon disappearing, SIGTERM while flying, and the
-//! vehicle-state rate.
+//! pilot override, link loss, the daemon disappearing, SIGTERM while flying (link
+//! commands refused from the signal on, a second signal), and the vehicle-state rate.
 //! Every wait polls with a generous deadline; nothing asserts on wall-clock durations
 //! (the 250 ms / 1 s / 2 s thresholds are checked with a fake clock in hal's unit tests).
 
@@ -668,6 +668,14 @@ fn a_second_signal_while_stopping_exits_at_once_with_status_1() {
     f.watcher.wait_for("moving east at > 1.5 m/s", |s| {
         s.safety() == Some(SafetyState::Streaming) && s.velocity_enu_mps[0] > 1.5
     });
+    // The sim stops answering: the stop the first signal starts can then end only by
+    // its BRAKE and LOITER commands failing (4 sends 1 s apart each) or by the 10 s
+    // limit, seconds away, so the second signal lands while stopping even when this
+    // thread is stalled between the two (unfrozen, the whole stop takes ≈ 2 s here).
+    // The console answers in order: once `status` says frozen, the freeze is in force.
+    f.sim.command("freeze 60");
+    let sim = f.sim.status();
+    assert_eq!(sim["frozen"], true, "{sim}");
     let pid = f.link.0.id().to_string();
     let kill = |pid: &str| {
         let sent = std::process::Command::new("kill")
@@ -681,7 +689,78 @@ fn a_second_signal_while_stopping_exits_at_once_with_status_1() {
     f.watcher.wait_for("the stop under way", |s| {
         s.safety() != Some(SafetyState::Streaming)
     });
+    let second = Instant::now();
     kill(&pid);
+    let status = loop {
+        if let Some(status) = f.link.0.try_wait().unwrap() {
+            break status;
+        }
+        assert!(
+            second.elapsed() < DEADLINE,
+            "flightd link still running after two signals"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    assert_eq!(status.code(), Some(1), "flightd link exit: {status}");
+    // At once, not at the end of the stop: with the sim frozen the first signal's stop
+    // lasts until its 10 s limit (link_commands_are_refused_from_the_first_signal_on
+    // exits so, status 0), a link that ignored the second signal would exit ≈ 10 s
+    // after it. 5 s leaves room for a stalled scheduler either way.
+    assert!(
+        second.elapsed() < Duration::from_secs(5),
+        "exited {:?} after the second signal",
+        second.elapsed()
+    );
+}
+
+#[test]
+fn link_commands_are_refused_from_the_first_signal_on() {
+    // docs/link.md: "Link commands from the daemon are refused from the signal on" (a
+    // mode command would replace the stop's BRAKE or LOITER). End to end: SIGTERM to the
+    // `flightd link` process, not a stop requested inside the loop.
+    let mut f = airborne("refusedstop");
+    let _publisher = Publisher::start(&f.inst, setpoint_at([0.0, 0.0, 10.0], 0.0));
+    f.watcher.wait_for("streaming", |s| {
+        s.safety() == Some(SafetyState::Streaming) && s.setpoints_sent > 10
+    });
+    let guided = || {
+        let mut c = LinkCommand::new(0, CommandKind::SetMode);
+        c.custom_mode = CopterMode::Guided.custom_mode();
+        c
+    };
+    // Control: before the signal the same command goes to the autopilot and is accepted.
+    let before = f.watcher.command_report(guided());
+    assert_eq!(
+        before.outcome,
+        CommandOutcome::Accepted as u32,
+        "{before:?}"
+    );
+    // The sim stops answering, so the stop cannot end for seconds (BRAKE and LOITER
+    // must fail first, 4 sends 1 s apart each, or the 10 s limit pass): the commands
+    // below reach a link that is still stopping even if this thread stalls. The console
+    // answers in order: once `status` says frozen, the freeze is in force.
+    f.sim.command("freeze 60");
+    let sim = f.sim.status();
+    assert_eq!(sim["frozen"], true, "{sim}");
+    let pid = f.link.0.id().to_string();
+    let sent = std::process::Command::new("kill")
+        .args(["-TERM", &pid])
+        .status()
+        .expect("run kill");
+    assert!(sent.success(), "kill -TERM {pid}");
+    f.watcher.wait_for("the stop under way", |s| {
+        s.safety() != Some(SafetyState::Streaming)
+    });
+    let mode = f.watcher.command_report(guided());
+    let mut engage = LinkCommand::new(0, CommandKind::Engage);
+    engage.session_id = SESSION + 1;
+    let session = f.watcher.command_report(engage);
+    for r in [mode, session] {
+        assert_eq!(r.outcome, CommandOutcome::Refused as u32, "{r:?}");
+        assert_eq!(r.refusal, RefusalReason::Stopping as u32, "{r:?}");
+        assert_eq!(r.mav_result, hal::msg::NO_MAV_RESULT, "nothing sent: {r:?}");
+    }
+    // The stop still ends by itself (its commands failed or its limit passed): status 0.
     let start = Instant::now();
     let status = loop {
         if let Some(status) = f.link.0.try_wait().unwrap() {
@@ -689,9 +768,78 @@ fn a_second_signal_while_stopping_exits_at_once_with_status_1() {
         }
         assert!(
             start.elapsed() < DEADLINE,
-            "flightd link still running after two signals"
+            "flightd link still running {DEADLINE:?} after SIGTERM"
         );
         std::thread::sleep(Duration::from_millis(20));
     };
-    assert_eq!(status.code(), Some(1), "flightd link exit: {status}");
+    assert!(status.success(), "flightd link exit: {status}");
+}
+
+#[test]
+fn frames_from_another_system_are_dropped_and_counted() {
+    // docs/link.md, `--target-sysid`: frames from other systems are counted in
+    // `rx_errors` and dropped. A second vehicle (system 2) heard on the link's port says
+    // LOITER, armed: taken for the autopilot's it would end the session as a pilot
+    // override.
+    use mavlink::dialects::ardupilotmega::{self as apm, MavMessage};
+    let mut f = airborne("othersystem");
+    let _publisher = Publisher::start(&f.inst, setpoint_at([0.0, 0.0, 10.0], 0.0));
+    let before = f.watcher.wait_for("streaming", |s| {
+        s.safety() == Some(SafetyState::Streaming) && s.setpoints_sent > 10
+    });
+    let status = f.sim.status();
+    let link: std::net::SocketAddr = status["peer"]
+        .as_str()
+        .unwrap_or_else(|| panic!("the sim knows the link's address: {status}"))
+        .parse()
+        .unwrap();
+    let socket = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let loiter = MavMessage::HEARTBEAT(apm::HEARTBEAT_DATA {
+        custom_mode: CopterMode::Loiter.custom_mode(),
+        mavtype: apm::MavType::MAV_TYPE_QUADROTOR,
+        autopilot: apm::MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
+        base_mode: apm::MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+            | apm::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED,
+        system_status: apm::MavState::MAV_STATE_ACTIVE,
+        mavlink_version: 3,
+    });
+    let send = |system_id: u8, count: u8| {
+        for sequence in 0..count {
+            let mut raw = mavlink::MAVLinkV2MessageRaw::new();
+            raw.serialize_message(
+                mavlink::MavHeader {
+                    system_id: system_id.into(),
+                    component_id: 1,
+                    sequence,
+                },
+                &loiter,
+            );
+            socket.send_to(raw.raw_bytes(), link).unwrap();
+        }
+    };
+    send(2, 5);
+    let counted = f
+        .watcher
+        .wait_for("system 2's five frames in rx_errors", |s| {
+            s.rx_errors >= before.rx_errors + 5
+        });
+    // Dropped: the session streams on in GUIDED, no override (a state published once
+    // all five were handled, and one 10 setpoints later).
+    let later = f.watcher.wait_for("10 more setpoints", |s| {
+        s.setpoints_sent >= counted.setpoints_sent + 10
+    });
+    for s in [counted, later] {
+        assert_eq!(s.safety(), Some(SafetyState::Streaming), "{s:?}");
+        assert_eq!(s.pilot_overrides, 0, "{s:?}");
+        assert_eq!(s.custom_mode, CopterMode::Guided.custom_mode(), "{s:?}");
+        assert_eq!(s.session_id, SESSION, "{s:?}");
+    }
+    // Control: the same frame from system 1 reaches the link and is the autopilot's.
+    send(1, 1);
+    let s = f
+        .watcher
+        .wait_for("system 1's LOITER heartbeat taken", |s| {
+            s.pilot_overrides >= 1
+        });
+    assert_eq!(s.safety(), Some(SafetyState::PilotOverride), "{s:?}");
 }
