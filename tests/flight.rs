@@ -5,8 +5,8 @@
 //!
 //! A flight mostly waits for the vehicle: a stack takes well under a tenth of a core. The
 //! tests therefore run with their own harness (libtest-mimic: the same command line and
-//! output as `cargo test`'s), all of them at once unless `--test-threads` says otherwise;
-//! libtest's default, one per core, left this file at a quarter of CI's time.
+//! output as `cargo test`'s), [`FLIGHTS_AT_ONCE`] at a time unless `--test-threads` says
+//! otherwise; libtest's default, one per core, left this file at a quarter of CI's time.
 
 mod flight_support;
 
@@ -488,8 +488,10 @@ fn the_example_scan_is_flown_with_every_image_captured_and_its_coverage_kept() {
     );
 }
 
-/// How many flights run at once by default: all of them.
-const FLIGHTS_AT_ONCE: usize = 10;
+/// How many tests fly at once by default. Each plans its mission at its start (the ramp
+/// table of a shot takes 6–11 s of CPU) within the daemon's 120 s planning limit, and the
+/// orbit test flies eight stacks itself: ten at once ran plans past that limit on 2 cores.
+const FLIGHTS_AT_ONCE: usize = 4;
 
 /// The trials of the test functions named, each under its own name.
 macro_rules! trials {

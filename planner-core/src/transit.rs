@@ -1,9 +1,12 @@
 //! A transit: from where the vehicle hovers to the first pose of a plan, rest to rest.
 //!
 //! Climb straight up to the cruise height, cruise in a straight line, descend straight down
-//! to the pose; each leg starts and ends at rest along the septic smoothstep
-//! ([`crate::time_scale::smoothstep`]), so velocity, acceleration and jerk are zero at every
-//! corner and the transit joins a plan that starts in a hover without a step. The look
+//! to the pose; each leg starts and ends at rest, so velocity, acceleration and jerk are zero
+//! at every corner and the transit joins a plan that starts in a hover without a step. A leg
+//! long enough speeds up with its velocity along the septic smoothstep
+//! ([`crate::time_scale::smoothstep`]), holds the peak speed, and slows down the same way
+//! (its position is C4: the smoothstep's first three derivatives vanish at both ends); a
+//! shorter one moves along the smoothstep itself, rest to rest. The look
 //! turns from ahead of the vehicle to the plan's first look-at point over the whole transit:
 //! its heading, its horizontal distance and its height relative to the camera each move
 //! along the smoothstep, so the heading never passes through the vertical (a look-at point
@@ -63,6 +66,48 @@ struct Leg {
     duration: f64,
     from: Vector3<f64>,
     to: Vector3<f64>,
+    profile: Profile,
+}
+
+/// How a leg moves along its line.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Profile {
+    /// Position along the septic smoothstep over the whole leg.
+    Septic,
+    /// Speed along the smoothstep, `V·S(t / ramp_s)`, up to `speed_mps` (V) over `ramp_s`
+    /// s, held, and down the same way over the last `ramp_s` s.
+    Cruise { ramp_s: f64, speed_mps: f64 },
+}
+
+/// The leg of `length` m at a peak of `speed` m/s: the cruise when the two ramps that keep
+/// `acceleration` (m/s²) and `jerk` (m/s³) fit in it and the leg then lasts at least
+/// `min_s`, else the smoothstep over the shortest duration that keeps all four. (duration
+/// s, profile).
+fn leg_profile(
+    length: f64,
+    speed: f64,
+    acceleration: f64,
+    jerk: f64,
+    min_s: f64,
+) -> (f64, Profile) {
+    // The ramp's acceleration peaks at V·max S′ / ramp, its jerk at V·max |S″| / ramp².
+    let ramp_s = (PEAK_RATE * speed / acceleration).max((PEAK_ACCELERATION * speed / jerk).sqrt());
+    let cruise = length - speed * ramp_s;
+    let duration = ramp_s + length / speed;
+    if cruise > 0.0 && duration >= min_s {
+        return (
+            duration,
+            Profile::Cruise {
+                ramp_s,
+                speed_mps: speed,
+            },
+        );
+    }
+    let duration = (PEAK_RATE * length / speed)
+        .max((PEAK_ACCELERATION * length / acceleration).sqrt())
+        .max((PEAK_JERK * length / jerk).cbrt())
+        .max(min_s);
+    (duration, Profile::Septic)
 }
 
 /// A planned transit (ENU, m, about the plan's origin).
@@ -118,15 +163,19 @@ impl Transit {
             } else {
                 settings.vertical_speed_mps
             };
-            let duration = (PEAK_RATE * length / speed)
-                .max((PEAK_ACCELERATION * length / settings.acceleration_mps2).sqrt())
-                .max((PEAK_JERK * length / settings.jerk_mps3).cbrt())
-                .max(settings.min_leg_s);
+            let (duration, profile) = leg_profile(
+                length,
+                speed,
+                settings.acceleration_mps2,
+                settings.jerk_mps3,
+                settings.min_leg_s,
+            );
             legs.push(Leg {
                 t0,
                 duration,
                 from,
                 to,
+                profile,
             });
             t0 += duration;
         }
@@ -137,6 +186,7 @@ impl Transit {
                 duration: settings.min_leg_s.max(1.0),
                 from: start,
                 to: start,
+                profile: Profile::Septic,
             });
             t0 = legs[0].duration;
         }
@@ -166,9 +216,17 @@ impl Transit {
             .legs
             .iter()
             .map(|l| {
+                let profile = match l.profile {
+                    Profile::Septic => Profile::Septic,
+                    Profile::Cruise { ramp_s, speed_mps } => Profile::Cruise {
+                        ramp_s: ramp_s * factor,
+                        speed_mps: speed_mps / factor,
+                    },
+                };
                 let leg = Leg {
                     t0,
                     duration: l.duration * factor,
+                    profile,
                     ..*l
                 };
                 t0 += leg.duration;
@@ -201,7 +259,7 @@ impl Trajectory for Transit {
             .iter()
             .find(|l| t <= l.t0 + l.duration)
             .unwrap_or(&self.legs[self.legs.len() - 1]);
-        let from = along(leg.from, leg.to, (t - leg.t0) / leg.duration, leg.duration);
+        let from = along(leg, t - leg.t0);
         let u = t / self.duration;
         let [heading, r, z] =
             [0, 1, 2].map(|i| scalar_along(self.look_start[i], self.look_end[i], u, self.duration));
@@ -239,17 +297,63 @@ fn product(f: &[f64; 5], g: &[f64; 5]) -> [f64; 5] {
     std::array::from_fn(|n| (0..=n).map(|k| BINOMIAL[n][k] * f[k] * g[n - k]).sum())
 }
 
-/// `a + (b − a)·S(u)` and its time derivatives for a span of `duration` s.
-fn along(a: Vector3<f64>, b: Vector3<f64>, u: f64, duration: f64) -> [Vector3<f64>; 5] {
-    let s = smoothstep(u);
-    let d = b - a;
-    [
-        a + d * s[0],
-        d * (s[1] / duration),
-        d * (s[2] / duration.powi(2)),
-        d * (s[3] / duration.powi(3)),
-        d * (s[4] / duration.powi(4)),
-    ]
+/// The position on `leg` at `t` s into it, and its time derivatives 1..=4.
+fn along(leg: &Leg, t: f64) -> [Vector3<f64>; 5] {
+    let d = leg.to - leg.from;
+    let length = d.norm();
+    let dist = match leg.profile {
+        Profile::Septic => {
+            let s = smoothstep(t / leg.duration);
+            std::array::from_fn(|k| length * s[k] / leg.duration.powi(k as i32))
+        }
+        Profile::Cruise { ramp_s, speed_mps } => cruise_distance(
+            t.clamp(0.0, leg.duration),
+            leg.duration,
+            length,
+            ramp_s,
+            speed_mps,
+        ),
+    };
+    let dir = if length > 0.0 { d / length } else { d };
+    std::array::from_fn(|k| {
+        if k == 0 {
+            leg.from + dir * dist[0]
+        } else {
+            dir * dist[k]
+        }
+    })
+}
+
+/// Distance (m) along a cruise leg of `length` m and `duration` s at `t` s, and its time
+/// derivatives 1..=4: ramps of `ramp` s at each end, `speed` m/s between.
+fn cruise_distance(t: f64, duration: f64, length: f64, ramp: f64, speed: f64) -> [f64; 5] {
+    // Speeding up: v = V·S(t / ramp), d = V·ramp·∫S.
+    let up = |t: f64| {
+        let u = t / ramp;
+        let s = smoothstep(u);
+        [
+            speed * ramp * crate::time_scale::smoothstep_integral(u),
+            speed * s[0],
+            speed * s[1] / ramp,
+            speed * s[2] / (ramp * ramp),
+            speed * s[3] / (ramp * ramp * ramp),
+        ]
+    };
+    if t <= ramp {
+        up(t)
+    } else if t < duration - ramp {
+        [
+            0.5 * speed * ramp + speed * (t - ramp),
+            speed,
+            0.0,
+            0.0,
+            0.0,
+        ]
+    } else {
+        // Slowing down mirrors speeding up in time: d(t) = L − d_up(T − t).
+        let m = up(duration - t);
+        [length - m[0], m[1], -m[2], m[3], -m[4]]
+    }
 }
 
 #[cfg(test)]
@@ -396,5 +500,81 @@ mod tests {
             &TransitSettings::default(),
         );
         assert!((t.duration() - 2.1875 * std::f64::consts::FRAC_PI_2 / 0.5).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_long_climb_cruises_at_the_peak_speed_and_is_continuous_to_the_snap() {
+        let s = TransitSettings::default();
+        let (start, top) = (Vector3::new(0.0, 0.0, 5.0), Vector3::new(0.0, 0.0, 45.0));
+        let look = Vector3::new(20.0, 0.0, 0.0);
+        let t = Transit::plan(start, start + look, top, top + look, 0.0, &s);
+        assert_eq!(t.legs.len(), 1);
+        let Profile::Cruise { ramp_s, speed_mps } = t.legs[0].profile else {
+            panic!("{:?}", t.legs[0]);
+        };
+        // 40 m at 2 m/s: the ramps keep 1.5 m/s² (2.1875 × 2 / 1.5 s each), then the cruise.
+        let ramp = 2.1875 * 2.0 / 1.5;
+        assert!((ramp_s - ramp).abs() < 1e-12 && speed_mps == 2.0);
+        assert!(
+            (t.duration() - (ramp + 40.0 / 2.0)).abs() < 1e-9,
+            "{}",
+            t.duration()
+        );
+        // Against the smoothstep over the whole leg, 2.1875 × 40 / 2 s.
+        assert!(t.duration() < 0.6 * 2.1875 * 40.0 / 2.0);
+        // At the peak speed between the ramps; within the speed, acceleration and jerk.
+        let mid = t.state(t.duration() / 2.0);
+        assert!((mid.from[1].z - 2.0).abs() < 1e-12);
+        let (mut v, mut a, mut j) = (0.0f64, 0.0f64, 0.0f64);
+        for k in 0..=20_000 {
+            let st = t.state(t.duration() * k as f64 / 20_000.0);
+            v = v.max(st.from[1].norm());
+            a = a.max(st.from[2].norm());
+            j = j.max(st.from[3].norm());
+        }
+        assert!(
+            v <= 2.0 + 1e-12 && a <= 1.5 + 1e-9 && j <= s.jerk_mps3 + 1e-9,
+            "{v} {a} {j}"
+        );
+        // Every derivative up to the 4th is continuous where the ramps meet the cruise and
+        // matches the finite differences of the one below it.
+        for join in [ramp_s, t.duration() - ramp_s] {
+            let (before, after) = (t.state(join - 1e-9), t.state(join + 1e-9));
+            for k in 0..5 {
+                assert!(
+                    (before.from[k] - after.from[k]).norm() < 1e-6,
+                    "derivative {k} at {join}"
+                );
+            }
+            for time in [join - 0.3, join + 0.3] {
+                let h = 1e-5;
+                let (x, y, m) = (t.state(time - h), t.state(time + h), t.state(time));
+                for k in 0..4 {
+                    let fd = (y.from[k] - x.from[k]) / (2.0 * h);
+                    assert!(
+                        (fd - m.from[k + 1]).norm() < 1e-4 * (1.0 + m.from[k + 1].norm()),
+                        "{k} at {time}"
+                    );
+                }
+            }
+        }
+        let end = t.state(t.duration());
+        assert!((end.from[0] - top).norm() < 1e-9);
+        for k in 1..5 {
+            assert!(end.from[k].norm() < 1e-9, "derivative {k} at the end");
+        }
+        // Slowed, the same path at a lower speed.
+        let slow = t.slowed(2.0);
+        assert!((slow.duration() - 2.0 * t.duration()).abs() < 1e-9);
+        let (p, q) = (
+            slow.state(slow.duration() * 0.3),
+            t.state(t.duration() * 0.3),
+        );
+        assert!(
+            (p.from[0] - q.from[0]).norm() < 1e-9 && (p.from[1] * 2.0 - q.from[1]).norm() < 1e-9
+        );
+        let d = Dynamics::new(&Vehicle::preset("iris-plus").unwrap()).unwrap();
+        let r = feasibility::check(&d, &t, &FeasibilitySettings::default()).unwrap();
+        assert!(r.feasible, "{:?}", r.violations);
     }
 }
