@@ -48,6 +48,13 @@ pub struct DemoArgs {
     /// through; the refusals and the stop's latency are in the JSON.
     #[arg(long, value_name = "N", requires = "stop_at", default_value_t = 0)]
     pub flood: usize,
+    /// With --stop-at: after that stop and its RESUME, go on stopping and resuming until N
+    /// full stops in all (or the plan's end), each sent between two of the follower's ticks
+    /// as seen on the wire, and report the latency from each datagram's receipt to the
+    /// first setpoint on the MAVLink wire (a relay between the link and the sim notes
+    /// when each reaches it): p50, p99, max.
+    #[arg(long, value_name = "N", requires = "stop_at", default_value_t = 1)]
+    pub stops: usize,
     /// Wind in the sim, E,N,U m/s.
     #[arg(long, value_name = "E,N,U", allow_hyphen_values = true)]
     pub wind: Option<String>,
@@ -270,11 +277,20 @@ fn run_in(args: &DemoArgs, dir: &Path) -> Result<bool, String> {
     if let Some(w) = &args.wind {
         sim_args.extend(["--wind".into(), w.clone()]);
     }
-    let port = sim_args[2]
+    let sim_port: u16 = sim_args[2]
         .rsplit(':')
         .next()
-        .unwrap_or_default()
-        .to_string();
+        .and_then(|p| p.parse().ok())
+        .ok_or("the sim's port")?;
+    // With --stops, the link talks to the sim through the wire tap.
+    let tap = if args.stops > 1 {
+        Some(crate::wire_tap::WireTap::start(
+            ([127, 0, 0, 1], sim_port).into(),
+        )?)
+    } else {
+        None
+    };
+    let port = tap.as_ref().map_or(sim_port, |t| t.addr.port());
     let mut procs: Vec<Proc> = Vec::new();
     let started = (|| {
         let mut sim = Proc::spawn(
@@ -337,6 +353,8 @@ fn run_in(args: &DemoArgs, dir: &Path) -> Result<bool, String> {
             to: safety,
             key: dir.join("safety.key"),
             flood: args.flood,
+            repeat: args.stops,
+            tap: tap.as_ref(),
         });
         let result = crate::demo_fly::fly(
             &url,

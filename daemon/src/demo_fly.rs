@@ -68,7 +68,7 @@ pub fn read_mission(path: &Path) -> Result<FlyPlanFile, String> {
 
 /// `--stop-at`: a signed FULL_STOP `at_s` seconds into the plan leg, to the safety
 /// channel at `to` with the key in `key`.
-pub struct StopAt {
+pub struct StopAt<'a> {
     /// Plan time of the stop, s.
     pub at_s: f64,
     /// The daemon's safety channel.
@@ -77,6 +77,11 @@ pub struct StopAt {
     pub key: std::path::PathBuf,
     /// Bad datagrams around the stop (`--flood`): the stop goes halfway through them.
     pub flood: usize,
+    /// Full stops in all (`--stops`): after the first, stop and resume again until this
+    /// many, measured on the wire through `tap`.
+    pub repeat: usize,
+    /// The relay between the link and the sim (with `repeat` > 1).
+    pub tap: Option<&'a crate::wire_tap::WireTap>,
 }
 
 /// Sends `n` datagrams of the right magic, command and length with a wrong tag to `to` (each one
@@ -122,6 +127,81 @@ fn signed(stop: &StopAt, command: crate::safety_datagram::Command) -> Result<u64
             "safety channel: no acknowledgement of {command:?} after {attempts} attempts"
         )),
     }
+}
+
+/// `--stops`: after the first stop and its RESUME, `at.repeat − 1` more full stops, each
+/// sent between two of the follower's ticks (2–17 ms after a setpoint reached the wire), so
+/// that no setpoint from before the stop is still on its way through the link; each waits
+/// for rest and RESUMEs. Per stop, from the datagram's receipt (the daemon's CLOCK_MONOTONIC
+/// stamp) to the first setpoint the tap then saw on the wire, and to the follower's publish.
+/// Ends early when the flight leaves its last leg's flying.
+fn repeated_stops(api: &Api, at: &StopAt, tap: &crate::wire_tap::WireTap) -> Result<Value, String> {
+    let (mut wire_ms, mut daemon_ms) = (Vec::new(), Vec::new());
+    for i in 1..at.repeat {
+        // Flying again, for a while.
+        let flying_by = Instant::now() + Duration::from_secs(60);
+        loop {
+            let f = api.ok("GET", "/flight", None)?;
+            if f["follower"]["state"] == "flying" && f["follower"]["leg"] == 1 {
+                break;
+            }
+            if f["follower"]["state"] == "finished" || Instant::now() > flying_by {
+                return Ok(stop_stats(&wire_ms, &daemon_ms));
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        std::thread::sleep(Duration::from_millis(300 + (i as u64 * 137) % 600));
+        // Between two ticks: a setpoint on the wire, then 2–17 ms.
+        let since = hal::msg::monotonic_now_ns();
+        let tick_by = Instant::now() + Duration::from_secs(1);
+        while tap.first_setpoint_from(since).is_none() && Instant::now() < tick_by {
+            std::thread::sleep(Duration::from_micros(200));
+        }
+        std::thread::sleep(Duration::from_millis(2 + (i as u64 * 7) % 16));
+        signed(at, crate::safety_datagram::Command::FullStop)?;
+        let rest_by = Instant::now() + Duration::from_secs(60);
+        let f = loop {
+            let f = api.ok("GET", "/flight", None)?;
+            if f["follower"]["state"] == "paused" || f["follower"]["state"] == "finished" {
+                break f;
+            }
+            if Instant::now() > rest_by {
+                return Err(format!("stop {i} did not come to rest: {f}"));
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        };
+        let received = f["follower"]["full_stop_received_ns"].as_u64();
+        let daemon = f["follower"]["full_stop_latency_us"].as_f64();
+        if let (Some(r), Some(d)) = (received, daemon) {
+            let wire = tap
+                .first_setpoint_from(r)
+                .ok_or(format!("stop {i}: no setpoint on the wire after it"))?;
+            wire_ms.push((wire - r) as f64 * 1e-6);
+            daemon_ms.push(d * 1e-3);
+        }
+        std::thread::sleep(Duration::from_millis(300));
+        signed(at, crate::safety_datagram::Command::Resume)?;
+    }
+    Ok(stop_stats(&wire_ms, &daemon_ms))
+}
+
+/// p50, p99 and max of the stops' latencies (ms), and the samples.
+fn stop_stats(wire_ms: &[f64], daemon_ms: &[f64]) -> Value {
+    let stats = |v: &[f64]| {
+        let mut v = v.to_vec();
+        v.sort_by(f64::total_cmp);
+        let q = |p: f64| {
+            v.get(((p * v.len() as f64).ceil() as usize).saturating_sub(1))
+                .copied()
+        };
+        json!({ "p50": q(0.5), "p99": q(0.99), "max": v.last() })
+    };
+    json!({
+        "n": wire_ms.len(),
+        "to_wire_ms": stats(wire_ms),
+        "to_publish_ms": stats(daemon_ms),
+        "to_wire_samples_ms": wire_ms,
+    })
 }
 
 /// One truth-log line of the vehicle: CLOCK_MONOTONIC ns, position and velocity ENU about
@@ -438,6 +518,9 @@ pub fn fly(
                     "refused": api.ok("GET", "/status", None)?["safety"]["refused"],
                 });
             }
+            if let (true, Some(tap)) = (at.repeat > 1, at.tap) {
+                held["stops"] = repeated_stops(&api, at, tap)?;
+            }
             stopped = Some((sent, resumed, held));
         }
         if matches!(
@@ -509,6 +592,9 @@ pub fn fly(
         m["stopped_at_plan_time_s"] = held["follower"]["plan_time_s"].clone();
         if !held["flood"].is_null() {
             m["flood"] = held["flood"].clone();
+        }
+        if !held["stops"].is_null() {
+            m["stops"] = held["stops"].clone();
         }
         out["stop"] = m;
     }

@@ -766,6 +766,7 @@ impl FlightRun {
             legs,
             origin,
             session_id,
+            planner_core::time_scale::RampLimits::for_vehicle(&self.req.vehicle),
             &self.settings.follower,
             self.settings.line.clone(),
         ) {

@@ -16,7 +16,7 @@
 
 use hal::msg::{GeoOrigin, SETPOINT_VERSION, Setpoint, setpoint_flags};
 use planner_core::flight_path::FlightPath;
-use planner_core::time_scale::{self, RampKind, RampShape, ScaleStop};
+use planner_core::time_scale::{self, RampKind, RampLimits, RampShape, ScaleStop};
 
 /// One leg of a flight.
 #[derive(Clone, Debug)]
@@ -99,19 +99,6 @@ enum Motion {
     Resting { tau: f64 },
 }
 
-/// The stop of λ from a resume ramp's state `[λ, λ̇]`, within the rates of the checked
-/// stop ramp (`shape`, `length_s` s) from the plan time it starts at: its largest λ̇ and λ̈
-/// ([`RampShape::peaks`]). `None` while turning λ̇ round at that λ̈ would carry λ above 1
-/// (`λ + λ̇² / 2λ̈ > 1`: the vehicle would fly faster than the plan): the resume goes on
-/// until it would not, at the latest to its end.
-fn stop_in_resume(state: [f64; 2], shape: RampShape, length_s: f64) -> Option<ScaleStop> {
-    let [lambda, rate] = state;
-    let [slope, curvature] = shape.peaks();
-    let jerk = curvature / (length_s * length_s);
-    let stop = ScaleStop::new(lambda, rate, slope / length_s, jerk);
-    (stop.peak_lambda() <= 1.0).then_some(stop)
-}
-
 /// What the follower is doing, as `/status` shows it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[repr(u32)]
@@ -172,6 +159,8 @@ pub struct Follower {
     triggers_before: u64,
     /// When each leg started (ns; 0 not yet).
     leg_started_ns: [u64; MAX_LEGS],
+    /// What a stop during a resume must keep ([`Follower::stop_in_resume`]).
+    limits: RampLimits,
 }
 
 /// Most legs a flight has.
@@ -192,8 +181,15 @@ pub struct StepInfo {
 
 impl Follower {
     /// A follower that flies `legs` (1 to [`MAX_LEGS`], each starting where the previous
-    /// ends) about `origin` in link session `session_id`, starting at `now_ns`.
-    pub fn new(legs: Vec<Leg>, origin: GeoOrigin, session_id: u64, now_ns: u64) -> Follower {
+    /// ends) about `origin` in link session `session_id`, starting at `now_ns`; `limits`
+    /// are the vehicle's for a stop asked for during a resume ramp.
+    pub fn new(
+        legs: Vec<Leg>,
+        origin: GeoOrigin,
+        session_id: u64,
+        now_ns: u64,
+        limits: RampLimits,
+    ) -> Follower {
         assert!(
             (1..=MAX_LEGS).contains(&legs.len()),
             "a flight has 1 to {MAX_LEGS} legs"
@@ -213,6 +209,7 @@ impl Follower {
             stopped: false,
             triggers_before: 0,
             leg_started_ns,
+            limits,
         }
     }
 
@@ -310,7 +307,7 @@ impl Follower {
                 t_ref_ns,
                 tau_ref,
             } => {
-                let [covered, l, ld] = stop.at(secs(now_ns, t_ref_ns));
+                let [covered, l, ld, _] = stop.at(secs(now_ns, t_ref_ns));
                 at_most_the_end(tau_ref + covered, l, ld, duration)
             }
             Motion::Resting { tau } => (tau.min(duration), 0.0, 0.0),
@@ -403,8 +400,7 @@ impl Follower {
                 Target::Pause | Target::Stop,
             ) => {
                 let [tau, lambda, rate, _, _] = resume.at(now_ns);
-                let (shape, length_s) = self.legs[self.leg].path.ramp(RampKind::Stop, tau);
-                if let Some(stop) = stop_in_resume([lambda, rate], shape, length_s) {
+                if let Some(stop) = self.stop_in_resume(&resume, tau, [lambda, rate]) {
                     self.motion = Motion::StoppingInResume {
                         stop,
                         t_ref_ns: now_ns,
@@ -421,6 +417,44 @@ impl Follower {
             // A resume asked for during a stop ramp waits for the vehicle to be at rest.
             _ => {}
         }
+    }
+
+    /// The stop of λ from the state `[λ, λ̇]` of `resume` at plan time `tau` (s), within the
+    /// rates of the checked stop ramp from `tau` (its largest λ̇ and λ̈,
+    /// [`RampShape::peaks`]) — or `None`, and the resume goes on (to its end at the latest,
+    /// then the checked stop), while any of these fails:
+    ///
+    /// * that stop ramp is an S-curve: the septic is the fallback where no S-curve kept the
+    ///   limits, and its peaks held for whole phases would be harder than it;
+    /// * λ stays ≤ 1 while λ̇ turns round (`λ + λ̇²/2λ̈`): never faster than the plan;
+    /// * it covers no more plan time than that stop ramp (`L/2`), whose span was checked;
+    /// * it rests no later than waiting for the resume's end and its checked stop would;
+    /// * its acceleration and jerk keep the vehicle's [`RampLimits`]
+    ///   ([`FlightPath::scale_stop_keeps_limits`]).
+    ///
+    /// No allocation.
+    fn stop_in_resume(&self, resume: &Ramp, tau: f64, state: [f64; 2]) -> Option<ScaleStop> {
+        let path = &self.legs[self.leg].path;
+        let (shape, length_s) = path.ramp(RampKind::Stop, tau);
+        if shape == RampShape::Septic {
+            return None;
+        }
+        let [slope, curvature] = shape.peaks();
+        let [lambda, rate] = state;
+        let stop = ScaleStop::new(
+            lambda,
+            rate,
+            slope / length_s,
+            curvature / (length_s * length_s),
+        );
+        let covered = stop.at(stop.duration_s())[0];
+        let resume_end = resume.tau_ref + 0.5 * resume.length_s;
+        let waited = resume_end + 0.5 * path.ramp_length_s(RampKind::Stop, resume_end);
+        let keeps = stop.peak_lambda() <= 1.0
+            && covered <= 0.5 * length_s + 1e-9
+            && tau + covered <= waited
+            && path.scale_stop_keeps_limits(tau, &stop, &self.limits);
+        keeps.then_some(stop)
     }
 
     /// The ramp of `kind` from plan time `tau` (s) of the current leg, starting at `now_ns`.
@@ -503,6 +537,10 @@ mod tests {
         ]
     }
 
+    fn limits() -> RampLimits {
+        RampLimits::for_vehicle(&Vehicle::preset("iris-plus").unwrap())
+    }
+
     fn run(
         f: &mut Follower,
         from_ns: u64,
@@ -519,7 +557,7 @@ mod tests {
     fn flies_the_legs_back_to_back_and_holds_at_the_end() {
         let legs = legs();
         let (d0, d1) = (legs[0].path.duration_s(), legs[1].path.duration_s());
-        let mut f = Follower::new(legs, ORIGIN, 7, 1000 * S);
+        let mut f = Follower::new(legs, ORIGIN, 7, 1000 * S, limits());
         let steps = run(
             &mut f,
             1000 * S,
@@ -556,7 +594,7 @@ mod tests {
     fn a_pause_ramps_down_on_the_path_holds_and_resumes() {
         let legs = legs();
         let path = legs[0].path.clone();
-        let mut f = Follower::new(legs, ORIGIN, 1, 0);
+        let mut f = Follower::new(legs, ORIGIN, 1, 0, limits());
         run(&mut f, 0, 3 * S, Target::Fly);
         let tau_pause = f.step(3 * S, Target::Pause).1.plan_time_s;
         let ramp = path.ramp_length_s(RampKind::Stop, tau_pause);
@@ -597,7 +635,7 @@ mod tests {
 
     #[test]
     fn a_step_allocates_nothing_through_flying_pausing_resuming_and_stopping() {
-        let mut f = Follower::new(legs(), ORIGIN, 1, 0);
+        let mut f = Follower::new(legs(), ORIGIN, 1, 0, limits());
         f.step(0, Target::Fly);
         let mut t = 0;
         let n = crate::alloc_count::allocations_in(|| {
@@ -626,7 +664,7 @@ mod tests {
 
     #[test]
     fn a_stop_is_for_good() {
-        let mut f = Follower::new(legs(), ORIGIN, 1, 0);
+        let mut f = Follower::new(legs(), ORIGIN, 1, 0, limits());
         run(&mut f, 0, 2 * S, Target::Fly);
         f.step(2 * S, Target::Stop);
         let steps = run(&mut f, 2 * S, 40 * S, Target::Fly);
@@ -640,7 +678,7 @@ mod tests {
     fn images_count_up_at_their_plan_times_in_the_leg_that_has_them() {
         let legs = legs();
         let d0 = legs[0].path.duration_s();
-        let mut f = Follower::new(legs, ORIGIN, 1, 0);
+        let mut f = Follower::new(legs, ORIGIN, 1, 0, limits());
         let at = |f: &mut Follower, t: f64| f.step((t * 1e9) as u64, Target::Fly).0.trigger_count;
         assert_eq!(at(&mut f, 0.5), 0);
         assert_eq!(at(&mut f, d0 - 0.01), 0, "the transit takes none");
@@ -653,7 +691,7 @@ mod tests {
     fn a_pause_at_a_leg_end_waits_there_and_resume_starts_the_next_leg() {
         let legs = legs();
         let d0 = legs[0].path.duration_s();
-        let mut f = Follower::new(legs, ORIGIN, 1, 0);
+        let mut f = Follower::new(legs, ORIGIN, 1, 0, limits());
         // Pause 0.1 s before the transit ends: the ramp runs past its end.
         let t = ((d0 - 0.1) * 1e9) as u64;
         run(&mut f, 0, t, Target::Fly);
@@ -684,7 +722,7 @@ mod tests {
     /// A stop at `into` s of a resume ramp from a pause 3 s into the transit: the steps of
     /// the resume (1 ms apart) up to the stop, and from it to rest and 1 s beyond.
     fn stop_during_resume(into: f64) -> (Vec<(Setpoint, StepInfo)>, Vec<(Setpoint, StepInfo)>) {
-        let mut f = Follower::new(legs(), ORIGIN, 1, 0);
+        let mut f = Follower::new(legs(), ORIGIN, 1, 0, limits());
         run(&mut f, 0, 3 * S, Target::Fly);
         run(&mut f, 3 * S, 12 * S, Target::Pause);
         assert_eq!(f.state(), FollowerState::Paused);
@@ -715,20 +753,23 @@ mod tests {
                 into < resume_len,
                 "{into} s is inside the {resume_len} s resume"
             );
-            // The stop starts in the very step that sees it, or as soon as turning round at
-            // the stop ramp's rates keeps λ ≤ 1: before the resume would have ended.
+            // The stop starts in the very step that sees it in the first half of the resume;
+            // later (here 1.5 s in) its checks may send it to the resume's end and the
+            // checked stop (`Follower::stop_in_resume`), never later.
             let switch_at = stop
                 .iter()
                 .position(|(_, i)| i.state == FollowerState::Stopping)
                 .unwrap();
+            if into <= 1.0 {
+                assert_eq!(switch_at, 0, "{into}: stopping after {switch_at} ms");
+            }
             assert!(
-                (switch_at as f64) < (resume_len - into) * 1e3 - 1.0,
+                (switch_at as f64) <= (resume_len - into) * 1e3 + 1.0,
                 "{into}: stopping after {switch_at} ms"
             );
             // Across the switch and through the stop the setpoints' acceleration (continuous:
-            // no 1 ms difference above the jerk bound) stays within the share of the tilt
-            // limit the checked ramps keep to, and the jerk within ArduCopter's (the ramps'
-            // 0.9 share of it is passed by 2 % where the stop waits for the resume, 1 s in).
+            // no 1 ms difference above the jerk bound) and jerk stay within the share of
+            // ArduCopter's limits the checked ramps keep to.
             let joined: Vec<_> = resume.iter().chain(&stop).copied().collect();
             let (a_peak, j_peak) = peaks(&joined);
             // Speeding up for how long after the stop, at rest where.
@@ -747,8 +788,9 @@ mod tests {
                 info.plan_time_s
             );
             assert!(a_peak <= 0.9 * a_max + 1e-9, "{into}: {a_peak} m/s²");
+            // (The setpoints are differenced every 1 ms, the check samples every 20 ms: 1 %.)
             assert!(
-                j_peak <= time_scale::AUTOPILOT_JERK_MPS3,
+                j_peak <= 1.01 * time_scale::AUTOPILOT_HEADROOM * time_scale::AUTOPILOT_JERK_MPS3,
                 "{into}: {j_peak} m/s³"
             );
             // λ never above 1 (never faster than the plan), and falling once it has turned.
@@ -777,9 +819,10 @@ mod tests {
                 (covered - moved).abs() < 1e-5,
                 "{into}: ∫λ {covered} s, τ moved {moved} s"
             );
-            // Sooner than a stop that waited for the resume to end.
+            // Never later than a stop that waited for the resume to end; sooner when it
+            // started at once.
             assert!(
-                info.plan_time_s < waited,
+                info.plan_time_s <= waited + 1e-9 && (switch_at > 0 || info.plan_time_s < waited),
                 "{into}: {} s, waiting {waited} s",
                 info.plan_time_s
             );

@@ -18,6 +18,7 @@ use crate::follower::{FollowerState, Leg, MAX_LEGS, Target};
 use crate::stop_line::StopLine;
 use hal::link::bus;
 use hal::msg::{GeoOrigin, monotonic_now_ns};
+use planner_core::time_scale::RampLimits;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
 
@@ -53,6 +54,7 @@ pub struct FollowerShared {
     overruns: AtomicU64,
     early_wakes: AtomicU64,
     full_stop_latency_ns: AtomicU64,
+    full_stop_received_ns: AtomicU64,
     max_jitter_ns: AtomicU64,
     max_work_ns: AtomicU64,
     period_sum_ns: AtomicU64,
@@ -81,6 +83,7 @@ impl FollowerShared {
             overruns: AtomicU64::new(0),
             early_wakes: AtomicU64::new(0),
             full_stop_latency_ns: AtomicU64::new(0),
+            full_stop_received_ns: AtomicU64::new(0),
             max_jitter_ns: AtomicU64::new(0),
             max_work_ns: AtomicU64::new(0),
             period_sum_ns: AtomicU64::new(0),
@@ -156,6 +159,10 @@ impl FollowerShared {
                 0 => None,
                 ns => Some(ns as f64 * 1e-3),
             },
+            full_stop_received_ns: match self.full_stop_received_ns.load(Ordering::Relaxed) {
+                0 => None,
+                ns => Some(ns),
+            },
             period_mean_ms: (periods > 0)
                 .then(|| self.period_sum_ns.load(Ordering::Relaxed) as f64 / periods as f64 * 1e-6),
             jitter_p50_us: quantile(0.5),
@@ -202,6 +209,8 @@ pub struct FollowerSnapshot {
     /// The last full stop: from its cause's arrival (the datagram's receipt) to the first
     /// setpoint of the stop published, µs (`null`: none during this flight).
     pub full_stop_latency_us: Option<f64>,
+    /// When that stop's cause arrived (the datagram's receipt), CLOCK_MONOTONIC ns.
+    pub full_stop_received_ns: Option<u64>,
     /// Mean period, ms.
     pub period_mean_ms: Option<f64>,
     /// Median |period − nominal|, µs (upper edge of its 50 µs bucket).
@@ -231,11 +240,13 @@ pub struct FollowerThread {
 
 impl FollowerThread {
     /// Starts flying `legs` about `origin` in link session `session_id`, held while `line`
-    /// is raised. Returns once the publisher exists (or with why it could not be made).
+    /// is raised; `limits` are the vehicle's ([`crate::follower::Follower::new`]). Returns
+    /// once the publisher exists (or with why it could not be made).
     pub fn start(
         legs: Vec<Leg>,
         origin: GeoOrigin,
         session_id: u64,
+        limits: RampLimits,
         settings: &FollowerSettings,
         line: Arc<StopLine>,
     ) -> Result<FollowerThread, String> {
@@ -253,7 +264,9 @@ impl FollowerThread {
             std::thread::Builder::new()
                 .name("follower".into())
                 .spawn(move || {
-                    run(legs, origin, session_id, &settings, &shared, ready_tx);
+                    run(
+                        legs, origin, session_id, limits, &settings, &shared, ready_tx,
+                    );
                     shared.ended.store(true, Ordering::Release);
                 })
                 .map_err(|e| format!("cannot start the follower thread: {e}"))?
@@ -303,6 +316,7 @@ fn run(
     legs: Vec<Leg>,
     origin: GeoOrigin,
     session_id: u64,
+    limits: RampLimits,
     settings: &FollowerSettings,
     shared: &FollowerShared,
     ready: std::sync::mpsc::SyncSender<Result<(), String>>,
@@ -349,7 +363,7 @@ fn run(
     }
     let period_ns = (1e9 / settings.rate_hz) as u64;
     let start = monotonic_now_ns();
-    let mut follower = Follower::new(legs, origin, session_id, start);
+    let mut follower = Follower::new(legs, origin, session_id, start, limits);
     let _ = ready.send(Ok(()));
     let mut deadline = start;
     let mut last_wake: Option<u64> = None;
@@ -404,6 +418,9 @@ fn run(
             && !matches!(info.state, FollowerState::Flying | FollowerState::Resuming)
         {
             measured_raise = raised;
+            shared
+                .full_stop_received_ns
+                .store(raised, Ordering::Relaxed);
             shared
                 .full_stop_latency_ns
                 .store(after.saturating_sub(raised).max(1), Ordering::Relaxed);
@@ -473,7 +490,9 @@ mod tests {
             instance: format!("flightd-test-wake-{}", std::process::id()),
         };
         let line = Arc::new(StopLine::new());
-        let t = FollowerThread::start(legs, origin, 9, &settings, line.clone()).unwrap();
+        let limits =
+            RampLimits::for_vehicle(&planner_core::vehicle::Vehicle::preset("iris-plus").unwrap());
+        let t = FollowerThread::start(legs, origin, 9, limits, &settings, line.clone()).unwrap();
         let shared = t.shared().clone();
         wait_for("the first step", || shared.snapshot().published >= 1);
         line.raise(monotonic_now_ns());

@@ -30,6 +30,7 @@ mod stop_cmd;
 mod stop_line;
 mod store;
 mod web;
+mod wire_tap;
 
 #[derive(Parser)]
 #[command(

@@ -15,8 +15,9 @@
 use crate::dynamics::Dynamics;
 use crate::feasibility;
 use crate::geo::Geodetic;
-use crate::time_scale::{self, RampChoice, RampError, RampKind, RampShape};
+use crate::time_scale::{self, RampChoice, RampError, RampKind, RampShape, ScaleStop};
 use crate::trajectory::Trajectory;
+use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::{PI, TAU};
 
@@ -279,6 +280,56 @@ impl FlightPath {
             RampKind::Stop => (r.stop_shape, r.stop_s),
             RampKind::Resume => (RampShape::Septic, r.resume_s),
         }
+    }
+
+    /// Whether the stop of the time scale `stop` ([`ScaleStop`]) from plan time `tau0` (s)
+    /// keeps `limits`, or the plan's own peaks over the span it covers where those are
+    /// higher (× [`time_scale::OWN_JERK_MARGIN`], as [`time_scale::ramp_keeps_limits`]
+    /// allows): the horizontal and vertical acceleration `p″λ² + p′λ̇` and jerk
+    /// `p‴λ³ + 3p″λλ̇ + p′λ̈`, sampled every [`RAMP_CHECK_STEP_S`] and at its end, the jerk
+    /// `p‴` by central differences of the path's acceleration (±5 ms). For a time scale the
+    /// planner did not check (a stop asked for during a resume ramp). No allocation.
+    pub fn scale_stop_keeps_limits(
+        &self,
+        tau0: f64,
+        stop: &ScaleStop,
+        limits: &time_scale::RampLimits,
+    ) -> bool {
+        const H: f64 = 5e-3;
+        let v3 = |a: [f64; 3]| Vector3::from(a);
+        let n = (stop.duration_s() / RAMP_CHECK_STEP_S).ceil().max(1.0) as usize;
+        let sample = |k: usize| {
+            let t = stop.duration_s() * k as f64 / n as f64;
+            let [covered, l, ld, ldd] = stop.at(t);
+            let tau = tau0 + covered;
+            let p = self.at(tau);
+            let jerk = (v3(self.at(tau + H).acceleration_mps2)
+                - v3(self.at(tau - H).acceleration_mps2))
+                / (2.0 * H);
+            let (v, a) = (v3(p.velocity_mps), v3(p.acceleration_mps2));
+            let acc = a * (l * l) + v * ld;
+            let j = jerk * (l * l * l) + a * (3.0 * l * ld) + v * ldd;
+            // The plan's own, at full speed.
+            (acc, j, a, jerk)
+        };
+        let (mut own_a, mut own_az, mut own_j, mut own_jz) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+        let (mut peak_a, mut peak_az, mut peak_j, mut peak_jz) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+        for k in 0..=n {
+            let (acc, j, a, jerk) = sample(k);
+            own_a = own_a.max(a.xy().norm());
+            own_az = own_az.max(a.z.abs());
+            own_j = own_j.max(jerk.xy().norm());
+            own_jz = own_jz.max(jerk.z.abs());
+            peak_a = peak_a.max(acc.xy().norm());
+            peak_az = peak_az.max(acc.z.abs());
+            peak_j = peak_j.max(j.xy().norm());
+            peak_jz = peak_jz.max(j.z.abs());
+        }
+        let bound = |base: f64, own: f64| base.max(time_scale::OWN_JERK_MARGIN * own) + 1e-9;
+        peak_a <= bound(limits.accel_xy_mps2, own_a)
+            && peak_az <= bound(limits.accel_z_mps2, own_az)
+            && peak_j <= bound(limits.jerk_mps3, own_j)
+            && peak_jz <= bound(limits.jerk_mps3, own_jz)
     }
 
     /// Number of planned images at or before plan time `t`, s.
@@ -795,5 +846,45 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// A straight line east at `v` m/s, 20 m up, looking ahead.
+    struct Line {
+        v: f64,
+    }
+
+    impl Trajectory for Line {
+        fn duration(&self) -> f64 {
+            20.0
+        }
+        fn state(&self, t: f64) -> CameraState {
+            let t = t.clamp(0.0, 20.0);
+            let z = Vector3::zeros();
+            let x = Vector3::new(self.v, 0.0, 0.0);
+            CameraState {
+                t,
+                from: [Vector3::new(self.v * t, 0.0, 20.0), x, z, z, z],
+                at: [Vector3::new(self.v * t + 50.0, 0.0, 0.0), x, z, z, z],
+            }
+        }
+    }
+
+    #[test]
+    fn a_scale_stop_is_held_to_the_acceleration_and_jerk_of_the_limits() {
+        // On a line at constant speed v the scaled acceleration is v·λ̇ and the jerk v·λ̈:
+        // a stop from full speed whose λ̇ plateau and λ̈ give 4 m/s² and 4 m/s³ keeps the
+        // IRIS+'s limits (0.9 × g·tan 30° = 5.10 m/s², 0.9 × 5 m/s³), one at 5 m/s³ or at
+        // 5.5 m/s² does not.
+        let v = 8.0;
+        let d = dynamics();
+        let path = FlightPath::plan(&d, &Line { v }, None, &[]).unwrap();
+        let limits = time_scale::RampLimits::for_vehicle(d.vehicle());
+        let stop = |accel: f64, jerk: f64| ScaleStop::new(1.0, 0.0, accel / v, jerk / v);
+        assert!(path.scale_stop_keeps_limits(5.0, &stop(4.0, 4.0), &limits));
+        assert!(!path.scale_stop_keeps_limits(5.0, &stop(4.0, 5.0), &limits));
+        assert!(!path.scale_stop_keeps_limits(5.0, &stop(5.5, 4.0), &limits));
+        // Starting from a partial resume (λ = 0.6, λ̇ = 0.3/s) the same rates keep them.
+        let partial = ScaleStop::new(0.6, 0.3, 4.0 / v, 4.0 / v);
+        assert!(path.scale_stop_keeps_limits(5.0, &partial, &limits));
     }
 }

@@ -188,9 +188,26 @@ impl ScaleStop {
         self.ends[2]
     }
 
-    /// `[∫₀ᵗ λ, λ, λ̇]` at `t` s from its start (plan time covered, s; the time scale; its
-    /// rate, 1/s); before the start the start, past the end at rest.
-    pub fn at(&self, t: f64) -> [f64; 3] {
+    /// `[∫₀ᵗ λ, λ, λ̇, λ̈]` at `t` s from its start (plan time covered, s; the time scale;
+    /// its rate, 1/s; the rate's rate, 1/s²); before the start the start, past the end at
+    /// rest.
+    pub fn at(&self, t: f64) -> [f64; 4] {
+        let [covered, lambda, rate] = self.at3(t);
+        let [e1, e2, e3] = self.ends;
+        let rate_rate = if t >= e3 {
+            0.0
+        } else if t < e1 {
+            -self.jerk
+        } else if t < e2 {
+            0.0
+        } else {
+            self.jerk
+        };
+        [covered, lambda, rate, rate_rate]
+    }
+
+    /// `[∫₀ᵗ λ, λ, λ̇]` at `t` s.
+    fn at3(&self, t: f64) -> [f64; 3] {
         let (j, p) = (self.jerk, self.peak);
         let [e1, e2, e3] = self.ends;
         let t = t.clamp(0.0, e3);
@@ -223,6 +240,31 @@ impl ScaleStop {
     /// The largest λ it reaches (λ₀, or more while λ̇ is still positive).
     pub fn peak_lambda(&self) -> f64 {
         self.lambda0 + self.rate0 * self.rate0 / (2.0 * self.jerk)
+    }
+}
+
+/// The limits a ramp keeps where the plan itself stays below them ([`ramp_keeps_limits`]),
+/// for a time scale the planner did not check itself: a stop asked for during a resume
+/// ([`ScaleStop`], `FlightPath::scale_stop_keeps_limits`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RampLimits {
+    /// Horizontal acceleration, m/s²: [`AUTOPILOT_HEADROOM`] × g·tan(tilt limit).
+    pub accel_xy_mps2: f64,
+    /// Vertical acceleration, m/s²: [`AUTOPILOT_HEADROOM`] × 2.5 (ArduCopter's WPNAV_ACCEL_Z
+    /// default; the planner's own check holds the thrust, which this does not see).
+    pub accel_z_mps2: f64,
+    /// Jerk, horizontal and vertical, m/s³: [`AUTOPILOT_HEADROOM`] × [`AUTOPILOT_JERK_MPS3`].
+    pub jerk_mps3: f64,
+}
+
+impl RampLimits {
+    /// The limits for `vehicle`.
+    pub fn for_vehicle(vehicle: &crate::vehicle::Vehicle) -> RampLimits {
+        RampLimits {
+            accel_xy_mps2: AUTOPILOT_HEADROOM * GRAVITY_MPS2 * vehicle.tilt_max_rad.tan(),
+            accel_z_mps2: AUTOPILOT_HEADROOM * 2.5,
+            jerk_mps3: AUTOPILOT_HEADROOM * AUTOPILOT_JERK_MPS3,
+        }
     }
 }
 
@@ -953,7 +995,7 @@ mod tests {
             for k in 0..=64 {
                 let t = l * k as f64 / 64.0;
                 let [tau, lambda, rate, _, _] = ramp_plan_time(RampKind::Stop, shape, 0.0, l, t);
-                let [i, sl, sr] = stop.at(t);
+                let [i, sl, sr, _] = stop.at(t);
                 assert!(
                     (i - tau).abs() < 1e-12 && (sl - lambda).abs() < 1e-12,
                     "{f} {t}"
@@ -968,7 +1010,7 @@ mod tests {
         let (rate_max, jerk) = (0.5, 0.4);
         for (l0, r0) in [(0.1, 0.3), (0.5, 0.9), (0.9, 0.2), (0.02, 0.05), (1.0, 0.0)] {
             let stop = ScaleStop::new(l0, r0, rate_max, jerk);
-            let [i, l, r] = stop.at(0.0);
+            let [i, l, r, _] = stop.at(0.0);
             assert_eq!((i, l, r), (0.0, l0, r0), "starts where the resume is");
             let end = stop.at(stop.duration_s());
             assert!(
@@ -992,6 +1034,12 @@ mod tests {
                     "{l0} {r0} {t}"
                 );
                 assert!(((b[2] - a[2]) / 2e-6).abs() <= jerk + 1e-6);
+                // λ̈ is the derivative of λ̇ (except across a phase's end, where it steps).
+                let same_phase = a[3] == b[3];
+                assert!(
+                    !same_phase || ((b[2] - a[2]) / 2e-6 - here[3]).abs() < 1e-4,
+                    "λ̈ at {t}"
+                );
                 assert!(here[2] >= -rate_max - 1e-12);
                 assert!(here[1] <= stop.peak_lambda() + 1e-12 && here[1] >= 0.0);
             }

@@ -38,8 +38,9 @@ pub struct TransitSettings {
     pub vertical_speed_mps: f64,
     /// Peak acceleration along a leg, m/s² (default 1.5).
     pub acceleration_mps2: f64,
-    /// Peak jerk along a leg, m/s³ (default ArduPilot's 5,
-    /// [`crate::time_scale::AUTOPILOT_JERK_MPS3`]).
+    /// Peak jerk along a leg, m/s³ (default 4.5: [`crate::time_scale::AUTOPILOT_HEADROOM`]
+    /// of ArduPilot's 5, [`crate::time_scale::AUTOPILOT_JERK_MPS3`], leaving the position
+    /// controller room for its corrections as the ramps do).
     pub jerk_mps3: f64,
     /// Shortest leg, s (default 1).
     pub min_leg_s: f64,
@@ -53,7 +54,8 @@ impl Default for TransitSettings {
             horizontal_speed_mps: 5.0,
             vertical_speed_mps: 2.0,
             acceleration_mps2: 1.5,
-            jerk_mps3: crate::time_scale::AUTOPILOT_JERK_MPS3,
+            jerk_mps3: crate::time_scale::AUTOPILOT_HEADROOM
+                * crate::time_scale::AUTOPILOT_JERK_MPS3,
             min_leg_s: 1.0,
             yaw_rate_radps: 0.5,
         }
