@@ -429,14 +429,15 @@ impl Follower {
     /// * λ stays ≤ 1 while λ̇ turns round (`λ + λ̇²/2λ̈`): never faster than the plan;
     /// * it covers no more plan time than that stop ramp (`L/2`), whose span was checked;
     /// * it rests no later than waiting for the resume's end and its checked stop would;
-    /// * its acceleration and jerk keep the vehicle's [`RampLimits`]
-    ///   ([`FlightPath::scale_stop_keeps_limits`]).
+    /// * its acceleration, tilt and jerk keep the vehicle's [`RampLimits`] at every sample
+    ///   ([`FlightPath::scale_stop_keeps_limits`]; it stops at the first that breaks one).
     ///
     /// No allocation.
     fn stop_in_resume(&self, resume: &Ramp, tau: f64, state: [f64; 2]) -> Option<ScaleStop> {
         let path = &self.legs[self.leg].path;
         let (shape, length_s) = path.ramp(RampKind::Stop, tau);
-        if shape == RampShape::Septic {
+        // The septic (or a shape flown as it) has no joins.
+        if shape.joins().is_none() || !(length_s > 0.0) {
             return None;
         }
         let [slope, curvature] = shape.peaks();

@@ -22,7 +22,7 @@ pub struct WireTap {
     pub addr: SocketAddr,
     setpoints_ns: Arc<Mutex<Vec<u64>>>,
     quit: Arc<AtomicBool>,
-    thread: Option<std::thread::JoinHandle<()>>,
+    threads: Vec<std::thread::JoinHandle<()>>,
 }
 
 /// Whether the datagram `bytes` holds a position target (any MAVLink version).
@@ -44,35 +44,47 @@ pub fn holds_setpoint(bytes: &[u8]) -> bool {
 }
 
 impl WireTap {
-    /// A tap on a free localhost port relaying to the sim at `sim`.
+    /// A tap on a free localhost port relaying to the sim at `sim`: one thread per
+    /// direction, so the sim's telemetry never delays reading what the link sent.
     pub fn start(sim: SocketAddr) -> Result<WireTap, String> {
-        let front = UdpSocket::bind("127.0.0.1:0").map_err(|e| format!("wire tap: {e}"))?;
-        let back = UdpSocket::bind("127.0.0.1:0").map_err(|e| format!("wire tap: {e}"))?;
-        back.connect(sim).map_err(|e| format!("wire tap: {e}"))?;
-        let addr = front.local_addr().map_err(|e| format!("wire tap: {e}"))?;
+        let err = |e: std::io::Error| format!("wire tap: {e}");
+        let front = UdpSocket::bind("127.0.0.1:0").map_err(err)?;
+        let back = UdpSocket::bind("127.0.0.1:0").map_err(err)?;
+        back.connect(sim).map_err(err)?;
+        let addr = front.local_addr().map_err(err)?;
         for s in [&front, &back] {
-            s.set_read_timeout(Some(Duration::from_millis(1)))
-                .map_err(|e| format!("wire tap: {e}"))?;
+            s.set_read_timeout(Some(Duration::from_millis(50)))
+                .map_err(err)?;
         }
+        let (front_out, back_in) = (
+            front.try_clone().map_err(err)?,
+            back.try_clone().map_err(err)?,
+        );
         let setpoints_ns = Arc::new(Mutex::new(Vec::new()));
         let quit = Arc::new(AtomicBool::new(false));
-        let (seen, stop) = (setpoints_ns.clone(), quit.clone());
-        let thread = std::thread::spawn(move || {
-            let mut link: Option<SocketAddr> = None;
+        let link: Arc<Mutex<Option<SocketAddr>>> = Arc::new(Mutex::new(None));
+        let (seen, stop, to_link) = (setpoints_ns.clone(), quit.clone(), link.clone());
+        let outbound = std::thread::spawn(move || {
             let mut buf = [0u8; 2048];
             while !stop.load(Ordering::Relaxed) {
-                // Everything the link sent, then everything the sim answered.
-                while let Ok((n, from)) = front.recv_from(&mut buf) {
+                if let Ok((n, from)) = front.recv_from(&mut buf) {
                     let at = monotonic_now_ns();
-                    link = Some(from);
+                    *to_link.lock().unwrap_or_else(|e| e.into_inner()) = Some(from);
                     if holds_setpoint(&buf[..n]) {
                         seen.lock().unwrap_or_else(|e| e.into_inner()).push(at);
                     }
                     let _ = back.send(&buf[..n]);
                 }
-                while let Ok(n) = back.recv(&mut buf) {
-                    if let Some(l) = link {
-                        let _ = front.send_to(&buf[..n], l);
+            }
+        });
+        let stop = quit.clone();
+        let inbound = std::thread::spawn(move || {
+            let mut buf = [0u8; 2048];
+            while !stop.load(Ordering::Relaxed) {
+                if let Ok(n) = back_in.recv(&mut buf) {
+                    let to = *link.lock().unwrap_or_else(|e| e.into_inner());
+                    if let Some(l) = to {
+                        let _ = front_out.send_to(&buf[..n], l);
                     }
                 }
             }
@@ -81,7 +93,7 @@ impl WireTap {
             addr,
             setpoints_ns,
             quit,
-            thread: Some(thread),
+            threads: vec![outbound, inbound],
         })
     }
 
@@ -96,7 +108,7 @@ impl WireTap {
 impl Drop for WireTap {
     fn drop(&mut self) {
         self.quit.store(true, Ordering::Relaxed);
-        if let Some(t) = self.thread.take() {
+        for t in self.threads.drain(..) {
             let _ = t.join();
         }
     }

@@ -283,12 +283,15 @@ impl FlightPath {
     }
 
     /// Whether the stop of the time scale `stop` ([`ScaleStop`]) from plan time `tau0` (s)
-    /// keeps `limits`, or the plan's own peaks over the span it covers where those are
-    /// higher (× [`time_scale::OWN_JERK_MARGIN`], as [`time_scale::ramp_keeps_limits`]
-    /// allows): the horizontal and vertical acceleration `p″λ² + p′λ̇` and jerk
-    /// `p‴λ³ + 3p″λλ̇ + p′λ̈`, sampled every [`RAMP_CHECK_STEP_S`] and at its end, the jerk
-    /// `p‴` by central differences of the path's acceleration (±5 ms). For a time scale the
-    /// planner did not check (a stop asked for during a resume ramp). No allocation.
+    /// keeps `limits` at every sample (every [`RAMP_CHECK_STEP_S`], on both sides of its
+    /// phase ends, and at its end): the horizontal and vertical acceleration `p″λ² + p′λ̇`
+    /// and jerk `p‴λ³ + 3p″λλ̇ + p′λ̈` within `limits`, or within [`time_scale::OWN_JERK_MARGIN`]
+    /// × the plan's own part at that λ (`p″λ²`, `p‴λ³`) where that is higher, as
+    /// [`time_scale::ramp_keeps_limits`] allows — the jerk never above
+    /// [`time_scale::AUTOPILOT_JERK_MPS3`] and the tilt never above `limits.tilt_max_rad`.
+    /// `p‴` by central differences of the path's acceleration (±5 ms, over the span inside
+    /// the path). Stops at the first sample that breaks one. For a time scale the planner did
+    /// not check (a stop asked for during a resume ramp). No allocation.
     pub fn scale_stop_keeps_limits(
         &self,
         tau0: f64,
@@ -296,40 +299,44 @@ impl FlightPath {
         limits: &time_scale::RampLimits,
     ) -> bool {
         const H: f64 = 5e-3;
+        let duration = stop.duration_s();
+        if !duration.is_finite() || self.samples.len() < 2 {
+            return false;
+        }
         let v3 = |a: [f64; 3]| Vector3::from(a);
-        let n = (stop.duration_s() / RAMP_CHECK_STEP_S).ceil().max(1.0) as usize;
-        let sample = |k: usize| {
-            let t = stop.duration_s() * k as f64 / n as f64;
+        let end = self.duration_s();
+        let keeps = |t: f64| {
             let [covered, l, ld, ldd] = stop.at(t);
             let tau = tau0 + covered;
             let p = self.at(tau);
-            let jerk = (v3(self.at(tau + H).acceleration_mps2)
-                - v3(self.at(tau - H).acceleration_mps2))
-                / (2.0 * H);
-            let (v, a) = (v3(p.velocity_mps), v3(p.acceleration_mps2));
-            let acc = a * (l * l) + v * ld;
-            let j = jerk * (l * l * l) + a * (3.0 * l * ld) + v * ldd;
-            // The plan's own, at full speed.
-            (acc, j, a, jerk)
+            let (lo, hi) = ((tau - H).max(0.0), (tau + H).min(end));
+            let p3 = if hi > lo {
+                (v3(self.at(hi).acceleration_mps2) - v3(self.at(lo).acceleration_mps2)) / (hi - lo)
+            } else {
+                Vector3::zeros()
+            };
+            let (p1, p2) = (v3(p.velocity_mps), v3(p.acceleration_mps2));
+            let (own_a, own_j) = (p2 * (l * l), p3 * (l * l * l));
+            let acc = own_a + p1 * ld;
+            let jerk = own_j + p2 * (3.0 * l * ld) + p1 * ldd;
+            let allowed = |base: f64, own: f64| base.max(time_scale::OWN_JERK_MARGIN * own) + 1e-9;
+            let jerk_bound =
+                |own: f64| allowed(limits.jerk_mps3, own).min(time_scale::AUTOPILOT_JERK_MPS3);
+            let tilt = acc.xy().norm().atan2(crate::vehicle::GRAVITY_MPS2 + acc.z);
+            acc.xy().norm() <= allowed(limits.accel_xy_mps2, own_a.xy().norm())
+                && acc.z.abs() <= allowed(limits.accel_z_mps2, own_a.z.abs())
+                && tilt <= limits.tilt_max_rad
+                && jerk.xy().norm() <= jerk_bound(own_j.xy().norm())
+                && jerk.z.abs() <= jerk_bound(own_j.z.abs())
         };
-        let (mut own_a, mut own_az, mut own_j, mut own_jz) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
-        let (mut peak_a, mut peak_az, mut peak_j, mut peak_jz) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
-        for k in 0..=n {
-            let (acc, j, a, jerk) = sample(k);
-            own_a = own_a.max(a.xy().norm());
-            own_az = own_az.max(a.z.abs());
-            own_j = own_j.max(jerk.xy().norm());
-            own_jz = own_jz.max(jerk.z.abs());
-            peak_a = peak_a.max(acc.xy().norm());
-            peak_az = peak_az.max(acc.z.abs());
-            peak_j = peak_j.max(j.xy().norm());
-            peak_jz = peak_jz.max(j.z.abs());
-        }
-        let bound = |base: f64, own: f64| base.max(time_scale::OWN_JERK_MARGIN * own) + 1e-9;
-        peak_a <= bound(limits.accel_xy_mps2, own_a)
-            && peak_az <= bound(limits.accel_z_mps2, own_az)
-            && peak_j <= bound(limits.jerk_mps3, own_j)
-            && peak_jz <= bound(limits.jerk_mps3, own_jz)
+        let n = (duration / RAMP_CHECK_STEP_S).ceil().max(1.0) as usize;
+        let e = 1e-9 * duration.max(1.0);
+        let [e1, e2, _] = stop.phase_ends();
+        (0..=n).all(|k| keeps(duration * k as f64 / n as f64))
+            && [e1 - e, e1 + e, e2 - e, e2 + e]
+                .into_iter()
+                .filter(|t| (0.0..=duration).contains(t))
+                .all(keeps)
     }
 
     /// Number of planned images at or before plan time `t`, s.

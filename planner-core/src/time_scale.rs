@@ -188,6 +188,12 @@ impl ScaleStop {
         self.ends[2]
     }
 
+    /// The ends of its three phases (λ̈ at −J, λ̇ held, λ̈ at +J), s from its start: λ̈ steps
+    /// at the first two.
+    pub fn phase_ends(&self) -> [f64; 3] {
+        self.ends
+    }
+
     /// `[∫₀ᵗ λ, λ, λ̇, λ̈]` at `t` s from its start (plan time covered, s; the time scale;
     /// its rate, 1/s; the rate's rate, 1/s²); before the start the start, past the end at
     /// rest.
@@ -255,6 +261,8 @@ pub struct RampLimits {
     pub accel_z_mps2: f64,
     /// Jerk, horizontal and vertical, m/s³: [`AUTOPILOT_HEADROOM`] × [`AUTOPILOT_JERK_MPS3`].
     pub jerk_mps3: f64,
+    /// The vehicle's tilt limit, rad: never passed.
+    pub tilt_max_rad: f64,
 }
 
 impl RampLimits {
@@ -264,6 +272,7 @@ impl RampLimits {
             accel_xy_mps2: AUTOPILOT_HEADROOM * GRAVITY_MPS2 * vehicle.tilt_max_rad.tan(),
             accel_z_mps2: AUTOPILOT_HEADROOM * 2.5,
             jerk_mps3: AUTOPILOT_HEADROOM * AUTOPILOT_JERK_MPS3,
+            tilt_max_rad: vehicle.tilt_max_rad,
         }
     }
 }
