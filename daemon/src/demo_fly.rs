@@ -553,7 +553,6 @@ fn scan_coverage(
     let settings = ScanSettings::default();
     let ctx = ScanContext::prepare(&ScanProblem::from_mission(m), &scene, &settings)
         .map_err(|e| format!("coverage model: {e}"))?;
-    let vis = ctx.visibility();
     let planned: Vec<CameraPose> = path
         .triggers_s
         .iter()
@@ -590,10 +589,9 @@ fn scan_coverage(
             Some(CameraPose { position, look })
         })
         .collect();
-    let threads = settings.worker_threads();
     Ok((
-        planner_core::scan::camera_path::coverage_of_poses(&vis, &planned, threads),
-        planner_core::scan::camera_path::coverage_of_poses(&vis, &flown, threads),
+        ctx.coverage_of_poses(&planned),
+        ctx.coverage_of_poses(&flown),
         flown.len(),
     ))
 }

@@ -178,8 +178,17 @@ fn the_model_on_a_real_scene_is_monotone_submodular_and_greedy_is_lazy() {
     );
     let rc = RayCaster::new(&b.scene);
     let vis = Visibility::new(&s, &rc, &settings);
-    let m = CoverageModel::build(&g, &vis, 2);
-    let single = CoverageModel::build(&g, &vis, 1);
+    let on = |threads| {
+        let pool = ScanSettings {
+            threads,
+            ..ScanSettings::default()
+        }
+        .thread_pool()
+        .unwrap();
+        pool.install(|| CoverageModel::build(&g, &vis))
+    };
+    let m = on(2);
+    let single = on(1);
     assert_eq!(m.stored(), single.stored(), "parallel build = serial build");
     let lazy = lazy_greedy(&m);
     let naive = naive_greedy(&m);

@@ -299,7 +299,7 @@ fn local_search_is_optimal_on_almost_all_small_instances() {
 #[test]
 fn terminal_paths_expand_to_closed_walks_on_arcs() {
     let (g, _) = grid(5, 4);
-    let tp = TerminalPaths::build(&g, vec![0, 19, 4, 15], 2);
+    let tp = TerminalPaths::build(&g, vec![0, 19, 4, 15]);
     assert!((tp.d(0, 1) - (3.0 * 2f64.sqrt() + 1.0)).abs() < 1e-12);
     let walk = tp.expand(&[0, 2, 1, 3]);
     assert_eq!(walk.first(), Some(&0));

@@ -80,7 +80,7 @@ proptest! {
         let (g, pos) = grid(5, 4);
         let m = random_model(20, 3, 12, &bits);
         let terminals: Vec<usize> = (0..20).collect();
-        let paths = TerminalPaths::build(&g, terminals.clone(), 1);
+        let paths = TerminalPaths::build(&g, terminals.clone());
         let n = terminals.len();
         let mut dist = vec![0.0; n * n];
         for a in 0..n {

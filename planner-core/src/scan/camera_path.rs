@@ -123,30 +123,16 @@ impl CameraPath {
     }
 }
 
-/// Coverage (sr) of arbitrary camera poses, evaluated with fresh ray casts on `threads`
-/// workers.
-pub fn coverage_of_poses(vis: &Visibility, poses: &[CameraPose], threads: usize) -> f64 {
-    let chunk = poses.len().div_ceil(threads.max(1)).max(1);
-    let states: Vec<CoverageState> = std::thread::scope(|s| {
-        let hs: Vec<_> = poses
-            .chunks(chunk)
-            .map(|part| {
-                s.spawn(move || {
-                    let mut st = CoverageState::new(vis.samples());
-                    for p in part {
-                        st.add_pairs(&vis.pose_pairs(p));
-                    }
-                    st
-                })
-            })
-            .collect();
-        hs.into_iter()
-            .map(|h| h.join().expect("coverage worker panicked"))
-            .collect()
-    });
+/// Coverage (sr) of arbitrary camera poses, evaluated with fresh ray casts, one pose per
+/// task on the current rayon pool (the covered directions are united in pose order: a
+/// union of bit masks, the same on any number of threads).
+pub fn coverage_of_poses(vis: &Visibility, poses: &[CameraPose]) -> f64 {
+    use rayon::prelude::*;
+    let pairs: Vec<Vec<(u32, super::coverage::Mask)>> =
+        poses.par_iter().map(|p| vis.pose_pairs(p)).collect();
     let mut total = CoverageState::new(vis.samples());
-    for st in states {
-        total.merge(&st);
+    for ps in &pairs {
+        total.add_pairs(ps);
     }
     vis.state_value(&total)
 }

@@ -265,77 +265,68 @@ impl CoverageState {
 }
 
 impl CoverageModel {
-    /// Builds the model for every camera of `ground` on `threads` workers.
-    pub fn build(ground: &GroundSet, vis: &Visibility, threads: usize) -> CoverageModel {
+    /// Builds the model for every camera of `ground`, one node per task on the current
+    /// rayon pool (the planner's, inside [`super::ScanContext`]); the same model on any
+    /// number of threads.
+    pub fn build(ground: &GroundSet, vis: &Visibility) -> CoverageModel {
         let looks = &ground.orientations;
-        CoverageModel::build_with_looks(&ground.nodes, looks.len(), |_, o| looks[o], vis, threads)
+        CoverageModel::build_with_looks(&ground.nodes, looks.len(), |_, o| looks[o], vis)
     }
 
     /// Builds the model for cameras at `positions` (m), `per_node` look directions each:
-    /// camera `i·per_node + o` is at `positions[i]` looking along `look(i, o)` (unit).
+    /// camera `i·per_node + o` is at `positions[i]` looking along `look(i, o)` (unit). One
+    /// node per task on the current rayon pool, joined in node order.
     pub fn build_with_looks(
         positions: &[Vector3<f64>],
         per_node: usize,
         look: impl Fn(usize, usize) -> Vector3<f64> + Sync,
         vis: &Visibility,
-        threads: usize,
     ) -> CoverageModel {
+        use rayon::prelude::*;
         let n_nodes = positions.len();
         let n_or = per_node;
-        let threads = threads.clamp(1, n_nodes.max(1));
-        let chunk = n_nodes.div_ceil(threads).max(1);
         let look = &look;
-        type Part = (Vec<u32>, Vec<Mask>, Vec<usize>, Vec<u16>, Vec<usize>);
-        let parts: Vec<Part> = std::thread::scope(|s| {
-            let handles: Vec<_> = (0..n_nodes)
-                .step_by(chunk)
-                .map(|start| {
-                    s.spawn(move || {
-                        let mut part: Part = Default::default();
-                        let end = (start + chunk).min(n_nodes);
-                        for (i, &p) in positions.iter().enumerate().take(end).skip(start) {
-                            let first = part.0.len();
-                            for j in 0..vis.samples() {
-                                if let Some(m) = vis.pair_mask(&p, j) {
-                                    part.0.push(j as u32);
-                                    part.1.push(m);
-                                }
-                            }
-                            part.2.push(part.0.len() - first);
-                            for o in 0..n_or {
-                                let frustum = vis.frustum(&CameraPose {
-                                    position: p,
-                                    look: look(i, o),
-                                });
-                                let before = part.3.len();
-                                for (local, &j) in part.0[first..].iter().enumerate() {
-                                    if frustum.contains(&vis.samples.points[j as usize]) {
-                                        part.3.push(local as u16);
-                                    }
-                                }
-                                part.4.push(part.3.len() - before);
-                            }
+        // A node's (sample, mask) pairs and, per orientation, the indices of its pairs in
+        // the frustum.
+        type Part = (Vec<u32>, Vec<Mask>, Vec<u16>, Vec<usize>);
+        let parts: Vec<Part> = positions
+            .par_iter()
+            .enumerate()
+            .map(|(i, &p)| {
+                let mut part: Part = Default::default();
+                for j in 0..vis.samples() {
+                    if let Some(m) = vis.pair_mask(&p, j) {
+                        part.0.push(j as u32);
+                        part.1.push(m);
+                    }
+                }
+                for o in 0..n_or {
+                    let frustum = vis.frustum(&CameraPose {
+                        position: p,
+                        look: look(i, o),
+                    });
+                    let before = part.2.len();
+                    for (local, &j) in part.0.iter().enumerate() {
+                        if frustum.contains(&vis.samples.points[j as usize]) {
+                            part.2.push(local as u16);
                         }
-                        part
-                    })
-                })
-                .collect();
-            handles
-                .into_iter()
-                .map(|h| h.join().expect("coverage worker panicked"))
-                .collect()
-        });
+                    }
+                    part.3.push(part.2.len() - before);
+                }
+                part
+            })
+            .collect();
         let mut pair_sample = Vec::new();
         let mut pair_mask = Vec::new();
         let mut node_counts = Vec::new();
         let mut cam_pairs = Vec::new();
         let mut cam_counts = Vec::new();
         for p in parts {
+            node_counts.push(p.0.len());
             pair_sample.extend(p.0);
             pair_mask.extend(p.1);
-            node_counts.extend(p.2);
-            cam_pairs.extend(p.3);
-            cam_counts.extend(p.4);
+            cam_pairs.extend(p.2);
+            cam_counts.extend(p.3);
         }
         CoverageModel::from_counts(
             n_nodes,

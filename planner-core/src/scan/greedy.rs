@@ -6,6 +6,8 @@
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
+use rayon::prelude::*;
+
 use super::coverage::{CoverageModel, CoverageState};
 
 /// The result of a greedy run.
@@ -128,9 +130,23 @@ fn lazy_phase(
     let per = model.orientations();
     let mut evaluations = 0u64;
     let mut heap = BinaryHeap::new();
-    let mut gains = vec![0.0; per];
-    for node in (0..model.nodes()).filter(|&n| allowed[n] && !node_used[n]) {
-        model.node_gains(node, state, &mut gains);
+    // Every allowed node's gains from `state`, one node per task on the current rayon pool,
+    // pushed in node order (each gain is computed alone, as on one thread).
+    let nodes: Vec<usize> = (0..model.nodes())
+        .filter(|&n| allowed[n] && !node_used[n])
+        .collect();
+    let first_gains: Vec<Vec<f64>> = {
+        let state = &*state;
+        nodes
+            .par_iter()
+            .map(|&node| {
+                let mut gains = vec![0.0; per];
+                model.node_gains(node, state, &mut gains);
+                gains
+            })
+            .collect()
+    };
+    for (&node, gains) in nodes.iter().zip(&first_gains) {
         evaluations += per as u64;
         for (o, &value) in gains.iter().enumerate() {
             if value > 0.0 {

@@ -124,25 +124,15 @@ pub struct TerminalPaths {
 }
 
 impl TerminalPaths {
-    /// Runs one Dijkstra per terminal on `threads` workers.
-    pub fn build(graph: &GridGraph, terminals: Vec<usize>, threads: usize) -> TerminalPaths {
+    /// Runs one Dijkstra per terminal, one terminal per task on the current rayon pool
+    /// (joined in terminal order).
+    pub fn build(graph: &GridGraph, terminals: Vec<usize>) -> TerminalPaths {
+        use rayon::prelude::*;
         let t = terminals.len();
-        let chunk = t.div_ceil(threads.max(1)).max(1);
-        let trees: Vec<(Vec<f64>, Vec<u32>)> = std::thread::scope(|s| {
-            let hs: Vec<_> = terminals
-                .chunks(chunk)
-                .map(|part| {
-                    s.spawn(move || {
-                        part.iter()
-                            .map(|&src| graph.dijkstra(src))
-                            .collect::<Vec<_>>()
-                    })
-                })
-                .collect();
-            hs.into_iter()
-                .flat_map(|h| h.join().expect("shortest-path worker panicked"))
-                .collect()
-        });
+        let trees: Vec<(Vec<f64>, Vec<u32>)> = terminals
+            .par_iter()
+            .map(|&src| graph.dijkstra(src))
+            .collect();
         let mut dist = vec![0.0; t * t];
         for (a, (d, _)) in trees.iter().enumerate() {
             for (b, &nb) in terminals.iter().enumerate() {

@@ -99,25 +99,14 @@ fn weight(m: &Mask, w: &[f64; K]) -> f64 {
         .sum()
 }
 
-/// Scores `images` on `threads` workers (the ray casts; the gains are summed in image
-/// order).
-pub fn score(vis: &Visibility, images: Vec<PlannedImage>, threads: usize) -> ImageCoverage {
-    let chunk = images.len().div_ceil(threads.max(1)).max(1);
-    let pairs: Vec<Vec<(u32, Mask)>> = std::thread::scope(|s| {
-        let hs: Vec<_> = images
-            .chunks(chunk)
-            .map(|part| {
-                s.spawn(move || {
-                    part.iter()
-                        .map(|img| vis.pose_pairs(&img.pose))
-                        .collect::<Vec<_>>()
-                })
-            })
-            .collect();
-        hs.into_iter()
-            .flat_map(|h| h.join().expect("image scoring worker panicked"))
-            .collect()
-    });
+/// Scores `images`: the ray casts one image per task on the current rayon pool, the gains
+/// summed in image order.
+pub fn score(vis: &Visibility, images: Vec<PlannedImage>) -> ImageCoverage {
+    use rayon::prelude::*;
+    let pairs: Vec<Vec<(u32, Mask)>> = images
+        .par_iter()
+        .map(|img| vis.pose_pairs(&img.pose))
+        .collect();
     let w = hemisphere().1;
     let mut state = CoverageState::new(vis.samples());
     let gains_sr: Vec<f64> = pairs

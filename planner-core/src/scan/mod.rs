@@ -40,9 +40,11 @@ pub mod timing;
 pub mod tour_search;
 
 use std::collections::BTreeMap;
+use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use nalgebra::Vector3;
+use rayon::prelude::*;
 
 pub use crate::mission::Aabb;
 use crate::mission::ScanMission;
@@ -121,6 +123,14 @@ pub enum ScanError {
     /// No surface of the scene lies inside the scan region.
     #[error("no scene surface inside scan_region: check the region and the scene's frame")]
     NoSurface,
+    /// The planner's thread pool could not be started.
+    #[error("could not start the planner's {threads} worker threads: {reason}")]
+    ThreadPool {
+        /// Threads asked for.
+        threads: usize,
+        /// The system's reason.
+        reason: String,
+    },
 }
 
 /// How a scan plan ended.
@@ -144,6 +154,78 @@ pub type StageTimes = BTreeMap<String, f64>;
 /// (`trajectory` includes its `retime`; `baselines` for [`compare_scan_with_progress`]),
 /// fraction 0 when the stage starts, 1 when it ends, values between where its loop allows.
 pub type ProgressFn<'a> = &'a mut dyn FnMut(&'static str, f64);
+
+/// A [`ProgressFn`] that the planner's worker threads may call.
+type SendProgress<'a> = &'a mut (dyn FnMut(&'static str, f64) + Send);
+
+/// Runs `f` on `pool` (the whole of it: every parallel iterator inside runs on the pool's
+/// workers, never on rayon's global pool) while this thread relays `f`'s progress reports to
+/// `progress` as they come; `progress` need not be `Send`. Called from one of `pool`'s own
+/// workers, `f` runs in place and its reports follow when it ends.
+fn on_pool<R: Send>(
+    pool: &rayon::ThreadPool,
+    progress: ProgressFn<'_>,
+    f: impl FnOnce(SendProgress<'_>) -> R + Send,
+) -> R {
+    if pool.current_thread_index().is_some() {
+        let mut reports = Vec::new();
+        let out = f(&mut |stage, fraction| reports.push((stage, fraction)));
+        for (stage, fraction) in reports {
+            progress(stage, fraction);
+        }
+        return out;
+    }
+    let (tx, rx) = std::sync::mpsc::channel();
+    let mut out = None;
+    pool.in_place_scope(|scope| {
+        let out = &mut out;
+        scope.spawn(move |_| {
+            let mut relay = |stage: &'static str, fraction: f64| {
+                // The receiver outlives the job (it waits for the sender's drop).
+                let _ = tx.send((stage, fraction));
+            };
+            *out = Some(f(&mut relay));
+        });
+        // Ends when the job drops its sender (also when it panics; the scope then
+        // re-raises the panic).
+        for (stage, fraction) in rx {
+            progress(stage, fraction);
+        }
+    });
+    out.expect("the planning job ended")
+}
+
+/// Progress of a stage whose `steps` parts run in parallel: each part that ends reports
+/// `ended / steps` (while below 1), from whichever thread ends it, so the fractions rise.
+struct PartsDone<'a, 'p> {
+    stage: &'static str,
+    steps: usize,
+    state: Mutex<(usize, &'a mut (dyn FnMut(&'static str, f64) + Send + 'p))>,
+}
+
+impl<'a, 'p> PartsDone<'a, 'p> {
+    fn new(
+        progress: &'a mut (dyn FnMut(&'static str, f64) + Send + 'p),
+        stage: &'static str,
+        steps: usize,
+    ) -> Self {
+        PartsDone {
+            stage,
+            steps,
+            state: Mutex::new((0, progress)),
+        }
+    }
+
+    /// One part ended.
+    fn ended(&self) {
+        let mut s = self.state.lock().unwrap_or_else(|e| e.into_inner());
+        s.0 += 1;
+        if s.0 < self.steps {
+            let fraction = s.0 as f64 / self.steps as f64;
+            (s.1)(self.stage, fraction);
+        }
+    }
+}
 
 /// Everything derived from the scene once and shared by the planner and the baselines.
 pub struct ScanContext {
@@ -173,6 +255,9 @@ pub struct ScanContext {
     pub scene_top_m: f64,
     /// Stage times so far, ms.
     pub stage_ms: StageTimes,
+    /// The planner's thread pool ([`ScanSettings::threads`] workers): every stage of this
+    /// context runs on it.
+    pool: Arc<rayon::ThreadPool>,
 }
 
 /// The scan plan.
@@ -318,6 +403,32 @@ impl ScanContext {
         settings: &ScanSettings,
         progress: ProgressFn<'_>,
     ) -> Result<ScanContext, ScanError> {
+        let pool = Self::pool(settings)?;
+        on_pool(&pool.clone(), progress, move |p| {
+            Self::prepare_on_pool(problem, scene, settings, pool, p)
+        })
+    }
+
+    /// The thread pool of `settings` (validated first).
+    fn pool(settings: &ScanSettings) -> Result<Arc<rayon::ThreadPool>, ScanError> {
+        settings.validate()?;
+        settings
+            .thread_pool()
+            .map(Arc::new)
+            .map_err(|e| ScanError::ThreadPool {
+                threads: settings.worker_threads(),
+                reason: e.to_string(),
+            })
+    }
+
+    /// [`Self::prepare_with_progress`] on `pool` (the caller runs it there).
+    fn prepare_on_pool(
+        problem: &ScanProblem,
+        scene: &Scene,
+        settings: &ScanSettings,
+        pool: Arc<rayon::ThreadPool>,
+        progress: SendProgress<'_>,
+    ) -> Result<ScanContext, ScanError> {
         problem.validate()?;
         settings.validate()?;
         if settings.surface_samples > u16::MAX as usize {
@@ -327,7 +438,6 @@ impl ScanContext {
                 expected: "at most 65535",
             }));
         }
-        let threads = settings.worker_threads();
         let mut stage_ms = StageTimes::new();
         progress("occupancy", 0.0);
         let t = Instant::now();
@@ -391,7 +501,7 @@ impl ScanContext {
         let t = Instant::now();
         let model = {
             let vis = Visibility::new(&samples, &caster, settings);
-            CoverageModel::build(&ground, &vis, threads)
+            CoverageModel::build(&ground, &vis)
         };
         stage_ms.insert("visibility_coverage".into(), ms(t));
         progress("visibility_coverage", 1.0);
@@ -414,7 +524,13 @@ impl ScanContext {
             walk_budget_m,
             scene_top_m,
             stage_ms,
+            pool,
         })
+    }
+
+    /// Runs `f` on this context's thread pool.
+    fn on_pool<R: Send>(&self, f: impl FnOnce() -> R + Send) -> R {
+        self.pool.install(f)
     }
 
     /// The visibility evaluator over this context's samples.
@@ -476,12 +592,13 @@ impl ScanContext {
 
     /// Coverage (sr) of images every `image_interval_m` along `path`.
     pub fn coverage_along(&self, path: &CameraPath) -> f64 {
-        let vis = self.visibility();
-        camera_path::coverage_of_poses(
-            &vis,
-            &path.images(self.problem.image_interval_m),
-            self.settings.worker_threads(),
-        )
+        self.coverage_of_poses(&path.images(self.problem.image_interval_m))
+    }
+
+    /// Coverage (sr) of arbitrary camera poses ([`camera_path::coverage_of_poses`] on this
+    /// context's pool).
+    pub fn coverage_of_poses(&self, poses: &[CameraPose]) -> f64 {
+        self.on_pool(|| camera_path::coverage_of_poses(&self.visibility(), poses))
     }
 
     /// Chooses the look direction of every image along `path`: among
@@ -491,11 +608,13 @@ impl ScanContext {
     /// carrying its look, the images, and their coverage (sr; what
     /// [`camera_path::coverage_of_poses`] gives for them).
     pub fn aim_images(&self, path: &CameraPath) -> (CameraPath, Vec<CameraPose>, f64) {
-        self.aim_images_with(
-            path,
-            self.settings.image_orientations,
-            self.settings.aim_passes,
-        )
+        self.on_pool(|| {
+            self.aim_images_with(
+                path,
+                self.settings.image_orientations,
+                self.settings.aim_passes,
+            )
+        })
     }
 
     /// [`Self::aim_images`] with `orientations` hemisphere directions and at most `passes`
@@ -516,7 +635,6 @@ impl ScanContext {
             nd + 1,
             |i, o| if o < nd { dirs[o] } else { images[i].look },
             &vis,
-            self.settings.worker_threads(),
         );
         let a = aiming::aim(&m, &vec![Some(nd); images.len()], passes);
         for (img, o) in images.iter_mut().zip(a.orientation) {
@@ -576,15 +694,16 @@ impl ScanContext {
 
     /// [`Self::plan`], reporting each stage to `progress`.
     pub fn plan_with_progress(&self, progress: ProgressFn<'_>) -> ScanOutcome {
+        on_pool(&self.pool, progress, |p| self.plan_on_pool(p))
+    }
+
+    /// [`Self::plan_with_progress`] on this context's pool (the caller runs it there).
+    fn plan_on_pool(&self, progress: SendProgress<'_>) -> ScanOutcome {
         let mut stage_ms = self.stage_ms.clone();
         let nodes = self.model.nodes();
         progress("local_search", 0.0);
         let t = Instant::now();
-        let paths = TerminalPaths::build(
-            &self.graph,
-            self.seeing_terminals(),
-            self.settings.worker_threads(),
-        );
+        let paths = TerminalPaths::build(&self.graph, self.seeing_terminals());
         let ls = |round: usize| LocalSearchSettings {
             iterations: self.settings.local_search_iterations,
             seed: self.settings.seed.wrapping_add(round as u64),
@@ -680,22 +799,26 @@ impl ScanContext {
                 .map(|&(c, _)| term_of[c / self.model.orientations()])
                 .filter(|&t| t != usize::MAX),
         );
-        let mut candidates = Vec::new();
-        for (i, st) in [&start, &greedy_start].into_iter().enumerate() {
-            if i > 0 {
-                progress("tour_search", 0.5);
-            }
-            let ts = tour_search::tour_search(
-                &self.model,
-                spacing,
-                &inst,
-                &paths,
-                st,
-                &self.settings.tour_search(),
-            );
-            evaluations += ts.evaluations;
-            candidates.push(ts);
-        }
+        // The two searches are independent: in parallel, in start order.
+        let candidates: Vec<tour_search::TourCoverage> = {
+            let done = PartsDone::new(&mut *progress, "tour_search", 2);
+            [&start, &greedy_start]
+                .into_par_iter()
+                .map(|st| {
+                    let ts = tour_search::tour_search(
+                        &self.model,
+                        spacing,
+                        &inst,
+                        &paths,
+                        st,
+                        &self.settings.tour_search(),
+                    );
+                    done.ended();
+                    ts
+                })
+                .collect()
+        };
+        evaluations += candidates.iter().map(|ts| ts.evaluations).sum::<u64>();
         stage_ms.insert("tour_search".into(), ms(t));
         progress("tour_search", 1.0);
         progress("images", 0.0);
@@ -739,22 +862,29 @@ impl ScanContext {
             );
             (ts.walk, looks, poses, ts.value)
         });
-        // Candidates are compared with a lighter aiming (half the directions, one pass);
-        // the winner is aimed in full.
-        // Three candidates, then the winner's full aiming: four steps of the stage.
-        for (i, (w, looks, poses, cov)) in std::iter::once(additive).chain(searched).enumerate() {
-            if i > 0 {
-                progress("images", i as f64 / 4.0);
-            }
-            let path = self.walk_path(&w, &looks);
-            let (_, _, along) =
-                self.aim_images_with(&path, self.settings.image_orientations / 2, 1);
+        // Candidates are compared with a lighter aiming (half the directions, one pass),
+        // in parallel; the winner (the first of the largest, in candidate order) is aimed in
+        // full. Three candidates, then the winner's full aiming: four steps of the stage.
+        let walks: Vec<_> = std::iter::once(additive).chain(searched).collect();
+        let aimed: Vec<(f64, CameraPath)> = {
+            let done = PartsDone::new(&mut *progress, "images", 4);
+            walks
+                .par_iter()
+                .map(|(w, looks, _, _)| {
+                    let path = self.walk_path(w, looks);
+                    let (_, _, along) =
+                        self.aim_images_with(&path, self.settings.image_orientations / 2, 1);
+                    done.ended();
+                    (along, path)
+                })
+                .collect()
+        };
+        for ((w, _, poses, cov), (along, path)) in walks.into_iter().zip(aimed) {
             if best.as_ref().is_none_or(|b| along > b.0 + 1e-9) {
                 best = Some((along, w, poses, cov, path));
             }
         }
         let (_, walk, poses, coverage, path) = best.expect("at least one candidate walk");
-        progress("images", 0.75);
         let (path, _, coverage_along_path) = self.aim_images(&path);
         let reward = walk_reward(&walk);
         stage_ms.insert("images".into(), ms(t));
@@ -778,7 +908,6 @@ impl ScanContext {
                 Ok(f) => image_coverage::flown_images(f, interval),
                 Err(_) => image_coverage::path_images(&path, interval),
             },
-            self.settings.worker_threads(),
         );
         let retime_ms = flight.retime.as_ref().map_or(0.0, |r| r.solve_ms);
         stage_ms.insert("trajectory".into(), (ms(t) - retime_ms).max(0.0));
@@ -830,14 +959,12 @@ impl ScanContext {
     /// NEXT-BEST-VIEW: views in greedy order joined by cheapest insertion and 2-opt until
     /// the next view does not fit.
     pub fn next_best_view(&self) -> CameraPath {
-        let paths = TerminalPaths::build(
-            &self.graph,
-            self.greedy_terminals(),
-            self.settings.worker_threads(),
-        );
-        let inst = self.instance(&paths, &self.greedy.node_rewards(&self.model));
-        let tour = baselines::insert_in_order(&inst, 1..inst.n);
-        self.walk_path(&paths.expand(&tour), &self.greedy_looks())
+        self.on_pool(|| {
+            let paths = TerminalPaths::build(&self.graph, self.greedy_terminals());
+            let inst = self.instance(&paths, &self.greedy.node_rewards(&self.model));
+            let tour = baselines::insert_in_order(&inst, 1..inst.n);
+            self.walk_path(&paths.expand(&tour), &self.greedy_looks())
+        })
     }
 
     /// RANDOM: random grid nodes with random orientations joined by cheapest insertion
@@ -855,7 +982,7 @@ impl ScanContext {
                 .filter(|&v| v != self.root_node)
                 .take(take),
         );
-        let paths = TerminalPaths::build(&self.graph, terminals, self.settings.worker_threads());
+        let paths = self.on_pool(|| TerminalPaths::build(&self.graph, terminals));
         let inst = self.instance(&paths, &vec![1.0; n]);
         let tour = baselines::insert_in_order(&inst, 1..inst.n);
         let orient =
@@ -892,17 +1019,18 @@ pub fn plan_scan(
     plan_scan_with_progress(problem, scene, settings, &mut |_, _| {})
 }
 
-/// [`plan_scan`], reporting each stage to `progress`.
+/// [`plan_scan`], reporting each stage to `progress`. Runs on the planner's own thread pool
+/// ([`ScanSettings::threads`]); `progress` is called on this thread.
 pub fn plan_scan_with_progress(
     problem: &ScanProblem,
     scene: &Scene,
     settings: &ScanSettings,
     progress: ProgressFn<'_>,
 ) -> Result<ScanOutcome, ScanError> {
-    Ok(
-        ScanContext::prepare_with_progress(problem, scene, settings, progress)?
-            .plan_with_progress(progress),
-    )
+    let pool = ScanContext::pool(settings)?;
+    on_pool(&pool.clone(), progress, move |p| {
+        Ok(ScanContext::prepare_on_pool(problem, scene, settings, pool, p)?.plan_on_pool(p))
+    })
 }
 
 /// Plans a scan and the three baselines on the same samples and budget.
@@ -914,41 +1042,56 @@ pub fn compare_scan(
     compare_scan_with_progress(problem, scene, settings, &mut |_, _| {})
 }
 
-/// [`compare_scan`], reporting each stage to `progress` (the baselines as `baselines`).
+/// [`compare_scan`], reporting each stage to `progress` (the baselines as `baselines`). The
+/// three baselines run in parallel after the plan, on the same pool.
 pub fn compare_scan_with_progress(
     problem: &ScanProblem,
     scene: &Scene,
     settings: &ScanSettings,
     progress: ProgressFn<'_>,
 ) -> Result<(ScanOutcome, ScanReport), ScanError> {
-    let ctx = ScanContext::prepare_with_progress(problem, scene, settings, progress)?;
-    let plan = ctx.plan_with_progress(progress);
-    progress("baselines", 0.0);
-    let eval = |p: Option<CameraPath>| {
-        let images = image_coverage::score(
-            &ctx.visibility(),
-            p.as_ref().map_or_else(Vec::new, |p| {
-                image_coverage::path_images(p, problem.image_interval_m)
-            }),
-            ctx.settings.worker_threads(),
-        );
-        let along = p.as_ref().map_or(0.0, |p| ctx.coverage_along(p));
-        BaselineReport::of(p.as_ref(), along, &images)
-    };
-    let overhead = eval(ctx.overhead());
-    progress("baselines", 1.0 / 3.0);
-    let random = eval(Some(ctx.random()));
-    progress("baselines", 2.0 / 3.0);
-    let next_best_view = eval(Some(ctx.next_best_view()));
-    progress("baselines", 1.0);
-    let baselines = BaselineReports {
-        overhead,
-        random,
-        next_best_view,
-    };
-    let report = ScanReport {
-        plan: PlanReport::from_outcome(&plan, problem.budget_m),
-        baselines,
-    };
-    Ok((plan, report))
+    let pool = ScanContext::pool(settings)?;
+    on_pool(&pool.clone(), progress, move |progress| {
+        let ctx = ScanContext::prepare_on_pool(problem, scene, settings, pool, progress)?;
+        let plan = ctx.plan_on_pool(progress);
+        progress("baselines", 0.0);
+        let eval = |p: Option<CameraPath>| {
+            let images = image_coverage::score(
+                &ctx.visibility(),
+                p.as_ref().map_or_else(Vec::new, |p| {
+                    image_coverage::path_images(p, problem.image_interval_m)
+                }),
+            );
+            let along = p.as_ref().map_or(0.0, |p| ctx.coverage_along(p));
+            BaselineReport::of(p.as_ref(), along, &images)
+        };
+        let (overhead, (random, next_best_view)) = {
+            let done = PartsDone::new(&mut *progress, "baselines", 3);
+            let part = |f: &(dyn Fn() -> Option<CameraPath> + Sync)| {
+                let report = eval(f());
+                done.ended();
+                report
+            };
+            rayon::join(
+                || part(&|| ctx.overhead()),
+                || {
+                    rayon::join(
+                        || part(&|| Some(ctx.random())),
+                        || part(&|| Some(ctx.next_best_view())),
+                    )
+                },
+            )
+        };
+        progress("baselines", 1.0);
+        let baselines = BaselineReports {
+            overhead,
+            random,
+            next_best_view,
+        };
+        let report = ScanReport {
+            plan: PlanReport::from_outcome(&plan, problem.budget_m),
+            baselines,
+        };
+        Ok((plan, report))
+    })
 }

@@ -6,6 +6,13 @@ use serde::{Deserialize, Serialize};
 /// coverage masks are 256-bit words.
 pub const HEMISPHERE_DIRECTIONS: usize = 256;
 
+/// Most worker threads [`ScanSettings::threads`] accepts.
+pub const MAX_THREADS: usize = 256;
+
+/// Stack of each planner worker thread, bytes (the main thread's usual 8 MiB: the whole
+/// plan, the MILP solver included, runs on the pool).
+const WORKER_STACK_BYTES: usize = 8 << 20;
+
 /// Settings of the scan planner. Construct with [`ScanSettings::default`] and override
 /// fields (or use the `with_*` helpers); every field documents its unit and the thesis value.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -55,7 +62,13 @@ pub struct ScanSettings {
     pub milp_time_limit_s: f64,
     /// Seed of every random choice (surface samples, local search, RANDOM baseline).
     pub seed: u64,
-    /// Threads for the visibility and coverage build; 0 = all available cores.
+    /// Worker threads of the planner's own thread pool (a local rayon pool, never the
+    /// global one), count; 0 = every available core. Default 0. Every stage that runs in
+    /// parallel (visibility and coverage masks, the greedy's first gains, shortest paths,
+    /// the tour search's two starts and its removal and bound evaluations, the candidate
+    /// walks' aiming, image scoring, the baselines) splits its work by index and joins it in
+    /// index order, so the plan is the same for every count; 1 runs everything on one
+    /// thread. At most [`MAX_THREADS`].
     pub threads: usize,
 }
 
@@ -103,7 +116,8 @@ impl ScanSettings {
         }
     }
 
-    /// The number of worker threads to use (at least 1).
+    /// The number of worker threads to use (at least 1): `threads`, or every available
+    /// core when it is 0.
     pub fn worker_threads(&self) -> usize {
         if self.threads > 0 {
             self.threads
@@ -112,6 +126,15 @@ impl ScanSettings {
                 .map(|n| n.get())
                 .unwrap_or(1)
         }
+    }
+
+    /// The planner's thread pool: [`Self::worker_threads`] workers named `scan-N`.
+    pub fn thread_pool(&self) -> Result<rayon::ThreadPool, rayon::ThreadPoolBuildError> {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(self.worker_threads())
+            .thread_name(|i| format!("scan-{i}"))
+            .stack_size(WORKER_STACK_BYTES)
+            .build()
     }
 
     /// Checks every field; the error names the field, the value and the accepted range.
@@ -161,6 +184,13 @@ impl ScanSettings {
                     expected: "at least 1",
                 });
             }
+        }
+        if self.threads > MAX_THREADS {
+            return Err(SettingsError {
+                field: "threads",
+                value: self.threads as f64,
+                expected: "at most 256 (0 = every available core)",
+            });
         }
         if !(self.milp_time_limit_s.is_finite() && self.milp_time_limit_s >= 0.0) {
             return Err(SettingsError {

@@ -14,6 +14,8 @@
 
 use std::collections::BinaryHeap;
 
+use rayon::prelude::*;
+
 use super::coverage::CoverageModel;
 use super::coverage_counts::CoverageCounts;
 use super::greedy::Entry;
@@ -223,21 +225,31 @@ impl Search<'_> {
     }
 
     fn state_of(&mut self, tour: &[usize], from: &WalkState) -> WalkState {
+        self.evaluations += 1;
+        self.evaluate(tour, from)
+    }
+
+    /// The cameras of `tour`'s walk, from those of `from` (not counted: see `state_of`).
+    fn evaluate(&self, tour: &[usize], from: &WalkState) -> WalkState {
         let mut s = from.clone();
         s.set_walk(self.model, &self.spacing, &self.walk_of(tour));
-        self.evaluations += 1;
         s
     }
 
+    /// One terminal per task on the current rayon pool.
     fn refresh_bounds(&mut self, state: &WalkState) {
-        for t in 0..self.inst.n {
-            let v = self.paths.terminals[t];
-            self.ub[t] = if state.present(v) {
-                0.0
-            } else {
-                state.best_orientation(self.model, v).0
-            };
-        }
+        let (model, terminals) = (self.model, &self.paths.terminals);
+        self.ub = (0..self.inst.n)
+            .into_par_iter()
+            .map(|t| {
+                let v = terminals[t];
+                if state.present(v) {
+                    0.0
+                } else {
+                    state.best_orientation(model, v).0
+                }
+            })
+            .collect();
     }
 
     /// Inserts outside terminals by exact gain per added length while the budget allows.
@@ -304,18 +316,22 @@ impl Search<'_> {
         }
     }
 
-    /// Tour positions (≥ 1) ordered by coverage lost per length saved when dropped.
+    /// Tour positions (≥ 1) ordered by coverage lost per length saved when dropped (one
+    /// position per task on the current rayon pool; ties by position).
     fn removal_order(&mut self, tour: &[usize], state: &WalkState) -> Vec<usize> {
         let len = self.inst.length(tour);
+        let this = &*self;
         let mut scored: Vec<(f64, usize)> = (1..tour.len())
+            .into_par_iter()
             .map(|i| {
                 let mut t = tour.to_vec();
                 t.remove(i);
-                let saved = (len - self.inst.length(&t)).max(1e-3);
-                let s = self.state_of(&t, state);
+                let saved = (len - this.inst.length(&t)).max(1e-3);
+                let s = this.evaluate(&t, state);
                 ((state.value() - s.value()) / saved, i)
             })
             .collect();
+        self.evaluations += scored.len() as u64;
         scored.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         scored.into_iter().map(|(_, i)| i).collect()
     }
