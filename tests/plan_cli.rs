@@ -562,6 +562,32 @@ fn the_sample_limit_names_dt() {
     assert!(!String::from_utf8_lossy(&out.stderr).contains("step_s"));
     let out = plan(&[ex.to_str().unwrap(), "--retime-samples", "1000000"]);
     refused(&out, &["--retime-samples", "[4, 1000]"]);
+    let out = plan(&[ex.to_str().unwrap(), "--threads", "1000"]);
+    refused(&out, &["--threads", "[0, 256]", "1000"]);
+}
+
+#[test]
+fn a_scan_on_one_and_two_threads_reports_the_same_plan() {
+    let mission = write_tmp("box-scan-threads.json", SCAN);
+    let scene = write_tmp("box-threads.obj", &box_obj());
+    let report = |threads: &str| {
+        let out = plan(&[
+            mission.to_str().unwrap(),
+            "--scene",
+            scene.to_str().unwrap(),
+            "--compare",
+            "--json",
+            "--threads",
+            threads,
+        ]);
+        assert_eq!(out.status.code(), Some(0), "{out:?}");
+        let mut r = json_of(&out);
+        // Wall-clock figures only.
+        r["report"]["plan"]["stage_ms"] = Value::Null;
+        r["report"]["plan"]["flight"]["retime"]["solve_ms"] = Value::Null;
+        r
+    };
+    assert_eq!(report("1"), report("2"));
 }
 
 /// Parses every stderr line as a progress object; returns (stage, fraction) in order.

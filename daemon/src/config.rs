@@ -122,6 +122,10 @@ pub struct PlannerConfig {
     pub time_limit_s: f64,
     /// Address-space limit of a planner process, MiB (0 = none). Default 4096 MiB.
     pub max_memory_mib: u64,
+    /// Worker threads of each planner process (`flightd plan --threads`), at most 256;
+    /// 0 = one per core less `reserved_cores` (at least 1), so the flight path keeps its
+    /// core. Default 0.
+    pub threads: usize,
 }
 
 impl Default for PlannerConfig {
@@ -132,6 +136,7 @@ impl Default for PlannerConfig {
             max_queued_jobs: 32,
             time_limit_s: 120.0,
             max_memory_mib: 4096,
+            threads: 0,
         }
     }
 }
@@ -141,6 +146,15 @@ impl PlannerConfig {
     pub fn jobs(&self, cores: usize) -> usize {
         if self.max_jobs > 0 {
             self.max_jobs
+        } else {
+            cores.saturating_sub(self.reserved_cores).max(1)
+        }
+    }
+
+    /// Worker threads of each planner process on a machine with `cores` cores.
+    pub fn planner_threads(&self, cores: usize) -> usize {
+        if self.threads > 0 {
+            self.threads
         } else {
             cores.saturating_sub(self.reserved_cores).max(1)
         }
@@ -409,6 +423,16 @@ impl Config {
             1,
         )?;
         at_least("planner.max_queued_jobs", self.planner.max_queued_jobs, 1)?;
+        if self.planner.threads > planner_core::scan::settings::MAX_THREADS {
+            return Err((
+                "planner.threads",
+                format!(
+                    "must be a number of threads in [0, {}] (0 = cores less reserved_cores), got {}",
+                    planner_core::scan::settings::MAX_THREADS,
+                    self.planner.threads
+                ),
+            ));
+        }
         let t = self.planner.time_limit_s;
         if !(t.is_finite() && (1.0..=3600.0).contains(&t)) {
             return Err((
@@ -596,6 +620,7 @@ mod tests {
         assert_eq!(shipped.planner.max_queued_jobs, d.planner.max_queued_jobs);
         assert_eq!(shipped.planner.time_limit_s, d.planner.time_limit_s);
         assert_eq!(shipped.planner.max_memory_mib, d.planner.max_memory_mib);
+        assert_eq!(shipped.planner.threads, d.planner.threads);
         assert_eq!(shipped.follower, d.follower);
         assert_eq!(shipped.flight, d.flight);
         assert_eq!(shipped.safety, d.safety);
@@ -625,6 +650,7 @@ mod tests {
         );
         for (text, field) in [
             ("[planner]\ntime_limit_s = 0.5\n", "planner.time_limit_s"),
+            ("[planner]\nthreads = 257\n", "planner.threads"),
             ("[store]\nmax_missions = 0\n", "store.max_missions"),
             ("[follower]\nrate_hz = 5.0\n", "follower.rate_hz"),
             ("[follower]\nrt_priority = 100\n", "follower.rt_priority"),
@@ -658,6 +684,15 @@ mod tests {
         }
         assert_eq!(PlannerConfig::default().jobs(1), 1);
         assert_eq!(PlannerConfig::default().jobs(4), 3);
+        // Each planner leaves the reserved core to the flight path, unless told otherwise.
+        assert_eq!(PlannerConfig::default().planner_threads(1), 1);
+        assert_eq!(PlannerConfig::default().planner_threads(2), 1);
+        assert_eq!(PlannerConfig::default().planner_threads(8), 7);
+        let set = PlannerConfig {
+            threads: 4,
+            ..PlannerConfig::default()
+        };
+        assert_eq!(set.planner_threads(2), 4);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

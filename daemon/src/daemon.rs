@@ -206,6 +206,7 @@ async fn serve(config: Config, config_path: &Path, started: Instant) -> Result<(
             time_limit: Duration::from_secs_f64(config.planner.time_limit_s),
             max_memory_bytes: config.planner.max_memory_mib << 20,
             reserved_cores: config.planner.reserved_cores,
+            threads: config.planner.planner_threads(cores),
             max_report_bytes: 256 << 20,
         },
         store.clone(),

@@ -186,6 +186,8 @@ pub struct JobSettings {
     pub max_memory_bytes: u64,
     /// Cores kept free of planning.
     pub reserved_cores: usize,
+    /// Worker threads of each child (`flightd plan --threads`).
+    pub threads: usize,
     /// Largest report accepted from a child, bytes.
     pub max_report_bytes: usize,
 }
@@ -542,6 +544,7 @@ impl Jobs {
             cmd.arg("--config").arg(c);
         }
         cmd.args(spec.options.args())
+            .args(["--threads".into(), self.settings.threads.to_string()])
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())

@@ -77,6 +77,10 @@ pub struct PlanArgs {
     /// budget and report their coverage.
     #[arg(long)]
     pub compare: bool,
+    /// For a scan: worker threads of the planner (0, the default: every available core;
+    /// the daemon passes its `planner.threads`). The plan is the same for every count.
+    #[arg(long, default_value_t = 0, value_name = "N")]
+    pub threads: usize,
     /// Write the planner's progress to stderr, one JSON object a line
     /// (`{"stage":"coverage","fraction":0.42}`); an error is then the line `{"error": …}`.
     #[arg(long)]
@@ -168,6 +172,7 @@ fn options(args: &PlanArgs) -> PlanOptions {
         retime_samples: args.retime_samples,
         samples: args.samples,
         compare: args.compare,
+        threads: args.threads,
     }
 }
 

@@ -84,6 +84,10 @@ pub struct PlanOptions {
     pub samples: bool,
     /// Scan: also plan the OVERHEAD, RANDOM and NEXT-BEST-VIEW baselines (`--compare`).
     pub compare: bool,
+    /// Scan: worker threads of the planner ([`ScanSettings::threads`]: 0 = every available
+    /// core, the default; at most [`scan::settings::MAX_THREADS`]) (`--threads`). The plan
+    /// is the same for every count.
+    pub threads: usize,
 }
 
 impl Default for PlanOptions {
@@ -94,6 +98,7 @@ impl Default for PlanOptions {
             retime_samples: None,
             samples: false,
             compare: false,
+            threads: 0,
         }
     }
 }
@@ -108,6 +113,16 @@ impl PlanOptions {
                 reason: format!(
                     "must be a time step in (0, {}] s, got {dt}",
                     limits::MAX_DT_S
+                ),
+            });
+        }
+        if self.threads > scan::settings::MAX_THREADS {
+            return Err(PlanError::BadOption {
+                option: "--threads",
+                reason: format!(
+                    "must be a number of threads in [0, {}] (0 = every available core), got {}",
+                    scan::settings::MAX_THREADS,
+                    self.threads
                 ),
             });
         }
@@ -482,7 +497,10 @@ fn plan_scan(
     progress: &mut dyn FnMut(Progress),
 ) -> Result<(ScanPlanReport, Option<FlightPath>), PlanError> {
     let problem = ScanProblem::from_mission(m);
-    let settings = ScanSettings::default();
+    let settings = ScanSettings {
+        threads: options.threads,
+        ..ScanSettings::default()
+    };
     let mut stage = |s, f| {
         progress(Progress {
             stage: s,
