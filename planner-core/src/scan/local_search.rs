@@ -97,16 +97,32 @@ pub fn improve_tour(inst: &OrienteeringInstance, tour: &mut [usize]) {
 }
 
 /// One Or-opt move, the first that shortens the tour by more than 1e-7 m (segments by
-/// length, then start; edges in tour order); false if none.
+/// length, then start; edges in tour order); false if none. The segments are examined in
+/// parallel on the current rayon pool, and the first in that order with a move is the one
+/// applied, as when they are examined one after the other.
 fn or_opt_pass(inst: &OrienteeringInstance, tour: &mut [usize]) -> bool {
+    use rayon::prelude::*;
     let n = tour.len();
     if n < 4 {
         return false;
     }
-    let mut scratch = Vec::with_capacity(n);
-    (1..=3usize.min(n - 2)).any(|len| {
-        (1..=n - len).any(|i| or_opt_segment(inst, tour, i, len, None, &mut scratch).is_some())
-    })
+    let max_len = 3usize.min(n - 2);
+    // (length, start) in the order the serial pass examines them.
+    let segments: Vec<(usize, usize)> = (1..=max_len)
+        .flat_map(|len| (1..=n - len).map(move |i| (len, i)))
+        .collect();
+    let shared: &[usize] = tour;
+    let found = segments
+        .par_iter()
+        .with_min_len(16)
+        .find_first(|&&(len, i)| or_opt_move(inst, shared, i, len, None).is_some());
+    match found {
+        Some(&(len, i)) => {
+            let mut scratch = Vec::with_capacity(n);
+            or_opt_segment(inst, tour, i, len, None, &mut scratch).is_some()
+        }
+        None => false,
+    }
 }
 
 /// [`improve_tour`] after a local change to a tour that was 2-opt and Or-opt optimal:
@@ -227,6 +243,39 @@ fn or_opt_segment(
     let (s0, s1) = (tour[s], tour[s + len - 1]);
     let prev = tour[s - 1];
     let next = tour[(s + len) % n];
+    let (j, reversed) = or_opt_move(inst, tour, s, len, only)?;
+    let (p, q) = (tour[j], tour[(j + 1) % n]);
+    scratch.clear();
+    for (k, &v) in tour.iter().enumerate() {
+        if (s..s + len).contains(&k) {
+            continue;
+        }
+        scratch.push(v);
+        if k == j {
+            if reversed {
+                scratch.extend(tour[s..s + len].iter().rev());
+            } else {
+                scratch.extend(&tour[s..s + len]);
+            }
+        }
+    }
+    tour.copy_from_slice(scratch);
+    Some(vec![prev, next, p, q, s0, s1])
+}
+
+/// The move of [`or_opt_segment`], not applied: the edge's first position and whether the
+/// segment goes in reversed.
+fn or_opt_move(
+    inst: &OrienteeringInstance,
+    tour: &[usize],
+    s: usize,
+    len: usize,
+    only: Option<usize>,
+) -> Option<(usize, bool)> {
+    let n = tour.len();
+    let (s0, s1) = (tour[s], tour[s + len - 1]);
+    let prev = tour[s - 1];
+    let next = tour[(s + len) % n];
     let removed = inst.d(prev, s0) + inst.d(s1, next) - inst.d(prev, next);
     let edges = match only {
         Some(j) => j..j + 1,
@@ -241,22 +290,7 @@ fn or_opt_segment(
         let rev = inst.d(p, s1) + inst.d(s0, q) - inst.d(p, q);
         let (added, reversed) = if rev < fwd { (rev, true) } else { (fwd, false) };
         if removed - added > 1e-7 {
-            scratch.clear();
-            for (k, &v) in tour.iter().enumerate() {
-                if (s..s + len).contains(&k) {
-                    continue;
-                }
-                scratch.push(v);
-                if k == j {
-                    if reversed {
-                        scratch.extend(tour[s..s + len].iter().rev());
-                    } else {
-                        scratch.extend(&tour[s..s + len]);
-                    }
-                }
-            }
-            tour.copy_from_slice(scratch);
-            return Some(vec![prev, next, p, q, s0, s1]);
+            return Some((j, reversed));
         }
     }
     None
