@@ -36,6 +36,10 @@ pub const MAX_PATH_SAMPLES: usize = 40_000;
 /// Starts a ramp entry is checked from, evenly over its gap of the grid, both ends
 /// included (every 0.1 s).
 pub const GAP_CHECKS: usize = 6;
+
+/// The longest stop of the time scale [`FlightPath::scale_stop_keeps_limits`] checks, s: at
+/// most about 1 200 path evaluations per check.
+pub const MAX_CHECKED_SCALE_STOP_S: f64 = 8.0;
 /// Most images a path may trigger.
 pub const MAX_TRIGGERS: usize = 20_000;
 
@@ -282,7 +286,8 @@ impl FlightPath {
         }
     }
 
-    /// Whether the stop of the time scale `stop` ([`ScaleStop`]) from plan time `tau0` (s)
+    /// Whether the stop of the time scale `stop` ([`ScaleStop`], at most
+    /// [`MAX_CHECKED_SCALE_STOP_S`] long) from plan time `tau0` (s)
     /// keeps `limits` at every sample (every [`RAMP_CHECK_STEP_S`], on both sides of its
     /// phase ends, and at its end): the horizontal and vertical acceleration `p″λ² + p′λ̇`
     /// and jerk `p‴λ³ + 3p″λλ̇ + p′λ̈` within `limits`, or within [`time_scale::OWN_JERK_MARGIN`]
@@ -300,7 +305,10 @@ impl FlightPath {
     ) -> bool {
         const H: f64 = 5e-3;
         let duration = stop.duration_s();
-        if !duration.is_finite() || self.samples.len() < 2 {
+        // A longer stop is not checked here (its cost grows with it, ~3 path evaluations per
+        // 20 ms, at every step a stop waits): the caller falls back to the checked ramps.
+        if !(duration.is_finite() && duration <= MAX_CHECKED_SCALE_STOP_S) || self.samples.len() < 2
+        {
             return false;
         }
         let v3 = |a: [f64; 3]| Vector3::from(a);
@@ -893,5 +901,9 @@ mod tests {
         // Starting from a partial resume (λ = 0.6, λ̇ = 0.3/s) the same rates keep them.
         let partial = ScaleStop::new(0.6, 0.3, 4.0 / v, 4.0 / v);
         assert!(path.scale_stop_keeps_limits(5.0, &partial, &limits));
+        // A stop longer than the check's bound is refused (the caller waits for the ramps).
+        let long = ScaleStop::new(1.0, 0.0, 0.1 / v, 4.0 / v);
+        assert!(long.duration_s() > MAX_CHECKED_SCALE_STOP_S);
+        assert!(!path.scale_stop_keeps_limits(5.0, &long, &limits));
     }
 }
