@@ -198,24 +198,10 @@ impl ScaleStop {
     /// its rate, 1/s; the rate's rate, 1/s²); before the start the start, past the end at
     /// rest.
     pub fn at(&self, t: f64) -> [f64; 4] {
-        let [covered, lambda, rate] = self.at3(t);
-        let [e1, e2, e3] = self.ends;
-        let rate_rate = if t >= e3 {
-            0.0
-        } else if t < e1 {
-            -self.jerk
-        } else if t < e2 {
-            0.0
-        } else {
-            self.jerk
-        };
-        [covered, lambda, rate, rate_rate]
-    }
-
-    /// `[∫₀ᵗ λ, λ, λ̇]` at `t` s.
-    fn at3(&self, t: f64) -> [f64; 3] {
         let (j, p) = (self.jerk, self.peak);
         let [e1, e2, e3] = self.ends;
+        // Past its end it rests where it ended (λ̈ no longer +J).
+        let ended = t >= e3;
         let t = t.clamp(0.0, e3);
         // Phase 1: λ̇ from r₀ down to −peak.
         let phase1 = |x: f64| {
@@ -224,15 +210,16 @@ impl ScaleStop {
                 l0 * x + r0 * x * x / 2.0 - j * x * x * x / 6.0,
                 l0 + r0 * x - j * x * x / 2.0,
                 r0 - j * x,
+                -j,
             ]
         };
-        if t <= e1 {
+        if t < e1 {
             return phase1(t);
         }
-        let [i1, l1, _] = phase1(e1);
-        let x = t - e1;
-        if t <= e2 {
-            return [i1 + l1 * x - p * x * x / 2.0, l1 - p * x, -p];
+        let [i1, l1, _, _] = phase1(e1);
+        if t < e2 {
+            let x = t - e1;
+            return [i1 + l1 * x - p * x * x / 2.0, l1 - p * x, -p, 0.0];
         }
         let (w, x) = (e2 - e1, t - e2);
         let (i2, l2) = (i1 + l1 * w - p * w * w / 2.0, l1 - p * w);
@@ -240,6 +227,7 @@ impl ScaleStop {
             i2 + l2 * x - p * x * x / 2.0 + j * x * x * x / 6.0,
             (l2 - p * x + j * x * x / 2.0).max(0.0),
             -p + j * x,
+            if ended { 0.0 } else { j },
         ]
     }
 
@@ -256,8 +244,12 @@ impl ScaleStop {
 pub struct RampLimits {
     /// Horizontal acceleration, m/s²: [`AUTOPILOT_HEADROOM`] × g·tan(tilt limit).
     pub accel_xy_mps2: f64,
-    /// Vertical acceleration, m/s²: [`AUTOPILOT_HEADROOM`] × 2.5 (ArduCopter's WPNAV_ACCEL_Z
-    /// default; the planner's own check holds the thrust, which this does not see).
+    /// Vertical acceleration, m/s²: [`AUTOPILOT_HEADROOM`] × 2.5, our own conservative
+    /// stand-in for the thrust margins the planner's check holds and this one does not see.
+    /// Not an ArduCopter limit: GUIDED's pos+vel+accel mode passes our feed-forward with
+    /// `limit_output = false` (`ModeGuided::posvelaccel_control_run` →
+    /// `input_pos_vel_accel_D_m`), so WPNAV_ACCEL_Z (1 m/s² by default) limits only the
+    /// position controller's corrections.
     pub accel_z_mps2: f64,
     /// Jerk, horizontal and vertical, m/s³: [`AUTOPILOT_HEADROOM`] × [`AUTOPILOT_JERK_MPS3`].
     pub jerk_mps3: f64,

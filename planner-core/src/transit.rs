@@ -21,9 +21,9 @@ use crate::trajectory::{CameraState, Trajectory};
 use nalgebra::Vector3;
 
 /// Peak of `S'` (at `u = ½`): a leg of length L in T seconds peaks at 2.1875 L / T.
-const PEAK_RATE: f64 = 2.1875;
+const PEAK_RATE: f64 = crate::time_scale::SEPTIC_PEAK_SLOPE;
 /// Peak of `|S''|`: a leg peaks at 7.5132 L / T² of acceleration.
-const PEAK_ACCELERATION: f64 = 7.513_188_5;
+const PEAK_ACCELERATION: f64 = crate::time_scale::SEPTIC_PEAK_CURVATURE;
 /// Peak of `|S‴|` (at `u = ½`): a leg peaks at 52.5 L / T³ of jerk.
 const PEAK_JERK: f64 = 52.5;
 /// Legs shorter than this are left out, m.

@@ -10,6 +10,7 @@
 
 mod scan_scenes;
 
+use planner_core::planning::SCAN_STAGES;
 use planner_core::scan::{PlanReport, ScanOutcome, ScanSettings, compare_scan};
 use serde_json::Value;
 
@@ -32,27 +33,12 @@ fn planned(threads: usize) -> (Value, String) {
     .expect("the barn plans");
     // The progress names every stage in order, whatever the thread count (fractions of
     // parallel parts arrive as they end: their count, not their order, is fixed).
-    let names: Vec<&str> = stages.iter().map(|s| s.0).fold(Vec::new(), |mut v, s| {
-        if v.last() != Some(&s) {
-            v.push(s);
-        }
-        v
-    });
+    let mut names: Vec<&str> = stages.iter().map(|s| s.0).collect();
+    names.dedup();
+    // Every stage of a scan with the baselines; `path` is the daemon's, not the planner's.
     assert_eq!(
         names,
-        [
-            "occupancy",
-            "ground_set",
-            "samples",
-            "visibility_coverage",
-            "greedy",
-            "local_search",
-            "orienteering_milp",
-            "tour_search",
-            "images",
-            "trajectory",
-            "baselines"
-        ],
+        SCAN_STAGES[..SCAN_STAGES.len() - 1],
         "{threads} threads: {stages:?}"
     );
     let mut plan_report =
