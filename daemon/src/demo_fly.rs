@@ -139,16 +139,17 @@ fn repeated_stops(api: &Api, at: &StopAt, tap: &crate::wire_tap::WireTap) -> Res
     let (mut wire_ms, mut daemon_ms) = (Vec::new(), Vec::new());
     for i in 1..at.repeat {
         // Flying again, for a while.
-        let flying_by = Instant::now() + Duration::from_secs(60);
-        loop {
-            let f = api.ok("GET", "/flight", None)?;
-            if f["follower"]["state"] == "flying" && f["follower"]["leg"] == 1 {
-                break;
-            }
-            if f["follower"]["state"] == "finished" || Instant::now() > flying_by {
-                return Ok(stop_stats(&wire_ms, &daemon_ms));
-            }
-            std::thread::sleep(Duration::from_millis(20));
+        let flying = poll_flight(
+            api,
+            Duration::from_secs(60),
+            Duration::from_millis(20),
+            |f| {
+                f["follower"]["state"] == "finished"
+                    || f["follower"]["state"] == "flying" && f["follower"]["leg"] == 1
+            },
+        )?;
+        if !matches!(flying, Ok(f) if f["follower"]["state"] == "flying") {
+            return Ok(stop_stats(&wire_ms, &daemon_ms));
         }
         std::thread::sleep(Duration::from_millis(300 + (i as u64 * 137) % 600));
         // Between two ticks: a setpoint on the wire, then 2–17 ms.
@@ -159,17 +160,13 @@ fn repeated_stops(api: &Api, at: &StopAt, tap: &crate::wire_tap::WireTap) -> Res
         }
         std::thread::sleep(Duration::from_millis(2 + (i as u64 * 7) % 16));
         signed(at, crate::safety_datagram::Command::FullStop)?;
-        let rest_by = Instant::now() + Duration::from_secs(60);
-        let f = loop {
-            let f = api.ok("GET", "/flight", None)?;
-            if f["follower"]["state"] == "paused" || f["follower"]["state"] == "finished" {
-                break f;
-            }
-            if Instant::now() > rest_by {
-                return Err(format!("stop {i} did not come to rest: {f}"));
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        };
+        let f = poll_flight(
+            api,
+            Duration::from_secs(60),
+            Duration::from_millis(20),
+            |f| f["follower"]["state"] == "paused" || f["follower"]["state"] == "finished",
+        )?
+        .map_err(|f| format!("stop {i} did not come to rest: {f}"))?;
         let received = f["follower"]["full_stop_received_ns"].as_u64();
         let daemon = f["follower"]["full_stop_latency_us"].as_f64();
         if let (Some(r), Some(d)) = (received, daemon) {
@@ -183,6 +180,27 @@ fn repeated_stops(api: &Api, at: &StopAt, tap: &crate::wire_tap::WireTap) -> Res
         signed(at, crate::safety_datagram::Command::Resume)?;
     }
     Ok(stop_stats(&wire_ms, &daemon_ms))
+}
+
+/// Polls `/flight` every `every` until `done` holds of it (`Ok`), or until `within` has
+/// passed (`Err` with the last one seen).
+fn poll_flight(
+    api: &Api,
+    within: Duration,
+    every: Duration,
+    done: impl Fn(&Value) -> bool,
+) -> Result<Result<Value, Value>, String> {
+    let by = Instant::now() + within;
+    loop {
+        let f = api.ok("GET", "/flight", None)?;
+        if done(&f) {
+            return Ok(Ok(f));
+        }
+        if Instant::now() > by {
+            return Ok(Err(f));
+        }
+        std::thread::sleep(every);
+    }
 }
 
 /// p50, p99 and max of the stops' latencies (ms), and the samples.
@@ -498,17 +516,13 @@ pub fn fly(
             let sent = signed(at, crate::safety_datagram::Command::FullStop)?;
             let flood_sent = flooding.map(|f| f.join().unwrap_or(0));
             // At rest on the path, then 2 s of holding.
-            let rest_by = Instant::now() + Duration::from_secs(60);
-            let held = loop {
-                let f = api.ok("GET", "/flight", None)?;
-                if f["follower"]["state"] == "paused" {
-                    break f;
-                }
-                if Instant::now() > rest_by {
-                    return Err(format!("the full stop did not come to rest: {f}"));
-                }
-                std::thread::sleep(Duration::from_millis(50));
-            };
+            let held = poll_flight(
+                &api,
+                Duration::from_secs(60),
+                Duration::from_millis(50),
+                |f| f["follower"]["state"] == "paused",
+            )?
+            .map_err(|f| format!("the full stop did not come to rest: {f}"))?;
             std::thread::sleep(Duration::from_secs(4));
             let resumed = signed(at, crate::safety_datagram::Command::Resume)?;
             let mut held = held;
