@@ -528,11 +528,6 @@ impl ScanContext {
         })
     }
 
-    /// Runs `f` on this context's thread pool.
-    fn on_pool<R: Send>(&self, f: impl FnOnce() -> R + Send) -> R {
-        self.pool.install(f)
-    }
-
     /// The visibility evaluator over this context's samples.
     pub fn visibility(&self) -> Visibility<'_> {
         Visibility::new(&self.samples, &self.caster, &self.settings)
@@ -598,7 +593,8 @@ impl ScanContext {
     /// Coverage (sr) of arbitrary camera poses ([`camera_path::coverage_of_poses`] on this
     /// context's pool).
     pub fn coverage_of_poses(&self, poses: &[CameraPose]) -> f64 {
-        self.on_pool(|| camera_path::coverage_of_poses(&self.visibility(), poses))
+        self.pool
+            .install(|| camera_path::coverage_of_poses(&self.visibility(), poses))
     }
 
     /// Chooses the look direction of every image along `path`: among
@@ -608,7 +604,7 @@ impl ScanContext {
     /// carrying its look, the images, and their coverage (sr; what
     /// [`camera_path::coverage_of_poses`] gives for them).
     pub fn aim_images(&self, path: &CameraPath) -> (CameraPath, Vec<CameraPose>, f64) {
-        self.on_pool(|| {
+        self.pool.install(|| {
             self.aim_images_with(
                 path,
                 self.settings.image_orientations,
@@ -959,7 +955,7 @@ impl ScanContext {
     /// NEXT-BEST-VIEW: views in greedy order joined by cheapest insertion and 2-opt until
     /// the next view does not fit.
     pub fn next_best_view(&self) -> CameraPath {
-        self.on_pool(|| {
+        self.pool.install(|| {
             let paths = TerminalPaths::build(&self.graph, self.greedy_terminals());
             let inst = self.instance(&paths, &self.greedy.node_rewards(&self.model));
             let tour = baselines::insert_in_order(&inst, 1..inst.n);
@@ -982,7 +978,9 @@ impl ScanContext {
                 .filter(|&v| v != self.root_node)
                 .take(take),
         );
-        let paths = self.on_pool(|| TerminalPaths::build(&self.graph, terminals));
+        let paths = self
+            .pool
+            .install(|| TerminalPaths::build(&self.graph, terminals));
         let inst = self.instance(&paths, &vec![1.0; n]);
         let tour = baselines::insert_in_order(&inst, 1..inst.n);
         let orient =
