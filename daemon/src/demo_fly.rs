@@ -8,6 +8,7 @@
 //! (from when the follower started the plan leg, at full speed: the demo neither pauses
 //! nor stops).
 
+use crate::stop_bound;
 use planner_core::flight_path::FlightPath;
 use planner_core::geo::{Geodetic, LocalFrame};
 use planner_core::mission::{Mission, VehiclePresets, parse_mission};
@@ -249,70 +250,19 @@ fn truth_lines(truth: &Path) -> Result<Vec<TruthLine>, String> {
         .collect())
 }
 
-/// The shortest distance a vehicle moving at `v` (m/s) needs to stop with its
-/// acceleration at most `a` (m/s²) and its jerk at most `j` (m/s³): the jerk-limited
-/// time-optimal stop (jerk −j, hold −a, jerk +j; or a triangle when `a` is not reached,
-/// `v < a²/j`), m.
-pub fn shortest_stop_m(v: f64, a: f64, j: f64) -> f64 {
-    if v <= a * a / j {
-        v * (v / j).sqrt()
-    } else {
-        v * v / (2.0 * a) + v * a / (2.0 * j)
-    }
-}
-
-/// The shortest distance (m) a vehicle moving at `v` (m/s) and accelerating at `a0` (m/s²,
-/// along its motion: positive speeding up) needs to stop with its acceleration at most `a`
-/// (m/s²) and its jerk at most `j` (m/s³), on a straight line: the jerk at −j until the
-/// deceleration reaches its peak `p` ≤ `a`, `−p` held, the jerk at +j to rest. The peak is
-/// `a` when the hold is not negative, else bisected so that the hold is zero. With `a0 = 0`
-/// it is [`shortest_stop_m`]. A stop that starts while the vehicle accelerates (`a0 > 0`)
-/// first swings its acceleration round, `(a0 + p) / j` s, and flies on meanwhile.
-pub fn shortest_stop_from_m(v: f64, a0: f64, a: f64, j: f64) -> f64 {
-    let a0 = a0.clamp(-a, a);
-    // Speed left after the jerk-in (a0 → −p) and the jerk-out (−p → 0) phases, m/s.
-    let left = |p: f64| {
-        let t1 = (a0 + p) / j;
-        v + a0 * t1 - 0.5 * j * t1 * t1 - 0.5 * p * p / j
-    };
-    let peak = if left(a) >= 0.0 {
-        a
-    } else {
-        // left(p) decreases with p from left(max(−a0, 0)); the peak where it is zero.
-        let (mut lo, mut hi) = ((-a0).max(0.0), a);
-        for _ in 0..60 {
-            let mid = 0.5 * (lo + hi);
-            if left(mid) >= 0.0 {
-                lo = mid;
-            } else {
-                hi = mid;
-            }
-        }
-        lo
-    };
-    let t1 = (a0 + peak) / j;
-    let hold = if peak > 0.0 {
-        left(peak).max(0.0) / peak
-    } else {
-        0.0
-    };
-    let t3 = peak / j;
-    // Distance of each phase from its start speed and acceleration under constant jerk.
-    let phase =
-        |v: f64, acc: f64, jerk: f64, t: f64| v * t + 0.5 * acc * t * t + jerk * t * t * t / 6.0;
-    let v1 = v + a0 * t1 - 0.5 * j * t1 * t1;
-    let v2 = v1 - peak * hold;
-    (phase(v, a0, -j, t1) + phase(v1, -peak, 0.0, hold) + phase(v2, -peak, j, t3)).max(0.0)
-}
-
 /// What a full stop did, from the truth log: the vehicle's speed when the datagram left,
 /// the time to below 0.2 m/s, the distance flown meanwhile, the rest position's distance
-/// to the path, and the bound of [`shortest_stop_m`].
+/// to the path, and the bounds of [`stop_bound`]: on a straight line from that speed (and
+/// from that acceleration), and along the path from where the vehicle was (the nearest
+/// point of the path to the truth position at the datagram, within 1 s before and 3 s
+/// after plan time `near_plan_time_s`).
+#[allow(clippy::too_many_arguments)]
 fn measure_stop(
     truth: &Path,
     path: &FlightPath,
     sent_ns: u64,
     resumed_ns: u64,
+    near_plan_time_s: f64,
     sim_ekf_origin: Geodetic,
     flight_origin: Geodetic,
     vehicle: &planner_core::vehicle::Vehicle,
@@ -349,29 +299,76 @@ fn measure_stop(
         .windows(2)
         .map(|w| (w[1].pos - w[0].pos).norm())
         .sum();
-    let at_rest = plan.to_enu(&sim.to_geodetic(&span[rest].pos));
-    let n = (path.duration_s() / 0.005).ceil() as usize;
-    let to_path = (0..=n)
-        .map(|k| {
-            let p = nalgebra::Vector3::from(path.at(k as f64 * 0.005).position_m);
-            (p - at_rest).norm()
-        })
-        .fold(f64::INFINITY, f64::min);
+    let in_plan = |l: &TruthLine| plan.to_enu(&sim.to_geodetic(&l.pos));
+    let nearest = |p: nalgebra::Vector3<f64>, from: f64, to: f64| {
+        let n = ((to - from) / 0.005).ceil().max(1.0) as usize;
+        (0..=n)
+            .map(|k| from + (to - from) * k as f64 / n as f64)
+            .map(|t| {
+                (
+                    t,
+                    (nalgebra::Vector3::from(path.at(t).position_m) - p).norm(),
+                )
+            })
+            .fold((from, f64::INFINITY), |a, b| if b.1 < a.1 { b } else { a })
+    };
+    let to_path = nearest(in_plan(span[rest]), 0.0, path.duration_s()).1;
     let a_max = planner_core::vehicle::GRAVITY_MPS2 * vehicle.tilt_max_rad.tan();
     let jerk = planner_core::time_scale::AUTOPILOT_JERK_MPS3;
-    let bound = shortest_stop_m(v0, a_max, jerk);
-    let from_state = shortest_stop_from_m(v0, a0, a_max, jerk);
+    let bound = stop_bound::shortest_stop_m(v0, a_max, jerk);
+    let from_state = stop_bound::shortest_stop_from_m(v0, a0, a_max, jerk);
+    // Along the path: from the nearest plan time at the truth's speed.
+    let (tau0, _) = nearest(
+        in_plan(first),
+        (near_plan_time_s - 1.0).max(0.0),
+        (near_plan_time_s + 3.0).min(path.duration_s()),
+    );
+    let plan_speed = nalgebra::Vector3::from(path.at(tau0).velocity_mps).norm();
+    let along = (plan_speed > 0.0)
+        .then(|| {
+            stop_bound::shortest_stop_along(
+                |t| path_derivatives(path, t),
+                tau0,
+                v0 / plan_speed,
+                stop_bound::StopLimits {
+                    accel_xy_mps2: a_max,
+                    jerk_mps3: jerk,
+                },
+            )
+        })
+        .flatten();
+    let ratio = |b: f64| if b > 0.0 { distance / b } else { f64::NAN };
     Ok(json!({
         "speed_at_stop_mps": v0,
         "acceleration_at_stop_mps2": a0,
         "shortest_stop_from_state_m": from_state,
-        "stop_distance_ratio_from_state": if from_state > 0.0 { distance / from_state } else { f64::NAN },
+        "stop_distance_ratio_from_state": ratio(from_state),
         "stop_time_s": (span[rest].mono_ns - sent_ns) as f64 * 1e-9,
         "stop_distance_m": distance,
         "stopped_distance_to_path_m": to_path,
         "shortest_stop_distance_m": bound,
-        "stop_distance_ratio": if bound > 0.0 { distance / bound } else { f64::NAN },
+        "stop_distance_ratio": ratio(bound),
+        "stop_started_at_plan_time_s": tau0,
+        "shortest_stop_along_path_m": along.map(|a| a.distance_m),
+        "shortest_stop_along_path_s": along.map(|a| a.duration_s),
+        "shortest_stop_along_path_unmet_s": along.map(|a| a.unmet_s),
+        "stop_distance_ratio_along_path": along.map(|a| ratio(a.distance_m)),
     }))
+}
+
+/// The path's derivatives in plan time at `t` (s) for [`stop_bound::shortest_stop_along`]:
+/// velocity and acceleration from the path, the jerk by central differences of the
+/// acceleration (±5 ms, inside the path).
+fn path_derivatives(path: &FlightPath, t: f64) -> stop_bound::PathDerivatives {
+    let v3 = nalgebra::Vector3::from;
+    let p = path.at(t);
+    let (lo, hi) = ((t - 5e-3).max(0.0), (t + 5e-3).min(path.duration_s()));
+    let jerk = if hi > lo {
+        (v3(path.at(hi).acceleration_mps2) - v3(path.at(lo).acceleration_mps2)) / (hi - lo)
+    } else {
+        nalgebra::Vector3::zeros()
+    };
+    [v3(p.velocity_mps), v3(p.acceleration_mps2), jerk]
 }
 
 /// A client of the daemon's API.
@@ -595,6 +592,7 @@ pub fn fly(
             &path,
             *sent,
             *resumed,
+            stop.map_or(0.0, |s| s.at_s),
             sim_ekf_origin,
             flight_origin(&flight)?,
             vehicle,
@@ -728,90 +726,4 @@ fn tracking_error(
         n += 1;
     }
     Ok((n > 0).then(|| (sum / n as f64, max, n)))
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn the_shortest_stop_is_the_jerk_limited_time_optimal_one() {
-        // Reaching the acceleration limit: v²/2a + v·a/2j.
-        let (v, a, j) = (9.0, 5.0, 5.0);
-        let d = shortest_stop_m(v, a, j);
-        assert!((d - (8.1 + 4.5)).abs() < 1e-12, "{d}");
-        // Integrated the other way: jerk −j for a/j s, −a held, jerk +j for a/j s.
-        let dt = 1e-5;
-        let (mut vel, mut acc, mut x, mut t) = (v, 0.0f64, 0.0, 0.0);
-        let hold = (v - a * a / j) / a;
-        let total = v / a + a / j;
-        while t < total {
-            let jerk = if t < a / j {
-                -j
-            } else if t < a / j + hold {
-                0.0
-            } else {
-                j
-            };
-            acc = (acc + jerk * dt).clamp(-a, 0.0);
-            x += vel * dt;
-            vel += acc * dt;
-            t += dt;
-        }
-        assert!(vel.abs() < 1e-3, "at rest at the end: {vel}");
-        assert!((x - d).abs() < 1e-3, "{x} {d}");
-        // Too slow to reach it: a triangle, v·sqrt(v/j).
-        assert!((shortest_stop_m(1.0, 5.0, 5.0) - 0.2f64.sqrt()).abs() < 1e-12);
-        // The two agree where they meet, v = a²/j.
-        let v = a * a / j;
-        assert!((shortest_stop_m(v, a, j) - (v * v / (2.0 * a) + v * a / (2.0 * j))).abs() < 1e-9);
-    }
-
-    /// Stops by integration: the jerk at −j while the stop from the state reached cannot
-    /// be finished by a jerk of +j alone, released at +j otherwise (the time-optimal rule
-    /// of a jerk-limited stop), the acceleration clamped to [−a, a].
-    fn integrated_stop(v: f64, a0: f64, a: f64, j: f64) -> f64 {
-        let dt = 1e-5;
-        let (mut vel, mut acc, mut x) = (v, a0, 0.0f64);
-        while vel > 1e-9 || acc < 0.0 {
-            // Speed lost releasing −acc to 0 at +j: acc²/2j (when decelerating).
-            let release = if acc < 0.0 {
-                acc * acc / (2.0 * j)
-            } else {
-                0.0
-            };
-            let jerk = if acc >= 0.0 || vel > release { -j } else { j };
-            acc = (acc + jerk * dt).clamp(-a, a);
-            x += vel * dt;
-            vel += acc * dt;
-            if vel < 0.0 {
-                break;
-            }
-        }
-        x
-    }
-
-    #[test]
-    fn the_shortest_stop_from_a_state_matches_an_integration() {
-        let (a, j) = (5.66, 5.0);
-        for (v, a0) in [
-            (9.76, 0.0),
-            (7.13, 4.0),
-            (9.4, -0.5),
-            (2.0, 3.0),
-            (4.0, -3.0),
-            (1.0, 0.0),
-        ] {
-            let d = shortest_stop_from_m(v, a0, a, j);
-            let x = integrated_stop(v, a0, a, j);
-            assert!(
-                (d - x).abs() < 2e-3 * (1.0 + x),
-                "v {v} a0 {a0}: {d} vs {x}"
-            );
-        }
-        // No acceleration: the bound of shortest_stop_m.
-        for v in [1.0, 6.0, 9.76] {
-            assert!((shortest_stop_from_m(v, 0.0, a, j) - shortest_stop_m(v, a, j)).abs() < 1e-9);
-        }
-    }
 }

@@ -26,6 +26,7 @@ mod safety_datagram;
 mod safety_listener;
 mod service;
 mod sim_cmd;
+mod stop_bound;
 mod stop_cmd;
 mod stop_line;
 mod store;
