@@ -12,6 +12,7 @@ pub mod feasibility;
 pub mod flight_path;
 pub mod geo;
 pub mod mission;
+pub mod path_stop;
 pub mod plan_report;
 pub mod planning;
 pub mod retime;

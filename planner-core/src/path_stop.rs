@@ -1,0 +1,436 @@
+//! The stop that follows the path's limits: the jerk-limited stop of the time scale λ,
+//! decided step by step from the path's curvature instead of a fixed shape.
+//!
+//! A stop ramp of fixed shape (`time_scale::RampShape`) holds one λ̇ plateau and one λ̈ for
+//! the whole stop, chosen so that its worst sample keeps the limits. On a curve that worst
+//! sample is at the start: the centripetal acceleration `p″λ²` takes most of the tilt while
+//! λ is near 1, and the centripetal jerk `3p″λλ̇` most of the jerk. As λ falls both shrink,
+//! and a stop that follows them can brake harder — on the tight part of the example orbit
+//! (9.4 m/s on 20.5 m) the time-optimal stop is ~40 % shorter than the best S-curve.
+//!
+//! [`PathStop`] is that stop, integrated in fixed steps of [`PATH_STOP_STEP_S`] from its
+//! start so that it is a function of its start alone (the planner checks it from the same
+//! starts the follower can fly it from), with λ̈ held over each step:
+//!
+//! - **braking**: the most negative λ̈ that keeps the total jerk `p‴λ³ + 3p″λλ̇ + p′λ̈`
+//!   within `jerk` horizontally and vertically, until λ̇ reaches the lowest value that keeps
+//!   the total horizontal acceleration `p″λ² + p′λ̇` within `accel_xy`, then following that
+//!   value as it moves;
+//! - **release**: from the step at which landing on rest takes [`RELEASE_SHARE`] of the
+//!   largest λ̈ the jerk limit allows, the constant λ̈ = λ̇²/2λ that brings λ and λ̇ to 0
+//!   together (the time-optimal switching rule of a jerk-limited stop, with room left for
+//!   the limit's change during the release).
+//!
+//! Continuous λ and λ̇ (so velocity and acceleration), λ̈ stepping between steps (as
+//! ArduCopter's own jerk-limited shaping steps its jerk, `shape_accel_xy`). No allocation.
+
+use nalgebra::Vector3;
+
+/// The path's derivatives with respect to plan time at one plan time: `[p′, p″, p‴]`
+/// (m/s, m/s², m/s³).
+pub type PathDerivatives = [Vector3<f64>; 3];
+
+/// Step of the integration, s: λ̈ is held over each.
+pub const PATH_STOP_STEP_S: f64 = 2e-3;
+
+/// Share of the largest λ̈ the jerk limit allows at which the release starts: the rest is
+/// room for that limit to change while the release lands at the constant λ̈ it started
+/// with.
+pub const RELEASE_SHARE: f64 = 0.9;
+
+/// Longest stop integrated, s: past it the stop releases at once (a stop this long means
+/// the limits leave almost no room to brake; the planner never takes such a stop).
+pub const MAX_PATH_STOP_S: f64 = 30.0;
+
+/// Largest |λ̈| a step takes, 1/s²: where the path barely moves (`p′` ≈ 0) the jerk bounds
+/// nothing, and λ̈ is held to this instead of ±∞ (a full stop from λ = 1 in 2 × 0.1 s).
+pub const MAX_LAMBDA_DD: f64 = 100.0;
+
+/// The limits a [`PathStop`] keeps.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PathStopLimits {
+    /// Total horizontal acceleration (centripetal included), m/s².
+    pub accel_xy_mps2: f64,
+    /// Total vertical acceleration, m/s².
+    pub accel_z_mps2: f64,
+    /// Total jerk, horizontally and vertically apart, m/s³.
+    pub jerk_mps3: f64,
+}
+
+/// A stop of the time scale along a path, from plan time `tau0` (see the module doc).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PathStop {
+    limits: PathStopLimits,
+    tau0: f64,
+    /// Steps done.
+    steps: u32,
+    /// Plan time, λ and λ̇ at the start of the current step.
+    tau: f64,
+    l: f64,
+    ld: f64,
+    /// λ̈ over the current step, 1/s².
+    u: f64,
+    releasing: bool,
+    /// Time into the stop (s) of rest, once the current step reaches it.
+    rest_s: Option<f64>,
+}
+
+impl PathStop {
+    /// The stop from plan time `tau0` (s) at time scale `lambda0` changing at `rate0` (1/s),
+    /// the path's derivatives at `tau0` being `d`.
+    pub fn new(
+        tau0: f64,
+        lambda0: f64,
+        rate0: f64,
+        limits: PathStopLimits,
+        d: &PathDerivatives,
+    ) -> PathStop {
+        let mut stop = PathStop {
+            limits,
+            tau0,
+            steps: 0,
+            tau: tau0,
+            l: lambda0.max(0.0),
+            ld: rate0,
+            u: 0.0,
+            releasing: false,
+            rest_s: None,
+        };
+        stop.decide(d);
+        stop
+    }
+
+    /// Integrates whole steps up to `t` s into the stop (or to rest), `path` giving the
+    /// derivatives at a plan time. At most `t / PATH_STOP_STEP_S` steps; no allocation.
+    pub fn advance(&mut self, t: f64, path: impl Fn(f64) -> PathDerivatives) {
+        while self.rest_s.is_none() && f64::from(self.steps + 1) * PATH_STOP_STEP_S <= t {
+            let [tau, l, ld] = self.after(PATH_STOP_STEP_S);
+            (self.tau, self.l, self.ld) = (tau, l, ld);
+            self.steps += 1;
+            self.decide(&path(self.tau));
+        }
+    }
+
+    /// `[plan time covered (s), λ, λ̇ (1/s), λ̈ (1/s²)]` at `t` s into the stop, within the
+    /// step reached by [`PathStop::advance`] (clamped to it); at rest past the end.
+    pub fn at(&self, t: f64) -> [f64; 4] {
+        let start = self.step_start_s();
+        let end = self.rest_s.unwrap_or(start + PATH_STOP_STEP_S);
+        let h = (t.min(end) - start).max(0.0);
+        let [tau, l, ld] = self.after(h);
+        if self.rest_s.is_some_and(|r| t >= r) {
+            return [tau - self.tau0, 0.0, 0.0, 0.0];
+        }
+        [tau - self.tau0, l, ld, self.u]
+    }
+
+    /// Time into the stop (s) at which it is at rest, once the step reached contains it.
+    pub fn rest_s(&self) -> Option<f64> {
+        self.rest_s
+    }
+
+    /// Plan time the stop started at, s.
+    pub fn start_tau(&self) -> f64 {
+        self.tau0
+    }
+
+    /// Time into the stop (s) at the start of the current step.
+    fn step_start_s(&self) -> f64 {
+        f64::from(self.steps) * PATH_STOP_STEP_S
+    }
+
+    /// `[τ, λ, λ̇]` `h` s into the current step (λ̈ = u held).
+    fn after(&self, h: f64) -> [f64; 3] {
+        let (l, ld, u) = (self.l, self.ld, self.u);
+        [
+            self.tau + l * h + 0.5 * ld * h * h + u * h * h * h / 6.0,
+            l + ld * h + 0.5 * u * h * h,
+            ld + u * h,
+        ]
+    }
+
+    /// λ̈ for the step starting now (the derivatives here are `d`), and whether the stop
+    /// rests within it.
+    fn decide(&mut self, d: &PathDerivatives) {
+        let start = self.step_start_s();
+        if self.l <= 1e-12 && self.ld >= 0.0 {
+            self.u = 0.0;
+            self.rest_s = Some(start);
+            return;
+        }
+        let (lo, hi) = lambda_dd_range(d, self.l, self.ld, self.limits.jerk_mps3);
+        let landing = if self.ld < 0.0 && self.l > 0.0 {
+            self.ld * self.ld / (2.0 * self.l)
+        } else {
+            0.0
+        };
+        if !self.releasing
+            && self.ld < 0.0
+            && (landing >= RELEASE_SHARE * hi || start >= MAX_PATH_STOP_S)
+        {
+            self.releasing = true;
+        }
+        if self.releasing {
+            // λ and λ̇ reach 0 together at constant λ̈ = λ̇²/2λ, after 2λ/(−λ̇) s.
+            self.u = landing;
+            let left = 2.0 * self.l / -self.ld;
+            if !(left > PATH_STOP_STEP_S) {
+                self.rest_s = Some(start + left.max(0.0));
+            }
+            return;
+        }
+        let floor = lowest_rate(d, self.l, &self.limits);
+        self.u = ((floor - self.ld) / PATH_STOP_STEP_S).clamp(lo, hi);
+    }
+}
+
+/// The λ̈ (1/s²) that keep the total jerk `c + p′λ̈` (c = p‴λ³ + 3p″λλ̇) within `jerk`
+/// horizontally and vertically, as (lowest, highest), both within ±[`MAX_LAMBDA_DD`]; when
+/// none does, the one of the smallest total jerk, twice.
+fn lambda_dd_range(d: &PathDerivatives, l: f64, ld: f64, jerk: f64) -> (f64, f64) {
+    let [p1, p2, p3] = d;
+    let c = p3 * (l * l * l) + p2 * (3.0 * l * ld);
+    let xy = interval(
+        p1.xy().norm_squared(),
+        c.xy().dot(&p1.xy()),
+        c.xy().norm_squared(),
+        jerk,
+    );
+    let z = interval(p1.z * p1.z, c.z * p1.z, c.z * c.z, jerk);
+    let m = MAX_LAMBDA_DD;
+    match (xy, z) {
+        (Some((a, b)), Some((e, f))) if a.max(e) <= b.min(f) => {
+            (a.max(e).clamp(-m, m), b.min(f).clamp(-m, m))
+        }
+        _ => {
+            let u = if p1.norm_squared() > 1e-12 {
+                (-c.dot(p1) / p1.norm_squared()).clamp(-m, m)
+            } else {
+                0.0
+            };
+            (u, u)
+        }
+    }
+}
+
+/// The lowest λ̇ (1/s) at which the acceleration `p″λ² + p′λ̇` stays within the limits
+/// horizontally and vertically. A limit that no λ̇ keeps (the plan's own part alone is above
+/// it) or that λ̇ does not move (the path does not move that way) bounds nothing: −∞ when
+/// neither bounds it, and the stop brakes at its jerk limit.
+fn lowest_rate(d: &PathDerivatives, l: f64, limits: &PathStopLimits) -> f64 {
+    let [p1, p2, _] = d;
+    let own = p2 * (l * l);
+    let xy = interval(
+        p1.xy().norm_squared(),
+        own.xy().dot(&p1.xy()),
+        own.xy().norm_squared(),
+        limits.accel_xy_mps2,
+    );
+    let z = interval(
+        p1.z * p1.z,
+        own.z * p1.z,
+        own.z * own.z,
+        limits.accel_z_mps2,
+    );
+    [xy, z]
+        .into_iter()
+        .flatten()
+        .map(|r| r.0)
+        .filter(|r| r.is_finite())
+        .fold(f64::NEG_INFINITY, f64::max)
+}
+
+/// The x with |c + x·p| ≤ `bound`, given |p|² = `pp`, c·p = `cp`, |c|² = `cc`: between the
+/// roots of pp·x² + 2cp·x + cc − bound². All x (±∞) when p vanishes and |c| ≤ bound.
+fn interval(pp: f64, cp: f64, cc: f64, bound: f64) -> Option<(f64, f64)> {
+    let rest = cc - bound * bound;
+    if pp < 1e-12 {
+        return (rest <= 0.0).then_some((f64::NEG_INFINITY, f64::INFINITY));
+    }
+    let disc = cp * cp - pp * rest;
+    if disc < 0.0 {
+        return None;
+    }
+    let r = disc.sqrt();
+    Some(((-cp - r) / pp, (-cp + r) / pp))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const LIMITS: PathStopLimits = PathStopLimits {
+        accel_xy_mps2: 5.0,
+        accel_z_mps2: 2.0,
+        jerk_mps3: 4.5,
+    };
+
+    /// A horizontal line at `v` m/s.
+    fn line(v: f64) -> impl Fn(f64) -> PathDerivatives {
+        move |_| {
+            [
+                Vector3::new(v, 0.0, 0.0),
+                Vector3::zeros(),
+                Vector3::zeros(),
+            ]
+        }
+    }
+
+    /// A horizontal circle of radius `r` m flown at `v` m/s.
+    fn circle(r: f64, v: f64) -> impl Fn(f64) -> PathDerivatives {
+        move |t| {
+            let w = v / r;
+            let (s, c) = (w * t).sin_cos();
+            [
+                Vector3::new(-s, c, 0.0) * (r * w),
+                Vector3::new(-c, -s, 0.0) * (r * w * w),
+                Vector3::new(s, -c, 0.0) * (r * w * w * w),
+            ]
+        }
+    }
+
+    /// Flies the stop to rest sampling every 1 ms: (time of rest, samples of
+    /// `[t, covered, λ, λ̇, λ̈]`).
+    fn fly(path: impl Fn(f64) -> PathDerivatives, tau0: f64) -> (f64, Vec<[f64; 5]>) {
+        let mut stop = PathStop::new(tau0, 1.0, 0.0, LIMITS, &path(tau0));
+        let mut out = Vec::new();
+        for k in 0..=40_000 {
+            let t = k as f64 * 1e-3;
+            stop.advance(t, &path);
+            let [c, l, ld, ldd] = stop.at(t);
+            out.push([t, c, l, ld, ldd]);
+            if let Some(r) = stop.rest_s().filter(|&r| t >= r) {
+                return (r, out);
+            }
+        }
+        panic!("no rest in 40 s");
+    }
+
+    #[test]
+    fn on_a_line_it_is_the_jerk_limited_time_optimal_stop() {
+        let (a, j) = (LIMITS.accel_xy_mps2, LIMITS.jerk_mps3);
+        for v in [2.0, 5.0, 9.8] {
+            let (rest, samples) = fly(line(v), 3.0);
+            let distance = samples[samples.len() - 1][1] * v;
+            // v²/2a + va/2j when the plateau is reached, v·sqrt(v/j) otherwise.
+            let best = if v > a * a / j {
+                v * v / (2.0 * a) + v * a / (2.0 * j)
+            } else {
+                v * (v / j).sqrt()
+            };
+            // The release starts at 90 % of the jerk: a little longer than the optimum.
+            assert!(distance >= best - 1e-6, "{v}: {distance} < {best}");
+            assert!(distance <= 1.04 * best, "{v}: {distance} vs {best}");
+            for s in &samples {
+                assert!(
+                    s[3] * v >= -a - 1e-6,
+                    "{v}: decel {} at {}",
+                    -s[3] * v,
+                    s[0]
+                );
+                assert!(
+                    (s[4] * v).abs() <= j + 1e-6,
+                    "{v}: jerk {} at {}",
+                    s[4] * v,
+                    s[0]
+                );
+                assert!(s[2] >= -1e-12 && s[2] <= 1.0 + 1e-12);
+            }
+            assert!(rest > 0.0);
+        }
+    }
+
+    /// λ and λ̇ are continuous (finite differences of the samples agree with λ̇ and λ̈), the
+    /// stop keeps the total acceleration and jerk on a circle (in the circle's own terms:
+    /// speed ṡ = λv, acceleration (s̈, ṡ²/r), jerk (s⃛ − ṡ³/r², 3ṡs̈/r)), and ends at rest.
+    #[test]
+    fn on_a_circle_it_keeps_the_total_limits_and_is_continuous() {
+        for (r, v) in [(20.5, 9.4), (30.0, 9.76), (60.0, 6.0)] {
+            let (_, samples) = fly(circle(r, v), 0.0);
+            for w in samples.windows(2) {
+                let ([t0, c0, l0, ld0, _], [t1, c1, l1, ld1, _]) = (w[0], w[1]);
+                let h = t1 - t0;
+                assert!(
+                    ((c1 - c0) / h - 0.5 * (l0 + l1)).abs() < 1e-3,
+                    "{r} {v} at {t0}"
+                );
+                assert!(
+                    ((l1 - l0) / h - 0.5 * (ld0 + ld1)).abs() < 1e-3,
+                    "{r} {v} at {t0}"
+                );
+            }
+            for &[t, _, l, ld, ldd] in &samples[..samples.len() - 1] {
+                let (sd, sdd, sddd) = (l * v, ld * v, ldd * v);
+                let acc = sdd.hypot(sd * sd / r);
+                let jerk = (sddd - sd.powi(3) / (r * r)).hypot(3.0 * sd * sdd / r);
+                assert!(acc <= LIMITS.accel_xy_mps2 + 0.02, "{r} {v}: {acc} at {t}");
+                // The landing holds its λ̈ while the limit moves a little: within the share
+                // left for it.
+                assert!(jerk <= LIMITS.jerk_mps3 * 1.02, "{r} {v}: {jerk} at {t}");
+            }
+            let last = samples[samples.len() - 1];
+            assert_eq!((last[2], last[3], last[4]), (0.0, 0.0, 0.0));
+        }
+    }
+
+    #[test]
+    fn it_brakes_harder_as_the_centripetal_part_falls() {
+        // On the tight circle λ̇'s floor falls as λ does: the braking is not a plateau.
+        let (r, v) = (20.5, 9.4);
+        let (_, samples) = fly(circle(r, v), 0.0);
+        let decel_at = |lambda: f64| {
+            samples
+                .iter()
+                .find(|s| s[2] <= lambda)
+                .map(|s| -s[3] * v)
+                .unwrap()
+        };
+        assert!(
+            decel_at(0.5) > 1.2 * decel_at(0.9),
+            "{} {}",
+            decel_at(0.5),
+            decel_at(0.9)
+        );
+    }
+
+    #[test]
+    fn it_is_a_function_of_its_start_whatever_the_caller_steps() {
+        let path = circle(30.0, 9.76);
+        let mut coarse = PathStop::new(1.0, 1.0, 0.0, LIMITS, &path(1.0));
+        let mut fine = coarse;
+        for k in 0..=300 {
+            let t = k as f64 * 0.02 + 0.0037;
+            for i in 0..20 {
+                fine.advance(t - 0.02 + i as f64 * 1e-3, &path);
+            }
+            fine.advance(t, &path);
+            coarse.advance(t, &path);
+            assert_eq!(coarse.at(t), fine.at(t), "at {t}");
+        }
+        assert!(coarse.rest_s().is_some());
+    }
+
+    #[test]
+    fn a_climb_brakes_within_the_vertical_limit() {
+        let climb = |_: f64| {
+            [
+                Vector3::new(0.0, 0.0, 3.0),
+                Vector3::zeros(),
+                Vector3::zeros(),
+            ]
+        };
+        let (_, samples) = fly(climb, 0.0);
+        let peak = samples.iter().map(|s| -s[3] * 3.0).fold(0.0, f64::max);
+        assert!((peak - LIMITS.accel_z_mps2).abs() < 0.01, "{peak}");
+    }
+
+    #[test]
+    fn a_path_that_barely_moves_stops_at_once_without_infinities() {
+        let still = |_: f64| [Vector3::zeros(), Vector3::zeros(), Vector3::zeros()];
+        let mut stop = PathStop::new(0.0, 1.0, 0.0, LIMITS, &still(0.0));
+        stop.advance(1.0, still);
+        let rest = stop.rest_s().expect("at rest within 1 s");
+        assert!(rest <= 0.5, "{rest}");
+        assert!(stop.at(0.1).iter().all(|x| x.is_finite()));
+    }
+}
