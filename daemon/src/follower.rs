@@ -16,6 +16,7 @@
 
 use hal::msg::{GeoOrigin, SETPOINT_VERSION, Setpoint, setpoint_flags};
 use planner_core::flight_path::FlightPath;
+use planner_core::path_stop::PathStop;
 use planner_core::time_scale::{self, RampKind, RampLimits, RampShape, ScaleStop};
 
 /// One leg of a flight.
@@ -95,6 +96,9 @@ enum Motion {
         t_ref_ns: u64,
         tau_ref: f64,
     },
+    /// A pause or stop from full speed that follows the path's limits ([`PathStop`], where
+    /// the path's table says so), started at `t_ref_ns`.
+    PathStopping { stop: PathStop, t_ref_ns: u64 },
     /// At rest at plan time `tau`.
     Resting { tau: f64 },
 }
@@ -275,7 +279,8 @@ impl Follower {
                 kind: RampKind::Stop,
                 ..
             })
-            | Motion::StoppingInResume { .. } => FollowerState::Stopping,
+            | Motion::StoppingInResume { .. }
+            | Motion::PathStopping { .. } => FollowerState::Stopping,
             Motion::Ramping(_) => FollowerState::Resuming,
             Motion::Resting { tau } => {
                 if self.stopped {
@@ -310,6 +315,10 @@ impl Follower {
                 let [covered, l, ld, _] = stop.at(secs(now_ns, t_ref_ns));
                 at_most_the_end(tau_ref + covered, l, ld, duration)
             }
+            Motion::PathStopping { stop, t_ref_ns } => {
+                let [covered, l, ld, _] = stop.at(secs(now_ns, t_ref_ns));
+                at_most_the_end(stop.start_tau() + covered, l, ld, duration)
+            }
             Motion::Resting { tau } => (tau.min(duration), 0.0, 0.0),
         }
     }
@@ -341,6 +350,17 @@ impl Follower {
                     tau: tau_ref + stop.at(stop.duration_s())[0],
                 };
             }
+            Motion::PathStopping { mut stop, t_ref_ns } => {
+                let t = secs(now_ns, t_ref_ns);
+                let path = &self.legs[self.leg].path;
+                stop.advance(t, |tau| path.derivatives(tau));
+                self.motion = match stop.rest_s() {
+                    Some(rest) if t >= rest => Motion::Resting {
+                        tau: stop.start_tau() + stop.at(rest)[0],
+                    },
+                    _ => Motion::PathStopping { stop, t_ref_ns },
+                };
+            }
             _ => {}
         }
         // A leg flown to its end hands over to the next one, carrying the time past its
@@ -362,7 +382,10 @@ impl Follower {
                 }),
                 // A ramp or a rest at the end of a leg waits there unless asked to fly,
                 // and then starts the next leg from rest.
-                Motion::Ramping(_) | Motion::StoppingInResume { .. } | Motion::Resting { .. }
+                Motion::Ramping(_)
+                | Motion::StoppingInResume { .. }
+                | Motion::PathStopping { .. }
+                | Motion::Resting { .. }
                     if has_next && target == Target::Fly =>
                 {
                     Some(Motion::Resting { tau: 0.0 })
@@ -388,7 +411,14 @@ impl Follower {
         match (self.motion, target) {
             (Motion::Flying { t_ref_ns, tau_ref }, Target::Pause | Target::Stop) => {
                 let tau = tau_ref + secs(now_ns, t_ref_ns);
-                self.motion = Motion::Ramping(self.ramp(RampKind::Stop, tau, now_ns));
+                let path = &self.legs[self.leg].path;
+                self.motion = match path.path_stop(tau, &self.limits) {
+                    Some(stop) => Motion::PathStopping {
+                        stop,
+                        t_ref_ns: now_ns,
+                    },
+                    None => Motion::Ramping(self.ramp(RampKind::Stop, tau, now_ns)),
+                };
             }
             (
                 Motion::Ramping(
@@ -480,6 +510,9 @@ impl Follower {
                 t_ref_ns,
                 tau_ref,
             } => tau_ref + stop.at(secs(now_ns, t_ref_ns))[0],
+            Motion::PathStopping { stop, t_ref_ns } => {
+                stop.start_tau() + stop.at(secs(now_ns, t_ref_ns))[0]
+            }
             Motion::Resting { tau } => tau,
         }
     }

@@ -15,6 +15,7 @@
 use crate::dynamics::Dynamics;
 use crate::feasibility;
 use crate::geo::Geodetic;
+use crate::path_stop::{PathDerivatives, PathStop};
 use crate::time_scale::{self, RampChoice, RampError, RampKind, RampShape, ScaleStop};
 use crate::trajectory::Trajectory;
 use nalgebra::Vector3;
@@ -24,7 +25,7 @@ use std::f64::consts::{PI, TAU};
 /// `format` of the file form. `@2`: ramp entries carry their stop's shape and hold the
 /// ramps flown from anywhere in their gap of the grid (a flightd that reads `@1` refuses
 /// it, rather than flying an S-curve's length with its septic).
-pub const FLIGHT_PATH_FORMAT: &str = "flightd/flight-path@2";
+pub const FLIGHT_PATH_FORMAT: &str = "flightd/flight-path@3";
 /// Largest step between samples, s.
 pub const PATH_STEP_S: f64 = 0.05;
 /// Step of the ramp table's start times, s.
@@ -77,6 +78,10 @@ pub struct RampEntry {
     pub stop_shape: RampShape,
     /// Length of the resume ramp, s.
     pub resume_s: f64,
+    /// Whether a stop from the gap is the [`PathStop`] instead of the stop ramp: it keeps
+    /// every limit from each of the [`GAP_CHECKS`] starts and covers less plan time than
+    /// the stop ramp (which stays the fallback of a stop asked for during a resume).
+    pub path_stop: bool,
     /// Whether both keep every limit of the vehicle (checked every [`RAMP_CHECK_STEP_S`]).
     pub feasible: bool,
 }
@@ -134,7 +139,7 @@ impl FlightPath {
                 duration_s: duration,
             });
         }
-        let samples = (0..n)
+        let samples: Vec<PathPoint> = (0..n)
             .map(|i| {
                 let t = if i + 1 == n { duration } else { i as f64 * h };
                 let s = dynamics.sample_at(trajectory, t);
@@ -167,6 +172,13 @@ impl FlightPath {
                 shortest(RampKind::Resume, t_s)?,
             ));
         }
+        // The path the follower flies, for the path stop to decide on.
+        let sampled = FlightPath {
+            origin,
+            samples,
+            triggers_s: Vec::new(),
+            ramps: Vec::new(),
+        };
         let mut ramps = Vec::with_capacity(starts.len());
         for k in 0..starts.len() {
             let next = (k + 1).min(starts.len() - 1);
@@ -187,21 +199,24 @@ impl FlightPath {
                 points[k].1,
                 points[next].1,
             )?;
+            let path_stop = stop.feasible
+                && gap_path_stop(dynamics, trajectory, &sampled, gap)?
+                    .is_some_and(|covered| covered < 0.5 * stop.length_s);
             ramps.push(RampEntry {
                 t_s: starts[k],
                 stop_s: stop.length_s,
                 stop_shape: stop.shape,
                 resume_s: resume.length_s,
+                path_stop,
                 feasible: stop.feasible && resume.feasible,
             });
         }
         let mut triggers: Vec<f64> = triggers_s.iter().map(|t| t.clamp(0.0, duration)).collect();
         triggers.sort_by(f64::total_cmp);
         Ok(FlightPath {
-            origin,
-            samples,
             triggers_s: triggers,
             ramps,
+            ..sampled
         })
     }
 
@@ -286,6 +301,35 @@ impl FlightPath {
         }
     }
 
+    /// The [`PathStop`] to take for a stop from plan time `tau` (s) at full speed, when the
+    /// table's entry for it says so (`None`: take the stop ramp), keeping `limits`'
+    /// [`RampLimits::path_stop`] share. No allocation.
+    pub fn path_stop(&self, tau: f64, limits: &time_scale::RampLimits) -> Option<PathStop> {
+        let n = self.ramps.len();
+        let entry = self
+            .ramps
+            .get(((tau.max(0.0) / RAMP_GRID_S) as usize).min(n.max(1) - 1))?;
+        entry
+            .path_stop
+            .then(|| PathStop::new(tau, 1.0, 0.0, limits.path_stop(), &self.derivatives(tau)))
+    }
+
+    /// `[p′, p″, p‴]` at plan time `t` (s): the velocity and acceleration of [`FlightPath::at`],
+    /// the jerk by central differences of the acceleration (±5 ms, inside the path). No
+    /// allocation.
+    pub fn derivatives(&self, t: f64) -> PathDerivatives {
+        const H: f64 = 5e-3;
+        let v3 = |a: [f64; 3]| Vector3::from(a);
+        let p = self.at(t);
+        let (lo, hi) = ((t - H).max(0.0), (t + H).min(self.duration_s()));
+        let p3 = if hi > lo {
+            (v3(self.at(hi).acceleration_mps2) - v3(self.at(lo).acceleration_mps2)) / (hi - lo)
+        } else {
+            Vector3::zeros()
+        };
+        [v3(p.velocity_mps), v3(p.acceleration_mps2), p3]
+    }
+
     /// Whether the stop of the time scale `stop` ([`ScaleStop`], at most
     /// [`MAX_CHECKED_SCALE_STOP_S`] long) from plan time `tau0` (s)
     /// keeps `limits` at every sample (every [`RAMP_CHECK_STEP_S`], on both sides of its
@@ -303,7 +347,6 @@ impl FlightPath {
         stop: &ScaleStop,
         limits: &time_scale::RampLimits,
     ) -> bool {
-        const H: f64 = 5e-3;
         let duration = stop.duration_s();
         // A longer stop is not checked here (its cost grows with it, ~3 path evaluations per
         // 20 ms, at every step a stop waits): the caller falls back to the checked ramps.
@@ -311,19 +354,9 @@ impl FlightPath {
         {
             return false;
         }
-        let v3 = |a: [f64; 3]| Vector3::from(a);
-        let end = self.duration_s();
         let keeps = |t: f64| {
             let [covered, l, ld, ldd] = stop.at(t);
-            let tau = tau0 + covered;
-            let p = self.at(tau);
-            let (lo, hi) = ((tau - H).max(0.0), (tau + H).min(end));
-            let p3 = if hi > lo {
-                (v3(self.at(hi).acceleration_mps2) - v3(self.at(lo).acceleration_mps2)) / (hi - lo)
-            } else {
-                Vector3::zeros()
-            };
-            let (p1, p2) = (v3(p.velocity_mps), v3(p.acceleration_mps2));
+            let [p1, p2, p3] = self.derivatives(tau0 + covered);
             let (own_a, own_j) = (p2 * (l * l), p3 * (l * l * l));
             let acc = own_a + p1 * ld;
             let jerk = own_j + p2 * (3.0 * l * ld) + p1 * ldd;
@@ -663,6 +696,33 @@ fn gap_ramp(
         feasible: false,
         ..longer
     })
+}
+
+/// The most plan time (s) the [`PathStop`] covers from [`GAP_CHECKS`] starts evenly over
+/// `gap` (both ends included), when from each `trajectory` flown through it keeps every
+/// limit ([`time_scale::path_stop_keeps_limits`]); `None` when from one it does not. The
+/// stop decides on `sampled`, the path the follower flies.
+fn gap_path_stop(
+    dynamics: &Dynamics,
+    trajectory: &dyn Trajectory,
+    sampled: &FlightPath,
+    gap: (f64, f64),
+) -> Result<Option<f64>, FlightPathError> {
+    let mut most = 0.0f64;
+    for i in 0..GAP_CHECKS {
+        let t = gap.0 + (gap.1 - gap.0) * i as f64 / (GAP_CHECKS - 1) as f64;
+        match time_scale::path_stop_keeps_limits(
+            dynamics,
+            trajectory,
+            |tau| sampled.derivatives(tau),
+            t,
+            RAMP_CHECK_STEP_S,
+        )? {
+            Some(covered) => most = most.max(covered),
+            None => return Ok(None),
+        }
+    }
+    Ok(Some(most))
 }
 
 #[cfg(test)]

@@ -30,6 +30,9 @@
 use crate::chain;
 use crate::dynamics::Dynamics;
 use crate::feasibility::{self, FeasibilityError, FeasibilitySettings};
+use crate::path_stop::{
+    MAX_PATH_STOP_S, PATH_STOP_STEP_S, PathDerivatives, PathStop, PathStopLimits,
+};
 use crate::s_curve::SCurve;
 use crate::trajectory::{CameraState, Trajectory};
 use crate::vehicle::GRAVITY_MPS2;
@@ -267,6 +270,15 @@ impl RampLimits {
             tilt_max_rad: vehicle.tilt_max_rad,
         }
     }
+
+    /// The limits a [`PathStop`] keeps: [`PATH_STOP_SHARE`] of these.
+    pub fn path_stop(&self) -> PathStopLimits {
+        PathStopLimits {
+            accel_xy_mps2: PATH_STOP_SHARE * self.accel_xy_mps2,
+            accel_z_mps2: PATH_STOP_SHARE * self.accel_z_mps2,
+            jerk_mps3: PATH_STOP_SHARE * self.jerk_mps3,
+        }
+    }
 }
 
 /// Which way a ramp changes the time scale.
@@ -473,9 +485,33 @@ pub fn ramp_keeps_limits(
     step_s: f64,
 ) -> Result<bool, RampError> {
     let ramped = Ramped::new(trajectory, kind, shape, start_s, length_s);
-    let span_end = (start_s + 0.5 * length_s).min(trajectory.duration());
-    let (own_h, own_v) = peak_jerk(trajectory, start_s, span_end, step_s);
     let (h, v) = peak_ramp_jerk(&ramped, step_s);
+    scaled_keeps_limits(
+        dynamics,
+        trajectory,
+        &ramped,
+        start_s,
+        0.5 * length_s,
+        (h, v),
+        step_s,
+    )
+}
+
+/// Whether `scaled`, `trajectory` flown through a stop or a resume from plan time
+/// `start_s` that covers `covered_s` of plan time, with the peak horizontal and vertical
+/// jerk `jerk` (m/s³, sampled by the caller where its jerk steps), keeps the bounds of
+/// [`ramp_keeps_limits`] and every limit of `dynamics`' vehicle (checked every `step_s`).
+fn scaled_keeps_limits(
+    dynamics: &Dynamics,
+    trajectory: &dyn Trajectory,
+    scaled: &dyn Trajectory,
+    start_s: f64,
+    covered_s: f64,
+    (h, v): (f64, f64),
+    step_s: f64,
+) -> Result<bool, RampError> {
+    let span_end = (start_s + covered_s).min(trajectory.duration());
+    let (own_h, own_v) = peak_jerk(trajectory, start_s, span_end, step_s);
     let jerk_bound =
         |own: f64| (AUTOPILOT_HEADROOM * AUTOPILOT_JERK_MPS3).max(OWN_JERK_MARGIN * own) + 1e-9;
     if h > jerk_bound(own_h) || v > jerk_bound(own_v) {
@@ -488,14 +524,126 @@ pub fn ramp_keeps_limits(
     let a_bound = (AUTOPILOT_HEADROOM * GRAVITY_MPS2 * vehicle.tilt_max_rad.tan())
         .max(OWN_JERK_MARGIN * own_a)
         + 1e-9;
-    if peak_accel_xy_at(&ramped, times(0.0, length_s, step_s)) > a_bound {
+    if peak_accel_xy_at(scaled, times(0.0, scaled.duration(), step_s)) > a_bound {
         return Ok(false);
     }
     let settings = FeasibilitySettings {
         step_s,
         ..Default::default()
     };
-    Ok(feasibility::check(dynamics, &ramped, &settings)?.feasible)
+    Ok(feasibility::check(dynamics, scaled, &settings)?.feasible)
+}
+
+/// Share of the ramps' limits ([`RampLimits`]) a [`PathStop`] aims at: it rides them, and
+/// the rest covers their change within one of its steps and under the landing's held λ̈.
+pub const PATH_STOP_SHARE: f64 = 0.97;
+
+/// A trajectory flown through a [`PathStop`] from plan time `start_s`: `p(τ(t))` from the
+/// stop's start to its rest, the derivatives by the chain rule as in [`Ramped`].
+pub struct PathStopped<'a> {
+    inner: &'a dyn Trajectory,
+    /// The stop at the start of each of its steps.
+    steps: Vec<PathStop>,
+    rest_s: f64,
+}
+
+impl<'a> PathStopped<'a> {
+    /// `inner` flown through the [`PathStop`] from plan time `start_s` at full speed, decided
+    /// on `path` (the derivatives of the path the follower flies, which it decides on) with
+    /// `limits`. `None` when it does not rest within [`MAX_PATH_STOP_S`].
+    pub fn new(
+        inner: &'a dyn Trajectory,
+        path: impl Fn(f64) -> PathDerivatives,
+        start_s: f64,
+        limits: PathStopLimits,
+    ) -> Option<Self> {
+        let mut stop = PathStop::new(start_s, 1.0, 0.0, limits, &path(start_s));
+        let mut steps = vec![stop];
+        let most = (MAX_PATH_STOP_S / PATH_STOP_STEP_S) as usize + 2;
+        while stop.rest_s().is_none() {
+            if steps.len() > most {
+                return None;
+            }
+            stop.advance(steps.len() as f64 * PATH_STOP_STEP_S, &path);
+            steps.push(stop);
+        }
+        Some(PathStopped {
+            inner,
+            steps,
+            rest_s: stop.rest_s()?,
+        })
+    }
+
+    /// Plan time covered to rest, s.
+    pub fn covered_s(&self) -> f64 {
+        self.steps[self.steps.len() - 1].at(self.rest_s)[0]
+    }
+
+    /// The stop's `[covered, λ, λ̇, λ̈]` at `t` s into it.
+    fn scale_at(&self, t: f64) -> [f64; 4] {
+        let k = ((t / PATH_STOP_STEP_S).max(0.0) as usize).min(self.steps.len() - 1);
+        self.steps[k].at(t)
+    }
+}
+
+impl Trajectory for PathStopped<'_> {
+    fn duration(&self) -> f64 {
+        self.rest_s
+    }
+
+    fn state(&self, t: f64) -> CameraState {
+        let t = t.clamp(0.0, self.rest_s);
+        let [covered, l, ld, ldd] = self.scale_at(t);
+        let start = self.steps[0].start_tau();
+        let tau = [start + covered, l, ld, ldd, 0.0];
+        let inner_t = tau[0].clamp(0.0, self.inner.duration());
+        let s = self.inner.state(inner_t);
+        let tau = if inner_t == tau[0] {
+            tau
+        } else {
+            [tau[0], 0.0, 0.0, 0.0, 0.0]
+        };
+        CameraState {
+            t,
+            from: chain::compose(&s.from, &tau),
+            at: chain::compose(&s.at, &tau),
+        }
+    }
+}
+
+/// The plan time (s) the [`PathStop`] from `start_s` covers, when `trajectory` flown through
+/// it keeps the bounds of [`ramp_keeps_limits`] and every limit of `dynamics`' vehicle
+/// (checked every `step_s`, and just inside its end); `None` when it does not (or does not
+/// rest within [`MAX_PATH_STOP_S`]). `path` gives the derivatives of the path the follower
+/// flies, on which the stop decides.
+pub fn path_stop_keeps_limits(
+    dynamics: &Dynamics,
+    trajectory: &dyn Trajectory,
+    path: impl Fn(f64) -> PathDerivatives,
+    start_s: f64,
+    step_s: f64,
+) -> Result<Option<f64>, RampError> {
+    let limits = RampLimits::for_vehicle(dynamics.vehicle()).path_stop();
+    let Some(stopped) = PathStopped::new(trajectory, path, start_s, limits) else {
+        return Ok(None);
+    };
+    let rest = stopped.duration();
+    let e = 1e-9 * rest.max(1.0);
+    let (h, v) = peak_jerk_at(
+        &stopped,
+        times(0.0, rest, step_s).chain([(rest - e).max(0.0)]),
+    );
+    let covered = stopped.covered_s();
+    let keeps = scaled_keeps_limits(
+        dynamics,
+        trajectory,
+        &stopped,
+        start_s,
+        covered,
+        (h, v),
+        step_s,
+    )?;
+    Ok(keeps.then_some(covered))
 }
 
 /// The shortest ramp from plan time `start_s` whose scaled trajectory keeps every limit
