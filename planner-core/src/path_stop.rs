@@ -13,9 +13,10 @@
 //! starts the follower can fly it from), with λ̈ held over each step:
 //!
 //! - **braking**: the most negative λ̈ that keeps the total jerk `p‴λ³ + 3p″λλ̇ + p′λ̈`
-//!   within `jerk` horizontally and vertically, until λ̇ reaches the lowest value that keeps
-//!   the total horizontal acceleration `p″λ² + p′λ̇` within `accel_xy`, then following that
-//!   value as it moves;
+//!   within `jerk` (or the plan's own `p‴λ³` where higher) horizontally and vertically,
+//!   until λ̇ reaches the lowest value that keeps the total acceleration `p″λ² + p′λ̇` within
+//!   `accel_xy` horizontally and `accel_z` vertically, then following that value as it
+//!   moves; λ̇ never above 0 (λ never above where it started);
 //! - **release**: from the step at which landing on rest takes [`RELEASE_SHARE`] of the
 //!   largest λ̈ the jerk limit allows, the constant λ̈ = λ̇²/2λ that brings λ and λ̇ to 0
 //!   together (the time-optimal switching rule of a jerk-limited stop, with room left for
@@ -180,23 +181,28 @@ impl PathStop {
             return;
         }
         let floor = lowest_rate(d, self.l, &self.limits);
-        self.u = ((floor - self.ld) / PATH_STOP_STEP_S).clamp(lo, hi);
+        // Never λ̇ > 0 while braking: never faster than the plan, whatever the jerk asks.
+        self.u = ((floor - self.ld) / PATH_STOP_STEP_S)
+            .clamp(lo, hi)
+            .min(-self.ld / PATH_STOP_STEP_S);
     }
 }
 
 /// The λ̈ (1/s²) that keep the total jerk `c + p′λ̈` (c = p‴λ³ + 3p″λλ̇) within `jerk`
-/// horizontally and vertically, as (lowest, highest), both within ±[`MAX_LAMBDA_DD`]; when
-/// none does, the one of the smallest total jerk, twice.
+/// — or within the plan's own part `p‴λ³` where that is higher, as the planner's check
+/// allows — horizontally and vertically, as (lowest, highest), both within
+/// ±[`MAX_LAMBDA_DD`]; when none does, the one of the smallest total jerk, twice.
 fn lambda_dd_range(d: &PathDerivatives, l: f64, ld: f64, jerk: f64) -> (f64, f64) {
     let [p1, p2, p3] = d;
-    let c = p3 * (l * l * l) + p2 * (3.0 * l * ld);
+    let own = p3 * (l * l * l);
+    let c = own + p2 * (3.0 * l * ld);
     let xy = interval(
         p1.xy().norm_squared(),
         c.xy().dot(&p1.xy()),
         c.xy().norm_squared(),
-        jerk,
+        jerk.max(own.xy().norm()),
     );
-    let z = interval(p1.z * p1.z, c.z * p1.z, c.z * c.z, jerk);
+    let z = interval(p1.z * p1.z, c.z * p1.z, c.z * c.z, jerk.max(own.z.abs()));
     let m = MAX_LAMBDA_DD;
     match (xy, z) {
         (Some((a, b)), Some((e, f))) if a.max(e) <= b.min(f) => {
@@ -422,6 +428,21 @@ mod tests {
         let (_, samples) = fly(climb, 0.0);
         let peak = samples.iter().map(|s| -s[3] * 3.0).fold(0.0, f64::max);
         assert!((peak - LIMITS.accel_z_mps2).abs() < 0.01, "{peak}");
+    }
+
+    /// A line speeding up at 2 m/s² and that acceleration falling at 8 m/s³ (above the
+    /// jerk limit): the stop never runs faster than the plan, and rests.
+    #[test]
+    fn a_plan_whose_own_jerk_is_above_the_limit_is_never_outrun() {
+        let path = |t: f64| {
+            [
+                Vector3::new(5.0 + 2.0 * t - 4.0 * t * t, 0.0, 0.0),
+                Vector3::new(2.0 - 8.0 * t, 0.0, 0.0),
+                Vector3::new(-8.0, 0.0, 0.0),
+            ]
+        };
+        let (_, samples) = fly(path, 0.0);
+        assert!(samples.iter().all(|s| s[2] <= 1.0 && s[3] <= 0.0));
     }
 
     #[test]
