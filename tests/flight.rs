@@ -213,6 +213,49 @@ fn a_signed_full_stop_rests_on_the_path_holds_through_api_resume_and_resume_fini
     assert_eq!(end["progress"], 1.0);
 }
 
+/// `flightd demo --fly` of the example orbit with a signed FULL_STOP 4 s in (its tight part:
+/// the centripetal acceleration takes up to 4.9 of the 5.66 m/s² the tilt allows) and 8 s
+/// in (its gentle part), both at once: each rests on the path, within 1.25 × the shortest
+/// stop the vehicle's limits allow along the path from the state the datagram found it in
+/// (`stop_bound::shortest_stop_along`), and the RESUME finishes the shot.
+fn a_full_stop_on_the_orbit_is_within_a_quarter_of_the_shortest_along_its_path() {
+    let orbit = example("tower-orbit.json");
+    let reports: Vec<serde_json::Value> = std::thread::scope(|scope| {
+        let runs: Vec<_> = ["4", "8"]
+            .map(|at| {
+                let orbit = &orbit;
+                scope.spawn(move || demo_fly(orbit, &["--stop-at", at]))
+            })
+            .into_iter()
+            .collect();
+        runs.into_iter().map(|r| r.join().unwrap()).collect()
+    });
+    for (at, r) in ["4", "8"].iter().zip(&reports) {
+        assert_eq!(r["completed"], true, "stop at {at}: {r}");
+        let stop = &r["stop"];
+        let number = |k: &str| {
+            stop[k]
+                .as_f64()
+                .unwrap_or_else(|| panic!("stop at {at}: no {k}: {r}"))
+        };
+        let ratio = number("stop_distance_ratio_along_path");
+        let to_path = number("stopped_distance_to_path_m");
+        eprintln!(
+            "stop at {at}: {:.2} m from {:.2} m/s, {ratio:.3} × the shortest along the path \
+             ({:.2} m, {:.2} s; {:.3} × the straight-line bound), in {:.2} s, {to_path:.3} m off",
+            number("stop_distance_m"),
+            number("speed_at_stop_mps"),
+            number("shortest_stop_along_path_m"),
+            number("shortest_stop_along_path_s"),
+            number("stop_distance_ratio"),
+            number("stop_time_s"),
+        );
+        assert!(number("speed_at_stop_mps") > 8.0, "stop at {at}: {r}");
+        assert!(ratio <= 1.25, "stop at {at}: {ratio}: {r}");
+        assert!(to_path < 0.3, "stop at {at}: {to_path} m off the path: {r}");
+    }
+}
+
 fn a_pilot_mode_change_mid_flight_aborts_the_flight() {
     let mut s = Stack::start("pilot", HOME, &[], "");
     s.wait_link_ready();
@@ -508,6 +551,7 @@ fn main() -> std::process::ExitCode {
         an_infeasible_example_is_refused_at_preflight,
         a_pause_rests_on_the_path_holds_and_resume_finishes_the_shot,
         a_signed_full_stop_rests_on_the_path_holds_through_api_resume_and_resume_finishes,
+        a_full_stop_on_the_orbit_is_within_a_quarter_of_the_shortest_along_its_path,
         a_pilot_mode_change_mid_flight_aborts_the_flight,
         a_low_battery_stops_along_the_path_and_returns_to_launch,
         a_lost_autopilot_link_ends_the_flight_in_the_links_brake,

@@ -575,6 +575,32 @@ mod tests {
         RampLimits::for_vehicle(&Vehicle::preset("iris-plus").unwrap())
     }
 
+    /// A horizontal circle of radius 25 m flown at 9 m/s for 20 s, 20 m up.
+    struct Circle;
+
+    impl planner_core::trajectory::Trajectory for Circle {
+        fn duration(&self) -> f64 {
+            20.0
+        }
+        fn state(&self, t: f64) -> planner_core::trajectory::CameraState {
+            let t = t.clamp(0.0, 20.0);
+            let (r, w) = (25.0, 9.0 / 25.0);
+            let (s, c) = (w * t).sin_cos();
+            let z = Vector3::zeros();
+            planner_core::trajectory::CameraState {
+                t,
+                from: [
+                    Vector3::new(r * c, r * s, 20.0),
+                    Vector3::new(-s, c, 0.0) * (r * w),
+                    Vector3::new(-c, -s, 0.0) * (r * w * w),
+                    Vector3::new(s, -c, 0.0) * (r * w.powi(3)),
+                    Vector3::new(c, s, 0.0) * (r * w.powi(4)),
+                ],
+                at: [z, z, z, z, z],
+            }
+        }
+    }
+
     fn run(
         f: &mut Follower,
         from_ns: u64,
@@ -694,6 +720,63 @@ mod tests {
         let (_, info) = f.step(t + 20 * MS, Target::Stop);
         assert_eq!(info.leg, 1);
         assert_eq!(info.plan_time_s, f.legs()[1].path.duration_s());
+    }
+
+    #[test]
+    fn a_stop_on_a_curve_follows_the_path_stop_within_the_limits_allocating_nothing() {
+        let d = Dynamics::new(&Vehicle::preset("iris-plus").unwrap()).unwrap();
+        let path = FlightPath::plan(&d, &Circle, None, &[]).unwrap();
+        let leg = Leg {
+            path: path.clone(),
+            triggers: false,
+        };
+        let mut f = Follower::new(vec![leg], ORIGIN, 1, 0, limits());
+        run(&mut f, 0, 5 * S, Target::Fly);
+        let tau = f.step(5 * S, Target::Fly).1.plan_time_s;
+        let ramp = path.ramp_length_s(RampKind::Stop, tau);
+        let mut steps = Vec::with_capacity(1000);
+        let mut t = 5 * S;
+        let n = crate::alloc_count::allocations_in(|| {
+            for _ in 0..400 {
+                t += 20 * MS;
+                steps.push(f.step(t, Target::Stop));
+            }
+        });
+        assert_eq!(n, 0, "allocations in 400 steps of the stop");
+        let expected = path
+            .path_stop(tau + 0.02, &limits())
+            .expect("the entry's path stop");
+        let rest = steps
+            .iter()
+            .find(|s| s.1.state == FollowerState::Stopped)
+            .expect("at rest within 8 s")
+            .1;
+        // Less plan time than the stop ramp, and where the path stop rests.
+        let mut end = expected;
+        end.advance(60.0, |t| path.derivatives(t));
+        let covered = end.at(60.0)[0];
+        assert!(covered < 0.5 * ramp, "{covered} vs {}", 0.5 * ramp);
+        assert!((rest.plan_time_s - (tau + 0.02 + covered)).abs() < 1e-9);
+        // The setpoints' acceleration within the ramps' share, the jerk (20 ms differences)
+        // too, λ never rising, and at rest for good.
+        let lim = limits();
+        let mut prev: Option<Setpoint> = None;
+        for (sp, info) in &steps {
+            let a = Vector3::from(sp.acceleration_enu_mps2);
+            assert!(
+                a.xy().norm() <= lim.accel_xy_mps2 + 1e-6,
+                "{a} at {}",
+                info.plan_time_s
+            );
+            if let Some(p) = prev {
+                let jerk = (a - Vector3::from(p.acceleration_enu_mps2)) / 0.02;
+                assert!(jerk.xy().norm() <= lim.jerk_mps3 * 1.05, "{jerk}");
+            }
+            prev = Some(*sp);
+        }
+        let (last, info) = steps[steps.len() - 1];
+        assert_eq!(info.state, FollowerState::Stopped);
+        assert_eq!(last.velocity_enu_mps, [0.0; 3]);
     }
 
     #[test]

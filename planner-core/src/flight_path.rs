@@ -944,6 +944,82 @@ mod tests {
         }
     }
 
+    /// A horizontal circle of radius `r` m flown at `v` m/s for 20 s, 20 m up, looking at
+    /// its centre on the ground.
+    struct Circle {
+        r: f64,
+        v: f64,
+    }
+
+    impl Trajectory for Circle {
+        fn duration(&self) -> f64 {
+            20.0
+        }
+        fn state(&self, t: f64) -> CameraState {
+            let t = t.clamp(0.0, 20.0);
+            let (r, w) = (self.r, self.v / self.r);
+            let (s, c) = (w * t).sin_cos();
+            let z = Vector3::zeros();
+            CameraState {
+                t,
+                from: [
+                    Vector3::new(r * c, r * s, 20.0),
+                    Vector3::new(-s, c, 0.0) * (r * w),
+                    Vector3::new(-c, -s, 0.0) * (r * w * w),
+                    Vector3::new(s, -c, 0.0) * (r * w.powi(3)),
+                    Vector3::new(c, s, 0.0) * (r * w.powi(4)),
+                ],
+                at: [z, z, z, z, z],
+            }
+        }
+    }
+
+    #[test]
+    fn on_a_curve_the_path_stop_is_taken_and_keeps_the_limits_from_anywhere_in_its_gap() {
+        let traj = Circle { r: 18.0, v: 9.0 };
+        let d = dynamics();
+        let path = FlightPath::plan(&d, &traj, None, &[]).unwrap();
+        let taken: Vec<&RampEntry> = path.ramps.iter().filter(|r| r.path_stop).collect();
+        // Every gap but those whose stop would run past the end of the circle.
+        assert!(
+            taken.len() >= path.ramps.len() - 8,
+            "{} of {}",
+            taken.len(),
+            path.ramps.len()
+        );
+        let mut shares = Vec::new();
+        for r in taken {
+            // From 11 starts over the gap (the plan checked 6): within every limit, and
+            // covering less plan time than the stop ramp of the entry.
+            for i in 0..=10 {
+                let t = r.t_s + RAMP_GRID_S * i as f64 / 10.0;
+                let covered = time_scale::path_stop_keeps_limits(
+                    &d,
+                    &traj,
+                    |tau| path.derivatives(tau),
+                    t,
+                    RAMP_CHECK_STEP_S,
+                )
+                .unwrap();
+                let covered = covered.unwrap_or_else(|| panic!("the path stop from {t} s"));
+                assert!(
+                    covered < 0.5 * r.stop_s,
+                    "from {t}: {covered} vs {}",
+                    r.stop_s
+                );
+                shares.push(covered / (0.5 * r.stop_s));
+            }
+        }
+        // Below the S-curve on average too (measured 0.966 on this uniform circle, a_n = 4.5
+        // of the 5.1 m/s² allowed; the gain is larger where the curvature changes, as on
+        // the example orbit, and the path stop gives 3 % of the limits away to its steps).
+        let mean = shares.iter().sum::<f64>() / shares.len() as f64;
+        assert!(mean < 0.98, "{mean}");
+        // And the follower's stop is the entry's: a PathStop from there.
+        let stop = path.path_stop(5.2, &time_scale::RampLimits::for_vehicle(d.vehicle()));
+        assert_eq!(stop.map(|s| s.start_tau()), Some(5.2));
+    }
+
     #[test]
     fn a_scale_stop_is_held_to_the_acceleration_and_jerk_of_the_limits() {
         // On a line at constant speed v the scaled acceleration is v·λ̇ and the jerk v·λ̈:
