@@ -5,6 +5,13 @@
 //! limits are in SI units (N, m/s, rad); [`Quantity::display`] converts angles to degrees for
 //! people.
 //!
+//! The limits are of two kinds ([`LimitKind`]): the **vehicle**'s (thrust, speed, climb,
+//! descent, tilt), which decide whether the vehicle can fly the trajectory, and the
+//! **framing**'s (the gimbal pitch range), which decide only whether the camera can look
+//! where the shot wants: past its range the gimbal is held at its stop and the look is off
+//! by the difference. They are reported apart ([`FeasibilityReport::violations`] and
+//! [`FeasibilityReport::framing`]).
+//!
 //! * [`margins`]: the signed margin of every limit at one [`FlatSample`] (negative = broken),
 //!   allocation-free and generic over the scalar, for optimisers calling it in a loop.
 //! * [`check`]: samples a whole [`Trajectory`] on a uniform time grid and reports, per
@@ -46,6 +53,18 @@ pub enum Quantity {
     GimbalPitchMin,
     /// Gimbal pitch ≤ `gimbal_pitch_rad[1]`, rad.
     GimbalPitchMax,
+}
+
+/// What breaking a limit costs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LimitKind {
+    /// A limit of the vehicle's flight (thrust, speed, climb, descent, tilt): broken, the
+    /// vehicle cannot fly the trajectory as planned.
+    Vehicle,
+    /// A limit of the framing (the gimbal pitch range): broken, the vehicle still flies the
+    /// trajectory, with the gimbal held at its stop and the look off by the excess.
+    Framing,
 }
 
 /// Which side of its limit a quantity must stay.
@@ -97,6 +116,14 @@ impl Quantity {
             Quantity::Tilt => 11,
             Quantity::GimbalPitchMin => 12,
             Quantity::GimbalPitchMax => 13,
+        }
+    }
+
+    /// Whether the limit is the vehicle's or the framing's.
+    pub fn kind(self) -> LimitKind {
+        match self {
+            Quantity::GimbalPitchMin | Quantity::GimbalPitchMax => LimitKind::Framing,
+            _ => LimitKind::Vehicle,
         }
     }
 
@@ -342,6 +369,23 @@ pub struct Violation {
     pub limit: f64,
 }
 
+/// An interval where the camera would look past the gimbal's pitch range: the vehicle
+/// flies it, with the gimbal held at its stop and the look off by up to `off_max_rad`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FramingViolation {
+    /// The broken interval ([`Quantity::GimbalPitchMin`] or [`Quantity::GimbalPitchMax`];
+    /// its ends are grid points, as for every [`Violation`]).
+    pub interval: Violation,
+    /// How long the gimbal is held at its stop, s: the time between the crossings of the
+    /// limit, each interpolated linearly between the two grid points around it (the
+    /// interval's start or end when the trajectory starts or ends past the limit).
+    pub held_s: f64,
+    /// The largest angle between the look the shot wants and the look the gimbal held at its
+    /// stop gives, rad: |worst pitch − limit| (the heading is the vehicle's, so both looks
+    /// lie in one vertical plane and differ by their pitch only).
+    pub off_max_rad: f64,
+}
+
 /// Feasibility of a whole trajectory.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct FeasibilityReport {
@@ -349,9 +393,14 @@ pub struct FeasibilityReport {
     pub samples: Vec<FlatSample>,
     /// One extreme per quantity, in [`Quantity::ALL`] order.
     pub extremes: Vec<Extreme>,
-    /// Every broken interval, ordered by start time, then by quantity.
+    /// Every broken interval of a vehicle limit ([`LimitKind::Vehicle`]), ordered by start
+    /// time, then by quantity.
     pub violations: Vec<Violation>,
-    /// True exactly when `violations` is empty.
+    /// Every broken interval of a framing limit ([`LimitKind::Framing`]: the gimbal pitch
+    /// range), in the same order, with how long and how far the look is off.
+    pub framing: Vec<FramingViolation>,
+    /// True exactly when `violations` is empty: the vehicle can fly the trajectory (the
+    /// framing may still be off: `framing`).
     pub feasible: bool,
 }
 
@@ -361,9 +410,18 @@ impl FeasibilityReport {
         &self.extremes[q.index()]
     }
 
-    /// The violations of one quantity, in time order.
+    /// The broken intervals of one quantity (vehicle or framing), in time order.
     pub fn violations_of(&self, q: Quantity) -> impl Iterator<Item = &Violation> {
-        self.violations.iter().filter(move |v| v.quantity == q)
+        let list: Box<dyn Iterator<Item = &Violation>> = match q.kind() {
+            LimitKind::Vehicle => Box::new(self.violations.iter()),
+            LimitKind::Framing => Box::new(self.framing.iter().map(|f| &f.interval)),
+        };
+        list.filter(move |v| v.quantity == q)
+    }
+
+    /// Every limit holds, the vehicle's and the framing's.
+    pub fn within_every_limit(&self) -> bool {
+        self.violations.is_empty() && self.framing.is_empty()
     }
 }
 
@@ -516,13 +574,57 @@ pub fn check_samples(
             .total_cmp(&b.t_start)
             .then(a.quantity.cmp(&b.quantity))
     });
+    let (framing, violations): (Vec<Violation>, Vec<Violation>) = violations
+        .into_iter()
+        .partition(|v| v.quantity.kind() == LimitKind::Framing);
+    let framing = framing
+        .into_iter()
+        .map(|v| framing_of(v, &samples, vehicle, slack))
+        .collect();
     let feasible = violations.is_empty();
     Ok(FeasibilityReport {
         samples,
         extremes,
         violations,
+        framing,
         feasible,
     })
+}
+
+/// The framing figures of the broken interval `v` of a gimbal limit: how long the gimbal is
+/// held at its stop (the crossings of margin −`slack` interpolated between the grid points
+/// around them) and how far the look is off at worst.
+fn framing_of(
+    v: Violation,
+    samples: &[FlatSample],
+    vehicle: &Vehicle,
+    slack: f64,
+) -> FramingViolation {
+    let q = v.quantity;
+    let margin = |s: &FlatSample| q.margin(q.value(s), vehicle) + slack;
+    let index = |t: f64| samples.partition_point(|s| s.t < t).min(samples.len() - 1);
+    let (first, last) = (index(v.t_start), index(v.t_end));
+    // Where the shifted margin, ≥ 0 at `a` and < 0 at `b`, crosses 0 (linearly between them).
+    let crossing = |a: &FlatSample, b: &FlatSample| {
+        let (ma, mb) = (margin(a), margin(b));
+        a.t + (b.t - a.t) * (ma / (ma - mb)).clamp(0.0, 1.0)
+    };
+    let start = if margin(&samples[first]) < 0.0 {
+        // Broken from the trajectory's first sample.
+        samples[first].t
+    } else {
+        crossing(&samples[first], &samples[first + 1])
+    };
+    let end = if margin(&samples[last]) < 0.0 {
+        samples[last].t
+    } else {
+        crossing(&samples[last], &samples[last - 1])
+    };
+    FramingViolation {
+        interval: v,
+        held_s: (end - start).max(0.0),
+        off_max_rad: (v.worst - v.limit).abs(),
+    }
 }
 
 #[cfg(test)]
@@ -659,12 +761,47 @@ mod tests {
             }
         }
         let r = check(&iris(), &Still, &FeasibilitySettings::default()).unwrap();
-        assert_eq!(r.violations.len(), 1, "{:?}", r.violations);
-        let v = r.violations[0];
+        // A framing limit: the vehicle can fly it, the gimbal is held at its stop.
+        assert!(r.violations.is_empty() && r.feasible, "{:?}", r.violations);
+        assert!(!r.within_every_limit());
+        assert_eq!(r.framing.len(), 1, "{:?}", r.framing);
+        let f = r.framing[0];
+        let v = f.interval;
         assert_eq!(v.quantity, Quantity::GimbalPitchMax);
         assert_eq!((v.t_start, v.t_end), (0.0, 4.0));
         assert!((v.worst - std::f64::consts::FRAC_PI_4).abs() < 1e-12 && v.limit == 0.0);
         assert!((Quantity::GimbalPitchMax.display(v.worst).0 - 45.0).abs() < 1e-9);
+        // Broken from the first sample to the last: held the whole 4 s, 45° off.
+        assert!((f.held_s - 4.0).abs() < 1e-12, "{f:?}");
+        assert!((f.off_max_rad - std::f64::consts::FRAC_PI_4).abs() < 1e-12);
+        assert_eq!(r.violations_of(Quantity::GimbalPitchMax).count(), 1);
+    }
+
+    #[test]
+    fn a_look_rising_past_the_stop_is_held_from_the_crossing() {
+        // Hover at 10 m; the look-at point, 10 m north, rises 5 m/s through the camera's
+        // height at t = 2.011 s (between the grid points 2.00 and 2.02): pitch
+        // atan(0.5 (t − 2.011)) is above the 0° stop from there to the end at 4 s.
+        let traj = Analytic {
+            from: Path::fixed(Vector3::new(0.0, 0.0, 10.0)),
+            at: Path {
+                origin: Vector3::new(0.0, 10.0, 10.0 - 5.0 * 2.011),
+                velocity: Vector3::new(0.0, 0.0, 5.0),
+                waves: vec![],
+            },
+            duration: 4.0,
+        };
+        let r = check(&iris(), &traj, &FeasibilitySettings::default()).unwrap();
+        assert!(r.feasible && r.violations.is_empty(), "{:?}", r.violations);
+        assert_eq!(r.framing.len(), 1, "{:?}", r.framing);
+        let f = r.framing[0];
+        assert_eq!(f.interval.quantity, Quantity::GimbalPitchMax);
+        // The interval's ends are grid points; the time held is from the crossing.
+        assert!((f.interval.t_start - 2.0).abs() < 1e-9, "{f:?}");
+        assert_eq!(f.interval.t_end, 4.0);
+        assert!((f.held_s - (4.0 - 2.011)).abs() < 1e-5, "{f:?}");
+        let off = (0.5f64 * (4.0 - 2.011)).atan();
+        assert!((f.off_max_rad - off).abs() < 1e-9, "{f:?}");
     }
 
     #[test]

@@ -60,7 +60,9 @@ pub struct PathPoint {
     pub yaw_rad: f64,
     /// Yaw rate, rad/s, counter-clockwise seen from above.
     pub yaw_rate_radps: f64,
-    /// Gimbal pitch, rad: 0 level, negative down.
+    /// Gimbal pitch, rad: 0 level, negative down; within the vehicle's gimbal range
+    /// (`gimbal_pitch_rad` of [`crate::vehicle::Vehicle`]): where the shot would look past
+    /// it, the gimbal is commanded to its stop (the plan report's `framing`).
     pub gimbal_pitch_rad: f64,
 }
 
@@ -134,6 +136,7 @@ impl FlightPath {
                 duration_s: duration,
             });
         }
+        let [pitch_min, pitch_max] = dynamics.vehicle().gimbal_pitch_rad;
         let samples = (0..n)
             .map(|i| {
                 let t = if i + 1 == n { duration } else { i as f64 * h };
@@ -146,7 +149,8 @@ impl FlightPath {
                     look_at_m: s.look_at.into(),
                     yaw_rad: s.yaw_rad,
                     yaw_rate_radps: s.yaw_rate_radps,
-                    gimbal_pitch_rad: s.gimbal_pitch_rad,
+                    // Held at its stop past the range (framing, not flight).
+                    gimbal_pitch_rad: s.gimbal_pitch_rad.clamp(pitch_min, pitch_max),
                 }
             })
             .collect();
@@ -738,6 +742,43 @@ mod tests {
         assert_eq!(path.triggers_until(0.5), 0);
         assert_eq!(path.triggers_until(1.0), 1);
         assert_eq!(path.triggers_until(9.0), 2);
+    }
+
+    #[test]
+    fn a_look_past_the_gimbal_range_commands_the_stop() {
+        // Hovering at 10 m, looking at a point 10 m north and 10 m up: the shot wants +45°,
+        // the IRIS+'s gimbal stops at 0° (and −90°).
+        struct LookUp;
+        impl Trajectory for LookUp {
+            fn duration(&self) -> f64 {
+                2.0
+            }
+            fn state(&self, t: f64) -> CameraState {
+                CameraState::at_rest(
+                    t,
+                    Vector3::new(0.0, 0.0, 10.0),
+                    Vector3::new(0.0, 10.0, 20.0),
+                )
+            }
+        }
+        let d = dynamics();
+        assert!((d.sample_at(&LookUp, 1.0).gimbal_pitch_rad - 0.25 * PI).abs() < 1e-12);
+        let [_, stop] = d.vehicle().gimbal_pitch_rad;
+        let path = FlightPath::plan(&d, &LookUp, None, &[]).unwrap();
+        for s in &path.samples {
+            assert_eq!(s.gimbal_pitch_rad, stop, "t {}", s.t_s);
+        }
+        assert_eq!(path.at(0.73).gimbal_pitch_rad, stop);
+        // The look is framing, not flight: the stop and resume ramps keep the vehicle's
+        // limits, so the plan can be paused anywhere.
+        assert!(path.ramps_feasible(), "{:?}", path.ramps);
+        // Within the range the pitch is the shot's.
+        let traj = Poly { duration: 1.0 };
+        let path = FlightPath::plan(&d, &traj, None, &[]).unwrap();
+        for s in &path.samples {
+            let want = d.sample_at(&traj, s.t_s).gimbal_pitch_rad;
+            assert_eq!(s.gimbal_pitch_rad, want, "t {}", s.t_s);
+        }
     }
 
     #[test]

@@ -5,11 +5,40 @@
 
 use crate::airspace::{AirspaceExtreme, AirspaceReport, AirspaceViolation};
 use crate::dynamics::FlatSample;
-use crate::feasibility::{Bound, Extreme, FeasibilityReport, Quantity, Violation};
+use crate::feasibility::{
+    Bound, Extreme, FeasibilityReport, FramingViolation, Quantity, Violation,
+};
 use crate::retime::RetimeInfo;
 use crate::vehicle::Vehicle;
 use serde::Serialize;
 use std::collections::BTreeMap;
+
+/// What a shot's plan comes to: one variant per outcome.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Verdict {
+    /// Every limit holds: the vehicle's, the airspace's and the framing's.
+    Feasible,
+    /// The vehicle's and the airspace's limits hold, but the camera would look past the
+    /// gimbal's pitch range somewhere (`framing`): flyable with the gimbal held at its stop
+    /// there, the look off by up to `framing[].off_max_deg`. The daemon flies it only when
+    /// the operator accepts the framing warning.
+    FlyableWithFramingWarning,
+    /// A limit of the vehicle or of the airspace is broken (`violations`): not flyable.
+    Infeasible,
+}
+
+impl Verdict {
+    /// The verdict of a plan whose vehicle and airspace limits hold (`flyable`) and whose
+    /// framing is off somewhere (`framing_off`) or not.
+    pub fn of(flyable: bool, framing_off: bool) -> Self {
+        match (flyable, framing_off) {
+            (false, _) => Verdict::Infeasible,
+            (true, true) => Verdict::FlyableWithFramingWarning,
+            (true, false) => Verdict::Feasible,
+        }
+    }
+}
 
 /// The whole report of one planned shot.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -22,9 +51,12 @@ pub struct PlanReport {
     pub vehicle: String,
     /// Duration of the plan that would be flown, s.
     pub duration_s: f64,
-    /// Whether the plan that would be flown respects every limit: the vehicle's and the
-    /// airspace's.
+    /// Whether the vehicle can fly the plan: every limit of the vehicle and of the airspace
+    /// holds (`violations` is empty; exit status 0 of `flightd plan`). The framing (the
+    /// gimbal pitch range) does not count here: see `verdict` and `framing`.
     pub feasible: bool,
+    /// What the plan comes to: `feasible`, `flyable_with_framing_warning` or `infeasible`.
+    pub verdict: Verdict,
     /// Per quantity, its extreme over the plan: the maximum for an upper limit, the minimum
     /// for a lower one (`thrust_min[i]`, `gimbal_pitch_min`, `height_min`). The airspace's
     /// quantities (`height_min`, and with a fence `height_max` and `fence_outside`) are
@@ -32,8 +64,12 @@ pub struct PlanReport {
     pub max: BTreeMap<String, ExtremeOut>,
     /// Per quantity, its limit.
     pub limits: BTreeMap<String, LimitOut>,
-    /// Every interval where a limit is broken, in time order.
+    /// Every interval where a limit of the vehicle or of the airspace is broken, in time
+    /// order.
     pub violations: Vec<ViolationOut>,
+    /// Every interval where the camera would look past the gimbal's pitch range, in time
+    /// order: the vehicle flies it with the gimbal held at its stop.
+    pub framing: Vec<FramingOut>,
     /// What the planner changed or ignored in the input (dropped easing points, Horus
     /// import notes).
     pub warnings: Vec<String>,
@@ -90,6 +126,53 @@ pub struct ViolationOut {
     pub limit: f64,
     /// `"N"`, `"m/s"`, `"deg"` or `"m"`.
     pub unit: &'static str,
+}
+
+/// An interval where the camera would look past the gimbal's pitch range: flown with the
+/// gimbal held at its stop.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct FramingOut {
+    /// `gimbal_pitch_max` (the look would rise above the range) or `gimbal_pitch_min`
+    /// (fall below it).
+    pub quantity: String,
+    /// Start of the interval, s (a grid point: the last one within the range, or 0).
+    pub t_start: f64,
+    /// End of the interval, s (a grid point: the first one back within the range, or the
+    /// end).
+    pub t_end: f64,
+    /// How long the gimbal is held at its stop, s (the crossings of the limit interpolated
+    /// between grid points).
+    pub held_s: f64,
+    /// How far the look is off at worst, deg: the angle between the look the shot wants and
+    /// the look of the gimbal held at its stop.
+    pub off_max_deg: f64,
+    /// The pitch the shot wants at its worst, deg (0 level, −90 straight down).
+    pub worst: f64,
+    /// Time of the worst, s.
+    pub t_worst: f64,
+    /// The stop the gimbal is held at, deg.
+    pub limit: f64,
+    /// `"deg"`.
+    pub unit: &'static str,
+}
+
+impl FramingOut {
+    /// The report form of a framing violation.
+    pub fn from_framing(f: &FramingViolation) -> Self {
+        let v = &f.interval;
+        let q = v.quantity;
+        FramingOut {
+            quantity: q.to_string(),
+            t_start: v.t_start,
+            t_end: v.t_end,
+            held_s: f.held_s,
+            off_max_deg: f.off_max_rad.to_degrees(),
+            worst: display(q, v.worst),
+            t_worst: v.t_worst,
+            limit: display(q, v.limit),
+            unit: q.display(0.0).1,
+        }
+    }
 }
 
 /// The airspace check of a plan in report form: the quantities of the airspace, with the
@@ -278,6 +361,7 @@ impl PlanReport {
             vehicle: vehicle.name.clone(),
             duration_s,
             feasible: check.feasible,
+            verdict: Verdict::of(check.feasible, !check.framing.is_empty()),
             max,
             limits,
             violations: check
@@ -285,6 +369,7 @@ impl PlanReport {
                 .iter()
                 .map(ViolationOut::from_violation)
                 .collect(),
+            framing: check.framing.iter().map(FramingOut::from_framing).collect(),
             warnings: Vec::new(),
             dt_s,
             retime: None,
@@ -303,6 +388,7 @@ impl PlanReport {
         self.violations
             .sort_by(|a, b| a.t_start.total_cmp(&b.t_start));
         self.feasible &= out.feasible;
+        self.verdict = Verdict::of(self.feasible, !self.framing.is_empty());
         self
     }
 

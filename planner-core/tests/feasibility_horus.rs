@@ -6,7 +6,7 @@
 mod horus_files;
 
 use planner_core::dynamics::Dynamics;
-use planner_core::feasibility::{FeasibilitySettings, Quantity, check};
+use planner_core::feasibility::{FeasibilitySettings, LimitKind, Quantity, check};
 use planner_core::mission::{Mission, ShotMission, VehiclePresets, parse_mission};
 use planner_core::shot::ShotTrajectory;
 use std::collections::{BTreeMap, BTreeSet};
@@ -48,6 +48,10 @@ const FEASIBLE: [&str; 12] = [
     "rd_ap",
     "trent",
 ];
+
+/// The shots whose only broken limits as designed are the gimbal's (framing): the vehicle
+/// flies them as designed, the gimbal held at its stop where the look leaves its range.
+const FRAMING_ONLY: [&str; 1] = ["JH_bridge"];
 
 /// Every shot whose author put "infeasib" in its name, with the limits it breaks as
 /// designed. `INFEASIBLY_FLY_Idea1` breaks none: two keyframes 108 m apart, 30.6 s
@@ -94,6 +98,7 @@ fn every_horus_shot_has_finite_dynamics_and_a_consistent_report() {
     let shots = shots();
     assert_eq!(shots.len(), 45, "the Horus shot files");
     let mut feasible = BTreeSet::new();
+    let mut framing_only = BTreeSet::new();
     let mut broken_by: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
     for (name, mission) in &shots {
         // Every shot designs: a design error is a failure, not a skip.
@@ -101,9 +106,26 @@ fn every_horus_shot_has_finite_dynamics_and_a_consistent_report() {
             .unwrap_or_else(|e| panic!("{name}: no designed trajectory ({e})"));
         let dynamics = Dynamics::new(&mission.vehicle).unwrap();
         let report = check(&dynamics, &traj, &FeasibilitySettings::default()).unwrap();
+        // Vehicle limits in `violations`, the gimbal's (framing) in `framing`, never mixed.
+        for v in &report.violations {
+            assert_eq!(v.quantity.kind(), LimitKind::Vehicle, "{name}: {v:?}");
+        }
+        for f in &report.framing {
+            assert_eq!(
+                f.interval.quantity.kind(),
+                LimitKind::Framing,
+                "{name}: {f:?}"
+            );
+            let held = f.interval.t_end - f.interval.t_start;
+            assert!(
+                f.held_s > 0.0 && f.held_s <= held + 1e-9 && f.off_max_rad > 0.0,
+                "{name}: {f:?}"
+            );
+        }
         let broken: BTreeSet<String> = report
             .violations
             .iter()
+            .chain(report.framing.iter().map(|f| &f.interval))
             .map(|v| v.quantity.to_string())
             .collect();
         eprintln!(
@@ -139,8 +161,11 @@ fn every_horus_shot_has_finite_dynamics_and_a_consistent_report() {
             let v = report.extreme(Quantity::SpeedHorizontal);
             assert!(v.value < v.limit, "{name}: {v:?}");
         }
-        if report.feasible {
+        if report.within_every_limit() {
             feasible.insert(name.as_str());
+        }
+        if report.feasible && !report.framing.is_empty() {
+            framing_only.insert(name.as_str());
         }
         broken_by.insert(name.clone(), broken);
     }
@@ -148,6 +173,11 @@ fn every_horus_shot_has_finite_dynamics_and_a_consistent_report() {
         feasible,
         BTreeSet::from(FEASIBLE),
         "the shots feasible as designed"
+    );
+    assert_eq!(
+        framing_only,
+        BTreeSet::from(FRAMING_ONLY),
+        "the shots whose only broken limits as designed are the gimbal's"
     );
     let named: Vec<&str> = shots
         .iter()

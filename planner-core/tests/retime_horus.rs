@@ -1,10 +1,12 @@
-//! Every Horus shot in `shared/data/horus-shots/` is feasible as designed, retimed (or
-//! stretched) to feasible, or gets a clear reason why timing cannot fix it. The outcome of
-//! each shot is pinned (so a retime that gave up on everything, or fixed nothing, fails
-//! here); the plan that would be flown is checked by the independent feasibility checker
-//! (0.02 s grid), and so is every "cannot be fixed by timing" verdict: the checker finds the
-//! same gimbal limit broken at that time on the designed shot, and again, unchanged, on
-//! the shot slowed down twice (timing does not move where the camera points).
+//! Every Horus shot in `shared/data/horus-shots/` is feasible as designed or retimed (or
+//! stretched) to feasible for the vehicle. The outcome of each shot is pinned (so a retime
+//! that gave up on everything, or fixed nothing, fails here); the plan that would be flown is
+//! checked by the independent feasibility checker (0.02 s grid): every vehicle limit holds,
+//! and the framing (the gimbal pitch range) is off exactly on the shots listed in
+//! [`FRAMING`], by their listed stop only — flyable with the gimbal held at its stop. For
+//! those the checker finds the look off by about as much on the design and on the design
+//! slowed down twice (timing does not move where the camera points), and a design whose only
+//! broken limits are the gimbal's is not retimed at all.
 
 mod horus_files;
 
@@ -18,8 +20,9 @@ use planner_core::retime::{
 use planner_core::shot::ShotTrajectory;
 use planner_core::trajectory::Trajectory;
 
-/// The shots feasible as designed (the same twelve as `feasibility_horus.rs`'s FEASIBLE).
-const FEASIBLE_AS_DESIGNED: [&str; 12] = [
+/// The shots feasible as designed for the vehicle: the twelve of `feasibility_horus.rs`'s
+/// FEASIBLE, and `JH_bridge`, whose only broken limit is the gimbal's (its FRAMING_ONLY).
+const FEASIBLE_AS_DESIGNED: [&str; 13] = [
     "ANH3",
     "DEBUG_EasingMINSNAP",
     "DEBUG_IdenticalLookAts",
@@ -27,6 +30,7 @@ const FEASIBLE_AS_DESIGNED: [&str; 12] = [
     "DEBUG_StraightLineEasing",
     "HYPER_2",
     "INFEASIBLY_FLY_Idea1",
+    "JH_bridge",
     "JH_hvac",
     "MISSIONPLANNER_Shot1",
     "NJ_Hoover_Awesome",
@@ -34,28 +38,33 @@ const FEASIBLE_AS_DESIGNED: [&str; 12] = [
     "trent",
 ];
 
-/// The shots no timing can fix, with the limit they break: each points the camera above
-/// the gimbal's upper stop (measured 2026-12-22, by the retime's fine check: 7.6°, 63.1°, 0.045° and 0.001°).
-/// Every other shot is fixed by timing (retimed or stretched).
-const NOT_FIXABLE: [(&str, Quantity); 4] = [
+/// The shots whose plan holds the gimbal at its stop somewhere, with the stop: each points
+/// the camera above the gimbal's upper stop, which depends on the path's geometry only.
+/// Until the gimbal was taken for framing, not flight, these four ended "not fixable by
+/// timing" (measured 2026-12-22 by the retime's fine check: 7.6°, 63.1°, 0.045° and 0.001°
+/// over); the vehicle can fly every one, and each is now flown (retimed for the vehicle's
+/// limits where it must be) with a framing warning. Every other shot's framing holds.
+const FRAMING: [(&str, Quantity); 4] = [
     ("JH_bridge", Quantity::GimbalPitchMax),
     ("PT_third", Quantity::GimbalPitchMax),
     ("RD_towertilt", Quantity::GimbalPitchMax),
     ("sab_towerCircle", Quantity::GimbalPitchMax),
 ];
 
-/// The independent checker's violation of `quantity` around designed time `t` (within
-/// one 0.02 s grid step of the interval it reports).
-fn broken_near(report: &FeasibilityReport, quantity: Quantity, t: f64) -> Option<f64> {
+/// The largest angle (rad) by which the look is off, over every framing interval of `report`
+/// (0 when the framing holds).
+fn worst_off(report: &FeasibilityReport) -> f64 {
     report
-        .violations_of(quantity)
-        .find(|v| v.t_start - 0.021 <= t && t <= v.t_end + 0.021)
-        .map(|v| v.worst - v.limit)
+        .framing
+        .iter()
+        .map(|f| f.off_max_rad)
+        .fold(0.0, f64::max)
 }
 
 #[test]
 fn every_horus_shot_is_feasible_retimed_or_explained() {
     let mut listed = Vec::new();
+    let mut framing_figures = Vec::new();
     for path in horus_files::horus_files() {
         let name = path.file_stem().unwrap().to_string_lossy().into_owned();
         let text = std::fs::read_to_string(&path).unwrap();
@@ -75,11 +84,9 @@ fn every_horus_shot_is_feasible_retimed_or_explained() {
         )
         .unwrap();
         let i = &out.info;
-        let not_fixable = NOT_FIXABLE.iter().find(|(n, _)| *n == name).map(|e| e.1);
+        let framing = FRAMING.iter().find(|(n, _)| *n == name).map(|e| e.1);
         let expected = if FEASIBLE_AS_DESIGNED.contains(&name.as_str()) {
             "FeasibleAsDesigned"
-        } else if not_fixable.is_some() {
-            "NotFixableByTiming"
         } else {
             "Retimed or Stretched"
         };
@@ -90,68 +97,74 @@ fn every_horus_shot_is_feasible_retimed_or_explained() {
             RetimeStatus::InfeasibleRetimeOff { .. } => "InfeasibleRetimeOff",
         };
         assert_eq!(got, expected, "{name}: {:?} ({:?})", out.status, i.reason);
-        match out.status {
-            RetimeStatus::FeasibleAsDesigned
-            | RetimeStatus::Retimed
-            | RetimeStatus::Stretched { .. } => {
-                assert!(i.feasible, "{name}: {:?}", out.status);
-                let flown: &dyn Trajectory = match &out.trajectory {
-                    Some(t) => t,
-                    None => &designed,
-                };
-                assert!((flown.duration() - i.duration_s).abs() < 1e-9, "{name}");
-                let fastest = i
-                    .fastest_duration_s
-                    .expect("a feasible plan has a fastest duration");
+        assert!(i.feasible, "{name}: {:?}", out.status);
+        let flown: &dyn Trajectory = match &out.trajectory {
+            Some(t) => t,
+            None => &designed,
+        };
+        assert!((flown.duration() - i.duration_s).abs() < 1e-9, "{name}");
+        let fastest = i
+            .fastest_duration_s
+            .expect("a feasible plan has a fastest duration");
+        assert!(
+            fastest <= i.duration_s + 1e-9,
+            "{name}: fastest {fastest} s is slower than the plan flown ({} s)",
+            i.duration_s
+        );
+        let dynamics = Dynamics::new(&mission.vehicle).unwrap();
+        let settings = FeasibilitySettings::default();
+        let report = check(&dynamics, flown, &settings).unwrap();
+        // The independent checker: every vehicle limit holds on the plan flown…
+        assert!(
+            report.feasible && report.violations.is_empty(),
+            "{name}: the feasibility checker disagrees: {:?}",
+            report.violations
+        );
+        // …and the framing is off exactly on the listed shots, by their listed stop only.
+        let stops: Vec<Quantity> = report.framing.iter().map(|f| f.interval.quantity).collect();
+        match framing {
+            None => assert!(stops.is_empty(), "{name}: framing off {:?}", report.framing),
+            Some(quantity) => {
                 assert!(
-                    fastest <= i.duration_s + 1e-9,
-                    "{name}: fastest {fastest} s is slower than the plan flown ({} s)",
-                    i.duration_s
+                    !stops.is_empty() && stops.iter().all(|&q| q == quantity),
+                    "{name}: framing {:?}, expected {quantity} only",
+                    report.framing
                 );
-                let dynamics = Dynamics::new(&mission.vehicle).unwrap();
-                let report = check(&dynamics, flown, &FeasibilitySettings::default()).unwrap();
-                assert!(
-                    report.feasible,
-                    "{name}: the feasibility checker disagrees: {:?}",
-                    report.violations
-                );
+                let worst = worst_off(&report);
+                framing_figures.push(format!(
+                    "{name}: {quantity} held {:.2} s over {} interval(s), the look off by up to {:.3}°",
+                    report.framing.iter().map(|f| f.held_s).sum::<f64>(),
+                    report.framing.len(),
+                    worst.to_degrees()
+                ));
+                // Timing does not move where the camera points: the design and the design
+                // slowed twice are off by about as much as the plan flown (each grid samples
+                // the path at its own places).
+                for (what, traj) in [
+                    ("as designed", &designed as &dyn Trajectory),
+                    (
+                        "twice as slow",
+                        &RetimedTrajectory::new(
+                            &designed,
+                            ProgressCurve::uniform(2.0 * designed.duration()).unwrap(),
+                        ),
+                    ),
+                ] {
+                    let r = check(&dynamics, traj, &settings).unwrap();
+                    let off = worst_off(&r);
+                    assert!(
+                        r.framing.iter().all(|f| f.interval.quantity == quantity)
+                            && (0.5 * worst..=2.0 * worst).contains(&off),
+                        "{name}: {quantity} off by {worst} rad as flown, {off} rad {what}"
+                    );
+                }
+                // A design whose only broken limits are the gimbal's is not retimed at all.
+                let design = check(&dynamics, &designed, &settings).unwrap();
+                if design.feasible {
+                    assert_eq!(out.status, RetimeStatus::FeasibleAsDesigned, "{name}");
+                    assert_eq!(i.iterations, 0, "{name}");
+                }
             }
-            RetimeStatus::NotFixableByTiming { quantity, at } => {
-                assert!(!i.feasible);
-                assert!(out.trajectory.is_none(), "{name}: nothing to fly");
-                assert_eq!(Some(quantity), not_fixable, "{name}");
-                assert!(
-                    i.reason.as_ref().is_some_and(|r| !r.is_empty()),
-                    "{name}: no reason"
-                );
-                // The independent checker sees the same limit broken there on the design…
-                let dynamics = Dynamics::new(&mission.vehicle).unwrap();
-                let settings = FeasibilitySettings::default();
-                let report = check(&dynamics, &designed, &settings).unwrap();
-                let excess = broken_near(&report, quantity, at.t_designed_s).unwrap_or_else(|| {
-                    panic!(
-                        "{name}: the feasibility checker finds no {quantity} violation at designed t = {:.2} s: {:?}",
-                        at.t_designed_s, report.violations
-                    )
-                });
-                assert!(excess > 0.0, "{name}: {excess}");
-                // …and on the shot flown twice as slowly, by about as much (its grid samples
-                // the path twice as finely): timing does not fix it.
-                let slow = RetimedTrajectory::new(
-                    &designed,
-                    ProgressCurve::uniform(2.0 * designed.duration()).unwrap(),
-                );
-                let report = check(&dynamics, &slow, &settings).unwrap();
-                let slow_excess = broken_near(&report, quantity, 2.0 * at.t_designed_s)
-                    .unwrap_or_else(|| {
-                        panic!("{name}: slowed down twice, {quantity} is no longer broken")
-                    });
-                assert!(
-                    (0.5 * excess..=2.0 * excess).contains(&slow_excess),
-                    "{name}: {quantity} exceeded by {excess} rad as designed, {slow_excess} rad twice as slow"
-                );
-            }
-            RetimeStatus::InfeasibleRetimeOff { .. } => panic!("{name}: mode was auto"),
         }
         listed.push(format!(
             "{name}: {:?} — {} {:.2} s → {:.2} s (stretch {:?}, fastest {:?}), {} QPs, {:.1} ms{}",
@@ -169,8 +182,13 @@ fn every_horus_shot_is_feasible_retimed_or_explained() {
                 .unwrap_or_default()
         ));
     }
-    for l in &listed {
+    for l in listed.iter().chain(&framing_figures) {
         println!("{l}");
     }
+    assert_eq!(
+        framing_figures.len(),
+        FRAMING.len(),
+        "every listed shot was seen"
+    );
     assert_eq!(listed.len(), 45, "the Horus shot files");
 }

@@ -15,7 +15,14 @@
 //! A Horus file is the exception: its origin is its first camera pose in the air, so its
 //! airspace is not checked at planning (a warning says so; [`shot_home`]).
 //! A shot whose design leaves the airspace is not retimed (timing cannot move the path; its
-//! `retime.reason` says so, as for a gimbal pitch out of range).
+//! `retime.reason` says so).
+//!
+//! A shot's limits are reported in two kinds ([`crate::feasibility::LimitKind`]): the
+//! vehicle's and the airspace's decide whether it can be flown (`feasible`, the exit status
+//! of `flightd plan`); the gimbal pitch range is framing, not flight — the retime does not
+//! try to fix it (no timing moves where the camera points), and a plan whose only broken
+//! limits are the gimbal's is [`crate::plan_report::Verdict::FlyableWithFramingWarning`],
+//! with how long and how far the look is off in `framing`.
 
 pub mod limits;
 mod report;
@@ -703,6 +710,65 @@ mod tests {
             MissionPlan::Shot(r) => r,
             MissionPlan::Scan(_) => panic!("a shot"),
         }
+    }
+
+    /// A 20 m line east in `t` s at 20 m, looking at points 30 m north and 25 m up: the
+    /// look is atan(5/30) = 9.46° above the IRIS+'s 0° stop all along.
+    fn looking_up(t: f64) -> Mission {
+        let text = format!(
+            r#"{{"format": "flightd/mission@1", "kind": "shot", "name": "up",
+            "keyframes": [
+                {{"t": 0, "look_from": [0, 0, 20], "look_at": [0, 30, 25]}},
+                {{"t": {t}, "look_from": [20, 0, 20], "look_at": [20, 30, 25]}}]}}"#
+        );
+        parse_mission(&text, &VehiclePresets::builtin()).unwrap()
+    }
+
+    #[test]
+    fn a_look_above_the_gimbal_is_a_framing_warning_not_a_broken_limit() {
+        let r = shot_report(looking_up(10.0));
+        // The vehicle flies it as designed (no retime: timing cannot move the look)…
+        assert!(r.feasible && r.violations.is_empty(), "{:?}", r.violations);
+        assert_eq!(
+            r.verdict,
+            crate::plan_report::Verdict::FlyableWithFramingWarning
+        );
+        let rt = r.retime.as_ref().unwrap();
+        assert_eq!((rt.method, rt.feasible, rt.iterations), ("none", true, 0));
+        assert_eq!(r.duration_s, 10.0);
+        // …with the gimbal at its 0° stop the whole 10 s, the look 9.46° off.
+        assert_eq!(r.framing.len(), 1, "{:?}", r.framing);
+        let f = &r.framing[0];
+        assert_eq!(f.quantity, "gimbal_pitch_max");
+        assert!((f.held_s - 10.0).abs() < 1e-9, "{f:?}");
+        let off = (5.0f64 / 30.0).atan().to_degrees();
+        assert!((f.off_max_deg - off).abs() < 1e-6, "{f:?}");
+        assert_eq!((f.limit, f.unit), (0.0, "deg"));
+        let json: serde_json::Value =
+            serde_json::from_str(&MissionPlan::Shot(r).to_json()).unwrap();
+        assert_eq!(json["verdict"], "flyable_with_framing_warning");
+        assert_eq!(json["feasible"], true);
+        assert!((json["framing"][0]["off_max_deg"].as_f64().unwrap() - off).abs() < 1e-6);
+    }
+
+    #[test]
+    fn a_framing_warning_does_not_hide_a_broken_vehicle_limit() {
+        // The same look, 20 m in 1.5 s with the retime off: too fast for the IRIS+.
+        let o = PlanOptions {
+            retime: Some(RetimeMode::Off),
+            ..Default::default()
+        };
+        let MissionPlan::Shot(r) = plan(&request(looking_up(1.5), o), &mut |_| {}).unwrap() else {
+            panic!("a shot")
+        };
+        assert!(!r.feasible && !r.violations.is_empty());
+        assert_eq!(r.verdict, crate::plan_report::Verdict::Infeasible);
+        assert!(
+            r.violations
+                .iter()
+                .all(|v| !v.quantity.starts_with("gimbal"))
+        );
+        assert_eq!(r.framing.len(), 1, "{:?}", r.framing);
     }
 
     #[test]

@@ -8,8 +8,7 @@ use super::limits::{LIMIT_COUNT, Quantity, quantity_of};
 use super::problem::RetimeProblem;
 use super::progress::ProgressCurve;
 use crate::dynamics::flatness::ThrustAxisStatus;
-use crate::dynamics::gimbal::gimbal_pitch;
-use crate::trajectory::{CameraState, Trajectory};
+use crate::trajectory::Trajectory;
 use serde::Serialize;
 
 /// Where and by how much a limit is exceeded.
@@ -21,7 +20,7 @@ pub struct Violation {
     pub t_s: f64,
     /// Time in the designed shot (= s·T), s.
     pub t_designed_s: f64,
-    /// Normalised excess (fraction of the limit's range; rad for the gimbal).
+    /// Normalised excess (fraction of the limit's range, [`super::limits`]).
     pub excess: f64,
 }
 
@@ -60,14 +59,16 @@ pub fn fine_points(problem: &RetimeProblem, duration_s: f64) -> usize {
 }
 
 /// Checks `trajectory` (the designed shot retimed by `progress`, or the designed shot itself
-/// when `progress` is `None`) on the fine grid of `problem`. The gimbal is not checked here
-/// (it depends on geometry only: [`check_design`]).
+/// when `progress` is `None`) on the fine grid of `problem`, against the vehicle's limits
+/// ([`super::limits`]). The gimbal pitch range is not checked here: it is framing, not
+/// flight, and depends on the path's geometry only, so no timing changes it (the plan's
+/// feasibility check reports it, [`crate::feasibility::FeasibilityReport::framing`]).
 pub fn check_trajectory(
     problem: &RetimeProblem,
     trajectory: &dyn Trajectory,
     progress: Option<&ProgressCurve>,
 ) -> FineCheck {
-    check_core(problem, trajectory, progress, None, &mut |_, _| {})
+    check_core(problem, trajectory, progress, None)
 }
 
 /// [`check_trajectory`] that also writes, per optimisation interval [sᵢ, sᵢ₊₁] (i < N − 1),
@@ -80,42 +81,15 @@ pub fn check_by_interval(
     excess: &mut [f64],
 ) -> FineCheck {
     assert_eq!(excess.len(), problem.len() - 1, "one excess per interval");
-    check_core(problem, trajectory, progress, Some(excess), &mut |_, _| {})
+    check_core(problem, trajectory, progress, Some(excess))
 }
 
-/// The designed shot's fine-grid check and its worst gimbal-pitch excess, in one pass over
-/// the designed states (both use the same instants).
-pub fn check_design(problem: &RetimeProblem) -> (FineCheck, Option<Violation>) {
-    let mut gimbal: Option<Violation> = None;
-    let check = check_core(problem, problem.designed(), None, None, &mut |t, st| {
-        update_gimbal(problem, &mut gimbal, t, st);
-    });
-    (check, gimbal)
-}
-
-/// Keeps in `worst` the largest gimbal-pitch excess, counting the state `st` at designed
-/// time `t`.
-fn update_gimbal(problem: &RetimeProblem, worst: &mut Option<Violation>, t: f64, st: &CameraState) {
-    let (excess, quantity) = problem
-        .limits()
-        .gimbal_excess(gimbal_pitch(&(st.at[0] - st.from[0])));
-    if excess > 1e-9 && worst.is_none_or(|w| excess > w.excess) {
-        *worst = Some(Violation {
-            quantity,
-            t_s: t,
-            t_designed_s: t,
-            excess,
-        });
-    }
-}
-
-/// The fine-grid loop; `on_state(t, state)` sees every evaluated state.
+/// The fine-grid loop.
 fn check_core(
     problem: &RetimeProblem,
     trajectory: &dyn Trajectory,
     progress: Option<&ProgressCurve>,
     mut excess: Option<&mut [f64]>,
-    on_state: &mut dyn FnMut(f64, &CameraState),
 ) -> FineCheck {
     let intervals = problem.len() - 1;
     if let Some(e) = excess.as_deref_mut() {
@@ -131,7 +105,6 @@ fn check_core(
     for k in 0..points {
         let t = duration * k as f64 / (points - 1) as f64;
         let state = trajectory.state(t);
-        on_state(t, &state);
         let s = match progress {
             Some(p) => {
                 let a = p.at_time(t);

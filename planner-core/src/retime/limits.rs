@@ -11,8 +11,9 @@ use nalgebra::RealField;
 pub use crate::feasibility::Quantity;
 
 /// Number of timing-dependent limits per sample: the first entries of [`Quantity::ALL`]
-/// (thrust min and max of each propeller, horizontal speed, climb, descent, tilt); the gimbal
-/// pitch depends only on the path's geometry.
+/// (thrust min and max of each propeller, horizontal speed, climb, descent, tilt): the
+/// vehicle's limits ([`crate::feasibility::LimitKind::Vehicle`]). The gimbal pitch range is
+/// framing, not flight, and depends only on the path's geometry: not a limit of the retime.
 pub const LIMIT_COUNT: usize = 12;
 
 /// The quantity of timing-dependent limit `j` (0..[`LIMIT_COUNT`]).
@@ -30,7 +31,6 @@ pub struct Limits {
     climb_max_mps: f64,
     descent_max_mps: f64,
     tilt_max_rad: f64,
-    gimbal_pitch_rad: [f64; 2],
 }
 
 impl Limits {
@@ -43,7 +43,6 @@ impl Limits {
             climb_max_mps: vehicle.climb_max_mps,
             descent_max_mps: vehicle.descent_max_mps,
             tilt_max_rad: vehicle.tilt_max_rad,
-            gimbal_pitch_rad: vehicle.gimbal_pitch_rad,
         }
     }
 
@@ -66,16 +65,5 @@ impl Limits {
         g[10] = (-v.z - c(self.descent_max_mps)) / c(self.descent_max_mps);
         g[11] = (f.tilt_rad - c(self.tilt_max_rad)) / c(self.tilt_max_rad);
         g
-    }
-
-    /// How far the gimbal pitch is outside its range, rad (0 inside), and which bound it
-    /// passes; depends on geometry only.
-    pub fn gimbal_excess(&self, pitch_rad: f64) -> (f64, Quantity) {
-        let [lo, hi] = self.gimbal_pitch_rad;
-        if lo - pitch_rad > pitch_rad - hi {
-            ((lo - pitch_rad).max(0.0), Quantity::GimbalPitchMin)
-        } else {
-            ((pitch_rad - hi).max(0.0), Quantity::GimbalPitchMax)
-        }
     }
 }

@@ -4,9 +4,12 @@
 //! The path parameter is the designed time normalised to [0, 1]; the decision is the
 //! progress curve s(t). [`retime`] is the single entry point:
 //!
-//! 1. the designed shot is checked on the fine grid ([`check`]); gimbal-pitch violations
-//!    depend only on geometry and are reported as [`RetimeStatus::NotFixableByTiming`]; a
-//!    feasible design is answered by this check alone (no QP);
+//! 1. the designed shot is checked on the fine grid ([`check`]) against the vehicle's
+//!    limits; a feasible design is answered by this check alone (no QP). The gimbal pitch
+//!    range is not a limit here: it is framing, not flight (past it the gimbal is held at its
+//!    stop and the vehicle flies on), and it depends only on the path's geometry, so timing
+//!    cannot fix it and does not try; the plan's check reports it apart
+//!    ([`crate::feasibility::FeasibilityReport::framing`]);
 //! 2. the fastest feasible uniform stretch is found by bisection ([`stretch`]) and confirmed
 //!    on the fine grid: the start, feasible by construction;
 //! 3. from it, the progress-curve problem (eq. 3.14) is solved as a sequence of Clarabel QPs
@@ -81,11 +84,13 @@ pub enum StretchReason {
     },
 }
 
-/// How a retime ended: one variant per outcome.
+/// How a retime ended: one variant per outcome. Every outcome is about the vehicle's limits
+/// ([`limits`]); the framing (the gimbal pitch range) is not the retime's, since no timing
+/// moves where the camera points.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 #[serde(rename_all = "snake_case", tag = "status")]
 pub enum RetimeStatus {
-    /// The designed timing is feasible: fly it unchanged.
+    /// The designed timing keeps the vehicle's limits: fly it unchanged.
     FeasibleAsDesigned,
     /// The progress-curve solution is feasible on the fine grid.
     Retimed,
@@ -94,8 +99,8 @@ pub enum RetimeStatus {
         /// Why.
         why: StretchReason,
     },
-    /// No timing can make the shot feasible (e.g. the gimbal pitch range, which depends only on
-    /// geometry, or a limit still exceeded at the largest stretch).
+    /// No timing can make the shot feasible: a vehicle limit is still exceeded at the largest
+    /// stretch (`max_stretch`).
     NotFixableByTiming {
         /// The quantity over its limit.
         quantity: Quantity,
@@ -135,7 +140,8 @@ pub struct RetimeInfo {
     pub solve_ms: f64,
     /// Whether the plan that would be flown passed the fine-grid check.
     pub feasible: bool,
-    /// Why timing cannot fix the shot, when it cannot.
+    /// Why timing cannot fix the shot (a vehicle limit still exceeded at the largest
+    /// stretch, or the path leaving the airspace), or why it was not retimed (`retime: off`).
     pub reason: Option<String>,
 }
 
@@ -395,23 +401,7 @@ pub fn retime<'a>(
         })
     };
 
-    let (design, gimbal) = check::check_design(&problem);
-    if let Some(v) = gimbal {
-        info.reason = Some(format!(
-            "gimbal pitch outside its range by {:.3}° at designed t = {:.2} s: the path's geometry, not its timing, \
-             decides where the camera points; move the look-at or look-from keyframes",
-            v.excess.to_degrees(),
-            v.t_designed_s
-        ));
-        return finish(
-            info,
-            RetimeStatus::NotFixableByTiming {
-                quantity: v.quantity,
-                at: v,
-            },
-            None,
-        );
-    }
+    let design = check::check_trajectory(&problem, designed, None);
     if design.feasible() {
         // Answered by the check alone; the fastest duration, when asked for, is the fastest
         // uniform stretch (a bisection: no QP).

@@ -28,7 +28,7 @@ use crate::arclength::ArcLengthCurve;
 use crate::chain;
 use crate::dynamics::gimbal::gimbal_pitch;
 use crate::dynamics::{Dynamics, DynamicsError};
-use crate::feasibility::{FeasibilitySettings, Quantity, check};
+use crate::feasibility::{FeasibilitySettings, check};
 use crate::spline::{SplineCurve, SplineError};
 use crate::trajectory::{CameraState, Trajectory};
 use crate::vehicle::Vehicle;
@@ -248,12 +248,8 @@ impl ScanTrajectory {
             let report = check(&dynamics, &*self, &settings).expect("a scan lasts under an hour");
             let mut slowed = vec![false; segments];
             let mut any = false;
-            for v in report.violations.iter().filter(|v| {
-                !matches!(
-                    v.quantity,
-                    Quantity::GimbalPitchMin | Quantity::GimbalPitchMax
-                )
-            }) {
+            // The vehicle's limits only: the gimbal's are framing (`report.framing`).
+            for v in &report.violations {
                 any = true;
                 let first = self.segment_at(self.timing.eval(v.t_start)[0]);
                 let last = self.segment_at(self.timing.eval(v.t_end)[0]);
