@@ -64,9 +64,11 @@ fn example_shot_plans_with_the_documented_report() {
         "kind",
         "duration_s",
         "feasible",
+        "verdict",
         "max",
         "limits",
         "violations",
+        "framing",
         "samples",
         "retime",
     ] {
@@ -75,6 +77,31 @@ fn example_shot_plans_with_the_documented_report() {
     assert_eq!(r["name"], "tower-flyover");
     assert_eq!(r["kind"], "shot");
     assert_eq!(r["feasible"].as_bool().unwrap(), code == 0);
+    // Retimed, the flyover keeps the vehicle's limits; its look rises above the gimbal's
+    // 0° stop early on (framing), which the vehicle flies with the gimbal held there.
+    assert_eq!(
+        r["verdict"], "flyable_with_framing_warning",
+        "{}",
+        r["framing"]
+    );
+    assert_eq!(code, 0);
+    assert_eq!(
+        r["violations"].as_array().unwrap().len(),
+        0,
+        "{}",
+        r["violations"]
+    );
+    for f in r["framing"].as_array().unwrap() {
+        assert_eq!(f["quantity"], "gimbal_pitch_max", "{f}");
+        let (t0, t1) = (f["t_start"].as_f64().unwrap(), f["t_end"].as_f64().unwrap());
+        let held = f["held_s"].as_f64().unwrap();
+        assert!(held > 0.0 && held <= t1 - t0 + 1e-9, "{f}");
+        assert!(f["off_max_deg"].as_f64().unwrap() > 0.0, "{f}");
+        assert_eq!(
+            (f["limit"].as_f64(), f["unit"].as_str()),
+            (Some(0.0), Some("deg"))
+        );
+    }
     let s = &r["samples"][0];
     for key in [
         "t",
@@ -148,7 +175,7 @@ fn shot_verdict(text: &str) -> &str {
 /// The exit status a verdict must come with.
 fn exit_of(verdict: &str) -> i32 {
     match verdict {
-        "FEASIBLE" => 0,
+        "FEASIBLE" | "FLYABLE WITH A FRAMING WARNING" => 0,
         "INFEASIBLE" => 3,
         v => panic!("unknown verdict {v:?}"),
     }
@@ -176,12 +203,92 @@ fn human_summary_says_the_verdict() {
     assert_eq!(shot_verdict(&text), "INFEASIBLE", "{text}");
     assert_eq!(out.status.code(), Some(exit_of("INFEASIBLE")), "{text}");
     assert!(text.contains("<< over the limit"), "{text}");
-    // The flyover's gimbal pitch leaves its range, which no timing fixes.
+    // The flyover's gimbal pitch leaves its range, which no timing fixes: framing, not
+    // flight — flyable (exit status 0) with the gimbal held at its stop.
     let flyover = repo().join("examples/shots/tower-flyover.json");
     let out = plan(&[flyover.to_str().unwrap()]);
     let text = String::from_utf8_lossy(&out.stdout);
-    assert_eq!(shot_verdict(&text), "INFEASIBLE", "{text}");
-    assert_eq!(out.status.code(), Some(3), "{text}");
+    assert_eq!(
+        shot_verdict(&text),
+        "FLYABLE WITH A FRAMING WARNING",
+        "{text}"
+    );
+    assert_eq!(out.status.code(), Some(0), "{text}");
+    assert!(
+        text.contains("gimbal_pitch_max") && text.contains("<< past the gimbal's range (framing)"),
+        "{text}"
+    );
+    assert!(
+        text.contains("no limit of the vehicle or the airspace is broken"),
+        "{text}"
+    );
+    let held = text
+        .lines()
+        .find(|l| l.trim_start().starts_with("gimbal_pitch_max") && l.contains(" held "))
+        .unwrap_or_else(|| panic!("no framing line: {text}"));
+    assert!(held.contains("look off by up to"), "{held}");
+}
+
+/// A 20 m line east in `t` s at 20 m looking at points 30 m north and 25 m up: 9.46° above
+/// the IRIS+'s 0° gimbal stop all along.
+fn looking_up(t: f64) -> PathBuf {
+    write_tmp(
+        &format!("up-{t}.json"),
+        &format!(
+            r#"{{"format": "flightd/mission@1", "kind": "shot", "name": "up", "keyframes": [
+                {{"t": 0, "look_from": [0, 0, 20], "look_at": [0, 30, 25]}},
+                {{"t": {t}, "look_from": [20, 0, 20], "look_at": [20, 30, 25]}}]}}"#
+        ),
+    )
+}
+
+#[test]
+fn the_exit_status_follows_the_vehicle_limits_and_the_framing_is_reported_apart() {
+    let off = (5.0f64 / 30.0).atan().to_degrees();
+    // Slow: only the framing is off, all 10 s: exit status 0, flown as designed.
+    let out = plan(&[looking_up(10.0).to_str().unwrap(), "--json"]);
+    let r = json_of(&out);
+    assert_eq!(out.status.code(), Some(0), "{r}");
+    assert_eq!(
+        (r["feasible"].as_bool(), r["verdict"].as_str()),
+        (Some(true), Some("flyable_with_framing_warning"))
+    );
+    assert_eq!(r["retime"]["method"], "none");
+    let f = &r["framing"][0];
+    assert!((f["held_s"].as_f64().unwrap() - 10.0).abs() < 1e-6, "{f}");
+    assert!(
+        (f["off_max_deg"].as_f64().unwrap() - off).abs() < 1e-4,
+        "{f}"
+    );
+    // Too fast for the IRIS+ with the retime off: a vehicle limit is broken, exit status 3,
+    // the framing still reported apart.
+    let fast = looking_up(3.0);
+    let out = plan(&[fast.to_str().unwrap(), "--json", "--retime", "off"]);
+    let r = json_of(&out);
+    assert_eq!(out.status.code(), Some(3), "{r}");
+    assert_eq!(
+        (r["feasible"].as_bool(), r["verdict"].as_str()),
+        (Some(false), Some("infeasible"))
+    );
+    let violations = r["violations"].as_array().unwrap();
+    assert!(!violations.is_empty());
+    assert!(
+        violations
+            .iter()
+            .all(|v| !v["quantity"].as_str().unwrap().starts_with("gimbal")),
+        "{r}"
+    );
+    assert_eq!(r["framing"].as_array().unwrap().len(), 1, "{r}");
+    // Retimed, the vehicle flies it (exit status 0); the look is off as much as before.
+    let out = plan(&[fast.to_str().unwrap(), "--json"]);
+    let r = json_of(&out);
+    assert_eq!(out.status.code(), Some(0), "{r}");
+    assert_eq!(r["verdict"], "flyable_with_framing_warning");
+    assert!(r["duration_s"].as_f64().unwrap() > 3.0);
+    assert!(
+        (r["framing"][0]["off_max_deg"].as_f64().unwrap() - off).abs() < 1e-4,
+        "{r}"
+    );
 }
 
 /// On every Horus shot, as designed, the summary's verdict and the exit status agree.

@@ -1,14 +1,17 @@
 //! `flightd plan`: plan a mission file and report whether the vehicle can fly it.
 //!
 //! This is argument parsing, file reading, [`planning::plan`] and formatting. Exit status:
-//! 0 feasible, 3 infeasible, 2 bad input (unreadable file, invalid mission, bad arguments).
+//! 0 the vehicle can fly the plan (feasible, or flyable with a framing warning: the gimbal
+//! held at its stop somewhere), 3 a vehicle or airspace limit is broken, 2 bad input
+//! (unreadable file, invalid mission, bad arguments).
 //! The report is documented in `docs/plan-report.md`; `--progress-json` writes the planner's
 //! progress to stderr, one JSON object a line.
 
 use crate::config::{Config, ConfigError};
 use clap::{Args, ValueEnum};
+use planner_core::feasibility::{LimitKind, Quantity};
 use planner_core::mission::{Mission, MissionError, RetimeMode, parse_mission};
-use planner_core::plan_report::PlanReport;
+use planner_core::plan_report::{PlanReport, Verdict};
 use planner_core::planning::{
     self, MissionPlan, PlanError, PlanOptions, PlanRequest, Progress, ScanPlanReport,
 };
@@ -18,11 +21,12 @@ use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-/// Exit status of a feasible plan.
+/// Exit status of a plan the vehicle can fly: every vehicle and airspace limit holds (the
+/// framing may be off: the report's `verdict` and `framing` say).
 pub const EXIT_FEASIBLE: u8 = 0;
 /// Exit status of bad input.
 pub const EXIT_BAD_INPUT: u8 = 2;
-/// Exit status of an infeasible plan.
+/// Exit status of an infeasible plan: a vehicle or airspace limit is broken.
 pub const EXIT_INFEASIBLE: u8 = 3;
 
 /// `--retime` values.
@@ -305,7 +309,11 @@ fn serde_name<T: serde::Serialize>(v: &T) -> String {
 /// The human summary of a shot report.
 fn shot_summary(r: &PlanReport) -> String {
     let mut s = String::new();
-    let verdict = if r.feasible { "FEASIBLE" } else { "INFEASIBLE" };
+    let verdict = match r.verdict {
+        Verdict::Feasible => "FEASIBLE",
+        Verdict::FlyableWithFramingWarning => "FLYABLE WITH A FRAMING WARNING",
+        Verdict::Infeasible => "INFEASIBLE",
+    };
     let _ = writeln!(
         s,
         "shot {:?} on {}: {verdict}, {:.2} s",
@@ -343,15 +351,24 @@ fn shot_summary(r: &PlanReport) -> String {
         "quantity", "extreme", "limit", "at (s)"
     );
     for (name, e) in &r.max {
-        let flag = if e.within { "" } else { "  << over the limit" };
+        let framing = name
+            .parse::<Quantity>()
+            .is_ok_and(|q| q.kind() == LimitKind::Framing);
+        let flag = match (e.within, framing) {
+            (true, _) => "",
+            (false, false) => "  << over the limit",
+            (false, true) => "  << past the gimbal's range (framing)",
+        };
         let _ = writeln!(
             s,
             "{name:<20} {:>10.2} {:>10.2} {:>9.2}  {}{flag}",
             e.value, e.limit, e.t, e.unit
         );
     }
-    if r.violations.is_empty() {
+    if r.violations.is_empty() && r.framing.is_empty() {
         let _ = writeln!(s, "no limit is broken");
+    } else if r.violations.is_empty() {
+        let _ = writeln!(s, "no limit of the vehicle or the airspace is broken");
     } else {
         let _ = writeln!(s, "violations:");
         for v in &r.violations {
@@ -359,6 +376,19 @@ fn shot_summary(r: &PlanReport) -> String {
                 s,
                 "  {:<18} {:>7.2} – {:<7.2} s  worst {:.2} {} at {:.2} s (limit {:.2})",
                 v.quantity, v.t_start, v.t_end, v.worst, v.unit, v.t_worst, v.limit
+            );
+        }
+    }
+    if !r.framing.is_empty() {
+        let _ = writeln!(
+            s,
+            "framing: the camera would look past the gimbal's range; flown with the gimbal held at its stop:"
+        );
+        for f in &r.framing {
+            let _ = writeln!(
+                s,
+                "  {:<18} {:>7.2} – {:<7.2} s  held {:.2} s, look off by up to {:.2} deg at {:.2} s (stop {:.2})",
+                f.quantity, f.t_start, f.t_end, f.held_s, f.off_max_deg, f.t_worst, f.limit
             );
         }
     }
