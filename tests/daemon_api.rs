@@ -141,6 +141,104 @@ fn a_horus_shot_plans_to_the_same_report_as_the_command_line() {
     assert_eq!(listed["plans"][0]["details"]["mission_id"], id);
 }
 
+/// Uploads `mission` and plans it; the finished job.
+fn planned(d: &Daemon, mission: &str) -> Value {
+    let up = d.req("POST", "/missions", Some(mission.as_bytes()));
+    assert!(up.status == 200 || up.status == 201, "{}", up.text());
+    let id = up.json()["id"].as_str().unwrap().to_string();
+    let job = d.req("POST", &format!("/missions/{id}/plan"), Some(b"{}"));
+    assert_eq!(job.status, 202, "{}", job.text());
+    let job = d.wait_job(job.json()["id"].as_u64().unwrap());
+    assert_eq!(job["state"], "done", "{job}");
+    job
+}
+
+/// The checks of a refused `POST /flights` (409 `preflight`).
+fn refused_checks(d: &Daemon, body: &str) -> Vec<(String, String)> {
+    let r = d.req("POST", "/flights", Some(body.as_bytes()));
+    assert_eq!(r.status, 409, "{}", r.text());
+    let body = r.json();
+    assert_eq!(body["error"], "preflight", "{body}");
+    body["refusals"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| {
+            (
+                x["check"].as_str().unwrap().to_string(),
+                x["reason"].as_str().unwrap().to_string(),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn a_framing_warning_must_be_accepted_in_the_start_request() {
+    let dir = test_dir("framing");
+    write_config(&dir, "");
+    let d = Daemon::start(&dir);
+    // A slow line looking 9.46° above the IRIS+'s 0° gimbal stop all along: the vehicle
+    // flies it (the job is feasible), with the gimbal held at its stop.
+    let up = shot_with(
+        r#"{"t": 0, "look_from": [0, 0, 20], "look_at": [0, 30, 25]},
+           {"t": 10, "look_from": [20, 0, 20], "look_at": [20, 30, 25]}"#,
+    );
+    let job = planned(&d, &up);
+    assert_eq!(job["feasible"], true, "{job}");
+    let plan_id = job["plan_id"].as_str().unwrap().to_string();
+    let plans = d.req("GET", "/plans", None).json();
+    let meta = plans["plans"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["id"] == plan_id.as_str())
+        .unwrap()
+        .clone();
+    let framing = &meta["details"]["framing"];
+    assert_eq!(framing["intervals"], 1, "{meta}");
+    assert!(
+        (framing["held_s"].as_f64().unwrap() - 10.0).abs() < 1e-6,
+        "{meta}"
+    );
+    let off = (5.0f64 / 30.0).atan().to_degrees();
+    assert!(
+        (framing["off_max_deg"].as_f64().unwrap() - off).abs() < 1e-4,
+        "{meta}"
+    );
+
+    // Not accepted: refused, naming what to accept (no link runs here, so `link` is
+    // refused too; the plan itself is not).
+    let checks = refused_checks(&d, &format!(r#"{{"plan_id": "{plan_id}"}}"#));
+    let names: Vec<&str> = checks.iter().map(|(c, _)| c.as_str()).collect();
+    assert!(
+        names.contains(&"framing") && !names.contains(&"plan"),
+        "{checks:?}"
+    );
+    let (_, why) = checks.iter().find(|(c, _)| c == "framing").unwrap();
+    assert!(
+        why.contains("\"accept_framing_warning\": true") && why.contains("10.0 s"),
+        "{why}"
+    );
+    // Accepted: the framing is no longer a refusal.
+    let checks = refused_checks(
+        &d,
+        &format!(r#"{{"plan_id": "{plan_id}", "accept_framing_warning": true}}"#),
+    );
+    assert!(checks.iter().all(|(c, _)| c != "framing"), "{checks:?}");
+    assert!(checks.iter().any(|(c, _)| c == "link"), "{checks:?}");
+
+    // A plan whose framing holds has no warning to accept.
+    let down = shot_with(
+        r#"{"t": 0, "look_from": [0, 0, 20], "look_at": [0, 30, 0]},
+           {"t": 10, "look_from": [20, 0, 20], "look_at": [20, 30, 0]}"#,
+    );
+    let job = planned(&d, &down);
+    assert_eq!(job["feasible"], true, "{job}");
+    let plan_id = job["plan_id"].as_str().unwrap();
+    let checks = refused_checks(&d, &format!(r#"{{"plan_id": "{plan_id}"}}"#));
+    assert!(checks.iter().all(|(c, _)| c != "framing"), "{checks:?}");
+}
+
 #[test]
 fn a_scan_plans_with_progress_on_the_event_stream_and_a_cancelled_job_leaves_nothing() {
     let dir = test_dir("scan");

@@ -92,11 +92,25 @@ fn the_example_orbit_and_horus_shots_are_tracked_in_calm_air_and_in_wind() {
     fly_all(&flights);
 }
 
-fn an_infeasible_example_is_refused_at_preflight() {
+/// The flyover's look rises above the gimbal's stop (framing, not flight): the vehicle can
+/// fly it, but `flightd demo --fly` does not accept the framing warning, so the preflight
+/// refuses it by the `framing` check, naming what to accept; the plan itself is not refused.
+fn a_framing_warning_not_accepted_is_refused_at_preflight() {
     let r = demo_fly(&example("tower-flyover.json"), &[]);
     assert_eq!(r["completed"], false, "{r}");
     let refusals = r["refused"]["refusals"].as_array().unwrap();
-    assert!(refusals.iter().any(|x| x["check"] == "plan"), "{r}");
+    let framing = refusals
+        .iter()
+        .find(|x| x["check"] == "framing")
+        .unwrap_or_else(|| panic!("{r}"));
+    assert!(
+        framing["reason"]
+            .as_str()
+            .unwrap()
+            .contains("accept_framing_warning"),
+        "{r}"
+    );
+    assert!(refusals.iter().all(|x| x["check"] != "plan"), "{r}");
 }
 
 /// With the follower at rest in `f` (a `GET /flight`), lets the vehicle settle for 3 s,
@@ -505,7 +519,7 @@ fn main() -> std::process::ExitCode {
     args.test_threads.get_or_insert(FLIGHTS_AT_ONCE);
     let trials = trials![
         the_example_orbit_and_horus_shots_are_tracked_in_calm_air_and_in_wind,
-        an_infeasible_example_is_refused_at_preflight,
+        a_framing_warning_not_accepted_is_refused_at_preflight,
         a_pause_rests_on_the_path_holds_and_resume_finishes_the_shot,
         a_signed_full_stop_rests_on_the_path_holds_through_api_resume_and_resume_finishes,
         a_pilot_mode_change_mid_flight_aborts_the_flight,

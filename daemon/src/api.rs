@@ -754,10 +754,15 @@ impl From<FlightError> for ApiError {
 #[serde(deny_unknown_fields)]
 struct StartFlight {
     plan_id: String,
+    /// The operator accepts the plan's framing warning (the gimbal held at its stop where
+    /// the camera would look past its range); default false.
+    #[serde(default)]
+    accept_framing_warning: bool,
 }
 
-/// `POST /flights {"plan_id": ID}`: preflight, then fly the plan. 201 with the flight's
-/// status; 409 `preflight` with every refusal (nothing moved).
+/// `POST /flights {"plan_id": ID, "accept_framing_warning": false}`: preflight, then fly the
+/// plan. 201 with the flight's status; 409 `preflight` with every refusal (nothing moved),
+/// `framing` among them for a plan with a framing warning not accepted.
 async fn start_flight(
     State(s): State<AppStateArc>,
     body: Bytes,
@@ -803,6 +808,11 @@ async fn start_flight(
             mission: plan.name.clone(),
             kind,
             feasible: plan.details.get("feasible").and_then(Value::as_bool) == Some(true),
+            framing: plan
+                .details
+                .get("framing")
+                .and_then(|f| serde_json::from_value(f.clone()).ok()),
+            accept_framing_warning: req.accept_framing_warning,
             path,
             vehicle,
             airspace,

@@ -28,7 +28,7 @@ use planner_core::geo::{Geodetic, LocalFrame};
 use planner_core::trajectory::Trajectory;
 use planner_core::transit::{Transit, TransitSettings};
 use planner_core::vehicle::Vehicle;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::sync::mpsc;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -55,14 +55,55 @@ pub struct FlightRequest {
     pub mission: String,
     /// `shot` or `scan`.
     pub kind: &'static str,
-    /// Whether the plan report says it is feasible.
+    /// Whether the plan report says the vehicle can fly it (every vehicle and airspace limit
+    /// holds; the framing aside).
     pub feasible: bool,
+    /// The plan's framing warning, when its camera would look past the gimbal's range
+    /// somewhere (`None`: the framing holds).
+    pub framing: Option<FramingWarning>,
+    /// The operator accepts the framing warning (`accept_framing_warning` of the start
+    /// request): without it a plan with one is refused (check `framing`).
+    pub accept_framing_warning: bool,
     /// The path of the plan.
     pub path: FlightPath,
     /// The vehicle the plan was made for.
     pub vehicle: Vehicle,
     /// Where the mission may fly (checked again against the real home before flying).
     pub airspace: Airspace,
+}
+
+/// A plan's framing warning, summed from its report's `framing` (`docs/plan-report.md`):
+/// where the camera would look past the gimbal's pitch range, the plan is flown with the
+/// gimbal held at its stop.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FramingWarning {
+    /// Intervals where the gimbal is held at its stop.
+    pub intervals: usize,
+    /// Their total time, s.
+    pub held_s: f64,
+    /// The largest angle between the look the shot wants and the look flown, deg.
+    pub off_max_deg: f64,
+}
+
+impl FramingWarning {
+    /// The warning of a plan report (the JSON of `flightd plan --json`): `None` when its
+    /// `framing` is empty or absent (a scan's report, whose looks are kept in the gimbal's
+    /// range by the planner).
+    pub fn of_report(report: &serde_json::Value) -> Option<FramingWarning> {
+        let framing = report.get("framing")?.as_array()?;
+        if framing.is_empty() {
+            return None;
+        }
+        let num = |f: &serde_json::Value, k: &str| f.get(k).and_then(serde_json::Value::as_f64);
+        Some(FramingWarning {
+            intervals: framing.len(),
+            held_s: framing.iter().filter_map(|f| num(f, "held_s")).sum(),
+            off_max_deg: framing
+                .iter()
+                .filter_map(|f| num(f, "off_max_deg"))
+                .fold(0.0, f64::max),
+        })
+    }
 }
 
 /// Where the flight is.
@@ -103,8 +144,8 @@ impl Phase {
 /// One preflight check that failed.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Refusal {
-    /// Which check: `plan`, `link`, `gps`, `ekf-origin`, `home`, `battery`, `first-pose`,
-    /// `floor`, `mode`, `ramps`, `flight`.
+    /// Which check: `plan`, `framing`, `link`, `gps`, `ekf-origin`, `home`, `battery`,
+    /// `first-pose`, `floor`, `mode`, `ramps`, `flight`.
     pub check: &'static str,
     /// Why, with the numbers.
     pub reason: String,
@@ -535,6 +576,27 @@ impl FlightRun {
                 "plan",
                 "the plan is infeasible (see its report's violations); re-plan it".into(),
             );
+        }
+        if let Some(w) = &self.req.framing {
+            if self.req.accept_framing_warning {
+                tracing::warn!(
+                    plan = %self.req.plan_id,
+                    held_s = w.held_s,
+                    off_max_deg = w.off_max_deg,
+                    "framing warning accepted by the operator: the gimbal is held at its stop"
+                );
+            } else {
+                refuse(
+                    &mut r,
+                    "framing",
+                    format!(
+                        "the camera would look past the gimbal's range for {:.1} s over {} interval(s), the look off by up to {:.1}° \
+                         (see the plan report's framing); flown, the gimbal is held at its stop there. \
+                         To fly it so, start again with \"accept_framing_warning\": true",
+                        w.held_s, w.intervals, w.off_max_deg
+                    ),
+                );
+            }
         }
         if let Some(bad) = path.ramps.iter().find(|x| !x.feasible) {
             refuse(

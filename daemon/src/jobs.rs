@@ -485,6 +485,15 @@ impl Jobs {
             serde_json::to_value(&spec.options).expect("options serialise"),
         );
         details.insert("feasible".into(), feasible.into());
+        // Where the camera would look past the gimbal's range (flyable, the gimbal held at
+        // its stop): the start request must accept it.
+        let framing = serde_json::from_slice::<serde_json::Value>(bytes)
+            .ok()
+            .and_then(|r| crate::flight::FramingWarning::of_report(&r));
+        details.insert(
+            "framing".into(),
+            serde_json::to_value(framing).expect("a framing warning serialises"),
+        );
         if let Some(k) = spec.mission.details.get("kind") {
             details.insert("kind".into(), k.clone());
         }
