@@ -23,11 +23,20 @@ export class Flight {
     $('full-stop').addEventListener('click', () => this.fullStop());
   }
 
-  setPlan(planId, feasible) {
+  /**
+   * `framing`: the report's framing intervals (where the gimbal is held at its stop); with
+   * any, the start request carries the operator's acceptance (the checkbox).
+   */
+  setPlan(planId, feasible, framing = []) {
     this.plan = planId;
     $('flight-panel').hidden = false;
     $('fly').disabled = !planId;
     $('fly').title = feasible ? '' : 'the plan is not feasible: the preflight will refuse it';
+    const held = framing.reduce((a, f) => a + f.held_s, 0);
+    const off = framing.reduce((a, f) => Math.max(a, f.off_max_deg), 0);
+    $('accept-framing-row').hidden = !(planId && framing.length);
+    $('accept-framing').checked = false;
+    $('accept-framing-text').textContent = `accept the framing warning: the camera would look past the gimbal's range for ${fmt(held, 1)} s, off by up to ${fmt(off, 1)}°; fly with the gimbal held at its stop there`;
   }
 
   async load() {
@@ -45,7 +54,9 @@ export class Flight {
     $('preflight').textContent = '';
     $('stop-banner').hidden = true;
     try {
-      const r = await api('POST', '/flights', { plan_id: this.plan }, { raw: 'conflict' });
+      const body = { plan_id: this.plan };
+      if (!$('accept-framing-row').hidden) body.accept_framing_warning = $('accept-framing').checked;
+      const r = await api('POST', '/flights', body, { raw: 'conflict' });
       if (r.status === 409 && r.error === 'preflight') {
         this.showRefusals(r);
         return;

@@ -160,7 +160,7 @@ async function openPlan(planId, mission) {
     b.disabled = !!why[b.dataset.export];
     b.title = why[b.dataset.export];
   }
-  flight.setPlan(path ? planId : null, report.feasible);
+  flight.setPlan(path ? planId : null, report.feasible, report.framing || []);
   document.body.dataset.plan = planId;
 }
 
@@ -197,11 +197,13 @@ function summary(report, hasSamples, hasPath) {
   const box = $('summary');
   box.textContent = '';
   const h = document.createElement('p');
-  h.className = `verdict ${report.feasible ? 'ok' : 'bad'}`;
+  const framingWarning = report.verdict === 'flyable_with_framing_warning';
+  h.className = `verdict ${framingWarning ? 'warn' : report.feasible ? 'ok' : 'bad'}`;
   h.id = 'verdict';
   if (report.kind === 'shot') {
     const r = report.retime;
-    h.textContent = `${report.name} on ${report.vehicle}: ${report.feasible ? 'FEASIBLE' : 'INFEASIBLE'}, ${fmt(report.duration_s)} s`;
+    const verdict = framingWarning ? 'FLYABLE WITH A FRAMING WARNING' : report.feasible ? 'FEASIBLE' : 'INFEASIBLE';
+    h.textContent = `${report.name} on ${report.vehicle}: ${verdict}, ${fmt(report.duration_s)} s`;
     box.appendChild(h);
     const p = document.createElement('p');
     p.id = 'retime';
@@ -222,7 +224,7 @@ function summary(report, hasSamples, hasPath) {
   const list = (title, items) => {
     if (!items.length) return;
     const d = document.createElement('details');
-    d.open = title.startsWith('violations');
+    d.open = title.startsWith('violations') || title.startsWith('framing');
     d.innerHTML = `<summary>${title} (${items.length})</summary><ul></ul>`;
     for (const x of items) {
       const li = document.createElement('li');
@@ -233,6 +235,7 @@ function summary(report, hasSamples, hasPath) {
   };
   const viol = report.violations || (report.airspace && report.airspace.violations) || [];
   list('violations', viol.map((v) => `${v.quantity}: ${fmt(v.t_start)}–${fmt(v.t_end)} s, worst ${fmt(v.worst)} ${v.unit} at ${fmt(v.t_worst)} s (limit ${fmt(v.limit)})`));
+  list('framing: the gimbal held at its stop', (report.framing || []).map((f) => `${f.quantity}: ${fmt(f.t_start)}–${fmt(f.t_end)} s, held ${fmt(f.held_s)} s, look off by up to ${fmt(f.off_max_deg)}° at ${fmt(f.t_worst)} s (stop ${fmt(f.limit)}°)`));
   list('warnings', report.warnings || []);
   if (report.kind === 'shot' && !hasSamples) {
     const p = document.createElement('p');

@@ -108,7 +108,7 @@ export class Missions {
       const li = document.createElement('li');
       const o = p.details.options || {};
       li.innerHTML = '<button type="button" class="quiet"></button>';
-      li.querySelector('button').textContent = `open plan (timing ${o.retime || "the mission's"}${o.samples ? ', samples' : ''}) — ${p.details.feasible ? 'feasible' : 'INFEASIBLE'}`;
+      li.querySelector('button').textContent = `open plan (timing ${o.retime || "the mission's"}${o.samples ? ', samples' : ''}) — ${!p.details.feasible ? 'INFEASIBLE' : p.details.framing ? 'flyable, framing warning' : 'feasible'}`;
       li.querySelector('button').addEventListener('click', () => this.onOpenPlan(p.id, m));
       ul.appendChild(li);
     }

@@ -170,7 +170,8 @@ export function feasibilityPlots(report, samples) {
     unit: 'deg',
     series: [{ name: 'gimbal pitch', t, y: samples.map((s) => s.gimbal_pitch_deg) }],
     limits: [...lim(report, 'gimbal_pitch_min'), ...lim(report, 'gimbal_pitch_max')],
-    violations: violationsOf(report, (q) => q.startsWith('gimbal')),
+    // The gimbal's range is framing: its intervals are the report's `framing`.
+    violations: report.framing || [],
   }));
   return figs;
 }

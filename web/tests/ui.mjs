@@ -265,6 +265,52 @@ try {
   check(r.status === 404, `the deleted mission is gone from the store (${r.status})`);
   mark('deleted');
 
+  // A shot whose look rises above the gimbal's stop (framing, not flight): the page says
+  // it is flyable with a framing warning and sends the operator's acceptance (the checkbox)
+  // with the start. The starts are answered here, not by the daemon, so that nothing flies
+  // and the stopped flight above stays the daemon's last.
+  const up = JSON.stringify({
+    format: 'flightd/mission@1', kind: 'shot', name: 'looking-up',
+    keyframes: [
+      { t: 0, look_from: [0, 0, 20], look_at: [0, 30, 25] },
+      { t: 10, look_from: [20, 0, 20], look_at: [20, 30, 25] },
+    ],
+  });
+  r = await fetch(`${base}/missions`, { method: 'POST', headers: auth, body: up });
+  const upMeta = await r.json();
+  check(r.ok, `the framing mission is stored (${r.status} ${JSON.stringify(upMeta)})`);
+  await page.reload();
+  await page.waitForSelector('#login', { state: 'hidden' });
+  await page.waitForSelector(`#missions li[data-id="${upMeta.id}"]`);
+  await page.click(`#missions li[data-id="${upMeta.id}"] .name`);
+  await page.waitForSelector('#plan-panel:not([hidden])');
+  await page.click('#plan-btn');
+  await page.waitForFunction(() => (document.getElementById('verdict')?.textContent || '').includes('looking-up'), null, { timeout: LONG });
+  const framingVerdict = await page.textContent('#verdict');
+  check(framingVerdict.includes('FLYABLE WITH A FRAMING WARNING'), `the verdict names the framing warning: ${framingVerdict}`);
+  check(await page.isVisible('#accept-framing-row'), 'the acceptance is offered');
+  check(!(await page.isChecked('#accept-framing')), 'and not ticked');
+  const starts = [];
+  await page.route('**/flights', async (route) => {
+    const body = JSON.parse(route.request().postData());
+    starts.push(body);
+    const refusals = body.accept_framing_warning ? [] : [{ check: 'framing', reason: 'not accepted' }];
+    await route.fulfill({ status: 409, contentType: 'application/json', body: JSON.stringify({ error: 'preflight', message: 'refused', refusals }) });
+  });
+  const start = () => Promise.all([page.waitForResponse((x) => x.url().endsWith('/flights')), page.click('#fly')]);
+  await start();
+  await page.waitForFunction(() => (document.getElementById('refusals').textContent || '').includes('framing'));
+  await page.check('#accept-framing');
+  await start();
+  await page.waitForSelector('#refusals table');
+  await page.unroute('**/flights');
+  check(starts.length === 2 && starts[0].accept_framing_warning === false && starts[1].accept_framing_warning === true,
+    `the starts carry the acceptance as ticked: ${JSON.stringify(starts)}`);
+  page.once('dialog', (d) => d.accept());
+  await page.click(`#missions li[data-id="${upMeta.id}"] .del`);
+  await page.waitForFunction((id) => !document.querySelector(`#missions li[data-id="${id}"]`), upMeta.id);
+  mark('framing');
+
   // Phone size: the same tab at 390×844, reloaded (the token stays in the tab's
   // sessionStorage: no login); the stop shows, and the full-stop control is on screen
   // without scrolling.
@@ -292,7 +338,7 @@ try {
 
   check(seen.external.length === 0, `nothing loaded from outside the daemon: ${seen.external.join(', ')}`);
   check(seen.pageErrors.length === 0, `no script errors: ${seen.pageErrors.join(' | ')}`);
-  console.log(JSON.stringify({ ok: true, steps, verdict, method, plots, violations, refusal, kmlName, view3d, badText, moved: [p0, p1], banner, scanVerdict, heatmap, phone: box }));
+  console.log(JSON.stringify({ ok: true, steps, verdict, method, plots, violations, refusal, kmlName, view3d, badText, moved: [p0, p1], banner, scanVerdict, heatmap, framingVerdict, phone: box }));
 } catch (e) {
   console.log(JSON.stringify({ ok: false, steps, error: String(e && e.stack ? e.stack : e), seen, page: await flightState().catch((x) => String(x)) }));
   process.exitCode = 1;
