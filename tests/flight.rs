@@ -93,10 +93,27 @@ fn the_example_orbit_and_horus_shots_are_tracked_in_calm_air_and_in_wind() {
 }
 
 /// The flyover's look rises above the gimbal's stop (framing, not flight): the vehicle can
-/// fly it, but `flightd demo --fly` does not accept the framing warning, so the preflight
-/// refuses it by the `framing` check, naming what to accept; the plan itself is not refused.
-fn a_framing_warning_not_accepted_is_refused_at_preflight() {
-    let r = demo_fly(&example("tower-flyover.json"), &[]);
+/// fly it. Without `--accept-framing-warning` the preflight refuses it by the `framing`
+/// check, naming what to accept (the plan itself is not refused); with it, it is flown to
+/// the end.
+fn a_framing_warning_is_refused_at_preflight_unless_accepted() {
+    let flyover = example("tower-flyover.json");
+    let accepted = std::thread::scope(|scope| {
+        let accepted = scope.spawn(|| demo_fly(&flyover, &["--accept-framing-warning"]));
+        check_framing_refusal(demo_fly(&flyover, &[]));
+        accepted.join().unwrap()
+    });
+    assert_eq!(accepted["completed"], true, "{accepted}");
+    assert_eq!(
+        phase_names(&accepted),
+        ["preflight", "takeoff", "transit", "shot", "end"],
+        "{accepted}"
+    );
+}
+
+/// `r` (a `flightd demo --fly` report) was refused at preflight by the `framing` check
+/// alone.
+fn check_framing_refusal(r: serde_json::Value) {
     assert_eq!(r["completed"], false, "{r}");
     let refusals = r["refused"]["refusals"].as_array().unwrap();
     let framing = refusals
@@ -562,7 +579,7 @@ fn main() -> std::process::ExitCode {
     args.test_threads.get_or_insert(FLIGHTS_AT_ONCE);
     let trials = trials![
         the_example_orbit_and_horus_shots_are_tracked_in_calm_air_and_in_wind,
-        a_framing_warning_not_accepted_is_refused_at_preflight,
+        a_framing_warning_is_refused_at_preflight_unless_accepted,
         a_pause_rests_on_the_path_holds_and_resume_finishes_the_shot,
         a_signed_full_stop_rests_on_the_path_holds_through_api_resume_and_resume_finishes,
         a_full_stop_on_the_orbit_is_within_a_quarter_of_the_shortest_along_its_path,

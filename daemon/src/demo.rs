@@ -55,6 +55,12 @@ pub struct DemoArgs {
     /// when each reaches it): p50, p99, max.
     #[arg(long, value_name = "N", requires = "stop_at", default_value_t = 1)]
     pub stops: usize,
+    /// With --fly: accept the plan's framing warning when starting the flight (the look
+    /// past the gimbal's range somewhere: the gimbal is held at its stop there), as an
+    /// operator does by ticking the box on the page; without it such a plan is refused at
+    /// preflight by the `framing` check.
+    #[arg(long, requires = "fly")]
+    pub accept_framing_warning: bool,
     /// Wind in the sim, E,N,U m/s.
     #[arg(long, value_name = "E,N,U", allow_hyphen_values = true)]
     pub wind: Option<String>,
@@ -364,6 +370,7 @@ fn run_in(args: &DemoArgs, dir: &Path) -> Result<bool, String> {
             &truth,
             home,
             stop.as_ref(),
+            args.accept_framing_warning,
         );
         let mut clean = true;
         for (p, grace) in procs.iter_mut().rev().zip([5, 15, 5]) {

@@ -427,7 +427,9 @@ impl Api {
 }
 
 /// Flies `req` through the API at `url` and measures it. `truth` is the sim's truth log,
-/// `sim_ekf_origin` the sim's EKF origin (its home at power-up).
+/// `sim_ekf_origin` the sim's EKF origin (its home at power-up); `accept_framing_warning`
+/// goes with the start request.
+#[allow(clippy::too_many_arguments)]
 pub fn fly(
     url: &str,
     token: &str,
@@ -436,6 +438,7 @@ pub fn fly(
     truth: &Path,
     sim_ekf_origin: Geodetic,
     stop: Option<&StopAt>,
+    accept_framing_warning: bool,
 ) -> Result<Value, String> {
     let api = Api::new(url, token);
     if let (Mission::Scan(m), Some(scene)) = (&file.mission, scene) {
@@ -489,7 +492,11 @@ pub fn fly(
     let (status, started) = api.call(
         "POST",
         "/flights",
-        Some(json!({ "plan_id": plan_id }).to_string().as_bytes()),
+        Some(
+            json!({ "plan_id": plan_id, "accept_framing_warning": accept_framing_warning })
+                .to_string()
+                .as_bytes(),
+        ),
     )?;
     if status != 201 {
         return Ok(json!({ "completed": false, "refused": started }));

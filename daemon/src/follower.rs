@@ -777,6 +777,21 @@ mod tests {
         let (last, info) = steps[steps.len() - 1];
         assert_eq!(info.state, FollowerState::Stopped);
         assert_eq!(last.velocity_enu_mps, [0.0; 3]);
+        // A step 500 ms late into the stop catches up: the same setpoint at the same time
+        // as stepping every 20 ms (the stop is a function of its start).
+        let leg = Leg {
+            path: path.clone(),
+            triggers: false,
+        };
+        let mut late = Follower::new(vec![leg], ORIGIN, 1, 0, limits());
+        run(&mut late, 0, 5 * S, Target::Fly);
+        late.step(5 * S + 20 * MS, Target::Stop);
+        for (k, (sp, _)) in steps.iter().enumerate().skip(30).take(60) {
+            let t = 5 * S + 20 * MS * (k as u64 + 1);
+            let (again, _) = late.step(t, Target::Stop);
+            assert_eq!(again.position_enu_m, sp.position_enu_m, "at step {k}");
+            assert_eq!(again.acceleration_enu_mps2, sp.acceleration_enu_mps2);
+        }
     }
 
     #[test]

@@ -1061,6 +1061,89 @@ mod tests {
         assert_eq!(stop.map(|s| s.start_tau()), Some(5.2));
     }
 
+    /// A line east, 20 m up, whose speed swings between 3 and 9 m/s with a 4 s period (own
+    /// acceleration up to 4.7 m/s², own jerk up to 7.4 m/s³, above the ramps' 4.5), looking
+    /// at a point 40 m north, for 8 s.
+    struct Wave;
+
+    impl Trajectory for Wave {
+        fn duration(&self) -> f64 {
+            8.0
+        }
+        fn state(&self, t: f64) -> CameraState {
+            let t = t.clamp(0.0, 8.0);
+            let w = std::f64::consts::PI / 2.0;
+            let (s, c) = (w * t).sin_cos();
+            let x = |v: f64| Vector3::new(v, 0.0, 0.0);
+            let z = Vector3::zeros();
+            CameraState {
+                t,
+                from: [
+                    Vector3::new(6.0 * t + 3.0 / w * s, 0.0, 20.0),
+                    x(6.0 + 3.0 * c),
+                    x(-3.0 * w * s),
+                    x(-3.0 * w * w * c),
+                    x(3.0 * w.powi(3) * s),
+                ],
+                at: [Vector3::new(0.0, 40.0, 0.0), z, z, z, z],
+            }
+        }
+    }
+
+    #[test]
+    fn where_the_plan_speeds_up_and_slows_down_the_path_stop_still_stops_and_is_checked() {
+        let d = dynamics();
+        let path = FlightPath::plan(&d, &Wave, None, &[]).unwrap();
+        let limits = time_scale::RampLimits::for_vehicle(d.vehicle());
+        // From 400 starts over the path, whether the table takes it there or not: at rest
+        // within 5 s, having covered at most 4 s of plan time, never faster than the plan.
+        for k in 0..400 {
+            let t0 = 7.5 * k as f64 / 400.0;
+            let mut stop = PathStop::new(t0, 1.0, 0.0, limits.path_stop(), &path.derivatives(t0));
+            for i in 1..=250 {
+                let t = i as f64 * 0.02;
+                stop.advance(t, |tau| path.derivatives(tau));
+                assert!(
+                    stop.at(t)[1] <= 1.0,
+                    "from {t0}: λ {} at {t}",
+                    stop.at(t)[1]
+                );
+            }
+            let rest = stop
+                .rest_s()
+                .unwrap_or_else(|| panic!("from {t0}: not at rest in 5 s"));
+            assert!(
+                stop.at(rest)[0] <= 4.0,
+                "from {t0}: {} s of plan",
+                stop.at(rest)[0]
+            );
+        }
+        // Every entry that takes it, from 11 starts over its gap: within every limit and
+        // covering less plan time than the entry's stop ramp.
+        let mut taken = 0;
+        for r in path.ramps.iter().filter(|r| r.path_stop) {
+            taken += 1;
+            for i in 0..=10 {
+                let t = (r.t_s + RAMP_GRID_S * i as f64 / 10.0).min(path.duration_s());
+                let covered = time_scale::path_stop_keeps_limits(
+                    &d,
+                    &Wave,
+                    |tau| path.derivatives(tau),
+                    t,
+                    RAMP_CHECK_STEP_S,
+                )
+                .unwrap()
+                .unwrap_or_else(|| panic!("the path stop of gap {} from {t} s", r.t_s));
+                assert!(
+                    covered < 0.5 * r.stop_s,
+                    "from {t}: {covered} vs {}",
+                    r.stop_s
+                );
+            }
+        }
+        assert!(taken > 0, "no gap takes the path stop");
+    }
+
     #[test]
     fn a_scale_stop_is_held_to_the_acceleration_and_jerk_of_the_limits() {
         // On a line at constant speed v the scaled acceleration is v·λ̇ and the jerk v·λ̈:

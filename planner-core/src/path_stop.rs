@@ -13,14 +13,17 @@
 //! starts the follower can fly it from), with λ̈ held over each step:
 //!
 //! - **braking**: the most negative λ̈ that keeps the total jerk `p‴λ³ + 3p″λλ̇ + p′λ̈`
-//!   within `jerk` (or the plan's own `p‴λ³` where higher) horizontally and vertically,
-//!   until λ̇ reaches the lowest value that keeps the total acceleration `p″λ² + p′λ̇` within
-//!   `accel_xy` horizontally and `accel_z` vertically, then following that value as it
-//!   moves; λ̇ never above 0 (λ never above where it started);
+//!   within `jerk` (or [`OWN_SHARE`] × the plan's own `p‴λ³` where higher) horizontally and
+//!   vertically, until λ̇ reaches the lowest value that keeps the total acceleration
+//!   `p″λ² + p′λ̇` within `accel_xy` horizontally and `accel_z` vertically (or the plan's
+//!   own part likewise), then following that value as it moves; λ̇ never above 0 (λ never
+//!   above where it started);
 //! - **release**: from the step at which landing on rest takes [`RELEASE_SHARE`] of the
-//!   largest λ̈ the jerk limit allows, the constant λ̈ = λ̇²/2λ that brings λ and λ̇ to 0
-//!   together (the time-optimal switching rule of a jerk-limited stop, with room left for
-//!   the limit's change during the release).
+//!   largest λ̈ the jerk limit allows (never while that is not positive), the constant
+//!   λ̈ = λ̇²/2λ that brings λ and λ̇ to 0 together (the time-optimal switching rule of a
+//!   jerk-limited stop, with room left for the limit's change during the release) — or
+//!   at once when another step of braking would take λ through 0, or past
+//!   [`MAX_PATH_STOP_S`].
 //!
 //! Continuous λ and λ̇ (so velocity and acceleration), λ̈ stepping between steps (as
 //! ArduCopter's own jerk-limited shaping steps its jerk, `shape_accel_xy`). No allocation.
@@ -38,6 +41,10 @@ pub const PATH_STOP_STEP_S: f64 = 2e-3;
 /// room for that limit to change while the release lands at the constant λ̈ it started
 /// with.
 pub const RELEASE_SHARE: f64 = 0.9;
+
+/// Share of the λ̈ the jerk limit allows on a straight line (`J/|p′|`) below which the
+/// release does not take the allowed λ̈ for its capacity ([`PathStop`]'s release rule).
+pub const RELEASE_FLOOR: f64 = 0.5;
 
 /// Longest stop integrated, s: past it the stop releases at once (a stop this long means
 /// the limits leave almost no room to brake; the planner never takes such a stop).
@@ -78,7 +85,9 @@ pub struct PathStop {
 
 impl PathStop {
     /// The stop from plan time `tau0` (s) at time scale `lambda0` changing at `rate0` (1/s),
-    /// the path's derivatives at `tau0` being `d`.
+    /// the path's derivatives at `tau0` being `d`. From `rate0 > 0` λ̇ is first turned round
+    /// at the jerk limit (λ rises above `lambda0` meanwhile); the follower starts it from
+    /// full speed, λ = 1, λ̇ = 0.
     pub fn new(
         tau0: f64,
         lambda0: f64,
@@ -165,10 +174,21 @@ impl PathStop {
         } else {
             0.0
         };
-        if !self.releasing
-            && self.ld < 0.0
-            && (landing >= RELEASE_SHARE * hi || start >= MAX_PATH_STOP_S)
-        {
+        // Release when landing needs RELEASE_SHARE of the largest λ̈ the jerk allows — or of
+        // RELEASE_FLOOR × what it allows on a straight line (J/|p′|), where the plan's own
+        // jerk or the centripetal terms take more of it for the moment: a landing started at
+        // a λ̈ of about 0 would creep on for a minute instead of stopping (it may then ask a
+        // little more jerk than allowed; the planner's check sees it) — when one more step of
+        // braking would take λ through 0, or past MAX_PATH_STOP_S.
+        let straight = if d[0].norm() > 0.0 {
+            (self.limits.jerk_mps3 / d[0].norm()).min(MAX_LAMBDA_DD)
+        } else {
+            MAX_LAMBDA_DD
+        };
+        let release = landing >= RELEASE_SHARE * hi.max(RELEASE_FLOOR * straight)
+            || self.l + self.ld * PATH_STOP_STEP_S <= 0.0
+            || start >= MAX_PATH_STOP_S;
+        if !self.releasing && self.ld < 0.0 && release {
             self.releasing = true;
         }
         if self.releasing {
@@ -181,16 +201,26 @@ impl PathStop {
             return;
         }
         let floor = lowest_rate(d, self.l, &self.limits);
-        // Never λ̇ > 0 while braking: never faster than the plan, whatever the jerk asks.
-        self.u = ((floor - self.ld) / PATH_STOP_STEP_S)
-            .clamp(lo, hi)
-            .min(-self.ld / PATH_STOP_STEP_S);
+        let u = ((floor - self.ld) / PATH_STOP_STEP_S).clamp(lo, hi);
+        // Never λ̇ > 0 while braking: from λ̇ ≤ 0 never faster than where it started, from
+        // λ̇ > 0 turned round at the jerk limit.
+        self.u = if self.ld + u * PATH_STOP_STEP_S > 0.0 {
+            (-self.ld / PATH_STOP_STEP_S).max(lo)
+        } else {
+            u
+        };
     }
 }
 
+/// How far above its own part (`p‴λ³` for the jerk, `p″λ²` for the acceleration) a stop
+/// may take the total where that part alone is above the limit (a factor; the planner's
+/// check allows 1.05 × the plan's own peak): without it a plan whose own jerk or
+/// acceleration is above the limits could not be braked at all.
+pub const OWN_SHARE: f64 = 1.03;
+
 /// The λ̈ (1/s²) that keep the total jerk `c + p′λ̈` (c = p‴λ³ + 3p″λλ̇) within `jerk`
-/// — or within the plan's own part `p‴λ³` where that is higher, as the planner's check
-/// allows — horizontally and vertically, as (lowest, highest), both within
+/// — or within [`OWN_SHARE`] × the plan's own part `p‴λ³` where that is higher, as the
+/// planner's check allows — horizontally and vertically, as (lowest, highest), both within
 /// ±[`MAX_LAMBDA_DD`]; when none does, the one of the smallest total jerk, twice.
 fn lambda_dd_range(d: &PathDerivatives, l: f64, ld: f64, jerk: f64) -> (f64, f64) {
     let [p1, p2, p3] = d;
@@ -200,9 +230,14 @@ fn lambda_dd_range(d: &PathDerivatives, l: f64, ld: f64, jerk: f64) -> (f64, f64
         p1.xy().norm_squared(),
         c.xy().dot(&p1.xy()),
         c.xy().norm_squared(),
-        jerk.max(own.xy().norm()),
+        jerk.max(OWN_SHARE * own.xy().norm()),
     );
-    let z = interval(p1.z * p1.z, c.z * p1.z, c.z * c.z, jerk.max(own.z.abs()));
+    let z = interval(
+        p1.z * p1.z,
+        c.z * p1.z,
+        c.z * c.z,
+        jerk.max(OWN_SHARE * own.z.abs()),
+    );
     let m = MAX_LAMBDA_DD;
     match (xy, z) {
         (Some((a, b)), Some((e, f))) if a.max(e) <= b.min(f) => {
@@ -220,8 +255,8 @@ fn lambda_dd_range(d: &PathDerivatives, l: f64, ld: f64, jerk: f64) -> (f64, f64
 }
 
 /// The lowest λ̇ (1/s) at which the acceleration `p″λ² + p′λ̇` stays within the limits
-/// horizontally and vertically. A limit that no λ̇ keeps (the plan's own part alone is above
-/// it) or that λ̇ does not move (the path does not move that way) bounds nothing: −∞ when
+/// (or [`OWN_SHARE`] × the plan's own part `p″λ²` where that is higher) horizontally and
+/// vertically. A limit that λ̇ does not move (the path does not move that way) bounds nothing: −∞ when
 /// neither bounds it, and the stop brakes at its jerk limit.
 fn lowest_rate(d: &PathDerivatives, l: f64, limits: &PathStopLimits) -> f64 {
     let [p1, p2, _] = d;
@@ -430,19 +465,87 @@ mod tests {
         assert!((peak - LIMITS.accel_z_mps2).abs() < 0.01, "{peak}");
     }
 
-    /// A line speeding up at 2 m/s² and that acceleration falling at 8 m/s³ (above the
-    /// jerk limit): the stop never runs faster than the plan, and rests.
+    /// Time into the stop at which λ first falls below `lambda`, s.
+    fn below(samples: &[[f64; 5]], lambda: f64) -> f64 {
+        samples
+            .iter()
+            .find(|s| s[2] < lambda)
+            .map_or(f64::INFINITY, |s| s[0])
+    }
+
+    /// Plans whose own jerk is above the limit (5 and 8 m/s³ against the 4.5 allowed), along
+    /// the motion and against it: the stop brakes at once, never runs faster than the plan,
+    /// and rests soon. (Before the release needed a positive λ̈, a plan coming to rest at
+    /// 5 m/s³ "released" at its first step and crept on at 98 % of its speed for a minute.)
     #[test]
-    fn a_plan_whose_own_jerk_is_above_the_limit_is_never_outrun() {
-        let path = |t: f64| {
+    fn a_plan_whose_own_jerk_is_above_the_limit_is_stopped_soon_and_never_outrun() {
+        // Coming to rest at 5 m/s³: 0.6 s of plan left, then at rest.
+        let left = 0.6;
+        let to_rest = move |t: f64| {
+            let r = (left - t).max(0.0);
             [
-                Vector3::new(5.0 + 2.0 * t - 4.0 * t * t, 0.0, 0.0),
-                Vector3::new(2.0 - 8.0 * t, 0.0, 0.0),
-                Vector3::new(-8.0, 0.0, 0.0),
+                Vector3::new(2.5 * r * r, 0.0, 0.0),
+                Vector3::new(-5.0 * r, 0.0, 0.0),
+                Vector3::new(if r > 0.0 { 5.0 } else { 0.0 }, 0.0, 0.0),
             ]
         };
-        let (_, samples) = fly(path, 0.0);
-        assert!(samples.iter().all(|s| s[2] <= 1.0 && s[3] <= 0.0));
+        // Speeding up at 5 m/s³ from 3 m/s (the jerk along the motion).
+        let speeding_up = |t: f64| {
+            [
+                Vector3::new(3.0 + 2.5 * t * t, 0.0, 0.0),
+                Vector3::new(5.0 * t, 0.0, 0.0),
+                Vector3::new(5.0, 0.0, 0.0),
+            ]
+        };
+        // The speed swinging 6 ± 0.5 m/s at 0.64 Hz: accelerating at 2 m/s², that falling at
+        // up to 8 m/s³ (the jerk against the motion).
+        let easing_off = |t: f64| {
+            let (s, c) = (4.0 * t).sin_cos();
+            [
+                Vector3::new(6.0 + 0.5 * s, 0.0, 0.0),
+                Vector3::new(2.0 * c, 0.0, 0.0),
+                Vector3::new(-8.0 * s, 0.0, 0.0),
+            ]
+        };
+        // (name, path, braking below 0.99 of the plan's speed by (s), at rest by (s)). Easing
+        // off, the plan's own 8 m/s³ against the motion leaves the braking 3 % of it: a
+        // slow start, as the ramp's check allows too.
+        let cases: [(&str, &dyn Fn(f64) -> PathDerivatives, f64, f64); 3] = [
+            ("to rest", &to_rest, 0.3, 1.0),
+            ("speeding up", &speeding_up, 0.3, 3.0),
+            ("easing off", &easing_off, 0.7, 4.0),
+        ];
+        for (name, path, brakes_s, most_s) in cases {
+            let (rest, samples) = fly(path, 0.0);
+            assert!(samples.iter().all(|s| s[2] <= 1.0 && s[3] <= 0.0), "{name}");
+            let braking = below(&samples, 0.99);
+            assert!(braking < brakes_s, "{name}: braking only after {braking} s");
+            assert!(rest < most_s, "{name}: at rest after {rest} s");
+        }
+    }
+
+    /// From λ̇ > 0 (not how the follower starts it) λ̇ is turned round at the jerk limit, not
+    /// in one step.
+    #[test]
+    fn a_rising_scale_is_turned_round_at_the_jerk_limit() {
+        let path = line(8.0);
+        let mut stop = PathStop::new(0.0, 0.8, 0.5, LIMITS, &path(0.0));
+        let mut last = stop.at(0.0);
+        for k in 1..=8000 {
+            let t = k as f64 * 1e-3;
+            stop.advance(t, &path);
+            let now = stop.at(t);
+            if stop.rest_s().is_some_and(|r| t >= r) {
+                break;
+            }
+            assert!(
+                (now[3] * 8.0).abs() <= LIMITS.jerk_mps3 + 1e-6,
+                "jerk {} at {t}",
+                now[3] * 8.0
+            );
+            last = now;
+        }
+        assert!(stop.rest_s().is_some(), "{last:?}");
     }
 
     #[test]

@@ -613,7 +613,8 @@ impl Trajectory for PathStopped<'_> {
 
 /// The plan time (s) the [`PathStop`] from `start_s` covers, when `trajectory` flown through
 /// it keeps the bounds of [`ramp_keeps_limits`] and every limit of `dynamics`' vehicle
-/// (checked every `step_s`, and just inside its end); `None` when it does not (or does not
+/// (checked every `step_s`, the jerk also inside each of the stop's steps and just inside
+/// its end); `None` when it does not (or does not
 /// rest within [`MAX_PATH_STOP_S`]). `path` gives the derivatives of the path the follower
 /// flies, on which the stop decides.
 pub fn path_stop_keeps_limits(
@@ -629,9 +630,15 @@ pub fn path_stop_keeps_limits(
     };
     let rest = stopped.duration();
     let e = 1e-9 * rest.max(1.0);
+    // The jerk inside every step of the stop too (λ̈ steps between them), not only every
+    // `step_s`.
+    let steps = (rest / PATH_STOP_STEP_S).ceil() as usize;
+    let inside = (0..steps).map(|k| ((k as f64 + 0.5) * PATH_STOP_STEP_S).min(rest));
     let (h, v) = peak_jerk_at(
         &stopped,
-        times(0.0, rest, step_s).chain([(rest - e).max(0.0)]),
+        times(0.0, rest, step_s)
+            .chain(inside)
+            .chain([(rest - e).max(0.0)]),
     );
     let covered = stopped.covered_s();
     let keeps = scaled_keeps_limits(
