@@ -372,19 +372,25 @@ impl Trajectory for Ramped<'_> {
     fn state(&self, t: f64) -> CameraState {
         let t = t.clamp(0.0, self.length_s);
         let tau = ramp_plan_time(self.kind, self.shape, self.start_s, self.length_s, t);
-        let inner_t = tau[0].clamp(0.0, self.inner.duration());
-        let s = self.inner.state(inner_t);
-        // Outside the inner trajectory's span the camera is at rest there.
-        let tau = if inner_t == tau[0] {
-            tau
-        } else {
-            [tau[0], 0.0, 0.0, 0.0, 0.0]
-        };
-        CameraState {
-            t,
-            from: chain::compose(&s.from, &tau),
-            at: chain::compose(&s.at, &tau),
-        }
+        scaled_state(self.inner, t, tau)
+    }
+}
+
+/// The camera at time `t` (s) of `inner` flown through a time scale at plan time and
+/// derivatives `tau` (`[τ, τ̇, τ̈, τ⃛, τ⁗]`), by the chain rule; outside the inner
+/// trajectory's span the camera is at rest at its end.
+fn scaled_state(inner: &dyn Trajectory, t: f64, tau: [f64; 5]) -> CameraState {
+    let inner_t = tau[0].clamp(0.0, inner.duration());
+    let s = inner.state(inner_t);
+    let tau = if inner_t == tau[0] {
+        tau
+    } else {
+        [tau[0], 0.0, 0.0, 0.0, 0.0]
+    };
+    CameraState {
+        t,
+        from: chain::compose(&s.from, &tau),
+        at: chain::compose(&s.at, &tau),
     }
 }
 
@@ -595,19 +601,7 @@ impl Trajectory for PathStopped<'_> {
         let t = t.clamp(0.0, self.rest_s);
         let [covered, l, ld, ldd] = self.scale_at(t);
         let start = self.steps[0].start_tau();
-        let tau = [start + covered, l, ld, ldd, 0.0];
-        let inner_t = tau[0].clamp(0.0, self.inner.duration());
-        let s = self.inner.state(inner_t);
-        let tau = if inner_t == tau[0] {
-            tau
-        } else {
-            [tau[0], 0.0, 0.0, 0.0, 0.0]
-        };
-        CameraState {
-            t,
-            from: chain::compose(&s.from, &tau),
-            at: chain::compose(&s.at, &tau),
-        }
+        scaled_state(self.inner, t, [start + covered, l, ld, ldd, 0.0])
     }
 }
 
