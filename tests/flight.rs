@@ -245,14 +245,15 @@ fn a_signed_full_stop_rests_on_the_path_holds_through_api_resume_and_resume_fini
 }
 
 /// `flightd demo --fly` of the example orbit with a signed FULL_STOP 4 s in (its tight part:
-/// the centripetal acceleration takes up to 4.9 of the 5.66 m/s² the tilt allows) and 8 s
-/// in (its gentle part), both at once: each rests on the path, within 1.25 × the shortest
-/// stop the vehicle's limits allow along the path from the state the datagram found it in
+/// the centripetal acceleration takes up to 4.9 of the 5.66 m/s² the tilt allows), 8 s in
+/// (its gentle part) and 16 s in (while the plan speeds up at 4 m/s² out of its mid-orbit
+/// rest), all at once: each rests on the path, within 1.25 × the shortest stop the
+/// vehicle's limits allow along the path from the state the datagram found it in
 /// (`stop_bound::shortest_stop_along`), and the RESUME finishes the shot.
 fn a_full_stop_on_the_orbit_is_within_a_quarter_of_the_shortest_along_its_path() {
     let orbit = example("tower-orbit.json");
     let reports: Vec<serde_json::Value> = std::thread::scope(|scope| {
-        let runs: Vec<_> = ["4", "8"]
+        let runs: Vec<_> = ["4", "8", "16"]
             .map(|at| {
                 let orbit = &orbit;
                 scope.spawn(move || demo_fly(orbit, &["--stop-at", at]))
@@ -261,7 +262,7 @@ fn a_full_stop_on_the_orbit_is_within_a_quarter_of_the_shortest_along_its_path()
             .collect();
         runs.into_iter().map(|r| r.join().unwrap()).collect()
     });
-    for (at, r) in ["4", "8"].iter().zip(&reports) {
+    for (at, r) in ["4", "8", "16"].iter().zip(&reports) {
         assert_eq!(r["completed"], true, "stop at {at}: {r}");
         let stop = &r["stop"];
         let number = |k: &str| {
@@ -281,8 +282,15 @@ fn a_full_stop_on_the_orbit_is_within_a_quarter_of_the_shortest_along_its_path()
             number("stop_distance_ratio"),
             number("stop_time_s"),
         );
-        assert!(number("speed_at_stop_mps") > 8.0, "stop at {at}: {r}");
+        assert!(number("speed_at_stop_mps") > 6.0, "stop at {at}: {r}");
         assert!(ratio <= 1.25, "stop at {at}: {ratio}: {r}");
+        // The yardstick itself: the bound takes ArduCopter's limits as exact, the simulated
+        // vehicle is held to them only approximately (0.998 measured at 16 s), but a bound
+        // far above what was flown would be a broken bound, not a good stop.
+        assert!(
+            ratio > 0.9,
+            "stop at {at}: {ratio}: the bound is above the flown stop: {r}"
+        );
         assert!(to_path < 0.3, "stop at {at}: {to_path} m off the path: {r}");
     }
 }
