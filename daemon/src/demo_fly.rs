@@ -327,7 +327,7 @@ fn measure_stop(
     let along = (plan_speed > 0.0)
         .then(|| {
             stop_bound::shortest_stop_along(
-                |t| path_derivatives(path, t),
+                |t| path.derivatives(t),
                 tau0,
                 v0 / plan_speed,
                 stop_bound::StopLimits {
@@ -354,21 +354,6 @@ fn measure_stop(
         "shortest_stop_along_path_unmet_s": along.map(|a| a.unmet_s),
         "stop_distance_ratio_along_path": along.map(|a| ratio(a.distance_m)),
     }))
-}
-
-/// The path's derivatives in plan time at `t` (s) for [`stop_bound::shortest_stop_along`]:
-/// velocity and acceleration from the path, the jerk by central differences of the
-/// acceleration (±5 ms, inside the path).
-fn path_derivatives(path: &FlightPath, t: f64) -> stop_bound::PathDerivatives {
-    let v3 = nalgebra::Vector3::from;
-    let p = path.at(t);
-    let (lo, hi) = ((t - 5e-3).max(0.0), (t + 5e-3).min(path.duration_s()));
-    let jerk = if hi > lo {
-        (v3(path.at(hi).acceleration_mps2) - v3(path.at(lo).acceleration_mps2)) / (hi - lo)
-    } else {
-        nalgebra::Vector3::zeros()
-    };
-    [v3(p.velocity_mps), v3(p.acceleration_mps2), jerk]
 }
 
 /// A client of the daemon's API.

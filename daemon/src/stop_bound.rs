@@ -11,8 +11,12 @@
 //!   the jerk, so a vehicle that stays on its path cannot reach the straight-line bound.
 //!
 //! Measurement code for the demo, not the flight path: it allocates and takes milliseconds.
+//! It shares with the flown stop (`planner_core::path_stop`) only the root-finding of
+//! [`interval`]: its rule (full limits, 1 ms steps, the release found by bisection) is its own,
+//! so that the yardstick is not the thing it measures.
 
-use nalgebra::Vector3;
+pub use planner_core::path_stop::PathDerivatives;
+use planner_core::path_stop::interval;
 
 /// The shortest distance a vehicle moving at `v` (m/s) needs to stop with its
 /// acceleration at most `a` (m/s²) and its jerk at most `j` (m/s³): the jerk-limited
@@ -69,10 +73,6 @@ pub fn shortest_stop_from_m(v: f64, a0: f64, a: f64, j: f64) -> f64 {
     let v2 = v1 - peak * hold;
     (phase(v, a0, -j, t1) + phase(v1, -peak, 0.0, hold) + phase(v2, -peak, j, t3)).max(0.0)
 }
-
-/// The path's derivatives with respect to plan time at one plan time: `[p′, p″, p‴]`
-/// (m/s, m/s², m/s³).
-pub type PathDerivatives = [Vector3<f64>; 3];
 
 /// The limits of [`shortest_stop_along`].
 #[derive(Clone, Copy, Debug)]
@@ -293,24 +293,10 @@ fn lowest_lambda_d(d: &PathDerivatives, l: f64, accel: f64) -> Option<f64> {
     .map(|r| r.0)
 }
 
-/// The x with |c + x·p| ≤ `bound` given |p|² = `pp`, c·p = `cp`, |c|² = `cc`: the roots of
-/// pp·x² + 2cp·x + cc − bound² ≤ 0. All x (as ±∞) when p vanishes and |c| ≤ bound.
-fn interval(pp: f64, cp: f64, cc: f64, bound: f64) -> Option<(f64, f64)> {
-    let rest = cc - bound * bound;
-    if pp < 1e-12 {
-        return (rest <= 0.0).then_some((f64::NEG_INFINITY, f64::INFINITY));
-    }
-    let disc = cp * cp - pp * rest;
-    if disc < 0.0 {
-        return None;
-    }
-    let r = disc.sqrt();
-    Some(((-cp - r) / pp, (-cp + r) / pp))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use nalgebra::Vector3;
 
     #[test]
     fn the_shortest_stop_is_the_jerk_limited_time_optimal_one() {

@@ -293,12 +293,10 @@ impl FlightPath {
     /// of the table entry of the gap holding `t` (a resume is always the septic). No
     /// allocation.
     pub fn ramp(&self, kind: RampKind, t: f64) -> (RampShape, f64) {
-        let n = self.ramps.len();
-        if n == 0 {
+        let Some(r) = self.entry(t) else {
             let longest = time_scale::RAMP_LENGTHS_S[time_scale::RAMP_LENGTHS_S.len() - 1];
             return (RampShape::Septic, longest);
-        }
-        let r = &self.ramps[((t.max(0.0) / RAMP_GRID_S) as usize).min(n - 1)];
+        };
         match kind {
             RampKind::Stop => (r.stop_shape, r.stop_s),
             RampKind::Resume => (RampShape::Septic, r.resume_s),
@@ -309,13 +307,17 @@ impl FlightPath {
     /// table's entry for it says so (`None`: take the stop ramp), keeping `limits`'
     /// [`RampLimits::path_stop`] share. No allocation.
     pub fn path_stop(&self, tau: f64, limits: &time_scale::RampLimits) -> Option<PathStop> {
-        let n = self.ramps.len();
-        let entry = self
-            .ramps
-            .get(((tau.max(0.0) / RAMP_GRID_S) as usize).min(n.max(1) - 1))?;
-        entry
+        self.entry(tau)?
             .path_stop
             .then(|| PathStop::new(tau, 1.0, 0.0, limits.path_stop(), &self.derivatives(tau)))
+    }
+
+    /// The ramp table's entry of the gap holding plan time `t` (s; the last past the end),
+    /// `None` for an empty table.
+    fn entry(&self, t: f64) -> Option<&RampEntry> {
+        let last = self.ramps.len().checked_sub(1)?;
+        self.ramps
+            .get(((t.max(0.0) / RAMP_GRID_S) as usize).min(last))
     }
 
     /// `[p′, p″, p‴]` at plan time `t` (s): the velocity and acceleration of [`FlightPath::at`],

@@ -282,8 +282,9 @@ fn lowest_rate(d: &PathDerivatives, l: f64, limits: &PathStopLimits) -> f64 {
 }
 
 /// The x with |c + x·p| ≤ `bound`, given |p|² = `pp`, c·p = `cp`, |c|² = `cc`: between the
-/// roots of pp·x² + 2cp·x + cc − bound². All x (±∞) when p vanishes and |c| ≤ bound.
-fn interval(pp: f64, cp: f64, cc: f64, bound: f64) -> Option<(f64, f64)> {
+/// roots of pp·x² + 2cp·x + cc − bound². All x (±∞) when p vanishes and |c| ≤ bound;
+/// `None` when no x keeps it.
+pub fn interval(pp: f64, cp: f64, cc: f64, bound: f64) -> Option<(f64, f64)> {
     let rest = cc - bound * bound;
     if pp < 1e-12 {
         return (rest <= 0.0).then_some((f64::NEG_INFINITY, f64::INFINITY));
