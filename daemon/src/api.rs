@@ -808,10 +808,18 @@ async fn start_flight(
             mission: plan.name.clone(),
             kind,
             feasible: plan.details.get("feasible").and_then(Value::as_bool) == Some(true),
-            framing: plan
-                .details
-                .get("framing")
-                .and_then(|f| serde_json::from_value(f.clone()).ok()),
+            // Absent or null: no warning. Present but unreadable: refused, never flown as if
+            // there were none.
+            framing: match plan.details.get("framing") {
+                None | Some(Value::Null) => None,
+                Some(f) => Some(serde_json::from_value(f.clone()).map_err(|e| {
+                    ApiError::new(
+                        StatusCode::CONFLICT,
+                        "plan",
+                        format!("the plan's framing warning does not read ({e}): plan the mission again"),
+                    )
+                })?),
+            },
             accept_framing_warning: req.accept_framing_warning,
             path,
             vehicle,

@@ -487,13 +487,15 @@ impl Jobs {
         details.insert("feasible".into(), feasible.into());
         // Where the camera would look past the gimbal's range (flyable, the gimbal held at
         // its stop): the start request must accept it.
-        let framing = serde_json::from_slice::<serde_json::Value>(bytes)
-            .ok()
-            .and_then(|r| crate::flight::FramingWarning::of_report(&r));
-        details.insert(
-            "framing".into(),
-            serde_json::to_value(framing).expect("a framing warning serialises"),
-        );
+        // A report that does not parse (a bug: it is the planner's own JSON) must not make
+        // the plan look free of a warning: its reason is stored instead, which the start
+        // request refuses as unreadable.
+        let framing = match serde_json::from_slice::<serde_json::Value>(bytes) {
+            Ok(report) => serde_json::to_value(crate::flight::FramingWarning::of_report(&report))
+                .expect("a framing warning serialises"),
+            Err(e) => format!("the plan report does not parse: {e}").into(),
+        };
+        details.insert("framing".into(), framing);
         if let Some(k) = spec.mission.details.get("kind") {
             details.insert("kind".into(), k.clone());
         }
