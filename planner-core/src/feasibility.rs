@@ -412,11 +412,11 @@ impl FeasibilityReport {
 
     /// The broken intervals of one quantity (vehicle or framing), in time order.
     pub fn violations_of(&self, q: Quantity) -> impl Iterator<Item = &Violation> {
-        let list: Box<dyn Iterator<Item = &Violation>> = match q.kind() {
-            LimitKind::Vehicle => Box::new(self.violations.iter()),
-            LimitKind::Framing => Box::new(self.framing.iter().map(|f| &f.interval)),
-        };
-        list.filter(move |v| v.quantity == q)
+        // Each quantity is in one of the two lists only.
+        self.violations
+            .iter()
+            .chain(self.framing.iter().map(|f| &f.interval))
+            .filter(move |v| v.quantity == q)
     }
 
     /// Every limit holds, the vehicle's and the framing's.
