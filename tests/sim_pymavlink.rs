@@ -66,7 +66,7 @@ fn pymavlink_commands_the_sim_and_decodes_its_telemetry() {
     let ready = rx
         .recv_timeout(Duration::from_secs(30))
         .expect("the sim prints ready");
-    assert_eq!(ready.trim(), "ready");
+    assert_eq!(ready.trim(), format!("ready udp://127.0.0.1:{port}"));
 
     let script = concat!(
         env!("CARGO_MANIFEST_DIR"),

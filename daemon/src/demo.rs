@@ -146,20 +146,13 @@ impl Proc {
     }
 }
 
-/// A free UDP port on localhost for the sim.
-fn free_udp_port() -> Result<u16, String> {
-    std::net::UdpSocket::bind("127.0.0.1:0")
-        .and_then(|s| s.local_addr())
-        .map(|a| a.port())
-        .map_err(|e| format!("no free UDP port: {e}"))
-}
-
-/// Waits for a line on a child's stdout that `pick` accepts, for up to `limit`.
-fn wait_for_line(
+/// Waits for a line on a child's stdout that `pick` accepts, for up to `limit`; `pick` sees
+/// every line until then, so it can keep what earlier lines said.
+fn wait_for_line<T: Send + 'static>(
     out: std::process::ChildStdout,
     limit: Duration,
-    pick: fn(&str) -> Option<String>,
-) -> Result<String, String> {
+    mut pick: impl FnMut(&str) -> Option<T> + Send + 'static,
+) -> Result<T, String> {
     let (tx, rx) = std::sync::mpsc::channel();
     std::thread::spawn(move || {
         let mut sent = false;
@@ -251,12 +244,12 @@ fn run_in(args: &DemoArgs, dir: &Path) -> Result<bool, String> {
 
     let examples = load_examples(&dir.join("store"))?;
     let config = dir.join("flightd.toml");
-    // The safety channel on a free localhost port, its key created by the daemon.
-    let safety: std::net::SocketAddr = ([127, 0, 0, 1], free_udp_port()?).into();
+    // The safety channel on a free localhost port (the daemon binds port 0 and prints the
+    // one it took), its key created by the daemon.
     std::fs::write(
         &config,
         format!(
-            "# Written by flightd demo.\n[store]\ndir = \"store\"\n\n[api]\nbind = \"{}\"\ntoken_file = \"token\"\n\n[link]\ninstance = \"{instance}\"\n\n[safety]\nbind = \"{safety}\"\nkey_file = \"safety.key\"\nstate_file = \"safety.state\"\n",
+            "# Written by flightd demo.\n[store]\ndir = \"store\"\n\n[api]\nbind = \"{}\"\ntoken_file = \"token\"\n\n[link]\ninstance = \"{instance}\"\n\n[safety]\nbind = \"127.0.0.1:0\"\nkey_file = \"safety.key\"\nstate_file = \"safety.state\"\n",
             args.serve
         ),
     )
@@ -273,7 +266,8 @@ fn run_in(args: &DemoArgs, dir: &Path) -> Result<bool, String> {
     let mut sim_args = vec![
         "sim".to_string(),
         "--mavlink".into(),
-        format!("udpin:127.0.0.1:{}", free_udp_port()?),
+        // Port 0: the sim takes a free port and names it on its `ready` line.
+        "udpin:127.0.0.1:0".into(),
         "--home".into(),
         format!("{},{},{}", home.lat_deg, home.lon_deg, home.alt_m),
     ];
@@ -283,21 +277,8 @@ fn run_in(args: &DemoArgs, dir: &Path) -> Result<bool, String> {
     if let Some(w) = &args.wind {
         sim_args.extend(["--wind".into(), w.clone()]);
     }
-    let sim_port: u16 = sim_args[2]
-        .rsplit(':')
-        .next()
-        .and_then(|p| p.parse().ok())
-        .ok_or("the sim's port")?;
-    // With --stops, the link talks to the sim through the wire tap.
-    let tap = if args.stops > 1 {
-        Some(crate::wire_tap::WireTap::start(
-            ([127, 0, 0, 1], sim_port).into(),
-        )?)
-    } else {
-        None
-    };
-    let port = tap.as_ref().map_or(sim_port, |t| t.addr.port());
     let mut procs: Vec<Proc> = Vec::new();
+    let mut tap = None;
     let started = (|| {
         let mut sim = Proc::spawn(
             "sim",
@@ -308,10 +289,15 @@ fn run_in(args: &DemoArgs, dir: &Path) -> Result<bool, String> {
         )?;
         let out = sim.child.stdout.take().expect("piped");
         procs.push(sim);
-        wait_for_line(out, Duration::from_secs(20), |l| {
-            (l.trim() == "ready").then(String::new)
+        let sim_addr: std::net::SocketAddr = wait_for_line(out, Duration::from_secs(20), |l| {
+            l.trim().strip_prefix("ready udp://")?.parse().ok()
         })
         .map_err(|e| format!("sim: {e}"))?;
+        // With --stops, the link talks to the sim through the wire tap.
+        if args.stops > 1 {
+            tap = Some(crate::wire_tap::WireTap::start(sim_addr)?);
+        }
+        let port = tap.as_ref().map_or(sim_addr.port(), |t| t.addr.port());
         procs.push(Proc::spawn(
             "link",
             Command::new(&exe)
@@ -335,14 +321,20 @@ fn run_in(args: &DemoArgs, dir: &Path) -> Result<bool, String> {
         )?;
         let out = daemon.child.stdout.take().expect("piped");
         procs.push(daemon);
-        wait_for_line(out, Duration::from_secs(20), |l| {
-            l.strip_prefix("flightd daemon: listening on ")
-                .map(str::to_string)
+        // The daemon names its safety channel before its API.
+        let mut safety = None;
+        wait_for_line(out, Duration::from_secs(20), move |l| {
+            if let Some(a) = l.strip_prefix("flightd daemon: safety channel on udp://") {
+                safety = a.trim().parse::<std::net::SocketAddr>().ok();
+            }
+            let url = l.strip_prefix("flightd daemon: listening on ")?;
+            Some(safety.map(|s| (url.to_string(), s)))
         })
-        .map_err(|e| format!("daemon: {e}"))
+        .map_err(|e| format!("daemon: {e}"))?
+        .ok_or_else(|| "daemon: no safety channel line before its API's".to_string())
     })();
-    let url = match started {
-        Ok(url) => url,
+    let (url, safety) = match started {
+        Ok(started) => started,
         Err(e) => {
             for p in procs.iter_mut().rev() {
                 p.stop(Duration::from_secs(12));

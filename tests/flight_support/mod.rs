@@ -34,14 +34,6 @@ pub struct Stack {
     pub truth: PathBuf,
 }
 
-fn free_udp_port() -> u16 {
-    std::net::UdpSocket::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
 impl Stack {
     /// Starts the three with the sim at `home` (extra sim arguments `sim_extra`) and the
     /// daemon's config `extra` appended.
@@ -49,14 +41,14 @@ impl Stack {
         let dir = test_dir(test);
         let instance = format!("tf{}{test}", std::process::id());
         let truth = dir.join("truth.jsonl");
-        let port = free_udp_port();
         let mut args = vec!["--truth-log", truth.to_str().unwrap()];
         args.extend_from_slice(sim_extra);
         let sim = SimConsole::spawn(
-            port,
+            0,
             &format!("{},{},{}", home.lat_deg, home.lon_deg, home.alt_m),
             &args,
         );
+        let port = sim.port;
         let link = Guard(
             flightd()
                 .args([

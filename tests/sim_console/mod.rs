@@ -22,6 +22,8 @@ impl Drop for Guard {
 
 /// A running `flightd sim` and its console.
 pub struct SimConsole {
+    /// The UDP port it listens on (the one it was given, or the free one it took for 0).
+    pub port: u16,
     pub guard: Guard,
     stdin: ChildStdin,
     lines: Receiver<String>,
@@ -29,7 +31,8 @@ pub struct SimConsole {
 
 impl SimConsole {
     /// Starts `flightd sim --mavlink udpin:127.0.0.1:PORT --home HOME EXTRA…` and waits for
-    /// its `ready` line. `home` is `LAT,LON,ALT`.
+    /// its `ready` line. `home` is `LAT,LON,ALT`; port 0 lets the sim take a free port
+    /// (no race with other tests for one picked in advance).
     pub fn spawn(port: u16, home: &str, extra: &[&str]) -> SimConsole {
         let mut child = Command::new(env!("CARGO_BIN_EXE_flightd"))
             .args([
@@ -56,8 +59,13 @@ impl SimConsole {
             }
         });
         let ready = rx.recv_timeout(DEADLINE).expect("sim prints ready");
-        assert_eq!(ready.trim(), "ready");
+        let port = ready
+            .trim()
+            .strip_prefix("ready udp://127.0.0.1:")
+            .and_then(|p| p.parse().ok())
+            .unwrap_or_else(|| panic!("not a ready line: {ready}"));
         SimConsole {
+            port,
             guard: Guard(child),
             stdin,
             lines: rx,

@@ -8,8 +8,9 @@
 //! [`mavlink_server`] (the UDP endpoint), [`faults`] (loss, freeze, the stdin console),
 //! [`truth_log`]. [`run`] is the real-time loop of the `flightd sim` process.
 //!
-//! The process prints `ready` on stdout once it listens, and afterwards only the JSON
-//! answers to the `status` console command; logs go to stderr.
+//! The process prints `ready udp://IP:PORT` on stdout once it listens (the address it
+//! bound, so a caller can ask for port 0), and afterwards only the answers to its console
+//! commands; logs go to stderr.
 
 pub mod autopilot;
 pub mod battery;
@@ -299,7 +300,7 @@ pub fn run(config: SimConfig) -> Result<(), SimError> {
         .map_err(SimError::Stdout)?;
     {
         let mut out = io::stdout().lock();
-        writeln!(out, "ready")
+        writeln!(out, "ready udp://{local}")
             .and_then(|_| out.flush())
             .map_err(SimError::Stdout)?;
     }
