@@ -263,36 +263,44 @@ fn a_full_stop_on_the_orbit_is_within_a_quarter_of_the_shortest_along_its_path()
         runs.into_iter().map(|r| r.join().unwrap()).collect()
     });
     for (at, r) in ["4", "8", "16"].iter().zip(&reports) {
-        assert_eq!(r["completed"], true, "stop at {at}: {r}");
-        let stop = &r["stop"];
-        let number = |k: &str| {
-            stop[k]
-                .as_f64()
-                .unwrap_or_else(|| panic!("stop at {at}: no {k}: {r}"))
-        };
-        let ratio = number("stop_distance_ratio_along_path");
-        let to_path = number("stopped_distance_to_path_m");
-        eprintln!(
-            "stop at {at}: {:.2} m from {:.2} m/s, {ratio:.3} × the shortest along the path \
-             ({:.2} m, {:.2} s; {:.3} × the straight-line bound), in {:.2} s, {to_path:.3} m off",
-            number("stop_distance_m"),
-            number("speed_at_stop_mps"),
-            number("shortest_stop_along_path_m"),
-            number("shortest_stop_along_path_s"),
-            number("stop_distance_ratio"),
-            number("stop_time_s"),
-        );
-        assert!(number("speed_at_stop_mps") > 6.0, "stop at {at}: {r}");
-        assert!(ratio <= 1.25, "stop at {at}: {ratio}: {r}");
-        // The yardstick itself: the bound takes ArduCopter's limits as exact, the simulated
-        // vehicle is held to them only approximately (0.998 measured at 16 s), but a bound
-        // far above what was flown would be a broken bound, not a good stop.
-        assert!(
-            ratio > 0.9,
-            "stop at {at}: {ratio}: the bound is above the flown stop: {r}"
-        );
-        assert!(to_path < 0.3, "stop at {at}: {to_path} m off the path: {r}");
+        check_full_stop(&format!("stop at {at}"), r, 6.0);
     }
+}
+
+/// The full stop of a `flightd demo --fly --stop-at` report `r`: from faster than
+/// `min_speed` m/s, within 1.25 × the shortest stop along the path from the vehicle's
+/// state (and not far below it: a broken yardstick), at rest less than 0.3 m from the
+/// path, and the flight completed after the RESUME.
+fn check_full_stop(what: &str, r: &serde_json::Value, min_speed: f64) {
+    assert_eq!(r["completed"], true, "{what}: {r}");
+    let stop = &r["stop"];
+    let number = |k: &str| {
+        stop[k]
+            .as_f64()
+            .unwrap_or_else(|| panic!("{what}: no {k}: {r}"))
+    };
+    let ratio = number("stop_distance_ratio_along_path");
+    let to_path = number("stopped_distance_to_path_m");
+    eprintln!(
+        "{what}: {:.2} m from {:.2} m/s, {ratio:.3} × the shortest along the path \
+         ({:.2} m, {:.2} s; {:.3} × the straight-line bound), in {:.2} s, {to_path:.3} m off",
+        number("stop_distance_m"),
+        number("speed_at_stop_mps"),
+        number("shortest_stop_along_path_m"),
+        number("shortest_stop_along_path_s"),
+        number("stop_distance_ratio"),
+        number("stop_time_s"),
+    );
+    assert!(number("speed_at_stop_mps") > min_speed, "{what}: {r}");
+    assert!(ratio <= 1.25, "{what}: {ratio}: {r}");
+    // The yardstick itself: the bound takes ArduCopter's limits as exact, the simulated
+    // vehicle is held to them only approximately (0.998 measured at 16 s), but a bound far
+    // above what was flown would be a broken bound, not a good stop.
+    assert!(
+        ratio > 0.9,
+        "{what}: {ratio}: the bound is above the flown stop: {r}"
+    );
+    assert!(to_path < 0.3, "{what}: {to_path} m off the path: {r}");
 }
 
 fn a_pilot_mode_change_mid_flight_aborts_the_flight() {
@@ -543,13 +551,16 @@ impl Watcher {
     }
 }
 
-fn the_example_scan_is_flown_with_every_image_captured_and_its_coverage_kept() {
+/// The example scan flown with a signed FULL_STOP 30 s in (at 1.9 m/s, the plan itself
+/// braking into a rest: the path stop lands that braking too), every planned image
+/// captured after the RESUME, the coverage kept.
+fn the_example_scan_stops_within_a_quarter_of_the_shortest_and_then_captures_every_image() {
     let scene = repo().join("examples/scenes/shed-coarse.obj");
     let r = demo_fly(
         &repo().join("examples/scans/shed-scan.json"),
-        &["--scene", scene.to_str().unwrap()],
+        &["--scene", scene.to_str().unwrap(), "--stop-at", "30"],
     );
-    assert_eq!(r["completed"], true, "{r}");
+    check_full_stop("the scan's stop at 30", &r, 1.5);
     assert_eq!(
         phase_names(&r),
         ["preflight", "takeoff", "transit", "scan", "end"],
@@ -585,7 +596,10 @@ macro_rules! trials {
 fn main() -> std::process::ExitCode {
     let mut args = libtest_mimic::Arguments::from_args();
     args.test_threads.get_or_insert(FLIGHTS_AT_ONCE);
+    // The longest first (the scan flies ≈ 5 min, the tracking eight stacks), so that they
+    // do not start last and run alone.
     let trials = trials![
+        the_example_scan_stops_within_a_quarter_of_the_shortest_and_then_captures_every_image,
         the_example_orbit_and_horus_shots_are_tracked_in_calm_air_and_in_wind,
         a_framing_warning_is_refused_at_preflight_unless_accepted,
         a_pause_rests_on_the_path_holds_and_resume_finishes_the_shot,
@@ -596,7 +610,6 @@ fn main() -> std::process::ExitCode {
         a_lost_autopilot_link_ends_the_flight_in_the_links_brake,
         preflight_refusals_are_named_and_nothing_moves,
         a_killed_daemon_leaves_the_link_holding_and_a_restart_moves_nothing,
-        the_example_scan_is_flown_with_every_image_captured_and_its_coverage_kept,
     ];
     libtest_mimic::run(&args, trials).exit_code()
 }

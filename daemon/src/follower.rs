@@ -571,6 +571,18 @@ mod tests {
         ]
     }
 
+    /// [`legs`] with no path stop in their tables (as where the planner's check refuses
+    /// it): the tests of the ramps themselves.
+    fn ramp_legs() -> Vec<Leg> {
+        let mut legs = legs();
+        for leg in &mut legs {
+            for entry in &mut leg.path.ramps {
+                entry.path_stop = false;
+            }
+        }
+        legs
+    }
+
     fn limits() -> RampLimits {
         RampLimits::for_vehicle(&Vehicle::preset("iris-plus").unwrap())
     }
@@ -652,7 +664,7 @@ mod tests {
 
     #[test]
     fn a_pause_ramps_down_on_the_path_holds_and_resumes() {
-        let legs = legs();
+        let legs = ramp_legs();
         let path = legs[0].path.clone();
         let mut f = Follower::new(legs, ORIGIN, 1, 0, limits());
         run(&mut f, 0, 3 * S, Target::Fly);
@@ -854,7 +866,7 @@ mod tests {
     /// A stop at `into` s of a resume ramp from a pause 3 s into the transit: the steps of
     /// the resume (1 ms apart) up to the stop, and from it to rest and 1 s beyond.
     fn stop_during_resume(into: f64) -> (Vec<(Setpoint, StepInfo)>, Vec<(Setpoint, StepInfo)>) {
-        let mut f = Follower::new(legs(), ORIGIN, 1, 0, limits());
+        let mut f = Follower::new(ramp_legs(), ORIGIN, 1, 0, limits());
         run(&mut f, 0, 3 * S, Target::Fly);
         run(&mut f, 3 * S, 12 * S, Target::Pause);
         assert_eq!(f.state(), FollowerState::Paused);
@@ -872,7 +884,7 @@ mod tests {
 
     #[test]
     fn a_stop_during_a_resume_slows_at_once_with_the_speed_and_acceleration_continuous() {
-        let legs = legs();
+        let legs = ramp_legs();
         let path = legs[0].path.clone();
         let d = Dynamics::new(&Vehicle::preset("iris-plus").unwrap()).unwrap();
         let a_max = planner_core::vehicle::GRAVITY_MPS2 * d.vehicle().tilt_max_rad.tan();

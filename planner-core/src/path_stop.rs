@@ -19,10 +19,12 @@
 //!   own part likewise), then following that value as it moves; λ̇ never above 0 (λ never
 //!   above where it started);
 //! - **release**: from the step at which landing on rest takes [`RELEASE_SHARE`] of the
-//!   largest λ̈ the jerk limit allows (never while that is not positive), the constant
-//!   λ̈ = λ̇²/2λ that brings λ and λ̇ to 0 together (the time-optimal switching rule of a
-//!   jerk-limited stop, with room left for the limit's change during the release) — or
-//!   at once when another step of braking would take λ through 0, or past
+//!   largest λ̈ the jerk limit allows (never while that is not positive), the landing that
+//!   brings the speed along the path and its rate to 0 together at a constant jerk along
+//!   the path (the time-optimal switching rule of a jerk-limited stop, in the path's own
+//!   terms, so that the plan's own braking or speeding up is landed too; with room left
+//!   for the limit's change during the release), its last step bringing λ and λ̇ to 0
+//!   together — or at once when another step of braking would take λ through 0, or past
 //!   [`MAX_PATH_STOP_S`].
 //!
 //! Continuous λ and λ̇ (so velocity and acceleration), λ̈ stepping between steps (as
@@ -37,13 +39,14 @@ pub type PathDerivatives = [Vector3<f64>; 3];
 /// Step of the integration, s: λ̈ is held over each.
 pub const PATH_STOP_STEP_S: f64 = 2e-3;
 
-/// Share of the largest λ̈ the jerk limit allows at which the release starts: the rest is
-/// room for that limit to change while the release lands at the constant λ̈ it started
-/// with.
+/// Share of the largest jerk along the path the jerk limit allows at which the release
+/// starts: the rest is room for that limit to change while the release lands at the
+/// constant jerk along the path it started with.
 pub const RELEASE_SHARE: f64 = 0.9;
 
-/// Share of the λ̈ the jerk limit allows on a straight line (`J/|p′|`) below which the
-/// release does not take the allowed λ̈ for its capacity ([`PathStop`]'s release rule).
+/// Share of the jerk limit below which the release does not take what the limit allows
+/// for its capacity: it is due at the latest when it needs this share of the limit along
+/// the path ([`PathStop`]'s release rule).
 pub const RELEASE_FLOOR: f64 = 0.5;
 
 /// Longest stop integrated, s: past it the stop releases at once (a stop this long means
@@ -169,34 +172,22 @@ impl PathStop {
             return;
         }
         let (lo, hi) = lambda_dd_range(d, self.l, self.ld, self.limits.jerk_mps3);
-        let landing = if self.ld < 0.0 && self.l > 0.0 {
-            self.ld * self.ld / (2.0 * self.l)
-        } else {
-            0.0
-        };
-        // Release when landing needs RELEASE_SHARE of the largest λ̈ the jerk allows — or of
-        // RELEASE_FLOOR × what it allows on a straight line (J/|p′|), where the plan's own
-        // jerk or the centripetal terms take more of it for the moment: a landing started at
-        // a λ̈ of about 0 would creep on for a minute instead of stopping (it may then ask a
-        // little more jerk than allowed; the planner's check sees it) — when one more step of
-        // braking would take λ through 0, or past MAX_PATH_STOP_S.
-        let straight = if d[0].norm() > 0.0 {
-            (self.limits.jerk_mps3 / d[0].norm()).min(MAX_LAMBDA_DD)
-        } else {
-            MAX_LAMBDA_DD
-        };
-        let release = landing >= RELEASE_SHARE * hi.max(RELEASE_FLOOR * straight)
+        let landing = landing(d, self.l, self.ld, hi, self.limits.jerk_mps3);
+        let release = landing.is_some_and(|(due, _)| due)
             || self.l + self.ld * PATH_STOP_STEP_S <= 0.0
             || start >= MAX_PATH_STOP_S;
         if !self.releasing && self.ld < 0.0 && release {
             self.releasing = true;
         }
         if self.releasing {
-            // λ and λ̇ reach 0 together at constant λ̈ = λ̇²/2λ, after 2λ/(−λ̇) s.
-            self.u = landing;
+            // The last step lands λ itself: λ and λ̇ reach 0 together at constant
+            // λ̈ = λ̇²/2λ, after 2λ/(−λ̇) s (near rest the two landings agree).
             let left = 2.0 * self.l / -self.ld;
             if !(left > PATH_STOP_STEP_S) {
+                self.u = lambda_landing(self.l, self.ld);
                 self.rest_s = Some(start + left.max(0.0));
+            } else {
+                self.u = landing.map_or_else(|| lambda_landing(self.l, self.ld), |(_, u)| u);
             }
             return;
         }
@@ -210,6 +201,64 @@ impl PathStop {
             u
         };
     }
+}
+
+/// Speed along the path (m/s) below which the path stop lands λ itself instead of the
+/// speed along the path: the path barely moves there, and its direction means nothing.
+pub const LANDING_MIN_SPEED_MPS: f64 = 1e-3;
+
+/// The landing on rest from λ, λ̇ where the path's derivatives are `d`, `hi` being the
+/// largest λ̈ (1/s²) the jerk limit `jerk` (m/s³) allows: (whether it is due, its λ̈).
+///
+/// It lands the speed along the path ṡ = |p′|λ and its rate s̈ = (p″·T)λ² + |p′|λ̇
+/// (T = p′/|p′|) together at the constant s⃛ = s̈²/2ṡ — the time-optimal switching rule of
+/// a jerk-limited stop in the path's own terms — and s⃛ = (p‴·T + |p″ × T|²/|p′|)λ³ +
+/// 3(p″·T)λλ̇ + |p′|λ̈ gives its λ̈. It is due when that s⃛ reaches [`RELEASE_SHARE`] of
+/// the largest the jerk limit allows (at λ̈ = `hi`), or of [`RELEASE_FLOOR`] × `jerk` where
+/// the plan's own jerk or the centripetal terms take more of it for the moment: a landing
+/// started at about no jerk would creep on for a minute instead of stopping (it may then
+/// ask a little more jerk than allowed; the planner's check sees it).
+///
+/// Where the plan itself brakes or speeds up (p″·T ≠ 0, p‴ ≠ 0) a landing of λ alone
+/// (λ̈ = λ̇²/2λ, λ and λ̇ to 0 together) lands the wrong motion: the plan's own jerk adds
+/// to its λ̈'s (the example scan braking into a rest: 5.9 m/s³ against 4.4 allowed). Where
+/// the path barely moves (below [`LANDING_MIN_SPEED_MPS`]) it is that landing of λ, due
+/// at [`RELEASE_SHARE`] of `hi` or of [`MAX_LAMBDA_DD`]. `None` while λ̇ ≥ 0 or the speed
+/// along the path is not falling: no landing starts there.
+fn landing(d: &PathDerivatives, l: f64, ld: f64, hi: f64, jerk: f64) -> Option<(bool, f64)> {
+    if l <= 0.0 || ld >= 0.0 {
+        return None;
+    }
+    let [p1, p2, p3] = d;
+    let v = p1.norm();
+    if v < LANDING_MIN_SPEED_MPS {
+        let u = lambda_landing(l, ld);
+        return Some((
+            u >= RELEASE_SHARE * hi.max(RELEASE_FLOOR * MAX_LAMBDA_DD),
+            u,
+        ));
+    }
+    let t = p1 / v;
+    let a_t = p2.dot(&t);
+    let across = (p2.norm_squared() - a_t * a_t).max(0.0);
+    let (sd, sdd) = (v * l, a_t * l * l + v * ld);
+    if sdd >= 0.0 {
+        return None;
+    }
+    let needed = sdd * sdd / (2.0 * sd);
+    // s⃛ = own + |p′|λ̈.
+    let own = (p3.dot(&t) + across / v) * (l * l * l) + 3.0 * a_t * l * ld;
+    let most = own + v * hi;
+    let due = needed >= RELEASE_SHARE * most.max(RELEASE_FLOOR * jerk);
+    Some((
+        due,
+        ((needed - own) / v).clamp(-MAX_LAMBDA_DD, MAX_LAMBDA_DD),
+    ))
+}
+
+/// The λ̈ (1/s²) that brings λ and λ̇ to 0 together at a constant λ̈: λ̇²/2λ.
+fn lambda_landing(l: f64, ld: f64) -> f64 {
+    if l > 0.0 { ld * ld / (2.0 * l) } else { 0.0 }
 }
 
 /// How far above its own part (`p‴λ³` for the jerk, `p″λ²` for the acceleration) a stop
@@ -522,6 +571,46 @@ mod tests {
             let braking = below(&samples, 0.99);
             assert!(braking < brakes_s, "{name}: braking only after {braking} s");
             assert!(rest < most_s, "{name}: at rest after {rest} s");
+        }
+    }
+
+    /// A plan slowing from 2 to 1.5 m/s over 1 s of plan time on a line (a quintic
+    /// smoothstep: its own braking up to 0.94 m/s², its own jerk up to ±2.9 m/s³),
+    /// stopped from before, inside and after its braking: the total jerk
+    /// `p‴λ³ + 3p″λλ̇ + p′λ̈` and acceleration stay within the limits (the landing of λ
+    /// alone, λ̈ = λ̇²/2λ, takes it past them where the plan's own jerk eases its braking:
+    /// the example scan's refusal).
+    #[test]
+    fn a_plan_braking_on_its_own_is_landed_within_the_jerk() {
+        let slowing = |t: f64| {
+            let u = t.clamp(0.0, 1.0);
+            let w = u * (1.0 - u);
+            [
+                Vector3::new(
+                    2.0 - 0.5 * u * u * u * (10.0 - 15.0 * u + 6.0 * u * u),
+                    0.0,
+                    0.0,
+                ),
+                Vector3::new(-0.5 * 30.0 * w * w, 0.0, 0.0),
+                Vector3::new(-0.5 * 60.0 * w * (1.0 - 2.0 * u), 0.0, 0.0),
+            ]
+        };
+        for k in 0..=12 {
+            let tau0 = -0.2 + 0.1 * k as f64;
+            let (_, samples) = fly(slowing, tau0);
+            for &[t, c, l, ld, ldd] in &samples[..samples.len() - 1] {
+                let [p1, p2, p3] = slowing(tau0 + c);
+                let jerk = p3.x * l * l * l + 3.0 * p2.x * l * ld + p1.x * ldd;
+                let acc = p2.x * l * l + p1.x * ld;
+                assert!(
+                    jerk.abs() <= LIMITS.jerk_mps3 * 1.02,
+                    "from {tau0}: jerk {jerk} at {t}"
+                );
+                assert!(
+                    acc.abs() <= LIMITS.accel_xy_mps2 + 0.02,
+                    "from {tau0}: acceleration {acc} at {t}"
+                );
+            }
         }
     }
 
