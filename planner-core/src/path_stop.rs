@@ -173,23 +173,41 @@ impl PathStop {
         }
         let (lo, hi) = lambda_dd_range(d, self.l, self.ld, self.limits.jerk_mps3);
         let landing = landing(d, self.l, self.ld, hi, self.limits.jerk_mps3);
-        let release = landing.is_some_and(|(due, _)| due)
-            || self.l + self.ld * PATH_STOP_STEP_S <= 0.0
-            || start >= MAX_PATH_STOP_S;
+        // Forced: one more step of braking would take λ through 0, or the stop is too long.
+        let forced = self.l + self.ld * PATH_STOP_STEP_S <= 0.0 || start >= MAX_PATH_STOP_S;
+        let release = landing.is_some_and(|(due, _)| due) || forced;
         if !self.releasing && self.ld < 0.0 && release {
             self.releasing = true;
         }
         if self.releasing {
-            // The last step lands λ itself: λ and λ̇ reach 0 together at constant
-            // λ̈ = λ̇²/2λ, after 2λ/(−λ̇) s (near rest the two landings agree).
-            let left = 2.0 * self.l / -self.ld;
-            if !(left > PATH_STOP_STEP_S) {
-                self.u = lambda_landing(self.l, self.ld);
-                self.rest_s = Some(start + left.max(0.0));
-            } else {
-                self.u = landing.map_or_else(|| lambda_landing(self.l, self.ld), |(_, u)| u);
+            if self.ld < 0.0 {
+                let h = PATH_STOP_STEP_S;
+                // The last step lands λ itself: λ and λ̇ reach 0 together at constant
+                // λ̈ = λ̇²/2λ, after 2λ/(−λ̇) s (near rest the two landings agree).
+                let left = 2.0 * self.l / -self.ld;
+                if left <= h {
+                    self.u = lambda_landing(self.l, self.ld);
+                    self.rest_s = Some(start + left);
+                    return;
+                }
+                // Within the step λ stays ≥ 0 and λ̇ ≤ 0 (where the plan's own braking would
+                // land the speed sooner than λ, λ̇ would turn positive: it stops at 0 and the
+                // stop brakes again at its next step). The bounds are ordered: left > h.
+                let (most_negative, most) = (-2.0 * (self.l + self.ld * h) / (h * h), -self.ld / h);
+                match landing {
+                    Some((_, u)) => {
+                        self.u = u.max(most_negative).min(most);
+                        return;
+                    }
+                    None if forced => {
+                        self.u = lambda_landing(self.l, self.ld);
+                        return;
+                    }
+                    None => {}
+                }
             }
-            return;
+            // λ̇ turned, or the speed along the path no longer falls: brake again.
+            self.releasing = false;
         }
         let floor = lowest_rate(d, self.l, &self.limits);
         let u = ((floor - self.ld) / PATH_STOP_STEP_S).clamp(lo, hi);
@@ -204,8 +222,9 @@ impl PathStop {
 }
 
 /// Speed along the path (m/s) below which the path stop lands λ itself instead of the
-/// speed along the path: the path barely moves there, and its direction means nothing.
-pub const LANDING_MIN_SPEED_MPS: f64 = 1e-3;
+/// speed along the path: the path barely moves there, its direction means little, and the
+/// landing's λ̈ (divided by that speed) would swing at its bounds.
+pub const LANDING_MIN_SPEED_MPS: f64 = 0.05;
 
 /// The landing on rest from λ, λ̇ where the path's derivatives are `d`, `hi` being the
 /// largest λ̈ (1/s²) the jerk limit `jerk` (m/s³) allows: (whether it is due, its λ̈).
@@ -610,6 +629,77 @@ mod tests {
                     acc.abs() <= LIMITS.accel_xy_mps2 + 0.02,
                     "from {tau0}: acceleration {acc} at {t}"
                 );
+            }
+        }
+    }
+
+    /// The speed `v0 (1 − S(τ/D))` of a plan braking from `v0` m/s to rest over `D` s with
+    /// the quintic smoothstep S, and its first two derivatives: (v, v′, v″).
+    fn braking(v0: f64, dur: f64, t: f64) -> (f64, f64, f64) {
+        let u = (t / dur).clamp(0.0, 1.0);
+        let w = u * (1.0 - u);
+        (
+            v0 * (1.0 - u * u * u * (10.0 - 15.0 * u + 6.0 * u * u)),
+            -v0 * 30.0 * w * w / dur,
+            -v0 * 60.0 * w * (1.0 - 2.0 * u) / (dur * dur),
+        )
+    }
+
+    /// Plans braking to rest on their own — on a line from 1.9 m/s over 1.5 s (the example
+    /// scan's), from 3 m/s over 2 s, and on a 5 m arc from 3 m/s over 2 s — stopped from
+    /// 200 starts before, inside and after their braking: λ stays within [0, 1], λ̇ never
+    /// rises above 0, and the stop is at rest only where the vehicle is (its speed just
+    /// before under 1 mm/s). (Landing the speed along the path, λ̇ first turned positive
+    /// where the plan's own braking landed it sooner, and the stop was taken for at rest at
+    /// up to 1.7 m/s: found by the review of that change.)
+    #[test]
+    fn a_plan_braking_to_rest_is_stopped_with_lambda_falling_and_at_rest_for_real() {
+        let line = |v0: f64, dur: f64| {
+            move |t: f64| {
+                let (v, a, j) = braking(v0, dur, t);
+                [
+                    Vector3::new(v, 0.0, 0.0),
+                    Vector3::new(a, 0.0, 0.0),
+                    Vector3::new(j, 0.0, 0.0),
+                ]
+            }
+        };
+        // On a circle of radius r the direction turns by s/r; s is the integral of v.
+        let arc = |r: f64, v0: f64, dur: f64| {
+            move |t: f64| {
+                let u = (t / dur).clamp(0.0, 1.0);
+                let s = v0 * (t.min(dur) - dur * u.powi(4) * (2.5 - 3.0 * u + u * u));
+                let (v, a, j) = braking(v0, dur, t);
+                let (sin, cos) = (s / r).sin_cos();
+                let (tangent, normal) =
+                    (Vector3::new(-sin, cos, 0.0), Vector3::new(-cos, -sin, 0.0));
+                [
+                    tangent * v,
+                    tangent * a + normal * (v * v / r),
+                    tangent * (j - v * v * v / (r * r)) + normal * (3.0 * v * a / r),
+                ]
+            }
+        };
+        let cases: [(&str, Box<dyn Fn(f64) -> PathDerivatives>, f64); 3] = [
+            ("line 1.9 m/s, 1.5 s", Box::new(line(1.9, 1.5)), 1.5),
+            ("line 3 m/s, 2 s", Box::new(line(3.0, 2.0)), 2.0),
+            ("arc 5 m, 3 m/s, 2 s", Box::new(arc(5.0, 3.0, 2.0)), 2.0),
+        ];
+        for (name, path, dur) in &cases {
+            for k in 0..200 {
+                let tau0 = -0.2 + (dur + 0.2) * k as f64 / 199.0;
+                let (rest, samples) = fly(path, tau0);
+                for &[t, _, l, ld, _] in &samples {
+                    assert!((0.0..=1.0).contains(&l), "{name} from {tau0}: λ {l} at {t}");
+                    assert!(ld <= 1e-12, "{name} from {tau0}: λ̇ {ld} at {t}");
+                }
+                let [t, c, l, _, _] = samples[samples.len() - 2];
+                let speed = path(tau0 + c)[0].norm() * l;
+                assert!(
+                    speed < 1e-3,
+                    "{name} from {tau0}: at rest at {rest} s, but at {speed} m/s at {t} s"
+                );
+                assert!(rest < 5.0, "{name} from {tau0}: at rest after {rest} s");
             }
         }
     }

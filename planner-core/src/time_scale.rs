@@ -544,6 +544,12 @@ fn scaled_keeps_limits(
 /// the rest covers their change within one of its steps and under the landing's held λ̈.
 pub const PATH_STOP_SHARE: f64 = 0.97;
 
+/// Speed (m/s) and acceleration (m/s²) below which a [`PathStop`] is at rest for real just
+/// before its rest: above them [`PathStopped::new`] refuses it.
+pub const PATH_STOP_REST_SPEED_MPS: f64 = 1e-3;
+/// See [`PATH_STOP_REST_SPEED_MPS`].
+pub const PATH_STOP_REST_ACCEL_MPS2: f64 = 1e-2;
+
 /// A trajectory flown through a [`PathStop`] from plan time `start_s`: `p(τ(t))` from the
 /// stop's start to its rest, the derivatives by the chain rule as in [`Ramped`].
 pub struct PathStopped<'a> {
@@ -556,7 +562,9 @@ pub struct PathStopped<'a> {
 impl<'a> PathStopped<'a> {
     /// `inner` flown through the [`PathStop`] from plan time `start_s` at full speed, decided
     /// on `path` (the derivatives of the path the follower flies, which it decides on) with
-    /// `limits`. `None` when it does not rest within [`MAX_PATH_STOP_S`].
+    /// `limits`. `None` when it does not rest within [`MAX_PATH_STOP_S`], when λ leaves
+    /// [0, 1] or rises at a step's start, or when it is not at rest for real just before its
+    /// rest ([`PATH_STOP_REST_SPEED_MPS`], [`PATH_STOP_REST_ACCEL_MPS2`]).
     pub fn new(
         inner: &'a dyn Trajectory,
         path: impl Fn(f64) -> PathDerivatives,
@@ -573,11 +581,25 @@ impl<'a> PathStopped<'a> {
             stop.advance(steps.len() as f64 * PATH_STOP_STEP_S, &path);
             steps.push(stop);
         }
-        Some(PathStopped {
-            inner,
-            steps,
-            rest_s: stop.rest_s()?,
-        })
+        let rest_s = stop.rest_s()?;
+        // Fail closed on what sampling the derivatives cannot see: λ out of [0, 1] or rising
+        // at a step's start, or a rest declared while the vehicle still moves (a step of the
+        // setpoints' velocity to 0).
+        let sound = steps.iter().enumerate().all(|(k, s)| {
+            let [_, l, ld, _] = s.at(k as f64 * PATH_STOP_STEP_S);
+            (0.0..=1.0).contains(&l) && ld <= 1e-12
+        });
+        let [c, l, ld, _] = stop.at(rest_s - 1e-9 * rest_s.max(1.0));
+        let d = path(start_s + c);
+        let speed = (d[0] * l).norm();
+        let accel = (d[1] * (l * l) + d[0] * ld).norm();
+        (sound && speed < PATH_STOP_REST_SPEED_MPS && accel < PATH_STOP_REST_ACCEL_MPS2).then_some(
+            PathStopped {
+                inner,
+                steps,
+                rest_s,
+            },
+        )
     }
 
     /// Plan time covered to rest, s.
