@@ -7,6 +7,9 @@
 //! tests therefore run with their own harness (libtest-mimic: the same command line and
 //! output as `cargo test`'s), [`FLIGHTS_AT_ONCE`] at a time unless `--test-threads` says
 //! otherwise; libtest's default, one per core, left this file at a quarter of CI's time.
+//! CI runs them with cargo-nextest instead (`.ci/run`), each trial in its own process
+//! beside the other binaries' tests, four tests at once and the flights first
+//! (`.config/nextest.toml`).
 
 mod flight_support;
 
