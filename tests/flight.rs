@@ -8,8 +8,8 @@
 //! output as `cargo test`'s), [`FLIGHTS_AT_ONCE`] at a time unless `--test-threads` says
 //! otherwise; libtest's default, one per core, left this file at a quarter of CI's time.
 //! CI runs them with cargo-nextest instead (`.ci/run`), each trial in its own process
-//! beside the other binaries' tests, four tests at once and the flights first
-//! (`.config/nextest.toml`).
+//! beside the other binaries' tests: six tests at once, the flights and the browser's
+//! tests four of them at most, the longest first (`.config/nextest.toml`).
 
 mod flight_support;
 
@@ -555,7 +555,7 @@ impl Watcher {
 }
 
 /// The example scan flown with a signed FULL_STOP 30 s in (at 1.9 m/s, the plan itself
-/// braking into a rest: the path stop lands that braking too), every planned image
+/// slowing from 2 to 1.5 m/s: the path stop lands that braking too), every planned image
 /// captured after the RESUME, the coverage kept.
 fn the_example_scan_stops_within_a_quarter_of_the_shortest_and_then_captures_every_image() {
     let scene = repo().join("examples/scenes/shed-coarse.obj");
@@ -599,7 +599,7 @@ macro_rules! trials {
 fn main() -> std::process::ExitCode {
     let mut args = libtest_mimic::Arguments::from_args();
     args.test_threads.get_or_insert(FLIGHTS_AT_ONCE);
-    // The longest first (the scan flies ≈ 5 min, the tracking eight stacks), so that they
+    // The longest first (the scan flies ≈ 4 min, the tracking eight stacks), so that they
     // do not start last and run alone.
     let trials = trials![
         the_example_scan_stops_within_a_quarter_of_the_shortest_and_then_captures_every_image,

@@ -25,6 +25,12 @@ use std::process::ExitCode;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+/// What the daemon prints on stdout, before the address, once its safety channel listens
+/// (`flightd demo` and the tests read the address from it).
+pub const SAFETY_LINE: &str = "flightd daemon: safety channel on udp://";
+/// What it prints, before the address, once its API listens.
+pub const API_LINE: &str = "flightd daemon: listening on http://";
+
 /// Arguments of `flightd daemon`.
 #[derive(Args, Debug)]
 pub struct DaemonArgs {
@@ -150,10 +156,7 @@ pub fn start_safety(
         handler,
     )
     .map_err(|e| e.to_string())?;
-    println!(
-        "flightd daemon: safety channel on udp://{}",
-        listener.local_addr()
-    );
+    println!("{SAFETY_LINE}{}", listener.local_addr());
     let _ = std::io::stdout().flush();
     Ok(Some(Arc::new(listener)))
 }
@@ -241,7 +244,7 @@ async fn serve(config: Config, config_path: &Path, started: Instant) -> Result<(
         .local_addr()
         .map_err(|e| format!("api.bind: {e}"))?;
     tracing::info!(%addr, ready_ms = started.elapsed().as_millis() as u64, "API listening");
-    println!("flightd daemon: listening on http://{addr}");
+    println!("{API_LINE}{addr}");
     let _ = std::io::stdout().flush();
     start_watchdog(&state.flights);
     crate::service::ready(&format!("API on http://{addr}"));

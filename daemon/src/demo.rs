@@ -290,7 +290,7 @@ fn run_in(args: &DemoArgs, dir: &Path) -> Result<bool, String> {
         let out = sim.child.stdout.take().expect("piped");
         procs.push(sim);
         let sim_addr: std::net::SocketAddr = wait_for_line(out, Duration::from_secs(20), |l| {
-            l.trim().strip_prefix("ready udp://")?.parse().ok()
+            l.trim().strip_prefix(hal::sim::READY_LINE)?.parse().ok()
         })
         .map_err(|e| format!("sim: {e}"))?;
         // With --stops, the link talks to the sim through the wire tap.
@@ -324,14 +324,18 @@ fn run_in(args: &DemoArgs, dir: &Path) -> Result<bool, String> {
         // The daemon names its safety channel before its API.
         let mut safety = None;
         wait_for_line(out, Duration::from_secs(20), move |l| {
-            if let Some(a) = l.strip_prefix("flightd daemon: safety channel on udp://") {
+            if let Some(a) = l.strip_prefix(crate::daemon::SAFETY_LINE) {
                 safety = a.trim().parse::<std::net::SocketAddr>().ok();
             }
-            let url = l.strip_prefix("flightd daemon: listening on ")?;
-            Some(safety.map(|s| (url.to_string(), s)))
+            let addr = l.strip_prefix(crate::daemon::API_LINE)?;
+            Some(safety.map(|s| (format!("http://{addr}"), s)))
         })
         .map_err(|e| format!("daemon: {e}"))?
-        .ok_or_else(|| "daemon: no safety channel line before its API's".to_string())
+        .ok_or_else(|| {
+            "daemon: it named its API but no safety channel before it, though the demo's \
+             config turns the channel on (a bug: see the daemon's log above)"
+                .to_string()
+        })
     })();
     let (url, safety) = match started {
         Ok(started) => started,

@@ -8,10 +8,9 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 /// Run the simulated ArduPilot-Copter autopilot: a rigid-body quadrotor that speaks MAVLink
-/// over UDP like ArduPilot SITL. Prints `ready udp://IP:PORT` on stdout when listening (port 0
-/// picks a free one); reads fault
-/// injection commands on stdin (loss PCT, freeze SECONDS, mode NAME, battery PCT,
-/// gps off|on, wind E N U, sethome, status, quit).
+/// over UDP like ArduPilot SITL. Prints `ready udp://IP:PORT` on stdout when listening
+/// (port 0 picks a free one); reads fault injection commands on stdin (loss PCT, freeze
+/// SECONDS, mode NAME, battery PCT, gps off|on, wind E N U, sethome, status, quit).
 #[derive(Args, Debug)]
 pub struct SimArgs {
     /// Where to listen: udpin:IP:PORT. Telemetry goes to whoever sent to it last.

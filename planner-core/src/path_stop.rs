@@ -240,7 +240,8 @@ pub const LANDING_MIN_SPEED_MPS: f64 = 0.05;
 ///
 /// Where the plan itself brakes or speeds up (p″·T ≠ 0, p‴ ≠ 0) a landing of λ alone
 /// (λ̈ = λ̇²/2λ, λ and λ̇ to 0 together) lands the wrong motion: the plan's own jerk adds
-/// to its λ̈'s (the example scan braking into a rest: 5.9 m/s³ against 4.4 allowed). Where
+/// to its λ̈'s (the example scan slowing from 2 to 1.5 m/s at 30 s: 5.9 m/s³ where the
+/// check allows 4.8). Where
 /// the path barely moves (below [`LANDING_MIN_SPEED_MPS`]) it is that landing of λ, due
 /// at [`RELEASE_SHARE`] of `hi` or of [`MAX_LAMBDA_DD`]. `None` while λ̇ ≥ 0 or the speed
 /// along the path is not falling: no landing starts there.
@@ -601,17 +602,13 @@ mod tests {
     /// the example scan's refusal).
     #[test]
     fn a_plan_braking_on_its_own_is_landed_within_the_jerk() {
+        // 1.5 m/s plus a braking of 0.5 m/s over 1 s.
         let slowing = |t: f64| {
-            let u = t.clamp(0.0, 1.0);
-            let w = u * (1.0 - u);
+            let (v, a, j) = braking(0.5, 1.0, t);
             [
-                Vector3::new(
-                    2.0 - 0.5 * u * u * u * (10.0 - 15.0 * u + 6.0 * u * u),
-                    0.0,
-                    0.0,
-                ),
-                Vector3::new(-0.5 * 30.0 * w * w, 0.0, 0.0),
-                Vector3::new(-0.5 * 60.0 * w * (1.0 - 2.0 * u), 0.0, 0.0),
+                Vector3::new(1.5 + v, 0.0, 0.0),
+                Vector3::new(a, 0.0, 0.0),
+                Vector3::new(j, 0.0, 0.0),
             ]
         };
         for k in 0..=12 {

@@ -541,7 +541,8 @@ fn scaled_keeps_limits(
 }
 
 /// Share of the ramps' limits ([`RampLimits`]) a [`PathStop`] aims at: it rides them, and
-/// the rest covers their change within one of its steps and under the landing's held λ̈.
+/// the rest covers their change within one of its steps and during the landing, which keeps
+/// the jerk along the path it started with.
 pub const PATH_STOP_SHARE: f64 = 0.97;
 
 /// Speed (m/s) and acceleration (m/s²) below which a [`PathStop`] is at rest for real just

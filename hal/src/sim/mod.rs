@@ -12,6 +12,9 @@
 //! bound, so a caller can ask for port 0), and afterwards only the answers to its console
 //! commands; logs go to stderr.
 
+/// What the sim prints on stdout, before the address it bound, once it listens.
+pub const READY_LINE: &str = "ready udp://";
+
 pub mod autopilot;
 pub mod battery;
 pub mod controller;
@@ -300,7 +303,7 @@ pub fn run(config: SimConfig) -> Result<(), SimError> {
         .map_err(SimError::Stdout)?;
     {
         let mut out = io::stdout().lock();
-        writeln!(out, "ready udp://{local}")
+        writeln!(out, "{READY_LINE}{local}")
             .and_then(|_| out.flush())
             .map_err(SimError::Stdout)?;
     }
