@@ -7,9 +7,6 @@
 //! tests therefore run with their own harness (libtest-mimic: the same command line and
 //! output as `cargo test`'s), [`FLIGHTS_AT_ONCE`] at a time unless `--test-threads` says
 //! otherwise; libtest's default, one per core, left this file at a quarter of CI's time.
-//! CI runs them with cargo-nextest instead (`.ci/run`), each trial in its own process
-//! beside the other binaries' tests: six tests at once, the flights and the browser's
-//! tests four of them at most, the longest first (`.config/nextest.toml`).
 
 mod flight_support;
 
